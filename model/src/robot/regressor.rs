@@ -1,6 +1,6 @@
 //! The Slotine–Li regressor `Y(q, q̇, q̇_r, q̈_r)` of eqs. (33) and (38).
 
-use super::spatial::forces_to_parent;
+use super::rnea::AXIS;
 use super::{JointVector, Kinematics, NJ, NP, PARAMS_PER_JOINT};
 use crate::error::{ModelError, check_finite};
 use crate::se3::hat;
@@ -58,7 +58,7 @@ impl Kinematics<'_> {
     /// geometry only, never on the dynamic parameters.
     ///
     /// Link j's force is `I a_j + ½ (v_j(q̇) ×* I v_j(q̇_r) + v_j(q̇_r) ×* I v_j(q̇))`, linear in
-    /// its parameters; each joint i ≤ j sees that force carried back to its own frame.
+    /// its parameters; each joint i ≤ j feels its component along joint i's axis.
     pub fn regressor(
         &self,
         qd: &JointVector,
@@ -70,19 +70,23 @@ impl Kinematics<'_> {
         check_finite("qdd_r", qdd_r.iter())?;
         let fp = self.forward_pass(qd, qd_r, qdd_r, true);
         let mut y = Regressor::zeros();
+        // axes[i]: joint i's unit twist expressed in link j's frame, for i ≤ j. Joint i's
+        // torque from link j's force f_j is S_iᵀ X*_{i←j} f_j = axes[i] · f_j.
+        let mut axes = [Vector6::zeros(); NJ];
         for j in 0..NJ {
+            for axis in axes.iter_mut().take(j) {
+                *axis = self.parent[j].twist_to_child(axis);
+            }
+            axes[j] = AXIS;
             let gx = momentum_block(&fp.vx[j]);
             let gy = momentum_block(&fp.vy[j]);
-            let mut b = momentum_block(&fp.acc[j])
+            let b = momentum_block(&fp.acc[j])
                 + (force_cross_block(&fp.vx[j], &gy) + force_cross_block(&fp.vy[j], &gx)) * 0.5;
             let col = PARAMS_PER_JOINT * j;
-            for i in (0..=j).rev() {
-                // τ_i is the z moment (row 5) of the force in joint i's frame.
+            for (i, axis) in axes.iter().enumerate().take(j + 1) {
+                let row = axis.transpose() * b;
                 for k in 0..10 {
-                    y[(i, col + k)] = b[(5, k)];
-                }
-                if i > 0 {
-                    b = forces_to_parent(&self.parent[i], &b);
+                    y[(i, col + k)] = row[k];
                 }
             }
             y[(j, col + 10)] = qdd_r[j];

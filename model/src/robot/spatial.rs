@@ -2,7 +2,7 @@
 
 use super::LinkTable;
 use crate::se3::{RigidMotion, hat};
-use nalgebra::{Matrix3, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 
 /// A rigid body's spatial inertia about a frame's origin, in that frame: mass `m`, first
 /// moment `h = m c` and rotational inertia `ī` about the origin (not the centre of mass).
@@ -129,20 +129,6 @@ pub fn force_to_parent(g: &RigidMotion, f: &Vector6<f64>) -> Vector6<f64> {
     let fp = g.r * f.fixed_rows::<3>(0);
     let np = g.r * f.fixed_rows::<3>(3) + g.p.cross(&fp);
     Vector6::new(fp.x, fp.y, fp.z, np.x, np.y, np.z)
-}
-
-/// [`force_to_parent`] applied to every column of a 6×N block.
-#[inline]
-pub fn forces_to_parent<const N: usize>(
-    g: &RigidMotion,
-    b: &SMatrix<f64, 6, N>,
-) -> SMatrix<f64, 6, N> {
-    let top = g.r * b.fixed_rows::<3>(0);
-    let bottom = g.r * b.fixed_rows::<3>(3) + hat(&g.p) * top;
-    let mut out = SMatrix::<f64, 6, N>::zeros();
-    out.fixed_rows_mut::<3>(0).copy_from(&top);
-    out.fixed_rows_mut::<3>(3).copy_from(&bottom);
-    out
 }
 
 #[cfg(test)]
