@@ -29,16 +29,28 @@ fn robot(c: &mut Criterion) {
         })
     });
     let kin = m.kinematics(&q).unwrap();
-    c.bench_function("fk", |b| b.iter(|| m.kinematics(black_box(&q)).unwrap().camera().p));
-    c.bench_function("rnea", |b| b.iter(|| kin.rnea(black_box(&qd), black_box(&qddr)).unwrap()));
+    c.bench_function("fk", |b| {
+        b.iter(|| m.kinematics(black_box(&q)).unwrap().camera().p)
+    });
+    c.bench_function("rnea", |b| {
+        b.iter(|| kin.rnea(black_box(&qd), black_box(&qddr)).unwrap())
+    });
     c.bench_function("crba", |b| b.iter(|| black_box(&kin).crba()));
-    c.bench_function("coriolis matrix", |b| b.iter(|| kin.coriolis_matrix(black_box(&qd)).unwrap()));
+    c.bench_function("coriolis matrix", |b| {
+        b.iter(|| kin.coriolis_matrix(black_box(&qd)).unwrap())
+    });
     c.bench_function("gravity", |b| b.iter(|| black_box(&kin).gravity()));
     c.bench_function("regressor", |b| {
-        b.iter(|| kin.regressor(black_box(&qd), black_box(&qdr), black_box(&qddr)).unwrap())
+        b.iter(|| {
+            kin.regressor(black_box(&qd), black_box(&qdr), black_box(&qddr))
+                .unwrap()
+        })
     });
     c.bench_function("forward dynamics", |b| {
-        b.iter(|| kin.forward_dynamics(black_box(&qd), black_box(&tau)).unwrap())
+        b.iter(|| {
+            kin.forward_dynamics(black_box(&qd), black_box(&tau))
+                .unwrap()
+        })
     });
 }
 
@@ -47,7 +59,11 @@ fn grid(n: usize) -> Target {
     let pts: Vec<_> = (0..n)
         .map(|i| {
             let (r, c) = (i / side, i % side);
-            Vector3::new(0.03 * c as f64 - 0.045, 0.03 * r as f64 - 0.045, 0.002 * (i % 3) as f64)
+            Vector3::new(
+                0.03 * c as f64 - 0.045,
+                0.03 * r as f64 - 0.045,
+                0.002 * (i % 3) as f64,
+            )
         })
         .collect();
     Target::new(&pts).unwrap()
@@ -62,13 +78,22 @@ fn vision(c: &mut Criterion) {
     );
     for n in [4, 16] {
         let target = grid(n);
-        c.bench_function(&format!("projection + J + pseudo-inverse, {n} points"), |b| {
-            b.iter(|| {
-                let f = camera::project(&intr, black_box(&g_true), &target);
-                camera::measurement(&intr, black_box(&g_bar), &target, &f, camera::DEFAULT_CONDITION_LIMIT)
+        c.bench_function(
+            &format!("projection + J + pseudo-inverse, {n} points"),
+            |b| {
+                b.iter(|| {
+                    let f = camera::project(&intr, black_box(&g_true), &target);
+                    camera::measurement(
+                        &intr,
+                        black_box(&g_bar),
+                        &target,
+                        &f,
+                        camera::DEFAULT_CONDITION_LIMIT,
+                    )
                     .unwrap()
-            })
-        });
+                })
+            },
+        );
     }
 }
 

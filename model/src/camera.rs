@@ -178,6 +178,8 @@ pub enum Visibility {
     Visible,
     BehindCamera,
     OutsideImage,
+    /// Lost by the camera (dropout), not a geometric reason.
+    Dropped,
 }
 
 /// One camera frame's image features: pixel coordinates and, per point, its visibility.

@@ -1,0 +1,802 @@
+//! Scenario files (TOML): one file describes a run. Unknown keys are errors, every value is
+//! checked, and a bad file gets one message that names the key. A [`Scenario`] only exists
+//! validated.
+
+use model::camera::{self, Intrinsics, Target};
+use model::robot::{
+    DEFAULT_JACOBIAN_CONDITION_LIMIT, JointVector, Model, NJ, NP, Perturbation, Theta,
+    jacobian_inverse,
+};
+use model::se3::{RigidMotion, rot_x, rot_y, rot_z};
+use nalgebra::{Vector3, Vector6};
+use serde::Deserialize;
+use std::fmt;
+use std::path::Path;
+
+/// A scenario that failed to load: the key (dotted path) and what is wrong with it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError {
+    pub key: String,
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "scenario: {}", self.message)
+        } else {
+            write!(f, "scenario key `{}`: {}", self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn err(key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+    ScenarioError {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file as written.
+
+/// A pose: translation (m) and roll–pitch–yaw (degrees), `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    pub position_m: [f64; 3],
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+}
+
+impl PoseSpec {
+    pub fn to_motion(&self) -> RigidMotion {
+        let [r, p, y] = self.rpy_deg.map(f64::to_radians);
+        RigidMotion::new(
+            Vector3::from(self.position_m),
+            rot_z(y) * rot_y(p) * rot_x(r),
+        )
+    }
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantKind {
+    /// The Puma 560 with its dynamics and the eye-in-hand camera (section 4).
+    Puma560,
+    /// The camera's body velocity u_c applied directly (section 3, eqs. 9–13).
+    FreeCamera,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruthSpec {
+    #[serde(default = "ones")]
+    pub mass_scale: [f64; NJ],
+    #[serde(default)]
+    pub payload_kg: f64,
+    #[serde(default)]
+    pub physical_link3: bool,
+}
+
+fn ones() -> [f64; NJ] {
+    [1.0; NJ]
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    pub kind: PlantKind,
+    #[serde(default = "default_period_us")]
+    pub period_us: u32,
+    #[serde(default = "one")]
+    pub substeps: u32,
+    /// Puma: initial joint angles (degrees).
+    #[serde(default)]
+    pub initial_q_deg: Option<[f64; NJ]>,
+    /// Free camera: initial camera pose in the world.
+    #[serde(default)]
+    pub initial_camera: Option<PoseSpec>,
+    /// The camera frame on the flange, g_fc.
+    #[serde(default = "identity_pose")]
+    pub mount: PoseSpec,
+    #[serde(default)]
+    pub coulomb_friction: bool,
+    #[serde(default = "default_torque_limit")]
+    pub torque_limit_nm: [f64; NJ],
+    #[serde(default = "default_truth")]
+    pub truth: TruthSpec,
+}
+
+fn default_period_us() -> u32 {
+    1000
+}
+fn one() -> u32 {
+    1
+}
+fn identity_pose() -> PoseSpec {
+    PoseSpec {
+        position_m: [0.0; 3],
+        rpy_deg: [0.0; 3],
+    }
+}
+fn default_truth() -> TruthSpec {
+    TruthSpec {
+        mass_scale: ones(),
+        payload_kg: 0.0,
+        physical_link3: false,
+    }
+}
+/// Peak joint torques of the Puma 560 (Corke's toolbox, `tlimit` after the gearbox), rounded.
+fn default_torque_limit() -> [f64; NJ] {
+    [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub width: f64,
+    pub height: f64,
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub latency_s: f64,
+    #[serde(default)]
+    pub noise_px: f64,
+    /// Feature coordinates rounded to multiples of this (pixels); 0 keeps them exact.
+    #[serde(default)]
+    pub quantisation_px: f64,
+    /// Probability that a whole frame is lost.
+    #[serde(default)]
+    pub frame_dropout: f64,
+    /// Probability that one point of a frame is lost.
+    #[serde(default)]
+    pub point_dropout: f64,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// The object frame Σo in the world, g_wo.
+    pub pose: PoseSpec,
+    /// Feature points in Σo (m), 4 to 16.
+    pub points_m: Vec<[f64; 3]>,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum VelocityInput {
+    /// J_b(q) q̇ from the joint state.
+    Measured,
+    /// The controller's u_c, as in the paper.
+    Commanded,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "from", rename_all = "kebab-case")]
+pub enum InitialEstimate {
+    /// The true initial relative pose g_co, perturbed by a translation (m) and a rotation
+    /// vector (degrees) applied on the right.
+    Truth {
+        #[serde(default)]
+        position_error_m: [f64; 3],
+        #[serde(default)]
+        rotation_error_deg: [f64; 3],
+    },
+    /// An explicit relative pose.
+    Pose {
+        position_m: [f64; 3],
+        #[serde(default)]
+        rpy_deg: [f64; 3],
+    },
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverSpec {
+    pub velocity_input: VelocityInput,
+    /// Diagonal of the estimation gain K_e (1/s): translation x, y, z, rotation x, y, z.
+    pub k_e: [f64; 6],
+    pub initial_estimate: InitialEstimate,
+    #[serde(default = "default_image_condition")]
+    pub condition_limit: f64,
+    /// Compensate the frame latency: compare the features with the estimate at capture time
+    /// and subtract the correction applied since (see the README).
+    #[serde(default = "yes")]
+    pub latency_compensation: bool,
+}
+
+fn default_image_condition() -> f64 {
+    camera::DEFAULT_CONDITION_LIMIT
+}
+fn yes() -> bool {
+    true
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, tag = "mode", rename_all = "kebab-case")]
+pub enum RhoSpec {
+    /// ρ_i = factor · |θ0_i − θ_i|: the bound known exactly (factor 1) or with a margin.
+    Exact { factor: f64 },
+    /// ρ_i from the uncertainty box an engineer would state: every link mass within
+    /// ±`mass_scale` of nominal and a payload of up to `payload_kg` at the camera (plus link
+    /// 3's inertia correction when the truth uses it).
+    Box { mass_scale: f64, payload_kg: f64 },
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Diagonal of the control gain K_c (1/s).
+    pub k_c: [f64; 6],
+    /// Diagonal of K_ξ (N m s/rad).
+    pub k_xi: [f64; NJ],
+    /// The saturation-type auxiliary input u_s of eq. (44); off gives the nominal law (38).
+    pub robust: bool,
+    /// Boundary-layer width ε_i, the same for every parameter.
+    pub epsilon: f64,
+    pub rho: RhoSpec,
+    #[serde(default = "default_jacobian_condition")]
+    pub jacobian_condition_limit: f64,
+    /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad.
+    #[serde(default = "default_hold_damping")]
+    pub hold_damping: [f64; NJ],
+}
+
+fn default_jacobian_condition() -> f64 {
+    DEFAULT_JACOBIAN_CONDITION_LIMIT.min(1e3)
+}
+fn default_hold_damping() -> [f64; NJ] {
+    [30.0, 30.0, 30.0, 3.0, 3.0, 3.0]
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DeadlineSpec {
+    /// JointState k published → TorqueCommand k received at the plant.
+    #[serde(default = "default_torque_deadline")]
+    pub torque_us: u32,
+    /// Camera capture → PoseEstimate published.
+    #[serde(default = "default_vision_deadline")]
+    pub vision_us: u32,
+    /// Consecutive torque misses after which the plant enters its safe stop.
+    #[serde(default = "default_safe_stop")]
+    pub safe_stop_after: u32,
+    /// Total misses a run may have and still pass.
+    #[serde(default = "default_miss_budget")]
+    pub miss_budget: u64,
+}
+
+fn default_torque_deadline() -> u32 {
+    900
+}
+fn default_vision_deadline() -> u32 {
+    40_000
+}
+fn default_safe_stop() -> u32 {
+    20
+}
+fn default_miss_budget() -> u64 {
+    100
+}
+fn default_deadlines() -> DeadlineSpec {
+    DeadlineSpec {
+        torque_us: default_torque_deadline(),
+        vision_us: default_vision_deadline(),
+        safe_stop_after: default_safe_stop(),
+        miss_budget: default_miss_budget(),
+    }
+}
+
+/// What counts as converged (the report's pass/fail).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ConvergenceSpec {
+    pub position_m: f64,
+    pub rotation_deg: f64,
+}
+
+fn default_convergence() -> ConvergenceSpec {
+    ConvergenceSpec {
+        position_m: 2e-3,
+        rotation_deg: 0.2,
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub duration_s: f64,
+    pub plant: PlantSpec,
+    pub camera: CameraSpec,
+    pub target: TargetSpec,
+    /// The desired relative pose g_d = (p_d, R_d) of the target in the camera frame.
+    pub goal: PoseSpec,
+    pub observer: ObserverSpec,
+    /// Absent for the free camera, which has no torque loop.
+    #[serde(default)]
+    pub controller: Option<ControllerSpec>,
+    #[serde(default = "default_deadlines")]
+    pub deadlines: DeadlineSpec,
+    #[serde(default = "default_convergence")]
+    pub convergence: ConvergenceSpec,
+}
+
+// ---------------------------------------------------------------------------------------------
+// The validated scenario.
+
+/// The robot side of a validated scenario.
+#[derive(Clone, Debug)]
+pub struct Arm {
+    /// The controller's nominal model θ0 (the published table).
+    pub nominal: Model,
+    /// The plant's true robot θ.
+    pub truth: Model,
+    pub q0: JointVector,
+    /// ρ of eq. (35), per component of θ.
+    pub rho: Theta,
+    /// ε of eq. (44), per component of θ.
+    pub epsilon: Theta,
+}
+
+/// A scenario that passed every check. Construct with [`Scenario::load`] or
+/// [`Scenario::from_toml`].
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    pub spec: ScenarioSpec,
+    pub intrinsics: Intrinsics,
+    pub target: Target,
+    /// g_wo.
+    pub target_pose: RigidMotion,
+    /// g_d.
+    pub goal: RigidMotion,
+    /// Some for the Puma plant.
+    pub arm: Option<Arm>,
+    /// The camera in the world at t = 0, g_wc(0).
+    pub initial_camera: RigidMotion,
+    /// The observer's initial estimate of g_co.
+    pub initial_estimate: RigidMotion,
+    pub ticks: u64,
+    pub period_s: f64,
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        Self::from_toml(&text)
+    }
+
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| {
+            // toml's message names the key or the unknown field and the line.
+            err("", e.to_string().trim_end().replace('\n', " | "))
+        })?;
+        Self::validate(spec)
+    }
+
+    pub fn validate(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
+        if spec.name.trim().is_empty() {
+            return Err(err("name", "must not be empty"));
+        }
+        positive("duration_s", spec.duration_s)?;
+        let p = &spec.plant;
+        if !(100..=100_000).contains(&p.period_us) {
+            return Err(err(
+                "plant.period_us",
+                format!("must be in 100..=100000, got {}", p.period_us),
+            ));
+        }
+        if !(1..=100).contains(&p.substeps) {
+            return Err(err(
+                "plant.substeps",
+                format!("must be in 1..=100, got {}", p.substeps),
+            ));
+        }
+        let period_s = f64::from(p.period_us) * 1e-6;
+        let ticks = (spec.duration_s / period_s).round() as u64;
+        if ticks == 0 || ticks > 100_000_000 {
+            return Err(err(
+                "duration_s",
+                format!("gives {ticks} ticks; must be 1..=1e8"),
+            ));
+        }
+        pose_finite("plant.mount", &p.mount)?;
+        for (i, t) in p.torque_limit_nm.iter().enumerate() {
+            positive(&format!("plant.torque_limit_nm[{i}]"), *t)?;
+        }
+        for (i, s) in p.truth.mass_scale.iter().enumerate() {
+            positive(&format!("plant.truth.mass_scale[{i}]"), *s)?;
+        }
+        non_negative("plant.truth.payload_kg", p.truth.payload_kg)?;
+
+        let c = &spec.camera;
+        let intrinsics =
+            Intrinsics::new(c.fx, c.fy, c.cx, c.cy, c.width, c.height).map_err(|e| match e {
+                model::ModelError::InvalidIntrinsics { key, value } => err(
+                    format!("camera.{key}"),
+                    format!("must be finite and positive, got {value}"),
+                ),
+                other => err("camera", other.to_string()),
+            })?;
+        let max_rate = 1e6 / f64::from(p.period_us);
+        if !(c.rate_hz.is_finite() && c.rate_hz > 0.0 && c.rate_hz <= max_rate) {
+            return Err(err(
+                "camera.rate_hz",
+                format!(
+                    "must be in (0, {max_rate}] (the plant rate), got {}",
+                    c.rate_hz
+                ),
+            ));
+        }
+        non_negative("camera.latency_s", c.latency_s)?;
+        if c.latency_s > 1.0 {
+            return Err(err(
+                "camera.latency_s",
+                format!("must be at most 1 s, got {}", c.latency_s),
+            ));
+        }
+        non_negative("camera.noise_px", c.noise_px)?;
+        non_negative("camera.quantisation_px", c.quantisation_px)?;
+        probability("camera.frame_dropout", c.frame_dropout)?;
+        probability("camera.point_dropout", c.point_dropout)?;
+
+        pose_finite("target.pose", &spec.target.pose)?;
+        let pts: Vec<Vector3<f64>> = spec
+            .target
+            .points_m
+            .iter()
+            .map(|p| Vector3::from(*p))
+            .collect();
+        let target = Target::new(&pts).map_err(|e| match e {
+            model::ModelError::NonFinite { index, .. } => {
+                err(format!("target.points_m[{index}]"), "must be finite")
+            }
+            other => err("target.points_m", other.to_string()),
+        })?;
+        if target.is_collinear() {
+            return Err(err(
+                "target.points_m",
+                "the points lie on one line; the pose is not observable",
+            ));
+        }
+        let target_pose = spec.target.pose.to_motion();
+        pose_finite("goal", &spec.goal)?;
+        let goal = spec.goal.to_motion();
+        all_visible("goal", &intrinsics, &goal, &target)?;
+
+        let o = &spec.observer;
+        for (i, k) in o.k_e.iter().enumerate() {
+            positive(&format!("observer.k_e[{i}]"), *k)?;
+        }
+        if !(o.condition_limit.is_finite() && o.condition_limit > 1.0) {
+            return Err(err(
+                "observer.condition_limit",
+                format!("must be finite and > 1, got {}", o.condition_limit),
+            ));
+        }
+
+        let (arm, initial_camera) = match p.kind {
+            PlantKind::Puma560 => {
+                if p.initial_camera.is_some() {
+                    return Err(err(
+                        "plant.initial_camera",
+                        "only for kind = \"free-camera\"; the Puma starts from plant.initial_q_deg",
+                    ));
+                }
+                let Some(q_deg) = p.initial_q_deg else {
+                    return Err(err(
+                        "plant.initial_q_deg",
+                        "is required for kind = \"puma560\"",
+                    ));
+                };
+                let Some(cs) = &spec.controller else {
+                    return Err(err(
+                        "controller",
+                        "section is required for kind = \"puma560\"",
+                    ));
+                };
+                let arm = build_arm(p, cs, &q_deg)?;
+                let kin = arm
+                    .truth
+                    .kinematics(&arm.q0)
+                    .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
+                let camera = *kin.camera();
+                (Some(arm), camera)
+            }
+            PlantKind::FreeCamera => {
+                if p.initial_q_deg.is_some() {
+                    return Err(err("plant.initial_q_deg", "only for kind = \"puma560\""));
+                }
+                if spec.controller.is_some() {
+                    return Err(err(
+                        "controller",
+                        "section is only for kind = \"puma560\"; the free camera is driven by u_c alone",
+                    ));
+                }
+                let Some(pose) = &p.initial_camera else {
+                    return Err(err(
+                        "plant.initial_camera",
+                        "is required for kind = \"free-camera\"",
+                    ));
+                };
+                pose_finite("plant.initial_camera", pose)?;
+                (None, pose.to_motion())
+            }
+        };
+        if let Some(cs) = &spec.controller {
+            for (i, k) in cs.k_c.iter().enumerate() {
+                positive(&format!("controller.k_c[{i}]"), *k)?;
+            }
+        }
+        let g_co = initial_camera.inverse().compose(&target_pose);
+        all_visible("target", &intrinsics, &g_co, &target)?;
+        let initial_estimate = match o.initial_estimate {
+            InitialEstimate::Truth {
+                position_error_m,
+                rotation_error_deg,
+            } => {
+                finite3(
+                    "observer.initial_estimate.position_error_m",
+                    &position_error_m,
+                )?;
+                finite3(
+                    "observer.initial_estimate.rotation_error_deg",
+                    &rotation_error_deg,
+                )?;
+                let w = Vector3::from(rotation_error_deg.map(f64::to_radians));
+                RigidMotion::new(
+                    g_co.p + Vector3::from(position_error_m),
+                    g_co.r * model::se3::exp_so3(&w),
+                )
+            }
+            InitialEstimate::Pose {
+                position_m,
+                rpy_deg,
+            } => {
+                let ps = PoseSpec {
+                    position_m,
+                    rpy_deg,
+                };
+                pose_finite("observer.initial_estimate", &ps)?;
+                ps.to_motion()
+            }
+        };
+        if initial_estimate.p.z <= 0.0 {
+            return Err(err(
+                "observer.initial_estimate",
+                "puts the target behind the camera",
+            ));
+        }
+        positive("convergence.position_m", spec.convergence.position_m)?;
+        positive("convergence.rotation_deg", spec.convergence.rotation_deg)?;
+        let d = &spec.deadlines;
+        if d.torque_us == 0 || d.torque_us > p.period_us {
+            return Err(err(
+                "deadlines.torque_us",
+                format!(
+                    "must be in 1..={} (one plant period), got {}",
+                    p.period_us, d.torque_us
+                ),
+            ));
+        }
+        if d.vision_us == 0 {
+            return Err(err("deadlines.vision_us", "must be positive"));
+        }
+        if d.safe_stop_after == 0 {
+            return Err(err("deadlines.safe_stop_after", "must be at least 1"));
+        }
+        Ok(Scenario {
+            intrinsics,
+            target,
+            target_pose,
+            goal,
+            arm,
+            initial_camera,
+            initial_estimate,
+            ticks,
+            period_s,
+            spec,
+        })
+    }
+
+    /// The true relative pose at t = 0.
+    pub fn initial_relative_pose(&self) -> RigidMotion {
+        self.initial_camera.inverse().compose(&self.target_pose)
+    }
+
+    /// K_e as a vector (its diagonal).
+    pub fn k_e(&self) -> Vector6<f64> {
+        Vector6::from_column_slice(&self.spec.observer.k_e)
+    }
+
+    /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
+    /// first tick at or after capture + latency).
+    pub fn latency_ticks(&self) -> u64 {
+        (self.spec.camera.latency_s / self.period_s - 1e-9)
+            .ceil()
+            .max(0.0) as u64
+    }
+}
+
+fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Arm, ScenarioError> {
+    for (i, q) in q_deg.iter().enumerate() {
+        if !q.is_finite() {
+            return Err(err(format!("plant.initial_q_deg[{i}]"), "must be finite"));
+        }
+    }
+    let mount = p.mount.to_motion();
+    let nominal = Model::puma560(mount);
+    let q0 = JointVector::from_column_slice(&q_deg.map(f64::to_radians));
+    for j in 0..NJ {
+        if q0[j] < nominal.q_min[j] || q0[j] > nominal.q_max[j] {
+            return Err(err(
+                format!("plant.initial_q_deg[{j}]"),
+                format!(
+                    "{} is outside the joint's limits [{}, {}]",
+                    q_deg[j],
+                    nominal.q_min[j].to_degrees().round(),
+                    nominal.q_max[j].to_degrees().round()
+                ),
+            ));
+        }
+    }
+    let pert = Perturbation {
+        mass_scale: p.truth.mass_scale,
+        payload_kg: p.truth.payload_kg,
+        physical_link3: p.truth.physical_link3,
+    };
+    let truth = nominal
+        .perturbed(&pert)
+        .map_err(|e| err("plant.truth", e.to_string()))?;
+    for (i, k) in cs.k_xi.iter().enumerate() {
+        positive(&format!("controller.k_xi[{i}]"), *k)?;
+    }
+    positive("controller.epsilon", cs.epsilon)?;
+    for (i, d) in cs.hold_damping.iter().enumerate() {
+        non_negative(&format!("controller.hold_damping[{i}]"), *d)?;
+    }
+    if !(cs.jacobian_condition_limit.is_finite() && cs.jacobian_condition_limit > 1.0) {
+        return Err(err(
+            "controller.jacobian_condition_limit",
+            format!(
+                "must be finite and > 1, got {}",
+                cs.jacobian_condition_limit
+            ),
+        ));
+    }
+    let jb = nominal
+        .kinematics(&q0)
+        .map_err(|e| err("plant.initial_q_deg", e.to_string()))?
+        .body_jacobian();
+    if let Err(e) = jacobian_inverse(&jb, cs.jacobian_condition_limit) {
+        return Err(err(
+            "plant.initial_q_deg",
+            format!("starts at a singular configuration: {e}"),
+        ));
+    }
+    let theta0 = nominal.dynamics.theta();
+    let rho = match cs.rho {
+        RhoSpec::Exact { factor } => {
+            non_negative("controller.rho.factor", factor)?;
+            (theta0 - truth.dynamics.theta()).abs() * factor
+        }
+        RhoSpec::Box {
+            mass_scale,
+            payload_kg,
+        } => {
+            non_negative("controller.rho.mass_scale", mass_scale)?;
+            non_negative("controller.rho.payload_kg", payload_kg)?;
+            let mut rho = theta0.abs() * mass_scale;
+            // Armature and viscous friction are not uncertain in this box.
+            for j in 0..NJ {
+                rho[12 * j + 10] = 0.0;
+                rho[12 * j + 11] = 0.0;
+            }
+            let with_payload = nominal
+                .perturbed(&Perturbation {
+                    payload_kg,
+                    ..Perturbation::default()
+                })
+                .map_err(|e| err("controller.rho.payload_kg", e.to_string()))?;
+            rho += (with_payload.dynamics.theta() - theta0).abs();
+            if p.truth.physical_link3 {
+                let fixed = nominal
+                    .perturbed(&Perturbation {
+                        physical_link3: true,
+                        ..Perturbation::default()
+                    })
+                    .map_err(|e| err("plant.truth.physical_link3", e.to_string()))?;
+                rho += (fixed.dynamics.theta() - theta0).abs();
+            }
+            rho
+        }
+    };
+    Ok(Arm {
+        nominal,
+        truth,
+        q0,
+        rho,
+        epsilon: Theta::from_element(cs.epsilon),
+    })
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(key, format!("must be finite and positive, got {v}")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(err(
+            key,
+            format!("must be finite and non-negative, got {v}"),
+        ))
+    }
+}
+
+fn probability(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && (0.0..1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(err(
+            key,
+            format!("must be a probability in [0, 1), got {v}"),
+        ))
+    }
+}
+
+fn finite3(key: &str, v: &[f64; 3]) -> Result<(), ScenarioError> {
+    for (i, x) in v.iter().enumerate() {
+        if !x.is_finite() {
+            return Err(err(format!("{key}[{i}]"), "must be finite"));
+        }
+    }
+    Ok(())
+}
+
+fn pose_finite(key: &str, p: &PoseSpec) -> Result<(), ScenarioError> {
+    finite3(&format!("{key}.position_m"), &p.position_m)?;
+    finite3(&format!("{key}.rpy_deg"), &p.rpy_deg)
+}
+
+fn all_visible(
+    key: &str,
+    intr: &Intrinsics,
+    g_co: &RigidMotion,
+    target: &Target,
+) -> Result<(), ScenarioError> {
+    let f = camera::project(intr, g_co, target);
+    for i in 0..target.len() {
+        if !f.is_valid(i) {
+            let what = if key == "goal" {
+                "at the goal pose"
+            } else {
+                "at the start"
+            };
+            return Err(err(
+                key,
+                format!(
+                    "target point {i} is not visible {what} ({:?})",
+                    f.visibility[i]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,360 @@
+//! The nonlinear visual motion observer of eq. (17), corrected from image features through
+//! `y = J†(f − f̄)` (eq. 23) and `u_e = K_e y` (eq. 30), held between frames. Step functions
+//! only: no clock, no I/O, no allocation per tick.
+
+use executive::scenario::VelocityInput;
+use model::ModelError;
+use model::camera::{self, Features, Intrinsics, Measurement, Target};
+use model::se3::{RigidMotion, exp_so3, hat};
+use nalgebra::{Matrix3, Vector3, Vector6};
+
+#[derive(Clone, Debug)]
+pub struct ObserverConfig {
+    pub intrinsics: Intrinsics,
+    pub target: Target,
+    /// Diagonal of K_e.
+    pub k_e: Vector6<f64>,
+    pub velocity_input: VelocityInput,
+    pub condition_limit: f64,
+    pub period_s: f64,
+    pub latency_compensation: bool,
+    /// How many past ticks are kept for latency compensation (≥ the latency in ticks + 1).
+    pub history_ticks: usize,
+}
+
+/// A camera frame as the observer receives it.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInput<'a> {
+    pub seq: u64,
+    pub capture_tick: u64,
+    pub features: &'a Features,
+}
+
+/// Why a frame was not used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Rejection {
+    /// Eq. (23) refused it: too few points, rank-deficient or badly conditioned J, NaN.
+    Measurement(ModelError),
+    /// Captured before the oldest estimate the observer still remembers, or in the future.
+    OutOfHistory { capture_tick: u64, now: u64 },
+}
+
+/// What the observer publishes each tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub tick: u64,
+    /// (p̄, R̄), the estimate of g_co.
+    pub pose: RigidMotion,
+    /// u_e = K_e y, held until the next accepted frame.
+    pub u_e: Vector6<f64>,
+    /// The last accepted frame's sequence number, if any.
+    pub frame_seq: Option<u64>,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Past {
+    pose: RigidMotion,
+    /// ∫ u_e dt from t = 0 to this tick.
+    ue_integral: Vector6<f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Observer {
+    cfg: ObserverConfig,
+    tick: u64,
+    pose: RigidMotion,
+    u_e: Vector6<f64>,
+    ue_integral: Vector6<f64>,
+    history: Vec<Past>,
+    frame_seq: Option<u64>,
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+    pub last_measurement: Option<Measurement>,
+}
+
+impl Observer {
+    /// Starts at tick 0 from the estimate `g0`, with u_e = 0.
+    pub fn new(cfg: ObserverConfig, g0: RigidMotion) -> Self {
+        let n = cfg.history_ticks.max(1);
+        let mut history = vec![Past::default(); n];
+        history[0] = Past {
+            pose: g0,
+            ue_integral: Vector6::zeros(),
+        };
+        Self {
+            cfg,
+            tick: 0,
+            pose: g0,
+            u_e: Vector6::zeros(),
+            ue_integral: Vector6::zeros(),
+            history,
+            frame_seq: None,
+            frames_accepted: 0,
+            frames_rejected: 0,
+            last_measurement: None,
+        }
+    }
+
+    pub fn config(&self) -> &ObserverConfig {
+        &self.cfg
+    }
+
+    pub fn estimate(&self) -> Estimate {
+        Estimate {
+            tick: self.tick,
+            pose: self.pose,
+            u_e: self.u_e,
+            frame_seq: self.frame_seq,
+        }
+    }
+
+    /// Eq. (17) over one period, t_k → t_{k+1}, with the camera velocity `u_c` and u_e held.
+    /// Exact for held inputs: `R̄ ← exp(−ω̂_c h) R̄ exp(û_eω h)`, and p̄ by the variation of
+    /// constants of `ṗ̄ = −ω̂_c p̄ + (u_ep − v_c)`. A non-finite u_c is taken as zero.
+    pub fn propagate(&mut self, u_c: &Vector6<f64>) {
+        let h = self.cfg.period_s;
+        let u_c = if u_c.iter().all(|x| x.is_finite()) {
+            *u_c
+        } else {
+            Vector6::zeros()
+        };
+        let v = Vector3::new(u_c[0], u_c[1], u_c[2]);
+        let w = Vector3::new(u_c[3], u_c[4], u_c[5]);
+        let uep = Vector3::new(self.u_e[0], self.u_e[1], self.u_e[2]);
+        let uew = Vector3::new(self.u_e[3], self.u_e[4], self.u_e[5]);
+        let a = -w * h;
+        let e = exp_so3(&a);
+        let p = e * self.pose.p + integral_of_exp(&a) * ((uep - v) * h);
+        let r = e * self.pose.r * exp_so3(&(uew * h));
+        self.pose = RigidMotion::new(p, r);
+        self.ue_integral += self.u_e * h;
+        self.tick += 1;
+        let n = self.history.len();
+        self.history[(self.tick as usize) % n] = Past {
+            pose: self.pose,
+            ue_integral: self.ue_integral,
+        };
+    }
+
+    /// Eq. (23) on a frame, and the new u_e = K_e y. A rejected frame leaves u_e as it was.
+    ///
+    /// With latency compensation the frame is compared with the estimate at its capture tick,
+    /// and the correction applied since (∫u_e) is subtracted, so a late frame neither compares
+    /// features with an estimate that has moved on, nor asks again for a correction already made.
+    pub fn correct(&mut self, frame: &FrameInput<'_>) -> Result<Measurement, Rejection> {
+        let n = self.history.len() as u64;
+        let (pose, applied) = if self.cfg.latency_compensation {
+            if frame.capture_tick > self.tick || self.tick - frame.capture_tick >= n {
+                self.frames_rejected += 1;
+                return Err(Rejection::OutOfHistory {
+                    capture_tick: frame.capture_tick,
+                    now: self.tick,
+                });
+            }
+            let past = &self.history[(frame.capture_tick % n) as usize];
+            (past.pose, self.ue_integral - past.ue_integral)
+        } else {
+            (self.pose, Vector6::zeros())
+        };
+        match camera::measurement(
+            &self.cfg.intrinsics,
+            &pose,
+            &self.cfg.target,
+            frame.features,
+            self.cfg.condition_limit,
+        ) {
+            Ok(m) => {
+                let y = m.y - applied;
+                self.u_e = self.cfg.k_e.component_mul(&y);
+                self.frame_seq = Some(frame.seq);
+                self.frames_accepted += 1;
+                self.last_measurement = Some(m);
+                Ok(m)
+            }
+            Err(e) => {
+                self.frames_rejected += 1;
+                Err(Rejection::Measurement(e))
+            }
+        }
+    }
+}
+
+/// The velocity to hold over [t_{k−1}, t_k]: with measured input, the mean of the camera body
+/// velocities J_b q̇ at both ends (second-order accurate); with commanded input, the u_c the
+/// controller sent at t_{k−1}, as in the paper.
+pub fn interval_velocity(
+    input: VelocityInput,
+    measured_prev: &Vector6<f64>,
+    measured_now: &Vector6<f64>,
+    commanded_prev: &Vector6<f64>,
+) -> Vector6<f64> {
+    match input {
+        VelocityInput::Measured => (measured_prev + measured_now) * 0.5,
+        VelocityInput::Commanded => *commanded_prev,
+    }
+}
+
+/// `∫₀¹ exp(s â) ds = I + (1 − cos θ)/θ² â + (θ − sin θ)/θ³ â²`.
+fn integral_of_exp(a: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = a.norm_squared();
+    let t = t2.sqrt();
+    let (b, c) = if t < 1e-4 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let ah = hat(a);
+    Matrix3::identity() + ah * b + ah * ah * c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::se3::{rot_x, rot_z};
+
+    fn cfg() -> ObserverConfig {
+        ObserverConfig {
+            intrinsics: Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640.0, 480.0).unwrap(),
+            target: Target::new(&[
+                Vector3::new(-0.05, -0.05, 0.0),
+                Vector3::new(0.05, -0.05, 0.0),
+                Vector3::new(0.05, 0.05, 0.0),
+                Vector3::new(-0.05, 0.05, 0.0),
+                Vector3::new(0.01, 0.03, 0.0),
+            ])
+            .unwrap(),
+            k_e: Vector6::repeat(20.0),
+            velocity_input: VelocityInput::Measured,
+            condition_limit: 1e6,
+            period_s: 1e-3,
+            latency_compensation: true,
+            history_ticks: 64,
+        }
+    }
+
+    /// The true relative motion under a held camera velocity, integrated independently by
+    /// many small Euler steps of eq. (13).
+    fn true_motion(g: &RigidMotion, u: &Vector6<f64>, h: f64) -> RigidMotion {
+        let n = 10_000;
+        let dt = h / n as f64;
+        let v = Vector3::new(u[0], u[1], u[2]);
+        let w = Vector3::new(u[3], u[4], u[5]);
+        let mut p = g.p;
+        let mut r = g.r;
+        for _ in 0..n {
+            p += (-v - w.cross(&p)) * dt;
+            r = exp_so3(&(-w * dt)) * r;
+        }
+        RigidMotion::new(p, r)
+    }
+
+    #[test]
+    fn propagation_matches_the_relative_motion_model() {
+        // With u_e = 0, eq. (17) is eq. (13): the estimate moves as the true pose would.
+        let g0 = RigidMotion::new(Vector3::new(0.02, -0.01, 0.5), rot_x(0.1));
+        let mut o = Observer::new(cfg(), g0);
+        let u = Vector6::new(0.1, -0.05, 0.2, 0.3, -0.2, 0.5);
+        o.propagate(&u);
+        let t = true_motion(&g0, &u, 1e-3);
+        assert!((o.estimate().pose.p - t.p).norm() < 1e-9);
+        assert!((o.estimate().pose.r - t.r).norm() < 1e-9);
+    }
+
+    #[test]
+    fn pure_translation_error_gives_a_pure_translation_correction() {
+        let truth = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.5));
+        let est = RigidMotion::translation(Vector3::new(1e-3, 0.0, 0.5));
+        let c = cfg();
+        let f = camera::project(&c.intrinsics, &truth, &c.target);
+        let mut o = Observer::new(c, est);
+        let m = o
+            .correct(&FrameInput {
+                seq: 0,
+                capture_tick: 0,
+                features: &f,
+            })
+            .unwrap();
+        // y ≈ e_e = (p − p̄, e_R(R̄ᵀR)) = (−1 mm, 0, 0, 0, 0, 0), to second order.
+        assert!(
+            (m.y - Vector6::new(-1e-3, 0.0, 0.0, 0.0, 0.0, 0.0)).norm() < 1e-5,
+            "{}",
+            m.y
+        );
+        assert!((o.estimate().u_e - m.y * 20.0).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_observer_converges_on_a_static_scene() {
+        // A camera at rest: the estimate converges to the truth at rate K_e = 20/s; after
+        // 1.5 s the 4 cm error is down by e^-30.
+        let c = cfg();
+        let truth = RigidMotion::new(Vector3::new(0.01, 0.0, 0.5), rot_z(0.2));
+        let f = camera::project(&c.intrinsics, &truth, &c.target);
+        let est = RigidMotion::new(
+            truth.p + Vector3::new(0.02, -0.01, 0.03),
+            truth.r * rot_x(0.1),
+        );
+        let mut o = Observer::new(c, est);
+        for k in 0..1500 {
+            o.correct(&FrameInput {
+                seq: k,
+                capture_tick: k,
+                features: &f,
+            })
+            .unwrap();
+            o.propagate(&Vector6::zeros());
+        }
+        let g = o.estimate().pose;
+        assert!((g.p - truth.p).norm() < 1e-8, "{}", (g.p - truth.p).norm());
+        assert!(model::se3::log_so3(&(g.r.transpose() * truth.r)).norm() < 1e-8);
+    }
+
+    #[test]
+    fn frames_with_too_few_points_are_rejected_and_counted() {
+        let c = cfg();
+        let truth = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.5));
+        let mut f = camera::project(&c.intrinsics, &truth, &c.target);
+        f.visibility[0] = camera::Visibility::Dropped;
+        f.visibility[1] = camera::Visibility::OutsideImage;
+        let mut o = Observer::new(c, truth);
+        let e = o
+            .correct(&FrameInput {
+                seq: 3,
+                capture_tick: 0,
+                features: &f,
+            })
+            .unwrap_err();
+        assert_eq!(
+            e,
+            Rejection::Measurement(ModelError::TooFewPoints { usable: 3, min: 4 })
+        );
+        assert_eq!(o.frames_rejected, 1);
+        assert_eq!(o.estimate().u_e, Vector6::zeros());
+        assert_eq!(o.estimate().frame_seq, None);
+    }
+
+    #[test]
+    fn a_frame_older_than_the_history_is_rejected() {
+        let c = cfg();
+        let truth = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.5));
+        let f = camera::project(&c.intrinsics, &truth, &c.target);
+        let mut o = Observer::new(c, truth);
+        for _ in 0..100 {
+            o.propagate(&Vector6::zeros());
+        }
+        let e = o
+            .correct(&FrameInput {
+                seq: 0,
+                capture_tick: 10,
+                features: &f,
+            })
+            .unwrap_err();
+        assert_eq!(
+            e,
+            Rejection::OutOfHistory {
+                capture_tick: 10,
+                now: 100
+            }
+        );
+    }
+}

@@ -1,0 +1,271 @@
+//! The plant: the true robot (Euler–Lagrange dynamics with the true θ) and its eye-in-hand
+//! camera, or the free-flying camera of section 3. Step functions only: no clock, no I/O, no
+//! allocation per tick.
+
+pub mod camera;
+pub mod free_camera;
+pub mod rng;
+
+pub use camera::{Camera, CameraConfig, Frame};
+pub use free_camera::FreeCamera;
+
+use model::ModelError;
+use model::robot::{JointVector, Model, NJ};
+use model::se3::RigidMotion;
+
+/// Flags a step raises; none is a panic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlantFlags {
+    /// Some commanded torque exceeded its limit and was clipped.
+    pub torque_saturated: bool,
+    /// Some joint is outside its limits.
+    pub joint_limit: bool,
+    /// The command was not finite and was replaced by the previous one.
+    pub torque_rejected: bool,
+    /// The dynamics could not be evaluated (state or parameters broke); the state was held.
+    pub integration_failed: bool,
+}
+
+impl PlantFlags {
+    pub fn bits(&self) -> u32 {
+        u32::from(self.torque_saturated)
+            | u32::from(self.joint_limit) << 1
+            | u32::from(self.torque_rejected) << 2
+            | u32::from(self.integration_failed) << 3
+    }
+}
+
+/// The joint state `(q, q̇)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmState {
+    pub q: JointVector,
+    pub qd: JointVector,
+}
+
+/// The arm's configuration: the true robot and how to integrate it.
+#[derive(Clone, Debug)]
+pub struct ArmConfig {
+    pub truth: Model,
+    pub period_s: f64,
+    pub substeps: u32,
+    pub coulomb_friction: bool,
+    pub torque_limit: JointVector,
+}
+
+/// The true robot, integrated by RK4 over each period with the torque held (zero-order hold).
+#[derive(Clone, Debug)]
+pub struct Arm {
+    cfg: ArmConfig,
+    state: ArmState,
+    last_tau: JointVector,
+}
+
+impl Arm {
+    pub fn new(cfg: ArmConfig, q0: JointVector) -> Self {
+        Self {
+            cfg,
+            state: ArmState {
+                q: q0,
+                qd: JointVector::zeros(),
+            },
+            last_tau: JointVector::zeros(),
+        }
+    }
+
+    pub fn state(&self) -> &ArmState {
+        &self.state
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.cfg.truth
+    }
+
+    /// The torque actually applied in the last step (after limits).
+    pub fn applied_torque(&self) -> &JointVector {
+        &self.last_tau
+    }
+
+    /// The camera pose in the world, g_wc, at the current state.
+    pub fn camera_pose(&self) -> Result<RigidMotion, ModelError> {
+        Ok(*self.cfg.truth.kinematics(&self.state.q)?.camera())
+    }
+
+    fn accel(
+        &self,
+        q: &JointVector,
+        qd: &JointVector,
+        tau: &JointVector,
+    ) -> Result<JointVector, ModelError> {
+        let kin = self.cfg.truth.kinematics(q)?;
+        let net = if self.cfg.coulomb_friction {
+            tau - self.cfg.truth.coulomb_friction(qd)
+        } else {
+            *tau
+        };
+        kin.forward_dynamics(qd, &net)
+    }
+
+    /// Advances one period under `tau`. A non-finite command is refused (the previous torque
+    /// is held and flagged); a command over the limit is clipped; the state never becomes NaN.
+    pub fn step(&mut self, tau: &JointVector) -> PlantFlags {
+        let mut flags = PlantFlags::default();
+        let mut applied = *tau;
+        if !tau.iter().all(|x| x.is_finite()) {
+            flags.torque_rejected = true;
+            applied = self.last_tau;
+        }
+        for j in 0..NJ {
+            let lim = self.cfg.torque_limit[j];
+            if applied[j].abs() > lim {
+                applied[j] = applied[j].clamp(-lim, lim);
+                flags.torque_saturated = true;
+            }
+        }
+        self.last_tau = applied;
+        let h = self.cfg.period_s / f64::from(self.cfg.substeps);
+        for _ in 0..self.cfg.substeps {
+            match self.rk4(h, &applied) {
+                Ok(next) if next.q.iter().chain(next.qd.iter()).all(|x| x.is_finite()) => {
+                    self.state = next
+                }
+                _ => {
+                    flags.integration_failed = true;
+                    break;
+                }
+            }
+        }
+        flags.joint_limit = self
+            .cfg
+            .truth
+            .joint_limits_hit(&self.state.q)
+            .iter()
+            .any(|&b| b);
+        flags
+    }
+
+    fn rk4(&self, h: f64, tau: &JointVector) -> Result<ArmState, ModelError> {
+        let ArmState { q, qd } = self.state;
+        let a1 = self.accel(&q, &qd, tau)?;
+        let (q2, v2) = (q + qd * (h / 2.0), qd + a1 * (h / 2.0));
+        let a2 = self.accel(&q2, &v2, tau)?;
+        let (q3, v3) = (q + v2 * (h / 2.0), qd + a2 * (h / 2.0));
+        let a3 = self.accel(&q3, &v3, tau)?;
+        let (q4, v4) = (q + v3 * h, qd + a3 * h);
+        let a4 = self.accel(&q4, &v4, tau)?;
+        Ok(ArmState {
+            q: q + (qd + v2 * 2.0 + v3 * 2.0 + v4) * (h / 6.0),
+            qd: qd + (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (h / 6.0),
+        })
+    }
+}
+
+/// The true relative pose `g_co = g_wc⁻¹ g_wo`, eqs. (7)–(8).
+pub fn relative_pose(g_wc: &RigidMotion, g_wo: &RigidMotion) -> RigidMotion {
+    g_wc.inverse().compose(g_wo)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(coulomb: bool) -> Arm {
+        let mut truth = Model::puma560(RigidMotion::identity());
+        truth.dynamics.viscous = [0.0; NJ];
+        let cfg = ArmConfig {
+            truth,
+            period_s: 1e-3,
+            substeps: 1,
+            coulomb_friction: coulomb,
+            torque_limit: JointVector::repeat(500.0),
+        };
+        Arm::new(
+            cfg,
+            JointVector::from_column_slice(&[0.0, 0.8, -2.5, 0.3, -0.6, 0.2]),
+        )
+    }
+
+    #[test]
+    fn gravity_compensation_holds_the_arm_still() {
+        let mut a = arm(false);
+        let q0 = a.state().q;
+        for _ in 0..1000 {
+            let g = a.model().kinematics(&a.state().q).unwrap().gravity();
+            a.step(&g);
+        }
+        assert!(
+            (a.state().q - q0).norm() < 1e-9,
+            "drifted {}",
+            (a.state().q - q0).norm()
+        );
+    }
+
+    #[test]
+    fn energy_is_conserved_without_friction_or_torque_except_gravity_work() {
+        // Unforced (τ = 0) frictionless motion conserves kinetic + potential energy; RK4 at
+        // 1 ms keeps it to a small drift over one second.
+        let mut a = arm(false);
+        let energy = |a: &Arm| {
+            let kin = a.model().kinematics(&a.state().q).unwrap();
+            let ke = 0.5 * a.state().qd.dot(&(kin.crba() * a.state().qd));
+            // potential: −Σ m_j gᵀ c_j, from each link's first moment in the world.
+            let g = a.model().geometry.gravity;
+            let pe: f64 = (0..NJ)
+                .map(|j| {
+                    let l = &a.model().dynamics.links[j];
+                    let w = kin.joint_frame(j);
+                    -g.dot(&(w.r * l.h + w.p * l.m))
+                })
+                .sum();
+            ke + pe
+        };
+        let e0 = energy(&a);
+        for _ in 0..1000 {
+            a.step(&JointVector::zeros());
+        }
+        let e1 = energy(&a);
+        assert!(a.state().qd.norm() > 0.1, "the arm should have fallen");
+        assert!(
+            (e1 - e0).abs() < 1e-6 * (1.0 + e0.abs()),
+            "energy {e0} → {e1}"
+        );
+    }
+
+    #[test]
+    fn nan_torque_is_refused_and_the_state_stays_finite() {
+        let mut a = arm(false);
+        let mut tau = JointVector::zeros();
+        tau[2] = f64::NAN;
+        let f = a.step(&tau);
+        assert!(f.torque_rejected);
+        assert!(
+            a.state()
+                .q
+                .iter()
+                .chain(a.state().qd.iter())
+                .all(|x| x.is_finite())
+        );
+    }
+
+    #[test]
+    fn torque_over_the_limit_is_clipped_and_flagged() {
+        let mut a = arm(false);
+        let f = a.step(&JointVector::repeat(1e4));
+        assert!(f.torque_saturated);
+        assert!(a.applied_torque().iter().all(|t| (t - 500.0).abs() < 1e-12));
+    }
+
+    #[test]
+    fn coulomb_friction_opposes_motion() {
+        let mut a = arm(true);
+        a.state.qd = JointVector::repeat(0.5);
+        let g = a.model().kinematics(&a.state().q).unwrap().gravity();
+        let mut b = arm(false);
+        b.state.qd = JointVector::repeat(0.5);
+        a.step(&g);
+        b.step(&g);
+        // With friction, every joint is slower than without.
+        for j in 0..NJ {
+            assert!(a.state().qd[j] < b.state().qd[j], "joint {j}");
+        }
+    }
+}
