@@ -1,1 +1,488 @@
+//! The controller: the passivity-based visual feedback law u_c = K_c B(p_d) e_c (eq. 30) and
+//! the robust torque law τ = Y θ0 + u_ξ (eqs. 38, 44) on the nominal parameters, with the
+//! saturation-type auxiliary input u_s. A pure step function: no clock, no I/O, no state.
 
+use executive::scenario::VelocityInput;
+use model::robot::{JointVector, Model, NJ, Theta, jacobian_inverse};
+use model::se3::{RigidMotion, b_matrix, e_r, hat, sk, vee};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+#[derive(Clone, Debug)]
+pub struct ControllerConfig {
+    /// The nominal model (θ0 and the kinematics with the camera mount).
+    pub nominal: Model,
+    /// g_d = (p_d, R_d).
+    pub goal: RigidMotion,
+    /// Diagonals of K_c and K_ξ.
+    pub k_c: Vector6<f64>,
+    pub k_xi: JointVector,
+    pub robust: bool,
+    pub rho: Theta,
+    pub epsilon: Theta,
+    pub torque_limit: JointVector,
+    pub jacobian_condition_limit: f64,
+    pub hold_damping: JointVector,
+    /// The camera velocity the observer uses; ė_c follows the same equations (17).
+    pub velocity_input: VelocityInput,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerInput {
+    pub q: JointVector,
+    pub qd: JointVector,
+    /// (p̄, R̄) from the observer.
+    pub estimate: RigidMotion,
+    /// The observer's u_e (held since its last frame).
+    pub u_e: Vector6<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// The robust visual feedback law.
+    #[default]
+    Track,
+    /// J_b is singular or too badly conditioned: gravity compensation plus joint damping.
+    SingularHold,
+    /// An input was not finite: gravity compensation plus damping (or zero torque if even q
+    /// is not finite).
+    InvalidInput,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerOutput {
+    pub tau: JointVector,
+    pub mode: Mode,
+    /// Some torque was clipped to its limit.
+    pub saturated: bool,
+    pub u_c: Vector6<f64>,
+    pub e_c: Vector6<f64>,
+    pub xi: JointVector,
+    pub qd_r: JointVector,
+    pub qdd_r: JointVector,
+    /// Yᵀξ and u_s of eq. (44).
+    pub y_t_xi: Theta,
+    pub u_s: Theta,
+    /// The 1-norm condition number of J_b.
+    pub jacobian_condition: f64,
+}
+
+impl ControllerOutput {
+    fn hold(tau: JointVector, mode: Mode, condition: f64) -> Self {
+        Self {
+            tau,
+            mode,
+            saturated: false,
+            u_c: Vector6::zeros(),
+            e_c: Vector6::zeros(),
+            xi: JointVector::zeros(),
+            qd_r: JointVector::zeros(),
+            qdd_r: JointVector::zeros(),
+            y_t_xi: Theta::zeros(),
+            u_s: Theta::zeros(),
+            jacobian_condition: condition,
+        }
+    }
+}
+
+/// `e_c = [p̄ − p_d; e_R(R̄ R_dᵀ)]`, eq. (18) on the estimate.
+pub fn e_c(estimate: &RigidMotion, goal: &RigidMotion) -> Vector6<f64> {
+    let p = estimate.p - goal.p;
+    let r = e_r(&(estimate.r * goal.r.transpose()));
+    Vector6::new(p.x, p.y, p.z, r.x, r.y, r.z)
+}
+
+/// u_s of eq. (44), component by component: `−ρ_i sgn(s_i)` outside the boundary layer
+/// `|s_i| > ε_i`, `−(ρ_i/ε_i) s_i` inside, with `s = Yᵀξ`.
+pub fn u_s(y_t_xi: &Theta, rho: &Theta, epsilon: &Theta) -> Theta {
+    Theta::from_fn(|i, _| {
+        let s = y_t_xi[i];
+        if s.abs() > epsilon[i] {
+            -rho[i] * s.signum()
+        } else {
+            -rho[i] / epsilon[i] * s
+        }
+    })
+}
+
+/// The time derivative of e_c along the observer's equations (17), with the camera moving at
+/// `u_cam` and the correction `u_e`:
+/// `ṗ̄ = −v + p̄̂ ω + u_ep`, `Ṙ̄ = −ω̂ R̄ + R̄ û_eω`, `d/dt e_R(X) = (sk Ẋ)^∨` for X = R̄ R_dᵀ.
+pub fn e_c_dot(
+    estimate: &RigidMotion,
+    goal: &RigidMotion,
+    u_cam: &Vector6<f64>,
+    u_e: &Vector6<f64>,
+) -> Vector6<f64> {
+    let v = Vector3::new(u_cam[0], u_cam[1], u_cam[2]);
+    let w = Vector3::new(u_cam[3], u_cam[4], u_cam[5]);
+    let uep = Vector3::new(u_e[0], u_e[1], u_e[2]);
+    let uew = Vector3::new(u_e[3], u_e[4], u_e[5]);
+    let pd = -v + estimate.p.cross(&w) + uep;
+    let rdot: Matrix3<f64> = -hat(&w) * estimate.r + estimate.r * hat(&uew);
+    let xd = rdot * goal.r.transpose();
+    let ed = vee(&sk(&xd));
+    Vector6::new(pd.x, pd.y, pd.z, ed.x, ed.y, ed.z)
+}
+
+impl ControllerConfig {
+    /// Gravity compensation plus joint damping on the nominal model: the safe torque.
+    pub fn hold_torque(&self, q: &JointVector, qd: &JointVector) -> JointVector {
+        match self.nominal.kinematics(q) {
+            Ok(kin) => {
+                let g = kin.gravity();
+                let d = if qd.iter().all(|x| x.is_finite()) {
+                    self.hold_damping.component_mul(qd)
+                } else {
+                    JointVector::zeros()
+                };
+                self.saturate(&(g - d)).0
+            }
+            Err(_) => JointVector::zeros(),
+        }
+    }
+
+    fn saturate(&self, tau: &JointVector) -> (JointVector, bool) {
+        let mut out = *tau;
+        let mut hit = false;
+        for j in 0..NJ {
+            let l = self.torque_limit[j];
+            if out[j].abs() > l {
+                out[j] = out[j].clamp(-l, l);
+                hit = true;
+            }
+        }
+        (out, hit)
+    }
+
+    /// One control step. Never returns a non-finite torque.
+    pub fn step(&self, input: &ControllerInput) -> ControllerOutput {
+        let finite = input.q.iter().chain(input.qd.iter()).all(|x| x.is_finite())
+            && input.estimate.is_finite()
+            && input.u_e.iter().all(|x| x.is_finite());
+        if !finite {
+            return ControllerOutput::hold(
+                self.hold_torque(&input.q, &input.qd),
+                Mode::InvalidInput,
+                f64::NAN,
+            );
+        }
+        let Ok(kin) = self.nominal.kinematics(&input.q) else {
+            return ControllerOutput::hold(JointVector::zeros(), Mode::InvalidInput, f64::NAN);
+        };
+        let jb = kin.body_jacobian();
+        let (jinv, condition) = match jacobian_inverse(&jb, self.jacobian_condition_limit) {
+            Ok(x) => x,
+            Err(e) => {
+                let c = match e {
+                    model::ModelError::SingularJacobian { condition, .. } => condition,
+                    _ => f64::INFINITY,
+                };
+                return ControllerOutput::hold(
+                    self.hold_torque(&input.q, &input.qd),
+                    Mode::SingularHold,
+                    c,
+                );
+            }
+        };
+        let b = b_matrix(&self.goal.p);
+        let e_c = e_c(&input.estimate, &self.goal);
+        // Eq. (30): u_c = K_c B(p_d) e_c.
+        let u_c = self.k_c.component_mul(&(b * e_c));
+        let qd_r = jinv * u_c;
+        // q̈_r = J_b⁻¹ (u̇_c − J̇_b q̇_r), with u̇_c = K_c B(p_d) ė_c from eq. (17).
+        let u_cam = match self.velocity_input {
+            VelocityInput::Measured => jb * input.qd,
+            VelocityInput::Commanded => u_c,
+        };
+        let e_c_dot = e_c_dot(&input.estimate, &self.goal, &u_cam, &input.u_e);
+        let u_c_dot = self.k_c.component_mul(&(b * e_c_dot));
+        let Ok(jd) = kin.body_jacobian_dot(&jb, &input.qd) else {
+            return ControllerOutput::hold(
+                self.hold_torque(&input.q, &input.qd),
+                Mode::InvalidInput,
+                condition,
+            );
+        };
+        let qdd_r = jinv * (u_c_dot - jd * qd_r);
+        let xi = input.qd - qd_r; // eq. (36)
+        let Ok(y) = kin.regressor(&input.qd, &qd_r, &qdd_r) else {
+            return ControllerOutput::hold(
+                self.hold_torque(&input.q, &input.qd),
+                Mode::InvalidInput,
+                condition,
+            );
+        };
+        let theta0 = self.nominal.dynamics.theta();
+        let y_t_xi: Theta = y.transpose() * xi;
+        let u_s = if self.robust {
+            u_s(&y_t_xi, &self.rho, &self.epsilon)
+        } else {
+            Theta::zeros()
+        };
+        // Eq. (44) with the sign that makes the cross terms of Ẇ cancel (see the README):
+        // u_ξ = +J_bᵀ B(p_d) e_c − K_ξ ξ + Y u_s.
+        let bt: Matrix6<f64> = jb.transpose() * b;
+        let u_xi = bt * e_c - self.k_xi.component_mul(&xi) + y * u_s;
+        let tau = y * theta0 + u_xi;
+        if !tau.iter().all(|x| x.is_finite()) {
+            return ControllerOutput::hold(
+                self.hold_torque(&input.q, &input.qd),
+                Mode::InvalidInput,
+                condition,
+            );
+        }
+        let (tau, saturated) = self.saturate(&tau);
+        ControllerOutput {
+            tau,
+            mode: Mode::Track,
+            saturated,
+            u_c,
+            e_c,
+            xi,
+            qd_r,
+            qdd_r,
+            y_t_xi,
+            u_s,
+            jacobian_condition: condition,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::se3::{exp_so3, rot_z};
+    use std::f64::consts::PI;
+
+    fn config() -> ControllerConfig {
+        let nominal = Model::puma560(RigidMotion::translation(Vector3::new(0.0, 0.0, 0.05)));
+        ControllerConfig {
+            nominal,
+            goal: RigidMotion::translation(Vector3::new(0.0, 0.0, 0.4)),
+            k_c: Vector6::repeat(1.5),
+            k_xi: JointVector::repeat(40.0),
+            robust: true,
+            rho: Theta::repeat(0.1),
+            epsilon: Theta::repeat(0.02),
+            torque_limit: JointVector::repeat(1e4),
+            jacobian_condition_limit: 1e3,
+            hold_damping: JointVector::repeat(5.0),
+            velocity_input: VelocityInput::Measured,
+        }
+    }
+
+    fn qn_down() -> JointVector {
+        JointVector::from_column_slice(&[0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians))
+    }
+
+    #[test]
+    fn u_s_at_half_the_boundary_layer() {
+        // |s| = ε/2: inside the layer, u_s = −(ρ/ε) s = ∓ρ/2, where the term
+        // ρ|s| − (ρ/ε) s² of eq. (50) reaches its largest value ερ/4.
+        let rho = Theta::repeat(0.3);
+        let eps = Theta::repeat(0.02);
+        let mut s = Theta::zeros();
+        s[0] = 0.01;
+        s[1] = -0.01;
+        s[2] = 0.05; // outside: saturated
+        s[3] = -0.05;
+        let u = u_s(&s, &rho, &eps);
+        assert!((u[0] + 0.15).abs() < 1e-15);
+        assert!((u[1] - 0.15).abs() < 1e-15);
+        assert_eq!(u[2], -0.3);
+        assert_eq!(u[3], 0.3);
+        let excess = rho[0] * s[0].abs() + s[0] * u[0];
+        assert!((excess - eps[0] * rho[0] / 4.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn pure_translation_error_commands_a_pure_translation() {
+        let c = config();
+        let est = RigidMotion::translation(c.goal.p + Vector3::new(0.02, -0.01, 0.05));
+        let e = e_c(&est, &c.goal);
+        assert!((e - Vector6::new(0.02, -0.01, 0.05, 0.0, 0.0, 0.0)).norm() < 1e-15);
+        let input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::zeros(),
+            estimate: est,
+            u_e: Vector6::zeros(),
+        };
+        let out = c.step(&input);
+        assert_eq!(out.mode, Mode::Track);
+        // u_c = K_c B(p_d) e_c: v = 1.5 e_p, ω = 1.5 p̂_d e_p.
+        let v = Vector3::new(0.03, -0.015, 0.075);
+        let w = c.goal.p.cross(&Vector3::new(0.02, -0.01, 0.05)) * 1.5;
+        assert!((out.u_c - Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)).norm() < 1e-15);
+        // The camera is asked to move towards the target: target too far (z error > 0) → v_z > 0.
+        assert!(out.u_c[2] > 0.0);
+        // q̇_r realises u_c: J_b q̇_r = u_c.
+        let jb = c.nominal.kinematics(&qn_down()).unwrap().body_jacobian();
+        assert!((jb * out.qd_r - out.u_c).norm() < 1e-12);
+    }
+
+    #[test]
+    fn rotation_of_pi_minus_0_1_about_the_optical_axis() {
+        // e_R = sk(R)^∨ = sin θ n: small but correctly signed near π.
+        let c = config();
+        let t = PI - 0.1;
+        let est = RigidMotion::new(c.goal.p, rot_z(t));
+        let e = e_c(&est, &c.goal);
+        assert!((e - Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, t.sin())).norm() < 1e-15);
+        let input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::zeros(),
+            estimate: est,
+            u_e: Vector6::zeros(),
+        };
+        let out = c.step(&input);
+        // ω = K_c (p̂_d · 0 + e_R) about +z: turning back the short way.
+        assert!((out.u_c[5] - 1.5 * t.sin()).abs() < 1e-15);
+        assert!(out.u_c.fixed_rows::<5>(0).norm() < 1e-15);
+    }
+
+    #[test]
+    fn at_rest_on_target_the_torque_is_nominal_gravity() {
+        let mut c = config();
+        c.robust = false;
+        let input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::zeros(),
+            estimate: c.goal,
+            u_e: Vector6::zeros(),
+        };
+        let out = c.step(&input);
+        let g = c.nominal.kinematics(&qn_down()).unwrap().gravity();
+        assert!((out.tau - g).norm() < 1e-10);
+        assert_eq!(out.xi, JointVector::zeros());
+    }
+
+    #[test]
+    fn e_c_dot_matches_a_finite_difference_of_the_observer_flow() {
+        let c = config();
+        let est = RigidMotion::new(
+            Vector3::new(0.03, -0.02, 0.45),
+            rot_z(0.3) * exp_so3(&Vector3::new(0.1, 0.05, 0.0)),
+        );
+        let u = Vector6::new(0.05, 0.02, -0.03, 0.1, -0.2, 0.3);
+        let ue = Vector6::new(0.01, -0.02, 0.03, -0.05, 0.02, 0.04);
+        let flow = |h: f64| {
+            // Eq. (17) for a short time h by small Euler steps.
+            let n = 1000;
+            let dt = h / n as f64;
+            let mut p = est.p;
+            let mut r = est.r;
+            let v = Vector3::new(u[0], u[1], u[2]);
+            let w = Vector3::new(u[3], u[4], u[5]);
+            let uep = Vector3::new(ue[0], ue[1], ue[2]);
+            let uew = Vector3::new(ue[3], ue[4], ue[5]);
+            for _ in 0..n {
+                p += (-v + p.cross(&w) + uep) * dt;
+                r = exp_so3(&(-w * dt)) * r * exp_so3(&(uew * dt));
+            }
+            RigidMotion::new(p, r)
+        };
+        let h = 1e-5;
+        let fd = (e_c(&flow(h), &c.goal) - e_c(&flow(-h), &c.goal)) / (2.0 * h);
+        let an = e_c_dot(&est, &c.goal, &u, &ue);
+        assert!((fd - an).norm() < 1e-6, "{fd} vs {an}");
+    }
+
+    #[test]
+    fn singular_jacobian_holds_with_gravity_and_damping_never_nan() {
+        let c = config();
+        let q = JointVector::zeros(); // qz: exactly singular
+        let qd = JointVector::repeat(0.1);
+        let out = c.step(&ControllerInput {
+            q,
+            qd,
+            estimate: c.goal,
+            u_e: Vector6::zeros(),
+        });
+        assert_eq!(out.mode, Mode::SingularHold);
+        let g = c.nominal.kinematics(&q).unwrap().gravity();
+        assert!((out.tau - (g - qd * 5.0)).norm() < 1e-12);
+        let mut bad = ControllerInput {
+            q: qn_down(),
+            qd,
+            estimate: c.goal,
+            u_e: Vector6::zeros(),
+        };
+        bad.u_e[2] = f64::NAN;
+        let out = c.step(&bad);
+        assert_eq!(out.mode, Mode::InvalidInput);
+        assert!(out.tau.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn torque_saturation_clips_and_flags() {
+        let mut c = config();
+        c.torque_limit = JointVector::repeat(1.0);
+        let input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::zeros(),
+            estimate: c.goal,
+            u_e: Vector6::zeros(),
+        };
+        let out = c.step(&input);
+        assert!(out.saturated);
+        assert!(out.tau.iter().all(|t| t.abs() <= 1.0));
+    }
+}
+
+/// The controller as one node of the loop (what the `controller` binary wraps).
+#[derive(Clone, Debug)]
+pub enum ControllerNode {
+    /// The robust torque law on the Puma.
+    Arm(ControllerConfig),
+    /// The free camera: u_c = K_c B(p_d) e_c is the command.
+    Free {
+        goal: RigidMotion,
+        k_c: Vector6<f64>,
+    },
+}
+
+impl ControllerNode {
+    pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
+        let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
+        match &s.arm {
+            Some(arm) => ControllerNode::Arm(ControllerConfig {
+                nominal: arm.nominal,
+                goal: s.goal,
+                k_c,
+                k_xi: arm.k_xi,
+                robust: arm.robust,
+                rho: arm.rho,
+                epsilon: arm.epsilon,
+                torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
+                jacobian_condition_limit: s.spec.controller.jacobian_condition_limit,
+                hold_damping: JointVector::from_column_slice(&s.spec.controller.hold_damping),
+                velocity_input: s.spec.observer.velocity_input,
+            }),
+            None => ControllerNode::Free { goal: s.goal, k_c },
+        }
+    }
+
+    /// One tick: the command (joint torque, or the free camera's body velocity) and the
+    /// telemetry.
+    pub fn on_tick(&self, input: &ControllerInput) -> (Vector6<f64>, ControllerOutput) {
+        match self {
+            ControllerNode::Arm(c) => {
+                let out = c.step(input);
+                (out.tau, out)
+            }
+            ControllerNode::Free { goal, k_c } => {
+                let e = e_c(&input.estimate, goal);
+                let u_c = k_c.component_mul(&(b_matrix(&goal.p) * e));
+                let u_c = if u_c.iter().all(|x| x.is_finite()) {
+                    u_c
+                } else {
+                    Vector6::zeros()
+                };
+                let mut out = ControllerOutput::hold(JointVector::zeros(), Mode::Track, f64::NAN);
+                out.u_c = u_c;
+                out.e_c = e;
+                (u_c, out)
+            }
+        }
+    }
+}

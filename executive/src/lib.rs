@@ -1,4 +1,6 @@
-//! The runtime library every process links: the scenario file and, as the executive grows,
-//! the sample contract, clocks, deadline monitoring and iceoryx2 wiring.
+//! The runtime library every process links: the scenario file, the run report and, as the
+//! executive grows, the sample contract, clocks, deadline monitoring and iceoryx2 wiring.
 
+pub mod report;
 pub mod scenario;
+pub mod svg;

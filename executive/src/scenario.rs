@@ -4,8 +4,7 @@
 
 use model::camera::{self, Intrinsics, Target};
 use model::robot::{
-    DEFAULT_JACOBIAN_CONDITION_LIMIT, JointVector, Model, NJ, NP, Perturbation, Theta,
-    jacobian_inverse,
+    DEFAULT_JACOBIAN_CONDITION_LIMIT, JointVector, Model, NJ, Perturbation, Theta, jacobian_inverse,
 };
 use model::se3::{RigidMotion, rot_x, rot_y, rot_z};
 use nalgebra::{Vector3, Vector6};
@@ -236,13 +235,19 @@ pub enum RhoSpec {
 pub struct ControllerSpec {
     /// Diagonal of the control gain K_c (1/s).
     pub k_c: [f64; 6],
-    /// Diagonal of K_ξ (N m s/rad).
-    pub k_xi: [f64; NJ],
+    /// Diagonal of K_ξ (N m s/rad). Puma only.
+    #[serde(default)]
+    pub k_xi: Option<[f64; NJ]>,
     /// The saturation-type auxiliary input u_s of eq. (44); off gives the nominal law (38).
-    pub robust: bool,
-    /// Boundary-layer width ε_i, the same for every parameter.
-    pub epsilon: f64,
-    pub rho: RhoSpec,
+    /// Puma only.
+    #[serde(default)]
+    pub robust: Option<bool>,
+    /// Boundary-layer width ε_i, the same for every parameter. Puma only.
+    #[serde(default)]
+    pub epsilon: Option<f64>,
+    /// The uncertainty bound ρ of eq. (35). Puma only.
+    #[serde(default)]
+    pub rho: Option<RhoSpec>,
     #[serde(default = "default_jacobian_condition")]
     pub jacobian_condition_limit: f64,
     /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad.
@@ -323,9 +328,7 @@ pub struct ScenarioSpec {
     /// The desired relative pose g_d = (p_d, R_d) of the target in the camera frame.
     pub goal: PoseSpec,
     pub observer: ObserverSpec,
-    /// Absent for the free camera, which has no torque loop.
-    #[serde(default)]
-    pub controller: Option<ControllerSpec>,
+    pub controller: ControllerSpec,
     #[serde(default = "default_deadlines")]
     pub deadlines: DeadlineSpec,
     #[serde(default = "default_convergence")]
@@ -347,6 +350,9 @@ pub struct Arm {
     pub rho: Theta,
     /// ε of eq. (44), per component of θ.
     pub epsilon: Theta,
+    /// Diagonal of K_ξ.
+    pub k_xi: JointVector,
+    pub robust: bool,
 }
 
 /// A scenario that passed every check. Construct with [`Scenario::load`] or
@@ -500,13 +506,7 @@ impl Scenario {
                         "is required for kind = \"puma560\"",
                     ));
                 };
-                let Some(cs) = &spec.controller else {
-                    return Err(err(
-                        "controller",
-                        "section is required for kind = \"puma560\"",
-                    ));
-                };
-                let arm = build_arm(p, cs, &q_deg)?;
+                let arm = build_arm(p, &spec.controller, &q_deg)?;
                 let kin = arm
                     .truth
                     .kinematics(&arm.q0)
@@ -518,10 +518,24 @@ impl Scenario {
                 if p.initial_q_deg.is_some() {
                     return Err(err("plant.initial_q_deg", "only for kind = \"puma560\""));
                 }
-                if spec.controller.is_some() {
+                let c = &spec.controller;
+                for (key, set) in [
+                    ("controller.k_xi", c.k_xi.is_some()),
+                    ("controller.robust", c.robust.is_some()),
+                    ("controller.epsilon", c.epsilon.is_some()),
+                    ("controller.rho", c.rho.is_some()),
+                ] {
+                    if set {
+                        return Err(err(
+                            key,
+                            "only for kind = \"puma560\"; the free camera is driven by u_c = K_c B(p_d) e_c alone",
+                        ));
+                    }
+                }
+                if spec.observer.velocity_input != VelocityInput::Commanded {
                     return Err(err(
-                        "controller",
-                        "section is only for kind = \"puma560\"; the free camera is driven by u_c alone",
+                        "observer.velocity_input",
+                        "must be \"commanded\" for the free camera, which has no joints to measure",
                     ));
                 }
                 let Some(pose) = &p.initial_camera else {
@@ -534,10 +548,8 @@ impl Scenario {
                 (None, pose.to_motion())
             }
         };
-        if let Some(cs) = &spec.controller {
-            for (i, k) in cs.k_c.iter().enumerate() {
-                positive(&format!("controller.k_c[{i}]"), *k)?;
-            }
+        for (i, k) in spec.controller.k_c.iter().enumerate() {
+            positive(&format!("controller.k_c[{i}]"), *k)?;
         }
         let g_co = initial_camera.inverse().compose(&target_pose);
         all_visible("target", &intrinsics, &g_co, &target)?;
@@ -659,10 +671,15 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
     let truth = nominal
         .perturbed(&pert)
         .map_err(|e| err("plant.truth", e.to_string()))?;
-    for (i, k) in cs.k_xi.iter().enumerate() {
+    let required = |key: &str| err(key, "is required for kind = \"puma560\"");
+    let k_xi = cs.k_xi.ok_or_else(|| required("controller.k_xi"))?;
+    let robust = cs.robust.ok_or_else(|| required("controller.robust"))?;
+    let epsilon = cs.epsilon.ok_or_else(|| required("controller.epsilon"))?;
+    let rho_spec = cs.rho.ok_or_else(|| required("controller.rho"))?;
+    for (i, k) in k_xi.iter().enumerate() {
         positive(&format!("controller.k_xi[{i}]"), *k)?;
     }
-    positive("controller.epsilon", cs.epsilon)?;
+    positive("controller.epsilon", epsilon)?;
     for (i, d) in cs.hold_damping.iter().enumerate() {
         non_negative(&format!("controller.hold_damping[{i}]"), *d)?;
     }
@@ -686,7 +703,7 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         ));
     }
     let theta0 = nominal.dynamics.theta();
-    let rho = match cs.rho {
+    let rho = match rho_spec {
         RhoSpec::Exact { factor } => {
             non_negative("controller.rho.factor", factor)?;
             (theta0 - truth.dynamics.theta()).abs() * factor
@@ -727,7 +744,9 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         truth,
         q0,
         rho,
-        epsilon: Theta::from_element(cs.epsilon),
+        epsilon: Theta::from_element(epsilon),
+        k_xi: JointVector::from_column_slice(&k_xi),
+        robust,
     })
 }
 

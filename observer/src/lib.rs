@@ -358,3 +358,75 @@ mod tests {
         );
     }
 }
+
+/// The observer as one node of the loop (what the `observer` binary wraps).
+#[derive(Clone, Debug)]
+pub struct ObserverNode {
+    pub observer: Observer,
+    /// The nominal kinematics for the measured camera velocity J_b q̇ (Puma only).
+    nominal: Option<model::robot::Model>,
+    prev_measured: Vector6<f64>,
+}
+
+impl ObserverNode {
+    pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
+        let o = &s.spec.observer;
+        let frame_ticks = (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize;
+        let cfg = ObserverConfig {
+            intrinsics: s.intrinsics,
+            target: s.target,
+            k_e: s.k_e(),
+            velocity_input: o.velocity_input,
+            condition_limit: o.condition_limit,
+            period_s: s.period_s,
+            latency_compensation: o.latency_compensation,
+            history_ticks: s.latency_ticks() as usize + frame_ticks + 2,
+        };
+        Self {
+            observer: Observer::new(cfg, s.initial_estimate),
+            nominal: s.arm.as_ref().map(|a| a.nominal),
+            prev_measured: Vector6::zeros(),
+        }
+    }
+
+    /// The camera body velocity J_b(q) q̇ on the nominal kinematics (zero for the free camera,
+    /// whose observer uses the commanded velocity).
+    pub fn measured_velocity(
+        &self,
+        q: &model::robot::JointVector,
+        qd: &model::robot::JointVector,
+    ) -> Vector6<f64> {
+        match &self.nominal {
+            Some(m) => match m.kinematics(q) {
+                Ok(kin) => kin.body_jacobian() * qd,
+                Err(_) => Vector6::zeros(),
+            },
+            None => Vector6::zeros(),
+        }
+    }
+
+    /// Tick k: propagate from k−1 (for k > 0) with the velocity of [`interval_velocity`],
+    /// then correct from the frame if one arrived. `commanded_prev` is the u_c of tick k−1.
+    pub fn on_tick(
+        &mut self,
+        tick: u64,
+        q: &model::robot::JointVector,
+        qd: &model::robot::JointVector,
+        commanded_prev: &Vector6<f64>,
+        frame: Option<&FrameInput<'_>>,
+    ) -> (Estimate, Option<Result<Measurement, Rejection>>) {
+        let measured = self.measured_velocity(q, qd);
+        let input = if self.nominal.is_some() {
+            self.observer.config().velocity_input
+        } else {
+            VelocityInput::Commanded
+        };
+        while self.observer.estimate().tick < tick {
+            let u = interval_velocity(input, &self.prev_measured, &measured, commanded_prev);
+            self.observer.propagate(&u);
+        }
+        self.prev_measured = measured;
+        let result = frame.map(|f| self.observer.correct(f));
+        (self.observer.estimate(), result)
+    }
+}

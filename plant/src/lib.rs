@@ -4,10 +4,12 @@
 
 pub mod camera;
 pub mod free_camera;
+pub mod node;
 pub mod rng;
 
 pub use camera::{Camera, CameraConfig, Frame};
 pub use free_camera::FreeCamera;
+pub use node::{PlantNode, PlantOutput};
 
 use model::ModelError;
 use model::robot::{JointVector, Model, NJ};

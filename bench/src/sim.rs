@@ -1,0 +1,104 @@
+//! The closed loop in one process, as fast as the machine allows: plant, observer and
+//! controller nodes called in the order the processes run them (DESIGN.md, data flow).
+
+use controller::{ControllerInput, ControllerNode};
+use executive::report::{self, Derived, FrameRecord, Row, RunFacts, Summary};
+use executive::scenario::Scenario;
+use observer::{FrameInput, ObserverNode};
+use plant::PlantNode;
+use std::time::Instant;
+
+/// A finished in-process run.
+pub struct SimRun {
+    pub rows: Vec<Row>,
+    pub frames: Vec<FrameRecord>,
+    pub facts: RunFacts,
+}
+
+/// Runs the scenario for its duration (ticks 0..=N).
+pub fn run(s: &Scenario) -> SimRun {
+    let mut plant = PlantNode::from_scenario(s);
+    let mut obs = ObserverNode::from_scenario(s);
+    let ctrl = ControllerNode::from_scenario(s);
+    let n = s.ticks as usize + 1;
+    let mut rows = Vec::with_capacity(n);
+    let mut frames = Vec::with_capacity((s.spec.camera.rate_hz * s.spec.duration_s) as usize + 2);
+    let mut last_u_c = nalgebra::Vector6::zeros();
+    let start = Instant::now();
+    for k in 0..=s.ticks {
+        let (out, frame) = plant.output();
+        let input = frame.as_ref().map(|f| FrameInput {
+            seq: f.seq,
+            capture_tick: f.capture_tick,
+            features: &f.features,
+        });
+        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &last_u_c, input.as_ref());
+        let (cmd, tel) = ctrl.on_tick(&ControllerInput {
+            q: out.q,
+            qd: out.qd,
+            estimate: est.pose,
+            u_e: est.u_e,
+        });
+        if let Some(f) = frame {
+            frames.push(FrameRecord {
+                publish_tick: f.publish_tick,
+                capture_tick: f.capture_tick,
+                seq: f.seq,
+                features: f.features,
+            });
+        }
+        rows.push(Row {
+            tick: k,
+            q: out.q,
+            qd: out.qd,
+            command: cmd,
+            truth: out.relative_pose,
+            estimate: est.pose,
+            u_c: tel.u_c,
+            u_e: est.u_e,
+            xi: tel.xi,
+            mode: tel.mode as u8,
+            flags: out.flags.bits(),
+        });
+        last_u_c = tel.u_c;
+        if k < s.ticks {
+            plant.advance(&cmd);
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let facts = RunFacts {
+        mode: "in-process".into(),
+        frames_accepted: obs.observer.frames_accepted,
+        frames_rejected: obs.observer.frames_rejected,
+        frames_dropped: plant.camera.frames_dropped,
+        deadlines: serde_json::json!({}),
+        safe_stop: false,
+        faults: vec![],
+        processes: serde_json::json!({ "bench-sim": { "exit": 0 } }),
+        wall_time_s: wall,
+    };
+    SimRun {
+        rows,
+        frames,
+        facts,
+    }
+}
+
+/// Derives the true errors of every row and summarises the run.
+pub fn analyse(s: &Scenario, run: &SimRun) -> (Vec<Derived>, Summary) {
+    let derived: Vec<Derived> = run.rows.iter().map(|r| report::derive(s, r)).collect();
+    let summary = report::summarise(s, &run.rows, &derived, &run.frames, &run.facts);
+    (derived, summary)
+}
+
+/// The same scenario with the robust term off (the nominal law (38) with u_s = 0).
+pub fn without_robust_term(s: &Scenario) -> Option<Scenario> {
+    let mut n = s.clone();
+    let arm = n.arm.as_mut()?;
+    if !arm.robust {
+        return None;
+    }
+    arm.robust = false;
+    n.spec.controller.robust = Some(false);
+    Some(n)
+}

@@ -1,0 +1,560 @@
+//! The run report of DESIGN.md: from the per-tick record of a run (ground truth, estimate,
+//! controller telemetry) to `report.json`, `report.txt`, the trajectory CSV and SVG plots.
+//! Theorem 1 is checked here: x = [ξ; e] from ground truth against the ball of radius ω.
+
+use crate::scenario::Scenario;
+use crate::svg::{Plot, Series};
+use model::camera::{Features, MAX_POINTS};
+use model::robot::JointVector;
+use model::se3::{RigidMotion, b_matrix, e_r, log_so3, phi};
+use nalgebra::{Matrix6, Vector6};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::path::Path;
+
+/// One tick of a run as recorded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row {
+    pub tick: u64,
+    pub q: JointVector,
+    pub qd: JointVector,
+    /// The command applied over the next period: joint torque, or the free camera's u_c.
+    pub command: Vector6<f64>,
+    /// The true g_co.
+    pub truth: RigidMotion,
+    /// The observer's (p̄, R̄).
+    pub estimate: RigidMotion,
+    pub u_c: Vector6<f64>,
+    pub u_e: Vector6<f64>,
+    /// ξ = q̇ − J_b⁻¹ u_c (zero for the free camera).
+    pub xi: JointVector,
+    /// Controller mode (0 track, 1 singular hold, 2 invalid input) and plant flag bits.
+    pub mode: u8,
+    pub flags: u32,
+}
+
+/// A published camera frame, for the feature-track plot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameRecord {
+    pub publish_tick: u64,
+    pub capture_tick: u64,
+    pub seq: u64,
+    pub features: Features,
+}
+
+/// Quantities derived from a row with the true robot: the paper's errors on the true pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Derived {
+    /// e_c and e_e of eqs. (18)–(19) on the true pose.
+    pub e_c: Vector6<f64>,
+    pub e_e: Vector6<f64>,
+    /// ‖x‖, x = [ξ; e].
+    pub norm_x: f64,
+    /// V of eq. (26) and W of eq. (45) (W = V for the free camera).
+    pub v: f64,
+    pub w: f64,
+    /// u ᵀν of eq. (28), with ν of eq. (25).
+    pub u_nu: f64,
+    pub position_error: f64,
+    pub rotation_error: f64,
+    pub estimation_position_error: f64,
+    pub estimation_rotation_error: f64,
+}
+
+fn vec6(p: nalgebra::Vector3<f64>, r: nalgebra::Vector3<f64>) -> Vector6<f64> {
+    Vector6::new(p.x, p.y, p.z, r.x, r.y, r.z)
+}
+
+/// The derived quantities of one row.
+pub fn derive(s: &Scenario, row: &Row) -> Derived {
+    let g = &s.goal;
+    let t = &row.truth;
+    let r_ec = t.r * g.r.transpose();
+    let r_ee = row.estimate.r.transpose() * t.r;
+    let p_ec = t.p - g.p;
+    let p_ee = t.p - row.estimate.p;
+    let e_c = vec6(p_ec, e_r(&r_ec));
+    let e_e = vec6(p_ee, e_r(&r_ee));
+    let v = 0.5 * p_ec.norm_squared() + phi(&r_ec) + 0.5 * p_ee.norm_squared() + phi(&r_ee);
+    let kinetic = match &s.arm {
+        Some(a) => a
+            .truth
+            .kinematics(&row.q)
+            .map(|k| 0.5 * row.xi.dot(&(k.crba() * row.xi)))
+            .unwrap_or(f64::NAN),
+        None => 0.0,
+    };
+    let nu_c = -(b_matrix(&g.p) * e_c);
+    let u_nu = row.u_c.dot(&nu_c) - row.u_e.dot(&e_e);
+    let norm_x = (row.xi.norm_squared() + e_c.norm_squared() + e_e.norm_squared()).sqrt();
+    Derived {
+        e_c,
+        e_e,
+        norm_x,
+        v,
+        w: v + kinetic,
+        u_nu,
+        position_error: p_ec.norm(),
+        rotation_error: log_so3(&r_ec).norm(),
+        estimation_position_error: p_ee.norm(),
+        estimation_rotation_error: log_so3(&r_ee).norm(),
+    }
+}
+
+/// Theorem 1's radius `ω = (Σ ε_i ρ_i / (4 λ_min(Q)))^½` with Q = diag(K_ξ, Bᵀ K_c B, K_e),
+/// and λ_min(Q). None for the free camera.
+pub fn uub_radius(s: &Scenario) -> Option<(f64, f64)> {
+    let arm = s.arm.as_ref()?;
+    let b = b_matrix(&s.goal.p);
+    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
+    let k = b.transpose() * kc * b;
+    let lam_k = k.symmetric_eigenvalues().min();
+    let lam = arm.k_xi.min().min(lam_k).min(s.k_e().min());
+    let sum: f64 = arm
+        .epsilon
+        .iter()
+        .zip(arm.rho.iter())
+        .map(|(e, r)| e * r)
+        .sum();
+    Some(((sum / (4.0 * lam)).sqrt(), lam))
+}
+
+/// The share of the run over which the ultimate bound is judged: its last quarter.
+pub const ULTIMATE_WINDOW: f64 = 0.25;
+
+/// The summary of a run; `json` is report.json.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub json: Value,
+    pub converged: bool,
+    pub uub_held: Option<bool>,
+}
+
+/// Extra facts about a run that the record alone does not hold.
+#[derive(Clone, Debug, Default)]
+pub struct RunFacts {
+    pub mode: String,
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+    pub frames_dropped: u64,
+    pub deadlines: Value,
+    pub safe_stop: bool,
+    pub faults: Vec<String>,
+    pub processes: Value,
+    pub wall_time_s: f64,
+}
+
+pub fn summarise(
+    s: &Scenario,
+    rows: &[Row],
+    derived: &[Derived],
+    frames: &[FrameRecord],
+    facts: &RunFacts,
+) -> Summary {
+    let last = derived.last().copied();
+    let h = s.period_s;
+    let n = derived.len();
+    let converged = last.is_some_and(|d| {
+        d.position_error <= s.spec.convergence.position_m
+            && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
+    });
+    let mut uub = Value::Null;
+    let mut uub_held = None;
+    if let Some((omega, lam)) = uub_radius(s) {
+        let mut settle: Option<usize> = None;
+        for (i, d) in derived.iter().enumerate().rev() {
+            if d.norm_x > omega {
+                settle = if i + 1 < n { Some(i + 1) } else { None };
+                break;
+            }
+            if i == 0 {
+                settle = Some(0);
+            }
+        }
+        let start = ((1.0 - ULTIMATE_WINDOW) * n as f64) as usize;
+        let tail_max = derived[start.min(n.saturating_sub(1))..]
+            .iter()
+            .map(|d| d.norm_x)
+            .fold(0.0, f64::max);
+        let (mut outside, mut w_up_outside) = (0u64, 0u64);
+        for k in 0..n.saturating_sub(1) {
+            if derived[k].norm_x > omega {
+                outside += 1;
+                if derived[k + 1].w >= derived[k].w {
+                    w_up_outside += 1;
+                }
+            }
+        }
+        let held = tail_max <= omega;
+        uub_held = Some(held);
+        uub = json!({
+            "omega": omega,
+            "lambda_min_q": lam,
+            "sum_eps_rho": s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
+            "norm_x_max_after_settle": tail_max,
+            "window": format!("last {}% of the run", ULTIMATE_WINDOW * 100.0),
+            "settle_time_s": settle.map(|i| i as f64 * h),
+            "held": held,
+            "ratio_to_omega": tail_max / omega,
+            "ticks_outside_ball": outside,
+            "w_not_decreasing_outside_ball": w_up_outside,
+            "norm_x_initial": derived.first().map(|d| d.norm_x),
+        });
+    }
+    let passivity = if s.arm.is_none() && n > 1 {
+        // ∫ uᵀν dt with u held over each tick and ν by the trapezoid rule, against ΔV.
+        let mut integral = 0.0;
+        let mut worst: f64 = 0.0;
+        for k in 0..n - 1 {
+            let row = &rows[k];
+            let next = Row {
+                u_c: row.u_c,
+                u_e: row.u_e,
+                ..rows[k + 1]
+            };
+            let u_nu_end = derive(s, &next).u_nu;
+            integral += 0.5 * (derived[k].u_nu + u_nu_end) * h;
+            worst = worst.max((derived[k + 1].v - derived[0].v - integral).abs());
+        }
+        json!({
+            "v_initial": derived[0].v,
+            "v_final": derived[n - 1].v,
+            "delta_v": derived[n - 1].v - derived[0].v,
+            "integral_u_nu": integral,
+            "max_abs_residual": worst,
+        })
+    } else {
+        Value::Null
+    };
+    let rejected_modes = rows.iter().filter(|r| r.mode != 0).count();
+    let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
+    let json = json!({
+        "scenario": s.spec.name,
+        "mode": facts.mode,
+        "duration_s": (n.saturating_sub(1)) as f64 * h,
+        "ticks": n,
+        "camera_frames": frames.len(),
+        "camera": {
+            "accepted": facts.frames_accepted,
+            "rejected": facts.frames_rejected,
+            "dropped": facts.frames_dropped,
+        },
+        "final": {
+            "position_error_m": fin(|d| d.position_error),
+            "rotation_error_rad": fin(|d| d.rotation_error),
+            "estimation_position_error_m": fin(|d| d.estimation_position_error),
+            "estimation_rotation_error_rad": fin(|d| d.estimation_rotation_error),
+            "norm_x": fin(|d| d.norm_x),
+            "w": fin(|d| d.w),
+        },
+        "converged": converged,
+        "convergence": { "position_m": s.spec.convergence.position_m, "rotation_deg": s.spec.convergence.rotation_deg },
+        "uub": uub,
+        "passivity": passivity,
+        "controller_hold_ticks": rejected_modes,
+        "deadlines": facts.deadlines,
+        "safe_stop": facts.safe_stop,
+        "faults": facts.faults,
+        "processes": facts.processes,
+        "wall_time_s": facts.wall_time_s,
+        "sim_to_wall_ratio": if facts.wall_time_s > 0.0 { Value::from((n as f64 * h) / facts.wall_time_s) } else { Value::Null },
+    });
+    Summary {
+        json,
+        converged,
+        uub_held,
+    }
+}
+
+/// A short human-readable summary.
+pub fn text(summary: &Summary) -> String {
+    let j = &summary.json;
+    let f = |v: &Value| v.as_f64().map_or("n/a".into(), |x| format!("{x:.3e}"));
+    let mut s = format!(
+        "scenario {}  mode {}  {} ticks, {} camera frames\n",
+        j["scenario"].as_str().unwrap_or(""),
+        j["mode"].as_str().unwrap_or(""),
+        j["ticks"],
+        j["camera_frames"]
+    );
+    s += &format!(
+        "final pose error      {} m, {} rad ({:.4} deg)\n",
+        f(&j["final"]["position_error_m"]),
+        f(&j["final"]["rotation_error_rad"]),
+        j["final"]["rotation_error_rad"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+            .to_degrees()
+    );
+    s += &format!(
+        "final estimation error {} m, {} rad\n",
+        f(&j["final"]["estimation_position_error_m"]),
+        f(&j["final"]["estimation_rotation_error_rad"])
+    );
+    s += &format!("converged: {}\n", summary.converged);
+    if !j["uub"].is_null() {
+        let u = &j["uub"];
+        s += &format!(
+            "Theorem 1: omega {}  max |x| over the {} {}  held: {}  (ratio {:.3})\n",
+            f(&u["omega"]),
+            u["window"].as_str().unwrap_or(""),
+            f(&u["norm_x_max_after_settle"]),
+            u["held"],
+            u["ratio_to_omega"].as_f64().unwrap_or(f64::NAN)
+        );
+        s += &format!(
+            "           settles at {} s; W not decreasing on {} of {} ticks outside the ball\n",
+            u["settle_time_s"]
+                .as_f64()
+                .map_or("never".into(), |t| format!("{t:.3}")),
+            u["w_not_decreasing_outside_ball"],
+            u["ticks_outside_ball"]
+        );
+    }
+    if !j["passivity"].is_null() {
+        let p = &j["passivity"];
+        s += &format!(
+            "passivity (eq. 29): V(T) - V(0) = {}, integral of u'nu = {}, worst residual {}\n",
+            f(&p["delta_v"]),
+            f(&p["integral_u_nu"]),
+            f(&p["max_abs_residual"])
+        );
+    }
+    if let Some(c) = j.get("comparison") {
+        s += &format!(
+            "robust term off: final error {} m, {} rad; max |x| over the window {}\n",
+            f(&c["nominal"]["final"]["position_error_m"]),
+            f(&c["nominal"]["final"]["rotation_error_rad"]),
+            f(&c["nominal"]["uub"]["norm_x_max_after_settle"])
+        );
+    }
+    if j["sim_to_wall_ratio"].is_number() {
+        s += &format!(
+            "simulated/wall time: {:.1}x\n",
+            j["sim_to_wall_ratio"].as_f64().unwrap_or(0.0)
+        );
+    }
+    s
+}
+
+/// Writes report.json, report.txt, trajectory.csv and the plots into `dir`.
+pub fn write(
+    dir: &Path,
+    s: &Scenario,
+    summary: &Summary,
+    rows: &[Row],
+    derived: &[Derived],
+    frames: &[FrameRecord],
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let mut json = serde_json::to_string_pretty(&summary.json).map_err(std::io::Error::other)?;
+    json.push('\n');
+    std::fs::write(dir.join("report.json"), json)?;
+    std::fs::write(dir.join("report.txt"), text(summary))?;
+    write_csv(&dir.join("trajectory.csv"), s, rows, derived)?;
+    write_plots(dir, s, rows, derived, frames)
+}
+
+fn write_csv(path: &Path, s: &Scenario, rows: &[Row], derived: &[Derived]) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut head = vec!["t".to_string()];
+    for (name, n) in [
+        ("q", 6),
+        ("qd", 6),
+        ("cmd", 6),
+        ("e_c", 6),
+        ("e_e", 6),
+        ("xi", 6),
+        ("u_c", 6),
+        ("u_e", 6),
+    ] {
+        for i in 1..=n {
+            head.push(format!("{name}{i}"));
+        }
+    }
+    head.extend(
+        [
+            "norm_x",
+            "W",
+            "V",
+            "pos_err_m",
+            "rot_err_rad",
+            "est_pos_err_m",
+            "est_rot_err_rad",
+            "mode",
+            "flags",
+        ]
+        .map(String::from),
+    );
+    writeln!(w, "{}", head.join(","))?;
+    for (r, d) in rows.iter().zip(derived) {
+        write!(w, "{}", r.tick as f64 * s.period_s)?;
+        for v in [
+            &r.q, &r.qd, &r.command, &d.e_c, &d.e_e, &r.xi, &r.u_c, &r.u_e,
+        ] {
+            for x in v.iter() {
+                write!(w, ",{x}")?;
+            }
+        }
+        writeln!(
+            w,
+            ",{},{},{},{},{},{},{},{},{}",
+            d.norm_x,
+            d.w,
+            d.v,
+            d.position_error,
+            d.rotation_error,
+            d.estimation_position_error,
+            d.estimation_rotation_error,
+            r.mode,
+            r.flags
+        )?;
+    }
+    w.flush()
+}
+
+fn write_plots(
+    dir: &Path,
+    s: &Scenario,
+    rows: &[Row],
+    derived: &[Derived],
+    frames: &[FrameRecord],
+) -> std::io::Result<()> {
+    let t: Vec<f64> = rows.iter().map(|r| r.tick as f64 * s.period_s).collect();
+    let col = |f: &dyn Fn(&Derived) -> f64| derived.iter().map(f).collect::<Vec<f64>>();
+    let pe = col(&|d| d.position_error);
+    let re = col(&|d| d.rotation_error);
+    let ep = col(&|d| d.estimation_position_error);
+    let er = col(&|d| d.estimation_rotation_error);
+    let plot = |title, y_label, log_y| Plot {
+        title,
+        x_label: "t (s)",
+        y_label,
+        log_y,
+        invert_y: false,
+        x_range: None,
+        y_range: None,
+        hlines: vec![],
+    };
+    let mut p = plot(
+        "Pose and estimation errors (true pose)",
+        "error (m, rad)",
+        true,
+    );
+    p.hlines = vec![
+        (s.spec.convergence.position_m, "position target".into()),
+        (
+            s.spec.convergence.rotation_deg.to_radians(),
+            "rotation target".into(),
+        ),
+    ];
+    let svg = p.render(&[
+        Series {
+            label: "|p - p_d| (m)",
+            x: &t,
+            y: &pe,
+            points: false,
+        },
+        Series {
+            label: "angle(R R_d') (rad)",
+            x: &t,
+            y: &re,
+            points: false,
+        },
+        Series {
+            label: "|p - p_bar| (m)",
+            x: &t,
+            y: &ep,
+            points: false,
+        },
+        Series {
+            label: "angle(R_bar' R) (rad)",
+            x: &t,
+            y: &er,
+            points: false,
+        },
+    ]);
+    std::fs::write(dir.join("errors.svg"), svg)?;
+
+    let nx = col(&|d| d.norm_x);
+    let w = col(&|d| d.w);
+    let mut p = plot("|x| against Theorem 1's radius omega", "|x|, W", true);
+    if let Some((omega, _)) = uub_radius(s) {
+        p.hlines = vec![(omega, format!("omega = {omega:.3e}"))];
+    }
+    std::fs::write(
+        dir.join("uub.svg"),
+        p.render(&[
+            Series {
+                label: "|x|",
+                x: &t,
+                y: &nx,
+                points: false,
+            },
+            Series {
+                label: "W (eq. 45)",
+                x: &t,
+                y: &w,
+                points: false,
+            },
+        ]),
+    )?;
+
+    let cmds: Vec<Vec<f64>> = (0..6)
+        .map(|j| rows.iter().map(|r| r.command[j]).collect())
+        .collect();
+    let labels = if s.arm.is_some() {
+        ["tau1 (N m)", "tau2", "tau3", "tau4", "tau5", "tau6"]
+    } else {
+        ["v_x (m/s)", "v_y", "v_z", "w_x (rad/s)", "w_y", "w_z"]
+    };
+    let series: Vec<Series<'_>> = (0..6)
+        .map(|j| Series {
+            label: labels[j],
+            x: &t,
+            y: &cmds[j],
+            points: false,
+        })
+        .collect();
+    let title = if s.arm.is_some() {
+        "Joint torques"
+    } else {
+        "Camera body velocity u_c"
+    };
+    std::fs::write(
+        dir.join("commands.svg"),
+        plot(title, "command", false).render(&series),
+    )?;
+
+    let n = s.target.len().min(MAX_POINTS);
+    let mut us: Vec<Vec<f64>> = vec![Vec::new(); n];
+    let mut vs: Vec<Vec<f64>> = vec![Vec::new(); n];
+    for f in frames {
+        for i in 0..n {
+            if f.features.is_valid(i) {
+                us[i].push(f.features.f[i].x);
+                vs[i].push(f.features.f[i].y);
+            }
+        }
+    }
+    let names: Vec<String> = (0..n).map(|i| format!("point {i}")).collect();
+    let series: Vec<Series<'_>> = (0..n)
+        .map(|i| Series {
+            label: &names[i],
+            x: &us[i],
+            y: &vs[i],
+            points: true,
+        })
+        .collect();
+    let img = Plot {
+        title: "Feature tracks in the image (published frames)",
+        x_label: "u (px)",
+        y_label: "v (px)",
+        log_y: false,
+        invert_y: true,
+        x_range: Some((0.0, s.intrinsics.width())),
+        y_range: Some((0.0, s.intrinsics.height())),
+        hlines: vec![],
+    };
+    std::fs::write(dir.join("features.svg"), img.render(&series))
+}

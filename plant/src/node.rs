@@ -1,0 +1,129 @@
+//! The plant as one node of the loop: what the `plant` binary wraps, and what the in-process
+//! run calls, so both compute the same thing in the same order.
+
+use crate::{Arm, ArmConfig, Camera, CameraConfig, Frame, FreeCamera, PlantFlags};
+use executive::scenario::Scenario;
+use model::robot::JointVector;
+use model::se3::RigidMotion;
+use nalgebra::Vector6;
+
+#[derive(Clone, Debug)]
+pub enum Body {
+    Arm(Arm),
+    Free(FreeCamera),
+}
+
+/// What the plant knows at a tick: the joint state it publishes, and the ground truth it
+/// publishes for reports only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantOutput {
+    pub tick: u64,
+    /// Joint angles and rates (zero for the free camera).
+    pub q: JointVector,
+    pub qd: JointVector,
+    /// g_wc and the true relative pose g_co.
+    pub camera_pose: RigidMotion,
+    pub relative_pose: RigidMotion,
+    /// The torque (or, free camera, the body velocity) applied over the last period.
+    pub applied: Vector6<f64>,
+    pub flags: PlantFlags,
+}
+
+#[derive(Clone, Debug)]
+pub struct PlantNode {
+    pub body: Body,
+    pub camera: Camera,
+    target_pose: RigidMotion,
+    period_s: f64,
+    tick: u64,
+    applied: Vector6<f64>,
+    flags: PlantFlags,
+}
+
+impl PlantNode {
+    pub fn from_scenario(s: &Scenario) -> Self {
+        let c = &s.spec.camera;
+        let camera = Camera::new(CameraConfig {
+            intrinsics: s.intrinsics,
+            target: s.target,
+            target_pose: s.target_pose,
+            rate_hz: c.rate_hz,
+            period_s: s.period_s,
+            latency_ticks: s.latency_ticks(),
+            noise_px: c.noise_px,
+            quantisation_px: c.quantisation_px,
+            frame_dropout: c.frame_dropout,
+            point_dropout: c.point_dropout,
+            seed: c.seed,
+        });
+        let body = match &s.arm {
+            Some(arm) => Body::Arm(Arm::new(
+                ArmConfig {
+                    truth: arm.truth,
+                    period_s: s.period_s,
+                    substeps: s.spec.plant.substeps,
+                    coulomb_friction: s.spec.plant.coulomb_friction,
+                    torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
+                },
+                arm.q0,
+            )),
+            None => Body::Free(FreeCamera::new(s.initial_camera)),
+        };
+        Self {
+            body,
+            camera,
+            target_pose: s.target_pose,
+            period_s: s.period_s,
+            tick: 0,
+            applied: Vector6::zeros(),
+            flags: PlantFlags::default(),
+        }
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// The state at the current tick, and the camera frame published at it, if any.
+    pub fn output(&mut self) -> (PlantOutput, Option<Frame>) {
+        let (q, qd, camera_pose) = match &self.body {
+            Body::Arm(a) => {
+                // The state is finite by construction (the arm never integrates a NaN), so
+                // kinematics cannot fail; fall back to the origin rather than panic.
+                let g = a.camera_pose().unwrap_or_default();
+                (a.state().q, a.state().qd, g)
+            }
+            Body::Free(f) => (JointVector::zeros(), JointVector::zeros(), *f.pose()),
+        };
+        let frame = self.camera.tick(self.tick, &camera_pose);
+        let out = PlantOutput {
+            tick: self.tick,
+            q,
+            qd,
+            camera_pose,
+            relative_pose: crate::relative_pose(&camera_pose, &self.target_pose),
+            applied: self.applied,
+            flags: self.flags,
+        };
+        (out, frame)
+    }
+
+    /// Holds `command` (the joint torque, or for the free camera its body velocity) over one
+    /// period and advances to the next tick.
+    pub fn advance(&mut self, command: &Vector6<f64>) -> PlantFlags {
+        self.flags = match &mut self.body {
+            Body::Arm(a) => {
+                let f = a.step(command);
+                self.applied = *a.applied_torque();
+                f
+            }
+            Body::Free(c) => {
+                c.step(command, self.period_s);
+                self.applied = *command;
+                PlantFlags::default()
+            }
+        };
+        self.tick += 1;
+        self.flags
+    }
+}
