@@ -12,6 +12,8 @@ use std::time::Instant;
 pub struct SimRun {
     pub rows: Vec<Row>,
     pub frames: Vec<FrameRecord>,
+    /// The controller's output at every tick (Yᵀξ, u_s, q̇_r, q̈_r, ...).
+    pub telemetry: Vec<controller::ControllerOutput>,
     pub facts: RunFacts,
 }
 
@@ -22,6 +24,7 @@ pub fn run(s: &Scenario) -> SimRun {
     let ctrl = ControllerNode::from_scenario(s);
     let n = s.ticks as usize + 1;
     let mut rows = Vec::with_capacity(n);
+    let mut telemetry = Vec::with_capacity(n);
     let mut frames = Vec::with_capacity((s.spec.camera.rate_hz * s.spec.duration_s) as usize + 2);
     let mut last_u_c = nalgebra::Vector6::zeros();
     let start = Instant::now();
@@ -61,6 +64,7 @@ pub fn run(s: &Scenario) -> SimRun {
             flags: out.flags.bits(),
         });
         last_u_c = tel.u_c;
+        telemetry.push(tel);
         if k < s.ticks {
             plant.advance(&cmd);
         }
@@ -80,6 +84,7 @@ pub fn run(s: &Scenario) -> SimRun {
     SimRun {
         rows,
         frames,
+        telemetry,
         facts,
     }
 }

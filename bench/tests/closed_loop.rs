@@ -1,0 +1,151 @@
+//! The paper reproduced in one process: convergence, Theorem 1's ultimate bound, the
+//! Lyapunov function W of eq. (45) and its derivative (47), the passivity identity (28) for
+//! the free camera. Deterministic, not timed.
+
+use bench::sim::{self, SimRun};
+use executive::report::{Derived, Summary};
+use executive::scenario::Scenario;
+use model::se3::b_matrix;
+use nalgebra::{Matrix6, Vector6};
+
+fn scenario(name: &str) -> Scenario {
+    let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    Scenario::load(std::path::Path::new(&path)).expect("shipped scenario is valid")
+}
+
+fn run(s: &Scenario) -> (SimRun, Vec<Derived>, Summary) {
+    let r = sim::run(s);
+    let (d, sum) = sim::analyse(s, &r);
+    (r, d, sum)
+}
+
+fn f(sum: &Summary, a: &str, b: &str) -> f64 {
+    sum.json[a][b]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{a}.{b} missing in {}", sum.json))
+}
+
+#[test]
+fn paper_ideal_converges_and_theorem_1_holds() {
+    let s = scenario("paper-ideal");
+    let (_, d, sum) = run(&s);
+    let pos = f(&sum, "final", "position_error_m");
+    let rot = f(&sum, "final", "rotation_error_rad");
+    assert!(pos < 1e-3, "position error {pos} m");
+    assert!(rot < 0.1f64.to_radians(), "rotation error {rot} rad");
+    // ‖x‖ from ground truth ends inside ω, with no tolerance added.
+    let omega = f(&sum, "uub", "omega");
+    let tail = f(&sum, "uub", "norm_x_max_after_settle");
+    assert!(
+        tail <= omega,
+        "max |x| {tail} over the window exceeds omega {omega}"
+    );
+    assert!(sum.json["uub"]["settle_time_s"].is_number());
+    // W decreases at every tick where ‖x‖ is outside the ball, and there are such ticks.
+    let outside = sum.json["uub"]["ticks_outside_ball"].as_u64().unwrap();
+    assert!(
+        outside > 10,
+        "the run should start outside the ball ({outside} ticks)"
+    );
+    assert_eq!(
+        sum.json["uub"]["w_not_decreasing_outside_ball"].as_u64(),
+        Some(0)
+    );
+    assert!(d[0].norm_x > omega);
+}
+
+#[test]
+fn w_dot_follows_eq_47() {
+    // Ẇ = −xᵀQx − ξᵀF_vξ + (Yᵀξ)ᵀ(θ̃ + u_s): eq. (47) plus the dissipation of the viscous
+    // friction the paper leaves out (θ carries it, so it is exact in θ0 and cancels in θ̃ but
+    // leaves F_v ξ in the error dynamics). Checked by a central difference of W from ground
+    // truth, once the estimate has converged (y = e_e, e_c on the estimate = e_c true).
+    let s = scenario("paper-ideal");
+    let (r, d, _) = run(&s);
+    let arm = s.arm.as_ref().unwrap();
+    let theta_tilde = arm.nominal.dynamics.theta() - arm.truth.dynamics.theta();
+    let b = b_matrix(&s.goal.p);
+    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
+    let k_ctrl = b.transpose() * kc * b;
+    let ke = s.k_e();
+    let fv = nalgebra::Vector6::from_column_slice(&arm.truth.dynamics.viscous);
+    let h = s.period_s;
+    let (mut worst, mut scale) = (0.0f64, 0.0f64);
+    for k in 1000..d.len() - 1 {
+        let xi = r.rows[k].xi;
+        let e_c = d[k].e_c;
+        let e_e = d[k].e_e;
+        let xqx = xi.dot(&arm.k_xi.component_mul(&xi))
+            + e_c.dot(&(k_ctrl * e_c))
+            + e_e.dot(&ke.component_mul(&e_e));
+        let tel = &r.telemetry[k];
+        let robust: f64 = tel.y_t_xi.dot(&(theta_tilde + tel.u_s));
+        let predicted = -xqx - xi.dot(&fv.component_mul(&xi)) + robust;
+        let measured = (d[k + 1].w - d[k - 1].w) / (2.0 * h);
+        worst = worst.max((measured - predicted).abs());
+        scale = scale.max(xqx.abs() + robust.abs());
+    }
+    // Measured: agreement to ~5e-5 of the terms' size (the central difference over the held
+    // torque limits it). With eq. (44)'s printed sign, −J_bᵀB(p_d)e_c, the cross terms do not
+    // cancel and the mismatch is ~20 % of the terms: the check tells the two apart.
+    assert!(
+        worst <= 1e-3 * scale,
+        "|dW/dt - eq. 47| up to {worst:e}, terms up to {scale:e}"
+    );
+}
+
+#[test]
+fn puma_eye_in_hand_converges() {
+    let s = scenario("puma-eye-in-hand");
+    let (_, _, sum) = run(&s);
+    let pos = f(&sum, "final", "position_error_m");
+    let rot = f(&sum, "final", "rotation_error_rad");
+    assert!(pos < 2e-3, "position error {pos} m");
+    assert!(rot < 0.2f64.to_radians(), "rotation error {rot} rad");
+    assert!(sum.converged);
+}
+
+#[test]
+fn robust_term_off_reports_the_ultimate_error_and_the_robust_term_helps() {
+    let s = scenario("puma-eye-in-hand");
+    let nominal = sim::without_robust_term(&s).expect("robust term is on in the scenario");
+    let (_, _, robust) = run(&s);
+    let (_, _, plain) = run(&nominal);
+    let with = f(&robust, "final", "position_error_m");
+    let without = f(&plain, "final", "position_error_m");
+    assert!(without.is_finite() && without > 0.0);
+    // Measured, not assumed: with the same uncertainty the nominal law (38) ends farther away.
+    assert!(without > with, "robust {with} m vs nominal {without} m");
+}
+
+#[test]
+fn free_camera_is_passive_and_converges() {
+    let s = scenario("free-camera");
+    let (_, d, sum) = run(&s);
+    let dv = f(&sum, "passivity", "delta_v");
+    let integral = f(&sum, "passivity", "integral_u_nu");
+    let residual = f(&sum, "passivity", "max_abs_residual");
+    assert!(dv < 0.0 && integral < 0.0);
+    // V(t) − V(0) = ∫ uᵀν along the whole run, to the trapezoid rule's accuracy.
+    assert!(
+        residual <= 1e-6 * dv.abs(),
+        "residual {residual:e} vs |ΔV| {:e}",
+        dv.abs()
+    );
+    assert!(sum.converged);
+    // V̇ = −eᵀKe ≤ 0 with y = e_e: V never increases by more than rounding.
+    for k in 0..d.len() - 1 {
+        assert!(d[k + 1].v <= d[k].v + 1e-15, "V increased at tick {k}");
+    }
+}
+
+#[test]
+fn runs_are_bit_for_bit_repeatable() {
+    let s = scenario("puma-eye-in-hand");
+    let a = sim::run(&s);
+    let b = sim::run(&s);
+    assert_eq!(a.rows.len(), b.rows.len());
+    for (x, y) in a.rows.iter().zip(&b.rows) {
+        assert!(x == y, "tick {} differs", x.tick);
+    }
+}
