@@ -1,0 +1,425 @@
+//! One test per validation rule: a shipped scenario with one value broken must be refused
+//! with a message that names the key.
+
+use executive::scenario::{Scenario, ScenarioError};
+use toml::{Table, Value};
+
+fn base(name: &str) -> Table {
+    let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(path)
+        .unwrap()
+        .parse::<Table>()
+        .unwrap()
+}
+
+fn set(t: &mut Table, path: &str, v: Option<Value>) {
+    let keys: Vec<&str> = path.split('.').collect();
+    let mut cur = t;
+    for k in &keys[..keys.len() - 1] {
+        cur = cur
+            .entry(k.to_string())
+            .or_insert_with(|| Value::Table(Table::new()))
+            .as_table_mut()
+            .unwrap();
+    }
+    let last = keys[keys.len() - 1];
+    match v {
+        Some(v) => {
+            cur.insert(last.to_string(), v);
+        }
+        None => {
+            cur.remove(last);
+        }
+    }
+}
+
+fn load(t: &Table) -> Result<Scenario, ScenarioError> {
+    Scenario::from_toml(&toml::to_string(t).unwrap())
+}
+
+/// The scenario `name` with `path` set to `v` (TOML syntax) or removed, must fail naming `key`
+/// with a message containing `text`.
+fn refuses(name: &str, path: &str, v: Option<&str>, key: &str, text: &str) {
+    let mut t = base(name);
+    let value = v.map(|s| {
+        s.parse::<Table>()
+            .map(|t| t["v"].clone())
+            .unwrap_or_else(|_| format!("v = {s}").parse::<Table>().unwrap()["v"].clone())
+    });
+    set(&mut t, path, value);
+    match load(&t) {
+        Ok(_) => panic!("{path} = {v:?} was accepted"),
+        Err(e) => {
+            assert_eq!(e.key, key, "{path}: wrong key in `{e}`");
+            assert!(
+                e.to_string().contains(text),
+                "{path}: `{e}` does not say `{text}`"
+            );
+            if !key.is_empty() {
+                assert!(
+                    e.to_string().contains(&format!("`{key}`")),
+                    "`{e}` does not name `{key}`"
+                );
+            }
+        }
+    }
+}
+
+fn puma(path: &str, v: Option<&str>, key: &str, text: &str) {
+    refuses("puma-eye-in-hand", path, v, key, text);
+}
+
+#[test]
+fn shipped_scenarios_are_valid() {
+    for name in ["paper-ideal", "puma-eye-in-hand", "free-camera"] {
+        load(&base(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+}
+
+#[test]
+fn unknown_keys_are_errors() {
+    // toml's own message names the field and where it is.
+    puma("colour", Some("\"blue\""), "", "unknown field `colour`");
+    puma("camera.fxx", Some("800.0"), "", "unknown field `fxx`");
+    puma("plant.truth.mass", Some("1.0"), "", "unknown field `mass`");
+}
+
+#[test]
+fn wrong_types_and_variants_are_errors() {
+    puma("duration_s", Some("\"ten\""), "", "duration_s");
+    puma("plant.kind", Some("\"puma\""), "", "unknown variant `puma`");
+    puma(
+        "observer.velocity_input",
+        Some("\"guessed\""),
+        "",
+        "unknown variant `guessed`",
+    );
+    puma("controller.k_c", Some("[1.0, 2.0]"), "", "k_c");
+}
+
+#[test]
+fn required_keys() {
+    puma("name", Some("\" \""), "name", "must not be empty");
+    puma("camera", None, "", "missing field `camera`");
+    puma(
+        "plant.initial_q_deg",
+        None,
+        "plant.initial_q_deg",
+        "is required",
+    );
+    puma("controller.k_xi", None, "controller.k_xi", "is required");
+    puma("controller.rho", None, "controller.rho", "is required");
+}
+
+#[test]
+fn durations_periods_and_substeps() {
+    puma(
+        "duration_s",
+        Some("0.0"),
+        "duration_s",
+        "must be finite and positive",
+    );
+    puma(
+        "duration_s",
+        Some("nan"),
+        "duration_s",
+        "must be finite and positive",
+    );
+    puma(
+        "plant.period_us",
+        Some("50"),
+        "plant.period_us",
+        "must be in 100..=100000",
+    );
+    puma(
+        "plant.substeps",
+        Some("0"),
+        "plant.substeps",
+        "must be in 1..=100",
+    );
+}
+
+#[test]
+fn plant_values() {
+    puma(
+        "plant.torque_limit_nm",
+        Some("[97.6, 186.4, 0.0, 24.2, 20.1, 21.3]"),
+        "plant.torque_limit_nm[2]",
+        "positive",
+    );
+    puma(
+        "plant.truth.mass_scale",
+        Some("[1.0, -1.2, 0.8, 1.2, 0.8, 1.2]"),
+        "plant.truth.mass_scale[1]",
+        "positive",
+    );
+    puma(
+        "plant.truth.payload_kg",
+        Some("-0.5"),
+        "plant.truth.payload_kg",
+        "non-negative",
+    );
+    puma(
+        "plant.mount.position_m",
+        Some("[0.0, inf, 0.05]"),
+        "plant.mount.position_m[1]",
+        "must be finite",
+    );
+    puma(
+        "plant.initial_q_deg",
+        Some("[0.0, 45.0, -180.0, 0.0, -120.0, 0.0]"),
+        "plant.initial_q_deg[4]",
+        "outside the joint's limits",
+    );
+    puma(
+        "plant.initial_q_deg",
+        Some("[0.0, 45.0, -180.0, 0.0, 0.0, 0.0]"),
+        "plant.initial_q_deg",
+        "singular",
+    );
+    puma(
+        "plant.initial_camera",
+        Some("{ position_m = [0.0, 0.0, 1.0] }"),
+        "plant.initial_camera",
+        "only for kind = \"free-camera\"",
+    );
+}
+
+#[test]
+fn camera_values() {
+    puma(
+        "camera.fx",
+        Some("-800.0"),
+        "camera.fx",
+        "must be finite and positive",
+    );
+    puma(
+        "camera.height",
+        Some("0.0"),
+        "camera.height",
+        "must be finite and positive",
+    );
+    puma("camera.cx", Some("nan"), "camera.cx", "must be finite");
+    puma(
+        "camera.rate_hz",
+        Some("2000.0"),
+        "camera.rate_hz",
+        "must be in (0, 1000]",
+    );
+    puma(
+        "camera.rate_hz",
+        Some("0.0"),
+        "camera.rate_hz",
+        "must be in (0, 1000]",
+    );
+    puma(
+        "camera.latency_s",
+        Some("-0.001"),
+        "camera.latency_s",
+        "non-negative",
+    );
+    puma(
+        "camera.latency_s",
+        Some("2.0"),
+        "camera.latency_s",
+        "at most 1 s",
+    );
+    puma(
+        "camera.noise_px",
+        Some("-1.0"),
+        "camera.noise_px",
+        "non-negative",
+    );
+    puma(
+        "camera.quantisation_px",
+        Some("-1.0"),
+        "camera.quantisation_px",
+        "non-negative",
+    );
+    puma(
+        "camera.frame_dropout",
+        Some("1.0"),
+        "camera.frame_dropout",
+        "probability",
+    );
+    puma(
+        "camera.point_dropout",
+        Some("-0.1"),
+        "camera.point_dropout",
+        "probability",
+    );
+}
+
+#[test]
+fn target_and_goal() {
+    puma(
+        "target.points_m",
+        Some("[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]]"),
+        "target.points_m",
+        "3 usable feature points, at least 4",
+    );
+    puma(
+        "target.points_m",
+        Some("[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0], [0.3, 0.0, 0.0]]"),
+        "target.points_m",
+        "on one line",
+    );
+    puma(
+        "target.points_m",
+        Some("[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.1, nan, 0.0]]"),
+        "target.points_m[3]",
+        "must be finite",
+    );
+    puma(
+        "target.pose.position_m",
+        Some("[2.0, 2.0, 0.1]"),
+        "target",
+        "not visible at the start",
+    );
+    puma(
+        "goal.position_m",
+        Some("[0.0, 0.0, 0.05]"),
+        "goal",
+        "not visible at the goal pose",
+    );
+}
+
+#[test]
+fn observer_values() {
+    puma(
+        "observer.k_e",
+        Some("[10.0, 10.0, 10.0, 0.0, 10.0, 10.0]"),
+        "observer.k_e[3]",
+        "positive",
+    );
+    puma(
+        "observer.condition_limit",
+        Some("1.0"),
+        "observer.condition_limit",
+        "> 1",
+    );
+    puma(
+        "observer.initial_estimate",
+        Some("{ from = \"pose\", position_m = [0.0, 0.0, -0.4] }"),
+        "observer.initial_estimate",
+        "behind the camera",
+    );
+    puma(
+        "observer.initial_estimate.position_error_m",
+        Some("[0.0, nan, 0.0]"),
+        "observer.initial_estimate.position_error_m[1]",
+        "must be finite",
+    );
+}
+
+#[test]
+fn controller_values() {
+    puma(
+        "controller.k_c",
+        Some("[1.5, 1.5, 1.5, 1.5, 1.5, -1.5]"),
+        "controller.k_c[5]",
+        "positive",
+    );
+    puma(
+        "controller.k_xi",
+        Some("[60.0, 0.0, 60.0, 6.0, 6.0, 6.0]"),
+        "controller.k_xi[1]",
+        "positive",
+    );
+    puma(
+        "controller.epsilon",
+        Some("0.0"),
+        "controller.epsilon",
+        "positive",
+    );
+    puma(
+        "controller.rho",
+        Some("{ mode = \"exact\", factor = -1.0 }"),
+        "controller.rho.factor",
+        "non-negative",
+    );
+    puma(
+        "controller.rho",
+        Some("{ mode = \"box\", mass_scale = -0.2, payload_kg = 0.5 }"),
+        "controller.rho.mass_scale",
+        "non-negative",
+    );
+    puma(
+        "controller.jacobian_condition_limit",
+        Some("0.5"),
+        "controller.jacobian_condition_limit",
+        "> 1",
+    );
+    puma(
+        "controller.hold_damping",
+        Some("[30.0, 30.0, 30.0, -3.0, 3.0, 3.0]"),
+        "controller.hold_damping[3]",
+        "non-negative",
+    );
+}
+
+#[test]
+fn deadlines_and_convergence() {
+    puma(
+        "deadlines.torque_us",
+        Some("2000"),
+        "deadlines.torque_us",
+        "one plant period",
+    );
+    puma(
+        "deadlines.vision_us",
+        Some("0"),
+        "deadlines.vision_us",
+        "positive",
+    );
+    puma(
+        "deadlines.safe_stop_after",
+        Some("0"),
+        "deadlines.safe_stop_after",
+        "at least 1",
+    );
+    puma(
+        "convergence.position_m",
+        Some("0.0"),
+        "convergence.position_m",
+        "positive",
+    );
+}
+
+#[test]
+fn free_camera_rules() {
+    refuses(
+        "free-camera",
+        "controller.k_xi",
+        Some("[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]"),
+        "controller.k_xi",
+        "only for kind = \"puma560\"",
+    );
+    refuses(
+        "free-camera",
+        "observer.velocity_input",
+        Some("\"measured\""),
+        "observer.velocity_input",
+        "must be \"commanded\"",
+    );
+    refuses(
+        "free-camera",
+        "plant.initial_camera",
+        None,
+        "plant.initial_camera",
+        "is required",
+    );
+    refuses(
+        "free-camera",
+        "plant.initial_q_deg",
+        Some("[0.0, 45.0, -180.0, 0.0, -45.0, 0.0]"),
+        "plant.initial_q_deg",
+        "only for kind = \"puma560\"",
+    );
+}
+
+#[test]
+fn a_missing_file_names_the_path() {
+    let e = Scenario::load(std::path::Path::new("/nonexistent/x.toml")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/x.toml"), "{e}");
+}
