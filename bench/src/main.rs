@@ -80,8 +80,8 @@ fn run_sim(
             let (_, nsum) = sim::analyse(&nominal, &nrun);
             let j = &nsum.json;
             summary.json["comparison"] = serde_json::json!({
-                "nominal": { "final": j["final"], "uub": j["uub"], "converged": j["converged"] },
-                "robust": { "final": summary.json["final"], "uub": summary.json["uub"], "converged": summary.json["converged"] },
+                "nominal": { "final": j["final"], "ultimate": j["ultimate"], "uub": j["uub"], "converged": j["converged"] },
+                "robust": { "final": summary.json["final"], "ultimate": summary.json["ultimate"], "uub": summary.json["uub"], "converged": summary.json["converged"] },
             });
         }
     }

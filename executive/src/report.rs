@@ -227,6 +227,22 @@ pub fn summarise(
         Value::Null
     };
     let rejected_modes = rows.iter().filter(|r| r.mode != 0).count();
+    // The ultimate phase: the last quarter of the run, where a single final sample would
+    // hide the noise.
+    let window = &derived[((1.0 - ULTIMATE_WINDOW) * n as f64) as usize..];
+    let stats = |f: fn(&Derived) -> f64| {
+        let max = window.iter().map(f).fold(0.0, f64::max);
+        let rms =
+            (window.iter().map(|d| f(d).powi(2)).sum::<f64>() / window.len().max(1) as f64).sqrt();
+        json!({ "max": max, "rms": rms })
+    };
+    let ultimate = json!({
+        "window": format!("last {}% of the run", ULTIMATE_WINDOW * 100.0),
+        "position_error_m": stats(|d| d.position_error),
+        "rotation_error_rad": stats(|d| d.rotation_error),
+        "estimation_position_error_m": stats(|d| d.estimation_position_error),
+        "estimation_rotation_error_rad": stats(|d| d.estimation_rotation_error),
+    });
     let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
     let json = json!({
         "scenario": s.spec.name,
@@ -247,6 +263,7 @@ pub fn summarise(
             "norm_x": fin(|d| d.norm_x),
             "w": fin(|d| d.w),
         },
+        "ultimate": ultimate,
         "converged": converged,
         "convergence": { "position_m": s.spec.convergence.position_m, "rotation_deg": s.spec.convergence.rotation_deg },
         "uub": uub,
@@ -291,7 +308,19 @@ pub fn text(summary: &Summary) -> String {
         f(&j["final"]["estimation_position_error_m"]),
         f(&j["final"]["estimation_rotation_error_rad"])
     );
-    s += &format!("converged: {}\n", summary.converged);
+    let u = &j["ultimate"];
+    s += &format!(
+        "over the {}: pose error rms {} m, {} rad; max {} m, {} rad\n",
+        u["window"].as_str().unwrap_or(""),
+        f(&u["position_error_m"]["rms"]),
+        f(&u["rotation_error_rad"]["rms"]),
+        f(&u["position_error_m"]["max"]),
+        f(&u["rotation_error_rad"]["max"])
+    );
+    s += &format!(
+        "converged (final error within {} m, {} deg): {}\n",
+        j["convergence"]["position_m"], j["convergence"]["rotation_deg"], summary.converged
+    );
     if !j["uub"].is_null() {
         let u = &j["uub"];
         s += &format!(

@@ -120,8 +120,7 @@ impl Plot<'_> {
             H - T - B
         );
         // x ticks
-        for i in 0..=5 {
-            let x = x0 + (x1 - x0) * i as f64 / 5.0;
+        for x in nice_ticks(x0, x1) {
             let _ = write!(
                 s,
                 r#"<text x="{:.1}" y="{}" text-anchor="middle">{}</text>"#,
@@ -151,8 +150,7 @@ impl Plot<'_> {
                 e += 1;
             }
         } else {
-            for i in 0..=5 {
-                let y = y0 + (y1 - y0) * i as f64 / 5.0;
+            for y in nice_ticks(y0, y1) {
                 let _ = write!(
                     s,
                     r##"<line x1="{L}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#eee"/>"##,
@@ -187,6 +185,7 @@ impl Plot<'_> {
                 continue;
             }
             let y = py(*v);
+            let ly = T + 10.0 + 16.0 * (series.len() + i) as f64;
             let _ = write!(
                 s,
                 r##"<line x1="{L}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#000" stroke-dasharray="6,4"/>"##,
@@ -194,9 +193,11 @@ impl Plot<'_> {
             );
             let _ = write!(
                 s,
-                r#"<text x="{}" y="{:.1}">{}</text>"#,
-                W - R + 6.0,
-                y + 4.0 + 14.0 * i as f64,
+                r##"<line x1="{}" x2="{}" y1="{ly}" y2="{ly}" stroke="#000" stroke-dasharray="4,2"/><text x="{}" y="{}">{}</text>"##,
+                W - R + 8.0,
+                W - R + 22.0,
+                W - R + 26.0,
+                ly + 4.0,
                 esc(label)
             );
         }
@@ -257,6 +258,24 @@ impl Plot<'_> {
         s.push_str("</svg>\n");
         s
     }
+}
+
+/// Ticks at 1, 2 or 5 times a power of ten, about five across the range.
+fn nice_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let raw = (hi - lo) / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + 1e-9 * step && out.len() < 20 {
+        out.push(if t.abs() < 1e-12 * step { 0.0 } else { t });
+        t += step;
+    }
+    out
 }
 
 fn num(x: f64) -> String {
