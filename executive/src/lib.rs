@@ -1,6 +1,10 @@
-//! The runtime library every process links: the scenario file, the run report and, as the
-//! executive grows, the sample contract, clocks, deadline monitoring and iceoryx2 wiring.
+//! The runtime library every process links: the scenario file, the sample contract, clocks
+//! and real-time set-up, the deadline monitor, the iceoryx2 wiring, and the run report.
 
+pub mod clock;
+pub mod contract;
+pub mod ipc;
+pub mod monitor;
 pub mod report;
 pub mod scenario;
 pub mod svg;

@@ -1,0 +1,200 @@
+//! Clocks and real-time set-up: CLOCK_MONOTONIC time, absolute-deadline periodic wake-ups
+//! (`clock_nanosleep(TIMER_ABSTIME)`, optional spin tail), SCHED_FIFO, CPU pinning, mlockall
+//! and timer slack, each degrading with one clear warning when the privilege is missing.
+
+use std::fmt;
+
+/// CLOCK_MONOTONIC in nanoseconds.
+#[inline]
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes a timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until CLOCK_MONOTONIC reaches `t_ns` (absolute), restarting after signals.
+#[inline]
+pub fn sleep_until(t_ns: u64) {
+    let ts = libc::timespec { tv_sec: (t_ns / 1_000_000_000) as libc::time_t, tv_nsec: (t_ns % 1_000_000_000) as libc::c_long };
+    loop {
+        // SAFETY: a valid timespec; no remaining-time output with TIMER_ABSTIME.
+        let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        if r != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// How a process waits for its inputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Strategy {
+    /// Block on the iceoryx2 listener (futex/socket wake-up). The default: with three
+    /// processes on two cores, spinning starves someone.
+    Event,
+    /// Busy-poll the subscriber.
+    Spin,
+    /// Poll for `spin_ns`, then block.
+    Hybrid { spin_ns: u64 },
+}
+
+impl Strategy {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "event" => Ok(Strategy::Event),
+            "spin" => Ok(Strategy::Spin),
+            "hybrid" => Ok(Strategy::Hybrid { spin_ns: 50_000 }),
+            other => Err(format!("`{other}` is not a strategy: use event, spin or hybrid")),
+        }
+    }
+}
+
+impl fmt::Display for Strategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Strategy::Event => write!(f, "event"),
+            Strategy::Spin => write!(f, "spin"),
+            Strategy::Hybrid { .. } => write!(f, "hybrid"),
+        }
+    }
+}
+
+/// What real-time set-up a process asks for.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RtRequest {
+    /// SCHED_FIFO priority (1–99); None keeps SCHED_OTHER.
+    pub priority: Option<u8>,
+    /// Pin to this CPU.
+    pub cpu: Option<usize>,
+    pub lock_memory: bool,
+}
+
+/// What the set-up achieved; every step that failed left a warning.
+#[derive(Clone, Debug, Default)]
+pub struct RtReport {
+    pub fifo: bool,
+    pub pinned: bool,
+    pub memory_locked: bool,
+    pub timer_slack_ns: Option<u64>,
+    pub warnings: Vec<String>,
+}
+
+/// Applies the request to the calling thread. Never fails: each step that cannot be done
+/// (not root and no CAP_SYS_NICE, no such CPU, RLIMIT_MEMLOCK too small) becomes one warning.
+pub fn setup_realtime(req: &RtRequest) -> RtReport {
+    let mut rep = RtReport::default();
+    // Timer slack 1 ns: the kernel must not coalesce our wake-ups.
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes an unsigned long.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } == 0 {
+        rep.timer_slack_ns = Some(1);
+    } else {
+        rep.warnings.push(format!("timer slack not set: {}", std::io::Error::last_os_error()));
+    }
+    if req.lock_memory {
+        // SAFETY: mlockall has no memory-safety preconditions.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+            rep.memory_locked = true;
+        } else {
+            rep.warnings.push(format!(
+                "mlockall failed ({}): pages may fault in the loop; run as root or raise RLIMIT_MEMLOCK",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(cpu) = req.cpu {
+        let ids = core_affinity::get_core_ids().unwrap_or_default();
+        match ids.into_iter().find(|c| c.id == cpu) {
+            Some(id) if core_affinity::set_for_current(id) => rep.pinned = true,
+            Some(_) => rep.warnings.push(format!("could not pin to CPU {cpu}")),
+            None => rep.warnings.push(format!("CPU {cpu} does not exist here; not pinned")),
+        }
+    }
+    if let Some(p) = req.priority {
+        use thread_priority::{RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy};
+        let value = ThreadPriorityValue::try_from(p.clamp(1, 99));
+        let result = match value {
+            Ok(v) => thread_priority::set_thread_priority_and_policy(
+                thread_priority::thread_native_id(),
+                ThreadPriority::Crossplatform(v),
+                ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+            )
+            .map_err(|e| format!("{e:?}")),
+            Err(e) => Err(e.to_string()),
+        };
+        match result {
+            Ok(()) => rep.fifo = true,
+            Err(e) => rep.warnings.push(format!(
+                "SCHED_FIFO priority {p} not set ({e}): running under SCHED_OTHER; run as root or grant CAP_SYS_NICE"
+            )),
+        }
+    }
+    rep
+}
+
+/// A periodic clock on absolute deadlines: tick k is due at `start + k·period`.
+#[derive(Clone, Copy, Debug)]
+pub struct PeriodicClock {
+    start_ns: u64,
+    period_ns: u64,
+    /// Sleep until this long before the deadline, then spin the rest (0: no spin tail).
+    spin_tail_ns: u64,
+}
+
+impl PeriodicClock {
+    pub fn new(start_ns: u64, period_ns: u64, spin_tail_ns: u64) -> Self {
+        Self { start_ns, period_ns, spin_tail_ns }
+    }
+
+    pub fn deadline(&self, k: u64) -> u64 {
+        self.start_ns + k * self.period_ns
+    }
+
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// Waits for tick k's deadline and returns the wake-up lateness (ns, ≥ 0).
+    #[inline]
+    pub fn wait(&self, k: u64) -> u64 {
+        let t = self.deadline(k);
+        if self.spin_tail_ns > 0 {
+            sleep_until(t.saturating_sub(self.spin_tail_ns));
+            while now_ns() < t {
+                std::hint::spin_loop();
+            }
+        } else {
+            sleep_until(t);
+        }
+        now_ns().saturating_sub(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strategies_parse_and_bad_names_are_refused() {
+        assert_eq!(Strategy::parse("event"), Ok(Strategy::Event));
+        assert_eq!(Strategy::parse("spin"), Ok(Strategy::Spin));
+        assert!(matches!(Strategy::parse("hybrid"), Ok(Strategy::Hybrid { .. })));
+        assert!(Strategy::parse("poll").unwrap_err().contains("`poll`"));
+    }
+
+    #[test]
+    fn sleeping_until_a_deadline_does_not_wake_early() {
+        let c = PeriodicClock::new(now_ns(), 200_000, 0);
+        for k in 1..20 {
+            c.wait(k);
+            assert!(now_ns() >= c.deadline(k));
+        }
+    }
+
+    #[test]
+    fn an_unprivileged_request_degrades_with_warnings_not_errors() {
+        // A CPU that does not exist is a warning, and the call returns.
+        let r = setup_realtime(&RtRequest { priority: None, cpu: Some(10_000), lock_memory: false });
+        assert!(!r.pinned);
+        assert!(r.warnings.iter().any(|w| w.contains("CPU 10000")));
+    }
+}

@@ -1,0 +1,275 @@
+//! The sample contract between the processes: fixed-size, `#[repr(C)]`, zero-copy samples,
+//! each with a versioned type name, a sequence number and a CLOCK_MONOTONIC publish time.
+//! Defined once, here; any client that mirrors these layouts (same type names, sizes and
+//! alignments) and uses iceoryx2 0.10 can take part (see `examples/python/`).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped whenever a layout changes; part of every type name.
+pub const CONTRACT_VERSION: u32 = 1;
+
+/// Capacity of a camera frame.
+pub const MAX_FEATURES: usize = 16;
+
+/// `JointState.flags` bits.
+pub mod flags {
+    /// The plant is in its safe stop (gravity compensation plus joint damping).
+    pub const SAFE_STOP: u32 = 1 << 0;
+    /// A commanded torque was clipped to its limit in the last period.
+    pub const TORQUE_SATURATED: u32 = 1 << 1;
+    /// A joint is outside its limits.
+    pub const JOINT_LIMIT: u32 = 1 << 2;
+    /// The last torque command was not finite and was refused.
+    pub const TORQUE_REJECTED: u32 = 1 << 3;
+    /// The torque for the last tick missed its deadline; the previous one was held.
+    pub const TORQUE_MISSED: u32 = 1 << 4;
+    /// The last state of the run: no further ticks follow.
+    pub const FINAL: u32 = 1 << 5;
+    /// The dynamics could not be evaluated; the state was held.
+    pub const INTEGRATION_FAILED: u32 = 1 << 6;
+}
+
+/// Plant → everyone, every tick: the joint state at t_k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::JointState::v1")]
+pub struct JointState {
+    /// The tick k.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC time of publication (ns).
+    pub publish_ns: u64,
+    /// t_k = k h (ns since the start of the run).
+    pub t_ns: u64,
+    /// Joint angles (rad) and rates (rad/s), DH convention of puma560.md.
+    pub q: [f64; 6],
+    pub qd: [f64; 6],
+    /// The torque applied over [t_{k−1}, t_k] (N m); for the free camera its body velocity.
+    pub applied: [f64; 6],
+    /// [`flags`] bits.
+    pub flags: u32,
+    pub _reserved: u32,
+}
+
+/// Plant → observer, at the camera's rate: one frame's image features.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::CameraFrame::v1")]
+pub struct CameraFrame {
+    /// Capture counter; gaps are lost frames.
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// The tick and CLOCK_MONOTONIC time at which the image was taken.
+    pub capture_tick: u64,
+    pub capture_ns: u64,
+    /// Number of target points (the first `n` entries are meaningful).
+    pub n: u32,
+    pub _reserved: u32,
+    /// Per point: 0 visible, 1 behind the camera, 2 outside the image, 3 dropped.
+    pub visibility: [u8; MAX_FEATURES],
+    /// Pixel coordinates (u, v) per point.
+    pub features: [[f64; 2]; MAX_FEATURES],
+}
+
+impl Default for CameraFrame {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            publish_ns: 0,
+            capture_tick: 0,
+            capture_ns: 0,
+            n: 0,
+            _reserved: 0,
+            visibility: [0; MAX_FEATURES],
+            features: [[0.0; 2]; MAX_FEATURES],
+        }
+    }
+}
+
+/// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::PoseEstimate::v1")]
+pub struct PoseEstimate {
+    /// The tick k this estimate is for.
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// p̄ (m) and R̄ (row-major), the target in the camera frame.
+    pub p: [f64; 3],
+    pub r: [f64; 9],
+    /// u_e = K_e y, held since the last accepted frame.
+    pub u_e: [f64; 6],
+    /// The last accepted frame's sequence number, −1 before the first.
+    pub frame_seq: i64,
+    /// Its capture time (ns), 0 before the first.
+    pub frame_capture_ns: u64,
+    /// Frames accepted and rejected so far.
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+}
+
+/// Controller → plant, every tick: the command that answers JointState `seq`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::TorqueCommand::v1")]
+pub struct TorqueCommand {
+    /// The tick k this answers.
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// Joint torques (N m); for the free camera, its body velocity [v; ω].
+    pub tau: [f64; 6],
+    /// 0 track, 1 hold (singular J_b), 2 hold (invalid input), 3 hold (stale estimate).
+    pub mode: u32,
+    pub _reserved: u32,
+}
+
+/// Controller → recorder, every tick: the robust law's internals.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::ControllerTelemetry::v1")]
+pub struct ControllerTelemetry {
+    pub seq: u64,
+    pub publish_ns: u64,
+    pub u_c: [f64; 6],
+    pub e_c: [f64; 6],
+    pub xi: [f64; 6],
+    pub qd_r: [f64; 6],
+    pub qdd_r: [f64; 6],
+    /// u_s of eq. (44), 72 components.
+    pub u_s: [f64; 72],
+    pub jacobian_condition: f64,
+    /// Time from JointState k's publication to this sample (ns), and the step's compute time.
+    pub latency_ns: u64,
+    pub compute_ns: u64,
+    pub mode: u32,
+    pub saturated: u32,
+}
+
+impl Default for ControllerTelemetry {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            publish_ns: 0,
+            u_c: [0.0; 6],
+            e_c: [0.0; 6],
+            xi: [0.0; 6],
+            qd_r: [0.0; 6],
+            qdd_r: [0.0; 6],
+            u_s: [0.0; 72],
+            jacobian_condition: 0.0,
+            latency_ns: 0,
+            compute_ns: 0,
+            mode: 0,
+            saturated: 0,
+        }
+    }
+}
+
+/// Plant → recorder only, every tick: what no other process can measure.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::GroundTruth::v1")]
+pub struct GroundTruth {
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// The true g_co (target in the camera frame) and g_wc (camera in the world).
+    pub p_co: [f64; 3],
+    pub r_co: [f64; 9],
+    pub p_wc: [f64; 3],
+    pub r_wc: [f64; 9],
+}
+
+/// Executive → nodes: start and stop.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::RunControl::v1")]
+pub struct RunControl {
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// [`command`] value.
+    pub command: u32,
+    pub _reserved: u32,
+    /// For START: the CLOCK_MONOTONIC time of tick 0.
+    pub start_ns: u64,
+}
+
+/// [`RunControl::command`] values.
+pub mod command {
+    pub const START: u32 = 1;
+    /// Orderly stop: controller first, plant to its safe stop, everyone flushes.
+    pub const STOP: u32 = 2;
+}
+
+/// Nodes → executive, a few times a second: liveness and progress.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::NodeStatus::v1")]
+pub struct NodeStatus {
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// [`role`] value.
+    pub role: u32,
+    /// [`state`] value.
+    pub state: u32,
+    /// The last tick processed.
+    pub tick: u64,
+    /// Deadline misses so far (the node's own paths).
+    pub misses: u64,
+    pub pid: u32,
+    pub contract_version: u32,
+}
+
+pub mod role {
+    pub const PLANT: u32 = 1;
+    pub const OBSERVER: u32 = 2;
+    pub const CONTROLLER: u32 = 3;
+    pub fn name(r: u32) -> &'static str {
+        match r {
+            PLANT => "plant",
+            OBSERVER => "observer",
+            CONTROLLER => "controller",
+            _ => "unknown",
+        }
+    }
+}
+
+pub mod state {
+    /// Ports created and connected; waiting for START.
+    pub const READY: u32 = 1;
+    pub const RUNNING: u32 = 2;
+    /// Finished and flushed; about to exit.
+    pub const DONE: u32 = 3;
+    pub const FAILED: u32 = 4;
+}
+
+/// Service names of a run (the run's own iceoryx2 prefix and root keep runs apart).
+pub mod services {
+    pub const JOINT_STATE: &str = "vfx/joint_state";
+    pub const CAMERA_FRAME: &str = "vfx/camera_frame";
+    pub const POSE_ESTIMATE: &str = "vfx/pose_estimate";
+    pub const TORQUE_COMMAND: &str = "vfx/torque_command";
+    pub const CONTROLLER_TELEMETRY: &str = "vfx/controller_telemetry";
+    pub const GROUND_TRUTH: &str = "vfx/ground_truth";
+    pub const RUN_CONTROL: &str = "vfx/run_control";
+    pub const NODE_STATUS: &str = "vfx/node_status";
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, size_of};
+
+    /// The layouts an external client mirrors: a change here must bump CONTRACT_VERSION and
+    /// the type names, and update `examples/python/vfx_samples.py`.
+    #[test]
+    fn layouts_are_fixed() {
+        assert_eq!(size_of::<JointState>(), 24 + 18 * 8 + 8);
+        assert_eq!(size_of::<CameraFrame>(), 40 + 16 + 256);
+        assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32);
+        assert_eq!(size_of::<TorqueCommand>(), 16 + 48 + 8);
+        assert_eq!(size_of::<GroundTruth>(), 16 + 24 * 8);
+        for a in [align_of::<JointState>(), align_of::<CameraFrame>(), align_of::<TorqueCommand>()] {
+            assert_eq!(a, 8);
+        }
+        assert_eq!(unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() }, "vfx::JointState::v1");
+    }
+}

@@ -1,0 +1,175 @@
+//! The deadline monitor: an HdrHistogram (ns) per path, a miss counted the moment it happens,
+//! and output in HdrHistogram's percentile-distribution format (`.hgrm`).
+
+use hdrhistogram::Histogram;
+use serde_json::{Value, json};
+use std::fmt::Write as _;
+
+/// Values above this (60 s) are clamped into the top bucket.
+const HIGHEST_NS: u64 = 60_000_000_000;
+
+/// One timed path: its histogram, its deadline and its misses.
+#[derive(Clone, Debug)]
+pub struct Path {
+    pub name: String,
+    /// None: measured, not enforced (compute times, wake-up lateness).
+    pub deadline_ns: Option<u64>,
+    hist: Histogram<u64>,
+    pub misses: u64,
+    /// Samples that could not be measured at all (the input never came) count as misses too.
+    pub lost: u64,
+}
+
+impl Path {
+    /// Allocates the histogram once (1 ns to 60 s, 3 significant digits); `record` never
+    /// allocates.
+    pub fn new(name: &str, deadline_ns: Option<u64>) -> Self {
+        let mut hist = Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("constant, valid bounds");
+        hist.auto(false);
+        Self { name: name.to_string(), deadline_ns, hist, misses: 0, lost: 0 }
+    }
+
+    /// Records one value; returns true when it missed the deadline.
+    #[inline]
+    pub fn record(&mut self, ns: u64) -> bool {
+        self.hist.saturating_record(ns.clamp(1, HIGHEST_NS));
+        let miss = self.deadline_ns.is_some_and(|d| ns > d);
+        if miss {
+            self.misses += 1;
+        }
+        miss
+    }
+
+    /// A sample that never arrived: a miss without a value.
+    #[inline]
+    pub fn record_lost(&mut self) {
+        self.lost += 1;
+        self.misses += 1;
+    }
+
+    pub fn samples(&self) -> u64 {
+        self.hist.len()
+    }
+
+    pub fn quantile(&self, q: f64) -> u64 {
+        if self.hist.is_empty() { 0 } else { self.hist.value_at_quantile(q) }
+    }
+
+    pub fn max(&self) -> u64 {
+        if self.hist.is_empty() { 0 } else { self.hist.max() }
+    }
+
+    pub fn histogram(&self) -> &Histogram<u64> {
+        &self.hist
+    }
+
+    /// `deadline_ns, samples, misses, p50_ns, p90_ns, p99_ns, p999_ns, max_ns` (and `lost`).
+    pub fn summary(&self) -> Value {
+        json!({
+            "deadline_ns": self.deadline_ns,
+            "samples": self.samples(),
+            "misses": self.misses,
+            "lost": self.lost,
+            "p50_ns": self.quantile(0.5),
+            "p90_ns": self.quantile(0.9),
+            "p99_ns": self.quantile(0.99),
+            "p999_ns": self.quantile(0.999),
+            "max_ns": self.max(),
+            "mean_ns": if self.hist.is_empty() { 0.0 } else { self.hist.mean() },
+        })
+    }
+
+    /// The percentile distribution in microseconds, as HdrHistogram's
+    /// `outputPercentileDistribution` writes it (5 ticks per half distance).
+    pub fn hgrm(&self) -> String {
+        hgrm(&self.hist, 1000.0)
+    }
+}
+
+/// HdrHistogram's percentile-distribution text for `h`, values divided by `scale`.
+pub fn hgrm(h: &Histogram<u64>, scale: f64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    if !h.is_empty() {
+        let mut total = 0u64;
+        for v in h.iter_quantiles(5) {
+            total += v.count_since_last_iteration();
+            let q = v.quantile_iterated_to();
+            let value = h.highest_equivalent(v.value_iterated_to()) as f64 / scale;
+            if q < 1.0 {
+                let _ = writeln!(s, "{value:12.3} {q:2.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+            } else {
+                let _ = writeln!(s, "{value:12.3} {q:2.12} {total:10}");
+            }
+        }
+    }
+    let (mean, sd, max) = if h.is_empty() { (0.0, 0.0, 0.0) } else { (h.mean() / scale, h.stdev() / scale, h.max() as f64 / scale) };
+    let _ = writeln!(s, "#[Mean    = {mean:12.3}, StdDeviation   = {sd:12.3}]");
+    let _ = writeln!(s, "#[Max     = {max:12.3}, Total count    = {:12}]", h.len());
+    let _ = writeln!(s, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values());
+    s
+}
+
+/// Reads back the (value, percentile, total count) rows of an `.hgrm` text.
+pub fn parse_hgrm(text: &str) -> Vec<(f64, f64, u64)> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#') && !l.trim_start().starts_with("Value"))
+        .filter_map(|l| {
+            let mut it = l.split_whitespace();
+            let v = it.next()?.parse().ok()?;
+            let p = it.next()?.parse().ok()?;
+            let c = it.next()?.parse().ok()?;
+            Some((v, p, c))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn misses_are_counted_as_they_happen() {
+        let mut p = Path::new("rt", Some(1000));
+        assert!(!p.record(999));
+        assert!(!p.record(1000));
+        assert!(p.record(1001));
+        p.record_lost();
+        assert_eq!(p.misses, 2);
+        assert_eq!(p.samples(), 3);
+    }
+
+    #[test]
+    fn percentiles_of_a_known_distribution() {
+        // 1..=10000 ns uniformly: p50 ≈ 5000, p99 ≈ 9900, max 10000, within 0.1 %.
+        let mut p = Path::new("u", None);
+        for v in 1..=10_000 {
+            p.record(v);
+        }
+        let near = |a: u64, b: u64| (a as f64 - b as f64).abs() <= 0.001 * b as f64 + 1.0;
+        assert!(near(p.quantile(0.5), 5000), "{}", p.quantile(0.5));
+        assert!(near(p.quantile(0.99), 9900), "{}", p.quantile(0.99));
+        assert!(near(p.max(), 10_000));
+    }
+
+    #[test]
+    fn hgrm_reads_back_with_monotone_rows_ending_at_the_total() {
+        let mut p = Path::new("u", None);
+        for v in [1000u64, 2000, 2000, 3000, 50_000] {
+            p.record(v);
+        }
+        let text = p.hgrm();
+        assert!(text.contains("#[Max     ="));
+        let rows = parse_hgrm(&text);
+        assert!(rows.len() > 3);
+        for w in rows.windows(2) {
+            assert!(w[1].0 >= w[0].0 && w[1].1 >= w[0].1 && w[1].2 >= w[0].2);
+        }
+        let last = rows.last().unwrap();
+        assert_eq!(last.2, 5);
+        assert!((last.1 - 1.0).abs() < 1e-12);
+        // 50 µs, the maximum, within the histogram's 3 significant digits.
+        assert!((last.0 - 50.0).abs() < 0.05, "{}", last.0);
+        assert!((rows[0].0 - 1.0).abs() < 0.001);
+    }
+}
