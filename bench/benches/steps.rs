@@ -35,7 +35,7 @@ fn steps(c: &mut Criterion) {
             capture_tick: f.capture_tick,
             features: &f.features,
         });
-        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &u_c, fi.as_ref());
+        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &u_c, fi.as_slice());
         let ci = ControllerInput {
             q: out.q,
             qd: out.qd,

@@ -35,7 +35,7 @@ pub fn run(s: &Scenario) -> SimRun {
             capture_tick: f.capture_tick,
             features: &f.features,
         });
-        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &last_u_c, input.as_ref());
+        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &last_u_c, input.as_slice());
         let (cmd, tel) = ctrl.on_tick(&ControllerInput {
             q: out.q,
             qd: out.qd,

@@ -7,7 +7,10 @@ use std::fmt;
 /// CLOCK_MONOTONIC in nanoseconds.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes a timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -16,10 +19,20 @@ pub fn now_ns() -> u64 {
 /// Sleeps until CLOCK_MONOTONIC reaches `t_ns` (absolute), restarting after signals.
 #[inline]
 pub fn sleep_until(t_ns: u64) {
-    let ts = libc::timespec { tv_sec: (t_ns / 1_000_000_000) as libc::time_t, tv_nsec: (t_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
     loop {
         // SAFETY: a valid timespec; no remaining-time output with TIMER_ABSTIME.
-        let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if r != libc::EINTR {
             return;
         }
@@ -44,7 +57,9 @@ impl Strategy {
             "event" => Ok(Strategy::Event),
             "spin" => Ok(Strategy::Spin),
             "hybrid" => Ok(Strategy::Hybrid { spin_ns: 50_000 }),
-            other => Err(format!("`{other}` is not a strategy: use event, spin or hybrid")),
+            other => Err(format!(
+                "`{other}` is not a strategy: use event, spin or hybrid"
+            )),
         }
     }
 }
@@ -88,7 +103,10 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
     if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } == 0 {
         rep.timer_slack_ns = Some(1);
     } else {
-        rep.warnings.push(format!("timer slack not set: {}", std::io::Error::last_os_error()));
+        rep.warnings.push(format!(
+            "timer slack not set: {}",
+            std::io::Error::last_os_error()
+        ));
     }
     if req.lock_memory {
         // SAFETY: mlockall has no memory-safety preconditions.
@@ -106,11 +124,15 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
         match ids.into_iter().find(|c| c.id == cpu) {
             Some(id) if core_affinity::set_for_current(id) => rep.pinned = true,
             Some(_) => rep.warnings.push(format!("could not pin to CPU {cpu}")),
-            None => rep.warnings.push(format!("CPU {cpu} does not exist here; not pinned")),
+            None => rep
+                .warnings
+                .push(format!("CPU {cpu} does not exist here; not pinned")),
         }
     }
     if let Some(p) = req.priority {
-        use thread_priority::{RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy};
+        use thread_priority::{
+            RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+        };
         let value = ThreadPriorityValue::try_from(p.clamp(1, 99));
         let result = match value {
             Ok(v) => thread_priority::set_thread_priority_and_policy(
@@ -142,7 +164,11 @@ pub struct PeriodicClock {
 
 impl PeriodicClock {
     pub fn new(start_ns: u64, period_ns: u64, spin_tail_ns: u64) -> Self {
-        Self { start_ns, period_ns, spin_tail_ns }
+        Self {
+            start_ns,
+            period_ns,
+            spin_tail_ns,
+        }
     }
 
     pub fn deadline(&self, k: u64) -> u64 {
@@ -177,7 +203,10 @@ mod tests {
     fn strategies_parse_and_bad_names_are_refused() {
         assert_eq!(Strategy::parse("event"), Ok(Strategy::Event));
         assert_eq!(Strategy::parse("spin"), Ok(Strategy::Spin));
-        assert!(matches!(Strategy::parse("hybrid"), Ok(Strategy::Hybrid { .. })));
+        assert!(matches!(
+            Strategy::parse("hybrid"),
+            Ok(Strategy::Hybrid { .. })
+        ));
         assert!(Strategy::parse("poll").unwrap_err().contains("`poll`"));
     }
 
@@ -193,7 +222,11 @@ mod tests {
     #[test]
     fn an_unprivileged_request_degrades_with_warnings_not_errors() {
         // A CPU that does not exist is a warning, and the call returns.
-        let r = setup_realtime(&RtRequest { priority: None, cpu: Some(10_000), lock_memory: false });
+        let r = setup_realtime(&RtRequest {
+            priority: None,
+            cpu: Some(10_000),
+            lock_memory: false,
+        });
         assert!(!r.pinned);
         assert!(r.warnings.iter().any(|w| w.contains("CPU 10000")));
     }

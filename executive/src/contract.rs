@@ -253,6 +253,76 @@ pub mod services {
     pub const NODE_STATUS: &str = "vfx/node_status";
 }
 
+// Conversions between the samples and the model's types: exact copies of the f64 values, so a
+// lockstep run over iceoryx2 computes bit for bit what the in-process run computes.
+
+use model::camera::{Features, Visibility};
+use model::se3::RigidMotion;
+use nalgebra::{Matrix3, Vector2, Vector3};
+
+/// (p, R) from a position and a row-major rotation.
+pub fn motion(p: &[f64; 3], r: &[f64; 9]) -> RigidMotion {
+    RigidMotion::new(Vector3::from(*p), Matrix3::from_row_slice(r))
+}
+
+/// A rigid motion as a position and a row-major rotation.
+pub fn motion_arrays(g: &RigidMotion) -> ([f64; 3], [f64; 9]) {
+    let mut r = [0.0; 9];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[3 * i + j] = g.r[(i, j)];
+        }
+    }
+    ([g.p.x, g.p.y, g.p.z], r)
+}
+
+fn visibility_code(v: Visibility) -> u8 {
+    match v {
+        Visibility::Visible => 0,
+        Visibility::BehindCamera => 1,
+        Visibility::OutsideImage => 2,
+        Visibility::Dropped => 3,
+    }
+}
+
+fn visibility(c: u8) -> Visibility {
+    match c {
+        0 => Visibility::Visible,
+        1 => Visibility::BehindCamera,
+        2 => Visibility::OutsideImage,
+        // Unknown codes are not trusted.
+        _ => Visibility::Dropped,
+    }
+}
+
+impl CameraFrame {
+    pub fn from_features(f: &Features) -> Self {
+        let mut out = CameraFrame {
+            n: f.n.min(MAX_FEATURES) as u32,
+            ..Default::default()
+        };
+        for i in 0..out.n as usize {
+            out.features[i] = [f.f[i].x, f.f[i].y];
+            out.visibility[i] = visibility_code(f.visibility[i]);
+        }
+        out
+    }
+
+    pub fn to_features(&self) -> Features {
+        let n = (self.n as usize).min(MAX_FEATURES);
+        let mut f = Features {
+            n,
+            f: [Vector2::zeros(); MAX_FEATURES],
+            visibility: [Visibility::Dropped; MAX_FEATURES],
+        };
+        for i in 0..n {
+            f.f[i] = Vector2::new(self.features[i][0], self.features[i][1]);
+            f.visibility[i] = visibility(self.visibility[i]);
+        }
+        f
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -267,9 +337,16 @@ mod tests {
         assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32);
         assert_eq!(size_of::<TorqueCommand>(), 16 + 48 + 8);
         assert_eq!(size_of::<GroundTruth>(), 16 + 24 * 8);
-        for a in [align_of::<JointState>(), align_of::<CameraFrame>(), align_of::<TorqueCommand>()] {
+        for a in [
+            align_of::<JointState>(),
+            align_of::<CameraFrame>(),
+            align_of::<TorqueCommand>(),
+        ] {
             assert_eq!(a, 8);
         }
-        assert_eq!(unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() }, "vfx::JointState::v1");
+        assert_eq!(
+            unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "vfx::JointState::v1"
+        );
     }
 }

@@ -33,8 +33,15 @@ pub struct RunId(String);
 impl RunId {
     /// 1 to 24 characters of `[a-z0-9_]`.
     pub fn new(s: &str) -> Result<Self, String> {
-        if s.is_empty() || s.len() > 24 || !s.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_') {
-            return Err(format!("run id `{s}` must be 1 to 24 characters of a-z, 0-9 and _"));
+        if s.is_empty()
+            || s.len() > 24
+            || !s
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
+        {
+            return Err(format!(
+                "run id `{s}` must be 1 to 24 characters of a-z, 0-9 and _"
+            ));
         }
         Ok(Self(s.to_string()))
     }
@@ -62,7 +69,8 @@ impl RunId {
     pub fn config(&self) -> Result<Config, IpcError> {
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix().as_bytes()).map_err(e("prefix"))?;
-        c.global.set_root_path(&Path::new(self.root_path().as_bytes()).map_err(e("root path"))?);
+        c.global
+            .set_root_path(&Path::new(self.root_path().as_bytes()).map_err(e("root path"))?);
         Ok(c)
     }
 
@@ -152,10 +160,17 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     IpcError,
 > {
     let sn = service_name(name)?;
+    // The status topic has one publisher per process; every other topic one (two while a
+    // restarted process replaces a dead one).
+    let max_publishers = if name == crate::contract::services::NODE_STATUS {
+        8
+    } else {
+        MAX_PUBLISHERS
+    };
     let data = node
         .service_builder(&sn)
         .publish_subscribe::<T>()
-        .max_publishers(MAX_PUBLISHERS)
+        .max_publishers(max_publishers)
         .max_subscribers(MAX_SUBSCRIBERS)
         .subscriber_max_buffer_size(RECORDER_BUFFER)
         .subscriber_max_borrowed_samples(2)
@@ -166,7 +181,7 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     let event = node
         .service_builder(&sn)
         .event()
-        .max_notifiers(MAX_PUBLISHERS + 2)
+        .max_notifiers(max_publishers + 2)
         .max_listeners(MAX_SUBSCRIBERS + 2)
         .open_or_create()
         .map_err(|err| IpcError(format!("opening the event service {name}: {err:?}")))?;
@@ -176,9 +191,20 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     pub fn create(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
         let (data, event) = open::<T>(node, name)?;
-        let data = data.publisher_builder().max_loaned_samples(2).create().map_err(e("creating a publisher"))?;
-        let notifier = event.notifier_builder().create().map_err(e("creating a notifier"))?;
-        Ok(Self { data, notifier, sent: 0 })
+        let data = data
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|err| IpcError(format!("creating a publisher on {name}: {err:?}")))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|err| IpcError(format!("creating a notifier on {name}: {err:?}")))?;
+        Ok(Self {
+            data,
+            notifier,
+            sent: 0,
+        })
     }
 
     /// Copies `value` into a loaned sample, sends it and wakes the listeners.
@@ -193,7 +219,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     }
 
     pub fn update_connections(&self) -> Result<(), IpcError> {
-        self.data.update_connections().map_err(e("update_connections"))
+        self.data
+            .update_connections()
+            .map_err(e("update_connections"))
     }
 }
 
@@ -213,9 +241,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
             .create()
-            .map_err(e("creating a subscriber"))?;
-        let listener = event.listener_builder().create().map_err(e("creating a listener"))?;
-        Ok(Self { data, listener, service })
+            .map_err(|err| IpcError(format!("creating a subscriber on {name}: {err:?}")))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|err| IpcError(format!("creating a listener on {name}: {err:?}")))?;
+        Ok(Self {
+            data,
+            listener,
+            service,
+        })
     }
 
     /// The next sample, if any.
@@ -242,7 +277,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     }
 
     pub fn update_connections(&self) -> Result<(), IpcError> {
-        self.data.update_connections().map_err(e("update_connections"))
+        self.data
+            .update_connections()
+            .map_err(e("update_connections"))
     }
 
     /// Waits until a sample is there or CLOCK_MONOTONIC reaches `until_ns`, with the

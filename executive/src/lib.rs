@@ -5,6 +5,7 @@ pub mod clock;
 pub mod contract;
 pub mod ipc;
 pub mod monitor;
+pub mod node;
 pub mod report;
 pub mod scenario;
 pub mod svg;

@@ -24,9 +24,16 @@ impl Path {
     /// Allocates the histogram once (1 ns to 60 s, 3 significant digits); `record` never
     /// allocates.
     pub fn new(name: &str, deadline_ns: Option<u64>) -> Self {
-        let mut hist = Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("constant, valid bounds");
+        let mut hist =
+            Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("constant, valid bounds");
         hist.auto(false);
-        Self { name: name.to_string(), deadline_ns, hist, misses: 0, lost: 0 }
+        Self {
+            name: name.to_string(),
+            deadline_ns,
+            hist,
+            misses: 0,
+            lost: 0,
+        }
     }
 
     /// Records one value; returns true when it missed the deadline.
@@ -52,11 +59,19 @@ impl Path {
     }
 
     pub fn quantile(&self, q: f64) -> u64 {
-        if self.hist.is_empty() { 0 } else { self.hist.value_at_quantile(q) }
+        if self.hist.is_empty() {
+            0
+        } else {
+            self.hist.value_at_quantile(q)
+        }
     }
 
     pub fn max(&self) -> u64 {
-        if self.hist.is_empty() { 0 } else { self.hist.max() }
+        if self.hist.is_empty() {
+            0
+        } else {
+            self.hist.max()
+        }
     }
 
     pub fn histogram(&self) -> &Histogram<u64> {
@@ -89,7 +104,11 @@ impl Path {
 /// HdrHistogram's percentile-distribution text for `h`, values divided by `scale`.
 pub fn hgrm(h: &Histogram<u64>, scale: f64) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let _ = writeln!(
+        s,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    );
     if !h.is_empty() {
         let mut total = 0u64;
         for v in h.iter_quantiles(5) {
@@ -97,23 +116,42 @@ pub fn hgrm(h: &Histogram<u64>, scale: f64) -> String {
             let q = v.quantile_iterated_to();
             let value = h.highest_equivalent(v.value_iterated_to()) as f64 / scale;
             if q < 1.0 {
-                let _ = writeln!(s, "{value:12.3} {q:2.12} {total:10} {:14.2}", 1.0 / (1.0 - q));
+                let _ = writeln!(
+                    s,
+                    "{value:12.3} {q:2.12} {total:10} {:14.2}",
+                    1.0 / (1.0 - q)
+                );
             } else {
                 let _ = writeln!(s, "{value:12.3} {q:2.12} {total:10}");
             }
         }
     }
-    let (mean, sd, max) = if h.is_empty() { (0.0, 0.0, 0.0) } else { (h.mean() / scale, h.stdev() / scale, h.max() as f64 / scale) };
+    let (mean, sd, max) = if h.is_empty() {
+        (0.0, 0.0, 0.0)
+    } else {
+        (h.mean() / scale, h.stdev() / scale, h.max() as f64 / scale)
+    };
     let _ = writeln!(s, "#[Mean    = {mean:12.3}, StdDeviation   = {sd:12.3}]");
-    let _ = writeln!(s, "#[Max     = {max:12.3}, Total count    = {:12}]", h.len());
-    let _ = writeln!(s, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values());
+    let _ = writeln!(
+        s,
+        "#[Max     = {max:12.3}, Total count    = {:12}]",
+        h.len()
+    );
+    let _ = writeln!(
+        s,
+        "#[Buckets = {:12}, SubBuckets     = {:12}]",
+        h.buckets(),
+        h.distinct_values()
+    );
     s
 }
 
 /// Reads back the (value, percentile, total count) rows of an `.hgrm` text.
 pub fn parse_hgrm(text: &str) -> Vec<(f64, f64, u64)> {
     text.lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with('#') && !l.trim_start().starts_with("Value"))
+        .filter(|l| {
+            !l.trim().is_empty() && !l.starts_with('#') && !l.trim_start().starts_with("Value")
+        })
         .filter_map(|l| {
             let mut it = l.split_whitespace();
             let v = it.next()?.parse().ok()?;

@@ -271,6 +271,10 @@ pub struct DeadlineSpec {
     /// Camera capture → PoseEstimate published.
     #[serde(default = "default_vision_deadline")]
     pub vision_us: u32,
+    /// The controller holds (gravity compensation and damping) when its newest estimate is
+    /// older than this.
+    #[serde(default = "default_estimate_deadline")]
+    pub estimate_us: u32,
     /// Consecutive torque misses after which the plant enters its safe stop.
     #[serde(default = "default_safe_stop")]
     pub safe_stop_after: u32,
@@ -285,6 +289,9 @@ fn default_torque_deadline() -> u32 {
 fn default_vision_deadline() -> u32 {
     40_000
 }
+fn default_estimate_deadline() -> u32 {
+    5_000
+}
 fn default_safe_stop() -> u32 {
     20
 }
@@ -295,6 +302,7 @@ fn default_deadlines() -> DeadlineSpec {
     DeadlineSpec {
         torque_us: default_torque_deadline(),
         vision_us: default_vision_deadline(),
+        estimate_us: default_estimate_deadline(),
         safe_stop_after: default_safe_stop(),
         miss_budget: default_miss_budget(),
     }
@@ -604,6 +612,9 @@ impl Scenario {
         }
         if d.vision_us == 0 {
             return Err(err("deadlines.vision_us", "must be positive"));
+        }
+        if d.estimate_us == 0 {
+            return Err(err("deadlines.estimate_us", "must be positive"));
         }
         if d.safe_stop_after == 0 {
             return Err(err("deadlines.safe_stop_after", "must be at least 1"));

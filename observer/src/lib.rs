@@ -406,15 +406,17 @@ impl ObserverNode {
     }
 
     /// Tick k: propagate from k−1 (for k > 0) with the velocity of [`interval_velocity`],
-    /// then correct from the frame if one arrived. `commanded_prev` is the u_c of tick k−1.
+    /// then correct from the frames that arrived (normally none or one), in order.
+    /// `commanded_prev` is the u_c of tick k−1. Returns the estimate and how many of the
+    /// frames were accepted.
     pub fn on_tick(
         &mut self,
         tick: u64,
         q: &model::robot::JointVector,
         qd: &model::robot::JointVector,
         commanded_prev: &Vector6<f64>,
-        frame: Option<&FrameInput<'_>>,
-    ) -> (Estimate, Option<Result<Measurement, Rejection>>) {
+        frames: &[FrameInput<'_>],
+    ) -> (Estimate, usize) {
         let measured = self.measured_velocity(q, qd);
         let input = if self.nominal.is_some() {
             self.observer.config().velocity_input
@@ -426,7 +428,10 @@ impl ObserverNode {
             self.observer.propagate(&u);
         }
         self.prev_measured = measured;
-        let result = frame.map(|f| self.observer.correct(f));
-        (self.observer.estimate(), result)
+        let accepted = frames
+            .iter()
+            .filter(|f| self.observer.correct(f).is_ok())
+            .count();
+        (self.observer.estimate(), accepted)
     }
 }

@@ -29,11 +29,23 @@ pub struct PlantFlags {
 }
 
 impl PlantFlags {
+    /// As `JointState.flags` bits ([`executive::contract::flags`]).
     pub fn bits(&self) -> u32 {
-        u32::from(self.torque_saturated)
-            | u32::from(self.joint_limit) << 1
-            | u32::from(self.torque_rejected) << 2
-            | u32::from(self.integration_failed) << 3
+        use executive::contract::flags;
+        let mut b = 0;
+        if self.torque_saturated {
+            b |= flags::TORQUE_SATURATED;
+        }
+        if self.joint_limit {
+            b |= flags::JOINT_LIMIT;
+        }
+        if self.torque_rejected {
+            b |= flags::TORQUE_REJECTED;
+        }
+        if self.integration_failed {
+            b |= flags::INTEGRATION_FAILED;
+        }
+        b
     }
 }
 

@@ -1,0 +1,293 @@
+//! The plant process: owns the 1 kHz clock, publishes the joint state, camera frames and the
+//! ground truth, applies the torque that answered each tick if it came in time and otherwise
+//! holds the previous one; after too many consecutive misses it enters its safe stop.
+
+use clap::Parser;
+use executive::clock::{self, PeriodicClock};
+use executive::contract::{
+    self, CameraFrame, GroundTruth, JointState, TorqueCommand, flags, role, services, state,
+};
+use executive::ipc::{Publisher, Subscriber, Wait};
+use executive::monitor::Path;
+use executive::node::{self, Control, Mode, NodeArgs};
+use model::robot::JointVector;
+use nalgebra::Vector6;
+use plant::PlantNode;
+use plant::node::Body;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "plant",
+    about = "The robot and its eye-in-hand camera (hardware-in-the-loop stand-in)"
+)]
+struct Cli {
+    #[command(flatten)]
+    args: NodeArgs,
+}
+
+/// How long lockstep waits for a torque before it decides the controller is gone.
+const LOCKSTEP_TIMEOUT_NS: u64 = 10_000_000_000;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    node::install_signal_handlers();
+    match run(&cli.args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("plant: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &NodeArgs) -> Result<ExitCode, String> {
+    let s = args.load_scenario()?;
+    let run = args.run()?;
+    let node = node::node(&run, "plant")?;
+    let ipc = |e: executive::ipc::IpcError| format!("plant: {e}");
+    let mut js_pub = Publisher::<JointState>::create(&node, services::JOINT_STATE).map_err(ipc)?;
+    let mut frame_pub =
+        Publisher::<CameraFrame>::create(&node, services::CAMERA_FRAME).map_err(ipc)?;
+    let mut gt_pub =
+        Publisher::<GroundTruth>::create(&node, services::GROUND_TRUTH).map_err(ipc)?;
+    let torque_sub =
+        Subscriber::<TorqueCommand>::create(&node, services::TORQUE_COMMAND, 4).map_err(ipc)?;
+    let mut control = Control::new(&node, role::PLANT).map_err(ipc)?;
+
+    let mut plant = PlantNode::from_scenario(&s);
+    let period_ns = (s.period_s * 1e9).round() as u64;
+    let torque_deadline_ns = u64::from(s.spec.deadlines.torque_us) * 1000;
+    let safe_stop_after = u64::from(s.spec.deadlines.safe_stop_after);
+    let hold_damping = JointVector::from_column_slice(&s.spec.controller.hold_damping);
+    let mut round_trip = Path::new("torque_round_trip", Some(torque_deadline_ns));
+    let mut lateness = Path::new("plant_wakeup_lateness", None);
+    let mut compute = Path::new("plant_step", None);
+    // Capture times of recent ticks, for frames published after the camera's latency.
+    let ring = s.latency_ticks() as usize
+        + (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize
+        + 2;
+    let mut tick_ns = vec![0u64; ring];
+
+    // Ready: ports made; wait for the controller's torque publisher and for START.
+    let start_ns = loop {
+        control.update_connections().map_err(ipc)?;
+        for p in [
+            js_pub.update_connections(),
+            frame_pub.update_connections(),
+            gt_pub.update_connections(),
+        ] {
+            p.map_err(ipc)?;
+        }
+        torque_sub.update_connections().map_err(ipc)?;
+        control.ready().map_err(ipc)?;
+        if let Some(t) = control.poll().map_err(ipc)? {
+            break t.max(clock::now_ns());
+        }
+        if control.stop {
+            return Ok(ExitCode::SUCCESS);
+        }
+        if args.autostart && torque_sub.publishers() > 0 {
+            // Give the observer and controller a moment to connect to our topics.
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            break clock::now_ns();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    let rt = args.setup_realtime("plant");
+    let clk = PeriodicClock::new(start_ns, period_ns, 0);
+    if args.mode == Mode::Realtime {
+        clk.wait(0);
+    }
+    control.status(state::RUNNING, 0, 0).map_err(ipc)?;
+
+    let ticks = s.ticks;
+    let mut tau = Vector6::zeros();
+    let mut consecutive = 0u64;
+    let mut safe_stop = false;
+    let mut missed_last = false;
+    let mut k = 0u64;
+    loop {
+        let (out, frame) = plant.output();
+        let now = clock::now_ns();
+        tick_ns[(k as usize) % ring] = now;
+        if let Some(f) = frame {
+            let mut cf = CameraFrame::from_features(&f.features);
+            cf.seq = f.seq;
+            cf.capture_tick = f.capture_tick;
+            cf.capture_ns = tick_ns[(f.capture_tick as usize) % ring];
+            cf.publish_ns = clock::now_ns();
+            frame_pub.publish(&cf).map_err(ipc)?;
+        }
+        let last = k >= ticks || control.stop;
+        let (p_co, r_co) = contract::motion_arrays(&out.relative_pose);
+        let (p_wc, r_wc) = contract::motion_arrays(&out.camera_pose);
+        gt_pub
+            .publish(&GroundTruth {
+                seq: k,
+                publish_ns: clock::now_ns(),
+                p_co,
+                r_co,
+                p_wc,
+                r_wc,
+            })
+            .map_err(ipc)?;
+        let mut fl = out.flags.bits();
+        if safe_stop {
+            fl |= flags::SAFE_STOP;
+        }
+        if missed_last {
+            fl |= flags::TORQUE_MISSED;
+        }
+        if last {
+            fl |= flags::FINAL;
+        }
+        let state_ns = clock::now_ns();
+        js_pub
+            .publish(&JointState {
+                seq: k,
+                publish_ns: state_ns,
+                t_ns: k * period_ns,
+                q: out.q.into(),
+                qd: out.qd.into(),
+                applied: out.applied.into(),
+                flags: fl,
+                _reserved: 0,
+            })
+            .map_err(ipc)?;
+        if last {
+            break;
+        }
+
+        // The torque that answers tick k.
+        let mut answer: Option<TorqueCommand> = None;
+        match args.mode {
+            Mode::Lockstep => {
+                let give_up = state_ns + LOCKSTEP_TIMEOUT_NS;
+                while answer.is_none() {
+                    if torque_sub
+                        .wait_until(args.strategy, give_up.min(clock::now_ns() + 100_000_000))
+                        .map_err(ipc)?
+                        == Wait::Ready
+                    {
+                        while let Some(t) = torque_sub.receive().map_err(ipc)? {
+                            if t.seq == k {
+                                answer = Some(t);
+                            }
+                        }
+                    }
+                    control.poll().map_err(ipc)?;
+                    if control.stop || clock::now_ns() > give_up {
+                        break;
+                    }
+                }
+            }
+            Mode::Realtime => {
+                let deadline = state_ns + torque_deadline_ns;
+                loop {
+                    if torque_sub
+                        .wait_until(args.strategy, deadline)
+                        .map_err(ipc)?
+                        == Wait::TimedOut
+                    {
+                        break;
+                    }
+                    let recv = clock::now_ns();
+                    while let Some(t) = torque_sub.receive().map_err(ipc)? {
+                        if t.seq == k {
+                            answer = Some(t);
+                            round_trip.record(recv - state_ns);
+                        }
+                    }
+                    if answer.is_some() {
+                        break;
+                    }
+                }
+            }
+        }
+        missed_last = answer.is_none();
+        match answer {
+            Some(t) => {
+                consecutive = 0;
+                if args.mode == Mode::Lockstep {
+                    round_trip.record(clock::now_ns() - state_ns);
+                }
+                if !safe_stop {
+                    tau = Vector6::from_column_slice(&t.tau);
+                }
+            }
+            None => {
+                round_trip.record_lost();
+                consecutive += 1;
+                if consecutive >= safe_stop_after && !safe_stop {
+                    safe_stop = true;
+                    eprintln!(
+                        "plant: {consecutive} consecutive torque misses at tick {k}: safe stop"
+                    );
+                }
+                if args.mode == Mode::Lockstep && !control.stop {
+                    eprintln!("plant: no torque for tick {k} in lockstep: stopping");
+                    control.stop = true;
+                    safe_stop = true;
+                }
+            }
+        }
+        if safe_stop {
+            tau = match &plant.body {
+                Body::Arm(a) => {
+                    let st = a.state();
+                    let g = a
+                        .model()
+                        .kinematics(&st.q)
+                        .map(|kin| kin.gravity())
+                        .unwrap_or_default();
+                    g - hold_damping.component_mul(&st.qd)
+                }
+                Body::Free(_) => Vector6::zeros(),
+            };
+        }
+        control.poll().map_err(ipc)?;
+        control
+            .heartbeat(state::RUNNING, k, round_trip.misses)
+            .map_err(ipc)?;
+        if args.mode == Mode::Realtime {
+            lateness.record(clk.wait(k + 1));
+        }
+        let t0 = clock::now_ns();
+        plant.advance(&tau);
+        compute.record(clock::now_ns() - t0);
+        k += 1;
+    }
+    let extra = serde_json::json!({
+        "ticks": k,
+        "safe_stop": safe_stop,
+        "stopped_early": k < ticks,
+        "frames_captured": plant.camera.frames_captured,
+        "frames_dropped": plant.camera.frames_dropped,
+        "frames_published": frame_pub.sent,
+        "states_published": js_pub.sent,
+        "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
+        "mode": args.mode.to_string(),
+        "strategy": args.strategy.to_string(),
+    });
+    node::write_summary(
+        &args.run_dir,
+        "plant",
+        &[&round_trip, &lateness, &compute],
+        extra,
+    )
+    .map_err(|e| {
+        format!(
+            "plant: writing the summary to {}: {e}",
+            args.run_dir.display()
+        )
+    })?;
+    control
+        .status(state::DONE, k, round_trip.misses)
+        .map_err(ipc)?;
+    Ok(if safe_stop {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
