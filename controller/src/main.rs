@@ -58,7 +58,10 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let period_ns = (s.period_s * 1e9).round() as u64;
     let torque_deadline = u64::from(s.spec.deadlines.torque_us) * 1000;
     let stale_ticks = u64::from(s.spec.deadlines.estimate_us) * 1000 / period_ns;
-    let mut latency = Path::new("state_to_torque_published", Some(torque_deadline));
+    let mut latency = Path::new(
+        "state_to_torque_published",
+        (args.mode == Mode::Realtime).then_some(torque_deadline),
+    );
     let mut estimate_wait = Path::new("controller_estimate_wait", None);
     let mut compute = Path::new("controller_step", None);
     let mut holds = 0u64;

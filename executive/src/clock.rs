@@ -91,7 +91,24 @@ pub struct RtReport {
     pub pinned: bool,
     pub memory_locked: bool,
     pub timer_slack_ns: Option<u64>,
+    /// /dev/cpu_dma_latency held at 0 µs (as cyclictest does): the CPUs stay out of deep
+    /// idle states while the process runs.
+    pub dma_latency_zero: bool,
     pub warnings: Vec<String>,
+}
+
+/// Keeps /dev/cpu_dma_latency at 0 for the life of the process (the kernel drops the request
+/// when the file is closed, so the file is deliberately kept open).
+fn hold_cpu_dma_latency_zero() -> Result<(), String> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    f.write_all(&0i32.to_ne_bytes())
+        .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    std::mem::forget(f);
+    Ok(())
 }
 
 /// Applies the request to the calling thread. Never fails: each step that cannot be done
@@ -107,6 +124,14 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
             "timer slack not set: {}",
             std::io::Error::last_os_error()
         ));
+    }
+    if req.priority.is_some() {
+        match hold_cpu_dma_latency_zero() {
+            Ok(()) => rep.dma_latency_zero = true,
+            Err(e) => rep
+                .warnings
+                .push(format!("{e}: idle states may add wake-up latency")),
+        }
     }
     if req.lock_memory {
         // SAFETY: mlockall has no memory-safety preconditions.

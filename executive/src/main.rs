@@ -52,8 +52,9 @@ enum Cmd {
         /// 0 keeps SCHED_OTHER. Realtime mode only.
         #[arg(long, default_value_t = 80)]
         priority: u8,
-        /// CPUs for plant,observer,controller, e.g. `1,0,0`; empty: no pinning.
-        #[arg(long, default_value = "")]
+        /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (realtime default): the
+        /// plant alone on the last CPU, the others on CPU 0; `none`: no pinning.
+        #[arg(long, default_value = "auto")]
         cpus: String,
         /// The run's iceoryx2 identity (default: a fresh one).
         #[arg(long)]
@@ -248,8 +249,14 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
         None => RunId::fresh(),
     };
-    let cpus: Vec<usize> = if o.cpus.is_empty() {
+    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpus: Vec<usize> = if o.cpus == "none"
+        || o.cpus.is_empty()
+        || (o.cpus == "auto" && (o.mode == Mode::Lockstep || ncpu < 2))
+    {
         vec![]
+    } else if o.cpus == "auto" {
+        vec![ncpu - 1, 0, 0]
     } else {
         o.cpus
             .split(',')
@@ -571,8 +578,11 @@ fn supervise(
     Ok(rec)
 }
 
-/// Rows by tick from the recorded topics; counts ticks for which some topic is missing.
-fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64) {
+/// Rows by tick from the recorded topics. A tick needs the plant's state and ground truth; when
+/// the observer or controller skipped it (realtime catches up by taking the newest state),
+/// their previous samples stand in, which is what the plant had: it held the previous torque.
+/// Returns the rows, the ticks without a plant sample, and the ticks filled in.
+fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
     let n = s.ticks as usize + 1;
     let index = |seqs: &mut dyn Iterator<Item = u64>| {
         let mut v = vec![usize::MAX; n];
@@ -589,19 +599,30 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64) {
     let ti = index(&mut rec.tel.iter().map(|x| x.seq));
     let ci = index(&mut rec.tc.iter().map(|x| x.seq));
     let mut out = Vec::with_capacity(n);
-    let mut missing = 0;
+    let (mut missing, mut filled) = (0, 0);
+    let (mut e, mut t, mut c) = (None, None, None);
     for k in 0..n {
-        if [gi[k], ji[k], pi[k], ti[k], ci[k]].contains(&usize::MAX) {
+        if gi[k] == usize::MAX || ji[k] == usize::MAX {
             missing += 1;
             continue;
         }
-        let (g, j, e, t, c) = (
-            &rec.gt[gi[k]],
-            &rec.js[ji[k]],
-            &rec.pe[pi[k]],
-            &rec.tel[ti[k]],
-            &rec.tc[ci[k]],
-        );
+        if [pi[k], ti[k], ci[k]].contains(&usize::MAX) {
+            filled += 1;
+        }
+        if pi[k] != usize::MAX {
+            e = Some(&rec.pe[pi[k]]);
+        }
+        if ti[k] != usize::MAX {
+            t = Some(&rec.tel[ti[k]]);
+        }
+        if ci[k] != usize::MAX {
+            c = Some(&rec.tc[ci[k]]);
+        }
+        let (Some(e), Some(t), Some(c)) = (e, t, c) else {
+            missing += 1;
+            continue;
+        };
+        let (g, j) = (&rec.gt[gi[k]], &rec.js[ji[k]]);
         out.push(Row {
             tick: k as u64,
             q: JointVector::from_column_slice(&j.q),
@@ -612,11 +633,11 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64) {
             u_c: Vector6::from_column_slice(&t.u_c),
             u_e: Vector6::from_column_slice(&e.u_e),
             xi: JointVector::from_column_slice(&t.xi),
-            mode: if t.mode == 3 { 3 } else { t.mode as u8 },
+            mode: t.mode as u8,
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
         });
     }
-    (out, missing)
+    (out, missing, filled)
 }
 
 /// Sequence gaps of a recorded topic (samples the recorder did not see).
@@ -649,7 +670,7 @@ fn finish(
     exits: &[(&str, Option<i32>)],
     leftovers: &[PathBuf],
 ) -> Result<bool, String> {
-    let (rows, missing) = rows(s, &rec);
+    let (rows, missing, filled) = rows(s, &rec);
     let derived: Vec<_> = rows.iter().map(|r| report::derive(s, r)).collect();
     let latency = s.latency_ticks();
     let frames: Vec<FrameRecord> = rec
@@ -705,7 +726,8 @@ fn finish(
         "torque_command": { "recorded": rec.tc.len(), "gaps": gaps(rec.tc.iter().map(|x| x.seq)) },
         "controller_telemetry": { "recorded": rec.tel.len(), "gaps": gaps(rec.tel.iter().map(|x| x.seq)) },
         "ground_truth": { "recorded": rec.gt.len(), "gaps": gaps(rec.gt.iter().map(|x| x.seq)) },
-        "ticks_without_a_complete_row": missing,
+        "ticks_without_plant_sample": missing,
+        "ticks_filled_from_previous": filled,
     });
     summary.json["nodes"] = Value::Object(nodes);
     summary.json["strategy"] = json!(o.strategy.to_string());

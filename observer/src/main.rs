@@ -57,7 +57,11 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut control = Control::new(&node, role::OBSERVER).map_err(ipc)?;
     let mut obs = ObserverNode::from_scenario(&s);
     let vision_deadline = u64::from(s.spec.deadlines.vision_us) * 1000;
-    let mut vision = Path::new("vision_capture_to_estimate", Some(vision_deadline));
+    // Lockstep measures the paths but has no deadlines to enforce.
+    let mut vision = Path::new(
+        "vision_capture_to_estimate",
+        (args.mode == Mode::Realtime).then_some(vision_deadline),
+    );
     let mut input_age = Path::new("observer_input_age", None);
     let mut compute = Path::new("observer_step", None);
     let commanded = s.spec.observer.velocity_input == executive::scenario::VelocityInput::Commanded;

@@ -60,7 +60,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let torque_deadline_ns = u64::from(s.spec.deadlines.torque_us) * 1000;
     let safe_stop_after = u64::from(s.spec.deadlines.safe_stop_after);
     let hold_damping = JointVector::from_column_slice(&s.spec.controller.hold_damping);
-    let mut round_trip = Path::new("torque_round_trip", Some(torque_deadline_ns));
+    let enforce = |d: u64| (args.mode == Mode::Realtime).then_some(d);
+    let mut round_trip = Path::new("torque_round_trip", enforce(torque_deadline_ns));
     let mut lateness = Path::new("plant_wakeup_lateness", None);
     let mut compute = Path::new("plant_step", None);
     // Capture times of recent ticks, for frames published after the camera's latency.
@@ -161,6 +162,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
 
         // The torque that answers tick k.
         let mut answer: Option<TorqueCommand> = None;
+        let mut seen_late = false;
         match args.mode {
             Mode::Lockstep => {
                 let give_up = state_ns + LOCKSTEP_TIMEOUT_NS;
@@ -194,9 +196,14 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                     }
                     let recv = clock::now_ns();
                     while let Some(t) = torque_sub.receive().map_err(ipc)? {
+                        // Seen after the deadline (the plant itself woke late) is a miss
+                        // like any other: the previous torque is held.
                         if t.seq == k {
-                            answer = Some(t);
-                            round_trip.record(recv - state_ns);
+                            if round_trip.record(recv - state_ns) {
+                                seen_late = true;
+                            } else {
+                                answer = Some(t);
+                            }
                         }
                     }
                     if answer.is_some() {
@@ -217,7 +224,10 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 }
             }
             None => {
-                round_trip.record_lost();
+                if !seen_late {
+                    // Nothing arrived at all for this tick.
+                    round_trip.record_lost();
+                }
                 consecutive += 1;
                 if consecutive >= safe_stop_after && !safe_stop {
                     safe_stop = true;
