@@ -31,7 +31,8 @@ fn e<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
 pub struct RunId(String);
 
 impl RunId {
-    /// 1 to 24 characters of `[a-z0-9_]`.
+    /// 1 to 24 characters of `[a-z0-9_]` (the names end up in Unix socket paths, which are
+    /// limited to 108 bytes).
     pub fn new(s: &str) -> Result<Self, String> {
         if s.is_empty()
             || s.len() > 24

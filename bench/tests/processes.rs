@@ -1,0 +1,249 @@
+//! The real binaries started as processes by the `executive`: lockstep runs reproduce the
+//! in-process run bit for bit, a realtime run converges and writes a complete report, two runs
+//! at once do not interfere, and nothing of a run is left behind.
+
+use bench::sim;
+use executive::ipc::RunId;
+use executive::report;
+use executive::scenario::Scenario;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_bench")).with_file_name(name);
+    assert!(
+        p.exists(),
+        "{} is missing: build the whole workspace (cargo test --workspace)",
+        p.display()
+    );
+    p
+}
+
+fn scenario_path(name: &str) -> PathBuf {
+    PathBuf::from(format!(
+        "{}/../scenarios/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vfx-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The in-process run's trajectory.csv, written by the same report code.
+fn in_process_csv(name: &str, duration: Option<f64>) -> String {
+    let mut s = Scenario::load(&scenario_path(name)).unwrap();
+    if let Some(d) = duration {
+        let mut spec = s.spec.clone();
+        spec.duration_s = d;
+        s = Scenario::validate(spec).unwrap();
+    }
+    let r = sim::run(&s);
+    let (d, sum) = sim::analyse(&s, &r);
+    let dir = tmp(&format!("sim-{name}-{}", duration.unwrap_or(0.0)));
+    report::write(&dir, &s, &sum, &r.rows, &d, &r.frames).unwrap();
+    std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
+}
+
+struct Outcome {
+    code: i32,
+    dir: PathBuf,
+    report: serde_json::Value,
+    run_id: String,
+    stderr: String,
+}
+
+fn executive_run(name: &str, mode: &str, duration: Option<f64>, tag: &str) -> Outcome {
+    let dir = tmp(tag);
+    // Short: the id ends up in Unix socket paths (108 bytes at most).
+    let hash = tag
+        .bytes()
+        .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
+    let run_id = format!("t{}_{:x}", std::process::id(), hash);
+    let mut cmd = Command::new(bin("executive"));
+    cmd.arg("run")
+        .arg(scenario_path(name))
+        .args(["--mode", mode, "--quiet", "--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir);
+    if let Some(d) = duration {
+        cmd.args(["--duration", &d.to_string()]);
+    }
+    let out = cmd.output().expect("executive starts");
+    let report = std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null);
+    Outcome {
+        code: out.status.code().unwrap_or(-1),
+        dir,
+        report,
+        run_id,
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+/// No process of the run still exists and no iceoryx2 file of the run remains.
+fn nothing_left(o: &Outcome) {
+    let run = RunId::new(&o.run_id).unwrap();
+    assert!(
+        run.leftover_files().is_empty(),
+        "files left: {:?}",
+        run.leftover_files()
+    );
+    assert_eq!(o.report["leftover_iceoryx2_files"], serde_json::json!([]));
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
+            let c = String::from_utf8_lossy(&cmdline);
+            assert!(
+                !c.contains(&o.run_id),
+                "process {:?} of the run is still there: {c}",
+                entry.file_name()
+            );
+        }
+    }
+}
+
+fn lockstep_equals_in_process(name: &str) {
+    let expected = in_process_csv(name, None);
+    for attempt in 0..2 {
+        let o = executive_run(name, "lockstep", None, &format!("{name}-ls{attempt}"));
+        assert_eq!(o.code, 0, "exit code {}: {}", o.code, o.stderr);
+        let got = std::fs::read_to_string(o.dir.join("trajectory.csv")).unwrap();
+        assert!(
+            got == expected,
+            "attempt {attempt}: the lockstep trajectory differs from the in-process one"
+        );
+        for p in ["plant", "observer", "controller"] {
+            assert_eq!(o.report["processes"][p]["exit"], 0, "{p}");
+        }
+        nothing_left(&o);
+    }
+}
+
+#[test]
+fn lockstep_paper_ideal_is_the_in_process_run_bit_for_bit_twice() {
+    lockstep_equals_in_process("paper-ideal");
+}
+
+#[test]
+fn lockstep_puma_eye_in_hand_is_the_in_process_run_bit_for_bit_twice() {
+    lockstep_equals_in_process("puma-eye-in-hand");
+}
+
+#[test]
+fn a_realtime_run_converges_and_writes_a_complete_report() {
+    let o = executive_run("paper-ideal", "realtime", Some(5.0), "rt");
+    let r = &o.report;
+    assert!(r.is_object(), "no report: {}", o.stderr);
+    for f in [
+        "report.json",
+        "report.txt",
+        "trajectory.csv",
+        "errors.svg",
+        "uub.svg",
+        "commands.svg",
+        "features.svg",
+    ] {
+        assert!(o.dir.join(f).exists(), "{f} missing");
+    }
+    for hgrm in [
+        "plant.torque_round_trip.hgrm",
+        "plant.plant_wakeup_lateness.hgrm",
+        "observer.vision_capture_to_estimate.hgrm",
+        "controller.controller_step.hgrm",
+    ] {
+        let text = std::fs::read_to_string(o.dir.join(hgrm)).unwrap();
+        assert!(
+            !executive::monitor::parse_hgrm(&text).is_empty(),
+            "{hgrm} is empty"
+        );
+    }
+    for key in [
+        "scenario",
+        "mode",
+        "duration_s",
+        "ticks",
+        "camera_frames",
+        "final",
+        "uub",
+        "deadlines",
+        "safe_stop",
+        "faults",
+        "processes",
+    ] {
+        assert!(!r[key].is_null(), "report.json lacks {key}");
+    }
+    for path in ["torque_round_trip", "vision_capture_to_estimate"] {
+        for k in [
+            "deadline_ns",
+            "samples",
+            "misses",
+            "p50_ns",
+            "p90_ns",
+            "p99_ns",
+            "p999_ns",
+            "max_ns",
+        ] {
+            assert!(r["deadlines"][path][k].is_number(), "deadlines.{path}.{k}");
+        }
+    }
+    assert_eq!(r["mode"], "realtime");
+    assert_eq!(r["ticks"], 5001);
+    // Misses on a shared VM are possible and are reported; the run still has to converge.
+    assert!(
+        r["deadlines"]["torque_round_trip"]["samples"]
+            .as_u64()
+            .unwrap()
+            > 4000
+    );
+    assert!(
+        r["converged"].as_bool().unwrap(),
+        "final {}: {}",
+        r["final"],
+        o.stderr
+    );
+    nothing_left(&o);
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    let expected = in_process_csv("paper-ideal", Some(1.5));
+    let a = std::thread::spawn(|| executive_run("paper-ideal", "lockstep", Some(1.5), "par-a"));
+    let b = std::thread::spawn(|| executive_run("paper-ideal", "lockstep", Some(1.5), "par-b"));
+    for o in [a.join().unwrap(), b.join().unwrap()] {
+        let got = std::fs::read_to_string(o.dir.join("trajectory.csv")).unwrap_or_default();
+        assert!(
+            got == expected,
+            "a concurrent run differs from the in-process run: {}",
+            o.stderr
+        );
+        nothing_left(&o);
+    }
+}
+
+#[test]
+fn check_prints_the_plan_and_refuses_a_bad_file() {
+    let out = Command::new(bin("executive"))
+        .arg("check")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("60 Hz") && text.contains("omega"), "{text}");
+    let dir = tmp("bad");
+    let bad = dir.join("bad.toml");
+    let good = std::fs::read_to_string(scenario_path("puma-eye-in-hand")).unwrap();
+    std::fs::write(&bad, good.replace("rate_hz = 60.0", "rate_hz = -60.0")).unwrap();
+    let out = Command::new(bin("executive"))
+        .arg("check")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`camera.rate_hz`"));
+}
