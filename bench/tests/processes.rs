@@ -247,3 +247,137 @@ fn check_prints_the_plan_and_refuses_a_bad_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`camera.rate_hz`"));
 }
+
+fn sigint_after(child: &mut std::process::Child, ms: u64) -> std::process::ExitStatus {
+    std::thread::sleep(std::time::Duration::from_millis(ms));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    child.wait().unwrap()
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
+    let dir = tmp("sigint");
+    let run_id = format!("c{}", std::process::id());
+    let mut child = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .args([
+            "--mode",
+            "realtime",
+            "--quiet",
+            "--duration",
+            "30",
+            "--run-id",
+            &run_id,
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .spawn()
+        .unwrap();
+    let status = sigint_after(&mut child, 2500);
+    // Stopped by the user: a report, but not a pass.
+    assert_eq!(status.code(), Some(1));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert!(
+        r["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f.as_str().unwrap().contains("stopped by the user")),
+        "{}",
+        r["faults"]
+    );
+    assert!(r["ticks"].as_u64().unwrap() > 500, "the run was under way");
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(
+            r["processes"][p]["exit"], 0,
+            "{p} did not stop cleanly: {}",
+            r["processes"]
+        );
+    }
+    nothing_left(&Outcome {
+        code: 1,
+        dir,
+        report: r,
+        run_id,
+        stderr: String::new(),
+    });
+}
+
+#[test]
+fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
+    let script = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/launch.sh"));
+    let bin_dir = bin("plant").parent().unwrap().to_path_buf();
+    // To the end of a short lockstep run.
+    let dir = tmp("launch");
+    let run_id = format!("l{}", std::process::id());
+    let out = Command::new(&script)
+        .arg(scenario_path("paper-ideal"))
+        .args(["--mode", "lockstep", "--duration", "1", "--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .env("VFX_BIN", &bin_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "plant.json",
+        "observer.json",
+        "controller.json",
+        "plant.torque_round_trip.hgrm",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(plant["extra"]["ticks"], 1000);
+    let o = Outcome {
+        code: 0,
+        dir,
+        report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
+        run_id,
+        stderr: String::new(),
+    };
+    nothing_left(&o);
+    // Interrupted in the middle of a realtime run.
+    let dir = tmp("launch-int");
+    let run_id = format!("m{}", std::process::id());
+    let mut child = Command::new(&script)
+        .arg(scenario_path("puma-eye-in-hand"))
+        .args([
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--run-id",
+            &run_id,
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .env("VFX_BIN", &bin_dir)
+        .spawn()
+        .unwrap();
+    sigint_after(&mut child, 2500);
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(plant["extra"]["stopped_early"], true);
+    let o = Outcome {
+        code: 0,
+        dir,
+        report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
+        run_id,
+        stderr: String::new(),
+    };
+    nothing_left(&o);
+}

@@ -34,6 +34,12 @@ struct Cli {
 enum Cmd {
     /// Validate a scenario and print what will run.
     Check { scenario: PathBuf },
+    /// Remove what a run left in iceoryx2's directories (after a crash, or after processes
+    /// started by hand, e.g. by scripts/launch.sh). Refuses while a process of the run lives.
+    Clean {
+        #[arg(long)]
+        run_id: String,
+    },
     /// Launch, supervise and report a run.
     Run {
         scenario: PathBuf,
@@ -78,6 +84,16 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Clean { run_id } => match clean(&run_id) {
+            Ok(n) => {
+                println!("removed {n} files of run {run_id}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("executive clean: {e}");
+                ExitCode::from(2)
+            }
+        },
         Cmd::Run {
             scenario,
             mode,
@@ -111,6 +127,49 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+fn clean(id: &str) -> Result<usize, String> {
+    let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
+    let node = rt::node(&run, "cleaner")?;
+    let _ = node.try_cleanup_dead_nodes();
+    drop(node);
+    let me = std::process::id().to_string();
+    for entry in std::fs::read_dir("/proc")
+        .map_err(|e| e.to_string())?
+        .flatten()
+    {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name == me || !name.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
+            let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+            // Only our own processes count (a script that was given the id does not).
+            let prog = args.first().map(|a| {
+                Path::new(std::str::from_utf8(a).unwrap_or(""))
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+            });
+            let ours = matches!(
+                prog.flatten().as_deref(),
+                Some("plant" | "observer" | "controller" | "executive")
+            );
+            if ours
+                && args
+                    .windows(2)
+                    .any(|w| w[0] == b"--run-id" && w[1] == id.as_bytes())
+            {
+                return Err(format!(
+                    "process {} of run {id} is still running",
+                    entry.file_name().to_string_lossy()
+                ));
+            }
+        }
+    }
+    let n = run.leftover_files().len();
+    run.remove_files();
+    Ok(n)
 }
 
 fn describe(s: &Scenario) -> String {

@@ -1,0 +1,81 @@
+//! The hardware-in-the-loop contract proven from outside: a Python joint-space PID
+//! controller (examples/python, iceoryx2 0.10 from PyPI, ctypes mirrors of the samples) drives
+//! the real plant process.
+
+use executive::ipc::RunId;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_bench")).with_file_name(name);
+    assert!(
+        p.exists(),
+        "{} is missing: build the whole workspace (cargo test --workspace)",
+        p.display()
+    );
+    p
+}
+
+#[test]
+fn a_python_pid_controller_drives_the_plant() {
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let probe = Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .expect("python3 is installed");
+    assert!(
+        probe.status.success(),
+        "the Python package is missing: pip install iceoryx2==0.10.0 ({})",
+        String::from_utf8_lossy(&probe.stderr)
+    );
+    let run = RunId::new(&format!("py{}", std::process::id())).unwrap();
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-python", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut plant = Command::new(bin("plant"))
+        .arg("--scenario")
+        .arg(root.join("scenarios/puma-eye-in-hand.toml"))
+        .args([
+            "--run-id",
+            run.as_str(),
+            "--mode",
+            "lockstep",
+            "--autostart",
+            "--duration",
+            "3",
+        ])
+        .arg("--run-dir")
+        .arg(&dir)
+        .spawn()
+        .expect("plant starts");
+    let py = Command::new("python3")
+        .arg(root.join("examples/python/pd_controller.py"))
+        .args([
+            "--run-id",
+            run.as_str(),
+            "--offset-deg",
+            "5",
+            "--tolerance-deg",
+            "0.5",
+            "--timeout-s",
+            "60",
+        ])
+        .output()
+        .expect("python3 runs");
+    let plant_status = plant.wait().expect("plant exits");
+    let stdout = String::from_utf8_lossy(&py.stdout);
+    run.remove_files();
+    assert!(
+        py.status.success(),
+        "python: {stdout} {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    assert!(plant_status.success(), "plant exit {plant_status}");
+    assert!(stdout.contains("final tick 3000"), "{stdout}");
+    // The plant's own account: every torque came (lockstep), no safe stop.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(summary["extra"]["safe_stop"], false);
+    assert_eq!(summary["paths"]["torque_round_trip"]["samples"], 3000);
+    assert_eq!(summary["paths"]["torque_round_trip"]["lost"], 0);
+    assert!(run.leftover_files().is_empty());
+}

@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""A joint-space PID controller for the plant, written against the topics alone.
+
+It proves the hardware-in-the-loop contract from outside the Rust code: iceoryx2 0.10 from
+PyPI, ctypes mirrors of the samples, the run's own prefix and root path. It answers every
+JointState with a TorqueCommand of the same sequence number, driving the joints to
+q0 + offset, and exits when the plant publishes its final state.
+
+    python3 examples/python/pd_controller.py --run-id ID [--offset-deg 5] [--tolerance-deg 0.5]
+
+Exit code 0 when the final joint error is below the tolerance and the plant never entered its
+safe stop.
+"""
+
+import argparse
+import ctypes
+import math
+import sys
+import time
+
+import iceoryx2 as iox2
+
+import vfx_samples as vfx
+
+KP = [2000.0, 4000.0, 2000.0, 150.0, 150.0, 100.0]  # N m/rad
+KD = [150.0, 250.0, 100.0, 8.0, 8.0, 5.0]  # N m s/rad
+KI = [4000.0, 8000.0, 4000.0, 200.0, 200.0, 100.0]  # N m/(rad s)
+
+
+def config(run_id: str) -> "iox2.config.Config":
+    c = iox2.config.default()
+    c.global_cfg.prefix = iox2.FileName.new(f"vfx_{run_id}_")
+    c.global_cfg.root_path = iox2.Path.new(f"/tmp/vfx_iox2/{run_id}/")
+    return c
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-id", required=True, help="the run's identity, as given to the plant")
+    ap.add_argument("--offset-deg", type=float, default=5.0, help="goal offset of every joint")
+    ap.add_argument("--tolerance-deg", type=float, default=0.5)
+    ap.add_argument("--timeout-s", type=float, default=60.0)
+    a = ap.parse_args()
+
+    iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
+    node = iox2.NodeBuilder.new().config(config(a.run_id)).create(iox2.ServiceType.Ipc)
+    js_service = node.service_builder(iox2.ServiceName.new(vfx.JOINT_STATE)).publish_subscribe(vfx.JointState).open_or_create()
+    js_event = node.service_builder(iox2.ServiceName.new(vfx.JOINT_STATE)).event().open_or_create()
+    tc_service = node.service_builder(iox2.ServiceName.new(vfx.TORQUE_COMMAND)).publish_subscribe(vfx.TorqueCommand).open_or_create()
+    tc_event = node.service_builder(iox2.ServiceName.new(vfx.TORQUE_COMMAND)).event().open_or_create()
+    sub = js_service.subscriber_builder().buffer_size(4).create()
+    listener = js_event.listener_builder().create()
+    pub = tc_service.publisher_builder().create()
+    notifier = tc_event.notifier_builder().create()
+
+    goal = None
+    integral = [0.0] * 6
+    last = None
+    safe_stop = False
+    deadline = time.monotonic() + a.timeout_s
+    period = 1e-3
+    while time.monotonic() < deadline:
+        listener.timed_wait(iox2.Duration.from_millis(100))
+        while True:
+            sample = sub.receive()
+            if sample is None:
+                break
+            js = sample.payload().contents
+            q = list(js.q)
+            qd = list(js.qd)
+            seq = js.seq
+            flags = js.flags
+            sample.delete()
+            if goal is None:
+                goal = [x + math.radians(a.offset_deg) for x in q]
+            safe_stop |= bool(flags & vfx.SAFE_STOP)
+            tau = []
+            for j in range(6):
+                e = goal[j] - q[j]
+                integral[j] += e * period
+                tau.append(KP[j] * e - KD[j] * qd[j] + KI[j] * integral[j])
+            out = pub.loan_uninit()
+            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0)
+            for j in range(6):
+                cmd.tau[j] = tau[j]
+            out = out.write_payload(cmd)
+            out.send()
+            notifier.notify()
+            last = (seq, q, flags)
+            if flags & vfx.FINAL:
+                err = max(abs(goal[j] - q[j]) for j in range(6))
+                print(f"pd_controller: final tick {seq}, max joint error {math.degrees(err):.4f} deg, safe stop {safe_stop}")
+                return 0 if math.degrees(err) < a.tolerance_deg and not safe_stop else 1
+    print(f"pd_controller: timed out; last state {last}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

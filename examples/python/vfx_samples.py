@@ -1,0 +1,82 @@
+"""ctypes mirrors of the executive's sample contract (executive/src/contract.rs).
+
+Every structure has the same fields, sizes and alignment as the Rust `#[repr(C)]` sample
+and the same iceoryx2 type name, so iceoryx2 0.10 connects it to the Rust processes. A change
+of layout bumps the contract version and the names on both sides.
+"""
+
+import ctypes
+
+MAX_FEATURES = 16
+
+
+class JointState(ctypes.Structure):
+    """Plant -> everyone, every tick: q (rad), qd (rad/s), the applied torque (N m)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("t_ns", ctypes.c_uint64),
+        ("q", ctypes.c_double * 6),
+        ("qd", ctypes.c_double * 6),
+        ("applied", ctypes.c_double * 6),
+        ("flags", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vfx::JointState::v1"
+
+
+class TorqueCommand(ctypes.Structure):
+    """Controller -> plant, every tick: the torque (N m) answering JointState `seq`."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("tau", ctypes.c_double * 6),
+        ("mode", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vfx::TorqueCommand::v1"
+
+
+class CameraFrame(ctypes.Structure):
+    """Plant -> observer, at the camera rate: pixel coordinates of the target's points."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("capture_tick", ctypes.c_uint64),
+        ("capture_ns", ctypes.c_uint64),
+        ("n", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+        ("visibility", ctypes.c_uint8 * MAX_FEATURES),
+        ("features", (ctypes.c_double * 2) * MAX_FEATURES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vfx::CameraFrame::v1"
+
+
+# JointState.flags
+SAFE_STOP = 1 << 0
+TORQUE_SATURATED = 1 << 1
+JOINT_LIMIT = 1 << 2
+TORQUE_REJECTED = 1 << 3
+TORQUE_MISSED = 1 << 4
+FINAL = 1 << 5
+
+# Service names (each data service has an event service of the same name).
+JOINT_STATE = "vfx/joint_state"
+CAMERA_FRAME = "vfx/camera_frame"
+TORQUE_COMMAND = "vfx/torque_command"
+
+assert ctypes.sizeof(JointState) == 176
+assert ctypes.sizeof(TorqueCommand) == 72
+assert ctypes.sizeof(CameraFrame) == 312
