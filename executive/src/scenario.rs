@@ -275,6 +275,11 @@ pub struct DeadlineSpec {
     /// older than this.
     #[serde(default = "default_estimate_deadline")]
     pub estimate_us: u32,
+    /// Realtime warm-up: for this long after START the deadlines are measured into their own
+    /// histograms and a miss neither counts against the budget nor leads to the safe stop
+    /// (caches, page tables and the first wake-ups settle).
+    #[serde(default = "default_warmup")]
+    pub warmup_ms: u32,
     /// Consecutive torque misses after which the plant enters its safe stop.
     #[serde(default = "default_safe_stop")]
     pub safe_stop_after: u32,
@@ -292,6 +297,9 @@ fn default_vision_deadline() -> u32 {
 fn default_estimate_deadline() -> u32 {
     5_000
 }
+fn default_warmup() -> u32 {
+    50
+}
 fn default_safe_stop() -> u32 {
     20
 }
@@ -303,6 +311,7 @@ fn default_deadlines() -> DeadlineSpec {
         torque_us: default_torque_deadline(),
         vision_us: default_vision_deadline(),
         estimate_us: default_estimate_deadline(),
+        warmup_ms: default_warmup(),
         safe_stop_after: default_safe_stop(),
         miss_budget: default_miss_budget(),
     }

@@ -62,6 +62,11 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let hold_damping = JointVector::from_column_slice(&s.spec.controller.hold_damping);
     let enforce = |d: u64| (args.mode == Mode::Realtime).then_some(d);
     let mut round_trip = Path::new("torque_round_trip", enforce(torque_deadline_ns));
+    let mut warmup_round_trip = Path::new("warmup_torque_round_trip", enforce(torque_deadline_ns));
+    let warmup_ticks = match args.mode {
+        Mode::Realtime => u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
+        Mode::Lockstep => 0,
+    };
     let mut lateness = Path::new("plant_wakeup_lateness", None);
     let mut compute = Path::new("plant_step", None);
     // Capture times of recent ticks, for frames published after the camera's latency.
@@ -163,6 +168,12 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         // The torque that answers tick k.
         let mut answer: Option<TorqueCommand> = None;
         let mut seen_late = false;
+        let warming_up = k < warmup_ticks;
+        let rt_path = if warming_up {
+            &mut warmup_round_trip
+        } else {
+            &mut round_trip
+        };
         match args.mode {
             Mode::Lockstep => {
                 let give_up = state_ns + LOCKSTEP_TIMEOUT_NS;
@@ -199,7 +210,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                         // Seen after the deadline (the plant itself woke late) is a miss
                         // like any other: the previous torque is held.
                         if t.seq == k {
-                            if round_trip.record(recv - state_ns) {
+                            if rt_path.record(recv - state_ns) {
                                 seen_late = true;
                             } else {
                                 answer = Some(t);
@@ -217,7 +228,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             Some(t) => {
                 consecutive = 0;
                 if args.mode == Mode::Lockstep {
-                    round_trip.record(clock::now_ns() - state_ns);
+                    rt_path.record(clock::now_ns() - state_ns);
                 }
                 if !safe_stop {
                     tau = Vector6::from_column_slice(&t.tau);
@@ -226,9 +237,11 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             None => {
                 if !seen_late {
                     // Nothing arrived at all for this tick.
-                    round_trip.record_lost();
+                    rt_path.record_lost();
                 }
-                consecutive += 1;
+                if !warming_up {
+                    consecutive += 1;
+                }
                 if consecutive >= safe_stop_after && !safe_stop {
                     safe_stop = true;
                     eprintln!(
@@ -261,7 +274,10 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             .heartbeat(state::RUNNING, k, round_trip.misses)
             .map_err(ipc)?;
         if args.mode == Mode::Realtime {
-            lateness.record(clk.wait(k + 1));
+            let late = clk.wait(k + 1);
+            if !warming_up {
+                lateness.record(late);
+            }
         }
         let t0 = clock::now_ns();
         plant.advance(&tau);
@@ -283,7 +299,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     node::write_summary(
         &args.run_dir,
         "plant",
-        &[&round_trip, &lateness, &compute],
+        &[&round_trip, &warmup_round_trip, &lateness, &compute],
         extra,
     )
     .map_err(|e| {
