@@ -55,7 +55,11 @@ pids=("$plant" "${pids[@]}")   # plant, observer, controller
 echo "launch.sh: run $run_id ($mode, $strategy): plant $plant, observer ${pids[1]}, controller ${pids[2]}; output in $out"
 
 status=0
-wait "$plant" || status=$?
+# `wait` returns early when a trapped signal arrives; wait until the plant is really gone.
+while kill -0 "$plant" 2>/dev/null; do
+  status=0
+  wait "$plant" || status=$?
+done
 # The plant's final state tells the others to finish; give them a moment, then make sure.
 for p in "${pids[@]:1}"; do
   for _ in $(seq 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done

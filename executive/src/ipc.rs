@@ -312,10 +312,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                 std::hint::spin_loop();
                 continue;
             }
-            let _ = self
-                .listener
-                .timed_wait(|_| {}, Duration::from_nanos(left))
-                .map_err(e("timed_wait"))?;
+            match self.listener.timed_wait(|_| {}, Duration::from_nanos(left)) {
+                // A signal (the stop request) interrupts the wait; the caller checks for it.
+                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+                    return Ok(Wait::TimedOut);
+                }
+                Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
+                Ok(_) => {}
+            }
         }
     }
 }
