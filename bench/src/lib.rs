@@ -1,1 +1,11 @@
+//! Benchmarks and batch simulation: the in-process closed loop (`sim`), the cyclic wake-up
+//! against cyclictest (`jitter`), the IPC hop against raw iceoryx2 (`hop`), the whole process
+//! set (`loop_bench`), the per-step compute cost (`compute`), and what they share (`stats`).
+
+pub mod alloc_count;
+pub mod compute;
+pub mod hop;
+pub mod jitter;
+pub mod loop_bench;
 pub mod sim;
+pub mod stats;

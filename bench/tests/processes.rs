@@ -381,3 +381,46 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
     };
     nothing_left(&o);
 }
+
+#[test]
+fn bench_all_runs_end_to_end() {
+    // Short, and only that it runs and writes its files: timings are not a test's business.
+    let dir = tmp("bench-all");
+    let out = Command::new(bin("bench"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args([
+            "all",
+            "--duration",
+            "1",
+            "--hop-samples",
+            "500",
+            "--iterations",
+            "500",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["hop"].as_array().unwrap().len(), 6);
+    assert!(s["targets"].as_array().unwrap().len() >= 10);
+    assert!(s["compute"]["steps"]["controller step"]["allocations"].is_number());
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    assert!(md.contains("## Targets") && md.contains("| hop event 64 B within 1.2x raw"));
+    for f in [
+        "jitter/jitter.svg",
+        "jitter/summary.json",
+        "jitter/jitter_ours.hgrm",
+        "hop/hop_event_64.svg",
+        "loop/loop.svg",
+        "compute/compute.svg",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+}

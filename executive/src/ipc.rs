@@ -153,6 +153,7 @@ pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
 fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
+    max_buffer: usize,
 ) -> Result<
     (
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
@@ -173,7 +174,7 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
         .publish_subscribe::<T>()
         .max_publishers(max_publishers)
         .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(RECORDER_BUFFER)
+        .subscriber_max_buffer_size(max_buffer)
         .subscriber_max_borrowed_samples(2)
         .history_size(0)
         .enable_safe_overflow(true)
@@ -191,7 +192,17 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     pub fn create(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
-        let (data, event) = open::<T>(node, name)?;
+        Self::create_sized(node, name, RECORDER_BUFFER)
+    }
+
+    /// With a service whose subscribers keep at most `max_buffer` samples (every party of a
+    /// service must agree on it). The run's topics use [`RECORDER_BUFFER`].
+    pub fn create_sized(
+        node: &Node<ipc::Service>,
+        name: &str,
+        max_buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let (data, event) = open::<T>(node, name, max_buffer)?;
         let data = data
             .publisher_builder()
             .max_loaned_samples(2)
@@ -237,10 +248,20 @@ pub enum Wait {
 impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     /// `buffer`: how many samples the subscriber keeps before the oldest is overwritten.
     pub fn create(node: &Node<ipc::Service>, name: &str, buffer: usize) -> Result<Self, IpcError> {
-        let (service, event) = open::<T>(node, name)?;
+        Self::create_sized(node, name, buffer, RECORDER_BUFFER)
+    }
+
+    /// See [`Publisher::create_sized`].
+    pub fn create_sized(
+        node: &Node<ipc::Service>,
+        name: &str,
+        buffer: usize,
+        max_buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let (service, event) = open::<T>(node, name, max_buffer)?;
         let data = service
             .subscriber_builder()
-            .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
+            .buffer_size(buffer.clamp(1, max_buffer))
             .create()
             .map_err(|err| IpcError(format!("creating a subscriber on {name}: {err:?}")))?;
         let listener = event

@@ -1,0 +1,418 @@
+//! `bench hop`: the one-way latency between two processes through the executive's
+//! publish/notify/wait/receive path, against a minimal ping-pong written directly on
+//! iceoryx2's API with the same strategy, payload and pinning. One-way = round trip / 2, as
+//! iceoryx2's own benchmark counts it, but as a histogram instead of a mean.
+
+use crate::stats::{self, Comparison, Percentiles};
+use executive::clock::{self, RtRequest, Strategy};
+use executive::ipc::{Publisher, RunId, Subscriber, Wait};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use serde_json::{Value, json};
+use std::fmt::Debug;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+/// A fixed-size payload: a sequence number, then padding to the size.
+pub trait Blob: Debug + Copy + ZeroCopySend + 'static {
+    fn with_seq(seq: u64) -> Self;
+    fn seq(&self) -> u64;
+}
+
+macro_rules! blob {
+    ($name:ident, $bytes:expr, $tn:literal) => {
+        #[derive(Debug, Clone, Copy, ZeroCopySend)]
+        #[repr(C)]
+        #[type_name($tn)]
+        pub struct $name {
+            pub seq: u64,
+            pub pad: [u8; $bytes - 8],
+        }
+        impl Blob for $name {
+            fn with_seq(seq: u64) -> Self {
+                Self {
+                    seq,
+                    pad: [0; $bytes - 8],
+                }
+            }
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+        }
+    };
+}
+
+blob!(Blob64, 64, "vfx::bench::Blob64::v1");
+blob!(Blob1k, 1024, "vfx::bench::Blob1k::v1");
+blob!(Blob16k, 16384, "vfx::bench::Blob16k::v1");
+
+/// The payload sizes measured; a request is rounded up to the next one.
+pub const SIZES: [usize; 3] = [64, 1024, 16384];
+
+pub fn payload_size(bytes: usize) -> Result<usize, String> {
+    SIZES.iter().copied().find(|&s| s >= bytes).ok_or_else(|| {
+        format!(
+            "--payload {bytes}: at most {} bytes",
+            SIZES[SIZES.len() - 1]
+        )
+    })
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Impl {
+    /// executive::ipc: Publisher::publish (loan, write, send, notify), Subscriber::wait_until.
+    Ours,
+    /// iceoryx2 directly.
+    Raw,
+}
+
+const BUFFER: usize = 4;
+const WARMUP: u64 = 1000;
+
+/// Both ends of one implementation: send a value, wait for one.
+trait End<T: Blob> {
+    fn send(&mut self, v: &T) -> Result<(), String>;
+    /// Waits for the sample with `seq` (older ones are dropped) until `until_ns`.
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String>;
+}
+
+struct OursEnd<T: Blob> {
+    tx: Publisher<T>,
+    rx: Subscriber<T>,
+    strategy: Strategy,
+}
+
+impl<T: Blob> End<T> for OursEnd<T> {
+    fn send(&mut self, v: &T) -> Result<(), String> {
+        self.tx.publish(v).map_err(|e| e.to_string())
+    }
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
+        loop {
+            while let Some(s) = self.rx.receive().map_err(|e| e.to_string())? {
+                if s.seq() == seq {
+                    return Ok(true);
+                }
+            }
+            if self
+                .rx
+                .wait_until(self.strategy, until_ns)
+                .map_err(|e| e.to_string())?
+                == Wait::TimedOut
+            {
+                return Ok(false);
+            }
+        }
+    }
+}
+
+struct RawEnd<T: Blob> {
+    tx: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    strategy: Strategy,
+}
+
+impl<T: Blob> End<T> for RawEnd<T> {
+    fn send(&mut self, v: &T) -> Result<(), String> {
+        let s = self.tx.loan_uninit().map_err(|e| format!("{e:?}"))?;
+        s.write_payload(*v).send().map_err(|e| format!("{e:?}"))?;
+        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
+        Ok(())
+    }
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
+        let spin_until = match self.strategy {
+            Strategy::Event => 0,
+            Strategy::Spin => u64::MAX,
+            Strategy::Hybrid { spin_ns } => clock::now_ns() + spin_ns,
+        };
+        loop {
+            while let Some(s) = self.rx.receive().map_err(|e| format!("{e:?}"))? {
+                if s.seq() == seq {
+                    return Ok(true);
+                }
+            }
+            let now = clock::now_ns();
+            if now >= until_ns {
+                return Ok(false);
+            }
+            if now < spin_until {
+                std::hint::spin_loop();
+            } else {
+                let _ = self
+                    .listener
+                    .timed_wait(|_| {}, Duration::from_nanos((until_ns - now).max(1000)));
+            }
+        }
+    }
+}
+
+fn ours_end<T: Blob>(
+    run: &RunId,
+    me: &str,
+    tx: &str,
+    rx: &str,
+    strategy: Strategy,
+) -> Result<(Node<ipc::Service>, OursEnd<T>), String> {
+    let node = executive::ipc::node(run, me).map_err(|e| e.to_string())?;
+    let tx = Publisher::<T>::create_sized(&node, tx, BUFFER).map_err(|e| e.to_string())?;
+    let rx = Subscriber::<T>::create_sized(&node, rx, BUFFER, BUFFER).map_err(|e| e.to_string())?;
+    Ok((node, OursEnd { tx, rx, strategy }))
+}
+
+fn raw_end<T: Blob>(
+    run: &RunId,
+    me: &str,
+    tx: &str,
+    rx: &str,
+    strategy: Strategy,
+) -> Result<(Node<ipc::Service>, RawEnd<T>), String> {
+    let node = executive::ipc::node(run, me).map_err(|e| e.to_string())?;
+    let name = |s: &str| ServiceName::new(s).map_err(|e| format!("{e:?}"));
+    let pubsub = |s: &str| {
+        node.service_builder(&name(s)?)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .subscriber_max_buffer_size(BUFFER)
+            .open_or_create()
+            .map_err(|e| format!("{s}: {e:?}"))
+    };
+    let event = |s: &str| {
+        node.service_builder(&name(s)?)
+            .event()
+            .open_or_create()
+            .map_err(|e| format!("{s}: {e:?}"))
+    };
+    let tx_s = pubsub(tx)?;
+    let rx_s = pubsub(rx)?;
+    let end = RawEnd {
+        tx: tx_s
+            .publisher_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
+        notifier: event(tx)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
+        rx: rx_s
+            .subscriber_builder()
+            .buffer_size(BUFFER)
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
+        listener: event(rx)?
+            .listener_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
+        strategy,
+    };
+    Ok((node, end))
+}
+
+fn services(imp: Impl) -> (&'static str, &'static str) {
+    match imp {
+        Impl::Ours => ("hop/ours/ping", "hop/ours/pong"),
+        Impl::Raw => ("hop/raw/ping", "hop/raw/pong"),
+    }
+}
+
+fn setup(cpu: Option<usize>, priority: u8) -> Vec<String> {
+    clock::setup_realtime(&RtRequest {
+        priority: (priority > 0).then_some(priority),
+        cpu,
+        lock_memory: true,
+    })
+    .warnings
+}
+
+/// The pong side (a child process): echoes every ping until the last.
+pub fn peer(
+    run: &RunId,
+    imp: Impl,
+    strategy: Strategy,
+    payload: usize,
+    n: u64,
+    cpu: Option<usize>,
+    priority: u8,
+) -> Result<(), String> {
+    for w in setup(cpu, priority) {
+        eprintln!("bench hop peer: warning: {w}");
+    }
+    match payload {
+        64 => peer_t::<Blob64>(run, imp, strategy, n),
+        1024 => peer_t::<Blob1k>(run, imp, strategy, n),
+        _ => peer_t::<Blob16k>(run, imp, strategy, n),
+    }
+}
+
+fn peer_t<T: Blob>(run: &RunId, imp: Impl, strategy: Strategy, n: u64) -> Result<(), String> {
+    let (ping, pong) = services(imp);
+    let (_node, mut end): (_, Box<dyn End<T>>) = match imp {
+        Impl::Ours => {
+            let (n, e) = ours_end::<T>(run, "pong", pong, ping, strategy)?;
+            (n, Box::new(e))
+        }
+        Impl::Raw => {
+            let (n, e) = raw_end::<T>(run, "pong", pong, ping, strategy)?;
+            (n, Box::new(e))
+        }
+    };
+    // Warm-up pings repeat until answered; then one pong per ping.
+    for seq in 0..WARMUP + n {
+        if !end.recv(seq, clock::now_ns() + 20_000_000_000)? {
+            return Err(format!("no ping {seq} within 20 s"));
+        }
+        end.send(&T::with_seq(seq))?;
+    }
+    Ok(())
+}
+
+/// The ping side: `n` measured round trips after the warm-up; returns one-way latencies.
+fn ping<T: Blob>(
+    run: &RunId,
+    imp: Impl,
+    strategy: Strategy,
+    n: u64,
+) -> Result<Histogram<u64>, String> {
+    let (ping, pong) = services(imp);
+    let (_node, mut end): (_, Box<dyn End<T>>) = match imp {
+        Impl::Ours => {
+            let (n, e) = ours_end::<T>(run, "ping", ping, pong, strategy)?;
+            (n, Box::new(e))
+        }
+        Impl::Raw => {
+            let (n, e) = raw_end::<T>(run, "ping", ping, pong, strategy)?;
+            (n, Box::new(e))
+        }
+    };
+    let mut h = stats::histogram();
+    let start = clock::now_ns();
+    for seq in 0..WARMUP + n {
+        loop {
+            let t0 = clock::now_ns();
+            end.send(&T::with_seq(seq))?;
+            // Until the peer is connected a ping may be lost: resend after 10 ms.
+            if end.recv(seq, t0 + 10_000_000)? {
+                if seq >= WARMUP {
+                    h.saturating_record(((clock::now_ns() - t0) / 2).max(1));
+                }
+                break;
+            }
+            if seq > WARMUP || clock::now_ns() - start > 20_000_000_000 {
+                return Err(format!("no pong {seq}: the peer is gone"));
+            }
+        }
+    }
+    Ok(h)
+}
+
+pub struct HopOpts {
+    pub strategy: Strategy,
+    pub payload: usize,
+    pub samples: u64,
+    pub cpus: (Option<usize>, Option<usize>),
+    pub priority: u8,
+}
+
+/// Runs one implementation: spawns the peer (this binary, `hop-peer`), pings it.
+pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, String> {
+    let run = RunId::fresh();
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("hop-peer")
+        .args([
+            "--run-id",
+            run.as_str(),
+            "--impl",
+            if imp == Impl::Ours { "ours" } else { "raw" },
+        ])
+        .args([
+            "--strategy",
+            &o.strategy.to_string(),
+            "--payload",
+            &o.payload.to_string(),
+            "--samples",
+            &o.samples.to_string(),
+        ])
+        .args(["--priority", &o.priority.to_string()]);
+    if let Some(c) = o.cpus.1 {
+        cmd.args(["--cpu", &c.to_string()]);
+    }
+    let mut child = cmd.spawn().map_err(|e| format!("starting the peer: {e}"))?;
+    let result = std::thread::scope(|sc| {
+        sc.spawn(|| {
+            for w in setup(o.cpus.0, o.priority) {
+                eprintln!("bench hop: warning: {w}");
+            }
+            match o.payload {
+                64 => ping::<Blob64>(&run, imp, o.strategy, o.samples),
+                1024 => ping::<Blob1k>(&run, imp, o.strategy, o.samples),
+                _ => ping::<Blob16k>(&run, imp, o.strategy, o.samples),
+            }
+        })
+        .join()
+        .unwrap_or_else(|_| Err("the ping thread panicked".into()))
+    });
+    if result.is_err() {
+        let _ = child.kill();
+    }
+    let status = child.wait().map_err(|e| e.to_string())?;
+    run.remove_files();
+    let h = result?;
+    if !status.success() {
+        return Err(format!("the peer exited with {status}"));
+    }
+    Ok(h)
+}
+
+pub fn run(o: &HopOpts, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let ours = measure(o, Impl::Ours)?;
+    let raw = measure(o, Impl::Raw)?;
+    let tag = format!("hop_{}_{}", o.strategy, o.payload);
+    stats::write_hgrm(out, &format!("{tag}_ours"), &ours).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, &format!("{tag}_raw"), &raw).map_err(|e| e.to_string())?;
+    std::fs::write(
+        out.join(format!("{tag}.svg")),
+        stats::percentile_svg(
+            &format!("One-way hop, {} strategy, {} B", o.strategy, o.payload),
+            &[("ours (executive::ipc)", &ours), ("raw iceoryx2", &raw)],
+        ),
+    )
+    .map_err(|e| e.to_string())?;
+    let cmp = Comparison {
+        name: format!("hop {} {} B", o.strategy, o.payload),
+        ours: Percentiles::of(&ours),
+        limit: Percentiles::of(&raw),
+        limit_name: "raw iceoryx2".into(),
+    };
+    let summary = json!({
+        "benchmark": "hop",
+        "strategy": o.strategy.to_string(),
+        "payload_bytes": o.payload,
+        "samples": o.samples,
+        "cpus": [o.cpus.0, o.cpus.1],
+        "priority": o.priority,
+        "one_way": cmp.json(),
+    });
+    stats::write_json(&out.join(format!("{tag}.json")), &summary).map_err(|e| e.to_string())?;
+    print!("{}", stats::table(&[cmp]));
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn payload_sizes_round_up() {
+        assert_eq!(payload_size(1), Ok(64));
+        assert_eq!(payload_size(64), Ok(64));
+        assert_eq!(payload_size(65), Ok(1024));
+        assert_eq!(payload_size(16384), Ok(16384));
+        assert!(payload_size(16385).unwrap_err().contains("--payload"));
+        assert_eq!(std::mem::size_of::<Blob1k>(), 1024);
+        assert_eq!(std::mem::size_of::<Blob16k>(), 16384);
+    }
+}

@@ -1,0 +1,167 @@
+//! `bench jitter`: our cyclic wake-up (the plant's clock: absolute clock_nanosleep, the same
+//! real-time set-up) against cyclictest with the same interval, priority and CPU, one after
+//! the other.
+
+use crate::stats::{self, Comparison, Percentiles};
+use executive::clock::{self, PeriodicClock, RtRequest};
+use hdrhistogram::Histogram;
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Command;
+
+pub struct JitterOpts {
+    pub interval_us: u64,
+    pub duration_s: f64,
+    pub priority: u8,
+    pub cpu: usize,
+}
+
+/// Our wake-up lateness for `duration_s`, in a fresh thread set up as the plant's.
+pub fn ours(o: &JitterOpts) -> (Histogram<u64>, Vec<String>) {
+    let req = RtRequest {
+        priority: (o.priority > 0).then_some(o.priority),
+        cpu: Some(o.cpu),
+        lock_memory: true,
+    };
+    let interval = o.interval_us * 1000;
+    let n = (o.duration_s * 1e9 / interval as f64) as u64;
+    std::thread::scope(|sc| {
+        sc.spawn(|| {
+            let rep = clock::setup_realtime(&req);
+            let mut h = stats::histogram();
+            let clk = PeriodicClock::new(clock::now_ns() + interval, interval, 0);
+            for k in 0..n {
+                h.saturating_record(clk.wait(k).max(1));
+            }
+            (h, rep.warnings)
+        })
+        .join()
+        .unwrap_or_else(|_| {
+            (
+                stats::histogram(),
+                vec!["the measuring thread panicked".into()],
+            )
+        })
+    })
+}
+
+/// cyclictest's histogram (µs buckets) as a histogram in ns, or why it could not run.
+pub fn cyclictest(o: &JitterOpts) -> Result<Histogram<u64>, String> {
+    let out = Command::new("cyclictest")
+        .args(["-m", "-q", "-h", "20000"])
+        .args(["-p", &o.priority.to_string(), "-i", &o.interval_us.to_string(), "-a", &o.cpu.to_string()])
+        .args(["-D", &format!("{}", o.duration_s.ceil() as u64)])
+        .output()
+        .map_err(|e| format!("cyclictest not found ({e}); install it with `apt-get install rt-tests`, then run again"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "cyclictest failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    parse_cyclictest(&String::from_utf8_lossy(&out.stdout))
+}
+
+/// Parses `cyclictest -h` output: `NNNNNN CCCCCC` bucket lines (µs, count), the overflow
+/// count and `# Max Latencies`.
+pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, String> {
+    let mut h = stats::histogram();
+    let mut max_us = 0u64;
+    let mut overflows = 0u64;
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(rest) = l.strip_prefix("# Max Latencies:") {
+            max_us = rest
+                .split_whitespace()
+                .filter_map(|x| x.parse::<u64>().ok())
+                .max()
+                .unwrap_or(0);
+        } else if let Some(rest) = l.strip_prefix("# Histogram Overflows:") {
+            overflows = rest
+                .split_whitespace()
+                .filter_map(|x| x.parse::<u64>().ok())
+                .sum();
+        } else if !l.starts_with('#') {
+            let mut it = l.split_whitespace();
+            if let (Some(a), Some(b)) = (it.next(), it.next()) {
+                if let (Ok(v), Ok(c)) = (a.parse::<u64>(), b.parse::<u64>()) {
+                    if c > 0 {
+                        h.saturating_record_n((v * 1000).max(1), c);
+                    }
+                }
+            }
+        }
+    }
+    if overflows > 0 && max_us > 0 {
+        // Beyond the histogram's range cyclictest keeps only a count; put them at its maximum.
+        h.saturating_record_n(max_us * 1000, overflows);
+    }
+    if h.is_empty() {
+        return Err("cyclictest printed no histogram".into());
+    }
+    Ok(h)
+}
+
+pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let (h, warnings) = ours(o);
+    for w in &warnings {
+        eprintln!("bench jitter: warning: {w}");
+    }
+    stats::write_hgrm(out, "jitter_ours", &h).map_err(|e| e.to_string())?;
+    let limit = cyclictest(o);
+    let mut hists: Vec<(&str, &Histogram<u64>)> = vec![("ours (executive clock)", &h)];
+    let (limit_json, table) = match &limit {
+        Ok(c) => {
+            stats::write_hgrm(out, "jitter_cyclictest", c).map_err(|e| e.to_string())?;
+            hists.push(("cyclictest", c));
+            let cmp = Comparison {
+                name: "wake-up latency".into(),
+                ours: Percentiles::of(&h),
+                limit: Percentiles::of(c),
+                limit_name: "cyclictest".into(),
+            };
+            (cmp.json(), stats::table(&[cmp]))
+        }
+        Err(e) => {
+            eprintln!("bench jitter: {e}; ours alone:");
+            (
+                json!({ "ours": Percentiles::of(&h).json(), "limit": null, "limit_error": e }),
+                format!("ours: {:?}\n", Percentiles::of(&h)),
+            )
+        }
+    };
+    std::fs::write(
+        out.join("jitter.svg"),
+        stats::percentile_svg("Cyclic wake-up latency", &hists),
+    )
+    .map_err(|e| e.to_string())?;
+    let summary = json!({
+        "benchmark": "jitter",
+        "interval_us": o.interval_us,
+        "duration_s": o.duration_s,
+        "priority": o.priority,
+        "cpu": o.cpu,
+        "warnings": warnings,
+        "wakeup": limit_json,
+    });
+    stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;
+    print!("{table}");
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_a_cyclictest_histogram_with_overflows() {
+        let text = "# /dev/cpu_dma_latency set to 0us\n000000 000000\n000010 000005\n000020 000090\n000021 000004\n# Total: 000000100\n# Min Latencies: 00010\n# Avg Latencies: 00019\n# Max Latencies: 05161\n# Histogram Overflows: 00001\n";
+        let h = parse_cyclictest(text).unwrap();
+        assert_eq!(h.len(), 100);
+        let p = Percentiles::of(&h);
+        assert!((p.p50 as i64 - 20_000).abs() < 20);
+        assert!((p.max as i64 - 5_161_000).abs() < 5_000);
+        assert!(parse_cyclictest("# nothing\n").is_err());
+    }
+}

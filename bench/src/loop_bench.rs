@@ -1,0 +1,119 @@
+//! `bench loop`: the whole process set in realtime through the executive; every deadline
+//! path's percentiles and misses, and the share of the period each stage takes.
+
+use crate::stats;
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Command;
+
+pub struct LoopOpts<'a> {
+    pub scenario: &'a Path,
+    pub duration_s: f64,
+    pub strategy: String,
+    pub priority: u8,
+}
+
+pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| e.to_string())?
+        .with_file_name("executive");
+    let run_dir = out.join("loop_run");
+    let status = Command::new(&exe)
+        .arg("run")
+        .arg(o.scenario)
+        .args([
+            "--mode",
+            "realtime",
+            "--quiet",
+            "--duration",
+            &o.duration_s.to_string(),
+            "--strategy",
+            &o.strategy,
+        ])
+        .args(["--priority", &o.priority.to_string()])
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| format!("the run wrote no report (exit {status})"))?;
+    let d = &report["deadlines"];
+    let period_ns = 1e9 / 1000.0;
+    let q = |path: &str, k: &str| d[path][k].as_f64().unwrap_or(f64::NAN);
+    let share = |ns: f64| 100.0 * ns / period_ns;
+    // The hops: what the round trip spends outside the observer's and controller's steps.
+    let hops =
+        |k: &str| q("torque_round_trip", k) - q("observer_step", k) - q("controller_step", k);
+    let stages = json!({
+        "plant_step": { "p50_pct": share(q("plant_step", "p50_ns")), "p99_pct": share(q("plant_step", "p99_ns")) },
+        "observer_step": { "p50_pct": share(q("observer_step", "p50_ns")), "p99_pct": share(q("observer_step", "p99_ns")) },
+        "controller_step": { "p50_pct": share(q("controller_step", "p50_ns")), "p99_pct": share(q("controller_step", "p99_ns")) },
+        "hops_and_waits": { "p50_pct": share(hops("p50_ns")), "note": "round trip minus observer and controller steps, at the median" },
+        "round_trip": { "p50_pct": share(q("torque_round_trip", "p50_ns")), "p99_pct": share(q("torque_round_trip", "p99_ns")) },
+    });
+    let mut t = String::from(
+        "| path | samples | misses | p50 (µs) | p99 | p99.9 | max | deadline |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut lines = vec![];
+    if let Some(m) = d.as_object() {
+        for (k, v) in m {
+            let us = |key: &str| {
+                v[key]
+                    .as_f64()
+                    .map_or("–".into(), |x| format!("{:.1}", x / 1000.0))
+            };
+            t += &format!(
+                "| {k} | {} | {} | {} | {} | {} | {} | {} |\n",
+                v["samples"],
+                v["misses"],
+                us("p50_ns"),
+                us("p99_ns"),
+                us("p999_ns"),
+                us("max_ns"),
+                us("deadline_ns")
+            );
+        }
+        for (node, path) in [
+            ("plant", "torque_round_trip"),
+            ("plant", "plant_wakeup_lateness"),
+            ("controller", "controller_step"),
+            ("observer", "observer_step"),
+        ] {
+            if let Ok(text) = std::fs::read_to_string(run_dir.join(format!("{node}.{path}.hgrm"))) {
+                lines.push((path, stats::percentile_points_hgrm(&text)));
+            }
+        }
+    }
+    let named: Vec<(&str, Vec<(f64, f64)>)> = lines.into_iter().collect();
+    std::fs::write(
+        out.join("loop.svg"),
+        stats::percentile_svg_points("The process set at 1 kHz", &named),
+    )
+    .map_err(|e| e.to_string())?;
+    t += &format!(
+        "\nshare of the 1 ms period at p50: plant step {:.1} %, observer step {:.1} %, controller step {:.1} %, hops and waits {:.1} % (round trip {:.1} %)\n",
+        share(q("plant_step", "p50_ns")),
+        share(q("observer_step", "p50_ns")),
+        share(q("controller_step", "p50_ns")),
+        share(hops("p50_ns")),
+        share(q("torque_round_trip", "p50_ns"))
+    );
+    let summary = json!({
+        "benchmark": "loop",
+        "scenario": report["scenario"],
+        "duration_s": o.duration_s,
+        "strategy": o.strategy,
+        "passed": report["passed"],
+        "converged": report["converged"],
+        "deadlines": d,
+        "stages": stages,
+        "realtime": report["nodes"]["plant"]["realtime"],
+    });
+    stats::write_json(&out.join("loop.json"), &summary).map_err(|e| e.to_string())?;
+    print!("{t}");
+    Ok(summary)
+}
