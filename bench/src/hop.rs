@@ -89,8 +89,12 @@ impl<T: Blob> End<T> for OursEnd<T> {
     }
     fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
         loop {
-            while let Some(s) = self.rx.receive().map_err(|e| e.to_string())? {
-                if s.seq() == seq {
+            while let Some(got) = self
+                .rx
+                .receive_with(|s| s.seq())
+                .map_err(|e| e.to_string())?
+            {
+                if got == seq {
                     return Ok(true);
                 }
             }

@@ -1,6 +1,7 @@
 //! `bench jitter`: our cyclic wake-up (the plant's clock: absolute clock_nanosleep, the same
 //! real-time set-up) against cyclictest with the same interval, priority and CPU, one after
-//! the other.
+//! the other — in alternating one-second rounds, so that the drifting noise of a shared VM
+//! falls on both alike.
 
 use crate::stats::{self, Comparison, Percentiles};
 use executive::clock::{self, PeriodicClock, RtRequest};
@@ -9,6 +10,7 @@ use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
 
+#[derive(Clone, Copy, Debug)]
 pub struct JitterOpts {
     pub interval_us: u64,
     pub duration_s: f64,
@@ -16,8 +18,11 @@ pub struct JitterOpts {
     pub cpu: usize,
 }
 
-/// Our wake-up lateness for `duration_s`, in a fresh thread set up as the plant's.
-pub fn ours(o: &JitterOpts) -> (Histogram<u64>, Vec<String>) {
+/// Our wake-up lateness for `duration_s`, in a fresh thread set up as the plant's, and the
+/// periods skipped. After a late wake-up the next deadline is the first one still ahead, as
+/// cyclictest does (the plant instead runs the ticks it owes back to back; those catch-up
+/// ticks are not wake-ups and would not be comparable).
+pub fn ours(o: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
     let req = RtRequest {
         priority: (o.priority > 0).then_some(o.priority),
         cpu: Some(o.cpu),
@@ -30,15 +35,24 @@ pub fn ours(o: &JitterOpts) -> (Histogram<u64>, Vec<String>) {
             let rep = clock::setup_realtime(&req);
             let mut h = stats::histogram();
             let clk = PeriodicClock::new(clock::now_ns() + interval, interval, 0);
-            for k in 0..n {
+            let mut k = 0;
+            let mut skipped = 0;
+            while k < n {
                 h.saturating_record(clk.wait(k).max(1));
+                let now = clock::now_ns();
+                k += 1;
+                while clk.deadline(k) <= now {
+                    k += 1;
+                    skipped += 1;
+                }
             }
-            (h, rep.warnings)
+            (h, skipped, rep.warnings)
         })
         .join()
         .unwrap_or_else(|_| {
             (
                 stats::histogram(),
+                0,
                 vec!["the measuring thread panicked".into()],
             )
         })
@@ -50,7 +64,7 @@ pub fn cyclictest(o: &JitterOpts) -> Result<Histogram<u64>, String> {
     let out = Command::new("cyclictest")
         .args(["-m", "-q", "-h", "20000"])
         .args(["-p", &o.priority.to_string(), "-i", &o.interval_us.to_string(), "-a", &o.cpu.to_string()])
-        .args(["-D", &format!("{}", o.duration_s.ceil() as u64)])
+        .args(["-D", &format!("{}", o.duration_s.ceil().max(1.0) as u64)])
         .output()
         .map_err(|e| format!("cyclictest not found ({e}); install it with `apt-get install rt-tests`, then run again"))?;
     if !out.status.success() {
@@ -102,14 +116,58 @@ pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, String> {
     Ok(h)
 }
 
+/// Ours and cyclictest in alternating rounds of at most one second.
+fn interleaved(
+    o: &JitterOpts,
+) -> (
+    Histogram<u64>,
+    u64,
+    Result<Histogram<u64>, String>,
+    Vec<String>,
+) {
+    let rounds = o.duration_s.ceil().max(1.0) as usize;
+    let slice = JitterOpts {
+        duration_s: o.duration_s / rounds as f64,
+        ..*o
+    };
+    let mut h = stats::histogram();
+    let mut c = stats::histogram();
+    let mut warnings = vec![];
+    let mut limit_err = None;
+    let mut skipped = 0;
+    for _ in 0..rounds {
+        let (hr, sk, w) = ours(&slice);
+        skipped += sk;
+        let _ = h.add(&hr);
+        if warnings.is_empty() {
+            warnings = w;
+        }
+        if limit_err.is_none() {
+            match cyclictest(&JitterOpts {
+                duration_s: slice.duration_s.max(1.0),
+                ..slice
+            }) {
+                Ok(cr) => {
+                    let _ = c.add(&cr);
+                }
+                Err(e) => limit_err = Some(e),
+            }
+        }
+    }
+    let limit = match limit_err {
+        Some(e) => Err(e),
+        None => Ok(c),
+    };
+    (h, skipped, limit, warnings)
+}
+
 pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
-    let (h, warnings) = ours(o);
+    let (h, skipped, limit, warnings) = interleaved(o);
     for w in &warnings {
         eprintln!("bench jitter: warning: {w}");
     }
     stats::write_hgrm(out, "jitter_ours", &h).map_err(|e| e.to_string())?;
-    let limit = cyclictest(o);
     let mut hists: Vec<(&str, &Histogram<u64>)> = vec![("ours (executive clock)", &h)];
     let (limit_json, table) = match &limit {
         Ok(c) => {
@@ -143,6 +201,8 @@ pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
         "priority": o.priority,
         "cpu": o.cpu,
         "warnings": warnings,
+        "rounds": o.duration_s.ceil().max(1.0) as u64,
+        "overruns_skipped": skipped,
         "wakeup": limit_json,
     });
     stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;

@@ -280,6 +280,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
         Ok(self.data.receive().map_err(e("receive"))?.map(|s| *s))
     }
 
+    /// Looks at the next sample in place, without copying it out of shared memory.
+    pub fn receive_with<R>(&self, f: impl FnOnce(&T) -> R) -> Result<Option<R>, IpcError> {
+        Ok(self.data.receive().map_err(e("receive"))?.map(|s| f(&s)))
+    }
+
     /// Drains everything waiting and returns the newest sample.
     pub fn latest(&self) -> Result<Option<T>, IpcError> {
         let mut last = None;
@@ -308,13 +313,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     /// strategy: `Event` blocks on the listener, `Spin` polls, `Hybrid` polls for
     /// `spin_ns` then blocks. Events coalesce, so after a wake-up the caller drains.
     pub fn wait_until(&self, strategy: Strategy, until_ns: u64) -> Result<Wait, IpcError> {
-        // Consume stale wake-ups so the next block really waits for new data.
-        let _ = self.listener.try_wait(|_| {});
         let spin_until = match strategy {
             Strategy::Event => 0,
             Strategy::Spin => until_ns,
             Strategy::Hybrid { spin_ns } => clock::now_ns().saturating_add(spin_ns).min(until_ns),
         };
+        // Spinning touches only shared memory: no syscall until the spin phase is over.
         loop {
             if self.has_samples()? {
                 return Ok(Wait::Ready);
@@ -326,6 +330,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             if now < spin_until {
                 std::hint::spin_loop();
                 continue;
+            }
+            break;
+        }
+        // Blocking: consume stale wake-ups first (samples already drained leave their events
+        // behind), look once more, then sleep on the listener.
+        let _ = self.listener.try_wait(|_| {});
+        loop {
+            if self.has_samples()? {
+                return Ok(Wait::Ready);
+            }
+            let now = clock::now_ns();
+            if now >= until_ns {
+                return Ok(Wait::TimedOut);
             }
             let left = until_ns - now;
             if left < 1_000 {
