@@ -18,7 +18,8 @@ pub struct JitterOpts {
     pub cpu: usize,
 }
 
-/// Our wake-up lateness for `duration_s`, in a fresh thread set up as the plant's, and the
+/// Our wake-up lateness for `duration_s` (truncated to whole µs like cyclictest's, so the
+/// comparison is not biased by half a microsecond), in a fresh thread set up as the plant's, and the
 /// periods skipped. After a late wake-up the next deadline is the first one still ahead, as
 /// cyclictest does (the plant instead runs the ticks it owes back to back; those catch-up
 /// ticks are not wake-ups and would not be comparable).
@@ -38,7 +39,8 @@ pub fn ours(o: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
             let mut k = 0;
             let mut skipped = 0;
             while k < n {
-                h.saturating_record(clk.wait(k).max(1));
+                // Whole microseconds, truncated, as cyclictest's histogram counts them.
+                h.saturating_record((clk.wait(k) / 1000 * 1000).max(1));
                 let now = clock::now_ns();
                 k += 1;
                 while clk.deadline(k) <= now {
