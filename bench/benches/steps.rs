@@ -1,11 +1,9 @@
 //! Per-step compute cost of the three nodes on puma-eye-in-hand, from a state mid-run.
 //! `cargo bench -p bench --bench steps`.
 
-use controller::{ControllerInput, ControllerNode};
 use criterion::{Criterion, criterion_group, criterion_main};
 use executive::scenario::Scenario;
-use observer::{FrameInput, ObserverNode};
-use plant::PlantNode;
+use observer::FrameInput;
 use std::hint::black_box;
 
 fn scenario() -> Scenario {
@@ -18,37 +16,11 @@ fn scenario() -> Scenario {
 
 fn steps(c: &mut Criterion) {
     let s = scenario();
-    // Run 0.5 s so every node is mid-manoeuvre.
-    let mut plant = PlantNode::from_scenario(&s);
-    let mut obs = ObserverNode::from_scenario(&s);
-    let ctrl = ControllerNode::from_scenario(&s);
-    let mut u_c = nalgebra::Vector6::zeros();
-    let mut last_frame = None;
-    let mut input = None;
-    for k in 0..500 {
-        let (out, frame) = plant.output();
-        if let Some(f) = frame {
-            last_frame = Some(f);
-        }
-        let fi = frame.as_ref().map(|f| FrameInput {
-            seq: f.seq,
-            capture_tick: f.capture_tick,
-            features: &f.features,
-        });
-        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &u_c, fi.as_slice());
-        let ci = ControllerInput {
-            q: out.q,
-            qd: out.qd,
-            estimate: est.pose,
-            u_e: est.u_e,
-        };
-        let (cmd, tel) = ctrl.on_tick(&ci);
-        u_c = tel.u_c;
-        input = Some((ci, cmd));
-        plant.advance(&cmd);
-    }
-    let (ci, cmd) = input.unwrap();
-    let frame = last_frame.unwrap();
+    // 0.5 s into the run, so every node is mid-manoeuvre.
+    let m = bench::sim::mid_run(&s, 500);
+    let (plant, obs, ctrl, ci, cmd, u_c) =
+        (m.plant, m.observer, m.controller, m.input, m.command, m.u_c);
+    let Some(frame) = m.frame else { return };
 
     c.bench_function("controller step (robust law)", |b| {
         b.iter(|| ctrl.on_tick(black_box(&ci)))

@@ -3,13 +3,11 @@
 
 use crate::alloc_count::allocations;
 use crate::stats::{self, Percentiles};
-use controller::{ControllerInput, ControllerNode};
 use executive::clock;
 use executive::scenario::Scenario;
 use hdrhistogram::Histogram;
 use model::camera;
-use observer::{FrameInput, ObserverNode};
-use plant::PlantNode;
+use observer::FrameInput;
 use serde_json::{Value, json};
 use std::hint::black_box;
 use std::path::Path;
@@ -42,35 +40,16 @@ fn time<F: FnMut()>(name: &'static str, n: usize, mut f: F) -> StepCost {
 
 /// Measures every step `n` times from a state 0.5 s into the scenario.
 pub fn measure(s: &Scenario, n: usize) -> Vec<StepCost> {
-    let mut plant = PlantNode::from_scenario(s);
-    let mut obs = ObserverNode::from_scenario(s);
-    let ctrl = ControllerNode::from_scenario(s);
-    let mut u_c = nalgebra::Vector6::zeros();
-    let mut last = None;
-    let mut frame = None;
-    for k in 0..500 {
-        let (out, f) = plant.output();
-        if f.is_some() {
-            frame = f;
-        }
-        let fi = f.as_ref().map(|f| FrameInput {
-            seq: f.seq,
-            capture_tick: f.capture_tick,
-            features: &f.features,
-        });
-        let (est, _) = obs.on_tick(k, &out.q, &out.qd, &u_c, fi.as_slice());
-        let ci = ControllerInput {
-            q: out.q,
-            qd: out.qd,
-            estimate: est.pose,
-            u_e: est.u_e,
-        };
-        let (cmd, tel) = ctrl.on_tick(&ci);
-        u_c = tel.u_c;
-        last = Some((ci, cmd));
-        plant.advance(&cmd);
-    }
-    let Some((ci, cmd)) = last else { return vec![] };
+    let m = crate::sim::mid_run(s, 500);
+    let (plant, obs, ctrl, ci, cmd, u_c, frame) = (
+        m.plant,
+        m.observer,
+        m.controller,
+        m.input,
+        m.command,
+        m.u_c,
+        m.frame,
+    );
     let mut out = vec![];
     out.push(time("controller step", n, || {
         black_box(ctrl.on_tick(black_box(&ci)));

@@ -55,28 +55,9 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         "hops_and_waits": { "p50_pct": share(hops("p50_ns")), "note": "round trip minus observer and controller steps, at the median" },
         "round_trip": { "p50_pct": share(q("torque_round_trip", "p50_ns")), "p99_pct": share(q("torque_round_trip", "p99_ns")) },
     });
-    let mut t = String::from(
-        "| path | samples | misses | p50 (µs) | p99 | p99.9 | max | deadline |\n|---|---|---|---|---|---|---|---|\n",
-    );
+    let mut t = executive::report::deadline_table(d);
     let mut lines = vec![];
-    if let Some(m) = d.as_object() {
-        for (k, v) in m {
-            let us = |key: &str| {
-                v[key]
-                    .as_f64()
-                    .map_or("–".into(), |x| format!("{:.1}", x / 1000.0))
-            };
-            t += &format!(
-                "| {k} | {} | {} | {} | {} | {} | {} | {} |\n",
-                v["samples"],
-                v["misses"],
-                us("p50_ns"),
-                us("p99_ns"),
-                us("p999_ns"),
-                us("max_ns"),
-                us("deadline_ns")
-            );
-        }
+    if d.is_object() {
         for (node, path) in [
             ("plant", "torque_round_trip"),
             ("plant", "plant_wakeup_lateness"),

@@ -107,3 +107,58 @@ pub fn without_robust_term(s: &Scenario) -> Option<Scenario> {
     n.spec.controller.robust = Some(false);
     Some(n)
 }
+
+/// The three nodes part-way through a run, for measuring a step on a state mid-manoeuvre.
+pub struct MidRun {
+    pub plant: PlantNode,
+    pub observer: ObserverNode,
+    pub controller: ControllerNode,
+    /// The controller's input and its command at the last tick.
+    pub input: ControllerInput,
+    pub command: nalgebra::Vector6<f64>,
+    pub u_c: nalgebra::Vector6<f64>,
+    /// The last camera frame published.
+    pub frame: Option<plant::Frame>,
+}
+
+/// Runs the loop for `ticks` ticks (at least one) and stops there.
+pub fn mid_run(s: &Scenario, ticks: u64) -> MidRun {
+    let mut plant = PlantNode::from_scenario(s);
+    let mut observer = ObserverNode::from_scenario(s);
+    let controller = ControllerNode::from_scenario(s);
+    let mut u_c = nalgebra::Vector6::zeros();
+    let mut frame = None;
+    let mut last = None;
+    for k in 0..ticks.max(1) {
+        let (out, f) = plant.output();
+        if f.is_some() {
+            frame = f;
+        }
+        let fi = f.as_ref().map(|f| FrameInput {
+            seq: f.seq,
+            capture_tick: f.capture_tick,
+            features: &f.features,
+        });
+        let (est, _) = observer.on_tick(k, &out.q, &out.qd, &u_c, fi.as_slice());
+        let input = ControllerInput {
+            q: out.q,
+            qd: out.qd,
+            estimate: est.pose,
+            u_e: est.u_e,
+        };
+        let (cmd, tel) = controller.on_tick(&input);
+        u_c = tel.u_c;
+        last = Some((input, cmd));
+        plant.advance(&cmd);
+    }
+    let (input, command) = last.unwrap_or_else(|| unreachable!("at least one tick ran"));
+    MidRun {
+        plant,
+        observer,
+        controller,
+        input,
+        command,
+        u_c,
+        frame,
+    }
+}

@@ -1,7 +1,6 @@
 //! The controller process: on each joint state and the estimate for the same tick, computes
 //! the robust torque and publishes its telemetry, then the torque.
 
-use clap::Parser;
 use controller::{ControllerInput, ControllerNode, Mode as CtrlMode};
 use executive::clock;
 use executive::contract::{
@@ -15,29 +14,15 @@ use model::robot::JointVector;
 use nalgebra::Vector6;
 use std::process::ExitCode;
 
-#[derive(Parser)]
-#[command(
-    name = "controller",
-    about = "Passivity-based visual feedback with the saturation-type robust torque law"
-)]
-struct Cli {
-    #[command(flatten)]
-    args: NodeArgs,
-}
-
 /// `TorqueCommand.mode` for a hold on a stale estimate.
 const MODE_STALE: u32 = 3;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    node::install_signal_handlers();
-    match run(&cli.args) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("controller: {e}");
-            ExitCode::from(2)
-        }
-    }
+    node::main(
+        "controller",
+        "Passivity-based visual feedback with the saturation-type robust torque law",
+        run,
+    )
 }
 
 fn run(args: &NodeArgs) -> Result<ExitCode, String> {

@@ -811,7 +811,7 @@ fn finish(
     report::write(out, s, &summary, &rows, &derived, &frames)
         .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
     let mut text = report::text(&summary);
-    text += &deadline_table(&summary.json["deadlines"]);
+    text += &report::deadline_table(&summary.json["deadlines"]);
     text += &format!(
         "torque misses {torque_misses} (budget {}), safe stop {safe_stop}, processes {:?}\npassed: {passed}\n",
         s.spec.deadlines.miss_budget, exits
@@ -820,32 +820,4 @@ fn finish(
     print!("{text}");
     println!("report written to {}", out.display());
     Ok(passed)
-}
-
-fn deadline_table(d: &Value) -> String {
-    let mut t = format!(
-        "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
-        "path (us)", "samples", "misses", "p50", "p99", "p99.9", "max", "deadline"
-    );
-    if let Some(m) = d.as_object() {
-        for (k, v) in m {
-            let us = |key: &str| {
-                v[key]
-                    .as_f64()
-                    .map_or("-".into(), |x| format!("{:.1}", x / 1000.0))
-            };
-            t += &format!(
-                "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
-                k,
-                v["samples"],
-                v["misses"],
-                us("p50_ns"),
-                us("p99_ns"),
-                us("p999_ns"),
-                us("max_ns"),
-                us("deadline_ns")
-            );
-        }
-    }
-    t
 }

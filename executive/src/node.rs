@@ -6,7 +6,7 @@ use crate::contract::{self, NodeStatus, RunControl, command, state};
 use crate::ipc::{self, IpcError, Publisher, RunId, Subscriber};
 use crate::monitor::Path;
 use crate::scenario::Scenario;
-use clap::{Args, ValueEnum};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, ValueEnum};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -224,4 +224,33 @@ pub fn node(
     who: &str,
 ) -> Result<iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>, String> {
     ipc::node(run, who).map_err(|e| format!("{who}: run {}: {e}", run.as_str()))
+}
+
+#[derive(Parser)]
+struct NodeCli {
+    #[command(flatten)]
+    args: NodeArgs,
+}
+
+/// The `main` of a node binary: parses the shared command line (named `who`, described by
+/// `about`), installs the signal handlers and runs `body`; an error is printed with the
+/// process's name and exits with 2.
+pub fn main(
+    who: &'static str,
+    about: &'static str,
+    body: fn(&NodeArgs) -> Result<std::process::ExitCode, String>,
+) -> std::process::ExitCode {
+    let matches = NodeCli::command().name(who).about(about).get_matches();
+    let cli = match NodeCli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    install_signal_handlers();
+    match body(&cli.args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("{who}: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
 }

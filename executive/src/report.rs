@@ -587,3 +587,32 @@ fn write_plots(
     };
     std::fs::write(dir.join("features.svg"), img.render(&series))
 }
+
+/// The deadline paths of a report as a text table (µs).
+pub fn deadline_table(d: &Value) -> String {
+    let mut t = format!(
+        "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "path (us)", "samples", "misses", "p50", "p99", "p99.9", "max", "deadline"
+    );
+    if let Some(m) = d.as_object() {
+        for (k, v) in m {
+            let us = |key: &str| {
+                v[key]
+                    .as_f64()
+                    .map_or("-".into(), |x| format!("{:.1}", x / 1000.0))
+            };
+            t += &format!(
+                "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+                k,
+                v["samples"],
+                v["misses"],
+                us("p50_ns"),
+                us("p99_ns"),
+                us("p999_ns"),
+                us("max_ns"),
+                us("deadline_ns")
+            );
+        }
+    }
+    t
+}

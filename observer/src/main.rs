@@ -1,7 +1,6 @@
 //! The observer process: on each joint state, propagates eq. (17) to its tick, corrects
 //! from the camera frames that arrived, and publishes the estimate.
 
-use clap::Parser;
 use executive::clock;
 use executive::contract::{
     self, CameraFrame, ControllerTelemetry, JointState, PoseEstimate, flags, role, services, state,
@@ -15,29 +14,15 @@ use nalgebra::Vector6;
 use observer::{FrameInput, ObserverNode};
 use std::process::ExitCode;
 
-#[derive(Parser)]
-#[command(
-    name = "observer",
-    about = "The nonlinear visual motion observer, eqs. (17) and (23)"
-)]
-struct Cli {
-    #[command(flatten)]
-    args: NodeArgs,
-}
-
 /// Frames that can arrive in one tick (more is a backlog after a stall).
 const MAX_FRAMES_PER_TICK: usize = 8;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    node::install_signal_handlers();
-    match run(&cli.args) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("observer: {e}");
-            ExitCode::from(2)
-        }
-    }
+    node::main(
+        "observer",
+        "The nonlinear visual motion observer, eqs. (17) and (23)",
+        run,
+    )
 }
 
 fn run(args: &NodeArgs) -> Result<ExitCode, String> {

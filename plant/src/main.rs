@@ -2,7 +2,6 @@
 //! ground truth, applies the torque that answered each tick if it came in time and otherwise
 //! holds the previous one; after too many consecutive misses it enters its safe stop.
 
-use clap::Parser;
 use executive::clock::{self, PeriodicClock};
 use executive::contract::{
     self, CameraFrame, GroundTruth, JointState, TorqueCommand, flags, role, services, state,
@@ -16,29 +15,15 @@ use plant::PlantNode;
 use plant::node::Body;
 use std::process::ExitCode;
 
-#[derive(Parser)]
-#[command(
-    name = "plant",
-    about = "The robot and its eye-in-hand camera (hardware-in-the-loop stand-in)"
-)]
-struct Cli {
-    #[command(flatten)]
-    args: NodeArgs,
-}
-
 /// How long lockstep waits for a torque before it decides the controller is gone.
 const LOCKSTEP_TIMEOUT_NS: u64 = 10_000_000_000;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    node::install_signal_handlers();
-    match run(&cli.args) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("plant: {e}");
-            ExitCode::from(2)
-        }
-    }
+    node::main(
+        "plant",
+        "The robot and its eye-in-hand camera (hardware-in-the-loop stand-in)",
+        run,
+    )
 }
 
 fn run(args: &NodeArgs) -> Result<ExitCode, String> {
