@@ -15,6 +15,8 @@ pub struct SimRun {
     /// The controller's output at every tick (Yᵀξ, u_s, q̇_r, q̈_r, ...).
     pub telemetry: Vec<controller::ControllerOutput>,
     pub facts: RunFacts,
+    /// The largest residual RMS of any frame (pixels).
+    pub max_residual_px: f64,
 }
 
 /// Runs the scenario for its duration (ticks 0..=N).
@@ -86,6 +88,7 @@ pub fn run(s: &Scenario) -> SimRun {
         frames,
         telemetry,
         facts,
+        max_residual_px: obs.observer.max_residual_seen,
     }
 }
 

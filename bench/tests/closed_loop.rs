@@ -149,3 +149,20 @@ fn runs_are_bit_for_bit_repeatable() {
         assert!(x == y, "tick {} differs", x.tick);
     }
 }
+
+#[test]
+fn nominal_runs_reject_no_frame_and_stay_well_inside_the_residual_limit() {
+    // The outlier check must not touch a nominal run: the largest residual RMS stays far
+    // below the limit.
+    for name in ["paper-ideal", "puma-eye-in-hand", "free-camera"] {
+        let s = scenario(name);
+        let r = sim::run(&s);
+        assert_eq!(r.facts.frames_rejected, 0, "{name}");
+        let limit = s.spec.observer.max_residual_px;
+        assert!(
+            r.max_residual_px < 0.5 * limit,
+            "{name}: residual {} px vs limit {limit}",
+            r.max_residual_px
+        );
+    }
+}

@@ -10,6 +10,7 @@ use executive::contract::{
 use executive::ipc::{Publisher, Subscriber, Wait};
 use executive::monitor::Path;
 use executive::node::{self, Control, Mode, NodeArgs};
+use executive::scenario::FaultKind;
 use model::robot::JointVector;
 use nalgebra::Vector6;
 use std::process::ExitCode;
@@ -50,6 +51,20 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut estimate_wait = Path::new("controller_estimate_wait", None);
     let mut compute = Path::new("controller_step", None);
     let mut holds = 0u64;
+    let h = s.period_s;
+    let nan_tick = s
+        .spec
+        .faults
+        .iter()
+        .find(|f| f.kind == FaultKind::NanTorque)
+        .map(|f| f.tick(h));
+    let late: Vec<std::ops::Range<u64>> = s
+        .spec
+        .faults
+        .iter()
+        .filter(|f| f.kind == FaultKind::LateTorque)
+        .map(|f| f.tick(h)..f.tick(h) + u64::from(f.ticks))
+        .collect();
     let _ = args.setup_realtime("controller");
 
     let mut est: Option<PoseEstimate> = None;
@@ -90,12 +105,12 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             control.status(state::RUNNING, js.seq, 0).map_err(ipc)?;
         }
         let k = js.seq;
-        // The estimate for tick k: lockstep waits for it; realtime waits until 60 % of the
+        // The estimate for tick k: lockstep waits for it; realtime waits until 40 % of the
         // torque deadline, then makes do with the newest one if it is fresh enough.
         let w0 = clock::now_ns();
         let give_up = match args.mode {
             Mode::Lockstep => w0 + 10_000_000_000,
-            Mode::Realtime => js.publish_ns + torque_deadline * 6 / 10,
+            Mode::Realtime => js.publish_ns + torque_deadline * 4 / 10,
         };
         while est.is_none_or(|e| e.seq < k) {
             while let Some(e) = est_sub.receive().map_err(ipc)? {
@@ -158,6 +173,14 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         tel.latency_ns = tel.publish_ns.saturating_sub(js.publish_ns);
         // Telemetry first: the observer reads u_c of tick k before the plant moves to k + 1.
         tel_pub.publish(&tel).map_err(ipc)?;
+        // Injected faults: a NaN torque once; torques held back past the deadline.
+        let mut cmd = cmd;
+        if nan_tick == Some(k) {
+            cmd = Vector6::repeat(f64::NAN);
+        }
+        if args.mode == Mode::Realtime && late.iter().any(|r| r.contains(&k)) {
+            clock::sleep_until(js.publish_ns + torque_deadline + 100_000);
+        }
         let publish_ns = clock::now_ns();
         tau_pub
             .publish(&TorqueCommand {

@@ -5,9 +5,9 @@ use crate::clock::{self, Strategy};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::FileDescriptorBased;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
-use std::time::Duration;
 
 /// An error of the IPC layer, with what was being done.
 #[derive(Debug, Clone, PartialEq)]
@@ -237,6 +237,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     }
 }
 
+/// Waits longer than this block on the listener's socket (SO_RCVTIMEO), ending
+/// [`SOCKET_SLACK_NS`] early; the rest, and every shorter wait, on ppoll's precise timer.
+const LONG_WAIT_NS: u64 = 6_000_000;
+const SOCKET_SLACK_NS: u64 = 5_000_000;
+
 /// How a wait ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Wait {
@@ -333,9 +338,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             }
             break;
         }
-        // Blocking: consume stale wake-ups first (samples already drained leave their events
-        // behind), look once more, then sleep on the listener.
-        let _ = self.listener.try_wait(|_| {});
+        // Blocking. Far from the deadline, on the listener's socket as iceoryx2 itself waits
+        // (SO_RCVTIMEO; the kernel rounds it to scheduler ticks, a few ms, so it stops
+        // SOCKET_SLACK_NS early). Near it, on ppoll over the listener's descriptor, whose
+        // timeout is a high-resolution timer: a 500 µs socket wait measured up to 12 ms here.
+        // SAFETY: the descriptor belongs to the listener, which outlives this call.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
         loop {
             if self.has_samples()? {
                 return Ok(Wait::Ready);
@@ -345,18 +353,42 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                 return Ok(Wait::TimedOut);
             }
             let left = until_ns - now;
-            if left < 1_000 {
-                // SO_RCVTIMEO of zero would block forever; finish by polling.
-                std::hint::spin_loop();
-                continue;
+            if left > LONG_WAIT_NS {
+                // A wake-up left by an already drained sample returns at once; then we wait again.
+                match self.listener.timed_wait(
+                    |_| {},
+                    std::time::Duration::from_nanos(left - SOCKET_SLACK_NS),
+                ) {
+                    Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+                        return Ok(Wait::TimedOut);
+                    }
+                    Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
+                    Ok(_) => continue,
+                }
             }
-            match self.listener.timed_wait(|_| {}, Duration::from_nanos(left)) {
-                // A signal (the stop request) interrupts the wait; the caller checks for it.
-                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+            // ppoll would return at once on a stale wake-up: consume those first.
+            let _ = self.listener.try_wait(|_| {});
+            if self.has_samples()? {
+                return Ok(Wait::Ready);
+            }
+            let ts = libc::timespec {
+                tv_sec: (left / 1_000_000_000) as libc::time_t,
+                tv_nsec: (left % 1_000_000_000) as libc::c_long,
+            };
+            let mut pfd = libc::pollfd {
+                fd,
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+            let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+            if r < 0 {
+                let err = std::io::Error::last_os_error();
+                if err.raw_os_error() == Some(libc::EINTR) {
+                    // A signal (the stop request) interrupts the wait; the caller checks for it.
                     return Ok(Wait::TimedOut);
                 }
-                Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
-                Ok(_) => {}
+                return Err(IpcError(format!("ppoll on the listener: {err}")));
             }
         }
     }

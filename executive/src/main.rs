@@ -11,7 +11,7 @@ use executive::contract::{
 use executive::ipc::{Publisher, RunId, Subscriber};
 use executive::node::{self as rt, Mode};
 use executive::report::{self, FrameRecord, Row, RunFacts};
-use executive::scenario::Scenario;
+use executive::scenario::{FaultKind, Scenario};
 use model::robot::JointVector;
 use nalgebra::Vector6;
 use serde_json::{Value, json};
@@ -68,6 +68,11 @@ enum Cmd {
         /// Do not print the progress line.
         #[arg(long)]
         quiet: bool,
+        /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
+        /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3.
+        /// Repeatable; added to the scenario's [[faults]].
+        #[arg(long = "fault", value_parser = executive::scenario::FaultSpec::parse)]
+        faults: Vec<executive::scenario::FaultSpec>,
     },
 }
 
@@ -104,6 +109,7 @@ fn main() -> ExitCode {
             cpus,
             run_id,
             quiet,
+            faults,
         } => {
             rt::install_signal_handlers();
             let opts = RunOpts {
@@ -116,6 +122,7 @@ fn main() -> ExitCode {
                 cpus,
                 run_id,
                 quiet,
+                faults,
             };
             match run(&opts) {
                 Ok(true) => ExitCode::SUCCESS,
@@ -225,6 +232,7 @@ struct RunOpts {
     cpus: String,
     run_id: Option<String>,
     quiet: bool,
+    faults: Vec<executive::scenario::FaultSpec>,
 }
 
 const ROLES: [(u32, &str); 3] = [
@@ -299,10 +307,13 @@ fn sibling(name: &str) -> Result<PathBuf, String> {
 fn run(o: &RunOpts) -> Result<bool, String> {
     let mut s =
         Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    if let Some(d) = o.duration {
+    if o.duration.is_some() || !o.faults.is_empty() {
         let mut spec = s.spec.clone();
-        spec.duration_s = d;
-        s = Scenario::validate(spec).map_err(|e| format!("--duration {d}: {e}"))?;
+        if let Some(d) = o.duration {
+            spec.duration_s = d;
+        }
+        spec.faults.extend(o.faults.iter().cloned());
+        s = Scenario::validate(spec).map_err(|e| format!("--duration/--fault: {e}"))?;
     }
     let run = match &o.run_id {
         Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
@@ -340,10 +351,10 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     let out = out
         .canonicalize()
         .map_err(|e| format!("--out {}: {e}", out.display()))?;
-    let scenario_path = o
-        .scenario
-        .canonicalize()
-        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    // The processes load the run's own copy: the file with the command line's overrides.
+    let scenario_path = out.join("scenario.toml");
+    std::fs::write(&scenario_path, s.to_toml())
+        .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
 
     // Recorder and control ports exist before any child starts.
     let node = rt::node(&run, "executive")?;
@@ -380,9 +391,6 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             .arg(o.mode.to_string())
             .arg("--strategy")
             .arg(o.strategy.to_string());
-        if let Some(d) = o.duration {
-            cmd.arg("--duration").arg(d.to_string());
-        }
         if o.mode == Mode::Realtime && o.priority > 0 {
             cmd.arg("--priority")
                 .arg(o.priority.saturating_sub(i as u8).max(1).to_string());
@@ -564,6 +572,18 @@ fn supervise(
     let mut stop_sent = false;
     let mut final_seen = false;
     let mut final_at = 0u64;
+    // Injected process faults, triggered by the tick the plant has reached.
+    let h = s.period_s;
+    let mut pending: Vec<(u64, executive::scenario::FaultSpec)> = s
+        .spec
+        .faults
+        .iter()
+        .filter(|f| matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
+        .map(|f| (f.tick(h), f.clone()))
+        .collect();
+    let mut resume: Vec<(u64, i32, String)> = vec![];
+    let mut last_beat = [clock::now_ns(); 3];
+    let mut silent = [false; 3];
     loop {
         drain(p.gt, &mut rec.gt)?;
         drain(p.cf, &mut rec.cf)?;
@@ -571,7 +591,73 @@ fn supervise(
         drain(p.pe, &mut rec.pe)?;
         drain(p.tel, &mut rec.tel)?;
         drain(p.tc, &mut rec.tc)?;
-        while p.status.receive().map_err(|e| e.to_string())?.is_some() {}
+        let now = clock::now_ns();
+        while let Some(st) = p.status.receive().map_err(|e| e.to_string())? {
+            if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
+                if silent[i] {
+                    rec.faults.push(format!(
+                        "{} heartbeat back after {} ms",
+                        ROLES[i].1,
+                        (now - last_beat[i]) / 1_000_000
+                    ));
+                    silent[i] = false;
+                }
+                last_beat[i] = now;
+            }
+        }
+        // A process that is alive but silent for 300 ms (3 heartbeats) is hung.
+        for i in 0..3 {
+            let alive = ch.procs.get(i).is_some_and(|(_, _, c)| c.is_none());
+            if alive && !silent[i] && !final_seen && now - last_beat[i] > 300_000_000 {
+                silent[i] = true;
+                rec.faults.push(format!(
+                    "{} missed its heartbeats for 300 ms at tick {} (hung?)",
+                    ROLES[i].1,
+                    rec.js.last().map_or(0, |j| j.seq)
+                ));
+            }
+        }
+        let tick = rec.js.last().map_or(0, |j| j.seq);
+        let mut i = 0;
+        while i < pending.len() {
+            if tick < pending[i].0 {
+                i += 1;
+                continue;
+            }
+            let (_, f) = pending.remove(i);
+            let name = f.process.clone().unwrap_or_default();
+            if let Some((_, child, None)) = ch.procs.iter().find(|(n, _, _)| *n == name) {
+                let pid = child.id() as i32;
+                match f.kind {
+                    FaultKind::Kill => {
+                        // SAFETY: kill(2) on our own child.
+                        unsafe { libc::kill(pid, libc::SIGKILL) };
+                        rec.faults
+                            .push(format!("injected: SIGKILL to {name} at tick {tick}"));
+                    }
+                    _ => {
+                        // SAFETY: kill(2) on our own child.
+                        unsafe { libc::kill(pid, libc::SIGSTOP) };
+                        rec.faults.push(format!(
+                            "injected: {name} stopped (SIGSTOP) for {} s at tick {tick}",
+                            f.duration_s
+                        ));
+                        resume.push((now + (f.duration_s * 1e9) as u64, pid, name));
+                    }
+                }
+            }
+        }
+        resume.retain(|(at, pid, name)| {
+            if now >= *at {
+                // SAFETY: kill(2) on our own child.
+                unsafe { libc::kill(*pid, libc::SIGCONT) };
+                rec.faults
+                    .push(format!("injected: {name} continued (SIGCONT)"));
+                false
+            } else {
+                true
+            }
+        });
         if !final_seen && rec.js.last().is_some_and(|j| j.flags & flags::FINAL != 0) {
             final_seen = true;
             final_at = clock::now_ns();

@@ -8,7 +8,7 @@ use model::robot::{
 };
 use model::se3::{RigidMotion, rot_x, rot_y, rot_z};
 use nalgebra::{Vector3, Vector6};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::Path;
 
@@ -42,7 +42,7 @@ fn err(key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
 // The file as written.
 
 /// A pose: translation (m) and roll–pitch–yaw (degrees), `R = Rz(yaw) Ry(pitch) Rx(roll)`.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PoseSpec {
     pub position_m: [f64; 3],
@@ -60,7 +60,7 @@ impl PoseSpec {
     }
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantKind {
     /// The Puma 560 with its dynamics and the eye-in-hand camera (section 4).
@@ -69,7 +69,7 @@ pub enum PlantKind {
     FreeCamera,
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TruthSpec {
     #[serde(default = "ones")]
@@ -84,7 +84,7 @@ fn ones() -> [f64; NJ] {
     [1.0; NJ]
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
     pub kind: PlantKind,
@@ -133,7 +133,7 @@ fn default_torque_limit() -> [f64; NJ] {
     [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
     pub fx: f64,
@@ -160,7 +160,7 @@ pub struct CameraSpec {
     pub seed: u64,
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TargetSpec {
     /// The object frame Σo in the world, g_wo.
@@ -169,7 +169,7 @@ pub struct TargetSpec {
     pub points_m: Vec<[f64; 3]>,
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum VelocityInput {
     /// J_b(q) q̇ from the joint state.
@@ -178,7 +178,7 @@ pub enum VelocityInput {
     Commanded,
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "from", rename_all = "kebab-case")]
 pub enum InitialEstimate {
     /// The true initial relative pose g_co, perturbed by a translation (m) and a rotation
@@ -197,7 +197,7 @@ pub enum InitialEstimate {
     },
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ObserverSpec {
     pub velocity_input: VelocityInput,
@@ -210,6 +210,13 @@ pub struct ObserverSpec {
     /// and subtract the correction applied since (see the README).
     #[serde(default = "yes")]
     pub latency_compensation: bool,
+    /// Frames whose residual RMS after eq. (23) exceeds this (pixels) are rejected as outliers.
+    #[serde(default = "default_max_residual")]
+    pub max_residual_px: f64,
+}
+
+fn default_max_residual() -> f64 {
+    10.0
 }
 
 fn default_image_condition() -> f64 {
@@ -219,7 +226,7 @@ fn yes() -> bool {
     true
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "mode", rename_all = "kebab-case")]
 pub enum RhoSpec {
     /// ρ_i = factor · |θ0_i − θ_i|: the bound known exactly (factor 1) or with a margin.
@@ -230,7 +237,7 @@ pub enum RhoSpec {
     Box { mass_scale: f64, payload_kg: f64 },
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
     /// Diagonal of the control gain K_c (1/s).
@@ -262,7 +269,7 @@ fn default_hold_damping() -> [f64; NJ] {
     [30.0, 30.0, 30.0, 3.0, 3.0, 3.0]
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DeadlineSpec {
     /// JointState k published → TorqueCommand k received at the plant.
@@ -318,7 +325,7 @@ fn default_deadlines() -> DeadlineSpec {
 }
 
 /// What counts as converged (the report's pass/fail).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ConvergenceSpec {
     pub position_m: f64,
@@ -332,7 +339,7 @@ fn default_convergence() -> ConvergenceSpec {
     }
 }
 
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
     pub name: String,
@@ -350,6 +357,118 @@ pub struct ScenarioSpec {
     pub deadlines: DeadlineSpec,
     #[serde(default = "default_convergence")]
     pub convergence: ConvergenceSpec,
+    /// Faults to inject during the run (also from `executive run --fault`).
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
+}
+
+/// What a fault does.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// The camera loses every frame for `duration_s`.
+    DropFrames,
+    /// The next frame carries NaN features.
+    NanFrame,
+    /// Frames for `duration_s` have every feature shifted by `magnitude_px`, alternating in sign.
+    Outliers,
+    /// The controller publishes a NaN torque once.
+    NanTorque,
+    /// The controller publishes its torque after the deadline for `ticks` ticks (realtime).
+    LateTorque,
+    /// The executive sends SIGKILL to `process`.
+    Kill,
+    /// The executive stops `process` (SIGSTOP) for `duration_s`, then continues it (SIGCONT).
+    Stall,
+}
+
+/// One fault: what, when (simulated time from the start) and its parameters.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    pub kind: FaultKind,
+    pub at_s: f64,
+    #[serde(default)]
+    pub duration_s: f64,
+    #[serde(default)]
+    pub ticks: u32,
+    #[serde(default = "default_outlier_px")]
+    pub magnitude_px: f64,
+    /// For kill and stall: plant, observer or controller.
+    #[serde(default)]
+    pub process: Option<String>,
+}
+
+fn default_outlier_px() -> f64 {
+    40.0
+}
+
+impl FaultSpec {
+    /// Parses the command line's `KIND@SECONDS[:ARG]`: ARG is the process for kill and stall
+    /// (`stall@2:observer:0.5` adds the duration), the duration for drop-frames and outliers,
+    /// the tick count for late-torque.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let bad = |why: &str| {
+            format!(
+                "--fault `{s}`: {why} (KIND@SECONDS[:ARG], e.g. kill@2:controller, stall@2:observer:0.5, drop-frames@1:0.3, late-torque@2:30, nan-torque@3)"
+            )
+        };
+        let (kind, rest) = s.split_once('@').ok_or_else(|| bad("no @"))?;
+        let kind: FaultKind = toml::Value::String(kind.to_string())
+            .try_into()
+            .map_err(|_| bad("unknown kind"))?;
+        let mut parts = rest.split(':');
+        let at_s: f64 = parts
+            .next()
+            .unwrap_or("")
+            .parse()
+            .map_err(|_| bad("the time is not a number"))?;
+        let mut f = FaultSpec {
+            kind,
+            at_s,
+            duration_s: 0.0,
+            ticks: 0,
+            magnitude_px: default_outlier_px(),
+            process: None,
+        };
+        let arg = parts.next();
+        match kind {
+            FaultKind::Kill | FaultKind::Stall => {
+                f.process = Some(arg.ok_or_else(|| bad("which process?"))?.to_string());
+                if kind == FaultKind::Stall {
+                    f.duration_s = parts
+                        .next()
+                        .unwrap_or("0.5")
+                        .parse()
+                        .map_err(|_| bad("the duration is not a number"))?;
+                }
+            }
+            FaultKind::DropFrames | FaultKind::Outliers => {
+                f.duration_s = arg
+                    .unwrap_or("0.2")
+                    .parse()
+                    .map_err(|_| bad("the duration is not a number"))?;
+            }
+            FaultKind::LateTorque => {
+                f.ticks = arg
+                    .unwrap_or("10")
+                    .parse()
+                    .map_err(|_| bad("the tick count is not a number"))?;
+            }
+            FaultKind::NanFrame | FaultKind::NanTorque => {}
+        }
+        Ok(f)
+    }
+
+    /// The tick the fault starts at.
+    pub fn tick(&self, period_s: f64) -> u64 {
+        (self.at_s / period_s).round() as u64
+    }
+
+    /// The tick it ends at (exclusive).
+    pub fn end_tick(&self, period_s: f64) -> u64 {
+        self.tick(period_s) + (self.duration_s / period_s).round() as u64
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -394,6 +513,12 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The scenario as TOML (what a run folder keeps, and what the processes of an
+    /// `executive run` load, with the command line's overrides applied).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.spec).unwrap_or_default()
+    }
+
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
@@ -502,6 +627,7 @@ impl Scenario {
         for (i, k) in o.k_e.iter().enumerate() {
             positive(&format!("observer.k_e[{i}]"), *k)?;
         }
+        positive("observer.max_residual_px", o.max_residual_px)?;
         if !(o.condition_limit.is_finite() && o.condition_limit > 1.0) {
             return Err(err(
                 "observer.condition_limit",
@@ -606,6 +732,38 @@ impl Scenario {
                 "observer.initial_estimate",
                 "puts the target behind the camera",
             ));
+        }
+        for (i, f) in spec.faults.iter().enumerate() {
+            let key = |k: &str| format!("faults[{i}].{k}");
+            if !(f.at_s.is_finite() && f.at_s >= 0.0 && f.at_s <= spec.duration_s) {
+                return Err(err(
+                    key("at_s"),
+                    format!(
+                        "must be within the run, 0..={} s, got {}",
+                        spec.duration_s, f.at_s
+                    ),
+                ));
+            }
+            non_negative(&key("duration_s"), f.duration_s)?;
+            positive(&key("magnitude_px"), f.magnitude_px)?;
+            match f.kind {
+                FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {
+                    Some("plant" | "observer" | "controller") => {}
+                    other => {
+                        return Err(err(
+                            key("process"),
+                            format!("must be plant, observer or controller, got {other:?}"),
+                        ));
+                    }
+                },
+                _ if f.process.is_some() => {
+                    return Err(err(key("process"), "only for kill and stall"));
+                }
+                _ => {}
+            }
+            if f.kind == FaultKind::LateTorque && f.ticks == 0 {
+                return Err(err(key("ticks"), "must be at least 1 for late-torque"));
+            }
         }
         positive("convergence.position_m", spec.convergence.position_m)?;
         positive("convergence.rotation_deg", spec.convergence.rotation_deg)?;

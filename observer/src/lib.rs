@@ -20,6 +20,9 @@ pub struct ObserverConfig {
     pub latency_compensation: bool,
     /// How many past ticks are kept for latency compensation (≥ the latency in ticks + 1).
     pub history_ticks: usize,
+    /// A frame whose residual after eq. (23) has an RMS above this (pixels) is an outlier and
+    /// is rejected.
+    pub max_residual_px: f64,
 }
 
 /// A camera frame as the observer receives it.
@@ -37,6 +40,9 @@ pub enum Rejection {
     Measurement(ModelError),
     /// Captured before the oldest estimate the observer still remembers, or in the future.
     OutOfHistory { capture_tick: u64, now: u64 },
+    /// The features do not fit any pose near the estimate: the residual RMS is far above the
+    /// noise level.
+    Residual { rms_px: f64, limit_px: f64 },
 }
 
 /// What the observer publishes each tick.
@@ -70,6 +76,8 @@ pub struct Observer {
     pub frames_accepted: u64,
     pub frames_rejected: u64,
     pub last_measurement: Option<Measurement>,
+    /// The largest residual RMS of any frame so far (pixels).
+    pub max_residual_seen: f64,
 }
 
 impl Observer {
@@ -92,6 +100,7 @@ impl Observer {
             frames_accepted: 0,
             frames_rejected: 0,
             last_measurement: None,
+            max_residual_seen: 0.0,
         }
     }
 
@@ -163,7 +172,16 @@ impl Observer {
             frame.features,
             self.cfg.condition_limit,
         ) {
+            Ok(m) if m.residual_rms_px > self.cfg.max_residual_px => {
+                self.frames_rejected += 1;
+                self.max_residual_seen = self.max_residual_seen.max(m.residual_rms_px);
+                Err(Rejection::Residual {
+                    rms_px: m.residual_rms_px,
+                    limit_px: self.cfg.max_residual_px,
+                })
+            }
             Ok(m) => {
+                self.max_residual_seen = self.max_residual_seen.max(m.residual_rms_px);
                 let y = m.y - applied;
                 self.u_e = self.cfg.k_e.component_mul(&y);
                 self.frame_seq = Some(frame.seq);
@@ -229,6 +247,7 @@ mod tests {
             period_s: 1e-3,
             latency_compensation: true,
             history_ticks: 64,
+            max_residual_px: 10.0,
         }
     }
 
@@ -381,6 +400,7 @@ impl ObserverNode {
             period_s: s.period_s,
             latency_compensation: o.latency_compensation,
             history_ticks: s.latency_ticks() as usize + frame_ticks + 2,
+            max_residual_px: o.max_residual_px,
         };
         Self {
             observer: Observer::new(cfg, s.initial_estimate),

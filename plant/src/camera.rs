@@ -34,9 +34,24 @@ pub struct Frame {
     pub features: Features,
 }
 
+/// A fault injected into the camera (from the scenario's `[[faults]]`), by capture tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CameraFault {
+    /// Every frame captured in [from, to) is lost.
+    Drop { from: u64, to: u64 },
+    /// The first frame captured at or after `at` has NaN features.
+    Nan { at: u64 },
+    /// Frames captured in [from, to) have each feature shifted by ±`px` (alternating).
+    Outliers { from: u64, to: u64, px: f64 },
+}
+
 #[derive(Clone, Debug)]
 pub struct Camera {
     cfg: CameraConfig,
+    faults: Vec<CameraFault>,
+    nan_done: bool,
+    /// Frames lost to an injected fault (not to the dropout probability).
+    pub frames_lost_to_faults: u64,
     rng: Rng,
     next_capture: u64,
     pending: VecDeque<Frame>,
@@ -51,6 +66,9 @@ impl Camera {
         Self {
             rng: Rng::new(cfg.seed),
             cfg,
+            faults: Vec::new(),
+            nan_done: false,
+            frames_lost_to_faults: 0,
             next_capture: 0,
             pending: VecDeque::with_capacity(cap),
             frames_captured: 0,
@@ -60,6 +78,35 @@ impl Camera {
 
     pub fn config(&self) -> &CameraConfig {
         &self.cfg
+    }
+
+    /// Faults to apply from now on (set before the run; the list is read, never grown, per tick).
+    pub fn set_faults(&mut self, faults: Vec<CameraFault>) {
+        self.faults = faults;
+    }
+
+    /// Applies the injected faults to a frame captured at tick k; false: the frame is lost.
+    fn inject(&mut self, k: u64, f: &mut Features) -> bool {
+        let mut keep = true;
+        for fault in &self.faults {
+            match *fault {
+                CameraFault::Drop { from, to } if (from..to).contains(&k) => keep = false,
+                CameraFault::Nan { at } if k >= at && !self.nan_done => {
+                    self.nan_done = true;
+                    for p in f.f[..f.n].iter_mut() {
+                        *p = nalgebra::Vector2::new(f64::NAN, f64::NAN);
+                    }
+                }
+                CameraFault::Outliers { from, to, px } if (from..to).contains(&k) => {
+                    for (i, p) in f.f[..f.n].iter_mut().enumerate() {
+                        let s = if i % 2 == 0 { px } else { -px };
+                        *p += nalgebra::Vector2::new(s, s);
+                    }
+                }
+                _ => {}
+            }
+        }
+        keep
     }
 
     /// The tick of capture n: the first tick at or after n / rate.
@@ -77,11 +124,14 @@ impl Camera {
             self.next_capture += 1;
             self.frames_captured += 1;
             let g_co = crate::relative_pose(g_wc, &self.cfg.target_pose);
-            let features = self.sense(&g_co);
+            let mut features = self.sense(&g_co);
+            let keep = self.inject(k, &mut features);
             // Draw the frame's dropout after its pixels so the noise sequence does not depend
             // on the dropout setting.
             if self.cfg.frame_dropout > 0.0 && self.rng.uniform() < self.cfg.frame_dropout {
                 self.frames_dropped += 1;
+            } else if !keep {
+                self.frames_lost_to_faults += 1;
             } else if self.pending.len() < self.pending.capacity() {
                 let publish_tick = k + self.cfg.latency_ticks;
                 self.pending.push_back(Frame {

@@ -215,6 +215,11 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 if args.mode == Mode::Lockstep {
                     rt_path.record(clock::now_ns() - state_ns);
                 }
+                if !t.tau.iter().all(|x| x.is_finite()) && !safe_stop {
+                    // A non-finite torque is never integrated: safe stop at once.
+                    safe_stop = true;
+                    eprintln!("plant: non-finite torque for tick {k}: safe stop");
+                }
                 if !safe_stop {
                     tau = Vector6::from_column_slice(&t.tau);
                 }

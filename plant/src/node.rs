@@ -1,8 +1,9 @@
 //! The plant as one node of the loop: what the `plant` binary wraps, and what the in-process
 //! run calls, so both compute the same thing in the same order.
 
+use crate::camera::CameraFault;
 use crate::{Arm, ArmConfig, Camera, CameraConfig, Frame, FreeCamera, PlantFlags};
-use executive::scenario::Scenario;
+use executive::scenario::{FaultKind, Scenario};
 use model::robot::JointVector;
 use model::se3::RigidMotion;
 use nalgebra::Vector6;
@@ -56,6 +57,27 @@ impl PlantNode {
             point_dropout: c.point_dropout,
             seed: c.seed,
         });
+        let mut camera = camera;
+        let h = s.period_s;
+        camera.set_faults(
+            s.spec
+                .faults
+                .iter()
+                .filter_map(|f| match f.kind {
+                    FaultKind::DropFrames => Some(CameraFault::Drop {
+                        from: f.tick(h),
+                        to: f.end_tick(h),
+                    }),
+                    FaultKind::NanFrame => Some(CameraFault::Nan { at: f.tick(h) }),
+                    FaultKind::Outliers => Some(CameraFault::Outliers {
+                        from: f.tick(h),
+                        to: f.end_tick(h),
+                        px: f.magnitude_px,
+                    }),
+                    _ => None,
+                })
+                .collect(),
+        );
         let body = match &s.arm {
             Some(arm) => Body::Arm(Arm::new(
                 ArmConfig {
