@@ -57,6 +57,10 @@ struct Outcome {
 }
 
 fn executive_run(name: &str, mode: &str, duration: Option<f64>, tag: &str) -> Outcome {
+    executive_run_path(&scenario_path(name), mode, duration, tag)
+}
+
+fn executive_run_path(scenario: &Path, mode: &str, duration: Option<f64>, tag: &str) -> Outcome {
     let dir = tmp(tag);
     // Short: the id ends up in Unix socket paths (108 bytes at most).
     let hash = tag
@@ -65,7 +69,7 @@ fn executive_run(name: &str, mode: &str, duration: Option<f64>, tag: &str) -> Ou
     let run_id = format!("t{}_{:x}", std::process::id(), hash);
     let mut cmd = Command::new(bin("executive"));
     cmd.arg("run")
-        .arg(scenario_path(name))
+        .arg(scenario)
         .args(["--mode", mode, "--quiet", "--run-id", &run_id])
         .arg("--out")
         .arg(&dir);
@@ -98,8 +102,9 @@ fn nothing_left(o: &Outcome) {
     for entry in std::fs::read_dir("/proc").unwrap().flatten() {
         if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
             let c = String::from_utf8_lossy(&cmdline);
+            let ours = cmdline.split(|b| *b == 0).any(|a| a == o.run_id.as_bytes());
             assert!(
-                !c.contains(&o.run_id),
+                !ours,
                 "process {:?} of the run is still there: {c}",
                 entry.file_name()
             );
@@ -136,7 +141,19 @@ fn lockstep_puma_eye_in_hand_is_the_in_process_run_bit_for_bit_twice() {
 
 #[test]
 fn a_realtime_run_converges_and_writes_a_complete_report() {
-    let o = executive_run("paper-ideal", "realtime", Some(5.0), "rt");
+    // On this shared VM one vCPU can stall for 20 ms and more; with the shipped
+    // `safe_stop_after = 20` that ends a run in the safe stop, which is correct behaviour
+    // but not what this test is about (the safe stop has its own tests). This copy of
+    // paper-ideal tolerates 500 consecutive misses; every miss is still counted and reported.
+    let dir = tmp("rt-scenario");
+    let text = std::fs::read_to_string(scenario_path("paper-ideal")).unwrap();
+    let text = text
+        .replace("safe_stop_after = 20 ", "safe_stop_after = 500 ")
+        .replace("miss_budget = 100 ", "miss_budget = 5000 ");
+    assert!(text.contains("safe_stop_after = 500"));
+    let path = dir.join("paper-ideal-tolerant.toml");
+    std::fs::write(&path, text).unwrap();
+    let o = executive_run_path(&path, "realtime", Some(5.0), "rt");
     let r = &o.report;
     assert!(r.is_object(), "no report: {}", o.stderr);
     for f in [

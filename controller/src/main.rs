@@ -106,10 +106,14 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         }
         let k = js.seq;
         // The estimate for tick k: lockstep waits for it; realtime waits until 40 % of the
-        // torque deadline, then makes do with the newest one if it is fresh enough.
+        // torque deadline, then makes do with the newest one if it is fresh enough — and does
+        // not wait at all for an observer that already missed the last tick (stalled or gone):
+        // the wait's timeout is coarse (see `Subscriber::wait_until`) and must not eat the
+        // plant's deadline.
         let w0 = clock::now_ns();
         let give_up = match args.mode {
             Mode::Lockstep => w0 + 10_000_000_000,
+            Mode::Realtime if est.is_some_and(|e| e.seq + 1 < k) => w0,
             Mode::Realtime => js.publish_ns + torque_deadline * 4 / 10,
         };
         while est.is_none_or(|e| e.seq < k) {

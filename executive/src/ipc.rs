@@ -237,11 +237,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     }
 }
 
-/// Waits longer than this block on the listener's socket (SO_RCVTIMEO), ending
-/// [`SOCKET_SLACK_NS`] early; the rest, and every shorter wait, on ppoll's precise timer.
-const LONG_WAIT_NS: u64 = 6_000_000;
-const SOCKET_SLACK_NS: u64 = 5_000_000;
-
 /// How a wait ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Wait {
@@ -317,7 +312,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     /// Waits until a sample is there or CLOCK_MONOTONIC reaches `until_ns`, with the
     /// strategy: `Event` blocks on the listener, `Spin` polls, `Hybrid` polls for
     /// `spin_ns` then blocks. Events coalesce, so after a wake-up the caller drains.
+    ///
+    /// The block is the listener's socket wait (SO_RCVTIMEO), whose timeout the kernel
+    /// rounds up to scheduler ticks: when nothing comes, it can end milliseconds late (a
+    /// 500 µs wait measured up to 12 ms here). Wake-ups by data are immediate. For a deadline
+    /// that must hold to the microsecond, use [`Subscriber::wait_until_precise`].
     pub fn wait_until(&self, strategy: Strategy, until_ns: u64) -> Result<Wait, IpcError> {
+        self.wait(strategy, until_ns, false)
+    }
+
+    /// [`Subscriber::wait_until`], but the block is ppoll over the listener's descriptor,
+    /// whose timeout is a high-resolution timer: the wait ends at `until_ns` to within the
+    /// wake-up latency. Used by the plant for the torque deadline, alone on its CPU.
+    pub fn wait_until_precise(&self, strategy: Strategy, until_ns: u64) -> Result<Wait, IpcError> {
+        self.wait(strategy, until_ns, true)
+    }
+
+    fn wait(&self, strategy: Strategy, until_ns: u64, precise: bool) -> Result<Wait, IpcError> {
         let spin_until = match strategy {
             Strategy::Event => 0,
             Strategy::Spin => until_ns,
@@ -338,12 +349,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             }
             break;
         }
-        // Blocking. Far from the deadline, on the listener's socket as iceoryx2 itself waits
-        // (SO_RCVTIMEO; the kernel rounds it to scheduler ticks, a few ms, so it stops
-        // SOCKET_SLACK_NS early). Near it, on ppoll over the listener's descriptor, whose
-        // timeout is a high-resolution timer: a 500 µs socket wait measured up to 12 ms here.
+        // Blocking: consume stale wake-ups first (samples already drained leave their events
+        // behind), look once more, then sleep.
         // SAFETY: the descriptor belongs to the listener, which outlives this call.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let _ = self.listener.try_wait(|_| {});
         loop {
             if self.has_samples()? {
                 return Ok(Wait::Ready);
@@ -353,42 +363,47 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                 return Ok(Wait::TimedOut);
             }
             let left = until_ns - now;
-            if left > LONG_WAIT_NS {
-                // A wake-up left by an already drained sample returns at once; then we wait again.
-                match self.listener.timed_wait(
-                    |_| {},
-                    std::time::Duration::from_nanos(left - SOCKET_SLACK_NS),
-                ) {
-                    Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+            if precise {
+                let ts = libc::timespec {
+                    tv_sec: (left / 1_000_000_000) as libc::time_t,
+                    tv_nsec: (left % 1_000_000_000) as libc::c_long,
+                };
+                let mut pfd = libc::pollfd {
+                    fd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+                let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+                if r < 0 {
+                    let err = std::io::Error::last_os_error();
+                    if err.raw_os_error() == Some(libc::EINTR) {
+                        // A signal (the stop request) interrupts the wait; the caller checks.
                         return Ok(Wait::TimedOut);
                     }
-                    Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
-                    Ok(_) => continue,
+                    return Err(IpcError(format!("ppoll on the listener: {err}")));
                 }
+                if r > 0 {
+                    // Consume the wake-up, or ppoll would return at once again.
+                    let _ = self.listener.try_wait(|_| {});
+                }
+                continue;
             }
-            // ppoll would return at once on a stale wake-up: consume those first.
-            let _ = self.listener.try_wait(|_| {});
-            if self.has_samples()? {
-                return Ok(Wait::Ready);
+            if left < 1_000 {
+                // SO_RCVTIMEO of zero would block forever; finish by polling.
+                std::hint::spin_loop();
+                continue;
             }
-            let ts = libc::timespec {
-                tv_sec: (left / 1_000_000_000) as libc::time_t,
-                tv_nsec: (left % 1_000_000_000) as libc::c_long,
-            };
-            let mut pfd = libc::pollfd {
-                fd,
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
-            let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-            if r < 0 {
-                let err = std::io::Error::last_os_error();
-                if err.raw_os_error() == Some(libc::EINTR) {
-                    // A signal (the stop request) interrupts the wait; the caller checks for it.
+            match self
+                .listener
+                .timed_wait(|_| {}, std::time::Duration::from_nanos(left))
+            {
+                // A signal (the stop request) interrupts the wait; the caller checks for it.
+                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
                     return Ok(Wait::TimedOut);
                 }
-                return Err(IpcError(format!("ppoll on the listener: {err}")));
+                Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
+                Ok(_) => {}
             }
         }
     }

@@ -184,7 +184,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 let deadline = state_ns + torque_deadline_ns;
                 loop {
                     if torque_sub
-                        .wait_until(args.strategy, deadline)
+                        .wait_until_precise(args.strategy, deadline)
                         .map_err(ipc)?
                         == Wait::TimedOut
                     {
