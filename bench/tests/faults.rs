@@ -226,3 +226,77 @@ fn a_stalled_observer_makes_the_controller_hold_and_resume() {
     assert_eq!(last.split(',').nth(mode), Some("0"), "{last}");
     no_nan_in_state(&r);
 }
+
+#[test]
+fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
+    use std::os::unix::fs::PermissionsExt;
+    let run_id = format!("u{}", std::process::id() % 100_000);
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-otheruser", std::process::id()));
+    let scenario = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/puma-eye-in-hand.toml"
+    ));
+    let mut exec = Command::new(bin("executive"))
+        .arg("run")
+        .arg(&scenario)
+        .args(["--duration", "3", "--quiet", "--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1200));
+    // Every shared-memory segment and socket of the run is the owner's alone.
+    let prefix = RunId::new(&run_id).unwrap().prefix();
+    let mut checked = 0;
+    for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            let mode = entry.metadata().unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600, "{:?} has mode {mode:o}", entry.file_name());
+            checked += 1;
+        }
+    }
+    assert!(checked > 5, "{checked} segments of the run found");
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc_geteuid() } == 0 {
+        // A controller started as `nobody` with the run's id cannot even create its node.
+        let out = Command::new("runuser")
+            .args(["-u", "nobody", "--"])
+            .arg(bin("controller"))
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(["--run-id", &run_id, "--mode", "realtime"])
+            .current_dir("/tmp")
+            .output()
+            .expect("runuser exists");
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("creating the node"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    } else {
+        eprintln!(
+            "not root: the other-user half of this test needs runuser; the modes were checked"
+        );
+    }
+    exec.wait().unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(
+            report["processes"][p]["exit"], 0,
+            "{p}: the run must be undisturbed"
+        );
+    }
+}
+
+unsafe extern "C" {
+    #[link_name = "geteuid"]
+    fn libc_geteuid() -> u32;
+}

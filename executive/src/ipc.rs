@@ -93,6 +93,19 @@ impl RunId {
         out
     }
 
+    /// Makes every file of the run owner-only (iceoryx2 creates its global management
+    /// segment world-writable; everything else it already makes 0600).
+    pub fn restrict_files(&self) {
+        use std::os::unix::fs::PermissionsExt;
+        for p in self.leftover_files() {
+            if let Ok(meta) = std::fs::metadata(&p) {
+                if meta.is_file() && meta.permissions().mode() & 0o077 != 0 {
+                    let _ = std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600));
+                }
+            }
+        }
+    }
+
     /// Removes what [`RunId::leftover_files`] finds.
     pub fn remove_files(&self) {
         for p in self.leftover_files() {

@@ -378,6 +378,7 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     let mut control_pub =
         Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
 
+    run.restrict_files();
     let mut children = Children { procs: vec![] };
     for (i, (_, name)) in ROLES.iter().enumerate() {
         let mut cmd = Proc::new(sibling(name)?);
