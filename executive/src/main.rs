@@ -379,9 +379,28 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
 
     run.restrict_files();
+    // Every binary is there before anything starts; a failure after this point still cleans up.
+    let binaries: Vec<PathBuf> = match ROLES.iter().map(|(_, name)| sibling(name)).collect() {
+        Ok(b) => b,
+        Err(e) => {
+            drop((
+                js_sub,
+                cf_sub,
+                pe_sub,
+                tc_sub,
+                tel_sub,
+                gt_sub,
+                status_sub,
+                control_pub,
+            ));
+            drop(node);
+            run.remove_files();
+            return Err(e);
+        }
+    };
     let mut children = Children { procs: vec![] };
     for (i, (_, name)) in ROLES.iter().enumerate() {
-        let mut cmd = Proc::new(sibling(name)?);
+        let mut cmd = Proc::new(&binaries[i]);
         cmd.arg("--scenario")
             .arg(&scenario_path)
             .arg("--run-id")
@@ -400,8 +419,26 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             cmd.arg("--cpu").arg(c.to_string());
         }
         cmd.stdin(Stdio::null());
-        let child = cmd.spawn().map_err(|e| format!("starting {name}: {e}"))?;
-        children.procs.push((name, child, None));
+        match cmd.spawn() {
+            Ok(child) => children.procs.push((name, child, None)),
+            Err(e) => {
+                children.signal_all(libc::SIGTERM);
+                children.reap(Duration::from_secs(5));
+                drop((
+                    js_sub,
+                    cf_sub,
+                    pe_sub,
+                    tc_sub,
+                    tel_sub,
+                    gt_sub,
+                    status_sub,
+                    control_pub,
+                ));
+                drop(node);
+                run.remove_files();
+                return Err(format!("starting {name}: {e}"));
+            }
+        }
     }
 
     let result = supervise(
