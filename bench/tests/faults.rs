@@ -187,10 +187,10 @@ fn killing_the_controller_stops_the_rest_in_order() {
         "{f:?}"
     );
     assert!(
-        f.iter().any(|x| x.starts_with("controller exited")),
+        f.iter().any(|x| x.starts_with("controller was killed by signal 9")),
         "{f:?}"
     );
-    assert_ne!(r.report["processes"]["controller"]["exit"], 0);
+    assert_eq!(r.report["processes"]["controller"]["exit"], -9);
     assert_eq!(
         r.report["processes"]["plant"]["exit"]
             .as_i64()

@@ -65,7 +65,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         .filter(|f| f.kind == FaultKind::LateTorque)
         .map(|f| f.tick(h)..f.tick(h) + u64::from(f.ticks))
         .collect();
-    let _ = args.setup_realtime("controller");
+    let rt = args.setup_realtime("controller");
 
     let mut est: Option<PoseEstimate> = None;
     let mut last_tick = 0u64;
@@ -201,7 +201,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             break;
         }
     }
-    let extra = serde_json::json!({ "last_tick": last_tick, "hold_ticks": holds, "torques_published": tau_pub.sent });
+    let extra = serde_json::json!({
+        "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings }, "last_tick": last_tick, "hold_ticks": holds, "torques_published": tau_pub.sent });
     node::write_summary(
         &args.run_dir,
         "controller",

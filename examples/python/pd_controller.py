@@ -15,6 +15,7 @@ safe stop.
 import argparse
 import ctypes
 import math
+import os
 import sys
 import time
 
@@ -30,7 +31,7 @@ KI = [4000.0, 8000.0, 4000.0, 200.0, 200.0, 100.0]  # N m/(rad s)
 def config(run_id: str) -> "iox2.config.Config":
     c = iox2.config.default()
     c.global_cfg.prefix = iox2.FileName.new(f"vfx_{run_id}_")
-    c.global_cfg.root_path = iox2.Path.new(f"/tmp/vfx_iox2/{run_id}/")
+    c.global_cfg.root_path = iox2.Path.new(f"/tmp/vfx_iox2_{os.geteuid()}/{run_id}/")
     return c
 
 

@@ -62,9 +62,12 @@ impl RunId {
         format!("vfx_{}_", self.0)
     }
 
-    /// The directory under which iceoryx2 keeps the run's static files.
+    /// The directory under which iceoryx2 keeps the run's static files: per Unix user, so
+    /// one user's runs never block another's.
     pub fn root_path(&self) -> String {
-        format!("/tmp/vfx_iox2/{}/", self.0)
+        // SAFETY: geteuid has no preconditions.
+        let uid = unsafe { libc::geteuid() };
+        format!("/tmp/vfx_iox2_{uid}/{}/", self.0)
     }
 
     pub fn config(&self) -> Result<Config, IpcError> {

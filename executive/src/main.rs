@@ -56,7 +56,7 @@ enum Cmd {
         strategy: Strategy,
         /// SCHED_FIFO priority of the plant (controller and observer get one and two less);
         /// 0 keeps SCHED_OTHER. Realtime mode only.
-        #[arg(long, default_value_t = 80)]
+        #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
         priority: u8,
         /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (realtime default): the
         /// plant alone on the last CPU, the others on CPU 0; `none`: no pinning.
@@ -136,11 +136,20 @@ fn main() -> ExitCode {
     }
 }
 
+fn fault_name(k: FaultKind) -> &'static str {
+    match k {
+        FaultKind::DropFrames => "drop-frames",
+        FaultKind::NanFrame => "nan-frame",
+        FaultKind::Outliers => "outliers",
+        FaultKind::NanTorque => "nan-torque",
+        FaultKind::LateTorque => "late-torque",
+        FaultKind::Kill => "kill",
+        FaultKind::Stall => "stall",
+    }
+}
+
 fn clean(id: &str) -> Result<usize, String> {
     let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
-    let node = rt::node(&run, "cleaner")?;
-    let _ = node.try_cleanup_dead_nodes();
-    drop(node);
     let me = std::process::id().to_string();
     for entry in std::fs::read_dir("/proc")
         .map_err(|e| e.to_string())?
@@ -167,24 +176,27 @@ fn clean(id: &str) -> Result<usize, String> {
                     .windows(2)
                     .any(|w| w[0] == b"--run-id" && w[1] == id.as_bytes())
             {
-                return Err(format!(
-                    "process {} of run {id} is still running",
-                    entry.file_name().to_string_lossy()
-                ));
+                return Err(format!("process {name} of run {id} is still running"));
             }
         }
     }
-    let n = run.leftover_files().len();
+    let found = run.leftover_files().len();
+    if found > 0 {
+        // Let iceoryx2 release what dead nodes held, then remove the rest.
+        if let Ok(node) = rt::node(&run, "cleaner") {
+            let _ = node.try_cleanup_dead_nodes();
+        }
+    }
     run.remove_files();
-    Ok(n)
+    Ok(found)
 }
 
 fn describe(s: &Scenario) -> String {
     let sp = &s.spec;
     let mut t = format!("scenario `{}`: {}\n", sp.name, sp.description);
     t += &format!(
-        "  plant: {:?}, {} ticks of {} us ({} s), {} RK4 substep(s)\n",
-        sp.plant.kind, s.ticks, sp.plant.period_us, sp.duration_s, sp.plant.substeps
+        "  plant: {:?}, {} periods of {} us ({} s, states at ticks 0..={}), {} RK4 substep(s)\n",
+        sp.plant.kind, s.ticks, sp.plant.period_us, sp.duration_s, s.ticks, sp.plant.substeps
     );
     t += &format!(
         "  camera: {} Hz, latency {} s ({} ticks), noise {} px, {} points\n",
@@ -252,7 +264,10 @@ impl Children {
         for (name, child, code) in self.procs.iter_mut() {
             if code.is_none() {
                 if let Ok(Some(st)) = child.try_wait() {
-                    let c = st.code().unwrap_or(-1);
+                    // Killed by a signal: minus the signal number.
+                    let c = st.code().unwrap_or_else(|| {
+                        -std::os::unix::process::ExitStatusExt::signal(&st).unwrap_or(1)
+                    });
                     *code = Some(c);
                     found = Some((*name, c));
                 }
@@ -313,7 +328,12 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             spec.duration_s = d;
         }
         spec.faults.extend(o.faults.iter().cloned());
-        s = Scenario::validate(spec).map_err(|e| format!("--duration/--fault: {e}"))?;
+        let what = match (o.duration.is_some(), !o.faults.is_empty()) {
+            (true, true) => "--duration and --fault",
+            (true, false) => "--duration",
+            _ => "--fault",
+        };
+        s = Scenario::validate(spec).map_err(|e| format!("{what}: {e}"))?;
     }
     let run = match &o.run_id {
         Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
@@ -412,8 +432,14 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             .arg("--strategy")
             .arg(o.strategy.to_string());
         if o.mode == Mode::Realtime && o.priority > 0 {
+            // The plant highest, then the controller, then the observer.
+            let below = match *name {
+                "plant" => 0,
+                "controller" => 1,
+                _ => 2,
+            };
             cmd.arg("--priority")
-                .arg(o.priority.saturating_sub(i as u8).max(1).to_string());
+                .arg(o.priority.saturating_sub(below).max(1).to_string());
         }
         if let Some(c) = cpus.get(i) {
             cmd.arg("--cpu").arg(c.to_string());
@@ -620,6 +646,23 @@ fn supervise(
         .map(|f| (f.tick(h), f.clone()))
         .collect();
     let mut resume: Vec<(u64, i32, String)> = vec![];
+    for f in s
+        .spec
+        .faults
+        .iter()
+        .filter(|f| !matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
+    {
+        rec.faults.push(format!(
+            "injected: {} at {} s (in the {} process)",
+            fault_name(f.kind),
+            f.at_s,
+            if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
+                "controller"
+            } else {
+                "plant's camera"
+            }
+        ));
+    }
     let mut last_beat = [clock::now_ns(); 3];
     let mut silent = [false; 3];
     loop {
@@ -702,8 +745,13 @@ fn supervise(
         }
         if let Some((name, code)) = ch.poll() {
             if code != 0 || !final_seen {
+                let how = if code < 0 {
+                    format!("was killed by signal {}", -code)
+                } else {
+                    format!("exited with code {code}")
+                };
                 rec.faults.push(format!(
-                    "{name} exited with code {code} at tick {}",
+                    "{name} {how} at tick {}",
                     rec.js.last().map_or(0, |j| j.seq)
                 ));
                 if !stop_sent {

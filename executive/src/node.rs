@@ -54,8 +54,8 @@ pub struct NodeArgs {
     /// Override the scenario's duration (s).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Plant only: start on its own once the observer and controller are ready, without an
-    /// executive's START (for `scripts/launch.sh` and hand-started process sets).
+    /// Plant only: start on its own, without an executive's START, 200 ms after a torque
+    /// publisher appears (for `scripts/launch.sh`, hand-started sets and HIL clients).
     #[arg(long)]
     pub autostart: bool,
     /// Do not call mlockall.

@@ -507,7 +507,12 @@ fn write_plots(
 
     let nx = col(&|d| d.norm_x);
     let w = col(&|d| d.w);
-    let mut p = plot("|x| against Theorem 1's radius omega", "|x|, W", true);
+    let title = if s.arm.is_some() {
+        "|x| against Theorem 1's radius omega"
+    } else {
+        "|x| and V = W (free camera: no Theorem 1)"
+    };
+    let mut p = plot(title, "|x|, W", true);
     if let Some((omega, _)) = uub_radius(s) {
         p.hlines = vec![(omega, format!("omega = {omega:.3e}"))];
     }

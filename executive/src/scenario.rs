@@ -527,8 +527,16 @@ impl Scenario {
 
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
         let spec: ScenarioSpec = toml::from_str(text).map_err(|e| {
-            // toml's message names the key or the unknown field and the line.
-            err("", e.to_string().trim_end().replace('\n', " | "))
+            // toml's message names the field; add the line and its text.
+            let at = e.span().map(|sp| {
+                let line = text[..sp.start.min(text.len())].matches('\n').count() + 1;
+                let src = text.lines().nth(line - 1).unwrap_or("").trim();
+                format!("line {line} (`{src}`): ")
+            });
+            err(
+                "",
+                format!("{}{}", at.unwrap_or_default(), e.message().trim_end()),
+            )
         })?;
         Self::validate(spec)
     }
@@ -626,6 +634,17 @@ impl Scenario {
         let o = &spec.observer;
         for (i, k) in o.k_e.iter().enumerate() {
             positive(&format!("observer.k_e[{i}]"), *k)?;
+            // u_e is held for a frame period: K_e T ≥ 2 makes the held correction diverge.
+            if *k / c.rate_hz >= 2.0 {
+                return Err(err(
+                    format!("observer.k_e[{i}]"),
+                    format!(
+                        "{k} times the frame period 1/{} s is {:.2}; keep it below 2 (well below, for a smooth estimate)",
+                        c.rate_hz,
+                        k / c.rate_hz
+                    ),
+                ));
+            }
         }
         positive("observer.max_residual_px", o.max_residual_px)?;
         if !(o.condition_limit.is_finite() && o.condition_limit > 1.0) {

@@ -50,7 +50,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut input_age = Path::new("observer_input_age", None);
     let mut compute = Path::new("observer_step", None);
     let commanded = s.spec.observer.velocity_input == executive::scenario::VelocityInput::Commanded;
-    let _ = args.setup_realtime("observer");
+    let rt = args.setup_realtime("observer");
 
     let mut frames = [CameraFrame::default(); MAX_FRAMES_PER_TICK];
     let mut feats = [Features {
@@ -165,6 +165,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         }
     }
     let extra = serde_json::json!({
+        "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
         "last_tick": last_tick,
         "frames_accepted": obs.observer.frames_accepted,
         "frames_rejected": obs.observer.frames_rejected,

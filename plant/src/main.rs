@@ -280,6 +280,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         "stopped_early": k < ticks,
         "frames_captured": plant.camera.frames_captured,
         "frames_dropped": plant.camera.frames_dropped,
+        "frames_lost_to_faults": plant.camera.frames_lost_to_faults,
         "frames_published": frame_pub.sent,
         "states_published": js_pub.sent,
         "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
