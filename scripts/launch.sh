@@ -48,8 +48,8 @@ stop() {
 }
 trap stop INT TERM
 
-"$bin/observer" "${common[@]}" "${pin_other[@]}" $(prio 2) & pids+=($!)
-"$bin/controller" "${common[@]}" "${pin_other[@]}" $(prio 1) & pids+=($!)
+"$bin/observer" "${common[@]}" "${pin_other[@]}" $(prio 1) & pids+=($!)
+"$bin/controller" "${common[@]}" "${pin_other[@]}" $(prio 2) & pids+=($!)
 "$bin/plant" "${common[@]}" "${pin_plant[@]}" $(prio 0) --autostart & plant=$!
 pids=("$plant" "${pids[@]}")   # plant, observer, controller
 echo "launch.sh: run $run_id ($mode, $strategy): plant $plant, observer ${pids[1]}, controller ${pids[2]}; output in $out"

@@ -54,7 +54,7 @@ enum Cmd {
         /// How the processes wait for inputs: event, spin or hybrid.
         #[arg(long, default_value = "event", value_parser = Strategy::parse)]
         strategy: Strategy,
-        /// SCHED_FIFO priority of the plant (controller and observer get one and two less);
+        /// SCHED_FIFO priority of the plant (observer and controller get one and two less);
         /// 0 keeps SCHED_OTHER. Realtime mode only.
         #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
         priority: u8,
@@ -432,10 +432,11 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             .arg("--strategy")
             .arg(o.strategy.to_string());
         if o.mode == Mode::Realtime && o.priority > 0 {
-            // The plant highest, then the controller, then the observer.
+            // In data-flow order: the plant, then the observer (whose estimate the controller
+            // waits for), then the controller.
             let below = match *name {
                 "plant" => 0,
-                "controller" => 1,
+                "observer" => 1,
                 _ => 2,
             };
             cmd.arg("--priority")
