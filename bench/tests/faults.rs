@@ -187,7 +187,8 @@ fn killing_the_controller_stops_the_rest_in_order() {
         "{f:?}"
     );
     assert!(
-        f.iter().any(|x| x.starts_with("controller was killed by signal 9")),
+        f.iter()
+            .any(|x| x.starts_with("controller was killed by signal 9")),
         "{f:?}"
     );
     assert_eq!(r.report["processes"]["controller"]["exit"], -9);
