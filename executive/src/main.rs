@@ -376,6 +376,11 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     std::fs::write(&scenario_path, s.to_toml())
         .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
 
+    // Every binary is there before anything is created.
+    let binaries: Vec<PathBuf> = ROLES
+        .iter()
+        .map(|(_, name)| sibling(name))
+        .collect::<Result<_, _>>()?;
     // Recorder and control ports exist before any child starts.
     let node = rt::node(&run, "executive")?;
     let ipc = |e: executive::ipc::IpcError| format!("executive: {e}");
@@ -399,25 +404,6 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
 
     run.restrict_files();
-    // Every binary is there before anything starts; a failure after this point still cleans up.
-    let binaries: Vec<PathBuf> = match ROLES.iter().map(|(_, name)| sibling(name)).collect() {
-        Ok(b) => b,
-        Err(e) => {
-            drop((
-                js_sub,
-                cf_sub,
-                pe_sub,
-                tc_sub,
-                tel_sub,
-                gt_sub,
-                status_sub,
-                control_pub,
-            ));
-            drop(node);
-            run.remove_files();
-            return Err(e);
-        }
-    };
     let mut children = Children { procs: vec![] };
     for (i, (_, name)) in ROLES.iter().enumerate() {
         let mut cmd = Proc::new(&binaries[i]);
