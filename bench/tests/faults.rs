@@ -2,19 +2,12 @@
 //! list and flags, no NaN in the recorded state, nothing left behind. Lockstep where the fault
 //! can be placed deterministically, realtime otherwise.
 
-use executive::ipc::RunId;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::bin;
 
-fn bin(name: &str) -> PathBuf {
-    let p = Path::new(env!("CARGO_BIN_EXE_bench")).with_file_name(name);
-    assert!(
-        p.exists(),
-        "{} is missing: build the whole workspace (cargo test --workspace)",
-        p.display()
-    );
-    p
-}
+use executive::ipc::RunId;
+use std::path::PathBuf;
+use std::process::Command;
 
 struct Run {
     code: i32,

@@ -2,22 +2,15 @@
 //! in-process run bit for bit, a realtime run converges and writes a complete report, two runs
 //! at once do not interfere, and nothing of a run is left behind.
 
+mod common;
+use common::bin;
+
 use bench::sim;
 use executive::ipc::RunId;
 use executive::report;
 use executive::scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn bin(name: &str) -> PathBuf {
-    let p = Path::new(env!("CARGO_BIN_EXE_bench")).with_file_name(name);
-    assert!(
-        p.exists(),
-        "{} is missing: build the whole workspace (cargo test --workspace)",
-        p.display()
-    );
-    p
-}
 
 fn scenario_path(name: &str) -> PathBuf {
     PathBuf::from(format!(

@@ -2,19 +2,12 @@
 //! controller (examples/python, iceoryx2 0.10 from PyPI, ctypes mirrors of the samples) drives
 //! the real plant process.
 
-use executive::ipc::RunId;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::bin;
 
-fn bin(name: &str) -> PathBuf {
-    let p = Path::new(env!("CARGO_BIN_EXE_bench")).with_file_name(name);
-    assert!(
-        p.exists(),
-        "{} is missing: build the whole workspace (cargo test --workspace)",
-        p.display()
-    );
-    p
-}
+use executive::ipc::RunId;
+use std::path::PathBuf;
+use std::process::Command;
 
 #[test]
 fn a_python_pid_controller_drives_the_plant() {

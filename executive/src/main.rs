@@ -525,6 +525,17 @@ fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
     Ok(())
 }
 
+/// Everything waiting on the recorded topics, ground truth first (the plant publishes it
+/// before the state of the same tick).
+fn drain_all(p: &Ports<'_>, rec: &mut Recording) -> Result<(), String> {
+    drain(p.gt, &mut rec.gt)?;
+    drain(p.cf, &mut rec.cf)?;
+    drain(p.js, &mut rec.js)?;
+    drain(p.pe, &mut rec.pe)?;
+    drain(p.tel, &mut rec.tel)?;
+    drain(p.tc, &mut rec.tc)
+}
+
 fn supervise(
     o: &RunOpts,
     s: &Scenario,
@@ -653,12 +664,7 @@ fn supervise(
     let mut last_beat = [clock::now_ns(); 3];
     let mut silent = [false; 3];
     loop {
-        drain(p.gt, &mut rec.gt)?;
-        drain(p.cf, &mut rec.cf)?;
-        drain(p.js, &mut rec.js)?;
-        drain(p.pe, &mut rec.pe)?;
-        drain(p.tel, &mut rec.tel)?;
-        drain(p.tc, &mut rec.tc)?;
+        drain_all(&p, &mut rec)?;
         let now = clock::now_ns();
         while let Some(st) = p.status.receive().map_err(|e| e.to_string())? {
             if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
@@ -784,12 +790,7 @@ fn supervise(
     }
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
-    drain(p.gt, &mut rec.gt)?;
-    drain(p.cf, &mut rec.cf)?;
-    drain(p.js, &mut rec.js)?;
-    drain(p.pe, &mut rec.pe)?;
-    drain(p.tel, &mut rec.tel)?;
-    drain(p.tc, &mut rec.tc)?;
+    drain_all(&p, &mut rec)?;
     if !o.quiet {
         let _ = writeln!(std::io::stderr());
     }

@@ -58,6 +58,21 @@ pub fn exp_so3(w: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + w_hat * a + w_hat * w_hat * b
 }
 
+/// The SO(3) left Jacobian `∫₀¹ exp(s ŵ) ds = I + (1 − cos θ)/θ² ŵ + (θ − sin θ)/θ³ ŵ²`:
+/// the translation part of the SE(3) exponential, and the variation-of-constants factor of
+/// `ẋ = ŵ x + b` held over one step.
+pub fn so3_left_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = w.norm_squared();
+    let t = t2.sqrt();
+    let (b, c) = if t < 1e-4 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let wh = hat(w);
+    Matrix3::identity() + wh * b + wh * wh * c
+}
+
 /// SO(3) logarithm: the rotation vector `θ n` with θ ∈ [0, π]. Accurate near 0 (series) and
 /// near π (axis from the symmetric part of R, sign from its skew part).
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {

@@ -5,8 +5,8 @@
 use executive::scenario::VelocityInput;
 use model::ModelError;
 use model::camera::{self, Features, Intrinsics, Measurement, Target};
-use model::se3::{RigidMotion, exp_so3, hat};
-use nalgebra::{Matrix3, Vector3, Vector6};
+use model::se3::{RigidMotion, exp_so3, so3_left_jacobian};
+use nalgebra::{Vector3, Vector6};
 
 #[derive(Clone, Debug)]
 pub struct ObserverConfig {
@@ -133,7 +133,7 @@ impl Observer {
         let uew = Vector3::new(self.u_e[3], self.u_e[4], self.u_e[5]);
         let a = -w * h;
         let e = exp_so3(&a);
-        let p = e * self.pose.p + integral_of_exp(&a) * ((uep - v) * h);
+        let p = e * self.pose.p + so3_left_jacobian(&a) * ((uep - v) * h);
         let r = e * self.pose.r * exp_so3(&(uew * h));
         self.pose = RigidMotion::new(p, r);
         self.ue_integral += self.u_e * h;
@@ -210,19 +210,6 @@ pub fn interval_velocity(
         VelocityInput::Measured => (measured_prev + measured_now) * 0.5,
         VelocityInput::Commanded => *commanded_prev,
     }
-}
-
-/// `∫₀¹ exp(s â) ds = I + (1 − cos θ)/θ² â + (θ − sin θ)/θ³ â²`.
-fn integral_of_exp(a: &Vector3<f64>) -> Matrix3<f64> {
-    let t2 = a.norm_squared();
-    let t = t2.sqrt();
-    let (b, c) = if t < 1e-4 {
-        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
-    } else {
-        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
-    };
-    let ah = hat(a);
-    Matrix3::identity() + ah * b + ah * ah * c
 }
 
 #[cfg(test)]

@@ -1,8 +1,8 @@
 //! The free-flying camera of section 3: its body velocity u_c is applied directly,
 //! `ṗ_wc = R_wc v`, `Ṙ_wc = R_wc ω̂` (eqs. 9–10).
 
-use model::se3::{RigidMotion, exp_so3, hat};
-use nalgebra::{Matrix3, Vector3, Vector6};
+use model::se3::{RigidMotion, exp_so3, so3_left_jacobian};
+use nalgebra::{Vector3, Vector6};
 
 #[derive(Clone, Debug)]
 pub struct FreeCamera {
@@ -29,20 +29,6 @@ impl FreeCamera {
         let step = RigidMotion::new(so3_left_jacobian(&w) * v, exp_so3(&w));
         self.pose = self.pose.compose(&step);
     }
-}
-
-/// `∫₀¹ exp(s ŵ) ds = I + (1 − cos θ)/θ² ŵ + (θ − sin θ)/θ³ ŵ²`, the translation part of the
-/// SE(3) exponential.
-pub fn so3_left_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
-    let t2 = w.norm_squared();
-    let t = t2.sqrt();
-    let (b, c) = if t < 1e-4 {
-        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
-    } else {
-        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
-    };
-    let wh = hat(w);
-    Matrix3::identity() + wh * b + wh * wh * c
 }
 
 #[cfg(test)]
