@@ -14,16 +14,50 @@ struct Run {
     report: serde_json::Value,
     csv: String,
     stderr: String,
+    /// What the MCAP project's own reader found in run.mcap (scripts/check_mcap.py).
+    log: serde_json::Value,
 }
 
+fn shipped() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/puma-eye-in-hand.toml"
+    ))
+}
+
+/// A copy of puma-eye-in-hand with `replace` applied and `append` (TOML tables) added.
+fn variant(tag: &str, replace: &[(&str, &str)], append: &str) -> PathBuf {
+    let mut text = std::fs::read_to_string(shipped()).unwrap();
+    for (a, b) in replace {
+        assert!(text.contains(a), "{a} is not in the scenario");
+        text = text.replace(a, b);
+    }
+    text.push_str(append);
+    let path = std::env::temp_dir().join(format!("vfx-test-{}-{tag}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// This shared VM stalls a vCPU for 20 ms and more now and then; with the shipped
+/// `safe_stop_after = 20` that puts the plant in its safe stop, correctly, but that is not
+/// what the restart tests are about. Every miss is still counted and reported.
+const TOLERANT: (&str, &str) = ("safe_stop_after = 20 ", "safe_stop_after = 500 ");
+
 fn run(mode: &str, duration: f64, faults: &[&str], tag: &str) -> Run {
+    run_with(&shipped(), mode, duration, faults, &[], tag)
+}
+
+fn run_with(
+    scenario: &std::path::Path,
+    mode: &str,
+    duration: f64,
+    faults: &[&str],
+    extra: &[&str],
+    tag: &str,
+) -> Run {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-fault-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("f{}_{tag}", std::process::id() % 100_000);
-    let scenario = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/puma-eye-in-hand.toml"
-    ));
     let mut cmd = Command::new(bin("executive"));
     cmd.arg("run").arg(&scenario).args([
         "--mode",
@@ -37,6 +71,7 @@ fn run(mode: &str, duration: f64, faults: &[&str], tag: &str) -> Run {
     for f in faults {
         cmd.args(["--fault", f]);
     }
+    cmd.args(extra);
     let out = cmd.arg("--out").arg(&dir).output().unwrap();
     let report = std::fs::read_to_string(dir.join("report.json"))
         .ok()
@@ -48,7 +83,18 @@ fn run(mode: &str, duration: f64, faults: &[&str], tag: &str) -> Run {
         report,
         csv,
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        log: common::check_mcap(&dir.join("run.mcap")),
     };
+    // The run log is a complete MCAP file, whatever the fault, and holds what the report says
+    // was recorded; no non-finite value in the recorded state.
+    common::log_matches_report(&r.log, &r.report, tag);
+    for topic in ["/vfx/joint_state", "/vfx/ground_truth"] {
+        assert_eq!(
+            r.log["channels"][topic]["nonfinite"],
+            serde_json::json!({}),
+            "{tag}: {topic}"
+        );
+    }
     // Nothing of the run is left: no process, no iceoryx2 file.
     let id = RunId::new(&run_id).unwrap();
     assert!(
@@ -218,6 +264,173 @@ fn a_stalled_observer_makes_the_controller_hold_and_resume() {
     let head: Vec<&str> = r.csv.lines().next().unwrap().split(',').collect();
     let mode = head.iter().position(|h| *h == "mode").unwrap();
     assert_eq!(last.split(',').nth(mode), Some("0"), "{last}");
+    no_nan_in_state(&r);
+}
+
+fn column(r: &Run, name: &str) -> Vec<f64> {
+    let head: Vec<&str> = r.csv.lines().next().unwrap().split(',').collect();
+    let c = head.iter().position(|h| *h == name).unwrap();
+    r.csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
+    let path = variant("restart-obs", &[TOLERANT], "");
+    let r = run_with(
+        &path,
+        "realtime",
+        10.0,
+        &["kill@3:observer"],
+        &["--on-failure", "restart"],
+        "rsobs",
+    );
+    let f = faults(&r);
+    for want in [
+        "injected: SIGKILL to observer",
+        "observer was killed by signal 9",
+        "iceoryx2 resources of 1 dead node(s) removed",
+        "restart policy: observer started again (restart 1 of 3)",
+        "observer rejoined at tick",
+    ] {
+        assert!(f.iter().any(|x| x.contains(want)), "{want}: {f:?}");
+    }
+    let obs = &r.report["processes"]["observer"];
+    assert_eq!(obs["restarts"], 1, "{obs}");
+    assert_eq!(obs["incarnations"][0]["exit"], -9, "{obs}");
+    assert_eq!(obs["exit"], 0, "{obs}");
+    assert_eq!(r.report["nodes"]["observer"]["rejoined"], true);
+    // While the observer was gone the controller held (stale estimate), so the plant never
+    // needed its safe stop.
+    let w = &r.report["fault_windows"][0];
+    assert!(w["hold_ticks_1s_after"].as_u64().unwrap() > 0, "{w}");
+    assert_eq!(r.report["safe_stop_entered"], false, "{}", r.stderr);
+    // The restarted observer starts again from the scenario's initial estimate: the
+    // estimation error jumps, then the loop converges again within the run.
+    let e = column(&r, "est_pos_err_m");
+    let t = column(&r, "t");
+    let before = e[t.iter().position(|x| *x >= 2.9).unwrap()];
+    let peak = e
+        .iter()
+        .zip(&t)
+        .filter(|(_, t)| (3.0..4.0).contains(*t))
+        .map(|(e, _)| *e)
+        .fold(0.0, f64::max);
+    assert!(peak > 10.0 * before, "{before} m, then up to {peak} m");
+    assert_eq!(r.report["converged"], true, "{}", r.report["final"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    // The dead incarnation took its counts with it; the rest are exact.
+    let rec = &r.report["recording"];
+    assert!(rec["pose_estimate"]["published"].is_null());
+    assert_eq!(rec["joint_state"]["lost"], 0);
+    assert_eq!(rec["torque_command"]["lost"], 0);
+    no_nan_in_state(&r);
+}
+
+#[test]
+fn a_killed_controller_is_restarted_and_the_plant_leaves_its_safe_stop() {
+    let r = run_with(
+        &shipped(),
+        "realtime",
+        4.0,
+        &["kill@1.5:controller"],
+        &["--on-failure", "restart"],
+        "rsctl",
+    );
+    let f = faults(&r);
+    assert!(
+        f.iter()
+            .any(|x| x.contains("controller rejoined at tick")
+                && x.contains("RESUME sent to the plant")),
+        "{f:?}"
+    );
+    // Dead for longer than 20 periods: the plant held the last torque, then went to its safe
+    // stop (gravity compensation and damping), and left it on the RESUME.
+    assert_eq!(r.report["safe_stop_entered"], true, "{}", r.stderr);
+    assert!(
+        r.report["nodes"]["plant"]["resumes"].as_u64().unwrap() >= 1,
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("leaving the safe stop"), "{}", r.stderr);
+    let w = &r.report["fault_windows"][0];
+    assert!(w["safe_stop_ticks_1s_after"].as_u64().unwrap() > 0, "{w}");
+    assert_eq!(r.report["processes"]["controller"]["restarts"], 1);
+    no_nan_in_state(&r);
+}
+
+#[test]
+fn restarts_are_bounded_and_the_plant_is_never_restarted() {
+    let path = variant(
+        "restart-bound",
+        &[TOLERANT],
+        "\n[supervision]\non_failure = \"restart\"\nmax_restarts = 1\n",
+    );
+    let r = run_with(
+        &path,
+        "realtime",
+        4.0,
+        &["kill@1:observer", "kill@2:observer"],
+        &[],
+        "rsbnd",
+    );
+    let f = faults(&r);
+    assert!(f.iter().any(|x| x.contains("restart 1 of 1")), "{f:?}");
+    assert!(
+        f.iter()
+            .any(|x| x.contains("no restart left (1 of 1 used): orderly stop of the rest")),
+        "{f:?}"
+    );
+    assert_eq!(r.report["restarts"], 1);
+    assert_eq!(r.code, 1);
+    // The orderly stop leaves the robot in its safe stop, and the log says so last.
+    let last = &r.log["channels"]["/vfx/joint_state"]["last"];
+    let flags = last["flags"].as_u64().unwrap();
+    assert_eq!(flags & 1, 1, "SAFE_STOP in {flags:#x}");
+    assert_eq!(flags & (1 << 5), 1 << 5, "FINAL in {flags:#x}");
+
+    let r = run_with(&path, "realtime", 3.0, &["kill@1:plant"], &[], "rsplt");
+    let f = faults(&r);
+    assert!(
+        f.iter().any(|x| x.contains("the plant is never restarted")),
+        "{f:?}"
+    );
+    assert_eq!(r.report["restarts"], 0);
+    assert_eq!(r.report["processes"]["plant"]["exit"], -9);
+    for p in ["observer", "controller"] {
+        assert_eq!(r.report["processes"][p]["exit"], 0, "{p}");
+    }
+}
+
+#[test]
+fn a_process_silent_past_hung_after_ms_is_killed_and_restarted() {
+    let path = variant(
+        "restart-hung",
+        &[TOLERANT],
+        "\n[supervision]\non_failure = \"restart\"\nhung_after_ms = 800\n",
+    );
+    let r = run_with(
+        &path,
+        "realtime",
+        4.0,
+        &["stall@1:observer:2.5"],
+        &[],
+        "rshung",
+    );
+    let f = faults(&r);
+    for want in [
+        "observer missed its heartbeats for 300 ms",
+        "observer silent for 800 ms: declared hung, sent SIGKILL",
+        "observer was killed by signal 9",
+        "observer started again",
+        "observer rejoined",
+    ] {
+        assert!(f.iter().any(|x| x.contains(want)), "{want}: {f:?}");
+    }
+    assert_eq!(r.report["processes"]["observer"]["exit"], 0);
     no_nan_in_state(&r);
 }
 

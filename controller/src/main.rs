@@ -202,7 +202,19 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         }
     }
     let extra = serde_json::json!({
-        "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings }, "last_tick": last_tick, "hold_ticks": holds, "torques_published": tau_pub.sent });
+        "pid": std::process::id(),
+        "rejoined": args.rejoin,
+        "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
+        "last_tick": last_tick,
+        "hold_ticks": holds,
+        "torques_published": tau_pub.sent,
+        // node_status counts the DONE status that follows the summary.
+        "published": {
+            "torque_command": tau_pub.sent,
+            "controller_telemetry": tel_pub.sent,
+            "node_status": control.status_sent() + 1,
+        },
+    });
     node::write_summary(
         &args.run_dir,
         "controller",

@@ -197,6 +197,9 @@ pub mod command {
     pub const START: u32 = 1;
     /// Orderly stop: controller first, plant to its safe stop, everyone flushes.
     pub const STOP: u32 = 2;
+    /// After a restarted process rejoined: the plant leaves its safe stop (if it is in one)
+    /// and applies the torques that answer its ticks again.
+    pub const RESUME: u32 = 3;
 }
 
 /// Nodes → executive, a few times a second: liveness and progress.

@@ -7,5 +7,6 @@ pub mod ipc;
 pub mod monitor;
 pub mod node;
 pub mod report;
+pub mod runlog;
 pub mod scenario;
 pub mod svg;

@@ -11,7 +11,8 @@ use executive::contract::{
 use executive::ipc::{Publisher, RunId, Subscriber};
 use executive::node::{self as rt, Mode};
 use executive::report::{self, FrameRecord, Row, RunFacts};
-use executive::scenario::{FaultKind, Scenario};
+use executive::runlog::{Channel, Logged, RunLog, TopicCount};
+use executive::scenario::{FaultKind, OnFailure, Scenario};
 use model::robot::JointVector;
 use nalgebra::Vector6;
 use serde_json::{Value, json};
@@ -73,6 +74,11 @@ enum Cmd {
         /// Repeatable; added to the scenario's [[faults]].
         #[arg(long = "fault", value_parser = executive::scenario::FaultSpec::parse)]
         faults: Vec<executive::scenario::FaultSpec>,
+        /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
+        /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
+        /// at most supervision.max_restarts times).
+        #[arg(long, value_parser = parse_on_failure)]
+        on_failure: Option<OnFailure>,
     },
 }
 
@@ -110,6 +116,7 @@ fn main() -> ExitCode {
             run_id,
             quiet,
             faults,
+            on_failure,
         } => {
             rt::install_signal_handlers();
             let opts = RunOpts {
@@ -123,6 +130,7 @@ fn main() -> ExitCode {
                 run_id,
                 quiet,
                 faults,
+                on_failure,
             };
             match run(&opts) {
                 Ok(true) => ExitCode::SUCCESS,
@@ -245,6 +253,15 @@ struct RunOpts {
     run_id: Option<String>,
     quiet: bool,
     faults: Vec<executive::scenario::FaultSpec>,
+    on_failure: Option<OnFailure>,
+}
+
+fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
+    match s {
+        "stop" => Ok(OnFailure::Stop),
+        "restart" => Ok(OnFailure::Restart),
+        _ => Err(format!("`{s}`: must be stop or restart")),
+    }
 }
 
 const ROLES: [(u32, &str); 3] = [
@@ -253,23 +270,35 @@ const ROLES: [(u32, &str); 3] = [
     (role::CONTROLLER, "controller"),
 ];
 
+/// One process of the set: its current incarnation and the ones before it.
+struct Slot {
+    name: &'static str,
+    child: Child,
+    code: Option<i32>,
+    /// Earlier incarnations (a restart replaced them): pid and exit code.
+    history: Vec<(u32, i32)>,
+}
+
 struct Children {
-    procs: Vec<(&'static str, Child, Option<i32>)>,
+    procs: Vec<Slot>,
+}
+
+fn exit_code(st: std::process::ExitStatus) -> i32 {
+    // Killed by a signal: minus the signal number.
+    st.code()
+        .unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&st).unwrap_or(1))
 }
 
 impl Children {
-    /// Notices a child that exited; returns its name and code.
-    fn poll(&mut self) -> Option<(&'static str, i32)> {
+    /// Notices a child that exited; returns its index and code.
+    fn poll(&mut self) -> Option<(usize, i32)> {
         let mut found = None;
-        for (name, child, code) in self.procs.iter_mut() {
-            if code.is_none() {
-                if let Ok(Some(st)) = child.try_wait() {
-                    // Killed by a signal: minus the signal number.
-                    let c = st.code().unwrap_or_else(|| {
-                        -std::os::unix::process::ExitStatusExt::signal(&st).unwrap_or(1)
-                    });
-                    *code = Some(c);
-                    found = Some((*name, c));
+        for (i, p) in self.procs.iter_mut().enumerate() {
+            if p.code.is_none() {
+                if let Ok(Some(st)) = p.child.try_wait() {
+                    let c = exit_code(st);
+                    p.code = Some(c);
+                    found = Some((i, c));
                 }
             }
         }
@@ -278,15 +307,35 @@ impl Children {
 
     fn all_exited(&mut self) -> bool {
         self.poll();
-        self.procs.iter().all(|(_, _, c)| c.is_some())
+        self.procs.iter().all(|p| p.code.is_some())
+    }
+
+    fn alive(&self, i: usize) -> bool {
+        self.procs.get(i).is_some_and(|p| p.code.is_none())
+    }
+
+    fn pid(&self, i: usize) -> u32 {
+        self.procs[i].child.id()
+    }
+
+    /// Puts a new incarnation of process `i` in place of the one that exited.
+    fn replace(&mut self, i: usize, child: Child) {
+        let p = &mut self.procs[i];
+        p.history.push((p.child.id(), p.code.unwrap_or(0)));
+        p.child = child;
+        p.code = None;
+    }
+
+    fn signal(&self, i: usize, sig: i32) {
+        if self.alive(i) {
+            // SAFETY: kill(2) on our own child's pid (not yet reaped, so not reused).
+            unsafe { libc::kill(self.pid(i) as i32, sig) };
+        }
     }
 
     fn signal_all(&mut self, sig: i32) {
-        for (_, child, code) in self.procs.iter_mut() {
-            if code.is_none() {
-                // SAFETY: kill(2) on our own child's pid.
-                unsafe { libc::kill(child.id() as i32, sig) };
-            }
+        for i in 0..self.procs.len() {
+            self.signal(i, sig);
         }
     }
 
@@ -296,12 +345,61 @@ impl Children {
         while !self.all_exited() && clock::now_ns() < until {
             std::thread::sleep(Duration::from_millis(5));
         }
-        for (_, child, code) in self.procs.iter_mut() {
-            if code.is_none() {
-                let _ = child.kill();
-                *code = child.wait().ok().map(|s| s.code().unwrap_or(-9));
+        for p in self.procs.iter_mut() {
+            if p.code.is_none() {
+                // A stopped child must be continued to die of SIGKILL promptly.
+                let _ = p.child.kill();
+                p.code = p.child.wait().ok().map(exit_code);
             }
         }
+    }
+}
+
+/// How to start each process of the run (again, for a restart).
+struct Launch {
+    binaries: Vec<PathBuf>,
+    scenario: PathBuf,
+    run_id: String,
+    out: PathBuf,
+    mode: Mode,
+    strategy: Strategy,
+    priority: u8,
+    cpus: Vec<usize>,
+}
+
+impl Launch {
+    fn spawn(&self, i: usize, rejoin: bool) -> std::io::Result<Child> {
+        let name = ROLES[i].1;
+        let mut cmd = Proc::new(&self.binaries[i]);
+        cmd.arg("--scenario")
+            .arg(&self.scenario)
+            .arg("--run-id")
+            .arg(&self.run_id)
+            .arg("--run-dir")
+            .arg(&self.out)
+            .arg("--mode")
+            .arg(self.mode.to_string())
+            .arg("--strategy")
+            .arg(self.strategy.to_string());
+        if self.mode == Mode::Realtime && self.priority > 0 {
+            // In data-flow order: the plant, then the observer (whose estimate the controller
+            // waits for), then the controller.
+            let below = match name {
+                "plant" => 0,
+                "observer" => 1,
+                _ => 2,
+            };
+            cmd.arg("--priority")
+                .arg(self.priority.saturating_sub(below).max(1).to_string());
+        }
+        if let Some(c) = self.cpus.get(i) {
+            cmd.arg("--cpu").arg(c.to_string());
+        }
+        if rejoin {
+            cmd.arg("--rejoin");
+        }
+        cmd.stdin(Stdio::null());
+        cmd.spawn()
     }
 }
 
@@ -322,18 +420,26 @@ fn sibling(name: &str) -> Result<PathBuf, String> {
 fn run(o: &RunOpts) -> Result<bool, String> {
     let mut s =
         Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    if o.duration.is_some() || !o.faults.is_empty() {
+    if o.duration.is_some() || !o.faults.is_empty() || o.on_failure.is_some() {
         let mut spec = s.spec.clone();
         if let Some(d) = o.duration {
             spec.duration_s = d;
         }
         spec.faults.extend(o.faults.iter().cloned());
-        let what = match (o.duration.is_some(), !o.faults.is_empty()) {
-            (true, true) => "--duration and --fault",
-            (true, false) => "--duration",
-            _ => "--fault",
-        };
-        s = Scenario::validate(spec).map_err(|e| format!("{what}: {e}"))?;
+        if let Some(p) = o.on_failure {
+            spec.supervision.on_failure = p;
+        }
+        let mut what = vec![];
+        if o.duration.is_some() {
+            what.push("--duration");
+        }
+        if !o.faults.is_empty() {
+            what.push("--fault");
+        }
+        if o.on_failure.is_some() {
+            what.push("--on-failure");
+        }
+        s = Scenario::validate(spec).map_err(|e| format!("{}: {e}", what.join(" and ")))?;
     }
     let run = match &o.run_id {
         Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
@@ -375,12 +481,35 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     let scenario_path = out.join("scenario.toml");
     std::fs::write(&scenario_path, s.to_toml())
         .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    // A summary left by an earlier run in this folder must not pass for this run's.
+    for (_, name) in ROLES {
+        let _ = std::fs::remove_file(out.join(format!("{name}.json")));
+    }
 
-    // Every binary is there before anything is created.
+    // Every binary is there, and the run log can be written, before anything is created.
     let binaries: Vec<PathBuf> = ROLES
         .iter()
         .map(|(_, name)| sibling(name))
         .collect::<Result<_, _>>()?;
+    let log_path = out.join("run.mcap");
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("scenario".to_string(), s.spec.name.clone());
+    meta.insert("mode".to_string(), o.mode.to_string());
+    meta.insert("strategy".to_string(), o.strategy.to_string());
+    meta.insert("run_id".to_string(), run.as_str().to_string());
+    meta.insert("ticks".to_string(), s.ticks.to_string());
+    meta.insert("period_s".to_string(), s.period_s.to_string());
+    let mut log = RunLog::create(&log_path, &meta, Some(&s.to_toml()))?;
+    let chans = Chans {
+        js: log.channel::<JointState>()?,
+        cf: log.channel::<CameraFrame>()?,
+        pe: log.channel::<PoseEstimate>()?,
+        tc: log.channel::<TorqueCommand>()?,
+        tel: log.channel::<ControllerTelemetry>()?,
+        gt: log.channel::<GroundTruth>()?,
+        control: log.channel::<RunControl>()?,
+        status: log.channel::<NodeStatus>()?,
+    };
     // Recorder and control ports exist before any child starts.
     let node = rt::node(&run, "executive")?;
     let ipc = |e: executive::ipc::IpcError| format!("executive: {e}");
@@ -404,75 +533,59 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
 
     run.restrict_files();
+    let launch = Launch {
+        binaries,
+        scenario: scenario_path.clone(),
+        run_id: run.as_str().to_string(),
+        out: out.clone(),
+        mode: o.mode,
+        strategy: o.strategy,
+        priority: o.priority,
+        cpus,
+    };
     let mut children = Children { procs: vec![] };
+    let mut spawn_error = None;
     for (i, (_, name)) in ROLES.iter().enumerate() {
-        let mut cmd = Proc::new(&binaries[i]);
-        cmd.arg("--scenario")
-            .arg(&scenario_path)
-            .arg("--run-id")
-            .arg(run.as_str())
-            .arg("--run-dir")
-            .arg(&out)
-            .arg("--mode")
-            .arg(o.mode.to_string())
-            .arg("--strategy")
-            .arg(o.strategy.to_string());
-        if o.mode == Mode::Realtime && o.priority > 0 {
-            // In data-flow order: the plant, then the observer (whose estimate the controller
-            // waits for), then the controller.
-            let below = match *name {
-                "plant" => 0,
-                "observer" => 1,
-                _ => 2,
-            };
-            cmd.arg("--priority")
-                .arg(o.priority.saturating_sub(below).max(1).to_string());
-        }
-        if let Some(c) = cpus.get(i) {
-            cmd.arg("--cpu").arg(c.to_string());
-        }
-        cmd.stdin(Stdio::null());
-        match cmd.spawn() {
-            Ok(child) => children.procs.push((name, child, None)),
+        match launch.spawn(i, false) {
+            Ok(child) => children.procs.push(Slot {
+                name,
+                child,
+                code: None,
+                history: vec![],
+            }),
             Err(e) => {
-                children.signal_all(libc::SIGTERM);
-                children.reap(Duration::from_secs(5));
-                drop((
-                    js_sub,
-                    cf_sub,
-                    pe_sub,
-                    tc_sub,
-                    tel_sub,
-                    gt_sub,
-                    status_sub,
-                    control_pub,
-                ));
-                drop(node);
-                run.remove_files();
-                return Err(format!("starting {name}: {e}"));
+                spawn_error = Some(format!("starting {name}: {e}"));
+                break;
             }
         }
     }
-
-    let result = supervise(
-        o,
-        &s,
-        &run,
-        &out,
-        &mut children,
-        Ports {
-            js: &js_sub,
-            cf: &cf_sub,
-            pe: &pe_sub,
-            tc: &tc_sub,
-            tel: &tel_sub,
-            gt: &gt_sub,
-            status: &status_sub,
-            control: &mut control_pub,
-        },
-    );
+    let result = match spawn_error {
+        Some(e) => {
+            children.signal_all(libc::SIGTERM);
+            Err(e)
+        }
+        None => supervise(
+            o,
+            &s,
+            &node,
+            &launch,
+            &mut children,
+            Ports {
+                js: &js_sub,
+                cf: &cf_sub,
+                pe: &pe_sub,
+                tc: &tc_sub,
+                tel: &tel_sub,
+                gt: &gt_sub,
+                status: &status_sub,
+                control: &mut control_pub,
+                log: &mut log,
+                ch: chans,
+            },
+        ),
+    };
     children.reap(Duration::from_secs(5));
-    let exits: Vec<(&str, Option<i32>)> = children.procs.iter().map(|(n, _, c)| (*n, *c)).collect();
+    let control_sent = control_pub.sent;
     let _ = node.try_cleanup_dead_nodes();
     drop((
         js_sub,
@@ -487,8 +600,33 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     drop(node);
     run.remove_files();
     let leftovers = run.leftover_files();
+    // The log is closed (summary and footer) whatever happened to the run.
+    let topics = log.finish();
     let rec = result?;
-    finish(o, &s, &out, rec, &exits, &leftovers)
+    let topics = topics?;
+    finish(
+        o,
+        &s,
+        &out,
+        rec,
+        &children,
+        &leftovers,
+        &topics,
+        control_sent,
+    )
+}
+
+/// The run log's channels.
+#[derive(Clone, Copy)]
+struct Chans {
+    js: Channel,
+    cf: Channel,
+    pe: Channel,
+    tc: Channel,
+    tel: Channel,
+    gt: Channel,
+    control: Channel,
+    status: Channel,
 }
 
 struct Ports<'a> {
@@ -500,6 +638,43 @@ struct Ports<'a> {
     gt: &'a Subscriber<GroundTruth>,
     status: &'a Subscriber<NodeStatus>,
     control: &'a mut Publisher<RunControl>,
+    log: &'a mut RunLog,
+    ch: Chans,
+}
+
+impl Ports<'_> {
+    /// Publishes a run-control command and logs it.
+    fn send(&mut self, command: u32, start_ns: u64) -> Result<(), String> {
+        let c = RunControl {
+            seq: self.control.sent + 1,
+            publish_ns: clock::now_ns(),
+            command,
+            _reserved: 0,
+            start_ns,
+        };
+        self.control.publish(&c).map_err(|e| e.to_string())?;
+        self.log.write(self.ch.control, &c, c.publish_ns);
+        Ok(())
+    }
+
+    /// The status samples waiting, logged.
+    fn statuses(&mut self) -> Result<Vec<NodeStatus>, String> {
+        let mut v = vec![];
+        while let Some(st) = self.status.receive().map_err(|e| e.to_string())? {
+            self.log.write(self.ch.status, &st, clock::now_ns());
+            v.push(st);
+        }
+        Ok(v)
+    }
+}
+
+/// Something the executive saw or did, at the tick the plant had reached.
+#[derive(Clone, Debug)]
+struct Event {
+    tick: u64,
+    /// An injected fault (the rest are reactions and observations).
+    injected: bool,
+    text: String,
 }
 
 /// Everything recorded from the topics.
@@ -511,15 +686,49 @@ struct Recording {
     tc: Vec<TorqueCommand>,
     tel: Vec<ControllerTelemetry>,
     gt: Vec<GroundTruth>,
-    faults: Vec<String>,
+    events: Vec<Event>,
     stopped_by_user: bool,
+    restarts: u32,
 }
 
-fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+impl Recording {
+    fn tick(&self) -> u64 {
+        self.js.last().map_or(0, |j| j.seq)
+    }
+
+    fn note(&mut self, text: String) {
+        let tick = self.tick();
+        self.events.push(Event {
+            tick,
+            injected: false,
+            text,
+        });
+    }
+
+    fn injected(&mut self, tick: u64, text: String) {
+        self.events.push(Event {
+            tick,
+            injected: true,
+            text,
+        });
+    }
+
+    /// The events as the report lists them, in tick order.
+    fn faults(&self) -> Vec<String> {
+        let mut e = self.events.clone();
+        e.sort_by_key(|e| e.tick);
+        e.into_iter().map(|e| e.text).collect()
+    }
+}
+
+fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logged>(
     sub: &Subscriber<T>,
     into: &mut Vec<T>,
+    log: &mut RunLog,
+    ch: Channel,
 ) -> Result<(), String> {
     while let Some(x) = sub.receive().map_err(|e| format!("recorder: {e}"))? {
+        log.write(ch, &x, clock::now_ns());
         into.push(x);
     }
     Ok(())
@@ -527,22 +736,23 @@ fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
 
 /// Everything waiting on the recorded topics, ground truth first (the plant publishes it
 /// before the state of the same tick).
-fn drain_all(p: &Ports<'_>, rec: &mut Recording) -> Result<(), String> {
-    drain(p.gt, &mut rec.gt)?;
-    drain(p.cf, &mut rec.cf)?;
-    drain(p.js, &mut rec.js)?;
-    drain(p.pe, &mut rec.pe)?;
-    drain(p.tel, &mut rec.tel)?;
-    drain(p.tc, &mut rec.tc)
+fn drain_all(p: &mut Ports<'_>, rec: &mut Recording) -> Result<(), String> {
+    let c = p.ch;
+    drain(p.gt, &mut rec.gt, p.log, c.gt)?;
+    drain(p.cf, &mut rec.cf, p.log, c.cf)?;
+    drain(p.js, &mut rec.js, p.log, c.js)?;
+    drain(p.pe, &mut rec.pe, p.log, c.pe)?;
+    drain(p.tel, &mut rec.tel, p.log, c.tel)?;
+    drain(p.tc, &mut rec.tc, p.log, c.tc)
 }
 
 fn supervise(
     o: &RunOpts,
     s: &Scenario,
-    run: &RunId,
-    out: &Path,
+    node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    launch: &Launch,
     ch: &mut Children,
-    p: Ports<'_>,
+    mut p: Ports<'_>,
 ) -> Result<Recording, String> {
     let n = s.ticks as usize + 1;
     let mut rec = Recording {
@@ -553,26 +763,18 @@ fn supervise(
         gt: Vec::with_capacity(n),
         ..Default::default()
     };
-    let control_seq = |c: u32, start_ns: u64, seq: u64| RunControl {
-        seq,
-        publish_ns: clock::now_ns(),
-        command: c,
-        _reserved: 0,
-        start_ns,
-    };
     // 1. Wait until every node is alive, its ports made and connected.
     let mut ready = [false; 3];
     let t_ready = clock::now_ns() + 20_000_000_000;
     while !ready.iter().all(|r| *r) {
-        if let Some((name, code)) = ch.poll() {
+        if let Some((i, code)) = ch.poll() {
             return Err(format!(
-                "{name} exited with code {code} before the run started (see its message above)"
+                "{} exited with code {code} before the run started (see its message above)",
+                ROLES[i].1
             ));
         }
         if rt::stop_requested() {
-            p.control
-                .publish(&control_seq(command::STOP, 0, 1))
-                .map_err(|e| e.to_string())?;
+            p.send(command::STOP, 0)?;
             return Err("interrupted before the run started".into());
         }
         if clock::now_ns() > t_ready {
@@ -588,7 +790,7 @@ fn supervise(
         ] {
             x.map_err(|e| e.to_string())?;
         }
-        while let Some(st) = p.status.receive().map_err(|e| e.to_string())? {
+        for st in p.statuses()? {
             if st.contract_version != contract::CONTRACT_VERSION {
                 return Err(format!(
                     "{} speaks contract v{}, this executive v{}",
@@ -616,20 +818,22 @@ fn supervise(
         x.map_err(|e| e.to_string())?;
     }
     let start_ns = clock::now_ns() + 20_000_000;
-    p.control
-        .publish(&control_seq(command::START, start_ns, 2))
-        .map_err(|e| e.to_string())?;
+    p.send(command::START, start_ns)?;
     let _ = writeln!(
         std::io::stderr(),
-        "executive: run {} started: {} {} ticks, {} strategy, output {}",
-        run.as_str(),
+        "executive: run {} started: {} {} ticks, {} strategy, on failure {}, output {}",
+        launch.run_id,
         o.mode,
         s.ticks,
         o.strategy,
-        out.display()
+        s.spec.supervision.on_failure,
+        launch.out.display()
     );
 
     // 2. Record and supervise until the plant's final state and every child's exit.
+    let sv = &s.spec.supervision;
+    let beat_timeout = u64::from(sv.heartbeat_timeout_ms) * 1_000_000;
+    let hung_after = u64::from(sv.hung_after_ms) * 1_000_000;
     let mut last_progress = 0u64;
     let mut stop_sent = false;
     let mut final_seen = false;
@@ -643,126 +847,205 @@ fn supervise(
         .filter(|f| matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
         .map(|f| (f.tick(h), f.clone()))
         .collect();
-    let mut resume: Vec<(u64, i32, String)> = vec![];
+    let mut resume: Vec<(u64, usize)> = vec![];
     for f in s
         .spec
         .faults
         .iter()
         .filter(|f| !matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
     {
-        rec.faults.push(format!(
-            "injected: {} at {} s (in the {} process)",
-            fault_name(f.kind),
-            f.at_s,
-            if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
-                "controller"
-            } else {
-                "plant's camera"
-            }
-        ));
+        rec.injected(
+            f.tick(h),
+            format!(
+                "injected: {} at {} s (in the {} process)",
+                fault_name(f.kind),
+                f.at_s,
+                if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
+                    "controller"
+                } else {
+                    "plant's camera"
+                }
+            ),
+        );
     }
     let mut last_beat = [clock::now_ns(); 3];
     let mut silent = [false; 3];
+    // A restarted process, until it reports RUNNING: when it was started.
+    let mut rejoining: [Option<u64>; 3] = [None; 3];
     loop {
-        drain_all(&p, &mut rec)?;
+        drain_all(&mut p, &mut rec)?;
         let now = clock::now_ns();
-        while let Some(st) = p.status.receive().map_err(|e| e.to_string())? {
-            if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
-                if silent[i] {
-                    rec.faults.push(format!(
-                        "{} heartbeat back after {} ms",
+        for st in p.statuses()? {
+            let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
+                continue;
+            };
+            // Only the current incarnation counts.
+            if !ch.alive(i) || st.pid != ch.pid(i) {
+                continue;
+            }
+            if silent[i] {
+                rec.note(format!(
+                    "{} heartbeat back after {} ms",
+                    ROLES[i].1,
+                    (now - last_beat[i]) / 1_000_000
+                ));
+                silent[i] = false;
+            }
+            last_beat[i] = now;
+            if let Some(t0) = rejoining[i] {
+                if st.state == state::RUNNING {
+                    rejoining[i] = None;
+                    rec.note(format!(
+                        "{} rejoined at tick {} ({} ms after its restart); RESUME sent to the plant",
                         ROLES[i].1,
-                        (now - last_beat[i]) / 1_000_000
+                        st.tick,
+                        (now - t0) / 1_000_000
                     ));
-                    silent[i] = false;
+                    p.send(command::RESUME, 0)?;
                 }
+            }
+        }
+        // A process that is alive but silent is reported, and past `hung_after_ms` killed:
+        // then it is a dead process like any other (below).
+        for i in 0..3 {
+            if !ch.alive(i) || final_seen {
+                continue;
+            }
+            let quiet = now.saturating_sub(last_beat[i]);
+            if !silent[i] && quiet > beat_timeout {
+                silent[i] = true;
+                rec.note(format!(
+                    "{} missed its heartbeats for {} ms at tick {} (hung?)",
+                    ROLES[i].1,
+                    sv.heartbeat_timeout_ms,
+                    rec.tick()
+                ));
+            }
+            if quiet > hung_after {
+                rec.note(format!(
+                    "{} silent for {} ms: declared hung, sent SIGKILL",
+                    ROLES[i].1, sv.hung_after_ms
+                ));
+                ch.signal(i, libc::SIGKILL);
+                ch.signal(i, libc::SIGCONT);
                 last_beat[i] = now;
             }
         }
-        // A process that is alive but silent for 300 ms (3 heartbeats) is hung.
-        for i in 0..3 {
-            let alive = ch.procs.get(i).is_some_and(|(_, _, c)| c.is_none());
-            if alive && !silent[i] && !final_seen && now - last_beat[i] > 300_000_000 {
-                silent[i] = true;
-                rec.faults.push(format!(
-                    "{} missed its heartbeats for 300 ms at tick {} (hung?)",
-                    ROLES[i].1,
-                    rec.js.last().map_or(0, |j| j.seq)
-                ));
-            }
-        }
-        let tick = rec.js.last().map_or(0, |j| j.seq);
-        let mut i = 0;
-        while i < pending.len() {
-            if tick < pending[i].0 {
-                i += 1;
+        let tick = rec.tick();
+        let mut k = 0;
+        while k < pending.len() {
+            if tick < pending[k].0 {
+                k += 1;
                 continue;
             }
-            let (_, f) = pending.remove(i);
+            let (_, f) = pending.remove(k);
             let name = f.process.clone().unwrap_or_default();
-            if let Some((_, child, None)) = ch.procs.iter().find(|(n, _, _)| *n == name) {
-                let pid = child.id() as i32;
-                match f.kind {
-                    FaultKind::Kill => {
-                        // SAFETY: kill(2) on our own child.
-                        unsafe { libc::kill(pid, libc::SIGKILL) };
-                        rec.faults
-                            .push(format!("injected: SIGKILL to {name} at tick {tick}"));
-                    }
-                    _ => {
-                        // SAFETY: kill(2) on our own child.
-                        unsafe { libc::kill(pid, libc::SIGSTOP) };
-                        rec.faults.push(format!(
+            let Some(i) = ROLES.iter().position(|(_, n)| *n == name) else {
+                continue;
+            };
+            if !ch.alive(i) {
+                rec.injected(tick, format!("not injected: {name} is not running"));
+                continue;
+            }
+            match f.kind {
+                FaultKind::Kill => {
+                    ch.signal(i, libc::SIGKILL);
+                    rec.injected(tick, format!("injected: SIGKILL to {name} at tick {tick}"));
+                }
+                _ => {
+                    ch.signal(i, libc::SIGSTOP);
+                    rec.injected(
+                        tick,
+                        format!(
                             "injected: {name} stopped (SIGSTOP) for {} s at tick {tick}",
                             f.duration_s
-                        ));
-                        resume.push((now + (f.duration_s * 1e9) as u64, pid, name));
-                    }
+                        ),
+                    );
+                    resume.push((now + (f.duration_s * 1e9) as u64, i));
                 }
             }
         }
-        resume.retain(|(at, pid, name)| {
-            if now >= *at {
-                // SAFETY: kill(2) on our own child.
-                unsafe { libc::kill(*pid, libc::SIGCONT) };
-                rec.faults
-                    .push(format!("injected: {name} continued (SIGCONT)"));
-                false
+        let mut k = 0;
+        while k < resume.len() {
+            if now >= resume[k].0 {
+                let (_, i) = resume.remove(k);
+                ch.signal(i, libc::SIGCONT);
+                rec.note(format!("injected: {} continued (SIGCONT)", ROLES[i].1));
             } else {
-                true
+                k += 1;
             }
-        });
+        }
         if !final_seen && rec.js.last().is_some_and(|j| j.flags & flags::FINAL != 0) {
             final_seen = true;
             final_at = clock::now_ns();
         }
-        if let Some((name, code)) = ch.poll() {
+        if let Some((i, code)) = ch.poll() {
+            let name = ROLES[i].1;
             if code != 0 || !final_seen {
                 let how = if code < 0 {
                     format!("was killed by signal {}", -code)
                 } else {
                     format!("exited with code {code}")
                 };
-                rec.faults.push(format!(
-                    "{name} {how} at tick {}",
-                    rec.js.last().map_or(0, |j| j.seq)
-                ));
-                if !stop_sent {
-                    // Orderly stop of the rest: the plant goes to its safe stop.
-                    p.control
-                        .publish(&control_seq(command::STOP, 0, 3))
-                        .map_err(|e| e.to_string())?;
-                    stop_sent = true;
+                rec.note(format!("{name} {how} at tick {}", rec.tick()));
+                resume.retain(|(_, j)| *j != i);
+                rejoining[i] = None;
+                // What the dead node held in iceoryx2 (its ports, its node entry) is
+                // released now, so that a new incarnation finds its place.
+                let c = node.try_cleanup_dead_nodes();
+                if c.cleanups > 0 || c.failed_cleanups > 0 {
+                    rec.note(format!(
+                        "iceoryx2 resources of {} dead node(s) removed ({} failed)",
+                        c.cleanups, c.failed_cleanups
+                    ));
+                }
+                let why_not = if stop_sent || final_seen {
+                    Some("the run is ending".to_string())
+                } else if sv.on_failure == OnFailure::Stop {
+                    Some("restart policy `stop`".to_string())
+                } else if name == "plant" {
+                    Some("the plant is never restarted (the robot's state died with it)".into())
+                } else if rec.restarts >= sv.max_restarts {
+                    Some(format!(
+                        "no restart left ({} of {} used)",
+                        rec.restarts, sv.max_restarts
+                    ))
+                } else {
+                    None
+                };
+                match why_not {
+                    None => match launch.spawn(i, true) {
+                        Ok(child) => {
+                            rec.restarts += 1;
+                            ch.replace(i, child);
+                            rejoining[i] = Some(now);
+                            last_beat[i] = now;
+                            silent[i] = false;
+                            rec.note(format!(
+                                "restart policy: {name} started again (restart {} of {})",
+                                rec.restarts, sv.max_restarts
+                            ));
+                        }
+                        Err(e) => {
+                            rec.note(format!("restarting {name} failed: {e}; orderly stop"));
+                            p.send(command::STOP, 0)?;
+                            stop_sent = true;
+                        }
+                    },
+                    Some(why) if !stop_sent && !final_seen => {
+                        // Orderly stop of the rest: the plant goes to its safe stop.
+                        rec.note(format!("{why}: orderly stop of the rest"));
+                        p.send(command::STOP, 0)?;
+                        stop_sent = true;
+                    }
+                    Some(_) => {}
                 }
             }
         }
         if rt::stop_requested() && !stop_sent {
             rec.stopped_by_user = true;
-            rec.faults
-                .push("stopped by the user (SIGINT/SIGTERM)".into());
-            p.control
-                .publish(&control_seq(command::STOP, 0, 3))
-                .map_err(|e| e.to_string())?;
+            rec.note("stopped by the user (SIGINT/SIGTERM)".into());
+            p.send(command::STOP, 0)?;
             stop_sent = true;
         }
         if ch.all_exited() {
@@ -770,14 +1053,14 @@ fn supervise(
         }
         // After the final state, give the others a moment to flush; then stop them.
         if final_seen && clock::now_ns() - final_at > 3_000_000_000 {
-            rec.faults
-                .push("a process did not exit within 3 s of the final state".into());
+            rec.note("a process did not exit within 3 s of the final state".into());
+            ch.signal_all(libc::SIGCONT);
             ch.signal_all(libc::SIGTERM);
             break;
         }
         if !o.quiet && clock::now_ns() - last_progress > 1_000_000_000 {
             last_progress = clock::now_ns();
-            let k = rec.js.last().map_or(0, |j| j.seq);
+            let k = rec.tick();
             let _ = write!(
                 std::io::stderr(),
                 "\r  t = {:7.2} s of {:.2} s  ({:3.0} %)   ",
@@ -790,7 +1073,8 @@ fn supervise(
     }
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
-    drain_all(&p, &mut rec)?;
+    drain_all(&mut p, &mut rec)?;
+    for _ in p.statuses()? {}
     if !o.quiet {
         let _ = writeln!(std::io::stderr());
     }
@@ -859,21 +1143,6 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
     (out, missing, filled)
 }
 
-/// Sequence gaps of a recorded topic (samples the recorder did not see).
-fn gaps(seqs: impl Iterator<Item = u64>) -> u64 {
-    let mut prev: Option<u64> = None;
-    let mut lost = 0;
-    for s in seqs {
-        if let Some(p) = prev {
-            if s > p + 1 {
-                lost += s - p - 1;
-            }
-        }
-        prev = Some(s);
-    }
-    lost
-}
-
 fn read_json(p: &Path) -> Value {
     std::fs::read_to_string(p)
         .ok()
@@ -881,13 +1150,157 @@ fn read_json(p: &Path) -> Value {
         .unwrap_or(Value::Null)
 }
 
+/// Who publishes each topic.
+const PUBLISHERS: [(&str, &[&str]); 8] = [
+    ("joint_state", &["plant"]),
+    ("ground_truth", &["plant"]),
+    ("camera_frame", &["plant"]),
+    ("pose_estimate", &["observer"]),
+    ("controller_telemetry", &["controller"]),
+    ("torque_command", &["controller"]),
+    ("node_status", &["plant", "observer", "controller"]),
+    ("run_control", &["executive"]),
+];
+
+/// Per topic: published (the publishers' own counts) against recorded (the run log's).
+/// A publisher that was killed took its count with it: then `published` is unknown and the
+/// sequence numbers are what is left to judge by.
+fn recording_table(
+    topics: &[TopicCount],
+    nodes: &serde_json::Map<String, Value>,
+    ch: &Children,
+    control_sent: u64,
+) -> Value {
+    let mut t = serde_json::Map::new();
+    for (topic, pubs) in PUBLISHERS {
+        let Some(c) = topics
+            .iter()
+            .find(|c| c.topic.trim_start_matches("vfx/") == topic)
+        else {
+            continue;
+        };
+        let mut published = Some(0u64);
+        let mut unknown = vec![];
+        for who in pubs {
+            if *who == "executive" {
+                published = published.map(|n| n + control_sent);
+                continue;
+            }
+            let slot = ch.procs.iter().find(|p| p.name == *who);
+            let summary = nodes.get(*who).filter(|x| {
+                slot.is_some_and(|s| {
+                    s.history.is_empty() && x["pid"].as_u64() == Some(u64::from(s.child.id()))
+                })
+            });
+            match summary.and_then(|x| x["published"][topic].as_u64()) {
+                Some(n) => published = published.map(|p| p + n),
+                None => {
+                    published = None;
+                    unknown.push(*who);
+                }
+            }
+        }
+        let mut row = json!({
+            "published": published,
+            "recorded": c.recorded,
+            "lost": published.map(|p| p as i64 - c.recorded as i64),
+            "seq_gaps": c.seq_gaps,
+            "seq_restarts": c.seq_restarts,
+        });
+        if !unknown.is_empty() {
+            row["note"] = json!(format!(
+                "published count unknown: {} was killed or restarted (its count died with it)",
+                unknown.join(", ")
+            ));
+        }
+        t.insert(topic.to_string(), row);
+    }
+    Value::Object(t)
+}
+
+/// For each injected fault: what happened in the second before and the second after it, from
+/// the recorded samples (so it holds whichever process reacted).
+fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
+    let w = (1.0 / s.period_s).round() as u64;
+    let rate = s.spec.camera.rate_hz;
+    let mut out = vec![];
+    for ev in rec.events.iter().filter(|e| e.injected) {
+        let t = ev.tick;
+        let before = t.saturating_sub(w)..t;
+        let after = t..t + w;
+        // JointState k flags the torque of tick k − 1 as missed.
+        let misses = |r: &std::ops::Range<u64>| {
+            rec.js
+                .iter()
+                .filter(|j| j.seq > 0 && r.contains(&(j.seq - 1)))
+                .filter(|j| j.flags & flags::TORQUE_MISSED != 0)
+                .count()
+        };
+        let hold = rec
+            .tc
+            .iter()
+            .filter(|c| after.contains(&c.seq) && c.mode != 0)
+            .count();
+        let safe = rec
+            .js
+            .iter()
+            .filter(|j| after.contains(&j.seq) && j.flags & flags::SAFE_STOP != 0)
+            .count();
+        // Rejections as increments of the observer's counter (a restarted observer starts it
+        // again from zero).
+        let mut rejected = 0;
+        let mut prev: Option<u64> = None;
+        for e in rec.pe.iter().filter(|e| e.seq < after.end) {
+            if let Some(p) = prev {
+                let inc = if e.frames_rejected >= p {
+                    e.frames_rejected - p
+                } else {
+                    e.frames_rejected
+                };
+                if after.contains(&e.seq) {
+                    rejected += inc;
+                }
+            }
+            prev = Some(e.frames_rejected);
+        }
+        let frames = rec
+            .cf
+            .iter()
+            .filter(|f| after.contains(&f.capture_tick))
+            .count();
+        let reactions: Vec<&str> = rec
+            .events
+            .iter()
+            .filter(|e| !e.injected && after.contains(&e.tick))
+            .map(|e| e.text.as_str())
+            .collect();
+        out.push(json!({
+            "fault": ev.text,
+            "tick": t,
+            "t_s": t as f64 * s.period_s,
+            "torque_misses_1s_before": misses(&before),
+            "torque_misses_1s_after": misses(&after),
+            "hold_ticks_1s_after": hold,
+            "safe_stop_ticks_1s_after": safe,
+            "frames_rejected_1s_after": rejected,
+            "frames_recorded_1s_after": frames,
+            "frames_expected_1s": (rate * w as f64 * s.period_s).round(),
+            "reactions": reactions,
+        }));
+    }
+    Value::Array(out)
+}
+
+#[allow(clippy::too_many_arguments)]
 fn finish(
     o: &RunOpts,
     s: &Scenario,
     out: &Path,
     rec: Recording,
-    exits: &[(&str, Option<i32>)],
+    ch: &Children,
     leftovers: &[PathBuf],
+    topics: &[TopicCount],
+    control_sent: u64,
 ) -> Result<bool, String> {
     let (rows, missing, filled) = rows(s, &rec);
     let derived: Vec<_> = rows.iter().map(|r| report::derive(s, r)).collect();
@@ -914,17 +1327,34 @@ fn finish(
         nodes.insert(name.to_string(), j["extra"].clone());
     }
     let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
-    let safe_stop = plant_extra["safe_stop"].as_bool().unwrap_or(false)
-        || rec.js.iter().any(|j| j.flags & flags::SAFE_STOP != 0);
+    // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
+    let safe_stop = plant_extra["safe_stop"].as_bool().unwrap_or_else(|| {
+        rec.js
+            .last()
+            .is_some_and(|j| j.flags & flags::SAFE_STOP != 0)
+    });
+    let safe_stop_entered = rec.js.iter().any(|j| j.flags & flags::SAFE_STOP != 0);
     let torque_misses = deadlines
         .get("torque_round_trip")
         .and_then(|v| v["misses"].as_u64())
         .unwrap_or(0);
     let mut processes = serde_json::Map::new();
-    for (name, code) in exits {
-        processes.insert(name.to_string(), json!({ "exit": code }));
+    let mut exits = vec![];
+    for p in &ch.procs {
+        let mut inc: Vec<Value> = p
+            .history
+            .iter()
+            .map(|(pid, c)| json!({ "pid": pid, "exit": c }))
+            .collect();
+        inc.push(json!({ "pid": p.child.id(), "exit": p.code }));
+        processes.insert(
+            p.name.to_string(),
+            json!({ "exit": p.code, "restarts": p.history.len(), "incarnations": inc }),
+        );
+        exits.push((p.name, p.code));
     }
     let last_pe = rec.pe.last();
+    let faults = rec.faults();
     let facts = RunFacts {
         mode: o.mode.to_string(),
         frames_accepted: last_pe.map_or(0, |e| e.frames_accepted),
@@ -932,22 +1362,20 @@ fn finish(
         frames_dropped: plant_extra["frames_dropped"].as_u64().unwrap_or(0),
         deadlines: Value::Object(deadlines),
         safe_stop,
-        faults: rec.faults.clone(),
+        faults: faults.clone(),
         processes: Value::Object(processes),
         wall_time_s: 0.0,
     };
     let mut summary = report::summarise(s, &rows, &derived, &frames, &facts);
-    let js_gaps = gaps(rec.js.iter().map(|x| x.seq));
-    summary.json["recording"] = json!({
-        "joint_state": { "recorded": rec.js.len(), "gaps": js_gaps },
-        "camera_frame": { "recorded": rec.cf.len(), "published": plant_extra["frames_published"] },
-        "pose_estimate": { "recorded": rec.pe.len(), "gaps": gaps(rec.pe.iter().map(|x| x.seq)) },
-        "torque_command": { "recorded": rec.tc.len(), "gaps": gaps(rec.tc.iter().map(|x| x.seq)) },
-        "controller_telemetry": { "recorded": rec.tel.len(), "gaps": gaps(rec.tel.iter().map(|x| x.seq)) },
-        "ground_truth": { "recorded": rec.gt.len(), "gaps": gaps(rec.gt.iter().map(|x| x.seq)) },
-        "ticks_without_plant_sample": missing,
-        "ticks_filled_from_previous": filled,
-    });
+    let mut recording = recording_table(topics, &nodes, ch, control_sent);
+    recording["ticks_without_plant_sample"] = json!(missing);
+    recording["ticks_filled_from_previous"] = json!(filled);
+    recording["file"] = json!("run.mcap");
+    summary.json["recording"] = recording;
+    summary.json["fault_windows"] = fault_windows(s, &rec);
+    summary.json["safe_stop_entered"] = json!(safe_stop_entered);
+    summary.json["restarts"] = json!(rec.restarts);
+    summary.json["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
     summary.json["nodes"] = Value::Object(nodes);
     summary.json["strategy"] = json!(o.strategy.to_string());
     summary.json["leftover_iceoryx2_files"] = json!(
@@ -972,9 +1400,11 @@ fn finish(
         .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
     let mut text = report::text(&summary);
     text += &report::deadline_table(&summary.json["deadlines"]);
+    text += &report::recording_table(&summary.json["recording"]);
+    text += &report::fault_table(&summary.json["fault_windows"]);
     text += &format!(
-        "torque misses {torque_misses} (budget {}), safe stop {safe_stop}, processes {:?}\npassed: {passed}\n",
-        s.spec.deadlines.miss_budget, exits
+        "torque misses {torque_misses} (budget {}), safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}, processes {:?}\npassed: {passed}\n",
+        s.spec.deadlines.miss_budget, rec.restarts, exits
     );
     std::fs::write(out.join("report.txt"), &text).map_err(|e| e.to_string())?;
     print!("{text}");

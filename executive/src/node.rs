@@ -61,6 +61,10 @@ pub struct NodeArgs {
     /// Do not call mlockall.
     #[arg(long)]
     pub no_mlock: bool,
+    /// Join a run that is already under way (the executive restarts a dead observer or
+    /// controller with it): start from the newest joint state instead of tick 0.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 impl NodeArgs {
@@ -130,6 +134,8 @@ pub struct Control {
     last_status_ns: u64,
     seq: u64,
     pub stop: bool,
+    /// A RESUME arrived (cleared by whoever acts on it).
+    pub resume: bool,
 }
 
 impl Control {
@@ -144,6 +150,7 @@ impl Control {
             last_status_ns: 0,
             seq: 0,
             stop: false,
+            resume: false,
         })
     }
 
@@ -179,6 +186,7 @@ impl Control {
             match c.command {
                 command::START => start = Some(c.start_ns),
                 command::STOP => self.stop = true,
+                command::RESUME => self.resume = true,
                 _ => {}
             }
         }
@@ -191,6 +199,11 @@ impl Control {
     pub fn update_connections(&self) -> Result<(), IpcError> {
         self.control.update_connections()?;
         self.status.update_connections()
+    }
+
+    /// Status samples published so far.
+    pub fn status_sent(&self) -> u64 {
+        self.status.sent
     }
 
     pub fn ready(&mut self) -> Result<(), IpcError> {

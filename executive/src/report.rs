@@ -609,14 +609,69 @@ pub fn deadline_table(d: &Value) -> String {
             t += &format!(
                 "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
                 k,
-                v["samples"],
-                v["misses"],
+                v["samples"].to_string(),
+                v["misses"].to_string(),
                 us("p50_ns"),
                 us("p99_ns"),
                 us("p999_ns"),
                 us("max_ns"),
                 us("deadline_ns")
             );
+        }
+    }
+    t
+}
+
+/// The run log's per-topic counts as text.
+pub fn recording_table(r: &Value) -> String {
+    let mut t = format!(
+        "{:<22} {:>10} {:>10} {:>6} {:>9} {:>8}\n",
+        "topic (run.mcap)", "published", "recorded", "lost", "seq gaps", "restarts"
+    );
+    let show = |v: &Value| match v {
+        Value::Null => "?".to_string(),
+        v => v.to_string(),
+    };
+    if let Some(m) = r.as_object() {
+        for (k, v) in m.iter().filter(|(_, v)| v.is_object()) {
+            t += &format!(
+                "{:<22} {:>10} {:>10} {:>6} {:>9} {:>8}\n",
+                k,
+                show(&v["published"]),
+                show(&v["recorded"]),
+                show(&v["lost"]),
+                show(&v["seq_gaps"]),
+                show(&v["seq_restarts"])
+            );
+        }
+    }
+    t
+}
+
+/// What happened around each injected fault, as text.
+pub fn fault_table(w: &Value) -> String {
+    let Some(a) = w.as_array().filter(|a| !a.is_empty()) else {
+        return String::new();
+    };
+    let mut t = format!(
+        "{:>8} {:<48} {:>7} {:>7} {:>6} {:>6} {:>9}\n",
+        "t (s)", "fault", "miss -1s", "miss +1s", "hold", "safe", "rejected"
+    );
+    for f in a {
+        t += &format!(
+            "{:>8.3} {:<48} {:>8} {:>8} {:>6} {:>6} {:>9}\n",
+            f["t_s"].as_f64().unwrap_or(0.0),
+            f["fault"].as_str().unwrap_or(""),
+            f["torque_misses_1s_before"].to_string(),
+            f["torque_misses_1s_after"].to_string(),
+            f["hold_ticks_1s_after"].to_string(),
+            f["safe_stop_ticks_1s_after"].to_string(),
+            f["frames_rejected_1s_after"].to_string()
+        );
+        if let Some(r) = f["reactions"].as_array() {
+            for x in r {
+                t += &format!("{:>8} -> {}\n", "", x.as_str().unwrap_or(""));
+            }
         }
     }
     t

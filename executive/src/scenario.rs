@@ -324,6 +324,72 @@ fn default_deadlines() -> DeadlineSpec {
     }
 }
 
+/// What the executive does when a process dies, exits before the end, or is found hung.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnFailure {
+    /// Orderly stop of the rest, the robot in its safe stop.
+    #[default]
+    Stop,
+    /// Start the observer or controller again; it rejoins the run under way and the plant
+    /// leaves its safe stop once it answers (the plant itself is never restarted: the robot's
+    /// state died with it).
+    Restart,
+}
+
+impl std::fmt::Display for OnFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            OnFailure::Stop => "stop",
+            OnFailure::Restart => "restart",
+        })
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisionSpec {
+    #[serde(default)]
+    pub on_failure: OnFailure,
+    /// Restarts allowed over the whole run (all processes together); one more failure stops.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// A live process whose heartbeat (10 Hz) is silent this long is reported (the run goes
+    /// on: a short stall is ridden out by the others' reactions).
+    #[serde(default = "default_heartbeat_timeout")]
+    pub heartbeat_timeout_ms: u32,
+    /// Silent this long, it is declared hung: killed (SIGKILL) and treated as dead, so
+    /// `on_failure` applies.
+    #[serde(default = "default_hung_after")]
+    pub hung_after_ms: u32,
+    /// On a STOP before the end (a failure, or the user), the plant enters its safe stop and
+    /// keeps the robot in it, still publishing its state, this long before it ends the run.
+    #[serde(default = "default_stop_hold")]
+    pub stop_hold_ms: u32,
+}
+
+fn default_max_restarts() -> u32 {
+    3
+}
+fn default_heartbeat_timeout() -> u32 {
+    300
+}
+fn default_hung_after() -> u32 {
+    2000
+}
+fn default_stop_hold() -> u32 {
+    250
+}
+fn default_supervision() -> SupervisionSpec {
+    SupervisionSpec {
+        on_failure: OnFailure::Stop,
+        max_restarts: default_max_restarts(),
+        heartbeat_timeout_ms: default_heartbeat_timeout(),
+        hung_after_ms: default_hung_after(),
+        stop_hold_ms: default_stop_hold(),
+    }
+}
+
 /// What counts as converged (the report's pass/fail).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -357,6 +423,8 @@ pub struct ScenarioSpec {
     pub deadlines: DeadlineSpec,
     #[serde(default = "default_convergence")]
     pub convergence: ConvergenceSpec,
+    #[serde(default = "default_supervision")]
+    pub supervision: SupervisionSpec,
     /// Faults to inject during the run (also from `executive run --fault`).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
@@ -804,6 +872,37 @@ impl Scenario {
         }
         if d.safe_stop_after == 0 {
             return Err(err("deadlines.safe_stop_after", "must be at least 1"));
+        }
+        let sv = &spec.supervision;
+        if sv.max_restarts > 100 {
+            return Err(err(
+                "supervision.max_restarts",
+                format!("must be in 0..=100, got {}", sv.max_restarts),
+            ));
+        }
+        if !(200..=60_000).contains(&sv.heartbeat_timeout_ms) {
+            return Err(err(
+                "supervision.heartbeat_timeout_ms",
+                format!(
+                    "must be in 200..=60000 (two heartbeats at least), got {}",
+                    sv.heartbeat_timeout_ms
+                ),
+            ));
+        }
+        if sv.stop_hold_ms > 10_000 {
+            return Err(err(
+                "supervision.stop_hold_ms",
+                format!("must be in 0..=10000, got {}", sv.stop_hold_ms),
+            ));
+        }
+        if sv.hung_after_ms < sv.heartbeat_timeout_ms || sv.hung_after_ms > 600_000 {
+            return Err(err(
+                "supervision.hung_after_ms",
+                format!(
+                    "must be in supervision.heartbeat_timeout_ms ({})..=600000, got {}",
+                    sv.heartbeat_timeout_ms, sv.hung_after_ms
+                ),
+            ));
         }
         Ok(Scenario {
             intrinsics,

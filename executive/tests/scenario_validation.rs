@@ -387,6 +387,52 @@ fn deadlines_and_convergence() {
 }
 
 #[test]
+fn supervision() {
+    puma(
+        "supervision.on_failure",
+        Some("\"reboot\""),
+        "",
+        "unknown variant `reboot`",
+    );
+    puma(
+        "supervision.max_restarts",
+        Some("101"),
+        "supervision.max_restarts",
+        "0..=100",
+    );
+    puma(
+        "supervision.heartbeat_timeout_ms",
+        Some("100"),
+        "supervision.heartbeat_timeout_ms",
+        "two heartbeats",
+    );
+    puma(
+        "supervision.hung_after_ms",
+        Some("250"),
+        "supervision.hung_after_ms",
+        "heartbeat_timeout_ms (300)..=600000",
+    );
+    puma(
+        "supervision.restarts",
+        Some("1"),
+        "",
+        "unknown field `restarts`",
+    );
+    let mut t = base("puma-eye-in-hand");
+    set(
+        &mut t,
+        "supervision.on_failure",
+        Some(Value::String("restart".into())),
+    );
+    let s = load(&t).unwrap();
+    assert_eq!(
+        s.spec.supervision.on_failure,
+        executive::scenario::OnFailure::Restart
+    );
+    assert_eq!(s.spec.supervision.max_restarts, 3);
+}
+
+#[test]
 fn free_camera_rules() {
     refuses(
         "free-camera",

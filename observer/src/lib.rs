@@ -68,6 +68,8 @@ struct Past {
 pub struct Observer {
     cfg: ObserverConfig,
     tick: u64,
+    /// The first tick of the history (0, or where a restarted observer joined).
+    first_tick: u64,
     pose: RigidMotion,
     u_e: Vector6<f64>,
     ue_integral: Vector6<f64>,
@@ -92,6 +94,7 @@ impl Observer {
         Self {
             cfg,
             tick: 0,
+            first_tick: 0,
             pose: g0,
             u_e: Vector6::zeros(),
             ue_integral: Vector6::zeros(),
@@ -102,6 +105,19 @@ impl Observer {
             last_measurement: None,
             max_residual_seen: 0.0,
         }
+    }
+
+    /// Starts again at `tick` from the current estimate (a restarted observer joins a run
+    /// under way): no propagation over the ticks it did not see, the history holds only this
+    /// tick, so frames captured before it are out of history and rejected.
+    pub fn restart_at(&mut self, tick: u64) {
+        self.tick = tick;
+        self.first_tick = tick;
+        let n = self.history.len();
+        self.history[(tick as usize) % n] = Past {
+            pose: self.pose,
+            ue_integral: self.ue_integral,
+        };
     }
 
     pub fn config(&self) -> &ObserverConfig {
@@ -153,7 +169,10 @@ impl Observer {
     pub fn correct(&mut self, frame: &FrameInput<'_>) -> Result<Measurement, Rejection> {
         let n = self.history.len() as u64;
         let (pose, applied) = if self.cfg.latency_compensation {
-            if frame.capture_tick > self.tick || self.tick - frame.capture_tick >= n {
+            if frame.capture_tick > self.tick
+                || self.tick - frame.capture_tick >= n
+                || frame.capture_tick < self.first_tick
+            {
                 self.frames_rejected += 1;
                 return Err(Rejection::OutOfHistory {
                     capture_tick: frame.capture_tick,
@@ -363,6 +382,44 @@ mod tests {
             }
         );
     }
+
+    #[test]
+    fn a_restarted_observer_uses_only_frames_from_its_own_ticks() {
+        let c = cfg();
+        let truth = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.5));
+        let f = camera::project(&c.intrinsics, &truth, &c.target);
+        let est = RigidMotion::translation(Vector3::new(0.01, 0.0, 0.5));
+        let mut o = Observer::new(c, est);
+        o.restart_at(5000);
+        assert_eq!(o.estimate().tick, 5000);
+        assert_eq!(o.estimate().pose, est);
+        // Captured before the restart: the ring slot exists but holds no estimate of that tick.
+        let e = o
+            .correct(&FrameInput {
+                seq: 1,
+                capture_tick: 4990,
+                features: &f,
+            })
+            .unwrap_err();
+        assert_eq!(
+            e,
+            Rejection::OutOfHistory {
+                capture_tick: 4990,
+                now: 5000
+            }
+        );
+        o.propagate(&Vector6::zeros());
+        let m = o
+            .correct(&FrameInput {
+                seq: 2,
+                capture_tick: 5000,
+                features: &f,
+            })
+            .unwrap();
+        // Compared with the estimate at 5000 (1 cm off in x), not with anything older.
+        assert!((m.y[0] + 0.01).abs() < 1e-4, "{}", m.y);
+        assert_eq!(o.estimate().tick, 5001);
+    }
 }
 
 /// The observer as one node of the loop (what the `observer` binary wraps).
@@ -410,6 +467,18 @@ impl ObserverNode {
             },
             None => Vector6::zeros(),
         }
+    }
+
+    /// Joins a run under way at `tick` (a restarted observer): the scenario's initial
+    /// estimate, placed at this tick, with the velocity measured now as the interval's start.
+    pub fn rejoin(
+        &mut self,
+        tick: u64,
+        q: &model::robot::JointVector,
+        qd: &model::robot::JointVector,
+    ) {
+        self.observer.restart_at(tick);
+        self.prev_measured = self.measured_velocity(q, qd);
     }
 
     /// Tick k: propagate from k−1 (for k > 0) with the velocity of [`interval_velocity`],

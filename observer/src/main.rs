@@ -97,6 +97,14 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         let recv = clock::now_ns();
         if !running {
             running = true;
+            if args.rejoin {
+                // A restarted observer: the scenario's initial estimate, at this tick.
+                obs.rejoin(
+                    js.seq,
+                    &JointVector::from_column_slice(&js.q),
+                    &JointVector::from_column_slice(&js.qd),
+                );
+            }
             control.status(state::RUNNING, js.seq, 0).map_err(ipc)?;
         }
         input_age.record(recv.saturating_sub(js.publish_ns));
@@ -166,10 +174,14 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     }
     let extra = serde_json::json!({
         "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
+        "pid": std::process::id(),
+        "rejoined": args.rejoin,
         "last_tick": last_tick,
         "frames_accepted": obs.observer.frames_accepted,
         "frames_rejected": obs.observer.frames_rejected,
         "estimates_published": est_pub.sent,
+        // node_status counts the DONE status that follows the summary.
+        "published": { "pose_estimate": est_pub.sent, "node_status": control.status_sent() + 1 },
     });
     node::write_summary(
         &args.run_dir,

@@ -97,8 +97,28 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut consecutive = 0u64;
     let mut safe_stop = false;
     let mut missed_last = false;
+    let mut safe_stops = 0u64;
+    let mut resumes = 0u64;
+    // A STOP before the end: the tick from which the robot is held in the safe stop, and the
+    // tick that ends the run.
+    let hold_ticks = u64::from(s.spec.supervision.stop_hold_ms) * 1_000_000 / period_ns;
+    let mut stopping: Option<(u64, u64)> = None;
+    // Why the plant last entered its safe stop.
+    let mut cause = "";
     let mut k = 0u64;
     loop {
+        if control.stop && stopping.is_none() && k < ticks {
+            stopping = Some((k, k + hold_ticks));
+            if !safe_stop {
+                safe_stop = true;
+                safe_stops += 1;
+                cause = "stop";
+            }
+            eprintln!(
+                "plant: STOP at tick {k}: safe stop, held for {} ms before the end",
+                s.spec.supervision.stop_hold_ms
+            );
+        }
         let (out, frame) = plant.output();
         let now = clock::now_ns();
         tick_ns[(k as usize) % ring] = now;
@@ -110,7 +130,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             cf.publish_ns = clock::now_ns();
             frame_pub.publish(&cf).map_err(ipc)?;
         }
-        let last = k >= ticks || control.stop;
+        let last = k >= ticks || stopping.is_some_and(|(_, end)| k >= end);
         let (p_co, r_co) = contract::motion_arrays(&out.relative_pose);
         let (p_wc, r_wc) = contract::motion_arrays(&out.camera_pose);
         gt_pub
@@ -160,6 +180,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             &mut round_trip
         };
         match args.mode {
+            // Stopping: no torque is expected any more (the controller stopped first).
+            _ if stopping.is_some() => {}
             Mode::Lockstep => {
                 let give_up = state_ns + LOCKSTEP_TIMEOUT_NS;
                 while answer.is_none() {
@@ -208,8 +230,9 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 }
             }
         }
-        missed_last = answer.is_none();
+        missed_last = answer.is_none() && stopping.is_none();
         match answer {
+            None if stopping.is_some() => {}
             Some(t) => {
                 consecutive = 0;
                 if args.mode == Mode::Lockstep {
@@ -218,6 +241,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 if !t.tau.iter().all(|x| x.is_finite()) && !safe_stop {
                     // A non-finite torque is never integrated: safe stop at once.
                     safe_stop = true;
+                    safe_stops += 1;
+                    cause = "non-finite torque";
                     eprintln!("plant: non-finite torque for tick {k}: safe stop");
                 }
                 if !safe_stop {
@@ -234,6 +259,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 }
                 if consecutive >= safe_stop_after && !safe_stop {
                     safe_stop = true;
+                    safe_stops += 1;
+                    cause = "torque misses";
                     eprintln!(
                         "plant: {consecutive} consecutive torque misses at tick {k}: safe stop"
                     );
@@ -241,7 +268,11 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 if args.mode == Mode::Lockstep && !control.stop {
                     eprintln!("plant: no torque for tick {k} in lockstep: stopping");
                     control.stop = true;
-                    safe_stop = true;
+                    if !safe_stop {
+                        safe_stop = true;
+                        safe_stops += 1;
+                        cause = "no torque in lockstep";
+                    }
                 }
             }
         }
@@ -260,6 +291,18 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             };
         }
         control.poll().map_err(ipc)?;
+        if control.resume {
+            // The executive restarted the process that failed and it rejoined: the torques
+            // that answer the ticks are applied again (a further run of misses, or a
+            // non-finite torque, stops again).
+            control.resume = false;
+            if safe_stop && !control.stop {
+                safe_stop = false;
+                consecutive = 0;
+                resumes += 1;
+                eprintln!("plant: RESUME at tick {k}: leaving the safe stop");
+            }
+        }
         control
             .heartbeat(state::RUNNING, k, round_trip.misses)
             .map_err(ipc)?;
@@ -275,14 +318,26 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         k += 1;
     }
     let extra = serde_json::json!({
+        "pid": std::process::id(),
         "ticks": k,
         "safe_stop": safe_stop,
+        "safe_stops": safe_stops,
+        "stopped_at_tick": stopping.map(|(k, _)| k),
+        "safe_stop_cause": cause,
+        "resumes": resumes,
         "stopped_early": k < ticks,
         "frames_captured": plant.camera.frames_captured,
         "frames_dropped": plant.camera.frames_dropped,
         "frames_lost_to_faults": plant.camera.frames_lost_to_faults,
         "frames_published": frame_pub.sent,
         "states_published": js_pub.sent,
+        // Per topic; node_status counts the DONE status that follows the summary.
+        "published": {
+            "joint_state": js_pub.sent,
+            "ground_truth": gt_pub.sent,
+            "camera_frame": frame_pub.sent,
+            "node_status": control.status_sent() + 1,
+        },
         "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
         "mode": args.mode.to_string(),
         "strategy": args.strategy.to_string(),
@@ -302,7 +357,9 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     control
         .status(state::DONE, k, round_trip.misses)
         .map_err(ipc)?;
-    Ok(if safe_stop {
+    // Exit 1 when the plant's own checks (misses, a non-finite torque) put it in the safe stop
+    // and it ended there; a STOP it was given ends in the safe stop too, as it should.
+    Ok(if safe_stop && cause != "stop" {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS

@@ -1,0 +1,131 @@
+//! The run log (run.mcap) read back with the MCAP project's own Python reader and ROS 2
+//! decoder: complete, decodable through its schemas, every sample the processes published,
+//! and still complete after Ctrl-C.
+
+mod common;
+use common::{bin, check_mcap, log_matches_report};
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn scenario() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/puma-eye-in-hand.toml"
+    ))
+}
+
+fn report(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// Every topic: the publishers' own counts equal what the log holds.
+fn nothing_lost(r: &serde_json::Value) {
+    let rec = r["recording"].as_object().unwrap();
+    let topics: Vec<_> = rec.iter().filter(|(_, v)| v.is_object()).collect();
+    assert_eq!(topics.len(), 8, "{rec:?}");
+    for (topic, row) in topics {
+        assert!(row["published"].is_u64(), "{topic}: {row}");
+        assert_eq!(row["published"], row["recorded"], "{topic}: {row}");
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+}
+
+#[test]
+fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("m{}", std::process::id() % 1_000_000);
+    let out = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario())
+        .args(["--mode", "lockstep", "--quiet", "--duration", "2"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.code().is_some_and(|c| c <= 1), "{out:?}");
+    let r = report(&dir);
+    nothing_lost(&r);
+    assert_eq!(r["recording"]["joint_state"]["recorded"], 2001);
+    let log = check_mcap(&dir.join("run.mcap"));
+    log_matches_report(&log, &r, "nominal");
+    assert_eq!(log["profile"], "ros2");
+    assert_eq!(log["attachments"], serde_json::json!(["scenario.toml"]));
+    assert_eq!(log["metadata"]["run"]["scenario"], "puma-eye-in-hand");
+    assert_eq!(log["metadata"]["run"]["run_id"], run_id.as_str());
+    let js = &log["channels"]["/vfx/joint_state"];
+    assert_eq!(js["schema"], "vfx_msgs/msg/JointState");
+    assert_eq!(
+        (js["first_seq"].as_u64(), js["last_seq"].as_u64()),
+        (Some(0), Some(2000))
+    );
+    // The values decoded by the ROS 2 decoder are the ones in the report's trajectory.
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let last: Vec<f64> = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|x| x.parse().unwrap())
+        .collect();
+    for i in 0..6 {
+        assert_eq!(js["last"]["q"][i].as_f64(), Some(last[1 + i]), "q{}", i + 1);
+        assert_eq!(
+            js["last"]["qd"][i].as_f64(),
+            Some(last[7 + i]),
+            "qd{}",
+            i + 1
+        );
+    }
+    let tel = &log["channels"]["/vfx/controller_telemetry"]["last"];
+    assert_eq!(tel["u_s"].as_array().map(|a| a.len()), Some(72));
+    assert_eq!(tel["seq"], 2000);
+    let frames = &log["channels"]["/vfx/camera_frame"]["last"];
+    assert_eq!(frames["visibility"].as_array().map(|a| a.len()), Some(16));
+    assert_eq!(frames["n"], 5);
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop() {
+    use std::os::unix::process::CommandExt;
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-int", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("i{}", std::process::id() % 1_000_000);
+    // Its own process group, as a shell's foreground job: Ctrl-C reaches every process.
+    let mut child = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario())
+        .args(["--mode", "realtime", "--quiet", "--duration", "30"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    // SAFETY: kill(2) on the process group we just made.
+    unsafe { libc_kill(-(child.id() as i32), 2) };
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "stopped by the user: not a pass");
+    let r = report(&dir);
+    nothing_lost(&r);
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", r["processes"]);
+    }
+    let log = check_mcap(&dir.join("run.mcap"));
+    log_matches_report(&log, &r, "ctrl-c");
+    let js = &log["channels"]["/vfx/joint_state"];
+    assert!(js["count"].as_u64().unwrap() > 1500, "{js}");
+    let flags = js["last"]["flags"].as_u64().unwrap();
+    assert_eq!(flags & 1, 1, "SAFE_STOP in {flags:#x}");
+    assert_eq!(flags & (1 << 5), 1 << 5, "FINAL in {flags:#x}");
+    assert_eq!(r["nodes"]["plant"]["safe_stop_cause"], "stop");
+}

@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""Reads a run log (run.mcap) with the MCAP project's own Python reader and ROS 2 decoder
+(pip install mcap mcap-ros2-support), independently of the executive's code, and prints what
+it found as JSON: per topic the schema, the message count, whether every message decoded, the
+first and last sequence number, the last message's fields, non-finite floats, and two layout checks — the decoded `seq`
+must equal the record's sequence field and the decoded `publish_ns` must stand at one fixed
+offset from the record's publish time, for every message.
+
+Usage: scripts/check_mcap.py RUN_DIR/run.mcap
+"""
+
+import json
+import math
+import sys
+
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+
+def floats(msg):
+    """Every float field of a decoded message, arrays flattened."""
+    for name in msg.__slots__:
+        v = getattr(msg, name)
+        if isinstance(v, float):
+            yield name, v
+        elif isinstance(v, (list, tuple)):
+            for x in v:
+                if isinstance(x, float):
+                    yield name, x
+
+
+def plain(v):
+    """A decoded field as JSON can carry it (strict JSON has no NaN: those become strings)."""
+    if isinstance(v, (bytes, bytearray, list, tuple)):
+        return [plain(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return v
+
+
+def main(path):
+    out = {"file": path, "channels": {}}
+    # 1. A streaming pass over every record: the file parses from magic to magic (and CRCs).
+    with open(path, "rb") as f:
+        kinds = {}
+        for record in StreamReader(f, skip_magic=False).records:
+            k = type(record).__name__
+            kinds[k] = kinds.get(k, 0) + 1
+        out["records"] = kinds
+    # 2. The indexed reader: summary, footer, and every message decoded through its schema.
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        out["profile"] = header.profile
+        out["library"] = header.library
+        summary = reader.get_summary()
+        out["summary"] = summary is not None
+        out["statistics_messages"] = (
+            summary.statistics.message_count if summary and summary.statistics else None
+        )
+        out["attachments"] = [a.name for a in reader.iter_attachments()]
+        out["metadata"] = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        for schema, channel, message, decoded in reader.iter_decoded_messages(
+            log_time_order=False
+        ):
+            c = out["channels"].setdefault(
+                channel.topic,
+                {
+                    "schema": schema.name,
+                    "schema_encoding": schema.encoding,
+                    "message_encoding": channel.message_encoding,
+                    "count": 0,
+                    "first_seq": None,
+                    "last_seq": None,
+                    "seq_mismatch": 0,
+                    "publish_offsets": set(),
+                    "nonfinite": {},
+                },
+            )
+            c["count"] += 1
+            if c["first_seq"] is None:
+                c["first_seq"] = decoded.seq
+            c["last_seq"] = decoded.seq
+            if decoded.seq % (1 << 32) != message.sequence:
+                c["seq_mismatch"] += 1
+            c["publish_offsets"].add(message.publish_time - decoded.publish_ns)
+            c["last"] = {n: plain(getattr(decoded, n)) for n in decoded.__slots__}
+            for name, x in floats(decoded):
+                if not math.isfinite(x):
+                    c["nonfinite"][name] = c["nonfinite"].get(name, 0) + 1
+    for c in out["channels"].values():
+        offs = c.pop("publish_offsets")
+        # One clock offset for the whole file, up to rounding of the realtime clock read.
+        c["publish_offset_spread_ns"] = max(offs) - min(offs) if offs else 0
+    print(json.dumps(out, indent=1, sort_keys=True, allow_nan=False))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    main(sys.argv[1])
