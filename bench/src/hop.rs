@@ -15,7 +15,7 @@ use std::process::Command;
 use std::time::Duration;
 
 /// A fixed-size payload: a sequence number, then padding to the size.
-pub trait Blob: Debug + Copy + ZeroCopySend + 'static {
+pub trait Blob: Debug + Copy + ZeroCopySend + executive::contract::Stamped + 'static {
     fn with_seq(seq: u64) -> Self;
     fn seq(&self) -> u64;
 }
@@ -39,6 +39,10 @@ macro_rules! blob {
             fn seq(&self) -> u64 {
                 self.seq
             }
+        }
+        // The blob numbers itself (`seq`); nothing to stamp.
+        impl executive::contract::Stamped for $name {
+            fn stamp(&mut self, _: u64) {}
         }
     };
 }

@@ -1,6 +1,6 @@
 //! Benchmarks and batch simulation: the in-process closed loop (`sim`), the cyclic wake-up
 //! against cyclictest (`jitter`), the IPC hop against raw iceoryx2 (`hop`), the whole process
-//! set (`loop_bench`), the per-step compute cost (`compute`), and what they share (`stats`).
+//! set (`loop_bench`), the fault soak (`soak`), the per-step compute cost (`compute`), and what they share (`stats`).
 
 pub mod alloc_count;
 pub mod compute;
@@ -8,4 +8,5 @@ pub mod hop;
 pub mod jitter;
 pub mod loop_bench;
 pub mod sim;
+pub mod soak;
 pub mod stats;

@@ -1,8 +1,9 @@
 //! `bench`: benchmarks and batch simulation. `bench sim <scenario> --out DIR` runs the closed
 //! loop in one process and writes the run report; `jitter`, `hop`, `loop`, `compute` measure
-//! our figure and the machine's limit in the same run; `all` runs them in sequence.
+//! our figure and the machine's limit in the same run; `soak` injects a fault every few seconds
+//! into a long realtime run; `all` runs the benchmarks in sequence.
 
-use bench::{compute, hop, jitter, loop_bench, sim, stats};
+use bench::{compute, hop, jitter, loop_bench, sim, soak, stats};
 use clap::{Parser, Subcommand};
 use executive::clock::Strategy;
 use executive::report;
@@ -92,6 +93,21 @@ enum Command {
         #[arg(long, default_value_t = 80)]
         priority: u8,
         #[arg(long, default_value = "runs/bench-loop")]
+        out: PathBuf,
+    },
+    /// A long realtime run with a fault every few seconds, restarts on and the run log
+    /// recording, next to cyclictest on the plant's CPU; writes soak.md.
+    Soak {
+        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        /// Seconds between faults.
+        #[arg(long, default_value_t = 4.0)]
+        every: f64,
+        #[arg(long, default_value_t = 80)]
+        priority: u8,
+        #[arg(long, default_value = "runs/bench-soak")]
         out: PathBuf,
     },
     /// Per-step compute cost of plant, observer and controller, with allocations counted.
@@ -233,6 +249,24 @@ fn main() -> ExitCode {
                     scenario: &scenario,
                     duration_s: duration,
                     strategy,
+                    priority,
+                },
+                &out,
+            ),
+        ),
+        Command::Soak {
+            scenario,
+            duration,
+            every,
+            priority,
+            out,
+        } => ok_or_fail(
+            "soak",
+            soak::run(
+                &soak::SoakOpts {
+                    scenario: &scenario,
+                    duration_s: duration,
+                    every_s: every,
                     priority,
                 },
                 &out,

@@ -152,8 +152,9 @@ fn faults(r: &Run) -> Vec<String> {
 
 #[test]
 fn a_frame_with_nan_features_is_rejected_and_counted() {
-    let r = run("lockstep", 1.5, &["nan-frame@0.5"], "nan");
-    assert_eq!(r.report["camera"]["rejected"], 1, "{}", r.stderr);
+    // Two of them: each spoils one frame.
+    let r = run("lockstep", 1.5, &["nan-frame@0.5", "nan-frame@1.0"], "nan");
+    assert_eq!(r.report["camera"]["rejected"], 2, "{}", r.stderr);
     assert_eq!(r.report["processes"]["observer"]["exit"], 0);
     assert_eq!(r.report["safe_stop"], false);
     no_nan_in_state(&r);
@@ -188,13 +189,24 @@ fn dropped_frames_leave_the_estimate_running_on_the_motion_model() {
 
 #[test]
 fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
-    let r = run("lockstep", 1.5, &["nan-torque@0.5"], "nant");
+    let r = run(
+        "lockstep",
+        1.5,
+        &["nan-torque@0.5", "nan-torque@1.0"],
+        "nant",
+    );
     assert_eq!(r.report["safe_stop"], true, "{}", r.stderr);
     assert_eq!(r.code, 1);
     assert!(
         r.stderr.contains("non-finite torque for tick 500"),
         "{}",
         r.stderr
+    );
+    // The log keeps what the controller sent (two NaN commands, six joints each); the plant
+    // integrated none of it.
+    assert_eq!(
+        r.log["channels"]["/vfx/torque_command"]["nonfinite"],
+        serde_json::json!({ "tau": 12 })
     );
     no_nan_in_state(&r);
 }
@@ -322,11 +334,20 @@ fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
     assert!(peak > 10.0 * before, "{before} m, then up to {peak} m");
     assert_eq!(r.report["converged"], true, "{}", r.report["final"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
-    // The dead incarnation took its counts with it; the rest are exact.
-    let rec = &r.report["recording"];
-    assert!(rec["pose_estimate"]["published"].is_null());
-    assert_eq!(rec["joint_state"]["lost"], 0);
-    assert_eq!(rec["torque_command"]["lost"], 0);
+    // Nothing lost on any topic; the estimate's numbering started again with the new
+    // observer, and the killed one is counted up to its last recorded sample.
+    let rec = r.report["recording"].as_object().unwrap();
+    for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+    assert_eq!(rec["pose_estimate"]["publisher_restarts"], 1);
+    assert!(
+        rec["pose_estimate"]["note"]
+            .as_str()
+            .is_some_and(|n| n.contains("observer did not end normally")),
+        "{}",
+        rec["pose_estimate"]
+    );
     no_nan_in_state(&r);
 }
 

@@ -129,3 +129,43 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
     assert_eq!(flags & (1 << 5), 1 << 5, "FINAL in {flags:#x}");
     assert_eq!(r["nodes"]["plant"]["safe_stop_cause"], "stop");
 }
+
+#[test]
+fn samples_the_recorder_could_not_take_are_counted_as_lost() {
+    // The executive (the recorder) stopped for 3 s: its 2048-sample buffers overflow on the
+    // 1 kHz topics and iceoryx2 drops the oldest. The publishers' numbering must show it.
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-loss", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("l{}", std::process::id() % 1_000_000);
+    let mut child = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario())
+        .args(["--mode", "realtime", "--quiet", "--duration", "6"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc_kill(child.id() as i32, 19) }; // SIGSTOP
+    std::thread::sleep(std::time::Duration::from_millis(3000));
+    unsafe { libc_kill(child.id() as i32, 18) }; // SIGCONT
+    child.wait().unwrap();
+    let r = report(&dir);
+    let js = &r["recording"]["joint_state"];
+    assert_eq!(js["published"], 6001, "{js}");
+    let lost = js["lost"].as_u64().unwrap();
+    // About 3000 published while stopped, 2048 of them kept.
+    assert!((500..=1500).contains(&lost), "{js}");
+    assert_eq!(js["recorded"].as_u64().unwrap() + lost, 6001, "{js}");
+    assert!(r["recording"]["ground_truth"]["lost"].as_u64().unwrap() > 500);
+    // The log holds what was recorded, no more.
+    let log = check_mcap(&dir.join("run.mcap"));
+    log_matches_report(&log, &r, "loss");
+    // The children ran on: nothing of theirs was blamed on them.
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["restarts"], 0, "{p}");
+    }
+}

@@ -52,12 +52,13 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut compute = Path::new("controller_step", None);
     let mut holds = 0u64;
     let h = s.period_s;
-    let nan_tick = s
+    let nan_ticks: Vec<u64> = s
         .spec
         .faults
         .iter()
-        .find(|f| f.kind == FaultKind::NanTorque)
-        .map(|f| f.tick(h));
+        .filter(|f| f.kind == FaultKind::NanTorque)
+        .map(|f| f.tick(h))
+        .collect();
     let late: Vec<std::ops::Range<u64>> = s
         .spec
         .faults
@@ -179,7 +180,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         tel_pub.publish(&tel).map_err(ipc)?;
         // Injected faults: a NaN torque once; torques held back past the deadline.
         let mut cmd = cmd;
-        if nan_tick == Some(k) {
+        if nan_ticks.contains(&k) {
             cmd = Vector6::repeat(f64::NAN);
         }
         if args.mode == Mode::Realtime && late.iter().any(|r| r.contains(&k)) {
@@ -193,6 +194,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 tau: cmd.into(),
                 mode,
                 _reserved: 0,
+                sample: 0,
             })
             .map_err(ipc)?;
         latency.record(publish_ns.saturating_sub(js.publish_ns));

@@ -58,6 +58,7 @@ def main() -> int:
     integral = [0.0] * 6
     last = None
     safe_stop = False
+    sent = 0
     deadline = time.monotonic() + a.timeout_s
     period = 1e-3
     while time.monotonic() < deadline:
@@ -81,7 +82,8 @@ def main() -> int:
                 integral[j] += e * period
                 tau.append(KP[j] * e - KD[j] * qd[j] + KI[j] * integral[j])
             out = pub.loan_uninit()
-            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0)
+            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0, sample=sent)
+            sent += 1
             for j in range(6):
                 cmd.tau[j] = tau[j]
             out = out.write_payload(cmd)

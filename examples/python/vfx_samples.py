@@ -2,7 +2,9 @@
 
 Every structure has the same fields, sizes and alignment as the Rust `#[repr(C)]` sample
 and the same iceoryx2 type name, so iceoryx2 0.10 connects it to the Rust processes. A change
-of layout bumps the contract version and the names on both sides.
+of layout bumps the contract version and the names on both sides. Every data sample ends with
+`sample`, the publisher's own sample number from 0: the run log finds lost samples by its gaps,
+so a client that publishes numbers its samples too.
 """
 
 import ctypes
@@ -22,11 +24,12 @@ class JointState(ctypes.Structure):
         ("applied", ctypes.c_double * 6),
         ("flags", ctypes.c_uint32),
         ("_reserved", ctypes.c_uint32),
+        ("sample", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::JointState::v1"
+        return "vfx::JointState::v2"
 
 
 class TorqueCommand(ctypes.Structure):
@@ -38,11 +41,12 @@ class TorqueCommand(ctypes.Structure):
         ("tau", ctypes.c_double * 6),
         ("mode", ctypes.c_uint32),
         ("_reserved", ctypes.c_uint32),
+        ("sample", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::TorqueCommand::v1"
+        return "vfx::TorqueCommand::v2"
 
 
 class CameraFrame(ctypes.Structure):
@@ -57,11 +61,12 @@ class CameraFrame(ctypes.Structure):
         ("_reserved", ctypes.c_uint32),
         ("visibility", ctypes.c_uint8 * MAX_FEATURES),
         ("features", (ctypes.c_double * 2) * MAX_FEATURES),
+        ("sample", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::CameraFrame::v1"
+        return "vfx::CameraFrame::v2"
 
 
 # JointState.flags
@@ -77,6 +82,6 @@ JOINT_STATE = "vfx/joint_state"
 CAMERA_FRAME = "vfx/camera_frame"
 TORQUE_COMMAND = "vfx/torque_command"
 
-assert ctypes.sizeof(JointState) == 176
-assert ctypes.sizeof(TorqueCommand) == 72
-assert ctypes.sizeof(CameraFrame) == 312
+assert ctypes.sizeof(JointState) == 184
+assert ctypes.sizeof(TorqueCommand) == 80
+assert ctypes.sizeof(CameraFrame) == 320

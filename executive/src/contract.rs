@@ -6,7 +6,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a layout changes; part of every type name.
-pub const CONTRACT_VERSION: u32 = 1;
+pub const CONTRACT_VERSION: u32 = 2;
 
 /// Capacity of a camera frame.
 pub const MAX_FEATURES: usize = 16;
@@ -32,7 +32,7 @@ pub mod flags {
 /// Plant → everyone, every tick: the joint state at t_k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::JointState::v1")]
+#[type_name("vfx::JointState::v2")]
 pub struct JointState {
     /// The tick k.
     pub seq: u64,
@@ -48,12 +48,15 @@ pub struct JointState {
     /// [`flags`] bits.
     pub flags: u32,
     pub _reserved: u32,
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 /// Plant → observer, at the camera's rate: one frame's image features.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::CameraFrame::v1")]
+#[type_name("vfx::CameraFrame::v2")]
 pub struct CameraFrame {
     /// Capture counter; gaps are lost frames.
     pub seq: u64,
@@ -68,6 +71,9 @@ pub struct CameraFrame {
     pub visibility: [u8; MAX_FEATURES],
     /// Pixel coordinates (u, v) per point.
     pub features: [[f64; 2]; MAX_FEATURES],
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 impl Default for CameraFrame {
@@ -81,6 +87,7 @@ impl Default for CameraFrame {
             _reserved: 0,
             visibility: [0; MAX_FEATURES],
             features: [[0.0; 2]; MAX_FEATURES],
+            sample: 0,
         }
     }
 }
@@ -88,7 +95,7 @@ impl Default for CameraFrame {
 /// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::PoseEstimate::v1")]
+#[type_name("vfx::PoseEstimate::v2")]
 pub struct PoseEstimate {
     /// The tick k this estimate is for.
     pub seq: u64,
@@ -105,12 +112,15 @@ pub struct PoseEstimate {
     /// Frames accepted and rejected so far.
     pub frames_accepted: u64,
     pub frames_rejected: u64,
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 /// Controller → plant, every tick: the command that answers JointState `seq`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::TorqueCommand::v1")]
+#[type_name("vfx::TorqueCommand::v2")]
 pub struct TorqueCommand {
     /// The tick k this answers.
     pub seq: u64,
@@ -120,12 +130,15 @@ pub struct TorqueCommand {
     /// 0 track, 1 hold (singular J_b), 2 hold (invalid input), 3 hold (stale estimate).
     pub mode: u32,
     pub _reserved: u32,
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 /// Controller → recorder, every tick: the robust law's internals.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::ControllerTelemetry::v1")]
+#[type_name("vfx::ControllerTelemetry::v2")]
 pub struct ControllerTelemetry {
     pub seq: u64,
     pub publish_ns: u64,
@@ -142,6 +155,9 @@ pub struct ControllerTelemetry {
     pub compute_ns: u64,
     pub mode: u32,
     pub saturated: u32,
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 impl Default for ControllerTelemetry {
@@ -160,6 +176,7 @@ impl Default for ControllerTelemetry {
             compute_ns: 0,
             mode: 0,
             saturated: 0,
+            sample: 0,
         }
     }
 }
@@ -167,7 +184,7 @@ impl Default for ControllerTelemetry {
 /// Plant → recorder only, every tick: what no other process can measure.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::GroundTruth::v1")]
+#[type_name("vfx::GroundTruth::v2")]
 pub struct GroundTruth {
     pub seq: u64,
     pub publish_ns: u64,
@@ -176,12 +193,15 @@ pub struct GroundTruth {
     pub r_co: [f64; 9],
     pub p_wc: [f64; 3],
     pub r_wc: [f64; 9],
+    /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
+    /// samples lost on the way. Set by `ipc::Publisher`.
+    pub sample: u64,
 }
 
 /// Executive → nodes: start and stop.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::RunControl::v1")]
+#[type_name("vfx::RunControl::v2")]
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
@@ -205,7 +225,7 @@ pub mod command {
 /// Nodes → executive, a few times a second: liveness and progress.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::NodeStatus::v1")]
+#[type_name("vfx::NodeStatus::v2")]
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
@@ -254,6 +274,37 @@ pub mod services {
     pub const GROUND_TRUTH: &str = "vfx/ground_truth";
     pub const RUN_CONTROL: &str = "vfx/run_control";
     pub const NODE_STATUS: &str = "vfx/node_status";
+}
+
+/// A sample that carries its publisher's sample number (`ipc::Publisher` stamps it).
+pub trait Stamped {
+    fn stamp(&mut self, sample: u64);
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {
+        $(impl Stamped for $t {
+            fn stamp(&mut self, sample: u64) {
+                self.sample = sample;
+            }
+        })*
+    };
+}
+stamped!(
+    JointState,
+    CameraFrame,
+    PoseEstimate,
+    TorqueCommand,
+    ControllerTelemetry,
+    GroundTruth
+);
+
+// The control and status topics number their samples in `seq` (from 1) already.
+impl Stamped for RunControl {
+    fn stamp(&mut self, _: u64) {}
+}
+impl Stamped for NodeStatus {
+    fn stamp(&mut self, _: u64) {}
 }
 
 // Conversions between the samples and the model's types: exact copies of the f64 values, so a
@@ -335,11 +386,11 @@ mod tests {
     /// the type names, and update `examples/python/vfx_samples.py`.
     #[test]
     fn layouts_are_fixed() {
-        assert_eq!(size_of::<JointState>(), 24 + 18 * 8 + 8);
-        assert_eq!(size_of::<CameraFrame>(), 40 + 16 + 256);
-        assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32);
-        assert_eq!(size_of::<TorqueCommand>(), 16 + 48 + 8);
-        assert_eq!(size_of::<GroundTruth>(), 16 + 24 * 8);
+        assert_eq!(size_of::<JointState>(), 24 + 18 * 8 + 8 + 8);
+        assert_eq!(size_of::<CameraFrame>(), 40 + 16 + 256 + 8);
+        assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32 + 8);
+        assert_eq!(size_of::<TorqueCommand>(), 16 + 48 + 8 + 8);
+        assert_eq!(size_of::<GroundTruth>(), 16 + 24 * 8 + 8);
         for a in [
             align_of::<JointState>(),
             align_of::<CameraFrame>(),
@@ -349,7 +400,7 @@ mod tests {
         }
         assert_eq!(
             unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "vfx::JointState::v1"
+            "vfx::JointState::v2"
         );
     }
 }

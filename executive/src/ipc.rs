@@ -206,7 +206,7 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     Ok((data, event))
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
+impl<T: Debug + ZeroCopySend + Copy + crate::contract::Stamped + 'static> Publisher<T> {
     pub fn create(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
         Self::create_sized(node, name, RECORDER_BUFFER)
     }
@@ -235,10 +235,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
         })
     }
 
-    /// Copies `value` into a loaned sample, sends it and wakes the listeners.
+    /// Copies `value` into a loaned sample stamped with this publisher's sample number, sends
+    /// it and wakes the listeners.
     pub fn publish(&mut self, value: &T) -> Result<(), IpcError> {
         let s = self.data.loan_uninit().map_err(e("loan"))?;
-        let s = s.write_payload(*value);
+        let mut v = *value;
+        v.stamp(self.sent);
+        let s = s.write_payload(v);
         s.send().map_err(e("send"))?;
         self.sent += 1;
         // A listener that is gone is not an error of ours; the data was sent.

@@ -1162,9 +1162,11 @@ const PUBLISHERS: [(&str, &[&str]); 8] = [
     ("run_control", &["executive"]),
 ];
 
-/// Per topic: published (the publishers' own counts) against recorded (the run log's).
-/// A publisher that was killed took its count with it: then `published` is unknown and the
-/// sequence numbers are what is left to judge by.
+/// Per topic: published against recorded. Every sample carries its publisher's number, so
+/// the log itself shows what was published up to the last sample it holds of each publisher;
+/// a process that ended normally also reports its own count, which catches samples lost after
+/// its last recorded one. A killed process reports nothing: what it may have sent after its
+/// last recorded sample cannot be known (the note says so).
 fn recording_table(
     topics: &[TopicCount],
     nodes: &serde_json::Map<String, Value>,
@@ -1179,38 +1181,40 @@ fn recording_table(
         else {
             continue;
         };
-        let mut published = Some(0u64);
-        let mut unknown = vec![];
+        let mut tail = 0u64;
+        let mut killed = vec![];
         for who in pubs {
-            if *who == "executive" {
-                published = published.map(|n| n + control_sent);
-                continue;
-            }
-            let slot = ch.procs.iter().find(|p| p.name == *who);
-            let summary = nodes.get(*who).filter(|x| {
-                slot.is_some_and(|s| {
-                    s.history.is_empty() && x["pid"].as_u64() == Some(u64::from(s.child.id()))
-                })
-            });
-            match summary.and_then(|x| x["published"][topic].as_u64()) {
-                Some(n) => published = published.map(|p| p + n),
-                None => {
-                    published = None;
-                    unknown.push(*who);
+            let (source, own) = if *who == "executive" {
+                (0, Some(control_sent))
+            } else {
+                let Some(slot) = ch.procs.iter().find(|p| p.name == *who) else {
+                    continue;
+                };
+                if slot.history.iter().any(|(_, code)| *code != 0) || slot.code != Some(0) {
+                    killed.push(*who);
                 }
+                // Its own count, from the summary of the current incarnation.
+                let own = nodes
+                    .get(*who)
+                    .filter(|x| x["pid"].as_u64() == Some(u64::from(slot.child.id())))
+                    .and_then(|x| x["published"][topic].as_u64());
+                let role = ROLES.iter().find(|(_, n)| n == who).map_or(0, |(r, _)| *r);
+                (if topic == "node_status" { role } else { 0 }, own)
+            };
+            if let Some(own) = own {
+                tail += own.saturating_sub(c.numbered_by_last(source));
             }
         }
         let mut row = json!({
-            "published": published,
+            "published": c.numbered() + tail,
             "recorded": c.recorded,
-            "lost": published.map(|p| p as i64 - c.recorded as i64),
-            "seq_gaps": c.seq_gaps,
-            "seq_restarts": c.seq_restarts,
+            "lost": c.missing + tail,
+            "publisher_restarts": c.restarts,
         });
-        if !unknown.is_empty() {
+        if !killed.is_empty() {
             row["note"] = json!(format!(
-                "published count unknown: {} was killed or restarted (its count died with it)",
-                unknown.join(", ")
+                "{} did not end normally: counted up to its last recorded sample",
+                killed.join(", ")
             ));
         }
         t.insert(topic.to_string(), row);
@@ -1224,7 +1228,9 @@ fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
     let w = (1.0 / s.period_s).round() as u64;
     let rate = s.spec.camera.rate_hz;
     let mut out = vec![];
-    for ev in rec.events.iter().filter(|e| e.injected) {
+    let mut injected: Vec<&Event> = rec.events.iter().filter(|e| e.injected).collect();
+    injected.sort_by_key(|e| e.tick);
+    for ev in injected {
         let t = ev.tick;
         let before = t.saturating_sub(w)..t;
         let after = t..t + w;

@@ -625,8 +625,8 @@ pub fn deadline_table(d: &Value) -> String {
 /// The run log's per-topic counts as text.
 pub fn recording_table(r: &Value) -> String {
     let mut t = format!(
-        "{:<22} {:>10} {:>10} {:>6} {:>9} {:>8}\n",
-        "topic (run.mcap)", "published", "recorded", "lost", "seq gaps", "restarts"
+        "{:<22} {:>10} {:>10} {:>6} {:>9}\n",
+        "topic (run.mcap)", "published", "recorded", "lost", "restarts"
     );
     let show = |v: &Value| match v {
         Value::Null => "?".to_string(),
@@ -635,13 +635,15 @@ pub fn recording_table(r: &Value) -> String {
     if let Some(m) = r.as_object() {
         for (k, v) in m.iter().filter(|(_, v)| v.is_object()) {
             t += &format!(
-                "{:<22} {:>10} {:>10} {:>6} {:>9} {:>8}\n",
+                "{:<22} {:>10} {:>10} {:>6} {:>9}{}\n",
                 k,
                 show(&v["published"]),
                 show(&v["recorded"]),
                 show(&v["lost"]),
-                show(&v["seq_gaps"]),
-                show(&v["seq_restarts"])
+                show(&v["publisher_restarts"]),
+                v["note"]
+                    .as_str()
+                    .map_or(String::new(), |n| format!("  ({n})"))
             );
         }
     }

@@ -40,13 +40,14 @@ pub trait Logged: Copy {
     fn publish_ns(&self) -> u64;
     /// Which publisher of a topic with several (each numbers its own samples).
     fn source(&self) -> u32;
+    /// The publisher's number of this sample, from 0; it starts again when the publisher is
+    /// restarted.
+    fn number(&self) -> u64;
 }
 
 macro_rules! logged {
-    ($t:ty, $service:expr, $schema:literal, { $($field:ident : $ty:literal),* $(,)? }) => {
-        logged!($t, $service, $schema, { $($field: $ty),* }, |_x: &$t| 0);
-    };
-    ($t:ty, $service:expr, $schema:literal, { $($field:ident : $ty:literal),* $(,)? }, $source:expr) => {
+    ($t:ty, $service:expr, $schema:literal, { $($field:ident : $ty:literal),* $(,)? },
+     $source:expr, $number:expr) => {
         impl Logged for $t {
             const SERVICE: &'static str = $service;
             const SCHEMA: &'static str = $schema;
@@ -67,6 +68,9 @@ macro_rules! logged {
             fn source(&self) -> u32 {
                 ($source)(self)
             }
+            fn number(&self) -> u64 {
+                ($number)(self)
+            }
         }
     };
 }
@@ -74,36 +78,39 @@ macro_rules! logged {
 logged!(JointState, services::JOINT_STATE, "vfx_msgs/msg/JointState", {
     seq: "uint64", publish_ns: "uint64", t_ns: "uint64",
     q: "float64[6]", qd: "float64[6]", applied: "float64[6]",
-    flags: "uint32", _reserved: "uint32",
-});
+    flags: "uint32", _reserved: "uint32", sample: "uint64",
+}, |_x: &JointState| 0, |x: &JointState| x.sample);
 logged!(CameraFrame, services::CAMERA_FRAME, "vfx_msgs/msg/CameraFrame", {
     seq: "uint64", publish_ns: "uint64", capture_tick: "uint64", capture_ns: "uint64",
     n: "uint32", _reserved: "uint32", visibility: "uint8[16]", features: "float64[32]",
-});
+    sample: "uint64",
+}, |_x: &CameraFrame| 0, |x: &CameraFrame| x.sample);
 logged!(PoseEstimate, services::POSE_ESTIMATE, "vfx_msgs/msg/PoseEstimate", {
     seq: "uint64", publish_ns: "uint64", p: "float64[3]", r: "float64[9]", u_e: "float64[6]",
     frame_seq: "int64", frame_capture_ns: "uint64", frames_accepted: "uint64",
-    frames_rejected: "uint64",
-});
+    frames_rejected: "uint64", sample: "uint64",
+}, |_x: &PoseEstimate| 0, |x: &PoseEstimate| x.sample);
 logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
     seq: "uint64", publish_ns: "uint64", tau: "float64[6]", mode: "uint32", _reserved: "uint32",
-});
+    sample: "uint64",
+}, |_x: &TorqueCommand| 0, |x: &TorqueCommand| x.sample);
 logged!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "vfx_msgs/msg/ControllerTelemetry", {
     seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[6]",
     qd_r: "float64[6]", qdd_r: "float64[6]", u_s: "float64[72]", jacobian_condition: "float64",
     latency_ns: "uint64", compute_ns: "uint64", mode: "uint32", saturated: "uint32",
-});
+    sample: "uint64",
+}, |_x: &ControllerTelemetry| 0, |x: &ControllerTelemetry| x.sample);
 logged!(GroundTruth, services::GROUND_TRUTH, "vfx_msgs/msg/GroundTruth", {
     seq: "uint64", publish_ns: "uint64", p_co: "float64[3]", r_co: "float64[9]",
-    p_wc: "float64[3]", r_wc: "float64[9]",
-});
+    p_wc: "float64[3]", r_wc: "float64[9]", sample: "uint64",
+}, |_x: &GroundTruth| 0, |x: &GroundTruth| x.sample);
 logged!(RunControl, services::RUN_CONTROL, "vfx_msgs/msg/RunControl", {
     seq: "uint64", publish_ns: "uint64", command: "uint32", _reserved: "uint32", start_ns: "uint64",
-});
+}, |_x: &RunControl| 0, |x: &RunControl| x.seq.saturating_sub(1));
 logged!(NodeStatus, services::NODE_STATUS, "vfx_msgs/msg/NodeStatus", {
     seq: "uint64", publish_ns: "uint64", role: "uint32", state: "uint32", tick: "uint64",
     misses: "uint64", pid: "uint32", contract_version: "uint32",
-}, |x: &NodeStatus| x.role);
+}, |x: &NodeStatus| x.role, |x: &NodeStatus| x.seq.saturating_sub(1));
 
 /// Size of one element of a ROS 2 primitive (and its CDR alignment), and the array length.
 fn primitive(ty: &str) -> Option<(usize, usize)> {
@@ -168,13 +175,50 @@ const CDR_HEADER: [u8; 4] = if cfg!(target_endian = "little") {
 pub struct TopicCount {
     pub topic: &'static str,
     pub recorded: u64,
-    /// A sequence number not above the previous one of the same publisher (a restarted
-    /// publisher starts again).
-    pub seq_restarts: u64,
-    /// Missing sequence numbers between consecutive samples of the same publisher.
-    pub seq_gaps: u64,
-    /// The last sequence number per publisher ([`Logged::source`]).
-    last_seq: Vec<(u32, u64)>,
+    /// Sample numbers never recorded: gaps, and numbers below an incarnation's first recorded.
+    pub missing: u64,
+    /// A number not above the previous one of the same publisher: it started again.
+    pub restarts: u64,
+    /// Per publisher ([`Logged::source`]): the last number, and the samples its earlier
+    /// incarnations numbered.
+    streams: Vec<(u32, u64, u64)>,
+}
+
+impl TopicCount {
+    /// Counts sample `n` of publisher `source`.
+    pub fn count(&mut self, source: u32, n: u64) {
+        self.recorded += 1;
+        match self.streams.iter_mut().find(|(s, _, _)| *s == source) {
+            None => {
+                self.missing += n;
+                self.streams.push((source, n, 0));
+            }
+            Some((_, last, before)) => {
+                if n <= *last {
+                    self.restarts += 1;
+                    *before += *last + 1;
+                    self.missing += n;
+                } else {
+                    self.missing += n - *last - 1;
+                }
+                *last = n;
+            }
+        }
+    }
+
+    /// Samples the publishers numbered, as far as the log shows: every incarnation up to its
+    /// highest recorded number.
+    pub fn numbered(&self) -> u64 {
+        self.streams.iter().map(|(_, last, b)| b + last + 1).sum()
+    }
+
+    /// What the current (last) incarnation of publisher `source` numbered.
+    pub fn numbered_by_last(&self, source: u32) -> u64 {
+        self.streams
+            .iter()
+            .find(|(s, _, _)| *s == source)
+            .map_or(0, |(_, last, _)| last + 1)
+    }
 }
 
 /// A channel of the log, for [`RunLog::write`].
@@ -278,21 +322,8 @@ impl RunLog {
     /// Writes one sample received at `recv_ns` (CLOCK_MONOTONIC). The first write error is
     /// kept (see [`RunLog::error`]); the counts go on.
     pub fn write<T: Logged>(&mut self, ch: Channel, x: &T, recv_ns: u64) {
-        let c = &mut self.topics[ch.0];
-        c.recorded += 1;
+        self.topics[ch.0].count(x.source(), x.number());
         let s = x.seq();
-        let src = x.source();
-        match c.last_seq.iter_mut().find(|(k, _)| *k == src) {
-            Some((_, p)) => {
-                if s <= *p {
-                    c.seq_restarts += 1;
-                } else {
-                    c.seq_gaps += s - *p - 1;
-                }
-                *p = s;
-            }
-            None => c.last_seq.push((src, s)),
-        }
         self.buf.clear();
         self.buf.extend_from_slice(&CDR_HEADER);
         // SAFETY: `check_layout` (run when the channel was added) proved that every byte of
@@ -357,7 +388,7 @@ mod tests {
     }
     logged!(Padded, "vfx/test", "vfx_msgs/msg/Padded", {
         seq: "uint64", publish_ns: "uint64", a: "uint32", b: "float64",
-    });
+    }, |_x: &Padded| 0, |x: &Padded| x.seq);
 
     #[derive(Clone, Copy)]
     #[repr(C)]
@@ -368,7 +399,7 @@ mod tests {
     }
     logged!(Mistyped, "vfx/test", "vfx_msgs/msg/Mistyped", {
         seq: "uint64", publish_ns: "uint64", a: "float64[2]",
-    });
+    }, |_x: &Mistyped| 0, |x: &Mistyped| x.seq);
 
     #[test]
     fn padding_or_a_wrong_array_length_is_found() {
@@ -379,9 +410,31 @@ mod tests {
     }
 
     #[test]
+    fn numbering_finds_gaps_a_late_start_and_a_restart() {
+        let mut c = TopicCount::default();
+        for n in [0, 1, 2, 4, 5] {
+            c.count(0, n);
+        }
+        assert_eq!((c.recorded, c.missing, c.numbered()), (5, 1, 6));
+        // A restarted publisher: numbers from 0 again, its first one lost.
+        for n in [1, 2, 3] {
+            c.count(0, n);
+        }
+        assert_eq!((c.restarts, c.missing, c.numbered()), (1, 2, 10));
+        assert_eq!(c.numbered_by_last(0), 4);
+        // A second publisher starting late.
+        c.count(7, 3);
+        assert_eq!((c.missing, c.numbered(), c.recorded), (5, 14, 9));
+        assert_eq!(c.numbered() - c.missing, c.recorded);
+    }
+
+    #[test]
     fn schema_names_have_no_leading_underscore() {
         let t = schema_text::<JointState>();
-        assert!(t.ends_with("uint32 flags\nuint32 reserved\n"), "{t}");
-        assert_eq!(t.lines().count(), 8);
+        assert!(
+            t.ends_with("uint32 flags\nuint32 reserved\nuint64 sample\n"),
+            "{t}"
+        );
+        assert_eq!(t.lines().count(), 9);
     }
 }

@@ -162,6 +162,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 frame_capture_ns: last_accepted_capture.unwrap_or(0),
                 frames_accepted: obs.observer.frames_accepted,
                 frames_rejected: obs.observer.frames_rejected,
+                sample: 0,
             })
             .map_err(ipc)?;
         if let Some(c) = last_accepted_capture {

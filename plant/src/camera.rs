@@ -49,7 +49,8 @@ pub enum CameraFault {
 pub struct Camera {
     cfg: CameraConfig,
     faults: Vec<CameraFault>,
-    nan_done: bool,
+    /// Per fault: a NaN frame already given (each `Nan` fault spoils one frame).
+    fired: Vec<bool>,
     /// Frames lost to an injected fault (not to the dropout probability).
     pub frames_lost_to_faults: u64,
     rng: Rng,
@@ -67,7 +68,7 @@ impl Camera {
             rng: Rng::new(cfg.seed),
             cfg,
             faults: Vec::new(),
-            nan_done: false,
+            fired: Vec::new(),
             frames_lost_to_faults: 0,
             next_capture: 0,
             pending: VecDeque::with_capacity(cap),
@@ -82,17 +83,18 @@ impl Camera {
 
     /// Faults to apply from now on (set before the run; the list is read, never grown, per tick).
     pub fn set_faults(&mut self, faults: Vec<CameraFault>) {
+        self.fired = vec![false; faults.len()];
         self.faults = faults;
     }
 
     /// Applies the injected faults to a frame captured at tick k; false: the frame is lost.
     fn inject(&mut self, k: u64, f: &mut Features) -> bool {
         let mut keep = true;
-        for fault in &self.faults {
+        for (fault, fired) in self.faults.iter().zip(self.fired.iter_mut()) {
             match *fault {
                 CameraFault::Drop { from, to } if (from..to).contains(&k) => keep = false,
-                CameraFault::Nan { at } if k >= at && !self.nan_done => {
-                    self.nan_done = true;
+                CameraFault::Nan { at } if k >= at && !*fired => {
+                    *fired = true;
                     for p in f.f[..f.n].iter_mut() {
                         *p = nalgebra::Vector2::new(f64::NAN, f64::NAN);
                     }

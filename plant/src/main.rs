@@ -141,6 +141,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 r_co,
                 p_wc,
                 r_wc,
+                sample: 0,
             })
             .map_err(ipc)?;
         let mut fl = out.flags.bits();
@@ -164,6 +165,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 applied: out.applied.into(),
                 flags: fl,
                 _reserved: 0,
+                sample: 0,
             })
             .map_err(ipc)?;
         if last {

@@ -1,0 +1,243 @@
+//! `bench soak`: a long realtime run through the executive with a fault every few seconds,
+//! the restart policy on and the run log recording, next to cyclictest on the plant's CPU for
+//! the same time. Writes `soak.md`: per fault, what reacted and the torque deadline misses in
+//! the second before and after; per topic, samples published, recorded and lost.
+
+use crate::{jitter, stats};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Command;
+
+pub struct SoakOpts<'a> {
+    pub scenario: &'a Path,
+    pub duration_s: f64,
+    /// Seconds between faults.
+    pub every_s: f64,
+    pub priority: u8,
+}
+
+/// The fault plan: one every `every_s` seconds, starting at `every_s`, cycling through every
+/// kind; the NaN torque (whose safe stop nothing resumes) comes last.
+pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
+    let cycle = [
+        "drop-frames@{t}:0.5",
+        "nan-frame@{t}",
+        "outliers@{t}:0.3",
+        "late-torque@{t}:10",
+        "stall@{t}:observer:0.5",
+        "kill@{t}:observer",
+        "stall@{t}:controller:0.015",
+        "kill@{t}:controller",
+        "stall@{t}:plant:0.05",
+    ];
+    let mut out = vec![];
+    let mut t = every_s;
+    let mut i = 0;
+    while t < duration_s - every_s - 1e-9 {
+        out.push(cycle[i % cycle.len()].replace("{t}", &format!("{t}")));
+        t += every_s;
+        i += 1;
+    }
+    if t < duration_s {
+        out.push(format!("nan-torque@{t}"));
+    }
+    out
+}
+
+pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
+    if !(o.every_s >= 1.0) || !(o.duration_s >= 2.0 * o.every_s) {
+        return Err(format!(
+            "--every must be at least 1 s and --duration at least twice it (got {} s, {} s)",
+            o.every_s, o.duration_s
+        ));
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| e.to_string())?
+        .with_file_name("executive");
+    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let plant_cpu = ncpu.saturating_sub(1);
+    let faults = plan(o.duration_s, o.every_s);
+    let run_dir = out.join("soak_run");
+    let mut cmd = Command::new(&exe);
+    cmd.arg("run")
+        .arg(o.scenario)
+        .args(["--mode", "realtime", "--quiet", "--on-failure", "restart"])
+        .args(["--duration", &o.duration_s.to_string()])
+        .args(["--priority", &o.priority.to_string()])
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(std::process::Stdio::null());
+    for f in &faults {
+        cmd.args(["--fault", f]);
+    }
+    println!(
+        "soak: {} s realtime, {} faults, cyclictest alongside on CPU {plant_cpu}",
+        o.duration_s,
+        faults.len()
+    );
+    let mut child = cmd
+        .spawn()
+        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    // The machine's limit over the same time, on the plant's CPU at the plant's priority.
+    let cyc = jitter::cyclictest(&jitter::JitterOpts {
+        interval_us: 1000,
+        duration_s: o.duration_s,
+        priority: o.priority,
+        cpu: plant_cpu,
+    });
+    let status = child.wait().map_err(|e| e.to_string())?;
+    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| format!("the run wrote no report (exit {status})"))?;
+    let cyc = match &cyc {
+        Ok(h) => stats::Percentiles::of(h).json(),
+        Err(e) => json!({ "error": e }),
+    };
+    let md = markdown(&report, &cyc, o);
+    std::fs::write(out.join("soak.md"), &md).map_err(|e| e.to_string())?;
+    print!("{md}");
+    let summary = json!({
+        "duration_s": o.duration_s,
+        "faults": faults,
+        "exit": status.code(),
+        "cyclictest": cyc,
+        "report": run_dir.join("report.json").display().to_string(),
+    });
+    stats::write_json(&out.join("soak.json"), &summary).map_err(|e| e.to_string())?;
+    println!("soak written to {}", out.display());
+    Ok(summary)
+}
+
+fn us(v: &Value) -> String {
+    v.as_f64()
+        .map_or("-".into(), |x| format!("{:.0}", x / 1000.0))
+}
+
+fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
+    let mut t = format!(
+        "Soak: `{}`, {} s realtime, a fault every {} s, `--on-failure restart`, run log on.\n\n",
+        r["scenario"].as_str().unwrap_or("?"),
+        o.duration_s,
+        o.every_s
+    );
+    t += "| t (s) | fault | reactions (executive; measured in the second after) | misses 1 s before | misses 1 s after |\n|---:|---|---|---:|---:|\n";
+    if let Some(w) = r["fault_windows"].as_array() {
+        for f in w {
+            let mut react: Vec<String> = f["reactions"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|x| x.as_str())
+                        .filter(|x| !x.starts_with("injected"))
+                        .map(String::from)
+                        .collect()
+                })
+                .unwrap_or_default();
+            let n = |k: &str| f[k].as_u64().unwrap_or(0);
+            if n("torque_misses_1s_after") > 0 {
+                react.push(format!(
+                    "plant: {} ticks without a torque in time (the previous one held)",
+                    n("torque_misses_1s_after")
+                ));
+            }
+            if n("hold_ticks_1s_after") > 0 {
+                react.push(format!(
+                    "controller held {} ticks",
+                    n("hold_ticks_1s_after")
+                ));
+            }
+            if n("frames_rejected_1s_after") > 0 {
+                react.push(format!(
+                    "observer rejected {} frames",
+                    n("frames_rejected_1s_after")
+                ));
+            }
+            let expected = f["frames_expected_1s"].as_f64().unwrap_or(0.0) as u64;
+            let got = n("frames_recorded_1s_after");
+            if got + 2 < expected {
+                react.push(format!("{got} of {expected} frames arrived"));
+            }
+            if n("safe_stop_ticks_1s_after") > 0 {
+                react.push(format!(
+                    "plant in safe stop {} ticks",
+                    n("safe_stop_ticks_1s_after")
+                ));
+            }
+            t += &format!(
+                "| {:.1} | {} | {} | {} | {} |\n",
+                f["t_s"].as_f64().unwrap_or(0.0),
+                f["fault"]
+                    .as_str()
+                    .unwrap_or("")
+                    .trim_start_matches("injected: "),
+                if react.is_empty() {
+                    "—".to_string()
+                } else {
+                    react.join("; ")
+                },
+                n("torque_misses_1s_before"),
+                n("torque_misses_1s_after")
+            );
+        }
+    }
+    t += "\n| topic | published | recorded | lost | publisher restarts | note |\n|---|---:|---:|---:|---:|---|\n";
+    if let Some(m) = r["recording"].as_object() {
+        for (k, v) in m.iter().filter(|(_, v)| v.is_object()) {
+            t += &format!(
+                "| `{k}` | {} | {} | {} | {} | {} |\n",
+                v["published"],
+                v["recorded"],
+                v["lost"],
+                v["publisher_restarts"],
+                v["note"].as_str().unwrap_or("")
+            );
+        }
+    }
+    let d = &r["deadlines"];
+    t += &format!(
+        "\nTorque round trip: {} misses of {} ticks (p50 {} µs, p99 {} µs, max {} µs). Plant wake-up lateness p50 {} µs, p99 {} µs, max {} µs; cyclictest on the same CPU over the same {} s: p50 {} µs, p99 {} µs, max {} µs. Restarts {}, safe stop at the end {}.\n",
+        d["torque_round_trip"]["misses"],
+        r["ticks"],
+        us(&d["torque_round_trip"]["p50_ns"]),
+        us(&d["torque_round_trip"]["p99_ns"]),
+        us(&d["torque_round_trip"]["max_ns"]),
+        us(&d["plant_wakeup_lateness"]["p50_ns"]),
+        us(&d["plant_wakeup_lateness"]["p99_ns"]),
+        us(&d["plant_wakeup_lateness"]["max_ns"]),
+        o.duration_s,
+        us(&cyc["p50_ns"]),
+        us(&cyc["p99_ns"]),
+        us(&cyc["max_ns"]),
+        r["restarts"],
+        r["safe_stop"]
+    );
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plan_has_every_kind_and_ends_with_the_nan_torque() {
+        let p = plan(60.0, 4.0);
+        assert_eq!(p.len(), 14, "{p:?}");
+        assert_eq!(p[0], "drop-frames@4:0.5");
+        assert_eq!(p.last().unwrap(), "nan-torque@56");
+        for k in [
+            "drop-frames",
+            "nan-frame",
+            "outliers",
+            "late-torque",
+            "stall@",
+            "kill@",
+        ] {
+            assert!(p.iter().any(|f| f.starts_with(k)), "{k}");
+        }
+        for f in &p {
+            executive::scenario::FaultSpec::parse(f).unwrap();
+        }
+    }
+}
