@@ -253,6 +253,21 @@ fn killing_the_controller_stops_the_rest_in_order() {
     );
     assert_eq!(r.report["passed"], false);
     assert_eq!(r.code, 1);
+    // The robot is never without a safe torque: the plant held the last one, then the STOP
+    // put it in its safe stop, where it stayed to the end (and the log's last state says so).
+    let w = &r.report["fault_windows"][0];
+    assert!(
+        w["safe_stop_ticks_1s_after"].as_u64().unwrap() >= 200,
+        "{w}"
+    );
+    let flags = r.log["channels"]["/vfx/joint_state"]["last"]["flags"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(
+        flags & 0b10_0001,
+        0b10_0001,
+        "SAFE_STOP and FINAL in {flags:#x}"
+    );
     no_nan_in_state(&r);
 }
 
@@ -344,7 +359,7 @@ fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
     assert!(
         rec["pose_estimate"]["note"]
             .as_str()
-            .is_some_and(|n| n.contains("observer did not end normally")),
+            .is_some_and(|n| n.contains("observer left no count of its own")),
         "{}",
         rec["pose_estimate"]
     );

@@ -1190,14 +1190,15 @@ fn recording_table(
                 let Some(slot) = ch.procs.iter().find(|p| p.name == *who) else {
                     continue;
                 };
-                if slot.history.iter().any(|(_, code)| *code != 0) || slot.code != Some(0) {
-                    killed.push(*who);
-                }
                 // Its own count, from the summary of the current incarnation.
                 let own = nodes
                     .get(*who)
                     .filter(|x| x["pid"].as_u64() == Some(u64::from(slot.child.id())))
                     .and_then(|x| x["published"][topic].as_u64());
+                // An incarnation that wrote no summary (killed, or failed) gave no count.
+                if !slot.history.is_empty() || own.is_none() {
+                    killed.push(*who);
+                }
                 let role = ROLES.iter().find(|(_, n)| n == who).map_or(0, |(r, _)| *r);
                 (if topic == "node_status" { role } else { 0 }, own)
             };
@@ -1213,7 +1214,7 @@ fn recording_table(
         });
         if !killed.is_empty() {
             row["note"] = json!(format!(
-                "{} did not end normally: counted up to its last recorded sample",
+                "{} left no count of its own (killed or restarted): counted up to its last recorded sample",
                 killed.join(", ")
             ));
         }
