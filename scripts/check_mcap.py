@@ -6,6 +6,10 @@ first and last sequence number, the last message's fields, non-finite floats, an
 must equal the record's sequence field and the decoded `publish_ns` must stand at one fixed
 offset from the record's publish time, for every message.
 
+A file cut short (the executive killed outright) is reported as `complete: false` with what a
+streaming read recovers up to its last whole record (`streamed`, messages per topic); anything
+else that does not parse is an error (exit 1).
+
 Usage: scripts/check_mcap.py RUN_DIR/run.mcap
 """
 
@@ -13,7 +17,9 @@ import json
 import math
 import sys
 
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -42,12 +48,26 @@ def plain(v):
 def main(path):
     out = {"file": path, "channels": {}}
     # 1. A streaming pass over every record: the file parses from magic to magic (and CRCs).
+    kinds, topics, streamed = {}, {}, {}
+    out["complete"] = True
     with open(path, "rb") as f:
-        kinds = {}
-        for record in StreamReader(f, skip_magic=False).records:
-            k = type(record).__name__
-            kinds[k] = kinds.get(k, 0) + 1
-        out["records"] = kinds
+        try:
+            for record in StreamReader(f, skip_magic=False).records:
+                k = type(record).__name__
+                kinds[k] = kinds.get(k, 0) + 1
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    t = topics.get(record.channel_id, "?")
+                    streamed[t] = streamed.get(t, 0) + 1
+        except EndOfFile:
+            # Cut short, but at a record boundary: everything before it is readable.
+            out["complete"] = False
+    out["records"] = kinds
+    out["streamed"] = streamed
+    if not out["complete"]:
+        print(json.dumps(out, indent=1, sort_keys=True, allow_nan=False))
+        return
     # 2. The indexed reader: summary, footer, and every message decoded through its schema.
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])

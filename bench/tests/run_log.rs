@@ -169,3 +169,61 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
         assert_eq!(r["processes"][p]["restarts"], 0, "{p}");
     }
 }
+
+#[test]
+fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log() {
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-kill9", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("k{}", std::process::id() % 1_000_000);
+    let mut child = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario())
+        .args(["--mode", "realtime", "--quiet", "--duration", "20"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(3000));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // The children were told (SIGTERM on their parent's death) and stop in order.
+    let ours = || {
+        std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter(|e| {
+                std::fs::read(e.path().join("cmdline"))
+                    .is_ok_and(|c| c.split(|b| *b == 0).any(|a| a == run_id.as_bytes()))
+            })
+            .count()
+    };
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while ours() > 0 && std::time::Instant::now() < until {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert_eq!(ours(), 0, "a process of the run outlived its executive");
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(plant["extra"]["safe_stop_cause"], "stop", "{plant}");
+    // Nobody was left to remove the run's iceoryx2 files: `executive clean` does.
+    let clean = Command::new(bin("executive"))
+        .args(["clean", "--run-id", &run_id])
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{clean:?}");
+    assert!(
+        executive::ipc::RunId::new(&run_id)
+            .unwrap()
+            .leftover_files()
+            .is_empty()
+    );
+    // The log has no summary or footer, but ends at a record boundary: every chunk written
+    // (at least twice a second) reads back.
+    let log = check_mcap(&dir.join("run.mcap"));
+    assert_eq!(log["complete"], false);
+    let states = log["streamed"]["/vfx/joint_state"].as_u64().unwrap();
+    assert!((1500..=3100).contains(&states), "{states} joint states");
+}

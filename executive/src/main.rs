@@ -399,6 +399,19 @@ impl Launch {
             cmd.arg("--rejoin");
         }
         cmd.stdin(Stdio::null());
+        // Should the executive itself die, each child gets SIGTERM: an orderly stop (the plant
+        // to its safe stop), never a loop running on unsupervised and unrecorded.
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                if libc::getppid() != parent {
+                    libc::raise(libc::SIGTERM);
+                }
+                Ok(())
+            });
+        }
         cmd.spawn()
     }
 }
@@ -872,9 +885,14 @@ fn supervise(
     let mut silent = [false; 3];
     // A restarted process, until it reports RUNNING: when it was started.
     let mut rejoining: [Option<u64>; 3] = [None; 3];
+    let mut last_flush = clock::now_ns();
     loop {
         drain_all(&mut p, &mut rec)?;
         let now = clock::now_ns();
+        if now - last_flush > 500_000_000 {
+            p.log.flush();
+            last_flush = now;
+        }
         for st in p.statuses()? {
             let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
                 continue;

@@ -7,8 +7,9 @@
 //! offset computed from the schema equals the field's `offset_of!`, with no padding in between.
 //!
 //! The writer is not on the 1 kHz path: the executive's supervision loop drains the
-//! subscribers and writes here. Chunks are flushed as they fill, and [`RunLog::finish`] writes
-//! the summary and footer (on the end of a run, on Ctrl-C and after any node was killed).
+//! subscribers and writes here. Chunks are written whole as they fill and at least twice a
+//! second, and [`RunLog::finish`] writes the summary and footer (on the end of a run, on Ctrl-C
+//! and after any node was killed).
 
 use crate::contract::{
     CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
@@ -261,6 +262,10 @@ impl RunLog {
             .profile("ros2")
             .library(concat!("vfx executive ", env!("CARGO_PKG_VERSION")))
             .chunk_size(Some(256 * 1024))
+            // Each chunk is built in memory and written whole: the file only ever ends at a
+            // record boundary, so even if the executive is killed outright, a streaming reader
+            // gets every chunk written so far.
+            .disable_seeking(true)
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| format!("{}: {e}", path.display()))?;
         let offset_ns = realtime_minus_monotonic();
@@ -338,6 +343,14 @@ impl RunLog {
             publish_time: self.wall(x.publish_ns()),
         };
         if let Err(e) = self.writer.write_to_known_channel(&header, &self.buf) {
+            self.error.get_or_insert_with(|| e.to_string());
+        }
+    }
+
+    /// Ends the current chunk and writes it out (the supervision loop calls it twice a second,
+    /// which bounds what a SIGKILL of the executive can cost the log).
+    pub fn flush(&mut self) {
+        if let Err(e) = self.writer.flush() {
             self.error.get_or_insert_with(|| e.to_string());
         }
     }

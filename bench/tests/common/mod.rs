@@ -37,6 +37,7 @@ pub fn check_mcap(path: &Path) -> serde_json::Value {
 /// samples the report counts as recorded.
 #[allow(dead_code)]
 pub fn log_matches_report(log: &serde_json::Value, report: &serde_json::Value, tag: &str) {
+    assert_eq!(log["complete"], true, "{tag}: the file is cut short");
     assert_eq!(log["summary"], true, "{tag}: no summary section");
     assert_eq!(log["records"]["Footer"], 1, "{tag}");
     let rec = report["recording"].as_object().expect("a recording table");
