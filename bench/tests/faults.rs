@@ -399,6 +399,33 @@ fn a_killed_controller_is_restarted_and_the_plant_leaves_its_safe_stop() {
 }
 
 #[test]
+fn in_lockstep_a_restarted_process_gets_the_current_tick_and_the_run_completes() {
+    // Lockstep: everyone waits for the tick's inputs, so a restarted process must be handed
+    // the state (or estimate) already published, from the topic's history.
+    let r = run_with(
+        &shipped(),
+        "lockstep",
+        3.0,
+        &["kill@1:observer", "kill@2:controller"],
+        &["--on-failure", "restart"],
+        "rslck",
+    );
+    let f = faults(&r);
+    for want in ["observer rejoined at tick", "controller rejoined at tick"] {
+        assert!(f.iter().any(|x| x.contains(want)), "{want}: {f:?}");
+    }
+    // Waiting for an input is not hanging: nobody was declared hung.
+    assert!(!f.iter().any(|x| x.contains("hung")), "{f:?}");
+    assert_eq!(r.report["restarts"], 2);
+    assert_eq!(r.report["ticks"], 3001, "every tick is there");
+    assert_eq!(r.report["safe_stop_entered"], false);
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r.report["processes"][p]["exit"], 0, "{p}: {}", r.stderr);
+    }
+    no_nan_in_state(&r);
+}
+
+#[test]
 fn restarts_are_bounded_and_the_plant_is_never_restarted() {
     let path = variant(
         "restart-bound",

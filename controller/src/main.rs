@@ -124,8 +124,23 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             if est.is_some_and(|e| e.seq >= k) {
                 break;
             }
-            if est_sub.wait_until(args.strategy, give_up).map_err(ipc)? == Wait::TimedOut {
-                break;
+            // Lockstep waits in 100 ms slices, beating its heart: waiting for its input is not
+            // being hung.
+            let slice = match args.mode {
+                Mode::Lockstep => give_up.min(clock::now_ns() + 100_000_000),
+                Mode::Realtime => give_up,
+            };
+            if est_sub.wait_until(args.strategy, slice).map_err(ipc)? == Wait::TimedOut {
+                if clock::now_ns() >= give_up {
+                    break;
+                }
+                control
+                    .heartbeat(state::RUNNING, last_tick, latency.misses)
+                    .map_err(ipc)?;
+                control.poll().map_err(ipc)?;
+                if control.stop {
+                    break;
+                }
             }
         }
         estimate_wait.record(clock::now_ns() - w0);

@@ -185,6 +185,12 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     } else {
         MAX_PUBLISHERS
     };
+    // The joint state and the estimate keep their newest sample: a process that joins a run
+    // under way (a restart) receives the current one on connecting.
+    let history = usize::from(
+        name == crate::contract::services::JOINT_STATE
+            || name == crate::contract::services::POSE_ESTIMATE,
+    );
     let data = node
         .service_builder(&sn)
         .publish_subscribe::<T>()
@@ -192,7 +198,7 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
         .max_subscribers(MAX_SUBSCRIBERS)
         .subscriber_max_buffer_size(max_buffer)
         .subscriber_max_borrowed_samples(2)
-        .history_size(0)
+        .history_size(history)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|err| IpcError(format!("opening {name}: {err:?}")))?;

@@ -86,6 +86,9 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             if control.stop {
                 break;
             }
+            // A controller that joined meanwhile (a restart) gets the newest estimate from the
+            // topic's history.
+            est_pub.update_connections().map_err(ipc)?;
             continue;
         }
         // Lockstep handles every state in order; realtime skips to the newest.

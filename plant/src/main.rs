@@ -202,6 +202,13 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                     if control.stop || clock::now_ns() > give_up {
                         break;
                     }
+                    if answer.is_none() {
+                        // Still waiting: a process that joined meanwhile (a restart) gets state
+                        // k from the topic's history now, not never; and waiting is not hanging.
+                        js_pub.update_connections().map_err(ipc)?;
+                        let misses = rt_path.misses;
+                        control.heartbeat(state::RUNNING, k, misses).map_err(ipc)?;
+                    }
                 }
             }
             Mode::Realtime => {
