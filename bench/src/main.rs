@@ -154,6 +154,9 @@ fn load(path: &PathBuf) -> Result<Scenario, String> {
 }
 
 fn main() -> ExitCode {
+    // `bench ... | head` ends quietly, as a Unix tool does, not with a panic on the closed pipe.
+    // SAFETY: restoring the default action of SIGPIPE before any thread or output exists.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
     match cli.command {
         Command::Jitter {

@@ -19,15 +19,16 @@ pub struct SoakOpts<'a> {
 /// The fault plan: one every `every_s` seconds, starting at `every_s`, cycling through every
 /// kind; the NaN torque (whose safe stop nothing resumes) comes last.
 pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
+    // Process faults and data faults alternate, so that a short soak has both.
     let cycle = [
-        "drop-frames@{t}:0.5",
-        "nan-frame@{t}",
-        "outliers@{t}:0.3",
-        "late-torque@{t}:10",
-        "stall@{t}:observer:0.5",
         "kill@{t}:observer",
-        "stall@{t}:controller:0.015",
+        "drop-frames@{t}:0.5",
+        "stall@{t}:observer:0.5",
+        "nan-frame@{t}",
         "kill@{t}:controller",
+        "outliers@{t}:0.3",
+        "stall@{t}:controller:0.015",
+        "late-torque@{t}:10",
         "stall@{t}:plant:0.05",
     ];
     let mut out = vec![];
@@ -110,6 +111,14 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
     Ok(summary)
 }
 
+fn count(n: u64, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
+
 fn us(v: &Value) -> String {
     v.as_f64()
         .map_or("-".into(), |x| format!("{:.0}", x / 1000.0))
@@ -138,20 +147,20 @@ fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
             let n = |k: &str| f[k].as_u64().unwrap_or(0);
             if n("torque_misses_1s_after") > 0 {
                 react.push(format!(
-                    "plant: {} ticks without a torque in time (the previous one held)",
-                    n("torque_misses_1s_after")
+                    "plant: {} without a torque in time (the previous one held)",
+                    count(n("torque_misses_1s_after"), "tick")
                 ));
             }
             if n("hold_ticks_1s_after") > 0 {
                 react.push(format!(
-                    "controller held {} ticks",
-                    n("hold_ticks_1s_after")
+                    "controller held {}",
+                    count(n("hold_ticks_1s_after"), "tick")
                 ));
             }
             if n("frames_rejected_1s_after") > 0 {
                 react.push(format!(
-                    "observer rejected {} frames",
-                    n("frames_rejected_1s_after")
+                    "observer rejected {}",
+                    count(n("frames_rejected_1s_after"), "frame")
                 ));
             }
             let expected = f["frames_expected_1s"].as_f64().unwrap_or(0.0) as u64;
@@ -224,7 +233,8 @@ mod tests {
     fn the_plan_has_every_kind_and_ends_with_the_nan_torque() {
         let p = plan(60.0, 4.0);
         assert_eq!(p.len(), 14, "{p:?}");
-        assert_eq!(p[0], "drop-frames@4:0.5");
+        assert_eq!(p[0], "kill@4:observer");
+        assert_eq!(p[1], "drop-frames@8:0.5");
         assert_eq!(p.last().unwrap(), "nan-torque@56");
         for k in [
             "drop-frames",

@@ -469,6 +469,37 @@ fn restarts_are_bounded_and_the_plant_is_never_restarted() {
 }
 
 #[test]
+fn two_processes_killed_at_the_same_moment_are_both_handled() {
+    let r = run_with(
+        &shipped(),
+        "realtime",
+        3.0,
+        &["kill@1:controller", "kill@1:plant"],
+        &["--on-failure", "restart"],
+        "rstwo",
+    );
+    let f = faults(&r);
+    for want in [
+        "plant was killed by signal 9",
+        "controller was killed by signal 9",
+        "the plant is never restarted",
+    ] {
+        assert!(f.iter().any(|x| x.contains(want)), "{want}: {f:?}");
+    }
+    assert_eq!(r.report["processes"]["plant"]["exit"], -9);
+    assert_eq!(r.report["processes"]["observer"]["exit"], 0);
+    // With the plant gone, the misses come from the recorded states' flags.
+    assert!(
+        r.report["deadlines_budget"]["counted_from"]
+            .as_str()
+            .unwrap()
+            .contains("TORQUE_MISSED flags"),
+        "{}",
+        r.report["deadlines_budget"]
+    );
+}
+
+#[test]
 fn a_process_silent_past_hung_after_ms_is_killed_and_restarted() {
     let path = variant(
         "restart-hung",

@@ -202,7 +202,13 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
         }
     }
     assert_eq!(r["mode"], "realtime");
-    assert_eq!(r["ticks"], 5001);
+    // Every plant tick recorded; under load the observer and controller may skip the very
+    // first states (a late first wake-up), which then have no row yet.
+    let rec = &r["recording"];
+    assert_eq!(rec["ticks_without_plant_sample"], 0, "{rec}");
+    let before = rec["ticks_before_the_first_answer"].as_u64().unwrap();
+    assert!(before <= 50, "{rec}");
+    assert_eq!(r["ticks"].as_u64().unwrap() + before, 5001, "{rec}");
     // Misses on a shared VM are possible and are reported; the run still has to converge.
     assert!(
         r["deadlines"]["torque_round_trip"]["samples"]

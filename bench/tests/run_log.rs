@@ -98,11 +98,13 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-int", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("i{}", std::process::id() % 1_000_000);
-    // Its own process group, as a shell's foreground job: Ctrl-C reaches every process.
+    // Its own process group, as a shell's foreground job: Ctrl-C reaches every process. With
+    // the restart policy on, a child that exits on the user's Ctrl-C must not be restarted.
     let mut child = Command::new(bin("executive"))
         .arg("run")
         .arg(scenario())
         .args(["--mode", "realtime", "--quiet", "--duration", "30"])
+        .args(["--on-failure", "restart"])
         .args(["--run-id", &run_id])
         .arg("--out")
         .arg(&dir)
@@ -128,6 +130,12 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
     assert_eq!(flags & 1, 1, "SAFE_STOP in {flags:#x}");
     assert_eq!(flags & (1 << 5), 1 << 5, "FINAL in {flags:#x}");
     assert_eq!(r["nodes"]["plant"]["safe_stop_cause"], "stop");
+    assert_eq!(r["restarts"], 0, "{}", r["faults"]);
+    assert!(
+        !r["faults"].to_string().contains("RESUME"),
+        "{}",
+        r["faults"]
+    );
 }
 
 #[test]

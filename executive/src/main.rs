@@ -87,7 +87,7 @@ fn main() -> ExitCode {
     match cli.command {
         Cmd::Check { scenario } => match Scenario::load(&scenario) {
             Ok(s) => {
-                print!("{}", describe(&s));
+                say(&describe(&s));
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -97,7 +97,7 @@ fn main() -> ExitCode {
         },
         Cmd::Clean { run_id } => match clean(&run_id) {
             Ok(n) => {
-                println!("removed {n} files of run {run_id}");
+                say(&format!("removed {n} files of run {run_id}\n"));
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -144,16 +144,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn fault_name(k: FaultKind) -> &'static str {
-    match k {
-        FaultKind::DropFrames => "drop-frames",
-        FaultKind::NanFrame => "nan-frame",
-        FaultKind::Outliers => "outliers",
-        FaultKind::NanTorque => "nan-torque",
-        FaultKind::LateTorque => "late-torque",
-        FaultKind::Kill => "kill",
-        FaultKind::Stall => "stall",
-    }
+/// Prints to stdout; a closed stdout (`| head`) is not an error of the run.
+fn say(text: &str) {
+    let _ = std::io::stdout().write_all(text.as_bytes());
 }
 
 fn clean(id: &str) -> Result<usize, String> {
@@ -239,6 +232,37 @@ fn describe(s: &Scenario) -> String {
         sp.deadlines.safe_stop_after,
         sp.deadlines.miss_budget
     );
+    let sv = &sp.supervision;
+    t += &format!(
+        "  supervision: on failure {}, at most {} restarts, heartbeat timeout {} ms, hung after {} ms, stop hold {} ms\n",
+        sv.on_failure, sv.max_restarts, sv.heartbeat_timeout_ms, sv.hung_after_ms, sv.stop_hold_ms
+    );
+    if sp.faults.is_empty() {
+        t += "  faults: none\n";
+    }
+    for f in &sp.faults {
+        let what = match f.kind {
+            FaultKind::Kill => format!("SIGKILL to {}", f.process.as_deref().unwrap_or("?")),
+            FaultKind::Stall => format!(
+                "{} stopped for {} s",
+                f.process.as_deref().unwrap_or("?"),
+                f.duration_s
+            ),
+            FaultKind::DropFrames => format!("frames lost for {} s", f.duration_s),
+            FaultKind::Outliers => {
+                format!("features {} px off for {} s", f.magnitude_px, f.duration_s)
+            }
+            FaultKind::LateTorque => format!("{} torques late (realtime only)", f.ticks),
+            FaultKind::NanFrame => "one frame of NaN features".into(),
+            FaultKind::NanTorque => "one NaN torque".into(),
+        };
+        t += &format!(
+            "  fault: {} at {} s (tick {}): {what}\n",
+            f.kind.name(),
+            f.at_s,
+            f.tick(s.period_s)
+        );
+    }
     t
 }
 
@@ -275,6 +299,8 @@ struct Slot {
     name: &'static str,
     child: Child,
     code: Option<i32>,
+    /// Its exit was handed out by [`Children::next_exit`].
+    reported: bool,
     /// Earlier incarnations (a restart replaced them): pid and exit code.
     history: Vec<(u32, i32)>,
 }
@@ -290,24 +316,39 @@ fn exit_code(st: std::process::ExitStatus) -> i32 {
 }
 
 impl Children {
-    /// Notices a child that exited; returns its index and code.
-    fn poll(&mut self) -> Option<(usize, i32)> {
-        let mut found = None;
-        for (i, p) in self.procs.iter_mut().enumerate() {
+    /// Reaps every child that exited (its code is kept until handed out).
+    fn collect(&mut self) {
+        for p in self.procs.iter_mut() {
             if p.code.is_none() {
                 if let Ok(Some(st)) = p.child.try_wait() {
-                    let c = exit_code(st);
-                    p.code = Some(c);
-                    found = Some((i, c));
+                    p.code = Some(exit_code(st));
                 }
             }
         }
-        found
     }
 
+    /// The next exit not handed out yet: each one exactly once, even when several children
+    /// exit at the same moment.
+    fn next_exit(&mut self) -> Option<(usize, i32)> {
+        self.collect();
+        let (i, p) = self
+            .procs
+            .iter_mut()
+            .enumerate()
+            .find(|(_, p)| p.code.is_some() && !p.reported)?;
+        p.reported = true;
+        p.code.map(|c| (i, c))
+    }
+
+    /// Every child exited (whether or not its exit was handed out).
     fn all_exited(&mut self) -> bool {
-        self.poll();
+        self.collect();
         self.procs.iter().all(|p| p.code.is_some())
+    }
+
+    /// Every child exited and every exit was handed out.
+    fn all_handled(&mut self) -> bool {
+        self.all_exited() && self.procs.iter().all(|p| p.reported)
     }
 
     fn alive(&self, i: usize) -> bool {
@@ -324,6 +365,7 @@ impl Children {
         p.history.push((p.child.id(), p.code.unwrap_or(0)));
         p.child = child;
         p.code = None;
+        p.reported = false;
     }
 
     fn signal(&self, i: usize, sig: i32) {
@@ -564,6 +606,7 @@ fn run(o: &RunOpts) -> Result<bool, String> {
                 name,
                 child,
                 code: None,
+                reported: false,
                 history: vec![],
             }),
             Err(e) => {
@@ -702,6 +745,8 @@ struct Recording {
     events: Vec<Event>,
     stopped_by_user: bool,
     restarts: u32,
+    /// Wall-clock time from tick 0 to the final state (or the last state recorded).
+    wall_s: f64,
 }
 
 impl Recording {
@@ -780,7 +825,7 @@ fn supervise(
     let mut ready = [false; 3];
     let t_ready = clock::now_ns() + 20_000_000_000;
     while !ready.iter().all(|r| *r) {
-        if let Some((i, code)) = ch.poll() {
+        if let Some((i, code)) = ch.next_exit() {
             return Err(format!(
                 "{} exited with code {code} before the run started (see its message above)",
                 ROLES[i].1
@@ -867,11 +912,21 @@ fn supervise(
         .iter()
         .filter(|f| !matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
     {
+        if f.kind == FaultKind::LateTorque && o.mode == Mode::Lockstep {
+            rec.injected(
+                f.tick(h),
+                format!(
+                    "not injected: late-torque at {} s (lockstep has no deadlines to miss)",
+                    f.at_s
+                ),
+            );
+            continue;
+        }
         rec.injected(
             f.tick(h),
             format!(
                 "injected: {} at {} s (in the {} process)",
-                fault_name(f.kind),
+                f.kind.name(),
                 f.at_s,
                 if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
                     "controller"
@@ -886,12 +941,30 @@ fn supervise(
     // A restarted process, until it reports RUNNING: when it was started.
     let mut rejoining: [Option<u64>; 3] = [None; 3];
     let mut last_flush = clock::now_ns();
+    let mut stop_at: Option<u64> = None;
+    // After a STOP the processes have the plant's hold and 3 s more to exit.
+    let stop_grace = (u64::from(sv.stop_hold_ms) + 3000) * 1_000_000;
     loop {
         drain_all(&mut p, &mut rec)?;
         let now = clock::now_ns();
         if now - last_flush > 500_000_000 {
             p.log.flush();
+            // A process that joined since (a restart) gets the last command (a STOP, say)
+            // from the control topic's history.
+            p.control.update_connections().map_err(|e| e.to_string())?;
             last_flush = now;
+        }
+        if stop_sent && stop_at.is_none() {
+            stop_at = Some(now);
+        }
+        if stop_at.is_some_and(|t| now - t > stop_grace) && !final_seen {
+            rec.note(format!(
+                "processes still running {} ms after the STOP: SIGTERM",
+                stop_grace / 1_000_000
+            ));
+            ch.signal_all(libc::SIGCONT);
+            ch.signal_all(libc::SIGTERM);
+            break;
         }
         for st in p.statuses()? {
             let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
@@ -913,13 +986,21 @@ fn supervise(
             if let Some(t0) = rejoining[i] {
                 if st.state == state::RUNNING {
                     rejoining[i] = None;
+                    let resume = !stop_sent && !rt::stop_requested();
                     rec.note(format!(
-                        "{} rejoined at tick {} ({} ms after its restart); RESUME sent to the plant",
+                        "{} rejoined at tick {} ({} ms after its restart){}",
                         ROLES[i].1,
                         st.tick,
-                        (now - t0) / 1_000_000
+                        (now - t0) / 1_000_000,
+                        if resume {
+                            "; RESUME sent to the plant"
+                        } else {
+                            ", but the run is stopping"
+                        }
                     ));
-                    p.send(command::RESUME, 0)?;
+                    if resume {
+                        p.send(command::RESUME, 0)?;
+                    }
                 }
             }
         }
@@ -997,7 +1078,15 @@ fn supervise(
             final_seen = true;
             final_at = clock::now_ns();
         }
-        if let Some((i, code)) = ch.poll() {
+        // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
+        // children also get) comes before any exit it caused: no restart after it.
+        if rt::stop_requested() && !stop_sent {
+            rec.stopped_by_user = true;
+            rec.note("stopped by the user (SIGINT/SIGTERM)".into());
+            p.send(command::STOP, 0)?;
+            stop_sent = true;
+        }
+        while let Some((i, code)) = ch.next_exit() {
             let name = ROLES[i].1;
             if code != 0 || !final_seen {
                 let how = if code < 0 {
@@ -1017,7 +1106,7 @@ fn supervise(
                         c.cleanups, c.failed_cleanups
                     ));
                 }
-                let why_not = if stop_sent || final_seen {
+                let why_not = if stop_sent || final_seen || rt::stop_requested() {
                     Some("the run is ending".to_string())
                 } else if sv.on_failure == OnFailure::Stop {
                     Some("restart policy `stop`".to_string())
@@ -1060,13 +1149,7 @@ fn supervise(
                 }
             }
         }
-        if rt::stop_requested() && !stop_sent {
-            rec.stopped_by_user = true;
-            rec.note("stopped by the user (SIGINT/SIGTERM)".into());
-            p.send(command::STOP, 0)?;
-            stop_sent = true;
-        }
-        if ch.all_exited() {
+        if ch.all_handled() {
             break;
         }
         // After the final state, give the others a moment to flush; then stop them.
@@ -1089,6 +1172,12 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+    let end = if final_seen {
+        final_at
+    } else {
+        clock::now_ns()
+    };
+    rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
     drain_all(&mut p, &mut rec)?;
@@ -1102,8 +1191,9 @@ fn supervise(
 /// Rows by tick from the recorded topics. A tick needs the plant's state and ground truth; when
 /// the observer or controller skipped it (realtime catches up by taking the newest state),
 /// their previous samples stand in, which is what the plant had: it held the previous torque.
-/// Returns the rows, the ticks without a plant sample, and the ticks filled in.
-fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
+/// Returns the rows, the ticks without a plant sample, the ticks before the observer and
+/// controller had answered at all (no estimate or torque to show yet), and the ticks filled in.
+fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64, u64) {
     let n = s.ticks as usize + 1;
     let index = |seqs: &mut dyn Iterator<Item = u64>| {
         let mut v = vec![usize::MAX; n];
@@ -1120,7 +1210,7 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
     let ti = index(&mut rec.tel.iter().map(|x| x.seq));
     let ci = index(&mut rec.tc.iter().map(|x| x.seq));
     let mut out = Vec::with_capacity(n);
-    let (mut missing, mut filled) = (0, 0);
+    let (mut missing, mut before_first, mut filled) = (0, 0, 0);
     let (mut e, mut t, mut c) = (None, None, None);
     for k in 0..n {
         if gi[k] == usize::MAX || ji[k] == usize::MAX {
@@ -1140,7 +1230,7 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
             c = Some(&rec.tc[ci[k]]);
         }
         let (Some(e), Some(t), Some(c)) = (e, t, c) else {
-            missing += 1;
+            before_first += 1;
             continue;
         };
         let (g, j) = (&rec.gt[gi[k]], &rec.js[ji[k]]);
@@ -1158,7 +1248,7 @@ fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64) {
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
         });
     }
-    (out, missing, filled)
+    (out, missing, before_first, filled)
 }
 
 fn read_json(p: &Path) -> Value {
@@ -1327,7 +1417,7 @@ fn finish(
     topics: &[TopicCount],
     control_sent: u64,
 ) -> Result<bool, String> {
-    let (rows, missing, filled) = rows(s, &rec);
+    let (rows, missing, before_first, filled) = rows(s, &rec);
     let derived: Vec<_> = rows.iter().map(|r| report::derive(s, r)).collect();
     let latency = s.latency_ticks();
     let frames: Vec<FrameRecord> = rec
@@ -1359,10 +1449,22 @@ fn finish(
             .is_some_and(|j| j.flags & flags::SAFE_STOP != 0)
     });
     let safe_stop_entered = rec.js.iter().any(|j| j.flags & flags::SAFE_STOP != 0);
-    let torque_misses = deadlines
+    // The plant's own count; if the plant left none (killed), the recorded states' flags.
+    let flagged = rec
+        .js
+        .iter()
+        .filter(|j| j.flags & flags::TORQUE_MISSED != 0)
+        .count() as u64;
+    let (torque_misses, misses_from) = match deadlines
         .get("torque_round_trip")
         .and_then(|v| v["misses"].as_u64())
-        .unwrap_or(0);
+    {
+        Some(m) => (m, "the plant's torque_round_trip path"),
+        None => (
+            flagged,
+            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
+        ),
+    };
     let mut processes = serde_json::Map::new();
     let mut exits = vec![];
     for p in &ch.procs {
@@ -1389,11 +1491,12 @@ fn finish(
         safe_stop,
         faults: faults.clone(),
         processes: Value::Object(processes),
-        wall_time_s: 0.0,
+        wall_time_s: rec.wall_s,
     };
     let mut summary = report::summarise(s, &rows, &derived, &frames, &facts);
     let mut recording = recording_table(topics, &nodes, ch, control_sent);
     recording["ticks_without_plant_sample"] = json!(missing);
+    recording["ticks_before_the_first_answer"] = json!(before_first);
     recording["ticks_filled_from_previous"] = json!(filled);
     recording["file"] = json!("run.mcap");
     summary.json["recording"] = recording;
@@ -1409,11 +1512,30 @@ fn finish(
             .map(|p| p.display().to_string())
             .collect::<Vec<_>>()
     );
-    summary.json["deadlines_budget"] =
-        json!({ "torque_misses": torque_misses, "miss_budget": s.spec.deadlines.miss_budget });
+    summary.json["deadlines_budget"] = json!({
+        "torque_misses": torque_misses,
+        "counted_from": misses_from,
+        "miss_budget": s.spec.deadlines.miss_budget,
+    });
+    if rec.restarts > 0 {
+        summary.json["deadlines_note"] = json!(
+            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
+        );
+    }
     let exits_ok = exits.iter().all(|(_, c)| *c == Some(0));
     let deadlines_ok = torque_misses <= s.spec.deadlines.miss_budget;
-    let complete = rows.len() == s.ticks as usize + 1;
+    // Every tick of the plant is there, and the observer and controller answered from the
+    // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
+    // and those ticks have no estimate or torque to report yet).
+    let warmup_ticks = match o.mode {
+        Mode::Realtime => {
+            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
+        }
+        Mode::Lockstep => 0,
+    };
+    let complete = missing == 0
+        && before_first <= warmup_ticks
+        && rows.len() as u64 + before_first == s.ticks + 1;
     let passed = summary.converged
         && deadlines_ok
         && !safe_stop
@@ -1425,14 +1547,57 @@ fn finish(
         .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
     let mut text = report::text(&summary);
     text += &report::deadline_table(&summary.json["deadlines"]);
+    if let Some(n) = summary.json["deadlines_note"].as_str() {
+        text += &format!("({n})\n");
+    }
     text += &report::recording_table(&summary.json["recording"]);
     text += &report::fault_table(&summary.json["fault_windows"]);
+    if !faults.is_empty() {
+        text += "faults, observations and reactions, in order:\n";
+        for f in &faults {
+            text += &format!("  {f}\n");
+        }
+    }
+    let exits_text: Vec<String> = exits
+        .iter()
+        .map(|(n, c)| match c {
+            Some(c) if *c < 0 => format!("{n} killed by signal {}", -c),
+            Some(c) => format!("{n} exit {c}"),
+            None => format!("{n} not reaped"),
+        })
+        .collect();
     text += &format!(
-        "torque misses {torque_misses} (budget {}), safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}, processes {:?}\npassed: {passed}\n",
-        s.spec.deadlines.miss_budget, rec.restarts, exits
+        "torque misses {torque_misses} (budget {}; from {misses_from}), safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
+        s.spec.deadlines.miss_budget,
+        rec.restarts,
+        exits_text.join(", "),
+        if passed {
+            String::new()
+        } else {
+            let mut why = vec![];
+            if rec.stopped_by_user {
+                why.push("stopped by the user");
+            }
+            if !summary.converged {
+                why.push("not converged");
+            }
+            if !deadlines_ok {
+                why.push("over the miss budget");
+            }
+            if safe_stop {
+                why.push("ended in the safe stop");
+            }
+            if !exits_ok {
+                why.push("a process did not exit 0");
+            }
+            if !complete {
+                why.push("ticks missing");
+            }
+            format!(" ({})", why.join(", "))
+        }
     );
     std::fs::write(out.join("report.txt"), &text).map_err(|e| e.to_string())?;
-    print!("{text}");
-    println!("report written to {}", out.display());
+    say(&text);
+    say(&format!("report written to {}\n", out.display()));
     Ok(passed)
 }

@@ -160,7 +160,7 @@ pub fn summarise(
     });
     let mut uub = Value::Null;
     let mut uub_held = None;
-    if let Some((omega, lam)) = uub_radius(s) {
+    if let Some((omega, lam)) = uub_radius(s).filter(|_| n > 0) {
         let mut settle: Option<usize> = None;
         for (i, d) in derived.iter().enumerate().rev() {
             if d.norm_x > omega {
@@ -294,6 +294,10 @@ pub fn text(summary: &Summary) -> String {
         j["ticks"],
         j["camera_frames"]
     );
+    if j["ticks"].as_u64() == Some(0) {
+        s += "no tick has a complete record (plant state, estimate and torque): nothing to evaluate\n";
+        return s;
+    }
     s += &format!(
         "final pose error      {} m, {} rad ({:.4} deg)\n",
         f(&j["final"]["position_error_m"]),
@@ -650,25 +654,32 @@ pub fn recording_table(r: &Value) -> String {
     t
 }
 
-/// What happened around each injected fault, as text.
+/// What happened around each injected fault, as text: torque misses in the second before and
+/// after, then in the second after: controller hold ticks, plant safe-stop ticks, frames the
+/// observer rejected, frames recorded of those expected; and the executive's reactions.
 pub fn fault_table(w: &Value) -> String {
     let Some(a) = w.as_array().filter(|a| !a.is_empty()) else {
         return String::new();
     };
     let mut t = format!(
-        "{:>8} {:<48} {:>7} {:>7} {:>6} {:>6} {:>9}\n",
-        "t (s)", "fault", "miss -1s", "miss +1s", "hold", "safe", "rejected"
+        "{:>8} {:<48} {:>8} {:>8} {:>6} {:>6} {:>9} {:>7}\n",
+        "t (s)", "fault", "miss -1s", "miss +1s", "hold", "safe", "rejected", "frames"
     );
     for f in a {
         t += &format!(
-            "{:>8.3} {:<48} {:>8} {:>8} {:>6} {:>6} {:>9}\n",
+            "{:>8.3} {:<48} {:>8} {:>8} {:>6} {:>6} {:>9} {:>7}\n",
             f["t_s"].as_f64().unwrap_or(0.0),
             f["fault"].as_str().unwrap_or(""),
             f["torque_misses_1s_before"].to_string(),
             f["torque_misses_1s_after"].to_string(),
             f["hold_ticks_1s_after"].to_string(),
             f["safe_stop_ticks_1s_after"].to_string(),
-            f["frames_rejected_1s_after"].to_string()
+            f["frames_rejected_1s_after"].to_string(),
+            format!(
+                "{}/{}",
+                f["frames_recorded_1s_after"],
+                f["frames_expected_1s"].as_f64().unwrap_or(0.0)
+            )
         );
         if let Some(r) = f["reactions"].as_array() {
             for x in r {

@@ -450,6 +450,21 @@ pub enum FaultKind {
     Stall,
 }
 
+impl FaultKind {
+    /// The kind as written in a scenario and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::DropFrames => "drop-frames",
+            FaultKind::NanFrame => "nan-frame",
+            FaultKind::Outliers => "outliers",
+            FaultKind::NanTorque => "nan-torque",
+            FaultKind::LateTorque => "late-torque",
+            FaultKind::Kill => "kill",
+            FaultKind::Stall => "stall",
+        }
+    }
+}
+
 /// One fault: what, when (simulated time from the start) and its parameters.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -524,6 +539,16 @@ impl FaultSpec {
                     .map_err(|_| bad("the tick count is not a number"))?;
             }
             FaultKind::NanFrame | FaultKind::NanTorque => {}
+        }
+        let takes = match kind {
+            FaultKind::Stall => 2,
+            FaultKind::NanFrame | FaultKind::NanTorque => 0,
+            _ => 1,
+        };
+        if let Some(extra) = s.split(':').nth(1 + takes) {
+            return Err(bad(&format!(
+                "`{extra}` is one argument too many for this kind"
+            )));
         }
         Ok(f)
     }
@@ -839,7 +864,12 @@ impl Scenario {
                     other => {
                         return Err(err(
                             key("process"),
-                            format!("must be plant, observer or controller, got {other:?}"),
+                            match other {
+                                Some(x) => {
+                                    format!("must be plant, observer or controller, got `{x}`")
+                                }
+                                None => "must be given: plant, observer or controller".into(),
+                            },
                         ));
                     }
                 },
@@ -850,6 +880,25 @@ impl Scenario {
             }
             if f.kind == FaultKind::LateTorque && f.ticks == 0 {
                 return Err(err(key("ticks"), "must be at least 1 for late-torque"));
+            }
+            if f.kind != FaultKind::LateTorque && f.ticks != 0 {
+                return Err(err(key("ticks"), "only for late-torque"));
+            }
+            let timed = matches!(
+                f.kind,
+                FaultKind::DropFrames | FaultKind::Outliers | FaultKind::Stall
+            );
+            if timed && !(f.duration_s > 0.0) {
+                return Err(err(
+                    key("duration_s"),
+                    format!("must be positive for {}", f.kind.name()),
+                ));
+            }
+            if !timed && f.duration_s != 0.0 {
+                return Err(err(
+                    key("duration_s"),
+                    "only for drop-frames, outliers and stall",
+                ));
             }
         }
         positive("convergence.position_m", spec.convergence.position_m)?;

@@ -469,3 +469,48 @@ fn a_missing_file_names_the_path() {
     let e = Scenario::load(std::path::Path::new("/nonexistent/x.toml")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/x.toml"), "{e}");
 }
+
+#[test]
+fn faults_from_the_command_line_and_the_file() {
+    use executive::scenario::FaultSpec;
+    for (arg, text) in [
+        ("kill@2", "which process?"),
+        ("kill@2:observer:3", "`3` is one argument too many"),
+        ("nan-torque@3:5", "`5` is one argument too many"),
+        ("outliers@1:0.2:5", "`5` is one argument too many"),
+        ("stall@1:observer:0.5:1", "`1` is one argument too many"),
+        ("reboot@1", "unknown kind"),
+        ("kill@x:plant", "the time is not a number"),
+        ("late-torque@1:many", "the tick count is not a number"),
+    ] {
+        let e = FaultSpec::parse(arg).unwrap_err();
+        assert!(e.contains(text) && e.contains("--fault"), "{arg}: {e}");
+    }
+    let with = |f: FaultSpec| {
+        let mut s = load(&base("puma-eye-in-hand")).unwrap().spec;
+        s.faults.push(f);
+        Scenario::validate(s)
+    };
+    for (arg, key, text) in [
+        (
+            "drop-frames@2:0",
+            "faults[0].duration_s",
+            "must be positive for drop-frames",
+        ),
+        ("kill@2:robot", "faults[0].process", "got `robot`"),
+        ("kill@11:plant", "faults[0].at_s", "within the run"),
+        ("late-torque@1:0", "faults[0].ticks", "at least 1"),
+    ] {
+        let e = with(FaultSpec::parse(arg).unwrap()).unwrap_err();
+        assert_eq!(e.key, key, "{arg}: {e}");
+        assert!(e.to_string().contains(text), "{arg}: {e}");
+    }
+    // From a file: parameters the kind does not take are refused, not ignored.
+    let mut f = FaultSpec::parse("kill@2:plant").unwrap();
+    f.ticks = 5;
+    assert_eq!(with(f).unwrap_err().key, "faults[0].ticks");
+    let mut f = FaultSpec::parse("nan-frame@2").unwrap();
+    f.duration_s = 1.0;
+    assert_eq!(with(f).unwrap_err().key, "faults[0].duration_s");
+    assert!(with(FaultSpec::parse("stall@2:observer:0.5").unwrap()).is_ok());
+}

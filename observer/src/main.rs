@@ -59,6 +59,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         visibility: [model::camera::Visibility::Dropped; model::camera::MAX_POINTS],
     }; MAX_FRAMES_PER_TICK];
     let mut u_c_prev = Vector6::zeros();
+    // The capture time of the last accepted frame, kept until the next one.
+    let mut frame_capture_ns = 0u64;
     let mut last_tick = 0u64;
     let mut running = false;
     loop {
@@ -152,6 +154,9 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         } else {
             None
         };
+        if let Some(c) = last_accepted_capture {
+            frame_capture_ns = c;
+        }
         compute.record(clock::now_ns() - t0);
         let publish_ns = clock::now_ns();
         est_pub
@@ -162,7 +167,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
                 r,
                 u_e: est.u_e.into(),
                 frame_seq: est.frame_seq.map_or(-1, |x| x as i64),
-                frame_capture_ns: last_accepted_capture.unwrap_or(0),
+                frame_capture_ns,
                 frames_accepted: obs.observer.frames_accepted,
                 frames_rejected: obs.observer.frames_rejected,
                 sample: 0,
