@@ -494,7 +494,13 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         if o.on_failure.is_some() {
             what.push("--on-failure");
         }
-        s = Scenario::validate(spec).map_err(|e| format!("{}: {e}", what.join(" and ")))?;
+        s = Scenario::validate(spec).map_err(|e| {
+            format!(
+                "{} with {} applied: {e}",
+                o.scenario.display(),
+                what.join(" and ")
+            )
+        })?;
     }
     let run = match &o.run_id {
         Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
