@@ -899,6 +899,9 @@ fn supervise(
     let beat_timeout = u64::from(sv.heartbeat_timeout_ms) * 1_000_000;
     let hung_after = u64::from(sv.hung_after_ms) * 1_000_000;
     let mut last_progress = 0u64;
+    // The progress line rewrites itself with \r: only on a terminal, not in a log or a pipe.
+    // SAFETY: isatty has no preconditions.
+    let progress = !o.quiet && unsafe { libc::isatty(2) } == 1;
     let mut stop_sent = false;
     let mut final_seen = false;
     let mut final_at = 0u64;
@@ -1165,7 +1168,7 @@ fn supervise(
             ch.signal_all(libc::SIGTERM);
             break;
         }
-        if !o.quiet && clock::now_ns() - last_progress > 1_000_000_000 {
+        if progress && clock::now_ns() - last_progress > 1_000_000_000 {
             last_progress = clock::now_ns();
             let k = rec.tick();
             let _ = write!(
@@ -1188,7 +1191,7 @@ fn supervise(
     std::thread::sleep(Duration::from_millis(20));
     drain_all(&mut p, &mut rec)?;
     for _ in p.statuses()? {}
-    if !o.quiet {
+    if progress {
         let _ = writeln!(std::io::stderr());
     }
     Ok(rec)
