@@ -2,7 +2,8 @@
 """Reads a run log (run.mcap) with the MCAP project's own Python reader and ROS 2 decoder
 (pip install mcap mcap-ros2-support), independently of the executive's code, and prints what
 it found as JSON: per topic the schema, the message count, whether every message decoded, the
-first and last sequence number, the last message's fields, non-finite floats, and two layout checks — the decoded `seq`
+first and last sequence number, the last message's fields, non-finite floats, how many
+messages carry each bit of a `flags` field, and two layout checks — the decoded `seq`
 must equal the record's sequence field and the decoded `publish_ns` must stand at one fixed
 offset from the record's publish time, for every message.
 
@@ -96,6 +97,7 @@ def main(path):
                     "seq_mismatch": 0,
                     "publish_offsets": set(),
                     "nonfinite": {},
+                    "flag_counts": {},
                 },
             )
             c["count"] += 1
@@ -106,6 +108,11 @@ def main(path):
                 c["seq_mismatch"] += 1
             c["publish_offsets"].add(message.publish_time - decoded.publish_ns)
             c["last"] = {n: plain(getattr(decoded, n)) for n in decoded.__slots__}
+            # How many messages carry each bit of a `flags` field.
+            for bit in range(32):
+                if getattr(decoded, "flags", 0) & (1 << bit):
+                    k = str(1 << bit)
+                    c["flag_counts"][k] = c["flag_counts"].get(k, 0) + 1
             for name, x in floats(decoded):
                 if not math.isfinite(x):
                     c["nonfinite"][name] = c["nonfinite"].get(name, 0) + 1

@@ -22,12 +22,12 @@ pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
     // Process faults and data faults alternate, so that a short soak has both.
     let cycle = [
         "kill@{t}:observer",
-        "drop-frames@{t}:0.5",
         "stall@{t}:observer:0.5",
-        "nan-frame@{t}",
+        "drop-frames@{t}:0.5",
         "kill@{t}:controller",
-        "outliers@{t}:0.3",
+        "nan-frame@{t}",
         "stall@{t}:controller:0.015",
+        "outliers@{t}:0.3",
         "late-torque@{t}:10",
         "stall@{t}:plant:0.05",
     ];
@@ -234,7 +234,7 @@ mod tests {
         let p = plan(60.0, 4.0);
         assert_eq!(p.len(), 14, "{p:?}");
         assert_eq!(p[0], "kill@4:observer");
-        assert_eq!(p[1], "drop-frames@8:0.5");
+        assert_eq!(p[1], "stall@8:observer:0.5");
         assert_eq!(p.last().unwrap(), "nan-torque@56");
         for k in [
             "drop-frames",

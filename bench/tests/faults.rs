@@ -58,6 +58,7 @@ fn run_with(
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-fault-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("f{}_{tag}", std::process::id() % 100_000);
+    let _turn = (mode == "realtime").then(common::one_realtime_run_at_a_time);
     let mut cmd = Command::new(bin("executive"));
     cmd.arg("run").arg(&scenario).args([
         "--mode",
@@ -203,10 +204,15 @@ fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
         r.stderr
     );
     // The log keeps what the controller sent (two NaN commands, six joints each); the plant
-    // integrated none of it.
+    // integrated none of it, and flagged each refusal (TORQUE_REJECTED) in the next state.
     assert_eq!(
         r.log["channels"]["/vfx/torque_command"]["nonfinite"],
         serde_json::json!({ "tau": 12 })
+    );
+    assert_eq!(
+        r.log["channels"]["/vfx/joint_state"]["flag_counts"]["8"], 2,
+        "{}",
+        r.log["channels"]["/vfx/joint_state"]["flag_counts"]
     );
     no_nan_in_state(&r);
 }
@@ -469,6 +475,31 @@ fn restarts_are_bounded_and_the_plant_is_never_restarted() {
 }
 
 #[test]
+fn under_restart_a_stall_that_put_the_plant_in_its_safe_stop_is_resumed_from() {
+    // The controller silent for 0.4 s: the plant holds, then goes to its safe stop; when the
+    // controller's heartbeat is back the executive sends RESUME and the loop goes on.
+    let r = run_with(
+        &shipped(),
+        "realtime",
+        4.0,
+        &["stall@1:controller:0.4"],
+        &["--on-failure", "restart"],
+        "rsstl",
+    );
+    let f = faults(&r);
+    assert!(
+        f.iter()
+            .any(|x| x.contains("controller heartbeat back")
+                && x.contains("RESUME sent to the plant")),
+        "{f:?}"
+    );
+    assert_eq!(r.report["safe_stop_entered"], true, "{}", r.stderr);
+    assert!(r.report["nodes"]["plant"]["resumes"].as_u64().unwrap() >= 1);
+    assert_eq!(r.report["restarts"], 0);
+    no_nan_in_state(&r);
+}
+
+#[test]
 fn two_processes_killed_at_the_same_moment_are_both_handled() {
     let r = run_with(
         &shipped(),
@@ -530,6 +561,7 @@ fn a_process_silent_past_hung_after_ms_is_killed_and_restarted() {
 
 #[test]
 fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
+    let _turn = common::one_realtime_run_at_a_time();
     use std::os::unix::fs::PermissionsExt;
     let run_id = format!("u{}", std::process::id() % 100_000);
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-otheruser", std::process::id()));

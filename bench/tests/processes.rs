@@ -60,6 +60,7 @@ fn executive_run_path(scenario: &Path, mode: &str, duration: Option<f64>, tag: &
         .bytes()
         .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
     let run_id = format!("t{}_{:x}", std::process::id(), hash);
+    let _turn = (mode == "realtime").then(common::one_realtime_run_at_a_time);
     let mut cmd = Command::new(bin("executive"));
     cmd.arg("run")
         .arg(scenario)
@@ -134,18 +135,8 @@ fn lockstep_puma_eye_in_hand_is_the_in_process_run_bit_for_bit_twice() {
 
 #[test]
 fn a_realtime_run_converges_and_writes_a_complete_report() {
-    // On this shared VM one vCPU can stall for 20 ms and more; with the shipped
-    // `safe_stop_after = 20` that ends a run in the safe stop, which is correct behaviour
-    // but not what this test is about (the safe stop has its own tests). This copy of
-    // paper-ideal tolerates 500 consecutive misses; every miss is still counted and reported.
-    let dir = tmp("rt-scenario");
-    let text = std::fs::read_to_string(scenario_path("paper-ideal")).unwrap();
-    let text = text
-        .replace("safe_stop_after = 20 ", "safe_stop_after = 500 ")
-        .replace("miss_budget = 100 ", "miss_budget = 5000 ");
-    assert!(text.contains("safe_stop_after = 500"));
-    let path = dir.join("paper-ideal-tolerant.toml");
-    std::fs::write(&path, text).unwrap();
+    // A copy of paper-ideal that tolerates VM stalls (see `tolerant_copy`).
+    let path = common::tolerant_copy("paper-ideal", &tmp("rt-scenario"));
     let o = executive_run_path(&path, "realtime", Some(5.0), "rt");
     let r = &o.report;
     assert!(r.is_object(), "no report: {}", o.stderr);
@@ -226,6 +217,51 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
 }
 
 #[test]
+fn a_run_id_that_is_live_is_refused() {
+    let _turn = common::one_realtime_run_at_a_time();
+    let dir = tmp("dup");
+    let run_id = format!("d{}", std::process::id() % 1_000_000);
+    let mut first = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .args(["--mode", "realtime", "--quiet", "--duration", "3"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(dir.join("a"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let second = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .args(["--mode", "realtime", "--quiet", "--duration", "3"])
+        .args(["--run-id", &run_id])
+        .arg("--out")
+        .arg(dir.join("b"))
+        .output()
+        .unwrap();
+    assert_eq!(second.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains(&format!("--run-id {run_id}: that run is live")),
+        "{err}"
+    );
+    assert!(!dir.join("b").join("report.json").exists());
+    first.wait().unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("a/report.json")).unwrap()).unwrap();
+    // The first run was not touched: every sample accounted for, one publisher each.
+    for (topic, row) in r["recording"].as_object().unwrap() {
+        if row.is_object() {
+            assert_eq!(row["lost"], 0, "{topic}: {row}");
+            assert_eq!(row["publisher_restarts"], 0, "{topic}: {row}");
+        }
+    }
+}
+
+#[test]
 fn two_runs_at_once_do_not_interfere() {
     let expected = in_process_csv("paper-ideal", Some(1.5));
     let a = std::thread::spawn(|| executive_run("paper-ideal", "lockstep", Some(1.5), "par-a"));
@@ -278,11 +314,14 @@ unsafe extern "C" {
 
 #[test]
 fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
+    let _turn = common::one_realtime_run_at_a_time();
     let dir = tmp("sigint");
     let run_id = format!("c{}", std::process::id());
+    // Every process must exit 0: a VM stall must not put the plant in its own safe stop first.
+    let scenario = common::tolerant_copy("puma-eye-in-hand", &dir);
     let mut child = Command::new(bin("executive"))
         .arg("run")
-        .arg(scenario_path("puma-eye-in-hand"))
+        .arg(&scenario)
         .args([
             "--mode",
             "realtime",
@@ -329,6 +368,7 @@ fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
 
 #[test]
 fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
+    let _turn = common::one_realtime_run_at_a_time();
     let script = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/launch.sh"));
     let bin_dir = bin("plant").parent().unwrap().to_path_buf();
     // To the end of a short lockstep run.
@@ -400,6 +440,7 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
 
 #[test]
 fn bench_all_runs_end_to_end() {
+    let _turn = common::one_realtime_run_at_a_time();
     // Short, and only that it runs and writes its files: timings are not a test's business.
     let dir = tmp("bench-all");
     let out = Command::new(bin("bench"))

@@ -94,15 +94,18 @@ unsafe extern "C" {
 
 #[test]
 fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop() {
+    let _turn = common::one_realtime_run_at_a_time();
     use std::os::unix::process::CommandExt;
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-int", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("i{}", std::process::id() % 1_000_000);
     // Its own process group, as a shell's foreground job: Ctrl-C reaches every process. With
     // the restart policy on, a child that exits on the user's Ctrl-C must not be restarted.
+    // Every process must exit 0: a VM stall must not put the plant in its own safe stop first.
+    let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
     let mut child = Command::new(bin("executive"))
         .arg("run")
-        .arg(scenario())
+        .arg(&tolerant)
         .args(["--mode", "realtime", "--quiet", "--duration", "30"])
         .args(["--on-failure", "restart"])
         .args(["--run-id", &run_id])
@@ -140,6 +143,7 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
 
 #[test]
 fn samples_the_recorder_could_not_take_are_counted_as_lost() {
+    let _turn = common::one_realtime_run_at_a_time();
     // The executive (the recorder) stopped for 3 s: its 2048-sample buffers overflow on the
     // 1 kHz topics and iceoryx2 drops the oldest. The publishers' numbering must show it.
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-loss", std::process::id()));
@@ -180,6 +184,7 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
 
 #[test]
 fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log() {
+    let _turn = common::one_realtime_run_at_a_time();
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-kill9", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("k{}", std::process::id() % 1_000_000);

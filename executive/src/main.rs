@@ -151,6 +151,23 @@ fn say(text: &str) {
 
 fn clean(id: &str) -> Result<usize, String> {
     let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
+    if let Some(pid) = live_process(id)? {
+        return Err(format!("process {pid} of run {id} is still running"));
+    }
+    let found = run.leftover_files().len();
+    if found > 0 {
+        // Let iceoryx2 release what dead nodes held, then remove the rest.
+        if let Ok(node) = rt::node(&run, "cleaner") {
+            let _ = node.try_cleanup_dead_nodes();
+        }
+    }
+    run.remove_files();
+    Ok(found)
+}
+
+/// A live process of ours (plant, observer, controller, executive) given this run id, other
+/// than this one.
+fn live_process(id: &str) -> Result<Option<String>, String> {
     let me = std::process::id().to_string();
     for entry in std::fs::read_dir("/proc")
         .map_err(|e| e.to_string())?
@@ -177,19 +194,11 @@ fn clean(id: &str) -> Result<usize, String> {
                     .windows(2)
                     .any(|w| w[0] == b"--run-id" && w[1] == id.as_bytes())
             {
-                return Err(format!("process {name} of run {id} is still running"));
+                return Ok(Some(name));
             }
         }
     }
-    let found = run.leftover_files().len();
-    if found > 0 {
-        // Let iceoryx2 release what dead nodes held, then remove the rest.
-        if let Ok(node) = rt::node(&run, "cleaner") {
-            let _ = node.try_cleanup_dead_nodes();
-        }
-    }
-    run.remove_files();
-    Ok(found)
+    Ok(None)
 }
 
 fn describe(s: &Scenario) -> String {
@@ -250,7 +259,7 @@ fn describe(s: &Scenario) -> String {
             ),
             FaultKind::DropFrames => format!("frames lost for {} s", f.duration_s),
             FaultKind::Outliers => {
-                format!("features {} px off for {} s", f.magnitude_px, f.duration_s)
+                format!("features {} px off for {} s", f.magnitude(), f.duration_s)
             }
             FaultKind::LateTorque => format!("{} torques late (realtime only)", f.ticks),
             FaultKind::NanFrame => "one frame of NaN features".into(),
@@ -503,7 +512,20 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         })?;
     }
     let run = match &o.run_id {
-        Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
+        Some(id) => {
+            let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
+            // One run per identity: a second one on the same topics would corrupt both.
+            if let Some(pid) = live_process(id)? {
+                return Err(format!(
+                    "--run-id {id}: that run is live (process {pid}); give another id, or none"
+                ));
+            }
+            if !run.leftover_files().is_empty() {
+                let n = clean(id)?;
+                eprintln!("executive: removed {n} files a dead run {id} had left");
+            }
+            run
+        }
         None => RunId::fresh(),
     };
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -984,11 +1006,25 @@ fn supervise(
                 continue;
             }
             if silent[i] {
+                // Under `restart` the loop is to resume: a process that was only silent is
+                // back, so the plant may leave a safe stop the silence caused.
+                let resume = sv.on_failure == OnFailure::Restart
+                    && !stop_sent
+                    && !rt::stop_requested()
+                    && !final_seen;
                 rec.note(format!(
-                    "{} heartbeat back after {} ms",
+                    "{} heartbeat back after {} ms{}",
                     ROLES[i].1,
-                    (now - last_beat[i]) / 1_000_000
+                    (now - last_beat[i]) / 1_000_000,
+                    if resume {
+                        "; RESUME sent to the plant"
+                    } else {
+                        ""
+                    }
                 ));
+                if resume {
+                    p.send(command::RESUME, 0)?;
+                }
                 silent[i] = false;
             }
             last_beat[i] = now;
@@ -1086,6 +1122,13 @@ fn supervise(
         if !final_seen && rec.js.last().is_some_and(|j| j.flags & flags::FINAL != 0) {
             final_seen = true;
             final_at = clock::now_ns();
+            let k = rec.tick();
+            if k < s.ticks && !stop_sent {
+                rec.note(format!(
+                    "the plant ended the run at tick {k} of {} on its own (a signal to it?)",
+                    s.ticks
+                ));
+            }
         }
         // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
         // children also get) comes before any exit it caused: no restart after it.
@@ -1348,8 +1391,15 @@ fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
     let mut out = vec![];
     let mut injected: Vec<&Event> = rec.events.iter().filter(|e| e.injected).collect();
     injected.sort_by_key(|e| e.tick);
-    for ev in injected {
+    for (n, ev) in injected.iter().enumerate() {
         let t = ev.tick;
+        // Reactions belong to the latest fault before them: up to the next one (or 1 s).
+        let next = injected[n + 1..]
+            .iter()
+            .map(|e| e.tick)
+            .find(|&k| k > t)
+            .unwrap_or(u64::MAX);
+        let reacting = t..(t + w).min(next);
         let before = t.saturating_sub(w)..t;
         let after = t..t + w;
         // JointState k flags the torque of tick k − 1 as missed.
@@ -1395,7 +1445,7 @@ fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
         let reactions: Vec<&str> = rec
             .events
             .iter()
-            .filter(|e| !e.injected && after.contains(&e.tick))
+            .filter(|e| !e.injected && reacting.contains(&e.tick))
             .map(|e| e.text.as_str())
             .collect();
         out.push(json!({
@@ -1532,7 +1582,15 @@ fn finish(
         );
     }
     let exits_ok = exits.iter().all(|(_, c)| *c == Some(0));
-    let deadlines_ok = torque_misses <= s.spec.deadlines.miss_budget;
+    let overruns = summary.json["deadlines"]["plant_wakeup_lateness"]["misses"]
+        .as_u64()
+        .unwrap_or(0);
+    let deadlines_ok = torque_misses + overruns <= s.spec.deadlines.miss_budget;
+    // Nothing may be missing from the run log.
+    let lost: u64 = summary.json["recording"]
+        .as_object()
+        .map(|m| m.values().filter_map(|v| v["lost"].as_u64()).sum())
+        .unwrap_or(0);
     // Every tick of the plant is there, and the observer and controller answered from the
     // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
     // and those ticks have no estimate or torque to report yet).
@@ -1550,8 +1608,10 @@ fn finish(
         && !safe_stop
         && exits_ok
         && complete
+        && lost == 0
         && !rec.stopped_by_user;
     summary.json["passed"] = json!(passed);
+    summary.json["deadlines_budget"]["plant_overruns"] = json!(overruns);
     report::write(out, s, &summary, &rows, &derived, &frames)
         .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
     let mut text = report::text(&summary);
@@ -1576,7 +1636,7 @@ fn finish(
         })
         .collect();
     text += &format!(
-        "torque misses {torque_misses} (budget {}; from {misses_from}), safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
+        "torque misses {torque_misses} (from {misses_from}) and plant overruns {overruns}, budget {}; safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
         s.spec.deadlines.miss_budget,
         rec.restarts,
         exits_text.join(", "),
@@ -1592,6 +1652,9 @@ fn finish(
             }
             if !deadlines_ok {
                 why.push("over the miss budget");
+            }
+            if lost > 0 {
+                why.push("samples lost in the run log");
             }
             if safe_stop {
                 why.push("ended in the safe stop");

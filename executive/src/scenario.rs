@@ -475,8 +475,9 @@ pub struct FaultSpec {
     pub duration_s: f64,
     #[serde(default)]
     pub ticks: u32,
-    #[serde(default = "default_outlier_px")]
-    pub magnitude_px: f64,
+    /// For outliers: the shift (px), 40 if not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub magnitude_px: Option<f64>,
     /// For kill and stall: plant, observer or controller.
     #[serde(default)]
     pub process: Option<String>,
@@ -511,7 +512,7 @@ impl FaultSpec {
             at_s,
             duration_s: 0.0,
             ticks: 0,
-            magnitude_px: default_outlier_px(),
+            magnitude_px: None,
             process: None,
         };
         let arg = parts.next();
@@ -551,6 +552,11 @@ impl FaultSpec {
             )));
         }
         Ok(f)
+    }
+
+    /// The outliers' shift (px).
+    pub fn magnitude(&self) -> f64 {
+        self.magnitude_px.unwrap_or_else(default_outlier_px)
     }
 
     /// The tick the fault starts at.
@@ -857,7 +863,11 @@ impl Scenario {
                 ));
             }
             non_negative(&key("duration_s"), f.duration_s)?;
-            positive(&key("magnitude_px"), f.magnitude_px)?;
+            match f.magnitude_px {
+                Some(m) if f.kind == FaultKind::Outliers => positive(&key("magnitude_px"), m)?,
+                Some(_) => return Err(err(key("magnitude_px"), "only for outliers")),
+                None => {}
+            }
             match f.kind {
                 FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {
                     Some("plant" | "observer" | "controller") => {}

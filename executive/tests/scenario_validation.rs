@@ -512,5 +512,11 @@ fn faults_from_the_command_line_and_the_file() {
     let mut f = FaultSpec::parse("nan-frame@2").unwrap();
     f.duration_s = 1.0;
     assert_eq!(with(f).unwrap_err().key, "faults[0].duration_s");
+    let mut f = FaultSpec::parse("kill@2:plant").unwrap();
+    f.magnitude_px = Some(10.0);
+    assert_eq!(with(f).unwrap_err().key, "faults[0].magnitude_px");
+    let mut f = FaultSpec::parse("outliers@2:0.1").unwrap();
+    f.magnitude_px = Some(-1.0);
+    assert_eq!(with(f).unwrap_err().key, "faults[0].magnitude_px");
     assert!(with(FaultSpec::parse("stall@2:observer:0.5").unwrap()).is_ok());
 }

@@ -52,7 +52,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         Mode::Realtime => u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
         Mode::Lockstep => 0,
     };
-    let mut lateness = Path::new("plant_wakeup_lateness", None);
+    // A wake-up later than one period is an overrun: the robot's interface was not served.
+    let mut lateness = Path::new("plant_wakeup_lateness", enforce(period_ns));
     let mut compute = Path::new("plant_step", None);
     // Capture times of recent ticks, for frames published after the camera's latency.
     let ring = s.latency_ticks() as usize
@@ -97,6 +98,8 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
     let mut consecutive = 0u64;
     let mut safe_stop = false;
     let mut missed_last = false;
+    // The torque that answered the last tick was not finite and was refused.
+    let mut rejected_last = false;
     let mut safe_stops = 0u64;
     let mut resumes = 0u64;
     // A STOP before the end: the tick from which the robot is held in the safe stop, and the
@@ -150,6 +153,9 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         }
         if missed_last {
             fl |= flags::TORQUE_MISSED;
+        }
+        if rejected_last {
+            fl |= flags::TORQUE_REJECTED;
         }
         if last {
             fl |= flags::FINAL;
@@ -240,6 +246,7 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
             }
         }
         missed_last = answer.is_none() && stopping.is_none();
+        rejected_last = answer.is_some_and(|t| !t.tau.iter().all(|x| x.is_finite()));
         match answer {
             None if stopping.is_some() => {}
             Some(t) => {

@@ -72,7 +72,7 @@ impl PlantNode {
                     FaultKind::Outliers => Some(CameraFault::Outliers {
                         from: f.tick(h),
                         to: f.end_tick(h),
-                        px: f.magnitude_px,
+                        px: f.magnitude(),
                     }),
                     _ => None,
                 })

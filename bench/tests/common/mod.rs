@@ -57,3 +57,29 @@ pub fn log_matches_report(log: &serde_json::Value, report: &serde_json::Value, t
     }
     assert!(topics >= 6, "{tag}: {topics} topics recorded");
 }
+
+/// Realtime runs of one test binary take turns: on two shared cores, several at once starve
+/// each other and measure the crowd, not the loop.
+#[allow(dead_code)]
+pub fn one_realtime_run_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A copy of a shipped scenario (in `dir`) that tolerates 500 consecutive torque misses and
+/// 5000 in all: on this shared VM one vCPU can stall for 20 ms and more, and with the shipped
+/// `safe_stop_after = 20` that ends a run in the safe stop — correct behaviour, with tests of
+/// its own, but not what a test of something else is about. Every miss is still counted.
+#[allow(dead_code)]
+pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
+    let text = std::fs::read_to_string(src).unwrap();
+    let text = text
+        .replace("safe_stop_after = 20 ", "safe_stop_after = 500 ")
+        .replace("miss_budget = 100 ", "miss_budget = 5000 ");
+    assert!(text.contains("safe_stop_after = 500"), "{name}");
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(format!("{name}-tolerant.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
