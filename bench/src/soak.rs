@@ -59,10 +59,20 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let plant_cpu = ncpu.saturating_sub(1);
     let faults = plan(o.duration_s, o.every_s);
+    // A restart for every kill of the plan: the soak is about the reactions over the whole
+    // run (the bound on restarts has its own test).
+    let kills = faults.iter().filter(|f| f.starts_with("kill@")).count() as u32;
+    let s = executive::scenario::Scenario::load(o.scenario)
+        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let mut spec = s.spec.clone();
+    spec.supervision.max_restarts = spec.supervision.max_restarts.max(kills);
+    let s = executive::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let scenario = out.join("soak-scenario.toml");
+    std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
     let run_dir = out.join("soak_run");
     let mut cmd = Command::new(&exe);
     cmd.arg("run")
-        .arg(o.scenario)
+        .arg(&scenario)
         .args(["--mode", "realtime", "--quiet", "--on-failure", "restart"])
         .args(["--duration", &o.duration_s.to_string()])
         .args(["--priority", &o.priority.to_string()])
@@ -126,7 +136,7 @@ fn us(v: &Value) -> String {
 
 fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
     let mut t = format!(
-        "Soak: `{}`, {} s realtime, a fault every {} s, `--on-failure restart`, run log on.\n\n",
+        "Soak: `{}`, {} s realtime, a fault every {} s, `--on-failure restart` with a restart for every kill, run log on.\n\n",
         r["scenario"].as_str().unwrap_or("?"),
         o.duration_s,
         o.every_s

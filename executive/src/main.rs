@@ -1400,6 +1400,15 @@ fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
             .find(|&k| k > t)
             .unwrap_or(u64::MAX);
         let reacting = t..(t + w).min(next);
+        if t > rec.tick() {
+            out.push(json!({
+                "fault": ev.text,
+                "tick": t,
+                "t_s": t as f64 * s.period_s,
+                "reactions": [format!("not reached: the run ended at tick {}", rec.tick())],
+            }));
+            continue;
+        }
         let before = t.saturating_sub(w)..t;
         let after = t..t + w;
         // JointState k flags the torque of tick k − 1 as missed.
