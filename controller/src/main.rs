@@ -224,7 +224,6 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         "realtime": { "fifo": rt.fifo, "pinned": rt.pinned, "memory_locked": rt.memory_locked, "warnings": rt.warnings },
         "last_tick": last_tick,
         "hold_ticks": holds,
-        "torques_published": tau_pub.sent,
         // node_status counts the DONE status that follows the summary.
         "published": {
             "torque_command": tau_pub.sent,

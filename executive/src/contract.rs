@@ -274,6 +274,13 @@ pub mod services {
     pub const GROUND_TRUTH: &str = "vfx/ground_truth";
     pub const RUN_CONTROL: &str = "vfx/run_control";
     pub const NODE_STATUS: &str = "vfx/node_status";
+
+    /// The topics that keep their newest sample (iceoryx2 history) for a process that joins a
+    /// run under way (a restart): it receives the current joint state and estimate at once,
+    /// and the last run command, so that it stops if a STOP came before it.
+    pub fn keeps_newest(name: &str) -> bool {
+        matches!(name, JOINT_STATE | POSE_ESTIMATE | RUN_CONTROL)
+    }
 }
 
 /// A sample that carries its publisher's sample number (`ipc::Publisher` stamps it).

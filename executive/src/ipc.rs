@@ -185,14 +185,7 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     } else {
         MAX_PUBLISHERS
     };
-    // The joint state and the estimate keep their newest sample: a process that joins a run
-    // under way (a restart) receives the current one on connecting.
-    // So does the control topic: a process that joins after a STOP stops.
-    let history = usize::from(
-        name == crate::contract::services::JOINT_STATE
-            || name == crate::contract::services::POSE_ESTIMATE
-            || name == crate::contract::services::RUN_CONTROL,
-    );
+    let history = usize::from(crate::contract::services::keeps_newest(name));
     let data = node
         .service_builder(&sn)
         .publish_subscribe::<T>()

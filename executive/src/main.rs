@@ -2,7 +2,7 @@
 //! separate processes on the run's own iceoryx2 identity, supervises them, records every
 //! topic, stops them in order and writes the run report.
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use executive::clock::{self, Strategy};
 use executive::contract::{
     self, CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
@@ -42,44 +42,7 @@ enum Cmd {
         run_id: String,
     },
     /// Launch, supervise and report a run.
-    Run {
-        scenario: PathBuf,
-        #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-        mode: Mode,
-        /// Override the scenario's duration (s).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Output folder (default: runs/<scenario>-<mode>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// How the processes wait for inputs: event, spin or hybrid.
-        #[arg(long, default_value = "event", value_parser = Strategy::parse)]
-        strategy: Strategy,
-        /// SCHED_FIFO priority of the plant (observer and controller get one and two less);
-        /// 0 keeps SCHED_OTHER. Realtime mode only.
-        #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
-        priority: u8,
-        /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (realtime default): the
-        /// plant alone on the last CPU, the others on CPU 0; `none`: no pinning.
-        #[arg(long, default_value = "auto")]
-        cpus: String,
-        /// The run's iceoryx2 identity (default: a fresh one).
-        #[arg(long)]
-        run_id: Option<String>,
-        /// Do not print the progress line.
-        #[arg(long)]
-        quiet: bool,
-        /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
-        /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3.
-        /// Repeatable; added to the scenario's [[faults]].
-        #[arg(long = "fault", value_parser = executive::scenario::FaultSpec::parse)]
-        faults: Vec<executive::scenario::FaultSpec>,
-        /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
-        /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
-        /// at most supervision.max_restarts times).
-        #[arg(long, value_parser = parse_on_failure)]
-        on_failure: Option<OnFailure>,
-    },
+    Run(RunOpts),
 }
 
 fn main() -> ExitCode {
@@ -105,33 +68,8 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Run {
-            scenario,
-            mode,
-            duration,
-            out,
-            strategy,
-            priority,
-            cpus,
-            run_id,
-            quiet,
-            faults,
-            on_failure,
-        } => {
+        Cmd::Run(opts) => {
             rt::install_signal_handlers();
-            let opts = RunOpts {
-                scenario,
-                mode,
-                duration,
-                out,
-                strategy,
-                priority,
-                cpus,
-                run_id,
-                quiet,
-                faults,
-                on_failure,
-            };
             match run(&opts) {
                 Ok(true) => ExitCode::SUCCESS,
                 Ok(false) => ExitCode::from(1),
@@ -275,17 +213,43 @@ fn describe(s: &Scenario) -> String {
     t
 }
 
+#[derive(Args)]
 struct RunOpts {
     scenario: PathBuf,
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     mode: Mode,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
     duration: Option<f64>,
+    /// Output folder (default: runs/<scenario>-<mode>).
+    #[arg(long)]
     out: Option<PathBuf>,
+    /// How the processes wait for inputs: event, spin or hybrid.
+    #[arg(long, default_value = "event", value_parser = Strategy::parse)]
     strategy: Strategy,
+    /// SCHED_FIFO priority of the plant (observer and controller get one and two less);
+    /// 0 keeps SCHED_OTHER. Realtime mode only.
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
     priority: u8,
+    /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (realtime default): the
+    /// plant alone on the last CPU, the others on CPU 0; `none`: no pinning.
+    #[arg(long, default_value = "auto")]
     cpus: String,
+    /// The run's iceoryx2 identity (default: a fresh one).
+    #[arg(long)]
     run_id: Option<String>,
+    /// Do not print the progress line.
+    #[arg(long)]
     quiet: bool,
+    /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
+    /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3.
+    /// Repeatable; added to the scenario's [[faults]].
+    #[arg(long = "fault", value_parser = executive::scenario::FaultSpec::parse)]
     faults: Vec<executive::scenario::FaultSpec>,
+    /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
+    /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
+    /// at most supervision.max_restarts times).
+    #[arg(long, value_parser = parse_on_failure)]
     on_failure: Option<OnFailure>,
 }
 
@@ -366,6 +330,11 @@ impl Children {
 
     fn pid(&self, i: usize) -> u32 {
         self.procs[i].child.id()
+    }
+
+    /// Restarts so far, all processes together.
+    fn restarts(&self) -> u32 {
+        self.procs.iter().map(|p| p.history.len() as u32).sum()
     }
 
     /// Puts a new incarnation of process `i` in place of the one that exited.
@@ -772,7 +741,6 @@ struct Recording {
     gt: Vec<GroundTruth>,
     events: Vec<Event>,
     stopped_by_user: bool,
-    restarts: u32,
     /// Wall-clock time from tick 0 to the final state (or the last state recorded).
     wall_s: f64,
 }
@@ -1164,10 +1132,11 @@ fn supervise(
                     Some("restart policy `stop`".to_string())
                 } else if name == "plant" {
                     Some("the plant is never restarted (the robot's state died with it)".into())
-                } else if rec.restarts >= sv.max_restarts {
+                } else if ch.restarts() >= sv.max_restarts {
                     Some(format!(
                         "no restart left ({} of {} used)",
-                        rec.restarts, sv.max_restarts
+                        ch.restarts(),
+                        sv.max_restarts
                     ))
                 } else {
                     None
@@ -1175,14 +1144,14 @@ fn supervise(
                 match why_not {
                     None => match launch.spawn(i, true) {
                         Ok(child) => {
-                            rec.restarts += 1;
                             ch.replace(i, child);
                             rejoining[i] = Some(now);
                             last_beat[i] = now;
                             silent[i] = false;
                             rec.note(format!(
                                 "restart policy: {name} started again (restart {} of {})",
-                                rec.restarts, sv.max_restarts
+                                ch.restarts(),
+                                sv.max_restarts
                             ));
                         }
                         Err(e) => {
@@ -1570,7 +1539,8 @@ fn finish(
     summary.json["recording"] = recording;
     summary.json["fault_windows"] = fault_windows(s, &rec);
     summary.json["safe_stop_entered"] = json!(safe_stop_entered);
-    summary.json["restarts"] = json!(rec.restarts);
+    let restarts = ch.restarts();
+    summary.json["restarts"] = json!(restarts);
     summary.json["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
     summary.json["nodes"] = Value::Object(nodes);
     summary.json["strategy"] = json!(o.strategy.to_string());
@@ -1585,7 +1555,7 @@ fn finish(
         "counted_from": misses_from,
         "miss_budget": s.spec.deadlines.miss_budget,
     });
-    if rec.restarts > 0 {
+    if restarts > 0 {
         summary.json["deadlines_note"] = json!(
             "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
         );
@@ -1647,7 +1617,7 @@ fn finish(
     text += &format!(
         "torque misses {torque_misses} (from {misses_from}) and plant overruns {overruns}, budget {}; safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
         s.spec.deadlines.miss_budget,
-        rec.restarts,
+        restarts,
         exits_text.join(", "),
         if passed {
             String::new()

@@ -47,6 +47,10 @@ pub trait Logged: Copy {
 }
 
 macro_rules! logged {
+    // One publisher at a time, numbering its samples in `sample`.
+    ($t:ty, $service:expr, $schema:literal, { $($field:ident : $ty:literal),* $(,)? }) => {
+        logged!($t, $service, $schema, { $($field: $ty),* }, |_x: &$t| 0, |x: &$t| x.sample);
+    };
     ($t:ty, $service:expr, $schema:literal, { $($field:ident : $ty:literal),* $(,)? },
      $source:expr, $number:expr) => {
         impl Logged for $t {
@@ -80,31 +84,31 @@ logged!(JointState, services::JOINT_STATE, "vfx_msgs/msg/JointState", {
     seq: "uint64", publish_ns: "uint64", t_ns: "uint64",
     q: "float64[6]", qd: "float64[6]", applied: "float64[6]",
     flags: "uint32", _reserved: "uint32", sample: "uint64",
-}, |_x: &JointState| 0, |x: &JointState| x.sample);
+});
 logged!(CameraFrame, services::CAMERA_FRAME, "vfx_msgs/msg/CameraFrame", {
     seq: "uint64", publish_ns: "uint64", capture_tick: "uint64", capture_ns: "uint64",
     n: "uint32", _reserved: "uint32", visibility: "uint8[16]", features: "float64[32]",
     sample: "uint64",
-}, |_x: &CameraFrame| 0, |x: &CameraFrame| x.sample);
+});
 logged!(PoseEstimate, services::POSE_ESTIMATE, "vfx_msgs/msg/PoseEstimate", {
     seq: "uint64", publish_ns: "uint64", p: "float64[3]", r: "float64[9]", u_e: "float64[6]",
     frame_seq: "int64", frame_capture_ns: "uint64", frames_accepted: "uint64",
     frames_rejected: "uint64", sample: "uint64",
-}, |_x: &PoseEstimate| 0, |x: &PoseEstimate| x.sample);
+});
 logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
     seq: "uint64", publish_ns: "uint64", tau: "float64[6]", mode: "uint32", _reserved: "uint32",
     sample: "uint64",
-}, |_x: &TorqueCommand| 0, |x: &TorqueCommand| x.sample);
+});
 logged!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "vfx_msgs/msg/ControllerTelemetry", {
     seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[6]",
     qd_r: "float64[6]", qdd_r: "float64[6]", u_s: "float64[72]", jacobian_condition: "float64",
     latency_ns: "uint64", compute_ns: "uint64", mode: "uint32", saturated: "uint32",
     sample: "uint64",
-}, |_x: &ControllerTelemetry| 0, |x: &ControllerTelemetry| x.sample);
+});
 logged!(GroundTruth, services::GROUND_TRUTH, "vfx_msgs/msg/GroundTruth", {
     seq: "uint64", publish_ns: "uint64", p_co: "float64[3]", r_co: "float64[9]",
     p_wc: "float64[3]", r_wc: "float64[9]", sample: "uint64",
-}, |_x: &GroundTruth| 0, |x: &GroundTruth| x.sample);
+});
 logged!(RunControl, services::RUN_CONTROL, "vfx_msgs/msg/RunControl", {
     seq: "uint64", publish_ns: "uint64", command: "uint32", _reserved: "uint32", start_ns: "uint64",
 }, |_x: &RunControl| 0, |x: &RunControl| x.seq.saturating_sub(1));

@@ -188,7 +188,6 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         "last_tick": last_tick,
         "frames_accepted": obs.observer.frames_accepted,
         "frames_rejected": obs.observer.frames_rejected,
-        "estimates_published": est_pub.sent,
         // node_status counts the DONE status that follows the summary.
         "published": { "pose_estimate": est_pub.sent, "node_status": control.status_sent() + 1 },
     });

@@ -345,8 +345,6 @@ fn run(args: &NodeArgs) -> Result<ExitCode, String> {
         "frames_captured": plant.camera.frames_captured,
         "frames_dropped": plant.camera.frames_dropped,
         "frames_lost_to_faults": plant.camera.frames_lost_to_faults,
-        "frames_published": frame_pub.sent,
-        "states_published": js_pub.sent,
         // Per topic; node_status counts the DONE status that follows the summary.
         "published": {
             "joint_state": js_pub.sent,
