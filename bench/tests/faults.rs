@@ -592,31 +592,71 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
     assert!(checked > 5, "{checked} segments of the run found");
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc_geteuid() } == 0 {
-        // A controller started as `nobody` with the run's id cannot even create its node.
-        let out = Command::new("runuser")
+        // The run's segments cannot even be opened by another user.
+        let ours = std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .find(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .expect("a segment of the run");
+        let read = Command::new("runuser")
+            .args(["-u", "nobody", "--", "head", "-c", "1"])
+            .arg(ours.path())
+            .output()
+            .expect("runuser exists");
+        assert!(!read.status.success(), "nobody read {:?}", ours.path());
+        assert!(
+            String::from_utf8_lossy(&read.stderr).contains("Permission denied"),
+            "{}",
+            String::from_utf8_lossy(&read.stderr)
+        );
+        // A controller started as `nobody` with the run's id lands in nobody's own iceoryx2
+        // namespace (its prefix and root carry its uid): it never reaches the run. It waits
+        // there for a START that no executive of its own sends, until it is stopped.
+        let mut theirs = Command::new("runuser")
             .args(["-u", "nobody", "--"])
             .arg(bin("controller"))
             .arg("--scenario")
             .arg(&scenario)
-            .args(["--run-id", &run_id, "--mode", "realtime"])
+            .args([
+                "--run-id",
+                &run_id,
+                "--mode",
+                "realtime",
+                "--run-dir",
+                "/tmp",
+            ])
             .current_dir("/tmp")
-            .output()
+            .stderr(std::process::Stdio::piped())
+            .spawn()
             .expect("runuser exists");
-        assert_eq!(
-            out.status.code(),
-            Some(2),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let theirs_prefix = format!("vfx65534_{run_id}_");
+        let t0 = std::time::Instant::now();
+        let mut seen = false;
+        while !seen && t0.elapsed().as_secs() < 20 && theirs.try_wait().unwrap().is_none() {
+            seen = std::fs::read_dir("/dev/shm")
+                .unwrap()
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(&theirs_prefix));
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert!(seen, "nobody's controller made no node of its own");
+        let _ = Command::new("pkill")
+            .args(["-TERM", "-u", "nobody", "-f", &format!("run-id {run_id}")])
+            .status();
+        let out = theirs.wait_with_output().unwrap();
+        let _ = Command::new("runuser")
+            .args(["-u", "nobody", "--"])
+            .arg(bin("executive"))
+            .args(["clean", "--run-id", &run_id])
+            .current_dir("/tmp")
+            .output();
         assert!(
-            String::from_utf8_lossy(&out.stderr).contains("creating the node"),
+            !String::from_utf8_lossy(&out.stderr).contains("panicked"),
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
     } else {
-        eprintln!(
-            "not root: the other-user half of this test needs runuser; the modes were checked"
-        );
+        panic!("not root: the other-user half of this test needs runuser (CI runs as root)");
     }
     exec.wait().unwrap();
     let report: serde_json::Value =

@@ -17,6 +17,7 @@ import ctypes
 import math
 import os
 import sys
+import stat
 import time
 
 import iceoryx2 as iox2
@@ -28,10 +29,25 @@ KD = [150.0, 250.0, 100.0, 8.0, 8.0, 5.0]  # N m s/rad
 KI = [4000.0, 8000.0, 4000.0, 200.0, 200.0, 100.0]  # N m/(rad s)
 
 
+def base_dir() -> str:
+    """Where this user's runs keep their iceoryx2 root (the executive's RunId::base_dir):
+    $XDG_RUNTIME_DIR/vfx when that directory is a real directory of ours that nobody else may
+    write and the path is at most 24 bytes, otherwise /tmp/vfx_<euid>."""
+    xdg = os.environ.get("XDG_RUNTIME_DIR", "")
+    if xdg.startswith("/") and len(os.path.join(xdg, "vfx")) <= 24:
+        try:
+            st = os.lstat(xdg)
+            if stat.S_ISDIR(st.st_mode) and st.st_uid == os.geteuid() and st.st_mode & 0o022 == 0:
+                return os.path.join(xdg, "vfx")
+        except OSError:
+            pass
+    return f"/tmp/vfx_{os.geteuid()}"
+
+
 def config(run_id: str) -> "iox2.config.Config":
     c = iox2.config.default()
-    c.global_cfg.prefix = iox2.FileName.new(f"vfx_{run_id}_")
-    c.global_cfg.root_path = iox2.Path.new(f"/tmp/vfx_iox2_{os.geteuid()}/{run_id}/")
+    c.global_cfg.prefix = iox2.FileName.new(f"vfx{os.geteuid()}_{run_id}_")
+    c.global_cfg.root_path = iox2.Path.new(f"{base_dir()}/{run_id}/")
     return c
 
 

@@ -2,6 +2,7 @@
 //! publish–subscribe service with an event service of the same name for wake-ups.
 
 use crate::clock::{self, Strategy};
+use crate::owned;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -57,72 +58,212 @@ impl RunId {
         &self.0
     }
 
-    /// The prefix of every shared-memory and socket file of the run.
+    /// The prefix of every shared-memory and socket file of the run: `vfx<euid>_<id>_`.
+    /// `/dev/shm` is one flat directory for all users, so the user is part of the name: a
+    /// run of another user with the same id neither sees nor blocks this one.
     pub fn prefix(&self) -> String {
-        format!("vfx_{}_", self.0)
+        format!("vfx{}_{}_", owned::euid(), self.0)
     }
 
-    /// The directory under which iceoryx2 keeps the run's static files: per Unix user, so
-    /// one user's runs never block another's.
+    /// The directory under which every run of this user keeps its iceoryx2 root and its
+    /// locks: `$XDG_RUNTIME_DIR/vfx` when that is set, ours, writable by nobody else and no
+    /// than 24 bytes (iceoryx2's socket paths under it must fit the 108 bytes of a Unix
+    /// socket address); otherwise `/tmp/vfx_<euid>`. Not created here.
+    pub fn base_dir() -> std::path::PathBuf {
+        let tmp = format!("/tmp/vfx_{}", owned::euid());
+        if let Some(xdg) = std::env::var_os("XDG_RUNTIME_DIR") {
+            let xdg = std::path::PathBuf::from(xdg);
+            let base = xdg.join("vfx");
+            if xdg.is_absolute() && base.as_os_str().len() <= 24 && owned::check_dir(&xdg).is_ok() {
+                return base;
+            }
+        }
+        std::path::PathBuf::from(tmp)
+    }
+
+    /// The run's iceoryx2 root: `<base>/<id>/`.
+    pub fn root_dir(&self) -> std::path::PathBuf {
+        Self::base_dir().join(&self.0)
+    }
+
     pub fn root_path(&self) -> String {
-        // SAFETY: geteuid has no preconditions.
-        let uid = unsafe { libc::geteuid() };
-        format!("/tmp/vfx_iox2_{uid}/{}/", self.0)
+        format!("{}/", self.root_dir().display())
+    }
+
+    /// Creates the base and the run's root owner-only (0700), or checks the ones there: a
+    /// symlink, a directory of another user or one others may write is refused.
+    pub fn prepare(&self) -> Result<std::path::PathBuf, owned::OwnedError> {
+        owned::owner_only_dir(&Self::base_dir())?;
+        let root = self.root_dir();
+        owned::owner_only_dir(&root)?;
+        Ok(root)
+    }
+
+    /// The run's lock, held by its executive for the whole run: `<base>/<id>.lock`.
+    pub fn lock_path(&self) -> std::path::PathBuf {
+        Self::base_dir().join(format!("{}.lock", self.0))
+    }
+
+    /// Held shared by every node process of the run while it lives: `<base>/<id>.nodes.lock`.
+    pub fn nodes_lock_path(&self) -> std::path::PathBuf {
+        Self::base_dir().join(format!("{}.nodes.lock", self.0))
+    }
+
+    /// Takes the run's own lock (see [`RunId::lock_path`]); `Ok(None)` while another
+    /// executive holds it.
+    pub fn lock(&self) -> Result<Option<owned::Lock>, owned::OwnedError> {
+        owned::owner_only_dir(&Self::base_dir())?;
+        owned::Lock::try_take(&self.lock_path(), true)
+    }
+
+    /// Whether a node process (plant, observer, controller, started by an executive or by
+    /// hand) of the run lives: they hold the nodes lock shared while they run.
+    pub fn nodes_live(&self) -> Result<bool, owned::OwnedError> {
+        owned::owner_only_dir(&Self::base_dir())?;
+        Ok(owned::Lock::try_take(&self.nodes_lock_path(), true)?.is_none())
+    }
+
+    /// A node process's share of the nodes lock, for as long as it lives.
+    pub fn node_lock(&self) -> Result<owned::Lock, owned::OwnedError> {
+        owned::owner_only_dir(&Self::base_dir())?;
+        owned::Lock::try_take(&self.nodes_lock_path(), false)?.ok_or_else(|| {
+            owned::OwnedError::Io {
+                path: self.nodes_lock_path(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::WouldBlock,
+                    "the run is being cleaned up (executive clean holds its lock)",
+                ),
+            }
+        })
+    }
+
+    /// The longest socket path iceoryx2 makes for the run: the root, the prefix, a decimal
+    /// unique id (up to 33 digits in practice) and `.event`, with the terminating NUL.
+    pub fn longest_socket_path(&self) -> usize {
+        self.root_path().len() + self.prefix().len() + 33 + ".event".len() + 1
     }
 
     pub fn config(&self) -> Result<Config, IpcError> {
+        let longest = self.longest_socket_path();
+        if longest > UNIX_SOCKET_PATH_MAX {
+            return Err(IpcError(format!(
+                "run id `{}` is {} characters too long for this user's iceoryx2 root {} \
+                 (its socket paths would reach {longest} of {UNIX_SOCKET_PATH_MAX} bytes)",
+                self.0,
+                (longest - UNIX_SOCKET_PATH_MAX).div_ceil(2),
+                self.root_path()
+            )));
+        }
+        check_shm_space()?;
+        let root = self
+            .prepare()
+            .map_err(|err| IpcError(format!("the run's root directory: {err}")))?;
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix().as_bytes()).map_err(e("prefix"))?;
-        c.global
-            .set_root_path(&Path::new(self.root_path().as_bytes()).map_err(e("root path"))?);
+        c.global.set_root_path(
+            &Path::new(format!("{}/", root.display()).as_bytes()).map_err(e("root path"))?,
+        );
         Ok(c)
     }
 
-    /// Every file the run left behind: in its root path and in /dev/shm with its prefix.
+    /// Every file the run left behind that is ours: in `/dev/shm` the regular files with the
+    /// run's prefix owned by this user (another user's file there, or a symlink, is not the
+    /// run's), and everything under the run's root (never followed through a symlink, and
+    /// only when the base and the root are directories of ours that nobody else can write).
     pub fn leftover_files(&self) -> Vec<std::path::PathBuf> {
         let mut out = Vec::new();
         let prefix = self.prefix();
-        for dir in ["/dev/shm", "/tmp"] {
-            if let Ok(rd) = std::fs::read_dir(dir) {
-                for entry in rd.flatten() {
-                    if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                        out.push(entry.path());
-                    }
+        if let Ok(rd) = std::fs::read_dir(SHM_DIR) {
+            for entry in rd.flatten() {
+                if entry.file_name().to_string_lossy().starts_with(&prefix) && own_file(&entry) {
+                    out.push(entry.path());
                 }
             }
         }
-        let root = std::path::PathBuf::from(self.root_path());
-        walk(&root, &mut out);
+        if self.root_is_ours() {
+            walk(&self.root_dir(), &mut out);
+        }
         out
     }
 
-    /// Makes every file of the run owner-only (iceoryx2 creates its global management
-    /// segment world-writable; everything else it already makes 0600).
+    fn root_is_ours(&self) -> bool {
+        owned::check_dir(&Self::base_dir()).is_ok() && owned::check_dir(&self.root_dir()).is_ok()
+    }
+
+    /// Makes the run's iceoryx2 files owner-only where iceoryx2 does not: it gives its
+    /// node-counter segment in `/dev/shm` global access on purpose (an explicit fchmod the
+    /// umask cannot reach). Opened without following a symlink, checked and changed through
+    /// the descriptor.
     pub fn restrict_files(&self) {
-        use std::os::unix::fs::PermissionsExt;
-        for p in self.leftover_files() {
-            if let Ok(meta) = std::fs::metadata(&p) {
-                if meta.is_file() && meta.permissions().mode() & 0o077 != 0 {
-                    let _ = std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600));
+        use std::os::unix::fs::MetadataExt;
+        let prefix = self.prefix();
+        if let Ok(rd) = std::fs::read_dir(SHM_DIR) {
+            for entry in rd.flatten() {
+                let open = entry
+                    .metadata()
+                    .is_ok_and(|m| m.mode() & 0o077 != 0 && m.uid() == owned::euid());
+                if open
+                    && entry.file_name().to_string_lossy().starts_with(&prefix)
+                    && own_file(&entry)
+                {
+                    let _ = owned::restrict_file(&entry.path());
                 }
             }
         }
     }
 
-    /// Removes what [`RunId::leftover_files`] finds.
+    /// Removes what [`RunId::leftover_files`] finds, and the run's root. A symlink is removed
+    /// itself, never what it points to.
     pub fn remove_files(&self) {
         for p in self.leftover_files() {
             let _ = std::fs::remove_file(&p);
         }
-        let _ = std::fs::remove_dir_all(self.root_path());
+        if self.root_is_ours() {
+            // remove_dir_all does not follow symlinks; the root itself was checked above.
+            let _ = std::fs::remove_dir_all(self.root_dir());
+        }
     }
 }
 
+/// What a run's iceoryx2 segments take in `/dev/shm`, with room to spare: the executive and
+/// the three processes of `puma-eye-in-hand` hold about 21 MB (measured, 2026-12-16: 2048
+/// samples of recorder buffer per topic dominate); a restarted process adds its own.
+pub const SHM_BYTES_NEEDED: u64 = 32 << 20;
+
+/// Refuses to create anything in a `/dev/shm` that cannot hold a run: a segment past the
+/// end of a full tmpfs is a SIGBUS at its first touch, not an error.
+pub fn check_shm_space() -> Result<(), IpcError> {
+    let free = owned::free_bytes(std::path::Path::new(SHM_DIR))
+        .map_err(|err| IpcError(format!("cannot read how full {SHM_DIR} is: {err}")))?;
+    if free < SHM_BYTES_NEEDED {
+        return Err(IpcError(format!(
+            "{SHM_DIR} has {free} bytes free; a run needs about {SHM_BYTES_NEEDED} for its \
+             shared-memory segments (free some, or enlarge the tmpfs)"
+        )));
+    }
+    Ok(())
+}
+
+/// `sizeof(sockaddr_un.sun_path)` on Linux.
+const UNIX_SOCKET_PATH_MAX: usize = 108;
+
+/// Where iceoryx2 keeps its shared memory on Linux.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// A regular file (not a symlink, not a directory) of this user.
+fn own_file(entry: &std::fs::DirEntry) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    entry.file_type().is_ok_and(|t| t.is_file())
+        && std::fs::symlink_metadata(entry.path()).is_ok_and(|m| m.uid() == owned::euid())
+}
+
+/// Everything below `dir`, directories descended by their entry type (a symlink to a
+/// directory is listed as the link, not entered).
 fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
     if let Ok(rd) = std::fs::read_dir(dir) {
         for entry in rd.flatten() {
             let p = entry.path();
-            if p.is_dir() {
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
                 walk(&p, out);
             } else {
                 out.push(p);
@@ -134,12 +275,15 @@ fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
 /// A node of the run, with termination signals left to the process.
 pub fn node(run: &RunId, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let cfg = run.config()?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&NodeName::new(name).map_err(e("node name"))?)
         .config(&cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(e("creating the node"))
+        .map_err(e("creating the node"))?;
+    // The first node of a run creates iceoryx2's node-counter segment with global access.
+    run.restrict_files();
+    Ok(node)
 }
 
 /// Service sizing: subscribers of control topics keep one or two samples (latest value);

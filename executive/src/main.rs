@@ -47,6 +47,8 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The run folder, the run log and iceoryx2's files are owner-only from the start.
+    executive::owned::owner_only_umask();
     match cli.command {
         Cmd::Check { scenario } => match Scenario::load(&scenario) {
             Ok(s) => {
@@ -73,9 +75,13 @@ fn main() -> ExitCode {
             match run(&opts) {
                 Ok(true) => ExitCode::SUCCESS,
                 Ok(false) => ExitCode::from(1),
-                Err(e) => {
+                Err(RunError::Failed(e)) => {
                     eprintln!("executive run: {e}");
                     ExitCode::from(2)
+                }
+                Err(RunError::Write(e)) => {
+                    eprintln!("executive run: output write failed: {e}");
+                    ExitCode::from(74)
                 }
             }
         }
@@ -89,54 +95,86 @@ fn say(text: &str) {
 
 fn clean(id: &str) -> Result<usize, String> {
     let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
-    if let Some(pid) = live_process(id)? {
-        return Err(format!("process {pid} of run {id} is still running"));
-    }
+    let locks = RunLocks::take(&run).map_err(|e| match e {
+        LockError::Live(why) => format!("run {id} is live: {why}"),
+        LockError::Refused(why) => why,
+    })?;
+    let n = remove_leftovers(&run);
+    locks.release();
+    Ok(n)
+}
+
+/// Removes what a dead run left; the caller holds the run's locks.
+fn remove_leftovers(run: &RunId) -> usize {
     let found = run.leftover_files().len();
     if found > 0 {
         // Let iceoryx2 release what dead nodes held, then remove the rest.
-        if let Ok(node) = rt::node(&run, "cleaner") {
+        if let Ok(node) = rt::node(run, "cleaner") {
             let _ = node.try_cleanup_dead_nodes();
         }
     }
     run.remove_files();
-    Ok(found)
+    found
 }
 
-/// A live process of ours (plant, observer, controller, executive) given this run id, other
-/// than this one.
-fn live_process(id: &str) -> Result<Option<String>, String> {
-    let me = std::process::id().to_string();
-    for entry in std::fs::read_dir("/proc")
-        .map_err(|e| e.to_string())?
-        .flatten()
-    {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if name == me || !name.bytes().all(|b| b.is_ascii_digit()) {
-            continue;
-        }
-        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
-            let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
-            // Only our own processes count (a script that was given the id does not).
-            let prog = args.first().map(|a| {
-                Path::new(std::str::from_utf8(a).unwrap_or(""))
-                    .file_name()
-                    .map(|f| f.to_string_lossy().into_owned())
-            });
-            let ours = matches!(
-                prog.flatten().as_deref(),
-                Some("plant" | "observer" | "controller" | "executive")
-            );
-            if ours
-                && args
-                    .windows(2)
-                    .any(|w| w[0] == b"--run-id" && w[1] == id.as_bytes())
-            {
-                return Ok(Some(name));
-            }
-        }
+/// A run's liveness: its executive holds the run lock, its node processes (however they
+/// were started) the nodes lock. Whoever holds both exclusively owns the run id.
+struct RunLocks {
+    run: executive::owned::Lock,
+    nodes: Option<executive::owned::Lock>,
+}
+
+/// Why the run's locks could not be taken.
+enum LockError {
+    /// Another process holds one: the run is live.
+    Live(String),
+    /// The base directory or a lock file is not ours to use.
+    Refused(String),
+}
+
+impl RunLocks {
+    fn take(run: &RunId) -> Result<Self, LockError> {
+        let refused = |e: executive::owned::OwnedError| LockError::Refused(e.to_string());
+        let lock = run.lock().map_err(refused)?.ok_or_else(|| {
+            LockError::Live(format!(
+                "another executive holds {}",
+                run.lock_path().display()
+            ))
+        })?;
+        let nodes = executive::owned::Lock::try_take(&run.nodes_lock_path(), true)
+            .map_err(refused)?
+            .ok_or_else(|| {
+                LockError::Live(format!(
+                    "a plant, observer or controller of it is running (it holds {})",
+                    run.nodes_lock_path().display()
+                ))
+            })?;
+        Ok(Self {
+            run: lock,
+            nodes: Some(nodes),
+        })
     }
-    Ok(None)
+
+    /// Lets the run's own node processes take the nodes lock.
+    fn admit_nodes(&mut self) {
+        self.nodes = None;
+    }
+
+    /// Removes the lock files (the nodes one only if no node process holds it any more).
+    fn release(self) {
+        let nodes = self.nodes.or_else(|| {
+            executive::owned::Lock::try_take(
+                self.run.path().with_extension("nodes.lock").as_path(),
+                true,
+            )
+            .ok()
+            .flatten()
+        });
+        if let Some(n) = nodes {
+            n.remove();
+        }
+        self.run.remove();
+    }
 }
 
 fn describe(s: &Scenario) -> String {
@@ -450,7 +488,7 @@ fn sibling(name: &str) -> Result<PathBuf, String> {
     }
 }
 
-fn run(o: &RunOpts) -> Result<bool, String> {
+fn run(o: &RunOpts) -> Result<bool, RunError> {
     let mut s =
         Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
     if o.duration.is_some() || !o.faults.is_empty() || o.on_failure.is_some() {
@@ -481,22 +519,36 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         })?;
     }
     let run = match &o.run_id {
-        Some(id) => {
-            let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
-            // One run per identity: a second one on the same topics would corrupt both.
-            if let Some(pid) = live_process(id)? {
-                return Err(format!(
-                    "--run-id {id}: that run is live (process {pid}); give another id, or none"
-                ));
-            }
-            if !run.leftover_files().is_empty() {
-                let n = clean(id)?;
-                eprintln!("executive: removed {n} files a dead run {id} had left");
-            }
-            run
-        }
+        Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
         None => RunId::fresh(),
     };
+    // One run per identity: a second one on the same topics would corrupt both.
+    let mut locks = RunLocks::take(&run).map_err(|e| match e {
+        LockError::Live(why) => format!(
+            "--run-id {}: that run is live: {why}; give another id, or none",
+            run.as_str()
+        ),
+        LockError::Refused(why) => why,
+    })?;
+    if !run.leftover_files().is_empty() {
+        let n = remove_leftovers(&run);
+        eprintln!(
+            "executive: removed {n} files a dead run {} had left",
+            run.as_str()
+        );
+    }
+    let result = run_locked(o, s, &run, &mut locks);
+    locks.release();
+    result
+}
+
+fn run_locked(
+    o: &RunOpts,
+    s: Scenario,
+    run: &RunId,
+    locks: &mut RunLocks,
+) -> Result<bool, RunError> {
+    executive::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let cpus: Vec<usize> = if o.cpus == "none"
         || o.cpus.is_empty()
@@ -516,10 +568,10 @@ fn run(o: &RunOpts) -> Result<bool, String> {
             .collect::<Result<_, _>>()?
     };
     if !cpus.is_empty() && cpus.len() != 3 {
-        return Err(format!(
+        return Err(RunError::Failed(format!(
             "--cpus: give three CPUs (plant,observer,controller), got {}",
             cpus.len()
-        ));
+        )));
     }
     let out = o
         .out
@@ -584,7 +636,7 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     let mut control_pub =
         Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
 
-    run.restrict_files();
+    locks.admit_nodes();
     let launch = Launch {
         binaries,
         scenario: scenario_path.clone(),
@@ -654,10 +706,14 @@ fn run(o: &RunOpts) -> Result<bool, String> {
     run.remove_files();
     let leftovers = run.leftover_files();
     // The log is closed (summary and footer) whatever happened to the run.
-    let topics = log.finish();
-    let rec = result?;
-    let topics = topics?;
-    finish(
+    let (topics, log_error) = log.finish();
+    let mut rec = result?;
+    if rec.write_error.is_none() {
+        rec.write_error = log_error;
+    }
+    let write_error = rec.write_error.clone();
+    let last = rec.js.last().copied();
+    let reported = finish(
         o,
         &s,
         &out,
@@ -666,7 +722,43 @@ fn run(o: &RunOpts) -> Result<bool, String> {
         &leftovers,
         &topics,
         control_sent,
-    )
+    );
+    if let Some(e) = write_error {
+        let robot = match last {
+            Some(j) if j.flags & flags::SAFE_STOP != 0 => {
+                format!(
+                    "the robot ended in its safe stop at tick {} of {}",
+                    j.seq, s.ticks
+                )
+            }
+            Some(j) => format!(
+                "the robot's last state was tick {} of {}, not in its safe stop",
+                j.seq, s.ticks
+            ),
+            None => "no state of the robot was recorded".into(),
+        };
+        let report = match &reported {
+            Ok(_) => "report written".to_string(),
+            Err(r) => format!("no report ({r})"),
+        };
+        return Err(RunError::Write(format!("{e}; {robot}; {report}")));
+    }
+    Ok(reported?)
+}
+
+/// How `executive run` failed.
+#[derive(Debug)]
+enum RunError {
+    /// The run could not be set up, or broke (exit 2).
+    Failed(String),
+    /// An output file could not be written; the run was stopped for it (exit 74, EX_IOERR).
+    Write(String),
+}
+
+impl From<String> for RunError {
+    fn from(e: String) -> Self {
+        Self::Failed(e)
+    }
 }
 
 /// The run log's channels.
@@ -741,6 +833,8 @@ struct Recording {
     gt: Vec<GroundTruth>,
     events: Vec<Event>,
     stopped_by_user: bool,
+    /// The first output write that failed (the run was stopped for it).
+    write_error: Option<String>,
     /// Wall-clock time from tick 0 to the final state (or the last state recorded).
     wall_s: f64,
 }
@@ -946,6 +1040,23 @@ fn supervise(
     loop {
         drain_all(&mut p, &mut rec)?;
         let now = clock::now_ns();
+        if rec.write_error.is_none() {
+            if let Some(e) = p.log.error() {
+                // A run that cannot be recorded stops now, the robot in its safe stop.
+                let e = e.to_string();
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "executive: run log: {e}: orderly stop at tick {}",
+                    rec.tick()
+                );
+                rec.note(format!("run log write failed: {e}; orderly stop"));
+                rec.write_error = Some(format!("run log: {e}"));
+                if !stop_sent && !final_seen {
+                    p.send(command::STOP, 0)?;
+                    stop_sent = true;
+                }
+            }
+        }
         if now - last_flush > 500_000_000 {
             p.log.flush();
             // A process that joined since (a restart) gets the last command (a STOP, say)
@@ -1588,8 +1699,10 @@ fn finish(
         && exits_ok
         && complete
         && lost == 0
-        && !rec.stopped_by_user;
+        && !rec.stopped_by_user
+        && rec.write_error.is_none();
     summary.json["passed"] = json!(passed);
+    summary.json["output_error"] = json!(rec.write_error);
     summary.json["deadlines_budget"]["plant_overruns"] = json!(overruns);
     report::write(out, s, &summary, &rows, &derived, &frames)
         .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
@@ -1625,6 +1738,9 @@ fn finish(
             let mut why = vec![];
             if rec.stopped_by_user {
                 why.push("stopped by the user");
+            }
+            if rec.write_error.is_some() {
+                why.push("an output write failed");
             }
             if !summary.converged {
                 why.push("not converged");

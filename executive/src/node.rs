@@ -259,6 +259,21 @@ pub fn main(
         Err(e) => e.exit(),
     };
     install_signal_handlers();
+    // Everything this process creates (its summary, histograms, iceoryx2's files) is
+    // owner-only from the start.
+    crate::owned::owner_only_umask();
+    // While this process lives, the run is live: `executive clean` and a second executive
+    // with this id see the lock, whoever started the process.
+    let _live = match cli.args.run().and_then(|run| {
+        run.node_lock()
+            .map_err(|e| format!("run {}: {e}", run.as_str()))
+    }) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("{who}: {e}");
+            return std::process::ExitCode::from(2);
+        }
+    };
     match body(&cli.args) {
         Ok(code) => code,
         Err(e) => {

@@ -347,7 +347,7 @@ impl RunLog {
             publish_time: self.wall(x.publish_ns()),
         };
         if let Err(e) = self.writer.write_to_known_channel(&header, &self.buf) {
-            self.error.get_or_insert_with(|| e.to_string());
+            self.error.get_or_insert_with(|| describe(&e));
         }
     }
 
@@ -355,7 +355,7 @@ impl RunLog {
     /// which bounds what a SIGKILL of the executive can cost the log).
     pub fn flush(&mut self) {
         if let Err(e) = self.writer.flush() {
-            self.error.get_or_insert_with(|| e.to_string());
+            self.error.get_or_insert_with(|| describe(&e));
         }
     }
 
@@ -364,19 +364,44 @@ impl RunLog {
         self.error.as_deref()
     }
 
-    /// Writes the summary and the footer and flushes the file.
-    pub fn finish(mut self) -> Result<Vec<TopicCount>, String> {
-        self.writer
-            .finish()
-            .map_err(|e| format!("run log: finishing: {e}"))?;
-        let error = self.error.take();
-        std::io::Write::flush(&mut self.writer.into_inner())
-            .map_err(|e| format!("run log: flushing: {e}"))?;
-        match error {
-            Some(e) => Err(format!("run log: {e}")),
-            None => Ok(self.topics),
+    /// Writes the summary and the footer and flushes the file. The counts come back
+    /// whatever happened; the error is the first one of the run (a later "write after a
+    /// failed write" would only hide it).
+    pub fn finish(mut self) -> (Vec<TopicCount>, Option<String>) {
+        let finishing = self.writer.finish().err().map(|e| describe(&e));
+        let mut error = self.error.take().or(finishing);
+        let topics = std::mem::take(&mut self.topics);
+        if let Err(e) = std::io::Write::flush(&mut self.writer.into_inner()) {
+            error.get_or_insert_with(|| describe_io(&e));
         }
+        (topics, error.map(|e| format!("run log: {e}")))
     }
+}
+
+/// An MCAP error with the errno's name when the cause is the file system (`ENOSPC`, ...).
+fn describe(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => describe_io(io),
+        e => e.to_string(),
+    }
+}
+
+/// An I/O error with the errno's name, e.g. "No space left on device (ENOSPC)".
+pub fn describe_io(e: &std::io::Error) -> String {
+    let name = match e.raw_os_error() {
+        Some(libc::ENOSPC) => "ENOSPC",
+        Some(libc::EDQUOT) => "EDQUOT",
+        Some(libc::EFBIG) => "EFBIG",
+        Some(libc::EIO) => "EIO",
+        Some(libc::EROFS) => "EROFS",
+        Some(libc::EACCES) => "EACCES",
+        Some(libc::EPERM) => "EPERM",
+        Some(libc::ENOENT) => "ENOENT",
+        _ => return e.to_string(),
+    };
+    let text = e.to_string();
+    let text = text.split(" (os error").next().unwrap_or(&text);
+    format!("{text} ({name})")
 }
 
 #[cfg(test)]

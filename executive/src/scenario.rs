@@ -611,6 +611,39 @@ pub struct Scenario {
     pub period_s: f64,
 }
 
+/// Longest scenario name: it becomes a folder name (`runs/<name>-<mode>`) and a log field.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// A scenario name is an identifier, not a path: letters, digits and `._-`, 1 to
+/// [`MAX_NAME_LEN`] characters, not starting with a dot (so never `..`, `/`, a newline or a
+/// hidden folder).
+fn check_name(name: &str) -> Result<(), ScenarioError> {
+    if name.trim().is_empty() {
+        return Err(err("name", "must not be empty"));
+    }
+    if name.len() > MAX_NAME_LEN {
+        return Err(err(
+            "name",
+            format!("is {} bytes long; at most {MAX_NAME_LEN}", name.len()),
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-')))
+    {
+        return Err(err(
+            "name",
+            format!(
+                "{c:?} is not allowed: only letters, digits, `.`, `_` and `-` (the name becomes a folder name)"
+            ),
+        ));
+    }
+    if name.starts_with('.') {
+        return Err(err("name", "must not start with a dot"));
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// The scenario as TOML (what a run folder keeps, and what the processes of an
     /// `executive run` load, with the command line's overrides applied).
@@ -641,9 +674,7 @@ impl Scenario {
     }
 
     pub fn validate(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
-        if spec.name.trim().is_empty() {
-            return Err(err("name", "must not be empty"));
-        }
+        check_name(&spec.name)?;
         positive("duration_s", spec.duration_s)?;
         let p = &spec.plant;
         if !(100..=100_000).contains(&p.period_us) {

@@ -98,6 +98,41 @@ fn wrong_types_and_variants_are_errors() {
 }
 
 #[test]
+fn a_scenario_name_is_an_identifier_not_a_path() {
+    puma(
+        "name",
+        Some("\"../../escaped\""),
+        "name",
+        "'/' is not allowed",
+    );
+    puma("name", Some("\"a/b\""), "name", "'/' is not allowed");
+    puma(
+        "name",
+        Some("\"two\\nlines\""),
+        "name",
+        "'\\n' is not allowed",
+    );
+    puma("name", Some("\"café\""), "name", "is not allowed");
+    let long = format!("\"{}\"", "x".repeat(65));
+    puma("name", Some(&long), "name", "65 bytes long; at most 64");
+    puma(
+        "name",
+        Some("\".hidden\""),
+        "name",
+        "must not start with a dot",
+    );
+    let mut t = base("puma-eye-in-hand");
+    let ok = format!("v = \"{}\"", "Ab.9_-".repeat(10) + "abcd");
+    set(
+        &mut t,
+        "name",
+        Some(ok.parse::<Table>().unwrap()["v"].clone()),
+    );
+    let s = load(&t).expect("64 characters of letters, digits and ._- are a name");
+    assert_eq!(s.spec.name.len(), 64);
+}
+
+#[test]
 fn required_keys() {
     puma("name", Some("\" \""), "name", "must not be empty");
     puma("camera", None, "", "missing field `camera`");

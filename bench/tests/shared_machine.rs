@@ -1,0 +1,528 @@
+//! A run on a machine other users share, as root: nothing another user made in the temp
+//! directory or in /dev/shm is followed, trusted or deleted; the run's files are owner-only;
+//! a run's liveness is its lock. These tests need root (to act as `nobody` with runuser and
+//! to mount a small /dev/shm), which CI is; they fail, not skip, without it.
+
+mod common;
+
+use common::bin;
+use executive::ipc::RunId;
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const NOBODY: u32 = 65534;
+
+fn require_root() {
+    // SAFETY: geteuid has no preconditions.
+    assert_eq!(
+        unsafe { libc_geteuid() },
+        0,
+        "these tests act as another user and mount file systems: run them as root (CI does)"
+    );
+}
+
+unsafe extern "C" {
+    #[link_name = "geteuid"]
+    fn libc_geteuid() -> u32;
+}
+
+fn scenario() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/puma-eye-in-hand.toml"
+    ))
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vfx-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o755)).unwrap();
+    d
+}
+
+/// A short directory to stand for $XDG_RUNTIME_DIR (its `vfx` must be at most 24 bytes).
+fn short_xdg(tag: &str) -> PathBuf {
+    let d = PathBuf::from(format!("/tmp/vx{tag}{}", std::process::id() % 100_000));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir(&d).unwrap();
+    std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o755)).unwrap();
+    assert!(d.join("vfx").as_os_str().len() <= 24);
+    d
+}
+
+fn as_nobody(args: &[&str]) -> Output {
+    Command::new("runuser")
+        .args(["-u", "nobody", "--"])
+        .args(args)
+        .current_dir("/tmp")
+        .output()
+        .expect("runuser exists")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `executive <args>` with XDG_RUNTIME_DIR set to `xdg` (None: unset), so that the test has a
+/// base directory of its own instead of the shared `/tmp/vfx_0`.
+fn executive(args: &[&str], xdg: Option<&Path>) -> Output {
+    let mut c = Command::new(bin("executive"));
+    c.args(args).stdin(Stdio::null());
+    match xdg {
+        Some(x) => c.env("XDG_RUNTIME_DIR", x),
+        None => c.env_remove("XDG_RUNTIME_DIR"),
+    };
+    c.output().unwrap()
+}
+
+fn lockstep_run(id: &str, seconds: &str, out: &Path, xdg: Option<&Path>) -> Output {
+    let sc = scenario();
+    executive(
+        &[
+            "run",
+            sc.to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--duration",
+            seconds,
+            "--quiet",
+            "--run-id",
+            id,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        xdg,
+    )
+}
+
+fn report(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("report.json"))
+        .unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+fn assert_processes_exited_0(out: &Path) {
+    let r = report(out);
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p} in {}", out.display());
+    }
+}
+
+/// The /dev/shm entries whose names start with `prefix`.
+fn shm_entries(prefix: &str) -> Vec<PathBuf> {
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+fn victim_with_sentinel(tag: &str) -> (PathBuf, PathBuf) {
+    let victim = scratch(tag);
+    let sentinel = victim.join("sentinel");
+    std::fs::write(&sentinel, b"must survive").unwrap();
+    std::fs::set_permissions(&sentinel, std::fs::Permissions::from_mode(0o644)).unwrap();
+    (victim, sentinel)
+}
+
+fn assert_untouched(sentinel: &Path) {
+    let m = std::fs::symlink_metadata(sentinel)
+        .unwrap_or_else(|e| panic!("{} was deleted: {e}", sentinel.display()));
+    assert_eq!(
+        m.mode() & 0o777,
+        0o644,
+        "{} was chmod-ed",
+        sentinel.display()
+    );
+    assert_eq!(std::fs::read(sentinel).unwrap(), b"must survive");
+}
+
+#[test]
+fn a_base_directory_another_user_made_first_is_refused_and_nothing_behind_it_is_touched() {
+    require_root();
+    // The attack on /tmp/vfx_0: another user makes it first, mode 777, with the run's folder
+    // a symlink to a directory of root's. Here the base is $XDG_RUNTIME_DIR/vfx, the same code.
+    let xdg = short_xdg("o");
+    let base = xdg.join("vfx");
+    std::fs::create_dir(&base).unwrap();
+    std::os::unix::fs::chown(&base, Some(NOBODY), Some(NOBODY)).unwrap();
+    std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let (victim, sentinel) = victim_with_sentinel("victim-owned");
+    std::os::unix::fs::symlink(&victim, base.join("foo")).unwrap();
+
+    let clean = executive(&["clean", "--run-id", "foo"], Some(&xdg));
+    assert_eq!(clean.status.code(), Some(2), "{}", stderr(&clean));
+    let want = format!("{} belongs to uid {NOBODY}", base.display());
+    assert!(stderr(&clean).contains(&want), "{}", stderr(&clean));
+    assert_untouched(&sentinel);
+
+    let out = scratch("out-owned");
+    for id in [Some("foo"), None] {
+        let sc = scenario();
+        let mut args = vec!["run", sc.to_str().unwrap(), "--mode", "lockstep", "--quiet"];
+        args.extend(["--duration", "0.2", "--out", out.to_str().unwrap()]);
+        if let Some(id) = id {
+            args.extend(["--run-id", id]);
+        }
+        let run = executive(&args, Some(&xdg));
+        assert_eq!(run.status.code(), Some(2), "{id:?}: {}", stderr(&run));
+        assert!(stderr(&run).contains(&want), "{id:?}: {}", stderr(&run));
+        assert!(!out.join("report.json").exists(), "{id:?}: a run started");
+    }
+    assert_untouched(&sentinel);
+    for d in [&xdg, &victim, &out] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn a_symlinked_run_folder_in_our_own_base_is_not_followed() {
+    require_root();
+    let xdg = short_xdg("l");
+    let base = xdg.join("vfx");
+    std::fs::create_dir(&base).unwrap();
+    std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o700)).unwrap();
+    let (victim, sentinel) = victim_with_sentinel("victim-link");
+    std::os::unix::fs::symlink(&victim, base.join("foo")).unwrap();
+
+    let clean = executive(&["clean", "--run-id", "foo"], Some(&xdg));
+    assert_eq!(clean.status.code(), Some(0), "{}", stderr(&clean));
+    assert!(
+        String::from_utf8_lossy(&clean.stdout).contains("removed 0 files"),
+        "{}",
+        String::from_utf8_lossy(&clean.stdout)
+    );
+    assert_untouched(&sentinel);
+    // A symlink inside a real run folder of ours is removed itself, never followed.
+    let real = base.join("bar");
+    std::fs::create_dir(&real).unwrap();
+    std::fs::set_permissions(&real, std::fs::Permissions::from_mode(0o700)).unwrap();
+    std::os::unix::fs::symlink(&victim, real.join("evil_dir")).unwrap();
+    std::os::unix::fs::symlink(&sentinel, real.join("evil_file")).unwrap();
+    let clean = executive(&["clean", "--run-id", "bar"], Some(&xdg));
+    assert_eq!(clean.status.code(), Some(0), "{}", stderr(&clean));
+    assert!(
+        String::from_utf8_lossy(&clean.stdout).contains("removed 2 files"),
+        "{}",
+        String::from_utf8_lossy(&clean.stdout)
+    );
+    assert!(!real.exists(), "the run folder is removed");
+    assert_untouched(&sentinel);
+    let out = scratch("out-link");
+    let run = lockstep_run("foo", "0.2", &out, Some(&xdg));
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    let want = format!(
+        "{} is a symlink; refusing to follow it",
+        base.join("foo").display()
+    );
+    assert!(stderr(&run).contains(&want), "{}", stderr(&run));
+    assert_untouched(&sentinel);
+    for d in [&xdg, &victim, &out] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn what_another_user_plants_in_dev_shm_under_the_run_prefix_is_neither_followed_nor_removed() {
+    require_root();
+    let id = format!("shm{}", std::process::id() % 100_000);
+    let prefix = RunId::new(&id).unwrap().prefix();
+    let (victim, sentinel) = victim_with_sentinel("victim-shm");
+    let link = format!("/dev/shm/{prefix}planted_link");
+    let file = format!("/dev/shm/{prefix}planted_file");
+    for args in [
+        vec!["ln", "-s", sentinel.to_str().unwrap(), link.as_str()],
+        vec!["touch", file.as_str()],
+        vec!["chmod", "666", file.as_str()],
+    ] {
+        let o = as_nobody(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    }
+    let out = scratch("out-shm");
+    let run = lockstep_run(&id, "0.5", &out, None);
+    assert_ne!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert_processes_exited_0(&out);
+    assert_untouched(&sentinel);
+    // Not the run's, so not removed; and not chmod-ed.
+    let l = std::fs::symlink_metadata(&link).expect("the planted link is still there");
+    assert!(l.file_type().is_symlink());
+    let f = std::fs::symlink_metadata(&file).expect("the planted file is still there");
+    assert_eq!((f.uid(), f.mode() & 0o777), (NOBODY, 0o666));
+    // Everything else of the run is gone: the file system, looked at directly.
+    let left: Vec<_> = shm_entries(&prefix)
+        .into_iter()
+        .filter(|p| p.to_str() != Some(link.as_str()) && p.to_str() != Some(file.as_str()))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    std::fs::remove_file(&link).unwrap();
+    std::fs::remove_file(&file).unwrap();
+    std::fs::remove_dir_all(&victim).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        out.push(e.path());
+        if e.file_type().unwrap().is_dir() {
+            walk(&e.path(), out);
+        }
+    }
+}
+
+#[test]
+fn a_hand_started_plant_makes_only_owner_only_files_and_clean_removes_them() {
+    require_root();
+    let id = format!("hand{}", std::process::id() % 100_000);
+    let run = RunId::new(&id).unwrap();
+    let dir = scratch("hand");
+    let mut plant = Command::new(bin("plant"))
+        .arg("--scenario")
+        .arg(scenario())
+        .args(["--run-id", &id, "--mode", "lockstep", "--run-dir"])
+        .arg(&dir)
+        .env_remove("XDG_RUNTIME_DIR")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Its ports exist once it reports READY; wait for the status segment to show up.
+    let t0 = std::time::Instant::now();
+    while shm_entries(&run.prefix()).len() < 6 && t0.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let shm = shm_entries(&run.prefix());
+    assert!(shm.len() >= 6, "{shm:?}");
+    let mut files = shm.clone();
+    let root = RunId::base_dir().join(&id);
+    walk(&root, &mut files);
+    let mut checked = 0;
+    for p in &files {
+        let m = std::fs::symlink_metadata(p).unwrap();
+        assert_eq!(m.uid(), 0, "{}", p.display());
+        if !m.is_dir() {
+            assert_eq!(
+                m.mode() & 0o077,
+                0,
+                "{} has mode {:o}",
+                p.display(),
+                m.mode()
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "{checked} files checked");
+    for d in [RunId::base_dir(), root.clone()] {
+        let m = std::fs::symlink_metadata(&d).unwrap();
+        assert_eq!(m.mode() & 0o777, 0o700, "{}", d.display());
+    }
+    // While it lives, the run is live: clean refuses.
+    let clean = executive(&["clean", "--run-id", &id], None);
+    assert_eq!(clean.status.code(), Some(2), "{}", stderr(&clean));
+    assert!(
+        stderr(&clean).contains("a plant, observer or controller of it is running"),
+        "{}",
+        stderr(&clean)
+    );
+    // SAFETY: kill on our own child.
+    unsafe { libc_kill(plant.id() as i32, 15) };
+    plant.wait().unwrap();
+    let clean = executive(&["clean", "--run-id", &id], None);
+    assert_eq!(clean.status.code(), Some(0), "{}", stderr(&clean));
+    assert!(
+        shm_entries(&run.prefix()).is_empty(),
+        "{:?}",
+        shm_entries(&run.prefix())
+    );
+    assert!(!root.exists(), "{} is left", root.display());
+    for lock in [run.lock_path(), run.nodes_lock_path()] {
+        assert!(!lock.exists(), "{} is left", lock.display());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn another_users_process_with_the_same_run_id_does_not_block_a_run() {
+    require_root();
+    let id = format!("sq{}", std::process::id() % 100_000);
+    let theirs = scratch("squat-theirs");
+    std::os::unix::fs::chown(&theirs, Some(NOBODY), Some(NOBODY)).unwrap();
+    // A real plant of nobody's, named plant, given --run-id <id>, waiting for its START.
+    let mut squat = Command::new("runuser")
+        .args(["-u", "nobody", "--"])
+        .arg(bin("plant"))
+        .arg("--scenario")
+        .arg(scenario())
+        .args(["--run-id", &id, "--mode", "lockstep", "--run-dir"])
+        .arg(&theirs)
+        .current_dir("/tmp")
+        .env_remove("XDG_RUNTIME_DIR")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let theirs_prefix = format!("vfx{NOBODY}_{id}_");
+    let t0 = std::time::Instant::now();
+    while shm_entries(&theirs_prefix).len() < 3 && t0.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(
+        !shm_entries(&theirs_prefix).is_empty(),
+        "the squatter never started"
+    );
+    let out = scratch("squat-ours");
+    let run = lockstep_run(&id, "0.5", &out, None);
+    assert_ne!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert_processes_exited_0(&out);
+    assert!(
+        squat.try_wait().unwrap().is_none(),
+        "ours must not touch theirs"
+    );
+    let _ = Command::new("pkill")
+        .args(["-TERM", "-u", "nobody", "-f", &format!("run-id {id}")])
+        .status();
+    squat.wait().unwrap();
+    let o = as_nobody(&[bin("executive").to_str().unwrap(), "clean", "--run-id", &id]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(shm_entries(&theirs_prefix).is_empty());
+    std::fs::remove_dir_all(&theirs).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn of_two_executives_started_together_with_one_id_exactly_one_runs() {
+    require_root();
+    let sc = scenario();
+    for round in 0..20 {
+        let id = format!("two{}_{round}", std::process::id() % 100_000);
+        let outs = [
+            scratch(&format!("two-a{round}")),
+            scratch(&format!("two-b{round}")),
+        ];
+        let children: Vec<_> = outs
+            .iter()
+            .map(|out| {
+                Command::new(bin("executive"))
+                    .arg("run")
+                    .arg(&sc)
+                    .args(["--mode", "lockstep", "--duration", "2", "--quiet"])
+                    .args(["--run-id", &id, "--out"])
+                    .arg(out)
+                    .env_remove("XDG_RUNTIME_DIR")
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        let results: Vec<Output> = children
+            .into_iter()
+            .map(|c| c.wait_with_output().unwrap())
+            .collect();
+        let refused: Vec<&Output> = results
+            .iter()
+            .filter(|o| o.status.code() == Some(2))
+            .collect();
+        assert_eq!(
+            refused.len(),
+            1,
+            "round {round}: {:?}",
+            results.iter().map(stderr).collect::<Vec<_>>()
+        );
+        assert!(
+            stderr(refused[0]).contains(&format!("--run-id {id}: that run is live")),
+            "round {round}: {}",
+            stderr(refused[0])
+        );
+        let ran: Vec<&PathBuf> = outs
+            .iter()
+            .filter(|o| o.join("report.json").exists())
+            .collect();
+        assert_eq!(ran.len(), 1, "round {round}");
+        assert_processes_exited_0(ran[0]);
+        for o in &outs {
+            std::fs::remove_dir_all(o).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_full_dev_shm_is_a_clear_error_before_any_segment() {
+    require_root();
+    let out = scratch("fullshm");
+    // A private mount namespace with a 1 MiB /dev/shm, of which a file takes most.
+    let script = format!(
+        "mount -t tmpfs -o size=1m tmpfs /dev/shm && \
+         head -c 900000 /dev/zero > /dev/shm/filler && \
+         exec {} run {} --mode lockstep --duration 0.5 --quiet --run-id fullshm --out {}",
+        bin("executive").display(),
+        scenario().display(),
+        out.display()
+    );
+    let o = Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("/dev/shm has"), "{err}");
+    assert!(err.contains("bytes free"), "{err}");
+    assert!(!out.join("report.json").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_enospc() {
+    require_root();
+    // A private mount namespace with a 2 MiB tmpfs as the output folder: the run log of a
+    // 20 s run (about 0.9 MB per simulated second) fills it in its third second.
+    let mnt = scratch("fulldisk");
+    let script = format!(
+        "mount -t tmpfs -o size=2m tmpfs {mnt} && \
+         exec {exe} run {sc} --mode lockstep --duration 20 --quiet --run-id fulldisk --out {mnt}/run",
+        mnt = mnt.display(),
+        exe = bin("executive").display(),
+        sc = scenario().display(),
+    );
+    let o = Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(74), "{err}");
+    assert!(err.contains("No space left on device (ENOSPC)"), "{err}");
+    // The stop came from the failed write, in the supervision cycle that saw it.
+    let stop = err
+        .lines()
+        .find(|l| l.contains("executive: run log: ") && l.contains(": orderly stop at tick "))
+        .unwrap_or_else(|| panic!("no orderly stop for the write error: {err}"));
+    let at: u64 = stop.rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(at < 20_000, "{stop}");
+    let last = err
+        .lines()
+        .find(|l| {
+            l.starts_with(
+                "executive run: output write failed: run log: No space left on device (ENOSPC)",
+            )
+        })
+        .unwrap_or_else(|| panic!("{err}"));
+    let ended = last
+        .split("the robot ended in its safe stop at tick ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("not in its safe stop: {last}"));
+    let end: u64 = ended.split(' ').next().unwrap().parse().unwrap();
+    // The run was cut short at the stop: the plant held its safe stop for stop_hold_ms
+    // (250 ms by default), then ended; it did not run on to tick 20000.
+    assert!(
+        end >= at && end < at + 2_000,
+        "stopped at {at}, ended at {end}: {last}"
+    );
+    std::fs::remove_dir_all(&mnt).unwrap();
+}

@@ -1,0 +1,330 @@
+//! Paths in shared places (the temp directory, `/dev/shm`) that another user could have made
+//! first. Directories are created 0700 and checked before use (a real directory, not a
+//! symlink, owned by this user, writable by nobody else); files are opened without following
+//! symlinks and checked on their descriptor; a run's liveness is an `flock`, not a process
+//! name.
+
+use std::fmt;
+use std::fs::{DirBuilder, File, OpenOptions};
+use std::os::fd::AsRawFd;
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt};
+use std::path::{Path, PathBuf};
+
+/// Why a shared path was refused.
+#[derive(Debug)]
+pub enum OwnedError {
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    Symlink(PathBuf),
+    NotADirectory(PathBuf),
+    NotAFile(PathBuf),
+    Owner {
+        path: PathBuf,
+        owner: u32,
+        us: u32,
+    },
+    /// Group or others may write: anything in it could have been put there by them.
+    Writable {
+        path: PathBuf,
+        mode: u32,
+    },
+}
+
+impl fmt::Display for OwnedError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            Self::Symlink(p) => write!(f, "{} is a symlink; refusing to follow it", p.display()),
+            Self::NotADirectory(p) => write!(f, "{} is not a directory", p.display()),
+            Self::NotAFile(p) => write!(f, "{} is not a regular file", p.display()),
+            Self::Owner { path, owner, us } => write!(
+                f,
+                "{} belongs to uid {owner}, not to this user (uid {us}); refusing to use it \
+                 (remove it, or have its owner remove it)",
+                path.display()
+            ),
+            Self::Writable { path, mode } => write!(
+                f,
+                "{} is writable by others (mode {mode:04o}); refusing to use it (remove it)",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for OwnedError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OwnedError + '_ {
+    move |source| OwnedError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The effective user id.
+pub fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() }
+}
+
+/// Makes files this process creates owner-only (0600, directories 0700), for everything it
+/// and its children create afterwards: the run folder, the run log, iceoryx2's sockets.
+pub fn owner_only_umask() {
+    // SAFETY: umask has no preconditions; it only changes this process's mask.
+    unsafe { libc::umask(0o077) };
+}
+
+/// Checks that `path` is a directory of this user that nobody else can write, without
+/// following a symlink.
+pub fn check_dir(path: &Path) -> Result<(), OwnedError> {
+    let meta = std::fs::symlink_metadata(path).map_err(io(path))?;
+    if meta.file_type().is_symlink() {
+        return Err(OwnedError::Symlink(path.to_path_buf()));
+    }
+    if !meta.is_dir() {
+        return Err(OwnedError::NotADirectory(path.to_path_buf()));
+    }
+    if meta.uid() != euid() {
+        return Err(OwnedError::Owner {
+            path: path.to_path_buf(),
+            owner: meta.uid(),
+            us: euid(),
+        });
+    }
+    let mode = meta.mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        return Err(OwnedError::Writable {
+            path: path.to_path_buf(),
+            mode,
+        });
+    }
+    Ok(())
+}
+
+/// Creates `path` (its parent must exist) mode 0700 if it is not there, then [`check_dir`]s
+/// it; a directory of ours that others may read or enter is tightened to 0700 through its
+/// descriptor.
+pub fn owner_only_dir(path: &Path) -> Result<(), OwnedError> {
+    match DirBuilder::new().mode(0o700).create(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(io(path)(e)),
+    }
+    check_dir(path)?;
+    let dir = OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_DIRECTORY | libc::O_NOFOLLOW)
+        .open(path)
+        .map_err(io(path))?;
+    let meta = dir.metadata().map_err(io(path))?;
+    if meta.uid() != euid() {
+        return Err(OwnedError::Owner {
+            path: path.to_path_buf(),
+            owner: meta.uid(),
+            us: euid(),
+        });
+    }
+    // SAFETY: fchmod on a descriptor this function owns.
+    if meta.mode() & 0o077 != 0 && unsafe { libc::fchmod(dir.as_raw_fd(), 0o700) } != 0 {
+        return Err(io(path)(std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
+/// Creates `path` and its missing parents mode 0700; the last one is [`check_dir`]ed.
+pub fn owner_only_dirs(path: &Path) -> Result<(), OwnedError> {
+    DirBuilder::new()
+        .mode(0o700)
+        .recursive(true)
+        .create(path)
+        .map_err(io(path))?;
+    check_dir(path)
+}
+
+/// Opens a regular file of ours without following a symlink (`O_NOFOLLOW`), checking the
+/// owner on the descriptor (so a file swapped in between cannot be the one checked).
+pub fn open_own_file(path: &Path, create: bool) -> Result<File, OwnedError> {
+    let file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(create)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| {
+            if e.raw_os_error() == Some(libc::ELOOP) {
+                OwnedError::Symlink(path.to_path_buf())
+            } else {
+                io(path)(e)
+            }
+        })?;
+    let meta = file.metadata().map_err(io(path))?;
+    if !meta.is_file() {
+        return Err(OwnedError::NotAFile(path.to_path_buf()));
+    }
+    if meta.uid() != euid() {
+        return Err(OwnedError::Owner {
+            path: path.to_path_buf(),
+            owner: meta.uid(),
+            us: euid(),
+        });
+    }
+    Ok(file)
+}
+
+/// Makes a file of ours owner-only through its descriptor: for the one file iceoryx2 gives
+/// global access on purpose (its node-counter segment), which the umask cannot reach.
+pub fn restrict_file(path: &Path) -> Result<(), OwnedError> {
+    let file = open_own_file(path, false)?;
+    // SAFETY: fchmod on a descriptor this function owns.
+    if unsafe { libc::fchmod(file.as_raw_fd(), 0o600) } != 0 {
+        return Err(io(path)(std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
+/// An `flock` held for as long as this value lives (the descriptor closes with it).
+#[derive(Debug)]
+pub struct Lock {
+    file: File,
+    path: PathBuf,
+}
+
+impl Lock {
+    /// Takes the lock on `path` (created 0600 if missing) without waiting: `Ok(None)` when
+    /// another process holds it (any other process for `exclusive`, an exclusive holder for
+    /// shared).
+    pub fn try_take(path: &Path, exclusive: bool) -> Result<Option<Lock>, OwnedError> {
+        let file = open_own_file(path, true)?;
+        let op = if exclusive {
+            libc::LOCK_EX
+        } else {
+            libc::LOCK_SH
+        };
+        // SAFETY: flock on a descriptor this value owns.
+        if unsafe { libc::flock(file.as_raw_fd(), op | libc::LOCK_NB) } != 0 {
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+                return Ok(None);
+            }
+            return Err(io(path)(e));
+        }
+        Ok(Some(Lock {
+            file,
+            path: path.to_path_buf(),
+        }))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Removes the lock file while still holding it, then releases it. Whoever opened the
+    /// file before holds a lock on a name nobody else can find; whoever comes after makes a
+    /// new one.
+    pub fn remove(self) {
+        let _ = std::fs::remove_file(&self.path);
+        drop(self.file);
+    }
+}
+
+/// Free bytes for an unprivileged writer on the filesystem that holds `path`.
+pub fn free_bytes(path: &Path) -> Result<u64, OwnedError> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).map_err(|_| OwnedError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::from(std::io::ErrorKind::InvalidInput),
+    })?;
+    // SAFETY: a zeroed statvfs is a valid out-parameter; c is a valid C string.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return Err(io(path)(std::io::Error::last_os_error()));
+    }
+    Ok(st.f_bavail as u64 * st.f_frsize as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("vfx_owned_{}_{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        owner_only_dir(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn a_new_directory_is_owner_only() {
+        let d = scratch("new");
+        let m = std::fs::symlink_metadata(&d).unwrap();
+        assert_eq!(m.mode() & 0o777, 0o700);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_symlink_or_a_world_writable_directory_is_refused() {
+        let d = scratch("refuse");
+        let target = d.join("target");
+        owner_only_dir(&target).unwrap();
+        let link = d.join("link");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        assert!(matches!(check_dir(&link), Err(OwnedError::Symlink(_))));
+        assert!(matches!(owner_only_dir(&link), Err(OwnedError::Symlink(_))));
+        std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_dir(&target).unwrap_err();
+        assert!(matches!(e, OwnedError::Writable { mode: 0o777, .. }), "{e}");
+        // Readable by others but ours: tightened, not refused.
+        std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o755)).unwrap();
+        owner_only_dir(&target).unwrap();
+        let m = std::fs::symlink_metadata(&target).unwrap();
+        assert_eq!(m.mode() & 0o777, 0o700);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_file_is_opened_without_following_a_symlink() {
+        let d = scratch("file");
+        let target = d.join("target");
+        std::fs::write(&target, b"x").unwrap();
+        std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let link = d.join("link");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        assert!(matches!(restrict_file(&link), Err(OwnedError::Symlink(_))));
+        let m = std::fs::metadata(&target).unwrap();
+        assert_eq!(m.mode() & 0o777, 0o644, "the symlink's target was changed");
+        restrict_file(&target).unwrap();
+        assert_eq!(std::fs::metadata(&target).unwrap().mode() & 0o777, 0o600);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn of_two_exclusive_locks_one_wins_and_shared_ones_coexist() {
+        let d = scratch("lock");
+        let p = d.join("run.lock");
+        let a = Lock::try_take(&p, true)
+            .unwrap()
+            .expect("the first takes it");
+        assert!(Lock::try_take(&p, true).unwrap().is_none());
+        assert!(Lock::try_take(&p, false).unwrap().is_none());
+        drop(a);
+        let s1 = Lock::try_take(&p, false).unwrap().expect("shared");
+        let s2 = Lock::try_take(&p, false).unwrap().expect("shared twice");
+        assert!(Lock::try_take(&p, true).unwrap().is_none());
+        drop((s1, s2));
+        let b = Lock::try_take(&p, true).unwrap().expect("free again");
+        b.remove();
+        assert!(!p.exists());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
