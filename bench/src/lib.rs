@@ -1,12 +1,13 @@
 //! Benchmarks and batch simulation: the in-process closed loop (`sim`), the cyclic wake-up
 //! against cyclictest (`jitter`), the IPC hop against raw iceoryx2 (`hop`), the whole process
-//! set (`loop_bench`), the fault soak (`soak`), the per-step compute cost (`compute`), and what they share (`stats`).
+//! set (`loop_bench`), the fault soak (`soak`), the executive's memory over a long run (`memory`), the per-step compute cost (`compute`), and what they share (`stats`).
 
 pub mod alloc_count;
 pub mod compute;
 pub mod hop;
 pub mod jitter;
 pub mod loop_bench;
+pub mod memory;
 pub mod sim;
 pub mod soak;
 pub mod stats;

@@ -3,7 +3,7 @@
 //! our figure and the machine's limit in the same run; `soak` injects a fault every few seconds
 //! into a long realtime run; `all` runs the benchmarks in sequence.
 
-use bench::{compute, hop, jitter, loop_bench, sim, soak, stats};
+use bench::{compute, hop, jitter, loop_bench, memory, sim, soak, stats};
 use clap::{Parser, Subcommand};
 use executive::clock::Strategy;
 use executive::report;
@@ -108,6 +108,24 @@ enum Command {
         #[arg(long, default_value_t = 80)]
         priority: u8,
         #[arg(long, default_value = "runs/bench-soak")]
+        out: PathBuf,
+    },
+    /// A long lockstep run with the executive's resident memory sampled every few seconds
+    /// and the run's files against their limits; writes rss.svg, rss.csv and memory.json.
+    Memory {
+        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 3600.0)]
+        duration: f64,
+        /// Seconds between samples (wall clock).
+        #[arg(long, default_value_t = 2.0)]
+        every: f64,
+        /// The run log's files (MiB) and how many of the newest to keep.
+        #[arg(long, default_value_t = 256)]
+        log_file_mb: u32,
+        #[arg(long, default_value_t = 4)]
+        log_keep_files: u32,
+        #[arg(long, default_value = "runs/bench-memory")]
         out: PathBuf,
     },
     /// Per-step compute cost of plant, observer and controller, with allocations counted.
@@ -271,6 +289,26 @@ fn main() -> ExitCode {
                     duration_s: duration,
                     every_s: every,
                     priority,
+                },
+                &out,
+            ),
+        ),
+        Command::Memory {
+            scenario,
+            duration,
+            every,
+            log_file_mb,
+            log_keep_files,
+            out,
+        } => ok_or_fail(
+            "memory",
+            memory::run(
+                &memory::MemoryOpts {
+                    scenario: &scenario,
+                    duration_s: duration,
+                    sample_s: every,
+                    log_file_mb,
+                    log_keep_files,
                 },
                 &out,
             ),

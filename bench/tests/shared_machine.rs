@@ -481,12 +481,13 @@ fn a_full_dev_shm_is_a_clear_error_before_any_segment() {
 #[test]
 fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_enospc() {
     require_root();
-    // A private mount namespace with a 2 MiB tmpfs as the output folder: the run log of a
-    // 20 s run (about 0.9 MB per simulated second) fills it in its third second.
+    // A private mount namespace with a 96 MiB tmpfs as the output folder: enough for the
+    // 20 s run (`run` checks that first), until another writer fills it a second into the run.
     let mnt = scratch("fulldisk");
     let script = format!(
-        "mount -t tmpfs -o size=2m tmpfs {mnt} && \
-         exec {exe} run {sc} --mode lockstep --duration 20 --quiet --run-id fulldisk --out {mnt}/run",
+        "mount -t tmpfs -o size=96m tmpfs {mnt} || exit 9; \
+         {exe} run {sc} --mode lockstep --duration 20 --quiet --run-id fulldisk --out {mnt}/run & \
+         pid=$!; sleep 1; head -c 200000000 /dev/zero > {mnt}/filler 2>/dev/null; wait $pid",
         mnt = mnt.display(),
         exe = bin("executive").display(),
         sc = scenario().display(),
@@ -501,16 +502,18 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
     // The stop came from the failed write, in the supervision cycle that saw it.
     let stop = err
         .lines()
-        .find(|l| l.contains("executive: run log: ") && l.contains(": orderly stop at tick "))
+        .find(|l| {
+            l.starts_with("executive: ")
+                && l.contains(": No space left on device (ENOSPC): orderly stop at tick ")
+        })
         .unwrap_or_else(|| panic!("no orderly stop for the write error: {err}"));
     let at: u64 = stop.rsplit(' ').next().unwrap().parse().unwrap();
     assert!(at < 20_000, "{stop}");
     let last = err
         .lines()
         .find(|l| {
-            l.starts_with(
-                "executive run: output write failed: run log: No space left on device (ENOSPC)",
-            )
+            l.starts_with("executive run: output write failed: ")
+                && l.contains("No space left on device (ENOSPC)")
         })
         .unwrap_or_else(|| panic!("{err}"));
     let ended = last
@@ -524,5 +527,28 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
         end >= at && end < at + 2_000,
         "stopped at {at}, ended at {end}: {last}"
     );
+    std::fs::remove_dir_all(&mnt).unwrap();
+}
+
+#[test]
+fn a_run_its_output_file_system_cannot_hold_is_refused_before_it_starts() {
+    require_root();
+    let mnt = scratch("smalldisk");
+    let script = format!(
+        "mount -t tmpfs -o size=4m tmpfs {mnt} && \
+         exec {exe} run {sc} --mode lockstep --duration 20 --quiet --run-id smalldisk --out {mnt}/run",
+        mnt = mnt.display(),
+        exe = bin("executive").display(),
+        sc = scenario().display(),
+    );
+    let o = Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("its file system has"), "{err}");
+    assert!(err.contains("output.log_keep_files"), "{err}");
+    assert!(!err.contains("started"), "{err}");
     std::fs::remove_dir_all(&mnt).unwrap();
 }

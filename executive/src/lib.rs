@@ -10,4 +10,5 @@ pub mod owned;
 pub mod report;
 pub mod runlog;
 pub mod scenario;
+pub mod supervisor;
 pub mod svg;

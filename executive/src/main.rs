@@ -10,11 +10,10 @@ use executive::contract::{
 };
 use executive::ipc::{Publisher, RunId, Subscriber};
 use executive::node::{self as rt, Mode};
-use executive::report::{self, FrameRecord, Row, RunFacts};
+use executive::report::{self, RunFacts};
 use executive::runlog::{Channel, Logged, RunLog, TopicCount};
 use executive::scenario::{FaultKind, OnFailure, Scenario};
-use model::robot::JointVector;
-use nalgebra::Vector6;
+use executive::supervisor::recorder::Recorder;
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -217,6 +216,25 @@ fn describe(s: &Scenario) -> String {
         sp.deadlines.safe_stop_after,
         sp.deadlines.miss_budget
     );
+    let du = DiskUse::of(s);
+    let out = &sp.output;
+    t += &format!(
+        "  output: run log about {} in all, in files of {} MiB, {}; trajectory.csv {} rows, about {}; at most {} on disk\n",
+        mb(du.log_total),
+        out.log_file_mb,
+        if out.log_keep_files == 0 {
+            "all kept".to_string()
+        } else {
+            format!(
+                "the newest {} kept (at most {})",
+                out.log_keep_files,
+                mb(du.log_kept)
+            )
+        },
+        report::trajectory_rows(s),
+        mb(du.csv),
+        mb(du.needed())
+    );
     let sv = &sp.supervision;
     t += &format!(
         "  supervision: on failure {}, at most {} restarts, heartbeat timeout {} ms, hung after {} ms, stop hold {} ms\n",
@@ -249,6 +267,45 @@ fn describe(s: &Scenario) -> String {
         );
     }
     t
+}
+
+fn mb(bytes: u64) -> String {
+    format!("{:.1} MB", bytes as f64 / 1e6)
+}
+
+/// What a run writes to its output folder, estimated from the sample sizes and the scenario.
+struct DiskUse {
+    /// The whole run log, and what of it stays on disk (`output.log_keep_files`).
+    log_total: u64,
+    log_kept: u64,
+    csv: u64,
+}
+
+/// trajectory.csv, per row (1223 B measured for puma-eye-in-hand, with room).
+const CSV_ROW_BYTES: u64 = 1300;
+/// The report, the plots, the histograms and the summaries.
+const REPORT_BYTES: u64 = 2 << 20;
+
+impl DiskUse {
+    fn of(s: &Scenario) -> Self {
+        let per_tick = executive::runlog::bytes_per_tick(s.spec.camera.rate_hz, s.period_s);
+        let log_total = (per_tick * (s.ticks + 1) as f64) as u64;
+        let out = &s.spec.output;
+        let file = u64::from(out.log_file_mb) << 20;
+        let log_kept = match out.log_keep_files {
+            0 => log_total,
+            keep => log_total.min(u64::from(keep) * file),
+        };
+        Self {
+            log_total,
+            log_kept,
+            csv: report::trajectory_rows(s) * CSV_ROW_BYTES,
+        }
+    }
+
+    fn needed(&self) -> u64 {
+        self.log_kept + self.csv + REPORT_BYTES
+    }
 }
 
 #[derive(Args)]
@@ -581,6 +638,20 @@ fn run_locked(
     let out = out
         .canonicalize()
         .map_err(|e| format!("--out {}: {e}", out.display()))?;
+    // Refuse a run its output cannot hold, rather than stop it when the disk is full.
+    let du = DiskUse::of(&s);
+    let free = executive::owned::free_bytes(&out).map_err(|e| format!("--out: {e}"))?;
+    if free < du.needed() {
+        return Err(RunError::Failed(format!(
+            "--out {}: its file system has {} free; this run writes about {} (run log {}, trajectory.csv {}, report {}): shorten the run, keep fewer log files (output.log_keep_files) or fewer trajectory rows (output.trajectory_max_rows)",
+            out.display(),
+            mb(free),
+            mb(du.needed()),
+            mb(du.log_kept),
+            mb(du.csv),
+            mb(REPORT_BYTES)
+        )));
+    }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
     std::fs::write(&scenario_path, s.to_toml())
@@ -603,7 +674,23 @@ fn run_locked(
     meta.insert("run_id".to_string(), run.as_str().to_string());
     meta.insert("ticks".to_string(), s.ticks.to_string());
     meta.insert("period_s".to_string(), s.period_s.to_string());
-    let mut log = RunLog::create(&log_path, &meta, Some(&s.to_toml()))?;
+    let split = executive::runlog::Split {
+        file_bytes: u64::from(s.spec.output.log_file_mb) << 20,
+        keep_files: s.spec.output.log_keep_files,
+    };
+    let mut log = RunLog::create(&log_path, &meta, Some(&s.to_toml()), split)?;
+    let csv_path = out.join("trajectory.csv");
+    let _ = std::fs::remove_file(&csv_path);
+    let csv = (report::trajectory_rows(&s) > 0)
+        .then(|| report::Trajectory::create(&csv_path, &s))
+        .transpose()
+        .map_err(|e| {
+            format!(
+                "{}: {}",
+                csv_path.display(),
+                executive::runlog::describe_io(&e)
+            )
+        })?;
     let chans = Chans {
         js: log.channel::<JointState>()?,
         cf: log.channel::<CameraFrame>()?,
@@ -687,6 +774,7 @@ fn run_locked(
                 log: &mut log,
                 ch: chans,
             },
+            csv,
         ),
     };
     children.reap(Duration::from_secs(5));
@@ -706,23 +794,18 @@ fn run_locked(
     run.remove_files();
     let leftovers = run.leftover_files();
     // The log is closed (summary and footer) whatever happened to the run.
-    let (topics, log_error) = log.finish();
+    let end = log.finish();
+    let log_error = end.error.clone();
     let mut rec = result?;
+    let csv_error = rec.r.finish(&s);
     if rec.write_error.is_none() {
-        rec.write_error = log_error;
+        rec.write_error = log_error.or_else(|| {
+            csv_error.map(|e| format!("trajectory.csv: {}", executive::runlog::describe_io(&e)))
+        });
     }
     let write_error = rec.write_error.clone();
-    let last = rec.js.last().copied();
-    let reported = finish(
-        o,
-        &s,
-        &out,
-        rec,
-        &children,
-        &leftovers,
-        &topics,
-        control_sent,
-    );
+    let last = rec.r.last_js;
+    let reported = finish(o, &s, &out, rec, &children, &leftovers, &end, control_sent);
     if let Some(e) = write_error {
         let robot = match last {
             Some(j) if j.flags & flags::SAFE_STOP != 0 => {
@@ -813,25 +896,9 @@ impl Ports<'_> {
     }
 }
 
-/// Something the executive saw or did, at the tick the plant had reached.
-#[derive(Clone, Debug)]
-struct Event {
-    tick: u64,
-    /// An injected fault (the rest are reactions and observations).
-    injected: bool,
-    text: String,
-}
-
-/// Everything recorded from the topics.
-#[derive(Default)]
+/// What the supervision loop keeps: the recorder (bounded) and how the run ended.
 struct Recording {
-    js: Vec<JointState>,
-    cf: Vec<CameraFrame>,
-    pe: Vec<PoseEstimate>,
-    tc: Vec<TorqueCommand>,
-    tel: Vec<ControllerTelemetry>,
-    gt: Vec<GroundTruth>,
-    events: Vec<Event>,
+    r: Recorder,
     stopped_by_user: bool,
     /// The first output write that failed (the run was stopped for it).
     write_error: Option<String>,
@@ -841,57 +908,44 @@ struct Recording {
 
 impl Recording {
     fn tick(&self) -> u64 {
-        self.js.last().map_or(0, |j| j.seq)
+        self.r.tick()
     }
 
     fn note(&mut self, text: String) {
-        let tick = self.tick();
-        self.events.push(Event {
-            tick,
-            injected: false,
-            text,
-        });
+        self.r.note(text);
     }
 
     fn injected(&mut self, tick: u64, text: String) {
-        self.events.push(Event {
-            tick,
-            injected: true,
-            text,
-        });
-    }
-
-    /// The events as the report lists them, in tick order.
-    fn faults(&self) -> Vec<String> {
-        let mut e = self.events.clone();
-        e.sort_by_key(|e| e.tick);
-        e.into_iter().map(|e| e.text).collect()
+        self.r.injected(tick, text);
     }
 }
 
 fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logged>(
     sub: &Subscriber<T>,
-    into: &mut Vec<T>,
     log: &mut RunLog,
     ch: Channel,
+    mut on: impl FnMut(&T),
 ) -> Result<(), String> {
     while let Some(x) = sub.receive().map_err(|e| format!("recorder: {e}"))? {
         log.write(ch, &x, clock::now_ns());
-        into.push(x);
+        on(&x);
     }
     Ok(())
 }
 
 /// Everything waiting on the recorded topics, ground truth first (the plant publishes it
-/// before the state of the same tick).
-fn drain_all(p: &mut Ports<'_>, rec: &mut Recording) -> Result<(), String> {
+/// before the state of the same tick); then the ticks every topic has reached become rows.
+fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), String> {
     let c = p.ch;
-    drain(p.gt, &mut rec.gt, p.log, c.gt)?;
-    drain(p.cf, &mut rec.cf, p.log, c.cf)?;
-    drain(p.js, &mut rec.js, p.log, c.js)?;
-    drain(p.pe, &mut rec.pe, p.log, c.pe)?;
-    drain(p.tel, &mut rec.tel, p.log, c.tel)?;
-    drain(p.tc, &mut rec.tc, p.log, c.tc)
+    let r = &mut rec.r;
+    drain(p.gt, p.log, c.gt, |x| r.ground_truth(s, x))?;
+    drain(p.cf, p.log, c.cf, |x| r.camera_frame(x))?;
+    drain(p.js, p.log, c.js, |x| r.joint_state(s, x))?;
+    drain(p.pe, p.log, c.pe, |x| r.pose_estimate(s, x))?;
+    drain(p.tel, p.log, c.tel, |x| r.telemetry(s, x))?;
+    drain(p.tc, p.log, c.tc, |x| r.torque(s, x))?;
+    r.settle(s);
+    Ok(())
 }
 
 fn supervise(
@@ -901,15 +955,13 @@ fn supervise(
     launch: &Launch,
     ch: &mut Children,
     mut p: Ports<'_>,
+    csv: Option<report::Trajectory>,
 ) -> Result<Recording, String> {
-    let n = s.ticks as usize + 1;
     let mut rec = Recording {
-        js: Vec::with_capacity(n),
-        pe: Vec::with_capacity(n),
-        tc: Vec::with_capacity(n),
-        tel: Vec::with_capacity(n),
-        gt: Vec::with_capacity(n),
-        ..Default::default()
+        r: Recorder::new(s, csv),
+        stopped_by_user: false,
+        write_error: None,
+        wall_s: 0.0,
     };
     // 1. Wait until every node is alive, its ports made and connected.
     let mut ready = [false; 3];
@@ -1038,19 +1090,24 @@ fn supervise(
     // After a STOP the processes have the plant's hold and 3 s more to exit.
     let stop_grace = (u64::from(sv.stop_hold_ms) + 3000) * 1_000_000;
     loop {
-        drain_all(&mut p, &mut rec)?;
+        drain_all(&mut p, &mut rec, s)?;
         let now = clock::now_ns();
         if rec.write_error.is_none() {
-            if let Some(e) = p.log.error() {
+            let failed = p.log.error().map(|e| format!("run log: {e}")).or_else(|| {
+                rec.r
+                    .csv_error
+                    .as_ref()
+                    .map(|e| format!("trajectory.csv: {}", executive::runlog::describe_io(e)))
+            });
+            if let Some(e) = failed {
                 // A run that cannot be recorded stops now, the robot in its safe stop.
-                let e = e.to_string();
                 let _ = writeln!(
                     std::io::stderr(),
-                    "executive: run log: {e}: orderly stop at tick {}",
+                    "executive: {e}: orderly stop at tick {}",
                     rec.tick()
                 );
-                rec.note(format!("run log write failed: {e}; orderly stop"));
-                rec.write_error = Some(format!("run log: {e}"));
+                rec.note(format!("{e}: write failed; orderly stop"));
+                rec.write_error = Some(e);
                 if !stop_sent && !final_seen {
                     p.send(command::STOP, 0)?;
                     stop_sent = true;
@@ -1198,7 +1255,7 @@ fn supervise(
                 k += 1;
             }
         }
-        if !final_seen && rec.js.last().is_some_and(|j| j.flags & flags::FINAL != 0) {
+        if !final_seen && rec.r.last_js.is_some_and(|j| j.flags & flags::FINAL != 0) {
             final_seen = true;
             final_at = clock::now_ns();
             let k = rec.tick();
@@ -1312,75 +1369,12 @@ fn supervise(
     rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
-    drain_all(&mut p, &mut rec)?;
+    drain_all(&mut p, &mut rec, s)?;
     for _ in p.statuses()? {}
     if progress {
         let _ = writeln!(std::io::stderr());
     }
     Ok(rec)
-}
-
-/// Rows by tick from the recorded topics. A tick needs the plant's state and ground truth; when
-/// the observer or controller skipped it (realtime catches up by taking the newest state),
-/// their previous samples stand in, which is what the plant had: it held the previous torque.
-/// Returns the rows, the ticks without a plant sample, the ticks before the observer and
-/// controller had answered at all (no estimate or torque to show yet), and the ticks filled in.
-fn rows(s: &Scenario, rec: &Recording) -> (Vec<Row>, u64, u64, u64) {
-    let n = s.ticks as usize + 1;
-    let index = |seqs: &mut dyn Iterator<Item = u64>| {
-        let mut v = vec![usize::MAX; n];
-        for (i, k) in seqs.enumerate() {
-            if (k as usize) < n {
-                v[k as usize] = i;
-            }
-        }
-        v
-    };
-    let gi = index(&mut rec.gt.iter().map(|x| x.seq));
-    let ji = index(&mut rec.js.iter().map(|x| x.seq));
-    let pi = index(&mut rec.pe.iter().map(|x| x.seq));
-    let ti = index(&mut rec.tel.iter().map(|x| x.seq));
-    let ci = index(&mut rec.tc.iter().map(|x| x.seq));
-    let mut out = Vec::with_capacity(n);
-    let (mut missing, mut before_first, mut filled) = (0, 0, 0);
-    let (mut e, mut t, mut c) = (None, None, None);
-    for k in 0..n {
-        if gi[k] == usize::MAX || ji[k] == usize::MAX {
-            missing += 1;
-            continue;
-        }
-        if [pi[k], ti[k], ci[k]].contains(&usize::MAX) {
-            filled += 1;
-        }
-        if pi[k] != usize::MAX {
-            e = Some(&rec.pe[pi[k]]);
-        }
-        if ti[k] != usize::MAX {
-            t = Some(&rec.tel[ti[k]]);
-        }
-        if ci[k] != usize::MAX {
-            c = Some(&rec.tc[ci[k]]);
-        }
-        let (Some(e), Some(t), Some(c)) = (e, t, c) else {
-            before_first += 1;
-            continue;
-        };
-        let (g, j) = (&rec.gt[gi[k]], &rec.js[ji[k]]);
-        out.push(Row {
-            tick: k as u64,
-            q: JointVector::from_column_slice(&j.q),
-            qd: JointVector::from_column_slice(&j.qd),
-            command: Vector6::from_column_slice(&c.tau),
-            truth: contract::motion(&g.p_co, &g.r_co),
-            estimate: contract::motion(&e.p, &e.r),
-            u_c: Vector6::from_column_slice(&t.u_c),
-            u_e: Vector6::from_column_slice(&e.u_e),
-            xi: JointVector::from_column_slice(&t.xi),
-            mode: t.mode as u8,
-            flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
-        });
-    }
-    (out, missing, before_first, filled)
 }
 
 fn read_json(p: &Path) -> Value {
@@ -1463,97 +1457,6 @@ fn recording_table(
     Value::Object(t)
 }
 
-/// For each injected fault: what happened in the second before and the second after it, from
-/// the recorded samples (so it holds whichever process reacted).
-fn fault_windows(s: &Scenario, rec: &Recording) -> Value {
-    let w = (1.0 / s.period_s).round() as u64;
-    let rate = s.spec.camera.rate_hz;
-    let mut out = vec![];
-    let mut injected: Vec<&Event> = rec.events.iter().filter(|e| e.injected).collect();
-    injected.sort_by_key(|e| e.tick);
-    for (n, ev) in injected.iter().enumerate() {
-        let t = ev.tick;
-        // Reactions belong to the latest fault before them: up to the next one (or 1 s).
-        let next = injected[n + 1..]
-            .iter()
-            .map(|e| e.tick)
-            .find(|&k| k > t)
-            .unwrap_or(u64::MAX);
-        let reacting = t..(t + w).min(next);
-        if t > rec.tick() {
-            out.push(json!({
-                "fault": ev.text,
-                "tick": t,
-                "t_s": t as f64 * s.period_s,
-                "reactions": [format!("not reached: the run ended at tick {}", rec.tick())],
-            }));
-            continue;
-        }
-        let before = t.saturating_sub(w)..t;
-        let after = t..t + w;
-        // JointState k flags the torque of tick k − 1 as missed.
-        let misses = |r: &std::ops::Range<u64>| {
-            rec.js
-                .iter()
-                .filter(|j| j.seq > 0 && r.contains(&(j.seq - 1)))
-                .filter(|j| j.flags & flags::TORQUE_MISSED != 0)
-                .count()
-        };
-        let hold = rec
-            .tc
-            .iter()
-            .filter(|c| after.contains(&c.seq) && c.mode != 0)
-            .count();
-        let safe = rec
-            .js
-            .iter()
-            .filter(|j| after.contains(&j.seq) && j.flags & flags::SAFE_STOP != 0)
-            .count();
-        // Rejections as increments of the observer's counter (a restarted observer starts it
-        // again from zero).
-        let mut rejected = 0;
-        let mut prev: Option<u64> = None;
-        for e in rec.pe.iter().filter(|e| e.seq < after.end) {
-            if let Some(p) = prev {
-                let inc = if e.frames_rejected >= p {
-                    e.frames_rejected - p
-                } else {
-                    e.frames_rejected
-                };
-                if after.contains(&e.seq) {
-                    rejected += inc;
-                }
-            }
-            prev = Some(e.frames_rejected);
-        }
-        let frames = rec
-            .cf
-            .iter()
-            .filter(|f| after.contains(&f.capture_tick))
-            .count();
-        let reactions: Vec<&str> = rec
-            .events
-            .iter()
-            .filter(|e| !e.injected && reacting.contains(&e.tick))
-            .map(|e| e.text.as_str())
-            .collect();
-        out.push(json!({
-            "fault": ev.text,
-            "tick": t,
-            "t_s": t as f64 * s.period_s,
-            "torque_misses_1s_before": misses(&before),
-            "torque_misses_1s_after": misses(&after),
-            "hold_ticks_1s_after": hold,
-            "safe_stop_ticks_1s_after": safe,
-            "frames_rejected_1s_after": rejected,
-            "frames_recorded_1s_after": frames,
-            "frames_expected_1s": (rate * w as f64 * s.period_s).round(),
-            "reactions": reactions,
-        }));
-    }
-    Value::Array(out)
-}
-
 #[allow(clippy::too_many_arguments)]
 fn finish(
     o: &RunOpts,
@@ -1562,22 +1465,12 @@ fn finish(
     rec: Recording,
     ch: &Children,
     leftovers: &[PathBuf],
-    topics: &[TopicCount],
+    log: &executive::runlog::LogEnd,
     control_sent: u64,
 ) -> Result<bool, String> {
-    let (rows, missing, before_first, filled) = rows(s, &rec);
-    let derived: Vec<_> = rows.iter().map(|r| report::derive(s, r)).collect();
-    let latency = s.latency_ticks();
-    let frames: Vec<FrameRecord> = rec
-        .cf
-        .iter()
-        .map(|f| FrameRecord {
-            publish_tick: f.capture_tick + latency,
-            capture_tick: f.capture_tick,
-            seq: f.seq,
-            features: f.to_features(),
-        })
-        .collect();
+    let r = &rec.r;
+    let topics = &log.topics;
+    let (missing, before_first, filled) = (r.missing, r.before_first, r.filled);
     let mut deadlines = serde_json::Map::new();
     let mut nodes = serde_json::Map::new();
     for (_, name) in ROLES {
@@ -1591,18 +1484,12 @@ fn finish(
     }
     let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
     // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
-    let safe_stop = plant_extra["safe_stop"].as_bool().unwrap_or_else(|| {
-        rec.js
-            .last()
-            .is_some_and(|j| j.flags & flags::SAFE_STOP != 0)
-    });
-    let safe_stop_entered = rec.js.iter().any(|j| j.flags & flags::SAFE_STOP != 0);
+    let safe_stop = plant_extra["safe_stop"]
+        .as_bool()
+        .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
+    let safe_stop_entered = r.safe_stop_entered;
     // The plant's own count; if the plant left none (killed), the recorded states' flags.
-    let flagged = rec
-        .js
-        .iter()
-        .filter(|j| j.flags & flags::TORQUE_MISSED != 0)
-        .count() as u64;
+    let flagged = r.flagged_misses;
     let (torque_misses, misses_from) = match deadlines
         .get("torque_round_trip")
         .and_then(|v| v["misses"].as_u64())
@@ -1628,8 +1515,8 @@ fn finish(
         );
         exits.push((p.name, p.code));
     }
-    let last_pe = rec.pe.last();
-    let faults = rec.faults();
+    let last_pe = r.last_pe;
+    let faults = r.faults();
     let facts = RunFacts {
         mode: o.mode.to_string(),
         frames_accepted: last_pe.map_or(0, |e| e.frames_accepted),
@@ -1641,14 +1528,25 @@ fn finish(
         processes: Value::Object(processes),
         wall_time_s: rec.wall_s,
     };
-    let mut summary = report::summarise(s, &rows, &derived, &frames, &facts);
+    let mut summary = r.acc.summary(s, &facts);
     let mut recording = recording_table(topics, &nodes, ch, control_sent);
     recording["ticks_without_plant_sample"] = json!(missing);
     recording["ticks_before_the_first_answer"] = json!(before_first);
     recording["ticks_filled_from_previous"] = json!(filled);
-    recording["file"] = json!("run.mcap");
+    recording["samples_after_their_tick_closed"] = json!(r.late);
+    let files: Vec<String> = log
+        .files
+        .iter()
+        .map(|f| {
+            f.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        })
+        .collect();
+    recording["file"] = json!(files.first().cloned().unwrap_or_default());
+    recording["files"] = json!(files);
+    recording["files_removed"] = json!(log.removed);
     summary.json["recording"] = recording;
-    summary.json["fault_windows"] = fault_windows(s, &rec);
+    summary.json["fault_windows"] = r.fault_windows();
     summary.json["safe_stop_entered"] = json!(safe_stop_entered);
     let restarts = ch.restarts();
     summary.json["restarts"] = json!(restarts);
@@ -1690,9 +1588,8 @@ fn finish(
         }
         Mode::Lockstep => 0,
     };
-    let complete = missing == 0
-        && before_first <= warmup_ticks
-        && rows.len() as u64 + before_first == s.ticks + 1;
+    let complete =
+        missing == 0 && before_first <= warmup_ticks && r.acc.rows() + before_first == s.ticks + 1;
     let passed = summary.converged
         && deadlines_ok
         && !safe_stop
@@ -1704,8 +1601,15 @@ fn finish(
     summary.json["passed"] = json!(passed);
     summary.json["output_error"] = json!(rec.write_error);
     summary.json["deadlines_budget"]["plant_overruns"] = json!(overruns);
-    report::write(out, s, &summary, &rows, &derived, &frames)
-        .map_err(|e| format!("writing the report to {}: {e}", out.display()))?;
+    report::write_summary(out, &summary)
+        .and_then(|()| report::write_plots(out, s, &r.acc))
+        .map_err(|e| {
+            format!(
+                "writing the report to {}: {}",
+                out.display(),
+                executive::runlog::describe_io(&e)
+            )
+        })?;
     let mut text = report::text(&summary);
     text += &report::deadline_table(&summary.json["deadlines"]);
     if let Some(n) = summary.json["deadlines_note"].as_str() {

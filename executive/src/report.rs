@@ -8,9 +8,12 @@ use model::camera::{Features, MAX_POINTS};
 use model::robot::JointVector;
 use model::se3::{RigidMotion, b_matrix, e_r, log_so3, phi};
 use nalgebra::{Matrix6, Vector6};
-use serde_json::{Value, json};
+use serde_json::Value;
 use std::io::Write;
 use std::path::Path;
+
+mod accumulator;
+pub use accumulator::{Accumulator, Decimated, PLOT_POINTS, Plotted};
 
 /// One tick of a run as recorded.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -144,6 +147,8 @@ pub struct RunFacts {
     pub wall_time_s: f64,
 }
 
+/// The summary of a run held in memory (`bench sim`): the rows fed to an [`Accumulator`],
+/// the same code that `executive run` feeds as the rows arrive.
 pub fn summarise(
     s: &Scenario,
     rows: &[Row],
@@ -151,136 +156,23 @@ pub fn summarise(
     frames: &[FrameRecord],
     facts: &RunFacts,
 ) -> Summary {
-    let last = derived.last().copied();
-    let h = s.period_s;
-    let n = derived.len();
-    let converged = last.is_some_and(|d| {
-        d.position_error <= s.spec.convergence.position_m
-            && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
-    });
-    let mut uub = Value::Null;
-    let mut uub_held = None;
-    if let Some((omega, lam)) = uub_radius(s).filter(|_| n > 0) {
-        let mut settle: Option<usize> = None;
-        for (i, d) in derived.iter().enumerate().rev() {
-            if d.norm_x > omega {
-                settle = if i + 1 < n { Some(i + 1) } else { None };
-                break;
-            }
-            if i == 0 {
-                settle = Some(0);
-            }
-        }
-        let start = ((1.0 - ULTIMATE_WINDOW) * n as f64) as usize;
-        let tail_max = derived[start.min(n.saturating_sub(1))..]
-            .iter()
-            .map(|d| d.norm_x)
-            .fold(0.0, f64::max);
-        let (mut outside, mut w_up_outside) = (0u64, 0u64);
-        for k in 0..n.saturating_sub(1) {
-            if derived[k].norm_x > omega {
-                outside += 1;
-                if derived[k + 1].w >= derived[k].w {
-                    w_up_outside += 1;
-                }
-            }
-        }
-        let held = tail_max <= omega;
-        uub_held = Some(held);
-        uub = json!({
-            "omega": omega,
-            "lambda_min_q": lam,
-            "sum_eps_rho": s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
-            "norm_x_max_after_settle": tail_max,
-            "window": format!("last {}% of the run", ULTIMATE_WINDOW * 100.0),
-            "settle_time_s": settle.map(|i| i as f64 * h),
-            "held": held,
-            "ratio_to_omega": tail_max / omega,
-            "ticks_outside_ball": outside,
-            "w_not_decreasing_outside_ball": w_up_outside,
-            "norm_x_initial": derived.first().map(|d| d.norm_x),
-        });
+    accumulate(s, rows, derived, frames).summary(s, facts)
+}
+
+fn accumulate(
+    s: &Scenario,
+    rows: &[Row],
+    derived: &[Derived],
+    frames: &[FrameRecord],
+) -> Accumulator {
+    let mut acc = Accumulator::new(s);
+    for (r, d) in rows.iter().zip(derived) {
+        acc.push_derived(s, r, d);
     }
-    let passivity = if s.arm.is_none() && n > 1 {
-        // ∫ uᵀν dt with u held over each tick and ν by the trapezoid rule, against ΔV.
-        let mut integral = 0.0;
-        let mut worst: f64 = 0.0;
-        for k in 0..n - 1 {
-            let row = &rows[k];
-            let next = Row {
-                u_c: row.u_c,
-                u_e: row.u_e,
-                ..rows[k + 1]
-            };
-            let u_nu_end = derive(s, &next).u_nu;
-            integral += 0.5 * (derived[k].u_nu + u_nu_end) * h;
-            worst = worst.max((derived[k + 1].v - derived[0].v - integral).abs());
-        }
-        json!({
-            "v_initial": derived[0].v,
-            "v_final": derived[n - 1].v,
-            "delta_v": derived[n - 1].v - derived[0].v,
-            "integral_u_nu": integral,
-            "max_abs_residual": worst,
-        })
-    } else {
-        Value::Null
-    };
-    let rejected_modes = rows.iter().filter(|r| r.mode != 0).count();
-    // The ultimate phase: the last quarter of the run, where a single final sample would
-    // hide the noise.
-    let window = &derived[((1.0 - ULTIMATE_WINDOW) * n as f64) as usize..];
-    let stats = |f: fn(&Derived) -> f64| {
-        let max = window.iter().map(f).fold(0.0, f64::max);
-        let rms =
-            (window.iter().map(|d| f(d).powi(2)).sum::<f64>() / window.len().max(1) as f64).sqrt();
-        json!({ "max": max, "rms": rms })
-    };
-    let ultimate = json!({
-        "window": format!("last {}% of the run", ULTIMATE_WINDOW * 100.0),
-        "position_error_m": stats(|d| d.position_error),
-        "rotation_error_rad": stats(|d| d.rotation_error),
-        "estimation_position_error_m": stats(|d| d.estimation_position_error),
-        "estimation_rotation_error_rad": stats(|d| d.estimation_rotation_error),
-    });
-    let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
-    let json = json!({
-        "scenario": s.spec.name,
-        "mode": facts.mode,
-        "duration_s": (n.saturating_sub(1)) as f64 * h,
-        "ticks": n,
-        "camera_frames": frames.len(),
-        "camera": {
-            "accepted": facts.frames_accepted,
-            "rejected": facts.frames_rejected,
-            "dropped": facts.frames_dropped,
-        },
-        "final": {
-            "position_error_m": fin(|d| d.position_error),
-            "rotation_error_rad": fin(|d| d.rotation_error),
-            "estimation_position_error_m": fin(|d| d.estimation_position_error),
-            "estimation_rotation_error_rad": fin(|d| d.estimation_rotation_error),
-            "norm_x": fin(|d| d.norm_x),
-            "w": fin(|d| d.w),
-        },
-        "ultimate": ultimate,
-        "converged": converged,
-        "convergence": { "position_m": s.spec.convergence.position_m, "rotation_deg": s.spec.convergence.rotation_deg },
-        "uub": uub,
-        "passivity": passivity,
-        "controller_hold_ticks": rejected_modes,
-        "deadlines": facts.deadlines,
-        "safe_stop": facts.safe_stop,
-        "faults": facts.faults,
-        "processes": facts.processes,
-        "wall_time_s": facts.wall_time_s,
-        "sim_to_wall_ratio": if facts.wall_time_s > 0.0 { Value::from((n as f64 * h) / facts.wall_time_s) } else { Value::Null },
-    });
-    Summary {
-        json,
-        converged,
-        uub_held,
+    for f in frames {
+        acc.push_frame(*f);
     }
+    acc
 }
 
 /// A short human-readable summary.
@@ -370,7 +262,8 @@ pub fn text(summary: &Summary) -> String {
     s
 }
 
-/// Writes report.json, report.txt, trajectory.csv and the plots into `dir`.
+/// Writes report.json, report.txt, trajectory.csv and the plots into `dir`, from a run held
+/// in memory.
 pub fn write(
     dir: &Path,
     s: &Scenario,
@@ -380,48 +273,94 @@ pub fn write(
     frames: &[FrameRecord],
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
+    let mut csv = Trajectory::create(&dir.join("trajectory.csv"), s)?;
+    for (r, d) in rows.iter().zip(derived) {
+        csv.row(r, d)?;
+    }
+    csv.finish()?;
+    write_summary(dir, summary)?;
+    write_plots(dir, s, &accumulate(s, rows, derived, frames))
+}
+
+/// Writes report.json and report.txt.
+pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
     let mut json = serde_json::to_string_pretty(&summary.json).map_err(std::io::Error::other)?;
     json.push('\n');
     std::fs::write(dir.join("report.json"), json)?;
-    std::fs::write(dir.join("report.txt"), text(summary))?;
-    write_csv(&dir.join("trajectory.csv"), s, rows, derived)?;
-    write_plots(dir, s, rows, derived, frames)
+    std::fs::write(dir.join("report.txt"), text(summary))
 }
 
-fn write_csv(path: &Path, s: &Scenario, rows: &[Row], derived: &[Derived]) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-    let mut head = vec!["t".to_string()];
-    for (name, n) in [
-        ("q", 6),
-        ("qd", 6),
-        ("cmd", 6),
-        ("e_c", 6),
-        ("e_e", 6),
-        ("xi", 6),
-        ("u_c", 6),
-        ("u_e", 6),
-    ] {
-        for i in 1..=n {
-            head.push(format!("{name}{i}"));
-        }
+/// One row of trajectory.csv every this many ticks: every tick up to
+/// `output.trajectory_max_rows` ticks, evenly fewer beyond (about 1.2 kB a row).
+pub fn trajectory_stride(s: &Scenario) -> u64 {
+    (s.ticks + 1)
+        .div_ceil(s.spec.output.trajectory_max_rows.max(1))
+        .max(1)
+}
+
+/// Rows trajectory.csv will have (0 when it is off).
+pub fn trajectory_rows(s: &Scenario) -> u64 {
+    if s.spec.output.trajectory_max_rows == 0 {
+        return 0;
     }
-    head.extend(
-        [
-            "norm_x",
-            "W",
-            "V",
-            "pos_err_m",
-            "rot_err_rad",
-            "est_pos_err_m",
-            "est_rot_err_rad",
-            "mode",
-            "flags",
-        ]
-        .map(String::from),
-    );
-    writeln!(w, "{}", head.join(","))?;
-    for (r, d) in rows.iter().zip(derived) {
-        write!(w, "{}", r.tick as f64 * s.period_s)?;
+    (s.ticks + 1).div_ceil(trajectory_stride(s))
+}
+
+/// trajectory.csv, written row by row as a run goes.
+pub struct Trajectory {
+    w: std::io::BufWriter<std::fs::File>,
+    period_s: f64,
+    stride: u64,
+}
+
+impl Trajectory {
+    /// Creates the file and writes its header.
+    pub fn create(path: &Path, s: &Scenario) -> std::io::Result<Self> {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+        let mut head = vec!["t".to_string()];
+        for (name, n) in [
+            ("q", 6),
+            ("qd", 6),
+            ("cmd", 6),
+            ("e_c", 6),
+            ("e_e", 6),
+            ("xi", 6),
+            ("u_c", 6),
+            ("u_e", 6),
+        ] {
+            for i in 1..=n {
+                head.push(format!("{name}{i}"));
+            }
+        }
+        head.extend(
+            [
+                "norm_x",
+                "W",
+                "V",
+                "pos_err_m",
+                "rot_err_rad",
+                "est_pos_err_m",
+                "est_rot_err_rad",
+                "mode",
+                "flags",
+            ]
+            .map(String::from),
+        );
+        writeln!(w, "{}", head.join(","))?;
+        Ok(Self {
+            w,
+            period_s: s.period_s,
+            stride: trajectory_stride(s),
+        })
+    }
+
+    /// Writes the row if its tick is on the stride.
+    pub fn row(&mut self, r: &Row, d: &Derived) -> std::io::Result<()> {
+        if r.tick % self.stride != 0 {
+            return Ok(());
+        }
+        let w = &mut self.w;
+        write!(w, "{}", r.tick as f64 * self.period_s)?;
         for v in [
             &r.q, &r.qd, &r.command, &d.e_c, &d.e_e, &r.xi, &r.u_c, &r.u_e,
         ] {
@@ -441,20 +380,24 @@ fn write_csv(path: &Path, s: &Scenario, rows: &[Row], derived: &[Derived]) -> st
             d.estimation_rotation_error,
             r.mode,
             r.flags
-        )?;
+        )
     }
-    w.flush()
+
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.w.flush()
+    }
 }
 
-fn write_plots(
-    dir: &Path,
-    s: &Scenario,
-    rows: &[Row],
-    derived: &[Derived],
-    frames: &[FrameRecord],
-) -> std::io::Result<()> {
-    let t: Vec<f64> = rows.iter().map(|r| r.tick as f64 * s.period_s).collect();
-    let col = |f: &dyn Fn(&Derived) -> f64| derived.iter().map(f).collect::<Vec<f64>>();
+/// The four SVG plots, from the decimated rows and frames of `acc`.
+pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Result<()> {
+    let kept = acc.plot.items();
+    let frames: Vec<FrameRecord> = acc.frame_plot.items().to_vec();
+    let t: Vec<f64> = kept
+        .iter()
+        .map(|p| p.row.tick as f64 * s.period_s)
+        .collect();
+    let col =
+        |f: &dyn Fn(&Derived) -> f64| kept.iter().map(|p| f(&p.derived)).collect::<Vec<f64>>();
     let pe = col(&|d| d.position_error);
     let re = col(&|d| d.rotation_error);
     let ep = col(&|d| d.estimation_position_error);
@@ -539,7 +482,7 @@ fn write_plots(
     )?;
 
     let cmds: Vec<Vec<f64>> = (0..6)
-        .map(|j| rows.iter().map(|r| r.command[j]).collect())
+        .map(|j| kept.iter().map(|p| p.row.command[j]).collect())
         .collect();
     let labels = if s.arm.is_some() {
         ["tau1 (N m)", "tau2", "tau3", "tau4", "tau5", "tau6"]
@@ -567,7 +510,7 @@ fn write_plots(
     let n = s.target.len().min(MAX_POINTS);
     let mut us: Vec<Vec<f64>> = vec![Vec::new(); n];
     let mut vs: Vec<Vec<f64>> = vec![Vec::new(); n];
-    for f in frames {
+    for f in &frames {
         for i in 0..n {
             if f.features.is_valid(i) {
                 us[i].push(f.features.f[i].x);

@@ -230,15 +230,92 @@ impl TopicCount {
 #[derive(Clone, Copy, Debug)]
 pub struct Channel(usize);
 
-/// The MCAP writer of a run.
+/// A writer that knows how many bytes went through it (the size of the current log file).
+pub struct Counting {
+    inner: BufWriter<File>,
+    written: std::rc::Rc<std::cell::Cell<u64>>,
+}
+
+impl std::io::Write for Counting {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.written.set(self.written.get() + n as u64);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl std::io::Seek for Counting {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        if pos == std::io::SeekFrom::Current(0) {
+            return Ok(self.written.get());
+        }
+        let at = self.inner.seek(pos)?;
+        self.written.set(at);
+        Ok(at)
+    }
+}
+
+/// How the run log is split.
+#[derive(Clone, Copy, Debug)]
+pub struct Split {
+    /// A file is closed (summary and footer) and the next one begun past this many bytes.
+    pub file_bytes: u64,
+    /// Keep only the newest this many files (0: all).
+    pub keep_files: u32,
+}
+
+impl Default for Split {
+    fn default() -> Self {
+        Self {
+            file_bytes: u64::MAX,
+            keep_files: 0,
+        }
+    }
+}
+
+/// A channel's schema and topic, to add again to each new file.
+struct ChannelDef {
+    schema: &'static str,
+    text: String,
+    topic: String,
+    service: &'static str,
+}
+
+/// How the run log ended.
+#[derive(Debug, Default)]
+pub struct LogEnd {
+    pub topics: Vec<TopicCount>,
+    /// The first write error of the run, with the errno's name.
+    pub error: Option<String>,
+    /// The files kept, oldest first.
+    pub files: Vec<std::path::PathBuf>,
+    /// Older files removed to keep [`Split::keep_files`].
+    pub removed: u64,
+}
+
+/// The MCAP writer of a run: `run.mcap`, then `run.1.mcap`, `run.2.mcap`, ... each a complete
+/// MCAP file with the schemas, the metadata and the scenario.
 pub struct RunLog {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<Counting>,
+    written: std::rc::Rc<std::cell::Cell<u64>>,
     ids: Vec<u16>,
+    defs: Vec<ChannelDef>,
     pub topics: Vec<TopicCount>,
     buf: Vec<u8>,
     /// CLOCK_REALTIME − CLOCK_MONOTONIC at creation: MCAP times are wall-clock nanoseconds.
     offset_ns: i128,
     error: Option<String>,
+    first: std::path::PathBuf,
+    metadata: BTreeMap<String, String>,
+    scenario: Option<String>,
+    split: Split,
+    index: u32,
+    files: std::collections::VecDeque<std::path::PathBuf>,
+    removed: u64,
 }
 
 fn realtime_minus_monotonic() -> i128 {
@@ -252,70 +329,158 @@ fn realtime_minus_monotonic() -> i128 {
     real - crate::clock::now_ns() as i128
 }
 
+/// Opens one file of the log with its metadata, scenario and channels.
+fn open_file(
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+    scenario: Option<&str>,
+    offset_ns: i128,
+    defs: &[ChannelDef],
+) -> Result<
+    (
+        mcap::Writer<Counting>,
+        std::rc::Rc<std::cell::Cell<u64>>,
+        Vec<u16>,
+    ),
+    String,
+> {
+    let at = |e: mcap::McapError| format!("{}: {}", path.display(), describe(&e));
+    let file =
+        File::create(path).map_err(|e| format!("{}: {}", path.display(), describe_io(&e)))?;
+    let written = std::rc::Rc::new(std::cell::Cell::new(0));
+    let mut writer = mcap::WriteOptions::new()
+        .compression(None)
+        .profile("ros2")
+        .library(concat!("vfx executive ", env!("CARGO_PKG_VERSION")))
+        .chunk_size(Some(256 * 1024))
+        // Each chunk is built in memory and written whole: the file only ever ends at a
+        // record boundary, so even if the executive is killed outright, a streaming reader
+        // gets every chunk written so far.
+        .disable_seeking(true)
+        .create(Counting {
+            inner: BufWriter::with_capacity(1 << 20, file),
+            written: written.clone(),
+        })
+        .map_err(at)?;
+    writer
+        .write_metadata(&mcap::records::Metadata {
+            name: "run".into(),
+            metadata: metadata.clone(),
+        })
+        .map_err(at)?;
+    if let Some(text) = scenario {
+        let t = (crate::clock::now_ns() as i128 + offset_ns).max(0) as u64;
+        writer
+            .attach(&mcap::Attachment {
+                log_time: t,
+                create_time: t,
+                name: "scenario.toml".into(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(text.as_bytes()),
+            })
+            .map_err(at)?;
+    }
+    let mut ids = vec![];
+    for d in defs {
+        ids.push(add_channel(&mut writer, d).map_err(at)?);
+    }
+    Ok((writer, written, ids))
+}
+
+fn add_channel(w: &mut mcap::Writer<Counting>, d: &ChannelDef) -> Result<u16, mcap::McapError> {
+    let schema = w.add_schema(d.schema, "ros2msg", d.text.as_bytes())?;
+    let mut meta = BTreeMap::new();
+    meta.insert("iceoryx2_service".to_string(), d.service.to_string());
+    w.add_channel(schema, &d.topic, "cdr", &meta)
+}
+
 impl RunLog {
-    /// Creates `path`. `metadata` goes into a `run` metadata record; the scenario text, if
-    /// given, into an attachment `scenario.toml`.
+    /// Creates `path` (the first file). `metadata` goes into a `run` metadata record; the
+    /// scenario text, if given, into an attachment `scenario.toml`; both are in every file.
     pub fn create(
         path: &Path,
         metadata: &BTreeMap<String, String>,
         scenario: Option<&str>,
+        split: Split,
     ) -> Result<Self, String> {
-        let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(None)
-            .profile("ros2")
-            .library(concat!("vfx executive ", env!("CARGO_PKG_VERSION")))
-            .chunk_size(Some(256 * 1024))
-            // Each chunk is built in memory and written whole: the file only ever ends at a
-            // record boundary, so even if the executive is killed outright, a streaming reader
-            // gets every chunk written so far.
-            .disable_seeking(true)
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(|e| format!("{}: {e}", path.display()))?;
         let offset_ns = realtime_minus_monotonic();
-        writer
-            .write_metadata(&mcap::records::Metadata {
-                name: "run".into(),
-                metadata: metadata.clone(),
-            })
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        if let Some(text) = scenario {
-            let t = (crate::clock::now_ns() as i128 + offset_ns).max(0) as u64;
-            writer
-                .attach(&mcap::Attachment {
-                    log_time: t,
-                    create_time: t,
-                    name: "scenario.toml".into(),
-                    media_type: "application/toml".into(),
-                    data: std::borrow::Cow::Borrowed(text.as_bytes()),
-                })
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-        }
+        let (writer, written, ids) = open_file(path, metadata, scenario, offset_ns, &[])?;
         Ok(Self {
             writer,
-            ids: vec![],
+            written,
+            ids,
+            defs: vec![],
             topics: vec![],
             buf: Vec::with_capacity(4096),
             offset_ns,
             error: None,
+            first: path.to_path_buf(),
+            metadata: metadata.clone(),
+            scenario: scenario.map(String::from),
+            split,
+            index: 0,
+            files: std::collections::VecDeque::from([path.to_path_buf()]),
+            removed: 0,
         })
+    }
+
+    /// The name of file `index`: `run.mcap`, `run.1.mcap`, ...
+    pub fn file_name(first: &Path, index: u32) -> std::path::PathBuf {
+        if index == 0 {
+            return first.to_path_buf();
+        }
+        let stem = first
+            .file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy());
+        first.with_file_name(format!("{stem}.{index}.mcap"))
+    }
+
+    /// Closes the current file and begins the next; removes the oldest beyond `keep_files`.
+    fn rotate(&mut self) {
+        let next = Self::file_name(&self.first, self.index + 1);
+        let opened = open_file(
+            &next,
+            &self.metadata,
+            self.scenario.as_deref(),
+            self.offset_ns,
+            &self.defs,
+        );
+        let (writer, written, ids) = match opened {
+            Ok(x) => x,
+            Err(e) => {
+                self.error.get_or_insert(e);
+                return;
+            }
+        };
+        let old = std::mem::replace(&mut self.writer, writer);
+        if let Err(e) = close(old) {
+            self.error.get_or_insert(e);
+        }
+        self.written = written;
+        self.ids = ids;
+        self.index += 1;
+        self.files.push_back(next);
+        let keep = self.split.keep_files as usize;
+        while keep > 0 && self.files.len() > keep {
+            if let Some(oldest) = self.files.pop_front() {
+                let _ = std::fs::remove_file(oldest);
+                self.removed += 1;
+            }
+        }
     }
 
     /// Adds the schema and channel of `T`.
     pub fn channel<T: Logged>(&mut self) -> Result<Channel, String> {
         check_layout::<T>()?;
-        let err = |e: mcap::McapError| format!("run log, {}: {e}", T::SERVICE);
-        let schema = self
-            .writer
-            .add_schema(T::SCHEMA, "ros2msg", schema_text::<T>().as_bytes())
-            .map_err(err)?;
-        let mut meta = BTreeMap::new();
-        meta.insert("iceoryx2_service".to_string(), T::SERVICE.to_string());
-        let topic = format!("/{}", T::SERVICE);
-        let id = self
-            .writer
-            .add_channel(schema, &topic, "cdr", &meta)
-            .map_err(err)?;
+        let def = ChannelDef {
+            schema: T::SCHEMA,
+            text: schema_text::<T>(),
+            topic: format!("/{}", T::SERVICE),
+            service: T::SERVICE,
+        };
+        let id = add_channel(&mut self.writer, &def)
+            .map_err(|e| format!("run log, {}: {}", T::SERVICE, describe(&e)))?;
+        self.defs.push(def);
         self.ids.push(id);
         self.topics.push(TopicCount {
             topic: T::SERVICE,
@@ -349,6 +514,9 @@ impl RunLog {
         if let Err(e) = self.writer.write_to_known_channel(&header, &self.buf) {
             self.error.get_or_insert_with(|| describe(&e));
         }
+        if self.written.get() >= self.split.file_bytes && self.error.is_none() {
+            self.rotate();
+        }
     }
 
     /// Ends the current chunk and writes it out (the supervision loop calls it twice a second,
@@ -364,18 +532,56 @@ impl RunLog {
         self.error.as_deref()
     }
 
-    /// Writes the summary and the footer and flushes the file. The counts come back
-    /// whatever happened; the error is the first one of the run (a later "write after a
+    /// Writes the summary and the footer of the current file and flushes it. The counts come
+    /// back whatever happened; the error is the first one of the run (a later "write after a
     /// failed write" would only hide it).
-    pub fn finish(mut self) -> (Vec<TopicCount>, Option<String>) {
-        let finishing = self.writer.finish().err().map(|e| describe(&e));
-        let mut error = self.error.take().or(finishing);
-        let topics = std::mem::take(&mut self.topics);
-        if let Err(e) = std::io::Write::flush(&mut self.writer.into_inner()) {
-            error.get_or_insert_with(|| describe_io(&e));
+    pub fn finish(mut self) -> LogEnd {
+        let closing = close(self.writer);
+        let mut error = self.error.take();
+        if let Err(e) = closing {
+            error.get_or_insert(e);
         }
-        (topics, error.map(|e| format!("run log: {e}")))
+        LogEnd {
+            topics: std::mem::take(&mut self.topics),
+            error: error.map(|e| format!("run log: {e}")),
+            files: self.files.into_iter().collect(),
+            removed: self.removed,
+        }
     }
+}
+
+/// Writes a file's summary and footer and flushes it.
+fn close(mut w: mcap::Writer<Counting>) -> Result<(), String> {
+    let finishing = w.finish().err().map(|e| describe(&e));
+    let flushed = std::io::Write::flush(&mut w.into_inner()).err();
+    match (finishing, flushed) {
+        (Some(e), _) => Err(e),
+        (None, Some(e)) => Err(describe_io(&e)),
+        (None, None) => Ok(()),
+    }
+}
+
+/// Bytes an MCAP message takes besides its sample: the record (opcode, length, channel,
+/// sequence, two times), the CDR header, and its message-index entry.
+const MESSAGE_OVERHEAD: usize = 1 + 8 + 2 + 4 + 8 + 8 + 4 + 16;
+
+/// What the run log takes per tick of a run with a camera at `camera_rate_hz`, from the
+/// samples' sizes: five topics every tick, the camera's frames, three 10 Hz heartbeats, and
+/// a little for the chunks' own records.
+pub fn bytes_per_tick(camera_rate_hz: f64, period_s: f64) -> f64 {
+    let every_tick = [
+        size_of::<JointState>(),
+        size_of::<GroundTruth>(),
+        size_of::<PoseEstimate>(),
+        size_of::<TorqueCommand>(),
+        size_of::<ControllerTelemetry>(),
+    ]
+    .iter()
+    .map(|n| (n + MESSAGE_OVERHEAD) as f64)
+    .sum::<f64>();
+    let frames = camera_rate_hz * period_s * (size_of::<CameraFrame>() + MESSAGE_OVERHEAD) as f64;
+    let status = 30.0 * period_s * (size_of::<NodeStatus>() + MESSAGE_OVERHEAD) as f64;
+    (every_tick + frames + status) * 1.002
 }
 
 /// An MCAP error with the errno's name when the cause is the file system (`ENOSPC`, ...).

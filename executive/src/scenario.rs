@@ -428,6 +428,32 @@ pub struct ScenarioSpec {
     /// Faults to inject during the run (also from `executive run --fault`).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+/// What a run writes to its output folder, and how much of it.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// run.mcap is split into files of about this size (MiB): run.mcap, run.1.mcap, ...,
+    /// each a complete MCAP file.
+    pub log_file_mb: u32,
+    /// Keep only the newest this many log files (0: all of them).
+    pub log_keep_files: u32,
+    /// trajectory.csv has a row for every tick up to this many ticks; a longer run gets
+    /// evenly fewer rows, at most this many (0: no trajectory.csv).
+    pub trajectory_max_rows: u64,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            log_file_mb: 1024,
+            log_keep_files: 0,
+            trajectory_max_rows: 120_000,
+        }
+    }
 }
 
 /// What a fault does.
@@ -675,6 +701,19 @@ impl Scenario {
 
     pub fn validate(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
         check_name(&spec.name)?;
+        let out = &spec.output;
+        if !(1..=1 << 20).contains(&out.log_file_mb) {
+            return Err(err(
+                "output.log_file_mb",
+                format!("must be in 1..=1048576 (MiB), got {}", out.log_file_mb),
+            ));
+        }
+        if out.trajectory_max_rows > 100_000_000 {
+            return Err(err(
+                "output.trajectory_max_rows",
+                format!("must be at most 1e8, got {}", out.trajectory_max_rows),
+            ));
+        }
         positive("duration_s", spec.duration_s)?;
         let p = &spec.plant;
         if !(100..=100_000).contains(&p.period_us) {

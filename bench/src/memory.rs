@@ -1,0 +1,160 @@
+//! `bench memory`: a long lockstep run of the executive with its resident memory sampled every
+//! few seconds from /proc, and the run's files against the limits the scenario set. The
+//! executive keeps nothing per tick, so after the first minute its RSS should stay flat.
+
+use crate::stats;
+use executive::svg::{Plot, Series};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Command;
+
+pub struct MemoryOpts<'a> {
+    pub scenario: &'a Path,
+    pub duration_s: f64,
+    pub sample_s: f64,
+    /// The run log's split: file size (MiB) and how many of the newest are kept.
+    pub log_file_mb: u32,
+    pub log_keep_files: u32,
+}
+
+/// The resident set of `pid` in bytes (VmRSS), if it still runs.
+fn rss_bytes(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Bytes in the regular files of `dir` (not descending).
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.flatten()
+                .filter_map(|e| e.metadata().ok())
+                .filter(|m| m.is_file())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| e.to_string())?
+        .with_file_name("executive");
+    let s = executive::scenario::Scenario::load(o.scenario)
+        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let mut spec = s.spec.clone();
+    spec.duration_s = o.duration_s;
+    spec.output.log_file_mb = o.log_file_mb;
+    spec.output.log_keep_files = o.log_keep_files;
+    let s = executive::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let scenario = out.join("memory-scenario.toml");
+    std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
+    let run_dir = out.join("memory_run");
+    let _ = std::fs::remove_dir_all(&run_dir);
+    println!(
+        "memory: {} s of {} in lockstep, the executive's RSS every {} s; the run log in files of {} MiB, the newest {} kept",
+        o.duration_s, s.spec.name, o.sample_s, o.log_file_mb, o.log_keep_files
+    );
+    let started = std::time::Instant::now();
+    let mut child = Command::new(&exe)
+        .arg("run")
+        .arg(&scenario)
+        .args(["--mode", "lockstep", "--quiet"])
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    let pid = child.id();
+    let mut samples: Vec<(f64, u64, u64)> = vec![];
+    let mut max_dir = 0u64;
+    let status = loop {
+        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
+            break st;
+        }
+        let t = started.elapsed().as_secs_f64();
+        let dir = dir_bytes(&run_dir);
+        max_dir = max_dir.max(dir);
+        if let Some(rss) = rss_bytes(pid) {
+            samples.push((t, rss, dir));
+        }
+        std::thread::sleep(std::time::Duration::from_secs_f64(o.sample_s));
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    // Sampled in wall time; the run's own time is wall × its simulated/wall ratio.
+    let ratio = o.duration_s / wall.max(1e-9);
+    let at = |sim_s: f64| {
+        samples
+            .iter()
+            .find(|(t, _, _)| t * ratio >= sim_s)
+            .map(|(_, r, _)| *r)
+    };
+    let rss_60 = at(60.0);
+    let rss_max = samples.iter().map(|(_, r, _)| *r).max();
+    let growth = rss_max.zip(rss_60).map(|(m, a)| m.saturating_sub(a));
+    let limit = u64::from(o.log_keep_files) * (u64::from(o.log_file_mb) << 20);
+    let csv_bytes = std::fs::metadata(run_dir.join("trajectory.csv")).map_or(0, |m| m.len());
+    let t_sim: Vec<f64> = samples.iter().map(|(t, _, _)| t * ratio).collect();
+    let rss_mb: Vec<f64> = samples.iter().map(|(_, r, _)| *r as f64 / 1e6).collect();
+    let svg = Plot {
+        title: "The executive's resident memory over a lockstep run",
+        x_label: "simulated time (s)",
+        y_label: "RSS (MB)",
+        log_y: false,
+        invert_y: false,
+        x_range: None,
+        y_range: Some((0.0, rss_mb.iter().copied().fold(0.0, f64::max) * 1.2 + 1.0)),
+        hlines: rss_60
+            .map(|r| vec![(r as f64 / 1e6 + 20.0, "RSS at 60 s + 20 MB".to_string())])
+            .unwrap_or_default(),
+    }
+    .render(&[Series {
+        label: "VmRSS of the executive",
+        x: &t_sim,
+        y: &rss_mb,
+        points: false,
+    }]);
+    std::fs::write(out.join("rss.svg"), svg).map_err(|e| e.to_string())?;
+    let mut csv = String::from("wall_s,sim_s,rss_bytes,run_dir_bytes\n");
+    for (t, r, d) in &samples {
+        csv += &format!("{t:.1},{:.1},{r},{d}\n", t * ratio);
+    }
+    std::fs::write(out.join("rss.csv"), csv).map_err(|e| e.to_string())?;
+    let summary = json!({
+        "scenario": s.spec.name,
+        "duration_s": o.duration_s,
+        "wall_s": wall,
+        "exit": status.code(),
+        "samples": samples.len(),
+        "rss_at_60s_bytes": rss_60,
+        "rss_max_bytes": rss_max,
+        "rss_growth_after_60s_bytes": growth,
+        "rss_growth_ok": growth.map(|g| g <= 20 << 20),
+        "log_limit_bytes": limit,
+        "run_dir_max_bytes": max_dir,
+        "trajectory_csv_bytes": csv_bytes,
+        "recording": report["recording"],
+        "passed": report["passed"],
+    });
+    stats::write_json(&out.join("memory.json"), &summary).map_err(|e| e.to_string())?;
+    println!(
+        "memory: RSS at 60 s {:.1} MB, max {:.1} MB, growth after 60 s {:.2} MB (limit 20 MB); run folder at most {:.0} MB (log limit {:.0} MB + trajectory.csv {:.0} MB); {} samples over {:.0} s wall",
+        rss_60.unwrap_or(0) as f64 / 1e6,
+        rss_max.unwrap_or(0) as f64 / 1e6,
+        growth.unwrap_or(0) as f64 / 1e6,
+        max_dir as f64 / 1e6,
+        limit as f64 / 1e6,
+        csv_bytes as f64 / 1e6,
+        samples.len(),
+        wall
+    );
+    println!("memory written to {}", out.display());
+    Ok(summary)
+}

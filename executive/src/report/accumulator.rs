@@ -1,0 +1,363 @@
+//! The run report from a stream of rows: every figure of the summary is an accumulator updated
+//! row by row, and the plots keep a decimated copy, so a run of any length takes the same
+//! memory. The batch [`super::summarise`] feeds the same code, so `bench sim` and
+//! `executive run` compute one report.
+
+use super::{Derived, FrameRecord, Row, RunFacts, Summary, ULTIMATE_WINDOW, derive, uub_radius};
+use crate::scenario::Scenario;
+use serde_json::{Value, json};
+
+/// The most samples a plot keeps: past it, every other one is dropped and the stride doubles.
+pub const PLOT_POINTS: usize = 4096;
+
+/// Keeps every `stride`-th item pushed, at most `cap` of them.
+#[derive(Clone, Debug)]
+pub struct Decimated<T> {
+    items: Vec<T>,
+    stride: u64,
+    seen: u64,
+    cap: usize,
+}
+
+impl<T> Decimated<T> {
+    pub fn new(cap: usize) -> Self {
+        Self {
+            items: Vec::with_capacity(cap),
+            stride: 1,
+            seen: 0,
+            cap: cap.max(2),
+        }
+    }
+
+    pub fn push(&mut self, x: T) {
+        if self.seen % self.stride == 0 {
+            self.items.push(x);
+            if self.items.len() >= self.cap {
+                let mut i = 0;
+                self.items.retain(|_| {
+                    i += 1;
+                    (i - 1) % 2 == 0
+                });
+                self.stride *= 2;
+            }
+        }
+        self.seen += 1;
+    }
+
+    pub fn items(&self) -> &[T] {
+        &self.items
+    }
+
+    /// One kept item per this many pushed.
+    pub fn stride(&self) -> u64 {
+        self.stride
+    }
+}
+
+/// Maximum and sum of squares.
+#[derive(Clone, Copy, Debug, Default)]
+struct Stat {
+    max: f64,
+    sumsq: f64,
+}
+
+impl Stat {
+    fn add(&mut self, x: f64) {
+        self.max = self.max.max(x);
+        self.sumsq += x.powi(2);
+    }
+
+    fn json(&self, n: u64) -> Value {
+        json!({ "max": self.max, "rms": (self.sumsq / n.max(1) as f64).sqrt() })
+    }
+}
+
+/// The four errors the ultimate window reports.
+const ERRORS: [fn(&Derived) -> f64; 4] = [
+    |d| d.position_error,
+    |d| d.rotation_error,
+    |d| d.estimation_position_error,
+    |d| d.estimation_rotation_error,
+];
+
+/// ∫ uᵀν dt against ΔV (the free camera's passivity, eq. 29).
+#[derive(Clone, Copy, Debug, Default)]
+struct Passivity {
+    integral: f64,
+    worst: f64,
+}
+
+/// One row kept for the plots, with its index among the rows.
+#[derive(Clone, Copy, Debug)]
+pub struct Plotted {
+    pub index: u64,
+    pub row: Row,
+    pub derived: Derived,
+}
+
+/// Everything the report needs from the rows of a run, updated one row at a time.
+#[derive(Clone, Debug)]
+pub struct Accumulator {
+    omega: Option<(f64, f64)>,
+    /// The first tick of the ultimate window: the last quarter of the scheduled run.
+    window_start: u64,
+    n: u64,
+    first: Option<Derived>,
+    prev: Option<(Row, Derived)>,
+    last_outside: Option<u64>,
+    outside: u64,
+    w_up_outside: u64,
+    window: [Stat; 4],
+    norm_x_window_max: f64,
+    window_n: u64,
+    passivity: Option<Passivity>,
+    holds: u64,
+    frames: u64,
+    pub plot: Decimated<Plotted>,
+    pub frame_plot: Decimated<FrameRecord>,
+}
+
+impl Accumulator {
+    pub fn new(s: &Scenario) -> Self {
+        let scheduled = s.ticks + 1;
+        Self {
+            omega: uub_radius(s),
+            window_start: ((1.0 - ULTIMATE_WINDOW) * scheduled as f64) as u64,
+            n: 0,
+            first: None,
+            prev: None,
+            last_outside: None,
+            outside: 0,
+            w_up_outside: 0,
+            window: [Stat::default(); 4],
+            norm_x_window_max: 0.0,
+            window_n: 0,
+            passivity: s.arm.is_none().then(Passivity::default),
+            holds: 0,
+            frames: 0,
+            plot: Decimated::new(PLOT_POINTS),
+            frame_plot: Decimated::new(PLOT_POINTS),
+        }
+    }
+
+    /// Adds the next row (in tick order) and returns what was derived from it.
+    pub fn push(&mut self, s: &Scenario, row: &Row) -> Derived {
+        let d = derive(s, row);
+        self.push_derived(s, row, &d);
+        d
+    }
+
+    /// [`Accumulator::push`] with the derived quantities already computed.
+    pub fn push_derived(&mut self, s: &Scenario, row: &Row, d: &Derived) {
+        let i = self.n;
+        if let Some((omega, _)) = self.omega {
+            if let Some((_, p)) = &self.prev {
+                if p.norm_x > omega {
+                    self.outside += 1;
+                    if d.w >= p.w {
+                        self.w_up_outside += 1;
+                    }
+                }
+            }
+            if d.norm_x > omega {
+                self.last_outside = Some(i);
+            }
+        }
+        if let (Some(pas), Some((prow, pd)), Some(first)) =
+            (self.passivity.as_mut(), &self.prev, &self.first)
+        {
+            // u held over the tick, ν by the trapezoid rule.
+            let next = Row {
+                u_c: prow.u_c,
+                u_e: prow.u_e,
+                ..*row
+            };
+            let u_nu_end = derive(s, &next).u_nu;
+            pas.integral += 0.5 * (pd.u_nu + u_nu_end) * s.period_s;
+            pas.worst = pas.worst.max((d.v - first.v - pas.integral).abs());
+        }
+        if row.tick >= self.window_start {
+            for (st, f) in self.window.iter_mut().zip(ERRORS) {
+                st.add(f(d));
+            }
+            self.norm_x_window_max = self.norm_x_window_max.max(d.norm_x);
+            self.window_n += 1;
+        }
+        if row.mode != 0 {
+            self.holds += 1;
+        }
+        if self.first.is_none() {
+            self.first = Some(*d);
+        }
+        self.plot.push(Plotted {
+            index: i,
+            row: *row,
+            derived: *d,
+        });
+        self.prev = Some((*row, *d));
+        self.n += 1;
+    }
+
+    pub fn push_frame(&mut self, f: FrameRecord) {
+        self.frames += 1;
+        self.frame_plot.push(f);
+    }
+
+    pub fn rows(&self) -> u64 {
+        self.n
+    }
+
+    pub fn last(&self) -> Option<&Derived> {
+        self.prev.as_ref().map(|(_, d)| d)
+    }
+
+    /// The ultimate window's statistics and max ‖x‖, and how they were taken. A run that
+    /// ended before the last quarter of its schedule is judged on the last quarter of what
+    /// ran, from the plotted samples.
+    fn window(&self) -> ([Value; 4], f64, String) {
+        let pct = ULTIMATE_WINDOW * 100.0;
+        if self.window_n > 0 || self.n == 0 {
+            let stats = self.window.map(|st| st.json(self.window_n));
+            return (
+                stats,
+                self.norm_x_window_max,
+                format!("last {pct}% of the run"),
+            );
+        }
+        let start = ((1.0 - ULTIMATE_WINDOW) * self.n as f64) as u64;
+        let kept: Vec<&Plotted> = self
+            .plot
+            .items()
+            .iter()
+            .filter(|p| p.index >= start)
+            .collect();
+        let mut st = [Stat::default(); 4];
+        let mut nx: f64 = 0.0;
+        for p in &kept {
+            for (s, f) in st.iter_mut().zip(ERRORS) {
+                s.add(f(&p.derived));
+            }
+            nx = nx.max(p.derived.norm_x);
+        }
+        (
+            st.map(|s| s.json(kept.len() as u64)),
+            nx,
+            format!(
+                "last {pct}% of the {} ticks that ran (the run ended before the last {pct}% of its schedule; from every {}th tick)",
+                self.n,
+                self.plot.stride()
+            ),
+        )
+    }
+
+    /// The summary of what was pushed, with the facts the rows do not hold.
+    pub fn summary(&self, s: &Scenario, facts: &RunFacts) -> Summary {
+        let h = s.period_s;
+        let n = self.n;
+        let last = self.last().copied();
+        let converged = last.is_some_and(|d| {
+            d.position_error <= s.spec.convergence.position_m
+                && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
+        });
+        let (stats, tail_max, window) = self.window();
+        let mut uub = Value::Null;
+        let mut uub_held = None;
+        if let Some((omega, lam)) = self.omega.filter(|_| n > 0) {
+            let settle = match self.last_outside {
+                None => Some(0),
+                Some(i) if i + 1 < n => Some(i + 1),
+                Some(_) => None,
+            };
+            let held = tail_max <= omega;
+            uub_held = Some(held);
+            uub = json!({
+                "omega": omega,
+                "lambda_min_q": lam,
+                "sum_eps_rho": s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
+                "norm_x_max_after_settle": tail_max,
+                "window": window,
+                "settle_time_s": settle.map(|i| i as f64 * h),
+                "held": held,
+                "ratio_to_omega": tail_max / omega,
+                "ticks_outside_ball": self.outside,
+                "w_not_decreasing_outside_ball": self.w_up_outside,
+                "norm_x_initial": self.first.map(|d| d.norm_x),
+            });
+        }
+        let passivity = match (&self.passivity, &self.first, &last) {
+            (Some(p), Some(first), Some(last)) if n > 1 => json!({
+                "v_initial": first.v,
+                "v_final": last.v,
+                "delta_v": last.v - first.v,
+                "integral_u_nu": p.integral,
+                "max_abs_residual": p.worst,
+            }),
+            _ => Value::Null,
+        };
+        let [pos, rot, est_pos, est_rot] = stats;
+        let ultimate = json!({
+            "window": window,
+            "position_error_m": pos,
+            "rotation_error_rad": rot,
+            "estimation_position_error_m": est_pos,
+            "estimation_rotation_error_rad": est_rot,
+        });
+        let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
+        let json = json!({
+            "scenario": s.spec.name,
+            "mode": facts.mode,
+            "duration_s": (n.saturating_sub(1)) as f64 * h,
+            "ticks": n,
+            "camera_frames": self.frames,
+            "camera": {
+                "accepted": facts.frames_accepted,
+                "rejected": facts.frames_rejected,
+                "dropped": facts.frames_dropped,
+            },
+            "final": {
+                "position_error_m": fin(|d| d.position_error),
+                "rotation_error_rad": fin(|d| d.rotation_error),
+                "estimation_position_error_m": fin(|d| d.estimation_position_error),
+                "estimation_rotation_error_rad": fin(|d| d.estimation_rotation_error),
+                "norm_x": fin(|d| d.norm_x),
+                "w": fin(|d| d.w),
+            },
+            "ultimate": ultimate,
+            "converged": converged,
+            "convergence": { "position_m": s.spec.convergence.position_m, "rotation_deg": s.spec.convergence.rotation_deg },
+            "uub": uub,
+            "passivity": passivity,
+            "controller_hold_ticks": self.holds,
+            "deadlines": facts.deadlines,
+            "safe_stop": facts.safe_stop,
+            "faults": facts.faults,
+            "processes": facts.processes,
+            "wall_time_s": facts.wall_time_s,
+            "sim_to_wall_ratio": if facts.wall_time_s > 0.0 { Value::from((n as f64 * h) / facts.wall_time_s) } else { Value::Null },
+        });
+        Summary {
+            json,
+            converged,
+            uub_held,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_keeps_every_stride_th_item_and_at_most_the_cap() {
+        let mut d = Decimated::new(8);
+        for i in 0..1000u64 {
+            d.push(i);
+            assert!(d.items().len() < 8);
+        }
+        let s = d.stride();
+        assert!(s >= 128, "stride {s}");
+        for (j, x) in d.items().iter().enumerate() {
+            assert_eq!(*x, j as u64 * s, "item {j}");
+        }
+    }
+}
