@@ -360,9 +360,7 @@ fn run_sim(
 ) -> Result<bool, String> {
     let mut s = Scenario::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
     if let Some(d) = duration {
-        let mut spec = s.spec.clone();
-        spec.duration_s = d;
-        s = Scenario::validate(spec).map_err(|e| format!("--duration: {e}"))?;
+        s = s.with_duration(d).map_err(|e| format!("--duration: {e}"))?;
     }
     let run = sim::run(&s);
     let (derived, mut summary) = sim::analyse(&s, &run);

@@ -30,9 +30,7 @@ fn tmp(name: &str) -> PathBuf {
 fn in_process_csv(name: &str, duration: Option<f64>) -> String {
     let mut s = Scenario::load(&scenario_path(name)).unwrap();
     if let Some(d) = duration {
-        let mut spec = s.spec.clone();
-        spec.duration_s = d;
-        s = Scenario::validate(spec).unwrap();
+        s = s.with_duration(d).unwrap();
     }
     let r = sim::run(&s);
     let (d, sum) = sim::analyse(&s, &r);

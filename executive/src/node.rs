@@ -74,11 +74,9 @@ impl NodeArgs {
             .map_err(|e| format!("--scenario {}: {e}", self.scenario.display()))?;
         match self.duration {
             None => Ok(s),
-            Some(d) => {
-                let mut spec = s.spec.clone();
-                spec.duration_s = d;
-                Scenario::validate(spec).map_err(|e| format!("--duration {d}: {e}"))
-            }
+            Some(d) => s
+                .with_duration(d)
+                .map_err(|e| format!("--duration {d}: {e}")),
         }
     }
 

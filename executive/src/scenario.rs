@@ -671,6 +671,13 @@ fn check_name(name: &str) -> Result<(), ScenarioError> {
 }
 
 impl Scenario {
+    /// The same scenario with another `duration_s`, validated again.
+    pub fn with_duration(&self, duration_s: f64) -> Result<Self, ScenarioError> {
+        let mut spec = self.spec.clone();
+        spec.duration_s = duration_s;
+        Self::validate(spec)
+    }
+
     /// The scenario as TOML (what a run folder keeps, and what the processes of an
     /// `executive run` load, with the command line's overrides applied).
     pub fn to_toml(&self) -> String {

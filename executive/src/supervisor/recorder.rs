@@ -491,9 +491,7 @@ mod tests {
             "/../scenarios/puma-eye-in-hand.toml"
         );
         let s = Scenario::load(std::path::Path::new(path)).unwrap();
-        let mut spec = s.spec.clone();
-        spec.duration_s = duration_s;
-        Scenario::validate(spec).unwrap()
+        s.with_duration(duration_s).unwrap()
     }
 
     const R_IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];

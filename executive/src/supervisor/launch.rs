@@ -1,0 +1,82 @@
+//! How each process of the run is started (again, for a restart).
+
+use super::children::ROLES;
+use crate::clock::Strategy;
+use crate::node::Mode;
+use std::path::PathBuf;
+use std::process::{Child, Command as Proc, Stdio};
+
+/// How to start each process of the run (again, for a restart).
+pub struct Launch {
+    pub binaries: Vec<PathBuf>,
+    pub scenario: PathBuf,
+    pub run_id: String,
+    pub out: PathBuf,
+    pub mode: Mode,
+    pub strategy: Strategy,
+    pub priority: u8,
+    pub cpus: Vec<usize>,
+}
+
+impl Launch {
+    pub fn spawn(&self, i: usize, rejoin: bool) -> std::io::Result<Child> {
+        let name = ROLES[i].1;
+        let mut cmd = Proc::new(&self.binaries[i]);
+        cmd.arg("--scenario")
+            .arg(&self.scenario)
+            .arg("--run-id")
+            .arg(&self.run_id)
+            .arg("--run-dir")
+            .arg(&self.out)
+            .arg("--mode")
+            .arg(self.mode.to_string())
+            .arg("--strategy")
+            .arg(self.strategy.to_string());
+        if self.mode == Mode::Realtime && self.priority > 0 {
+            // In data-flow order: the plant, then the observer (whose estimate the controller
+            // waits for), then the controller.
+            let below = match name {
+                "plant" => 0,
+                "observer" => 1,
+                _ => 2,
+            };
+            cmd.arg("--priority")
+                .arg(self.priority.saturating_sub(below).max(1).to_string());
+        }
+        if let Some(c) = self.cpus.get(i) {
+            cmd.arg("--cpu").arg(c.to_string());
+        }
+        if rejoin {
+            cmd.arg("--rejoin");
+        }
+        cmd.stdin(Stdio::null());
+        // Should the executive itself die, each child gets SIGTERM: an orderly stop (the plant
+        // to its safe stop), never a loop running on unsupervised and unrecorded.
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                if libc::getppid() != parent {
+                    libc::raise(libc::SIGTERM);
+                }
+                Ok(())
+            });
+        }
+        cmd.spawn()
+    }
+}
+
+pub fn sibling(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe()
+        .map_err(|e| format!("cannot find the executive's own path: {e}"))?;
+    let p = exe.with_file_name(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not found next to the executive; build the workspace (cargo build --release)",
+            p.display()
+        ))
+    }
+}

@@ -1,0 +1,309 @@
+//! The run report: what was recorded and what the processes said, as report.json and
+//! report.txt.
+
+use super::children::{Children, ROLES};
+use super::run::{Recording, RunOpts};
+use super::say;
+use crate::contract::flags;
+use crate::node::Mode;
+use crate::report::{self, RunFacts};
+use crate::runlog::TopicCount;
+use crate::scenario::Scenario;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+pub fn read_json(p: &Path) -> Value {
+    std::fs::read_to_string(p)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null)
+}
+
+/// Who publishes each topic.
+pub const PUBLISHERS: [(&str, &[&str]); 8] = [
+    ("joint_state", &["plant"]),
+    ("ground_truth", &["plant"]),
+    ("camera_frame", &["plant"]),
+    ("pose_estimate", &["observer"]),
+    ("controller_telemetry", &["controller"]),
+    ("torque_command", &["controller"]),
+    ("node_status", &["plant", "observer", "controller"]),
+    ("run_control", &["executive"]),
+];
+
+/// Per topic: published against recorded. Every sample carries its publisher's number, so
+/// the log itself shows what was published up to the last sample it holds of each publisher;
+/// a process that ended normally also reports its own count, which catches samples lost after
+/// its last recorded one. A killed process reports nothing: what it may have sent after its
+/// last recorded sample cannot be known (the note says so).
+pub fn recording_table(
+    topics: &[TopicCount],
+    nodes: &serde_json::Map<String, Value>,
+    ch: &Children,
+    control_sent: u64,
+) -> Value {
+    let mut t = serde_json::Map::new();
+    for (topic, pubs) in PUBLISHERS {
+        let Some(c) = topics
+            .iter()
+            .find(|c| c.topic.trim_start_matches("vfx/") == topic)
+        else {
+            continue;
+        };
+        let mut tail = 0u64;
+        let mut killed = vec![];
+        for who in pubs {
+            let (source, own) = if *who == "executive" {
+                (0, Some(control_sent))
+            } else {
+                let Some(slot) = ch.procs.iter().find(|p| p.name == *who) else {
+                    continue;
+                };
+                // Its own count, from the summary of the current incarnation.
+                let own = nodes
+                    .get(*who)
+                    .filter(|x| x["pid"].as_u64() == Some(u64::from(slot.child.id())))
+                    .and_then(|x| x["published"][topic].as_u64());
+                // An incarnation that wrote no summary (killed, or failed) gave no count.
+                if !slot.history.is_empty() || own.is_none() {
+                    killed.push(*who);
+                }
+                let role = ROLES.iter().find(|(_, n)| n == who).map_or(0, |(r, _)| *r);
+                (if topic == "node_status" { role } else { 0 }, own)
+            };
+            if let Some(own) = own {
+                tail += own.saturating_sub(c.numbered_by_last(source));
+            }
+        }
+        let mut row = json!({
+            "published": c.numbered() + tail,
+            "recorded": c.recorded,
+            "lost": c.missing + tail,
+            "publisher_restarts": c.restarts,
+        });
+        if !killed.is_empty() {
+            row["note"] = json!(format!(
+                "{} left no count of its own (killed or restarted): counted up to its last recorded sample",
+                killed.join(", ")
+            ));
+        }
+        t.insert(topic.to_string(), row);
+    }
+    Value::Object(t)
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn finish(
+    o: &RunOpts,
+    s: &Scenario,
+    out: &Path,
+    rec: Recording,
+    ch: &Children,
+    leftovers: &[PathBuf],
+    log: &crate::runlog::LogEnd,
+    control_sent: u64,
+) -> Result<bool, String> {
+    let r = &rec.r;
+    let topics = &log.topics;
+    let (missing, before_first, filled) = (r.missing, r.before_first, r.filled);
+    let mut deadlines = serde_json::Map::new();
+    let mut nodes = serde_json::Map::new();
+    for (_, name) in ROLES {
+        let j = read_json(&out.join(format!("{name}.json")));
+        if let Some(paths) = j["paths"].as_object() {
+            for (k, v) in paths {
+                deadlines.insert(k.clone(), v.clone());
+            }
+        }
+        nodes.insert(name.to_string(), j["extra"].clone());
+    }
+    let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
+    // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
+    let safe_stop = plant_extra["safe_stop"]
+        .as_bool()
+        .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
+    let safe_stop_entered = r.safe_stop_entered;
+    // The plant's own count; if the plant left none (killed), the recorded states' flags.
+    let flagged = r.flagged_misses;
+    let (torque_misses, misses_from) = match deadlines
+        .get("torque_round_trip")
+        .and_then(|v| v["misses"].as_u64())
+    {
+        Some(m) => (m, "the plant's torque_round_trip path"),
+        None => (
+            flagged,
+            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
+        ),
+    };
+    let mut processes = serde_json::Map::new();
+    let mut exits = vec![];
+    for p in &ch.procs {
+        let mut inc: Vec<Value> = p
+            .history
+            .iter()
+            .map(|(pid, c)| json!({ "pid": pid, "exit": c }))
+            .collect();
+        inc.push(json!({ "pid": p.child.id(), "exit": p.code }));
+        processes.insert(
+            p.name.to_string(),
+            json!({ "exit": p.code, "restarts": p.history.len(), "incarnations": inc }),
+        );
+        exits.push((p.name, p.code));
+    }
+    let last_pe = r.last_pe;
+    let faults = r.faults();
+    let facts = RunFacts {
+        mode: o.mode.to_string(),
+        frames_accepted: last_pe.map_or(0, |e| e.frames_accepted),
+        frames_rejected: last_pe.map_or(0, |e| e.frames_rejected),
+        frames_dropped: plant_extra["frames_dropped"].as_u64().unwrap_or(0),
+        deadlines: Value::Object(deadlines),
+        safe_stop,
+        faults: faults.clone(),
+        processes: Value::Object(processes),
+        wall_time_s: rec.wall_s,
+    };
+    let mut summary = r.acc.summary(s, &facts);
+    let mut recording = recording_table(topics, &nodes, ch, control_sent);
+    recording["ticks_without_plant_sample"] = json!(missing);
+    recording["ticks_before_the_first_answer"] = json!(before_first);
+    recording["ticks_filled_from_previous"] = json!(filled);
+    recording["samples_after_their_tick_closed"] = json!(r.late);
+    let files: Vec<String> = log
+        .files
+        .iter()
+        .map(|f| {
+            f.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        })
+        .collect();
+    recording["file"] = json!(files.first().cloned().unwrap_or_default());
+    recording["files"] = json!(files);
+    recording["files_removed"] = json!(log.removed);
+    summary.json["recording"] = recording;
+    summary.json["fault_windows"] = r.fault_windows();
+    summary.json["safe_stop_entered"] = json!(safe_stop_entered);
+    let restarts = ch.restarts();
+    summary.json["restarts"] = json!(restarts);
+    summary.json["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
+    summary.json["nodes"] = Value::Object(nodes);
+    summary.json["strategy"] = json!(o.strategy.to_string());
+    summary.json["leftover_iceoryx2_files"] = json!(
+        leftovers
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+    );
+    summary.json["deadlines_budget"] = json!({
+        "torque_misses": torque_misses,
+        "counted_from": misses_from,
+        "miss_budget": s.spec.deadlines.miss_budget,
+    });
+    if restarts > 0 {
+        summary.json["deadlines_note"] = json!(
+            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
+        );
+    }
+    let exits_ok = exits.iter().all(|(_, c)| *c == Some(0));
+    let overruns = summary.json["deadlines"]["plant_wakeup_lateness"]["misses"]
+        .as_u64()
+        .unwrap_or(0);
+    let deadlines_ok = torque_misses + overruns <= s.spec.deadlines.miss_budget;
+    // Nothing may be missing from the run log.
+    let lost: u64 = summary.json["recording"]
+        .as_object()
+        .map(|m| m.values().filter_map(|v| v["lost"].as_u64()).sum())
+        .unwrap_or(0);
+    // Every tick of the plant is there, and the observer and controller answered from the
+    // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
+    // and those ticks have no estimate or torque to report yet).
+    let warmup_ticks = match o.mode {
+        Mode::Realtime => {
+            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
+        }
+        Mode::Lockstep => 0,
+    };
+    let complete =
+        missing == 0 && before_first <= warmup_ticks && r.acc.rows() + before_first == s.ticks + 1;
+    let passed = summary.converged
+        && deadlines_ok
+        && !safe_stop
+        && exits_ok
+        && complete
+        && lost == 0
+        && !rec.stopped_by_user
+        && rec.write_error.is_none();
+    summary.json["passed"] = json!(passed);
+    summary.json["output_error"] = json!(rec.write_error);
+    summary.json["deadlines_budget"]["plant_overruns"] = json!(overruns);
+    report::write_summary(out, &summary)
+        .and_then(|()| report::write_plots(out, s, &r.acc))
+        .map_err(|e| {
+            format!(
+                "writing the report to {}: {}",
+                out.display(),
+                crate::runlog::describe_io(&e)
+            )
+        })?;
+    let mut text = report::text(&summary);
+    text += &report::deadline_table(&summary.json["deadlines"]);
+    if let Some(n) = summary.json["deadlines_note"].as_str() {
+        text += &format!("({n})\n");
+    }
+    text += &report::recording_table(&summary.json["recording"]);
+    text += &report::fault_table(&summary.json["fault_windows"]);
+    if !faults.is_empty() {
+        text += "faults, observations and reactions, in order:\n";
+        for f in &faults {
+            text += &format!("  {f}\n");
+        }
+    }
+    let exits_text: Vec<String> = exits
+        .iter()
+        .map(|(n, c)| match c {
+            Some(c) if *c < 0 => format!("{n} killed by signal {}", -c),
+            Some(c) => format!("{n} exit {c}"),
+            None => format!("{n} not reaped"),
+        })
+        .collect();
+    text += &format!(
+        "torque misses {torque_misses} (from {misses_from}) and plant overruns {overruns}, budget {}; safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
+        s.spec.deadlines.miss_budget,
+        restarts,
+        exits_text.join(", "),
+        if passed {
+            String::new()
+        } else {
+            let mut why = vec![];
+            if rec.stopped_by_user {
+                why.push("stopped by the user");
+            }
+            if rec.write_error.is_some() {
+                why.push("an output write failed");
+            }
+            if !summary.converged {
+                why.push("not converged");
+            }
+            if !deadlines_ok {
+                why.push("over the miss budget");
+            }
+            if lost > 0 {
+                why.push("samples lost in the run log");
+            }
+            if safe_stop {
+                why.push("ended in the safe stop");
+            }
+            if !exits_ok {
+                why.push("a process did not exit 0");
+            }
+            if !complete {
+                why.push("ticks missing");
+            }
+            format!(" ({})", why.join(", "))
+        }
+    );
+    std::fs::write(out.join("report.txt"), &text).map_err(|e| e.to_string())?;
+    say(&text);
+    say(&format!("report written to {}\n", out.display()));
+    Ok(passed)
+}
