@@ -10,6 +10,7 @@ pub mod policy;
 pub mod recorder;
 pub mod run;
 pub mod summary;
+pub mod supervise;
 
 /// Prints to stdout; a closed stdout (`| head`) is not an error of the run.
 pub fn say(text: &str) {

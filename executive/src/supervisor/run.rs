@@ -5,21 +5,20 @@ use super::children::{Children, ROLES, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::launch::{Launch, sibling};
 use super::locks::{LockError, RunLocks, remove_leftovers};
-use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
 use super::summary::finish;
+use super::supervise::supervise;
 use crate::clock::{self, Strategy};
 use crate::contract::{
-    self, CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
-    RunControl, TorqueCommand, command, flags, role, services, state,
+    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
+    RunControl, TorqueCommand, flags, services,
 };
 use crate::ipc::{Publisher, RunId, Subscriber};
 use crate::node::{self as rt, Mode};
 use crate::report::{self};
 use crate::runlog::{Channel, Logged, RunLog};
-use crate::scenario::{FaultKind, OnFailure, Scenario};
+use crate::scenario::{OnFailure, Scenario};
 use clap::Args;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -125,13 +124,8 @@ pub fn run(o: &RunOpts) -> Result<bool, RunError> {
     result
 }
 
-pub fn run_locked(
-    o: &RunOpts,
-    s: Scenario,
-    run: &RunId,
-    locks: &mut RunLocks,
-) -> Result<bool, RunError> {
-    crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
+/// The CPUs of plant, observer and controller from `--cpus`.
+fn cpus(o: &RunOpts) -> Result<Vec<usize>, String> {
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let cpus: Vec<usize> = if o.cpus == "none"
         || o.cpus.is_empty()
@@ -151,11 +145,17 @@ pub fn run_locked(
             .collect::<Result<_, _>>()?
     };
     if !cpus.is_empty() && cpus.len() != 3 {
-        return Err(RunError::Failed(format!(
+        return Err(format!(
             "--cpus: give three CPUs (plant,observer,controller), got {}",
             cpus.len()
-        )));
+        ));
     }
+    Ok(cpus)
+}
+
+/// The output folder, made and checked: it can hold the run, it has the run's scenario, and
+/// no summary of an earlier run.
+fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
     let out = o
         .out
         .clone()
@@ -165,10 +165,10 @@ pub fn run_locked(
         .canonicalize()
         .map_err(|e| format!("--out {}: {e}", out.display()))?;
     // Refuse a run its output cannot hold, rather than stop it when the disk is full.
-    let du = DiskUse::of(&s);
+    let du = DiskUse::of(s);
     let free = crate::owned::free_bytes(&out).map_err(|e| format!("--out: {e}"))?;
     if free < du.needed() {
-        return Err(RunError::Failed(format!(
+        return Err(format!(
             "--out {}: its file system has {} free; this run writes about {} (run log {}, trajectory.csv {}, report {}): shorten the run, keep fewer log files (output.log_keep_files) or fewer trajectory rows (output.trajectory_max_rows)",
             out.display(),
             mb(free),
@@ -176,7 +176,7 @@ pub fn run_locked(
             mb(du.log_kept),
             mb(du.csv),
             mb(REPORT_BYTES)
-        )));
+        ));
     }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
@@ -186,13 +186,16 @@ pub fn run_locked(
     for (_, name) in ROLES {
         let _ = std::fs::remove_file(out.join(format!("{name}.json")));
     }
+    Ok(out)
+}
 
-    // Every binary is there, and the run log can be written, before anything is created.
-    let binaries: Vec<PathBuf> = ROLES
-        .iter()
-        .map(|(_, name)| sibling(name))
-        .collect::<Result<_, _>>()?;
-    let log_path = out.join("run.mcap");
+/// The run log with its channels, and trajectory.csv (unless it is off).
+fn open_outputs(
+    o: &RunOpts,
+    s: &Scenario,
+    run: &RunId,
+    out: &std::path::Path,
+) -> Result<(RunLog, Chans, Option<report::Trajectory>), String> {
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("scenario".to_string(), s.spec.name.clone());
     meta.insert("mode".to_string(), o.mode.to_string());
@@ -204,11 +207,11 @@ pub fn run_locked(
         file_bytes: u64::from(s.spec.output.log_file_mb) << 20,
         keep_files: s.spec.output.log_keep_files,
     };
-    let mut log = RunLog::create(&log_path, &meta, Some(&s.to_toml()), split)?;
+    let mut log = RunLog::create(&out.join("run.mcap"), &meta, Some(&s.to_toml()), split)?;
     let csv_path = out.join("trajectory.csv");
     let _ = std::fs::remove_file(&csv_path);
-    let csv = (report::trajectory_rows(&s) > 0)
-        .then(|| report::Trajectory::create(&csv_path, &s))
+    let csv = (report::trajectory_rows(s) > 0)
+        .then(|| report::Trajectory::create(&csv_path, s))
         .transpose()
         .map_err(|e| format!("{}: {}", csv_path.display(), crate::runlog::describe_io(&e)))?;
     let chans = Chans {
@@ -221,41 +224,57 @@ pub fn run_locked(
         control: log.channel::<RunControl>()?,
         status: log.channel::<NodeStatus>()?,
     };
-    // Recorder and control ports exist before any child starts.
-    let node = rt::node(&run, "executive")?;
-    let ipc = |e: crate::ipc::IpcError| format!("executive: {e}");
-    let buf = crate::ipc::RECORDER_BUFFER;
-    let js_sub =
-        Subscriber::<JointState>::create(&node, services::JOINT_STATE, buf).map_err(ipc)?;
-    let cf_sub =
-        Subscriber::<CameraFrame>::create(&node, services::CAMERA_FRAME, buf).map_err(ipc)?;
-    let pe_sub =
-        Subscriber::<PoseEstimate>::create(&node, services::POSE_ESTIMATE, buf).map_err(ipc)?;
-    let tc_sub =
-        Subscriber::<TorqueCommand>::create(&node, services::TORQUE_COMMAND, buf).map_err(ipc)?;
-    let tel_sub =
-        Subscriber::<ControllerTelemetry>::create(&node, services::CONTROLLER_TELEMETRY, buf)
-            .map_err(ipc)?;
-    let gt_sub =
-        Subscriber::<GroundTruth>::create(&node, services::GROUND_TRUTH, buf).map_err(ipc)?;
-    let status_sub =
-        Subscriber::<NodeStatus>::create(&node, services::NODE_STATUS, 64).map_err(ipc)?;
-    let mut control_pub =
-        Publisher::<RunControl>::create(&node, services::RUN_CONTROL).map_err(ipc)?;
+    Ok((log, chans, csv))
+}
 
-    locks.admit_nodes();
-    let launch = Launch {
-        binaries,
-        scenario: scenario_path.clone(),
-        run_id: run.as_str().to_string(),
-        out: out.clone(),
-        mode: o.mode,
-        strategy: o.strategy,
-        priority: o.priority,
-        cpus,
-    };
-    let mut children = Children { procs: vec![] };
-    let mut spawn_error = None;
+/// The executive's own ports: a recorder subscriber per topic and the control publisher.
+struct OwnPorts {
+    js: Subscriber<JointState>,
+    cf: Subscriber<CameraFrame>,
+    pe: Subscriber<PoseEstimate>,
+    tc: Subscriber<TorqueCommand>,
+    tel: Subscriber<ControllerTelemetry>,
+    gt: Subscriber<GroundTruth>,
+    status: Subscriber<NodeStatus>,
+    control: Publisher<RunControl>,
+}
+
+impl OwnPorts {
+    fn create(
+        node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    ) -> Result<Self, String> {
+        let ipc = |e: crate::ipc::IpcError| format!("executive: {e}");
+        let buf = crate::ipc::RECORDER_BUFFER;
+        Ok(Self {
+            js: Subscriber::create(node, services::JOINT_STATE, buf).map_err(ipc)?,
+            cf: Subscriber::create(node, services::CAMERA_FRAME, buf).map_err(ipc)?,
+            pe: Subscriber::create(node, services::POSE_ESTIMATE, buf).map_err(ipc)?,
+            tc: Subscriber::create(node, services::TORQUE_COMMAND, buf).map_err(ipc)?,
+            tel: Subscriber::create(node, services::CONTROLLER_TELEMETRY, buf).map_err(ipc)?,
+            gt: Subscriber::create(node, services::GROUND_TRUTH, buf).map_err(ipc)?,
+            status: Subscriber::create(node, services::NODE_STATUS, 64).map_err(ipc)?,
+            control: Publisher::create(node, services::RUN_CONTROL).map_err(ipc)?,
+        })
+    }
+
+    fn ports<'a>(&'a mut self, log: &'a mut RunLog, ch: Chans) -> Ports<'a> {
+        Ports {
+            js: &self.js,
+            cf: &self.cf,
+            pe: &self.pe,
+            tc: &self.tc,
+            tel: &self.tel,
+            gt: &self.gt,
+            status: &self.status,
+            control: &mut self.control,
+            log,
+            ch,
+        }
+    }
+}
+
+/// Starts the three processes; on a failure, the ones started get SIGTERM.
+fn spawn_all(launch: &Launch, children: &mut Children) -> Result<(), String> {
     for (i, (_, name)) in ROLES.iter().enumerate() {
         match launch.spawn(i, false) {
             Ok(child) => children.procs.push(Slot {
@@ -266,60 +285,85 @@ pub fn run_locked(
                 history: vec![],
             }),
             Err(e) => {
-                spawn_error = Some(format!("starting {name}: {e}"));
-                break;
+                children.signal_all(libc::SIGTERM);
+                return Err(format!("starting {name}: {e}"));
             }
         }
     }
-    let result = match spawn_error {
-        Some(e) => {
-            children.signal_all(libc::SIGTERM);
-            Err(e)
+    Ok(())
+}
+
+/// Where the robot ended, for the message of a run stopped by a write error.
+fn robot_at_end(last: Option<JointState>, ticks: u64) -> String {
+    match last {
+        Some(j) if j.flags & flags::SAFE_STOP != 0 => {
+            format!(
+                "the robot ended in its safe stop at tick {} of {ticks}",
+                j.seq
+            )
         }
-        None => supervise(
+        Some(j) => format!(
+            "the robot's last state was tick {} of {ticks}, not in its safe stop",
+            j.seq
+        ),
+        None => "no state of the robot was recorded".into(),
+    }
+}
+
+pub fn run_locked(
+    o: &RunOpts,
+    s: Scenario,
+    run: &RunId,
+    locks: &mut RunLocks,
+) -> Result<bool, RunError> {
+    crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
+    let cpus = cpus(o)?;
+    let out = prepare_out(o, &s)?;
+    // Every binary is there, and the run log can be written, before anything is created.
+    let binaries: Vec<PathBuf> = ROLES
+        .iter()
+        .map(|(_, name)| sibling(name))
+        .collect::<Result<_, _>>()?;
+    let (mut log, chans, csv) = open_outputs(o, &s, run, &out)?;
+    // Recorder and control ports exist before any child starts.
+    let node = rt::node(run, "executive")?;
+    let mut own = OwnPorts::create(&node)?;
+    locks.admit_nodes();
+    let launch = Launch {
+        binaries,
+        scenario: out.join("scenario.toml"),
+        run_id: run.as_str().to_string(),
+        out: out.clone(),
+        mode: o.mode,
+        strategy: o.strategy,
+        priority: o.priority,
+        cpus,
+    };
+    let mut children = Children { procs: vec![] };
+    let result = spawn_all(&launch, &mut children).and_then(|()| {
+        supervise(
             o,
             &s,
             &node,
             &launch,
             &mut children,
-            Ports {
-                js: &js_sub,
-                cf: &cf_sub,
-                pe: &pe_sub,
-                tc: &tc_sub,
-                tel: &tel_sub,
-                gt: &gt_sub,
-                status: &status_sub,
-                control: &mut control_pub,
-                log: &mut log,
-                ch: chans,
-            },
+            own.ports(&mut log, chans),
             csv,
-        ),
-    };
+        )
+    });
     children.reap(Duration::from_secs(5));
-    let control_sent = control_pub.sent;
+    let control_sent = own.control.sent;
     let _ = node.try_cleanup_dead_nodes();
-    drop((
-        js_sub,
-        cf_sub,
-        pe_sub,
-        tc_sub,
-        tel_sub,
-        gt_sub,
-        status_sub,
-        control_pub,
-    ));
+    drop(own);
     drop(node);
     run.remove_files();
     let leftovers = run.leftover_files();
     // The log is closed (summary and footer) whatever happened to the run.
     let end = log.finish();
-    let log_error = end.error.clone();
     let mut rec = result?;
     let csv_error = rec.r.finish(&s);
     if rec.write_error.is_none() {
-        rec.write_error = log_error.or_else(|| {
+        rec.write_error = end.error.clone().or_else(|| {
             csv_error.map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(&e)))
         });
     }
@@ -327,26 +371,17 @@ pub fn run_locked(
     let last = rec.r.last_js;
     let reported = finish(o, &s, &out, rec, &children, &leftovers, &end, control_sent);
     if let Some(e) = write_error {
-        let robot = match last {
-            Some(j) if j.flags & flags::SAFE_STOP != 0 => {
-                format!(
-                    "the robot ended in its safe stop at tick {} of {}",
-                    j.seq, s.ticks
-                )
-            }
-            Some(j) => format!(
-                "the robot's last state was tick {} of {}, not in its safe stop",
-                j.seq, s.ticks
-            ),
-            None => "no state of the robot was recorded".into(),
-        };
         let report = match &reported {
             Ok(_) => "report written".to_string(),
             Err(r) => format!("no report ({r})"),
         };
-        return Err(RunError::Write(format!("{e}; {robot}; {report}")));
+        return Err(RunError::Write(format!(
+            "{e}; {}; {report}",
+            robot_at_end(last, s.ticks)
+        )));
     }
-    Ok(reported?)
+    // What fails here is writing the report: an output error like the log's.
+    reported.map_err(RunError::Write)
 }
 
 /// How `executive run` failed.
@@ -466,434 +501,4 @@ pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result
     drain(p.tc, p.log, c.tc, |x| r.torque(s, x))?;
     r.settle(s);
     Ok(())
-}
-
-pub fn supervise(
-    o: &RunOpts,
-    s: &Scenario,
-    node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
-    launch: &Launch,
-    ch: &mut Children,
-    mut p: Ports<'_>,
-    csv: Option<report::Trajectory>,
-) -> Result<Recording, String> {
-    let mut rec = Recording {
-        r: Recorder::new(s, csv),
-        stopped_by_user: false,
-        write_error: None,
-        wall_s: 0.0,
-    };
-    // 1. Wait until every node is alive, its ports made and connected.
-    let mut ready = [false; 3];
-    let t_ready = clock::now_ns() + 20_000_000_000;
-    while !ready.iter().all(|r| *r) {
-        if let Some((i, code)) = ch.next_exit() {
-            return Err(format!(
-                "{} exited with code {code} before the run started (see its message above)",
-                ROLES[i].1
-            ));
-        }
-        if rt::stop_requested() {
-            p.send(command::STOP, 0)?;
-            return Err("interrupted before the run started".into());
-        }
-        if clock::now_ns() > t_ready {
-            return Err(format!(
-                "not every process became ready within 20 s: ready {ready:?} (plant, observer, controller)"
-            ));
-        }
-        for x in [
-            p.js.update_connections(),
-            p.pe.update_connections(),
-            p.status.update_connections(),
-            p.control.update_connections(),
-        ] {
-            x.map_err(|e| e.to_string())?;
-        }
-        for st in p.statuses()? {
-            if st.contract_version != contract::CONTRACT_VERSION {
-                return Err(format!(
-                    "{} speaks contract v{}, this executive v{}",
-                    role::name(st.role),
-                    st.contract_version,
-                    contract::CONTRACT_VERSION
-                ));
-            }
-            if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
-                ready[i] |= st.state == state::READY;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    // Let every port see every other (they update their connections while ready).
-    std::thread::sleep(Duration::from_millis(50));
-    for x in [
-        p.js.update_connections(),
-        p.cf.update_connections(),
-        p.pe.update_connections(),
-        p.tc.update_connections(),
-        p.tel.update_connections(),
-        p.gt.update_connections(),
-    ] {
-        x.map_err(|e| e.to_string())?;
-    }
-    let start_ns = clock::now_ns() + 20_000_000;
-    p.send(command::START, start_ns)?;
-    let _ = writeln!(
-        std::io::stderr(),
-        "executive: run {} started: {} {} ticks, {} strategy, on failure {}, output {}",
-        launch.run_id,
-        o.mode,
-        s.ticks,
-        o.strategy,
-        s.spec.supervision.on_failure,
-        launch.out.display()
-    );
-
-    // 2. Record and supervise until the plant's final state and every child's exit.
-    let sv = &s.spec.supervision;
-    let beat_timeout = u64::from(sv.heartbeat_timeout_ms) * 1_000_000;
-    let hung_after = u64::from(sv.hung_after_ms) * 1_000_000;
-    let mut last_progress = 0u64;
-    // The progress line rewrites itself with \r: only on a terminal, not in a log or a pipe.
-    // SAFETY: isatty has no preconditions.
-    let progress = !o.quiet && unsafe { libc::isatty(2) } == 1;
-    let mut stop_sent = false;
-    let mut final_seen = false;
-    let mut final_at = 0u64;
-    // Injected process faults, triggered by the tick the plant has reached.
-    let h = s.period_s;
-    let mut pending: Vec<(u64, crate::scenario::FaultSpec)> = s
-        .spec
-        .faults
-        .iter()
-        .filter(|f| matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
-        .map(|f| (f.tick(h), f.clone()))
-        .collect();
-    let mut resume: Vec<(u64, usize)> = vec![];
-    for f in s
-        .spec
-        .faults
-        .iter()
-        .filter(|f| !matches!(f.kind, FaultKind::Kill | FaultKind::Stall))
-    {
-        if f.kind == FaultKind::LateTorque && o.mode == Mode::Lockstep {
-            rec.injected(
-                f.tick(h),
-                format!(
-                    "not injected: late-torque at {} s (lockstep has no deadlines to miss)",
-                    f.at_s
-                ),
-            );
-            continue;
-        }
-        rec.injected(
-            f.tick(h),
-            format!(
-                "injected: {} at {} s (in the {} process)",
-                f.kind.name(),
-                f.at_s,
-                if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
-                    "controller"
-                } else {
-                    "plant's camera"
-                }
-            ),
-        );
-    }
-    let mut policy = Policy::new(sv);
-    let mut last_beat = [clock::now_ns(); 3];
-    let mut silent = [false; 3];
-    // A restarted process, until it reports RUNNING: when it was started.
-    let mut rejoining: [Option<u64>; 3] = [None; 3];
-    let mut last_flush = clock::now_ns();
-    let mut stop_at: Option<u64> = None;
-    // After a STOP the processes have the plant's hold and 3 s more to exit.
-    let stop_grace = (u64::from(sv.stop_hold_ms) + 3000) * 1_000_000;
-    loop {
-        drain_all(&mut p, &mut rec, s)?;
-        let now = clock::now_ns();
-        if rec.write_error.is_none() {
-            let failed = p.log.error().map(|e| format!("run log: {e}")).or_else(|| {
-                rec.r
-                    .csv_error
-                    .as_ref()
-                    .map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(e)))
-            });
-            if let Some(e) = failed {
-                // A run that cannot be recorded stops now, the robot in its safe stop.
-                let _ = writeln!(
-                    std::io::stderr(),
-                    "executive: {e}: orderly stop at tick {}",
-                    rec.tick()
-                );
-                rec.note(format!("{e}: write failed; orderly stop"));
-                rec.write_error = Some(e);
-                if let Decision::StopInOrder { .. } =
-                    policy.decide(&Happened::WriteFailed, ch.restarts())
-                {
-                    p.send(command::STOP, 0)?;
-                    stop_sent = true;
-                }
-            }
-        }
-        // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
-        // children also get) comes before anything it caused: no restart or resume after it.
-        if rt::stop_requested() && !stop_sent && !policy.user_stopped() {
-            rec.stopped_by_user = true;
-            rec.note("stopped by the user (SIGINT/SIGTERM)".into());
-            if let Decision::StopInOrder { .. } = policy.decide(&Happened::UserStop, ch.restarts())
-            {
-                p.send(command::STOP, 0)?;
-                stop_sent = true;
-            }
-        }
-        if now - last_flush > 500_000_000 {
-            p.log.flush();
-            // A process that joined since (a restart) gets the last command (a STOP, say)
-            // from the control topic's history.
-            p.control.update_connections().map_err(|e| e.to_string())?;
-            last_flush = now;
-        }
-        if stop_sent && stop_at.is_none() {
-            stop_at = Some(now);
-        }
-        if stop_at.is_some_and(|t| now - t > stop_grace) && !final_seen {
-            rec.note(format!(
-                "processes still running {} ms after the STOP: SIGTERM",
-                stop_grace / 1_000_000
-            ));
-            ch.signal_all(libc::SIGCONT);
-            ch.signal_all(libc::SIGTERM);
-            break;
-        }
-        for st in p.statuses()? {
-            let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
-                continue;
-            };
-            // Only the current incarnation counts.
-            if !ch.alive(i) || st.pid != ch.pid(i) {
-                continue;
-            }
-            let role = Role::ALL[i];
-            if silent[i] {
-                let resume =
-                    policy.decide(&Happened::Back { role }, ch.restarts()) == Decision::Resume;
-                rec.note(format!(
-                    "{} heartbeat back after {} ms{}",
-                    ROLES[i].1,
-                    (now - last_beat[i]) / 1_000_000,
-                    if resume {
-                        "; RESUME sent to the plant"
-                    } else {
-                        ""
-                    }
-                ));
-                if resume {
-                    p.send(command::RESUME, 0)?;
-                }
-                silent[i] = false;
-            }
-            last_beat[i] = now;
-            if let Some(t0) = rejoining[i] {
-                if st.state == state::RUNNING {
-                    rejoining[i] = None;
-                    let resume = policy.decide(&Happened::Rejoined { role }, ch.restarts())
-                        == Decision::Resume;
-                    rec.note(format!(
-                        "{} rejoined at tick {} ({} ms after its restart){}",
-                        ROLES[i].1,
-                        st.tick,
-                        (now - t0) / 1_000_000,
-                        if resume {
-                            "; RESUME sent to the plant"
-                        } else {
-                            ", but the run is stopping"
-                        }
-                    ));
-                    if resume {
-                        p.send(command::RESUME, 0)?;
-                    }
-                }
-            }
-        }
-        // A process that is alive but silent is reported, and past `hung_after_ms` killed:
-        // then it is a dead process like any other (below).
-        for i in 0..3 {
-            if !ch.alive(i) || final_seen {
-                continue;
-            }
-            let quiet = now.saturating_sub(last_beat[i]);
-            if !silent[i] && quiet > beat_timeout {
-                silent[i] = true;
-                policy.decide(&Happened::Silent { role: Role::ALL[i] }, ch.restarts());
-                rec.note(format!(
-                    "{} missed its heartbeats for {} ms at tick {} (hung?)",
-                    ROLES[i].1,
-                    sv.heartbeat_timeout_ms,
-                    rec.tick()
-                ));
-            }
-            let role = Role::ALL[i];
-            if quiet > hung_after {
-                if let Decision::Kill(role) = policy.decide(&Happened::Hung { role }, ch.restarts())
-                {
-                    rec.note(format!(
-                        "{} silent for {} ms: declared hung, sent SIGKILL",
-                        role.name(),
-                        sv.hung_after_ms
-                    ));
-                    ch.signal(role.index(), libc::SIGKILL);
-                    ch.signal(role.index(), libc::SIGCONT);
-                }
-                last_beat[i] = now;
-            }
-        }
-        let tick = rec.tick();
-        let mut k = 0;
-        while k < pending.len() {
-            if tick < pending[k].0 {
-                k += 1;
-                continue;
-            }
-            let (_, f) = pending.remove(k);
-            let name = f.process.clone().unwrap_or_default();
-            let Some(i) = ROLES.iter().position(|(_, n)| *n == name) else {
-                continue;
-            };
-            if !ch.alive(i) {
-                rec.injected(tick, format!("not injected: {name} is not running"));
-                continue;
-            }
-            match f.kind {
-                FaultKind::Kill => {
-                    ch.signal(i, libc::SIGKILL);
-                    rec.injected(tick, format!("injected: SIGKILL to {name} at tick {tick}"));
-                }
-                _ => {
-                    ch.signal(i, libc::SIGSTOP);
-                    rec.injected(
-                        tick,
-                        format!(
-                            "injected: {name} stopped (SIGSTOP) for {} s at tick {tick}",
-                            f.duration_s
-                        ),
-                    );
-                    resume.push((now + (f.duration_s * 1e9) as u64, i));
-                }
-            }
-        }
-        let mut k = 0;
-        while k < resume.len() {
-            if now >= resume[k].0 {
-                let (_, i) = resume.remove(k);
-                ch.signal(i, libc::SIGCONT);
-                rec.note(format!("injected: {} continued (SIGCONT)", ROLES[i].1));
-            } else {
-                k += 1;
-            }
-        }
-        if !final_seen && rec.r.last_js.is_some_and(|j| j.flags & flags::FINAL != 0) {
-            final_seen = true;
-            policy.decide(&Happened::Final, ch.restarts());
-            final_at = clock::now_ns();
-            let k = rec.tick();
-            if k < s.ticks && !stop_sent {
-                rec.note(format!(
-                    "the plant ended the run at tick {k} of {} on its own (a signal to it?)",
-                    s.ticks
-                ));
-            }
-        }
-        while let Some((i, code)) = ch.next_exit() {
-            let name = ROLES[i].1;
-            if code != 0 || !final_seen {
-                let how = if code < 0 {
-                    format!("was killed by signal {}", -code)
-                } else {
-                    format!("exited with code {code}")
-                };
-                rec.note(format!("{name} {how} at tick {}", rec.tick()));
-                resume.retain(|(_, j)| *j != i);
-                rejoining[i] = None;
-                // What the dead node held in iceoryx2 (its ports, its node entry) is
-                // released now, so that a new incarnation finds its place.
-                let c = node.try_cleanup_dead_nodes();
-                if c.cleanups > 0 || c.failed_cleanups > 0 {
-                    rec.note(format!(
-                        "iceoryx2 resources of {} dead node(s) removed ({} failed)",
-                        c.cleanups, c.failed_cleanups
-                    ));
-                }
-                let role = Role::ALL[i];
-                match policy.decide(&Happened::Exited { role, code }, ch.restarts()) {
-                    Decision::Restart(role) => match launch.spawn(role.index(), true) {
-                        Ok(child) => {
-                            ch.replace(i, child);
-                            rejoining[i] = Some(now);
-                            last_beat[i] = now;
-                            silent[i] = false;
-                            rec.note(format!(
-                                "restart policy: {name} started again (restart {} of {})",
-                                ch.restarts(),
-                                sv.max_restarts
-                            ));
-                        }
-                        Err(e) => {
-                            rec.note(format!("restarting {name} failed: {e}; orderly stop"));
-                            if let Decision::StopInOrder { .. } =
-                                policy.decide(&Happened::RestartFailed { role }, ch.restarts())
-                            {
-                                p.send(command::STOP, 0)?;
-                                stop_sent = true;
-                            }
-                        }
-                    },
-                    Decision::StopInOrder { why } => {
-                        // Orderly stop of the rest: the plant goes to its safe stop.
-                        rec.note(format!("{why}: orderly stop of the rest"));
-                        p.send(command::STOP, 0)?;
-                        stop_sent = true;
-                    }
-                    _ => {}
-                }
-            }
-        }
-        if ch.all_handled() {
-            break;
-        }
-        // After the final state, give the others a moment to flush; then stop them.
-        if final_seen && clock::now_ns() - final_at > 3_000_000_000 {
-            rec.note("a process did not exit within 3 s of the final state".into());
-            ch.signal_all(libc::SIGCONT);
-            ch.signal_all(libc::SIGTERM);
-            break;
-        }
-        if progress && clock::now_ns() - last_progress > 1_000_000_000 {
-            last_progress = clock::now_ns();
-            let k = rec.tick();
-            let _ = write!(
-                std::io::stderr(),
-                "\r  t = {:7.2} s of {:.2} s  ({:3.0} %)   ",
-                k as f64 * s.period_s,
-                s.spec.duration_s,
-                100.0 * k as f64 / s.ticks.max(1) as f64
-            );
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let end = if final_seen {
-        final_at
-    } else {
-        clock::now_ns()
-    };
-    rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
-    // Whatever is still in the buffers.
-    std::thread::sleep(Duration::from_millis(20));
-    drain_all(&mut p, &mut rec, s)?;
-    for _ in p.statuses()? {}
-    if progress {
-        let _ = writeln!(std::io::stderr());
-    }
-    Ok(rec)
 }

@@ -92,20 +92,13 @@ pub fn recording_table(
     Value::Object(t)
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn finish(
-    o: &RunOpts,
-    s: &Scenario,
+/// The paths of every process's summary (`<name>.json`), and each one's own account.
+fn node_summaries(
     out: &Path,
-    rec: Recording,
-    ch: &Children,
-    leftovers: &[PathBuf],
-    log: &crate::runlog::LogEnd,
-    control_sent: u64,
-) -> Result<bool, String> {
-    let r = &rec.r;
-    let topics = &log.topics;
-    let (missing, before_first, filled) = (r.missing, r.before_first, r.filled);
+) -> (
+    serde_json::Map<String, Value>,
+    serde_json::Map<String, Value>,
+) {
     let mut deadlines = serde_json::Map::new();
     let mut nodes = serde_json::Map::new();
     for (_, name) in ROLES {
@@ -117,24 +110,11 @@ pub fn finish(
         }
         nodes.insert(name.to_string(), j["extra"].clone());
     }
-    let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
-    // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
-    let safe_stop = plant_extra["safe_stop"]
-        .as_bool()
-        .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
-    let safe_stop_entered = r.safe_stop_entered;
-    // The plant's own count; if the plant left none (killed), the recorded states' flags.
-    let flagged = r.flagged_misses;
-    let (torque_misses, misses_from) = match deadlines
-        .get("torque_round_trip")
-        .and_then(|v| v["misses"].as_u64())
-    {
-        Some(m) => (m, "the plant's torque_round_trip path"),
-        None => (
-            flagged,
-            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
-        ),
-    };
+    (deadlines, nodes)
+}
+
+/// Every incarnation of every process, and each one's last exit.
+fn processes(ch: &Children) -> (Value, Vec<(&'static str, Option<i32>)>) {
     let mut processes = serde_json::Map::new();
     let mut exits = vec![];
     for p in &ch.procs {
@@ -150,24 +130,58 @@ pub fn finish(
         );
         exits.push((p.name, p.code));
     }
-    let last_pe = r.last_pe;
-    let faults = r.faults();
-    let facts = RunFacts {
-        mode: o.mode.to_string(),
-        frames_accepted: last_pe.map_or(0, |e| e.frames_accepted),
-        frames_rejected: last_pe.map_or(0, |e| e.frames_rejected),
-        frames_dropped: plant_extra["frames_dropped"].as_u64().unwrap_or(0),
-        deadlines: Value::Object(deadlines),
-        safe_stop,
-        faults: faults.clone(),
-        processes: Value::Object(processes),
-        wall_time_s: rec.wall_s,
-    };
-    let mut summary = r.acc.summary(s, &facts);
-    let mut recording = recording_table(topics, &nodes, ch, control_sent);
-    recording["ticks_without_plant_sample"] = json!(missing);
-    recording["ticks_before_the_first_answer"] = json!(before_first);
-    recording["ticks_filled_from_previous"] = json!(filled);
+    (Value::Object(processes), exits)
+}
+
+/// Why a run passed or not: each condition of `passed`.
+struct Verdict {
+    stopped_by_user: bool,
+    write_failed: bool,
+    converged: bool,
+    deadlines_ok: bool,
+    lost: u64,
+    safe_stop: bool,
+    exits_ok: bool,
+    complete: bool,
+}
+
+impl Verdict {
+    fn passed(&self) -> bool {
+        self.why().is_empty()
+    }
+
+    fn why(&self) -> Vec<&'static str> {
+        let mut why = vec![];
+        for (failed, text) in [
+            (self.stopped_by_user, "stopped by the user"),
+            (self.write_failed, "an output write failed"),
+            (!self.converged, "not converged"),
+            (!self.deadlines_ok, "over the miss budget"),
+            (self.lost > 0, "samples lost in the run log"),
+            (self.safe_stop, "ended in the safe stop"),
+            (!self.exits_ok, "a process did not exit 0"),
+            (!self.complete, "ticks missing"),
+        ] {
+            if failed {
+                why.push(text);
+            }
+        }
+        why
+    }
+}
+
+/// The run log's part of the report: per topic, published against recorded, and the files.
+fn recording_json(
+    r: &super::recorder::Recorder,
+    log: &crate::runlog::LogEnd,
+    nodes: &serde_json::Map<String, Value>,
+    ch: &Children,
+    control_sent: u64,
+) -> Value {
+    let mut recording = recording_table(&log.topics, nodes, ch, control_sent);
+    recording["ticks_without_plant_sample"] = json!(r.missing);
+    recording["ticks_before_the_first_answer"] = json!(r.before_first);
+    recording["ticks_filled_from_previous"] = json!(r.filled);
     recording["samples_after_their_tick_closed"] = json!(r.late);
     let files: Vec<String> = log
         .files
@@ -180,81 +194,28 @@ pub fn finish(
     recording["file"] = json!(files.first().cloned().unwrap_or_default());
     recording["files"] = json!(files);
     recording["files_removed"] = json!(log.removed);
-    summary.json["recording"] = recording;
-    summary.json["fault_windows"] = r.fault_windows();
-    summary.json["safe_stop_entered"] = json!(safe_stop_entered);
-    let restarts = ch.restarts();
-    summary.json["restarts"] = json!(restarts);
-    summary.json["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
-    summary.json["nodes"] = Value::Object(nodes);
-    summary.json["strategy"] = json!(o.strategy.to_string());
-    summary.json["leftover_iceoryx2_files"] = json!(
-        leftovers
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-    );
-    summary.json["deadlines_budget"] = json!({
-        "torque_misses": torque_misses,
-        "counted_from": misses_from,
-        "miss_budget": s.spec.deadlines.miss_budget,
-    });
-    if restarts > 0 {
-        summary.json["deadlines_note"] = json!(
-            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
-        );
-    }
-    let exits_ok = exits.iter().all(|(_, c)| *c == Some(0));
-    let overruns = summary.json["deadlines"]["plant_wakeup_lateness"]["misses"]
-        .as_u64()
-        .unwrap_or(0);
-    let deadlines_ok = torque_misses + overruns <= s.spec.deadlines.miss_budget;
-    // Nothing may be missing from the run log.
-    let lost: u64 = summary.json["recording"]
-        .as_object()
-        .map(|m| m.values().filter_map(|v| v["lost"].as_u64()).sum())
-        .unwrap_or(0);
-    // Every tick of the plant is there, and the observer and controller answered from the
-    // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
-    // and those ticks have no estimate or torque to report yet).
-    let warmup_ticks = match o.mode {
-        Mode::Realtime => {
-            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
-        }
-        Mode::Lockstep => 0,
-    };
-    let complete =
-        missing == 0 && before_first <= warmup_ticks && r.acc.rows() + before_first == s.ticks + 1;
-    let passed = summary.converged
-        && deadlines_ok
-        && !safe_stop
-        && exits_ok
-        && complete
-        && lost == 0
-        && !rec.stopped_by_user
-        && rec.write_error.is_none();
-    summary.json["passed"] = json!(passed);
-    summary.json["output_error"] = json!(rec.write_error);
-    summary.json["deadlines_budget"]["plant_overruns"] = json!(overruns);
-    report::write_summary(out, &summary)
-        .and_then(|()| report::write_plots(out, s, &r.acc))
-        .map_err(|e| {
-            format!(
-                "writing the report to {}: {}",
-                out.display(),
-                crate::runlog::describe_io(&e)
-            )
-        })?;
-    let mut text = report::text(&summary);
-    text += &report::deadline_table(&summary.json["deadlines"]);
-    if let Some(n) = summary.json["deadlines_note"].as_str() {
+    recording
+}
+
+/// report.txt: the summary, the tables, every event in order and the verdict.
+fn report_text(
+    summary: &report::Summary,
+    faults: &[String],
+    exits: &[(&str, Option<i32>)],
+    verdict: &Verdict,
+    miss_budget: u64,
+) -> String {
+    let j = &summary.json;
+    let mut text = report::text(summary);
+    text += &report::deadline_table(&j["deadlines"]);
+    if let Some(n) = j["deadlines_note"].as_str() {
         text += &format!("({n})\n");
     }
-    text += &report::recording_table(&summary.json["recording"]);
-    text += &report::fault_table(&summary.json["fault_windows"]);
+    text += &report::recording_table(&j["recording"]);
+    text += &report::fault_table(&j["fault_windows"]);
     if !faults.is_empty() {
         text += "faults, observations and reactions, in order:\n";
-        for f in &faults {
+        for f in faults {
             text += &format!("  {f}\n");
         }
     }
@@ -266,43 +227,152 @@ pub fn finish(
             None => format!("{n} not reaped"),
         })
         .collect();
+    let b = &j["deadlines_budget"];
+    let passed = verdict.passed();
     text += &format!(
-        "torque misses {torque_misses} (from {misses_from}) and plant overruns {overruns}, budget {}; safe stop at the end {safe_stop} (entered {safe_stop_entered}), restarts {}; {}\npassed: {passed}{}\n",
-        s.spec.deadlines.miss_budget,
-        restarts,
+        "torque misses {} (from {}) and plant overruns {}, budget {miss_budget}; safe stop at the end {} (entered {}), restarts {}; {}\npassed: {passed}{}\n",
+        b["torque_misses"],
+        b["counted_from"].as_str().unwrap_or(""),
+        b["plant_overruns"],
+        verdict.safe_stop,
+        j["safe_stop_entered"],
+        j["restarts"],
         exits_text.join(", "),
         if passed {
             String::new()
         } else {
-            let mut why = vec![];
-            if rec.stopped_by_user {
-                why.push("stopped by the user");
-            }
-            if rec.write_error.is_some() {
-                why.push("an output write failed");
-            }
-            if !summary.converged {
-                why.push("not converged");
-            }
-            if !deadlines_ok {
-                why.push("over the miss budget");
-            }
-            if lost > 0 {
-                why.push("samples lost in the run log");
-            }
-            if safe_stop {
-                why.push("ended in the safe stop");
-            }
-            if !exits_ok {
-                why.push("a process did not exit 0");
-            }
-            if !complete {
-                why.push("ticks missing");
-            }
-            format!(" ({})", why.join(", "))
+            format!(" ({})", verdict.why().join(", "))
         }
     );
-    std::fs::write(out.join("report.txt"), &text).map_err(|e| e.to_string())?;
+    text
+}
+
+/// Writes the run report (report.json, report.txt, the plots) and prints report.txt; true
+/// when the run passed.
+#[allow(clippy::too_many_arguments)]
+pub fn finish(
+    o: &RunOpts,
+    s: &Scenario,
+    out: &Path,
+    rec: Recording,
+    ch: &Children,
+    leftovers: &[PathBuf],
+    log: &crate::runlog::LogEnd,
+    control_sent: u64,
+) -> Result<bool, String> {
+    let r = &rec.r;
+    let (deadlines, nodes) = node_summaries(out);
+    let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
+    // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
+    let safe_stop = plant_extra["safe_stop"]
+        .as_bool()
+        .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
+    // The plant's own count; if the plant left none (killed), the recorded states' flags.
+    let (torque_misses, misses_from) = match deadlines
+        .get("torque_round_trip")
+        .and_then(|v| v["misses"].as_u64())
+    {
+        Some(m) => (m, "the plant's torque_round_trip path"),
+        None => (
+            r.flagged_misses,
+            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
+        ),
+    };
+    let (processes, exits) = processes(ch);
+    let faults = r.faults();
+    let facts = RunFacts {
+        mode: o.mode.to_string(),
+        frames_accepted: r.last_pe.map_or(0, |e| e.frames_accepted),
+        frames_rejected: r.last_pe.map_or(0, |e| e.frames_rejected),
+        frames_dropped: plant_extra["frames_dropped"].as_u64().unwrap_or(0),
+        deadlines: Value::Object(deadlines),
+        safe_stop,
+        faults: faults.clone(),
+        processes,
+        wall_time_s: rec.wall_s,
+    };
+    let mut summary = r.acc.summary(s, &facts);
+    let converged = summary.converged;
+    let j = &mut summary.json;
+    j["recording"] = recording_json(r, log, &nodes, ch, control_sent);
+    j["fault_windows"] = r.fault_windows();
+    j["safe_stop_entered"] = json!(r.safe_stop_entered);
+    let restarts = ch.restarts();
+    j["restarts"] = json!(restarts);
+    j["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
+    j["nodes"] = Value::Object(nodes);
+    j["strategy"] = json!(o.strategy.to_string());
+    j["leftover_iceoryx2_files"] = json!(
+        leftovers
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+    );
+    if restarts > 0 {
+        j["deadlines_note"] = json!(
+            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
+        );
+    }
+    let overruns = j["deadlines"]["plant_wakeup_lateness"]["misses"]
+        .as_u64()
+        .unwrap_or(0);
+    j["deadlines_budget"] = json!({
+        "torque_misses": torque_misses,
+        "counted_from": misses_from,
+        "miss_budget": s.spec.deadlines.miss_budget,
+        "plant_overruns": overruns,
+    });
+    // Every tick of the plant is there, and the observer and controller answered from the
+    // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
+    // and those ticks have no estimate or torque to report yet).
+    let warmup_ticks = match o.mode {
+        Mode::Realtime => {
+            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
+        }
+        Mode::Lockstep => 0,
+    };
+    let verdict = Verdict {
+        stopped_by_user: rec.stopped_by_user,
+        write_failed: rec.write_error.is_some(),
+        converged,
+        deadlines_ok: torque_misses + overruns <= s.spec.deadlines.miss_budget,
+        // Nothing may be missing from the run log.
+        lost: j["recording"]
+            .as_object()
+            .map(|m| m.values().filter_map(|v| v["lost"].as_u64()).sum())
+            .unwrap_or(0),
+        safe_stop,
+        exits_ok: exits.iter().all(|(_, c)| *c == Some(0)),
+        complete: r.missing == 0
+            && r.before_first <= warmup_ticks
+            && r.acc.rows() + r.before_first == s.ticks + 1,
+    };
+    let passed = verdict.passed();
+    j["passed"] = json!(passed);
+    j["output_error"] = json!(rec.write_error);
+    report::write_summary(out, &summary)
+        .and_then(|()| report::write_plots(out, s, &r.acc))
+        .map_err(|e| {
+            format!(
+                "writing the report to {}: {}",
+                out.display(),
+                crate::runlog::describe_io(&e)
+            )
+        })?;
+    let text = report_text(
+        &summary,
+        &faults,
+        &exits,
+        &verdict,
+        s.spec.deadlines.miss_budget,
+    );
+    std::fs::write(out.join("report.txt"), &text).map_err(|e| {
+        format!(
+            "{}: {}",
+            out.join("report.txt").display(),
+            crate::runlog::describe_io(&e)
+        )
+    })?;
     say(&text);
     say(&format!("report written to {}\n", out.display()));
     Ok(passed)

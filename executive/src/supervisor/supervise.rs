@@ -1,0 +1,570 @@
+//! The supervision loop: wait until every process is ready, START, then every millisecond
+//! record the topics, watch exits, heartbeats and writes, inject the process faults, and carry
+//! out what the [`Policy`] decides, until the plant's final state and every exit.
+
+use super::children::{Children, ROLES};
+use super::launch::Launch;
+use super::policy::{Decision, Happened, Policy, Role};
+use super::recorder::Recorder;
+use super::run::{Ports, Recording, RunOpts, drain_all};
+use crate::clock;
+use crate::contract::{self, command, flags, role, state};
+use crate::node::{self as rt, Mode};
+use crate::report;
+use crate::scenario::{FaultKind, FaultSpec, Scenario};
+use std::io::Write;
+use std::time::Duration;
+
+type Node = iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>;
+
+/// Everything the loop keeps between its cycles.
+struct Supervision<'a, 'p> {
+    o: &'a RunOpts,
+    s: &'a Scenario,
+    node: &'a Node,
+    launch: &'a Launch,
+    ch: &'a mut Children,
+    p: Ports<'p>,
+    rec: Recording,
+    policy: Policy,
+    stop_sent: bool,
+    stop_at: Option<u64>,
+    final_at: Option<u64>,
+    /// Kill and stall faults not sent yet, by tick; stalled processes to continue, by time.
+    pending: Vec<(u64, FaultSpec)>,
+    to_continue: Vec<(u64, usize)>,
+    last_beat: [u64; 3],
+    silent: [bool; 3],
+    /// A restarted process, until it reports RUNNING: when it was started.
+    rejoining: [Option<u64>; 3],
+    last_flush: u64,
+    last_progress: u64,
+    progress: bool,
+}
+
+/// Supervises the run until its end and returns what was recorded.
+pub fn supervise(
+    o: &RunOpts,
+    s: &Scenario,
+    node: &Node,
+    launch: &Launch,
+    ch: &mut Children,
+    p: Ports<'_>,
+    csv: Option<report::Trajectory>,
+) -> Result<Recording, String> {
+    let now = clock::now_ns();
+    let mut sup = Supervision {
+        o,
+        s,
+        node,
+        launch,
+        ch,
+        p,
+        rec: Recording {
+            r: Recorder::new(s, csv),
+            stopped_by_user: false,
+            write_error: None,
+            wall_s: 0.0,
+        },
+        policy: Policy::new(&s.spec.supervision),
+        stop_sent: false,
+        stop_at: None,
+        final_at: None,
+        pending: vec![],
+        to_continue: vec![],
+        last_beat: [now; 3],
+        silent: [false; 3],
+        rejoining: [None; 3],
+        last_flush: now,
+        last_progress: 0,
+        // The progress line rewrites itself with \r: only on a terminal, not in a log or a
+        // pipe. SAFETY: isatty has no preconditions.
+        progress: !o.quiet && unsafe { libc::isatty(2) } == 1,
+    };
+    let start_ns = sup.start()?;
+    sup.schedule_faults();
+    sup.last_beat = [clock::now_ns(); 3];
+    sup.last_flush = clock::now_ns();
+    while !sup.cycle()? {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let end = sup.final_at.unwrap_or_else(clock::now_ns);
+    sup.rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
+    // Whatever is still in the buffers.
+    std::thread::sleep(Duration::from_millis(20));
+    drain_all(&mut sup.p, &mut sup.rec, s)?;
+    for _ in sup.p.statuses()? {}
+    if sup.progress {
+        let _ = writeln!(std::io::stderr());
+    }
+    Ok(sup.rec)
+}
+
+impl Supervision<'_, '_> {
+    /// Waits until every node is alive, its ports made and connected; sends START with the
+    /// time of tick 0 and returns it.
+    fn start(&mut self) -> Result<u64, String> {
+        let p = &mut self.p;
+        let mut ready = [false; 3];
+        let t_ready = clock::now_ns() + 20_000_000_000;
+        while !ready.iter().all(|r| *r) {
+            if let Some((i, code)) = self.ch.next_exit() {
+                return Err(format!(
+                    "{} exited with code {code} before the run started (see its message above)",
+                    ROLES[i].1
+                ));
+            }
+            if rt::stop_requested() {
+                p.send(command::STOP, 0)?;
+                return Err("interrupted before the run started".into());
+            }
+            if clock::now_ns() > t_ready {
+                return Err(format!(
+                    "not every process became ready within 20 s: ready {ready:?} (plant, observer, controller)"
+                ));
+            }
+            for x in [
+                p.js.update_connections(),
+                p.pe.update_connections(),
+                p.status.update_connections(),
+                p.control.update_connections(),
+            ] {
+                x.map_err(|e| e.to_string())?;
+            }
+            for st in p.statuses()? {
+                if st.contract_version != contract::CONTRACT_VERSION {
+                    return Err(format!(
+                        "{} speaks contract v{}, this executive v{}",
+                        role::name(st.role),
+                        st.contract_version,
+                        contract::CONTRACT_VERSION
+                    ));
+                }
+                if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
+                    ready[i] |= st.state == state::READY;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        // Let every port see every other (they update their connections while ready).
+        std::thread::sleep(Duration::from_millis(50));
+        for x in [
+            p.js.update_connections(),
+            p.cf.update_connections(),
+            p.pe.update_connections(),
+            p.tc.update_connections(),
+            p.tel.update_connections(),
+            p.gt.update_connections(),
+        ] {
+            x.map_err(|e| e.to_string())?;
+        }
+        let start_ns = clock::now_ns() + 20_000_000;
+        p.send(command::START, start_ns)?;
+        let (o, s) = (self.o, self.s);
+        let _ = writeln!(
+            std::io::stderr(),
+            "executive: run {} started: {} {} ticks, {} strategy, on failure {}, output {}",
+            self.launch.run_id,
+            o.mode,
+            s.ticks,
+            o.strategy,
+            s.spec.supervision.on_failure,
+            self.launch.out.display()
+        );
+        Ok(start_ns)
+    }
+
+    /// Kill and stall faults wait for their tick; data faults act in the plant's camera or
+    /// the controller, and are listed now.
+    fn schedule_faults(&mut self) {
+        let (s, h) = (self.s, self.s.period_s);
+        for f in &s.spec.faults {
+            if matches!(f.kind, FaultKind::Kill | FaultKind::Stall) {
+                self.pending.push((f.tick(h), f.clone()));
+                continue;
+            }
+            if f.kind == FaultKind::LateTorque && self.o.mode == Mode::Lockstep {
+                self.rec.injected(
+                    f.tick(h),
+                    format!(
+                        "not injected: late-torque at {} s (lockstep has no deadlines to miss)",
+                        f.at_s
+                    ),
+                );
+                continue;
+            }
+            self.rec.injected(
+                f.tick(h),
+                format!(
+                    "injected: {} at {} s (in the {} process)",
+                    f.kind.name(),
+                    f.at_s,
+                    if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
+                        "controller"
+                    } else {
+                        "plant's camera"
+                    }
+                ),
+            );
+        }
+    }
+
+    /// Sends STOP if the policy decided it.
+    fn carry_out_stop(&mut self, d: &Decision) -> Result<(), String> {
+        if let Decision::StopInOrder { .. } = d {
+            self.p.send(command::STOP, 0)?;
+            self.stop_sent = true;
+        }
+        Ok(())
+    }
+
+    /// One cycle of the loop; true when the run is over.
+    fn cycle(&mut self) -> Result<bool, String> {
+        drain_all(&mut self.p, &mut self.rec, self.s)?;
+        let now = clock::now_ns();
+        self.check_writes()?;
+        // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
+        // children also get) comes before anything it caused: no restart or resume after it.
+        if rt::stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
+            self.rec.stopped_by_user = true;
+            self.rec.note("stopped by the user (SIGINT/SIGTERM)".into());
+            let d = self.policy.decide(&Happened::UserStop, self.ch.restarts());
+            self.carry_out_stop(&d)?;
+        }
+        if now - self.last_flush > 500_000_000 {
+            self.p.log.flush();
+            // A process that joined since (a restart) gets the last command (a STOP, say)
+            // from the control topic's history.
+            self.p
+                .control
+                .update_connections()
+                .map_err(|e| e.to_string())?;
+            self.last_flush = now;
+        }
+        if self.stop_grace_is_over(now) {
+            return Ok(true);
+        }
+        self.statuses(now)?;
+        self.silences(now);
+        self.inject(now);
+        self.check_final();
+        self.exits(now)?;
+        if self.ch.all_handled() {
+            return Ok(true);
+        }
+        // After the final state, give the others a moment to flush; then stop them.
+        if self
+            .final_at
+            .is_some_and(|t| clock::now_ns() - t > 3_000_000_000)
+        {
+            self.rec
+                .note("a process did not exit within 3 s of the final state".into());
+            self.ch.signal_all(libc::SIGCONT);
+            self.ch.signal_all(libc::SIGTERM);
+            return Ok(true);
+        }
+        self.progress_line();
+        Ok(false)
+    }
+
+    /// The first failed write of the run log or trajectory.csv stops the run in order.
+    fn check_writes(&mut self) -> Result<(), String> {
+        if self.rec.write_error.is_some() {
+            return Ok(());
+        }
+        let failed = self
+            .p
+            .log
+            .error()
+            .map(|e| format!("run log: {e}"))
+            .or_else(|| {
+                self.rec
+                    .r
+                    .csv_error
+                    .as_ref()
+                    .map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(e)))
+            });
+        if let Some(e) = failed {
+            // A run that cannot be recorded stops now, the robot in its safe stop.
+            let _ = writeln!(
+                std::io::stderr(),
+                "executive: {e}: orderly stop at tick {}",
+                self.rec.tick()
+            );
+            self.rec.note(format!("{e}: write failed; orderly stop"));
+            self.rec.write_error = Some(e);
+            let d = self
+                .policy
+                .decide(&Happened::WriteFailed, self.ch.restarts());
+            self.carry_out_stop(&d)?;
+        }
+        Ok(())
+    }
+
+    /// After a STOP the processes have the plant's hold and 3 s more to exit; then SIGTERM.
+    fn stop_grace_is_over(&mut self, now: u64) -> bool {
+        let grace = (u64::from(self.s.spec.supervision.stop_hold_ms) + 3000) * 1_000_000;
+        if self.stop_sent && self.stop_at.is_none() {
+            self.stop_at = Some(now);
+        }
+        if self.stop_at.is_some_and(|t| now - t > grace) && self.final_at.is_none() {
+            self.rec.note(format!(
+                "processes still running {} ms after the STOP: SIGTERM",
+                grace / 1_000_000
+            ));
+            self.ch.signal_all(libc::SIGCONT);
+            self.ch.signal_all(libc::SIGTERM);
+            return true;
+        }
+        false
+    }
+
+    /// Heartbeats: a silent process that is back, a restarted one that reports RUNNING.
+    fn statuses(&mut self, now: u64) -> Result<(), String> {
+        for st in self.p.statuses()? {
+            let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
+                continue;
+            };
+            // Only the current incarnation counts.
+            if !self.ch.alive(i) || st.pid != self.ch.pid(i) {
+                continue;
+            }
+            let role = Role::ALL[i];
+            if self.silent[i] {
+                let resume = self
+                    .policy
+                    .decide(&Happened::Back { role }, self.ch.restarts())
+                    == Decision::Resume;
+                self.rec.note(format!(
+                    "{} heartbeat back after {} ms{}",
+                    role.name(),
+                    (now - self.last_beat[i]) / 1_000_000,
+                    if resume {
+                        "; RESUME sent to the plant"
+                    } else {
+                        ""
+                    }
+                ));
+                if resume {
+                    self.p.send(command::RESUME, 0)?;
+                }
+                self.silent[i] = false;
+            }
+            self.last_beat[i] = now;
+            if let Some(t0) = self.rejoining[i].filter(|_| st.state == state::RUNNING) {
+                self.rejoining[i] = None;
+                let resume = self
+                    .policy
+                    .decide(&Happened::Rejoined { role }, self.ch.restarts())
+                    == Decision::Resume;
+                self.rec.note(format!(
+                    "{} rejoined at tick {} ({} ms after its restart){}",
+                    role.name(),
+                    st.tick,
+                    (now - t0) / 1_000_000,
+                    if resume {
+                        "; RESUME sent to the plant"
+                    } else {
+                        ", but the run is stopping"
+                    }
+                ));
+                if resume {
+                    self.p.send(command::RESUME, 0)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A process that is alive but silent is reported, and past `hung_after_ms` killed: then
+    /// it is a dead process like any other.
+    fn silences(&mut self, now: u64) {
+        let sv = &self.s.spec.supervision;
+        let beat_timeout = u64::from(sv.heartbeat_timeout_ms) * 1_000_000;
+        let hung_after = u64::from(sv.hung_after_ms) * 1_000_000;
+        for (i, role) in Role::ALL.into_iter().enumerate() {
+            if !self.ch.alive(i) || self.final_at.is_some() {
+                continue;
+            }
+            let quiet = now.saturating_sub(self.last_beat[i]);
+            if !self.silent[i] && quiet > beat_timeout {
+                self.silent[i] = true;
+                self.policy
+                    .decide(&Happened::Silent { role }, self.ch.restarts());
+                self.rec.note(format!(
+                    "{} missed its heartbeats for {} ms at tick {} (hung?)",
+                    role.name(),
+                    sv.heartbeat_timeout_ms,
+                    self.rec.tick()
+                ));
+            }
+            if quiet > hung_after {
+                if let Decision::Kill(role) = self
+                    .policy
+                    .decide(&Happened::Hung { role }, self.ch.restarts())
+                {
+                    self.rec.note(format!(
+                        "{} silent for {} ms: declared hung, sent SIGKILL",
+                        role.name(),
+                        sv.hung_after_ms
+                    ));
+                    self.ch.signal(role.index(), libc::SIGKILL);
+                    self.ch.signal(role.index(), libc::SIGCONT);
+                }
+                self.last_beat[i] = now;
+            }
+        }
+    }
+
+    /// Kill and stall faults whose tick the plant has reached; stalls whose time is up.
+    fn inject(&mut self, now: u64) {
+        let tick = self.rec.tick();
+        let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|(t, _)| tick >= *t);
+        self.pending = later;
+        for (_, f) in due {
+            let name = f.process.clone().unwrap_or_default();
+            let Some(i) = ROLES.iter().position(|(_, n)| *n == name) else {
+                continue;
+            };
+            if !self.ch.alive(i) {
+                self.rec
+                    .injected(tick, format!("not injected: {name} is not running"));
+                continue;
+            }
+            if f.kind == FaultKind::Kill {
+                self.ch.signal(i, libc::SIGKILL);
+                self.rec
+                    .injected(tick, format!("injected: SIGKILL to {name} at tick {tick}"));
+            } else {
+                self.ch.signal(i, libc::SIGSTOP);
+                self.rec.injected(
+                    tick,
+                    format!(
+                        "injected: {name} stopped (SIGSTOP) for {} s at tick {tick}",
+                        f.duration_s
+                    ),
+                );
+                self.to_continue
+                    .push((now + (f.duration_s * 1e9) as u64, i));
+            }
+        }
+        let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.to_continue)
+            .into_iter()
+            .partition(|(t, _)| now >= *t);
+        self.to_continue = later;
+        for (_, i) in due {
+            self.ch.signal(i, libc::SIGCONT);
+            self.rec
+                .note(format!("injected: {} continued (SIGCONT)", ROLES[i].1));
+        }
+    }
+
+    /// The plant's final state: the run is ending.
+    fn check_final(&mut self) {
+        if self.final_at.is_some()
+            || !self
+                .rec
+                .r
+                .last_js
+                .is_some_and(|j| j.flags & flags::FINAL != 0)
+        {
+            return;
+        }
+        self.final_at = Some(clock::now_ns());
+        self.policy.decide(&Happened::Final, self.ch.restarts());
+        let k = self.rec.tick();
+        if k < self.s.ticks && !self.stop_sent {
+            self.rec.note(format!(
+                "the plant ended the run at tick {k} of {} on its own (a signal to it?)",
+                self.s.ticks
+            ));
+        }
+    }
+
+    /// Every exit, once: noted, the dead node's iceoryx2 resources released, then what the
+    /// policy decides (a restart, or an orderly stop of the rest).
+    fn exits(&mut self, now: u64) -> Result<(), String> {
+        while let Some((i, code)) = self.ch.next_exit() {
+            if code == 0 && self.final_at.is_some() {
+                continue;
+            }
+            let role = Role::ALL[i];
+            let name = role.name();
+            let how = if code < 0 {
+                format!("was killed by signal {}", -code)
+            } else {
+                format!("exited with code {code}")
+            };
+            self.rec
+                .note(format!("{name} {how} at tick {}", self.rec.tick()));
+            self.to_continue.retain(|(_, j)| *j != i);
+            self.rejoining[i] = None;
+            // What the dead node held in iceoryx2 (its ports, its node entry) is released
+            // now, so that a new incarnation finds its place.
+            let c = self.node.try_cleanup_dead_nodes();
+            if c.cleanups > 0 || c.failed_cleanups > 0 {
+                self.rec.note(format!(
+                    "iceoryx2 resources of {} dead node(s) removed ({} failed)",
+                    c.cleanups, c.failed_cleanups
+                ));
+            }
+            match self
+                .policy
+                .decide(&Happened::Exited { role, code }, self.ch.restarts())
+            {
+                Decision::Restart(role) => self.restart(role, now)?,
+                Decision::StopInOrder { why } => {
+                    // Orderly stop of the rest: the plant goes to its safe stop.
+                    self.rec.note(format!("{why}: orderly stop of the rest"));
+                    self.p.send(command::STOP, 0)?;
+                    self.stop_sent = true;
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    fn restart(&mut self, role: Role, now: u64) -> Result<(), String> {
+        let (i, name) = (role.index(), role.name());
+        match self.launch.spawn(i, true) {
+            Ok(child) => {
+                self.ch.replace(i, child);
+                self.rejoining[i] = Some(now);
+                self.last_beat[i] = now;
+                self.silent[i] = false;
+                self.rec.note(format!(
+                    "restart policy: {name} started again (restart {} of {})",
+                    self.ch.restarts(),
+                    self.s.spec.supervision.max_restarts
+                ));
+            }
+            Err(e) => {
+                self.rec
+                    .note(format!("restarting {name} failed: {e}; orderly stop"));
+                let d = self
+                    .policy
+                    .decide(&Happened::RestartFailed { role }, self.ch.restarts());
+                self.carry_out_stop(&d)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn progress_line(&mut self) {
+        if !self.progress || clock::now_ns() - self.last_progress <= 1_000_000_000 {
+            return;
+        }
+        self.last_progress = clock::now_ns();
+        let (k, s) = (self.rec.tick(), self.s);
+        let _ = write!(
+            std::io::stderr(),
+            "\r  t = {:7.2} s of {:.2} s  ({:3.0} %)   ",
+            k as f64 * s.period_s,
+            s.spec.duration_s,
+            100.0 * k as f64 / s.ticks.max(1) as f64
+        );
+    }
+}
