@@ -22,7 +22,7 @@ fn rss_bytes(pid: u32) -> Option<u64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let line = text.lines().find(|l| l.starts_with("VmRSS:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    Some(kb * 1024).filter(|b| *b > 0)
 }
 
 /// Bytes in the regular files of `dir` (not descending).
@@ -36,6 +36,54 @@ fn dir_bytes(dir: &Path) -> u64 {
                 .sum()
         })
         .unwrap_or(0)
+}
+
+/// One sample: wall time (s), the executive's RSS and the run folder's size (bytes).
+type Sample = (f64, u64, u64);
+
+/// Until the child exits: every `every_s`, the wall time, its RSS and the run folder's size.
+fn sample(
+    child: &mut std::process::Child,
+    run_dir: &Path,
+    started: std::time::Instant,
+    every_s: f64,
+) -> Result<(Vec<Sample>, std::process::ExitStatus), String> {
+    let mut samples = vec![];
+    loop {
+        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
+            return Ok((samples, st));
+        }
+        let t = started.elapsed().as_secs_f64();
+        let dir = dir_bytes(run_dir);
+        if let Some(rss) = rss_bytes(child.id()) {
+            samples.push((t, rss, dir));
+        }
+        std::thread::sleep(std::time::Duration::from_secs_f64(every_s));
+    }
+}
+
+/// The RSS curve against simulated time, with the 60 s + 20 MB line.
+fn plot(samples: &[Sample], ratio: f64, rss_60: Option<u64>) -> String {
+    let t_sim: Vec<f64> = samples.iter().map(|(t, _, _)| t * ratio).collect();
+    let rss_mb: Vec<f64> = samples.iter().map(|(_, r, _)| *r as f64 / 1e6).collect();
+    Plot {
+        title: "The executive's resident memory over a lockstep run",
+        x_label: "simulated time (s)",
+        y_label: "RSS (MB)",
+        log_y: false,
+        invert_y: false,
+        x_range: None,
+        y_range: Some((0.0, rss_mb.iter().copied().fold(0.0, f64::max) * 1.2 + 1.0)),
+        hlines: rss_60
+            .map(|r| vec![(r as f64 / 1e6 + 20.0, "RSS at 60 s + 20 MB".to_string())])
+            .unwrap_or_default(),
+    }
+    .render(&[Series {
+        label: "VmRSS of the executive",
+        x: &t_sim,
+        y: &rss_mb,
+        points: false,
+    }])
 }
 
 pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
@@ -68,21 +116,8 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
         .stdout(std::process::Stdio::null())
         .spawn()
         .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
-    let pid = child.id();
-    let mut samples: Vec<(f64, u64, u64)> = vec![];
-    let mut max_dir = 0u64;
-    let status = loop {
-        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
-            break st;
-        }
-        let t = started.elapsed().as_secs_f64();
-        let dir = dir_bytes(&run_dir);
-        max_dir = max_dir.max(dir);
-        if let Some(rss) = rss_bytes(pid) {
-            samples.push((t, rss, dir));
-        }
-        std::thread::sleep(std::time::Duration::from_secs_f64(o.sample_s));
-    };
+    let (samples, status) = sample(&mut child, &run_dir, started, o.sample_s)?;
+    let max_dir = samples.iter().map(|(_, _, d)| *d).max().unwrap_or(0);
     let wall = started.elapsed().as_secs_f64();
     let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
         .ok()
@@ -101,26 +136,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
     let growth = rss_max.zip(rss_60).map(|(m, a)| m.saturating_sub(a));
     let limit = u64::from(o.log_keep_files) * (u64::from(o.log_file_mb) << 20);
     let csv_bytes = std::fs::metadata(run_dir.join("trajectory.csv")).map_or(0, |m| m.len());
-    let t_sim: Vec<f64> = samples.iter().map(|(t, _, _)| t * ratio).collect();
-    let rss_mb: Vec<f64> = samples.iter().map(|(_, r, _)| *r as f64 / 1e6).collect();
-    let svg = Plot {
-        title: "The executive's resident memory over a lockstep run",
-        x_label: "simulated time (s)",
-        y_label: "RSS (MB)",
-        log_y: false,
-        invert_y: false,
-        x_range: None,
-        y_range: Some((0.0, rss_mb.iter().copied().fold(0.0, f64::max) * 1.2 + 1.0)),
-        hlines: rss_60
-            .map(|r| vec![(r as f64 / 1e6 + 20.0, "RSS at 60 s + 20 MB".to_string())])
-            .unwrap_or_default(),
-    }
-    .render(&[Series {
-        label: "VmRSS of the executive",
-        x: &t_sim,
-        y: &rss_mb,
-        points: false,
-    }]);
+    let svg = plot(&samples, ratio, rss_60);
     std::fs::write(out.join("rss.svg"), svg).map_err(|e| e.to_string())?;
     let mut csv = String::from("wall_s,sim_s,rss_bytes,run_dir_bytes\n");
     for (t, r, d) in &samples {

@@ -240,3 +240,123 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
     let states = log["streamed"]["/vfx/joint_state"].as_u64().unwrap();
     assert!((1500..=3100).contains(&states), "{states} joint states");
 }
+
+/// puma-eye-in-hand with the run log split into files of `file_mb` MiB, the newest `keep`
+/// kept.
+fn split_scenario(dir: &std::path::Path, file_mb: u32, keep: u32) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let text = std::fs::read_to_string(scenario()).unwrap();
+    let path = dir.join(format!("split-{file_mb}-{keep}.toml"));
+    std::fs::write(
+        &path,
+        format!("{text}\n[output]\nlog_file_mb = {file_mb}\nlog_keep_files = {keep}\n"),
+    )
+    .unwrap();
+    path
+}
+
+fn lockstep(scenario: &std::path::Path, seconds: &str, out: &std::path::Path) -> serde_json::Value {
+    let o = Command::new(bin("executive"))
+        .arg("run")
+        .arg(scenario)
+        .args(["--mode", "lockstep", "--quiet", "--duration", seconds])
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.code().is_some_and(|c| c <= 1), "{o:?}");
+    report(out)
+}
+
+#[test]
+fn a_split_log_loses_no_sample_across_its_files_and_is_as_large_as_check_says() {
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-split", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let sc = split_scenario(&dir, 4, 0);
+    let r = lockstep(&sc, "10", &dir.join("all"));
+    nothing_lost(&r);
+    let files: Vec<String> = r["recording"]["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(files[0], "run.mcap");
+    assert!(files.len() >= 4, "{files:?}");
+    assert_eq!(r["recording"]["files_removed"], 0);
+    // Each file is a complete MCAP file on its own; together they hold every joint state.
+    let (mut states, mut bytes) = (0, 0);
+    for (i, f) in files.iter().enumerate() {
+        let path = dir.join("all").join(f);
+        if i > 0 {
+            assert_eq!(f, &format!("run.{i}.mcap"));
+        }
+        let log = check_mcap(&path);
+        assert_eq!(log["complete"], true, "{f}");
+        assert_eq!(log["summary"], true, "{f}");
+        assert_eq!(
+            log["attachments"],
+            serde_json::json!(["scenario.toml"]),
+            "{f}"
+        );
+        assert_eq!(
+            log["metadata"]["run"]["scenario"], "puma-eye-in-hand",
+            "{f}"
+        );
+        states += log["channels"]["/vfx/joint_state"]["count"]
+            .as_u64()
+            .unwrap();
+        let len = std::fs::metadata(&path).unwrap().len();
+        if i + 1 < files.len() {
+            // Closed once the chunks written pass 4 MiB: over by at most the chunk in the
+            // making (256 KiB, written whole) and the file's summary.
+            assert!(
+                (4 << 20..(4 << 20) + (320 << 10)).contains(&len),
+                "{f}: {len} bytes"
+            );
+        }
+        bytes += len;
+    }
+    assert_eq!(states, 10_001);
+    // `executive check` estimates the log from the sample sizes: within 3 % of the files.
+    let check = Command::new(bin("executive"))
+        .arg("check")
+        .arg(&sc)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&check.stdout);
+    let mb: f64 = text
+        .split("run log about ")
+        .nth(1)
+        .and_then(|t| t.split(" MB").next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    let ratio = bytes as f64 / (mb * 1e6);
+    assert!(
+        (0.97..1.03).contains(&ratio),
+        "files {bytes} B, estimate {mb} MB"
+    );
+
+    // With the newest two kept, the older files are removed and the report says which stay.
+    let sc = split_scenario(&dir, 4, 2);
+    let r = lockstep(&sc, "10", &dir.join("keep"));
+    let kept = r["recording"]["files"].as_array().unwrap();
+    assert_eq!(kept.len(), 2, "{kept:?}");
+    let n = files.len();
+    assert_eq!(kept[0], format!("run.{}.mcap", n - 2).as_str());
+    assert_eq!(kept[1], format!("run.{}.mcap", n - 1).as_str());
+    assert_eq!(r["recording"]["files_removed"], (n - 2) as u64);
+    let mut on_disk: Vec<String> = std::fs::read_dir(dir.join("keep"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|f| f.ends_with(".mcap"))
+        .collect();
+    on_disk.sort();
+    let mut want: Vec<String> = kept.iter().map(|f| f.as_str().unwrap().into()).collect();
+    want.sort();
+    assert_eq!(on_disk, want);
+    let last = check_mcap(&dir.join("keep").join(kept[1].as_str().unwrap()));
+    assert_eq!(last["complete"], true);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

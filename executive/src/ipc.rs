@@ -67,7 +67,7 @@ impl RunId {
 
     /// The directory under which every run of this user keeps its iceoryx2 root and its
     /// locks: `$XDG_RUNTIME_DIR/vfx` when that is set, ours, writable by nobody else and no
-    /// than 24 bytes (iceoryx2's socket paths under it must fit the 108 bytes of a Unix
+    /// longer than 24 bytes (iceoryx2's socket paths under it must fit the 108 bytes of a Unix
     /// socket address); otherwise `/tmp/vfx_<euid>`. Not created here.
     pub fn base_dir() -> std::path::PathBuf {
         let tmp = format!("/tmp/vfx_{}", owned::euid());
@@ -116,11 +116,11 @@ impl RunId {
         owned::Lock::try_take(&self.lock_path(), true)
     }
 
-    /// Whether a node process (plant, observer, controller, started by an executive or by
-    /// hand) of the run lives: they hold the nodes lock shared while they run.
-    pub fn nodes_live(&self) -> Result<bool, owned::OwnedError> {
+    /// The nodes lock held exclusively (by `run` and `clean`): `Ok(None)` while a node
+    /// process of the run (started by an executive or by hand) lives.
+    pub fn nodes_lock_exclusive(&self) -> Result<Option<owned::Lock>, owned::OwnedError> {
         owned::owner_only_dir(&Self::base_dir())?;
-        Ok(owned::Lock::try_take(&self.nodes_lock_path(), true)?.is_none())
+        owned::Lock::try_take(&self.nodes_lock_path(), true)
     }
 
     /// A node process's share of the nodes lock, for as long as it lives.
@@ -160,9 +160,9 @@ impl RunId {
             .map_err(|err| IpcError(format!("the run's root directory: {err}")))?;
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix().as_bytes()).map_err(e("prefix"))?;
-        c.global.set_root_path(
-            &Path::new(format!("{}/", root.display()).as_bytes()).map_err(e("root path"))?,
-        );
+        let root = format!("{}/", root.display());
+        c.global
+            .set_root_path(&Path::new(root.as_bytes()).map_err(e("root path"))?);
         Ok(c)
     }
 
@@ -175,7 +175,9 @@ impl RunId {
         let prefix = self.prefix();
         if let Ok(rd) = std::fs::read_dir(SHM_DIR) {
             for entry in rd.flatten() {
-                if entry.file_name().to_string_lossy().starts_with(&prefix) && own_file(&entry) {
+                if entry.file_name().to_string_lossy().starts_with(&prefix)
+                    && own_file(&entry).is_some()
+                {
                     out.push(entry.path());
                 }
             }
@@ -199,13 +201,8 @@ impl RunId {
         let prefix = self.prefix();
         if let Ok(rd) = std::fs::read_dir(SHM_DIR) {
             for entry in rd.flatten() {
-                let open = entry
-                    .metadata()
-                    .is_ok_and(|m| m.mode() & 0o077 != 0 && m.uid() == owned::euid());
-                if open
-                    && entry.file_name().to_string_lossy().starts_with(&prefix)
-                    && own_file(&entry)
-                {
+                let shared = own_file(&entry).is_some_and(|m| m.mode() & 0o077 != 0);
+                if shared && entry.file_name().to_string_lossy().starts_with(&prefix) {
                     let _ = owned::restrict_file(&entry.path());
                 }
             }
@@ -250,11 +247,14 @@ const UNIX_SOCKET_PATH_MAX: usize = 108;
 /// Where iceoryx2 keeps its shared memory on Linux.
 pub const SHM_DIR: &str = "/dev/shm";
 
-/// A regular file (not a symlink, not a directory) of this user.
-fn own_file(entry: &std::fs::DirEntry) -> bool {
+/// The metadata of a regular file (not a symlink, not a directory) of this user; a
+/// directory entry's metadata does not follow a symlink.
+fn own_file(entry: &std::fs::DirEntry) -> Option<std::fs::Metadata> {
     use std::os::unix::fs::MetadataExt;
-    entry.file_type().is_ok_and(|t| t.is_file())
-        && std::fs::symlink_metadata(entry.path()).is_ok_and(|m| m.uid() == owned::euid())
+    entry
+        .metadata()
+        .ok()
+        .filter(|m| m.is_file() && m.uid() == owned::euid())
 }
 
 /// Everything below `dir`, directories descended by their entry type (a symlink to a

@@ -140,16 +140,6 @@ pub fn owner_only_dir(path: &Path) -> Result<(), OwnedError> {
     Ok(())
 }
 
-/// Creates `path` and its missing parents mode 0700; the last one is [`check_dir`]ed.
-pub fn owner_only_dirs(path: &Path) -> Result<(), OwnedError> {
-    DirBuilder::new()
-        .mode(0o700)
-        .recursive(true)
-        .create(path)
-        .map_err(io(path))?;
-    check_dir(path)
-}
-
 /// Opens a regular file of ours without following a symlink (`O_NOFOLLOW`), checking the
 /// owner on the descriptor (so a file swapped in between cannot be the one checked).
 pub fn open_own_file(path: &Path, create: bool) -> Result<File, OwnedError> {
@@ -222,10 +212,6 @@ impl Lock {
             file,
             path: path.to_path_buf(),
         }))
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 
     /// Removes the lock file while still holding it, then releases it. Whoever opened the

@@ -356,7 +356,7 @@ impl Trajectory {
 
     /// Writes the row if its tick is on the stride.
     pub fn row(&mut self, r: &Row, d: &Derived) -> std::io::Result<()> {
-        if r.tick % self.stride != 0 {
+        if !r.tick.is_multiple_of(self.stride) {
             return Ok(());
         }
         let w = &mut self.w;

@@ -268,15 +268,6 @@ pub struct Split {
     pub keep_files: u32,
 }
 
-impl Default for Split {
-    fn default() -> Self {
-        Self {
-            file_bytes: u64::MAX,
-            keep_files: 0,
-        }
-    }
-}
-
 /// A channel's schema and topic, to add again to each new file.
 struct ChannelDef {
     schema: &'static str,
@@ -300,9 +291,7 @@ pub struct LogEnd {
 /// The MCAP writer of a run: `run.mcap`, then `run.1.mcap`, `run.2.mcap`, ... each a complete
 /// MCAP file with the schemas, the metadata and the scenario.
 pub struct RunLog {
-    writer: mcap::Writer<Counting>,
-    written: std::rc::Rc<std::cell::Cell<u64>>,
-    ids: Vec<u16>,
+    file: LogFile,
     defs: Vec<ChannelDef>,
     pub topics: Vec<TopicCount>,
     buf: Vec<u8>,
@@ -329,6 +318,13 @@ fn realtime_minus_monotonic() -> i128 {
     real - crate::clock::now_ns() as i128
 }
 
+/// One file of the log: its writer, the bytes written to it, and its channel ids.
+struct LogFile {
+    writer: mcap::Writer<Counting>,
+    written: std::rc::Rc<std::cell::Cell<u64>>,
+    ids: Vec<u16>,
+}
+
 /// Opens one file of the log with its metadata, scenario and channels.
 fn open_file(
     path: &Path,
@@ -336,14 +332,7 @@ fn open_file(
     scenario: Option<&str>,
     offset_ns: i128,
     defs: &[ChannelDef],
-) -> Result<
-    (
-        mcap::Writer<Counting>,
-        std::rc::Rc<std::cell::Cell<u64>>,
-        Vec<u16>,
-    ),
-    String,
-> {
+) -> Result<LogFile, String> {
     let at = |e: mcap::McapError| format!("{}: {}", path.display(), describe(&e));
     let file =
         File::create(path).map_err(|e| format!("{}: {}", path.display(), describe_io(&e)))?;
@@ -384,7 +373,11 @@ fn open_file(
     for d in defs {
         ids.push(add_channel(&mut writer, d).map_err(at)?);
     }
-    Ok((writer, written, ids))
+    Ok(LogFile {
+        writer,
+        written,
+        ids,
+    })
 }
 
 fn add_channel(w: &mut mcap::Writer<Counting>, d: &ChannelDef) -> Result<u16, mcap::McapError> {
@@ -404,11 +397,9 @@ impl RunLog {
         split: Split,
     ) -> Result<Self, String> {
         let offset_ns = realtime_minus_monotonic();
-        let (writer, written, ids) = open_file(path, metadata, scenario, offset_ns, &[])?;
+        let file = open_file(path, metadata, scenario, offset_ns, &[])?;
         Ok(Self {
-            writer,
-            written,
-            ids,
+            file,
             defs: vec![],
             topics: vec![],
             buf: Vec::with_capacity(4096),
@@ -445,19 +436,17 @@ impl RunLog {
             self.offset_ns,
             &self.defs,
         );
-        let (writer, written, ids) = match opened {
+        let file = match opened {
             Ok(x) => x,
             Err(e) => {
                 self.error.get_or_insert(e);
                 return;
             }
         };
-        let old = std::mem::replace(&mut self.writer, writer);
-        if let Err(e) = close(old) {
+        let old = std::mem::replace(&mut self.file, file);
+        if let Err(e) = close(old.writer) {
             self.error.get_or_insert(e);
         }
-        self.written = written;
-        self.ids = ids;
         self.index += 1;
         self.files.push_back(next);
         let keep = self.split.keep_files as usize;
@@ -478,15 +467,15 @@ impl RunLog {
             topic: format!("/{}", T::SERVICE),
             service: T::SERVICE,
         };
-        let id = add_channel(&mut self.writer, &def)
+        let id = add_channel(&mut self.file.writer, &def)
             .map_err(|e| format!("run log, {}: {}", T::SERVICE, describe(&e)))?;
         self.defs.push(def);
-        self.ids.push(id);
+        self.file.ids.push(id);
         self.topics.push(TopicCount {
             topic: T::SERVICE,
             ..Default::default()
         });
-        Ok(Channel(self.ids.len() - 1))
+        Ok(Channel(self.file.ids.len() - 1))
     }
 
     fn wall(&self, mono_ns: u64) -> u64 {
@@ -506,15 +495,15 @@ impl RunLog {
             unsafe { std::slice::from_raw_parts((x as *const T).cast::<u8>(), size_of::<T>()) };
         self.buf.extend_from_slice(bytes);
         let header = mcap::records::MessageHeader {
-            channel_id: self.ids[ch.0],
+            channel_id: self.file.ids[ch.0],
             sequence: s as u32,
             log_time: self.wall(recv_ns),
             publish_time: self.wall(x.publish_ns()),
         };
-        if let Err(e) = self.writer.write_to_known_channel(&header, &self.buf) {
+        if let Err(e) = self.file.writer.write_to_known_channel(&header, &self.buf) {
             self.error.get_or_insert_with(|| describe(&e));
         }
-        if self.written.get() >= self.split.file_bytes && self.error.is_none() {
+        if self.file.written.get() >= self.split.file_bytes && self.error.is_none() {
             self.rotate();
         }
     }
@@ -522,7 +511,7 @@ impl RunLog {
     /// Ends the current chunk and writes it out (the supervision loop calls it twice a second,
     /// which bounds what a SIGKILL of the executive can cost the log).
     pub fn flush(&mut self) {
-        if let Err(e) = self.writer.flush() {
+        if let Err(e) = self.file.writer.flush() {
             self.error.get_or_insert_with(|| describe(&e));
         }
     }
@@ -536,7 +525,7 @@ impl RunLog {
     /// back whatever happened; the error is the first one of the run (a later "write after a
     /// failed write" would only hide it).
     pub fn finish(mut self) -> LogEnd {
-        let closing = close(self.writer);
+        let closing = close(self.file.writer);
         let mut error = self.error.take();
         if let Err(e) = closing {
             error.get_or_insert(e);

@@ -30,7 +30,7 @@ impl<T> Decimated<T> {
     }
 
     pub fn push(&mut self, x: T) {
-        if self.seen % self.stride == 0 {
+        if self.seen.is_multiple_of(self.stride) {
             self.items.push(x);
             if self.items.len() >= self.cap {
                 let mut i = 0;
@@ -151,12 +151,12 @@ impl Accumulator {
     pub fn push_derived(&mut self, s: &Scenario, row: &Row, d: &Derived) {
         let i = self.n;
         if let Some((omega, _)) = self.omega {
-            if let Some((_, p)) = &self.prev {
-                if p.norm_x > omega {
-                    self.outside += 1;
-                    if d.w >= p.w {
-                        self.w_up_outside += 1;
-                    }
+            if let Some((_, p)) = &self.prev
+                && p.norm_x > omega
+            {
+                self.outside += 1;
+                if d.w >= p.w {
+                    self.w_up_outside += 1;
                 }
             }
             if d.norm_x > omega {

@@ -1,15 +1,8 @@
 //! The process table: each process of the set, its current incarnation and the ones before.
 
-use crate::clock::{self};
-use crate::contract::role;
+use crate::clock;
 use std::process::Child;
 use std::time::Duration;
-
-pub const ROLES: [(u32, &str); 3] = [
-    (role::PLANT, "plant"),
-    (role::OBSERVER, "observer"),
-    (role::CONTROLLER, "controller"),
-];
 
 /// One process of the set: its current incarnation and the ones before it.
 pub struct Slot {
@@ -36,10 +29,10 @@ impl Children {
     /// Reaps every child that exited (its code is kept until handed out).
     pub fn collect(&mut self) {
         for p in self.procs.iter_mut() {
-            if p.code.is_none() {
-                if let Ok(Some(st)) = p.child.try_wait() {
-                    p.code = Some(exit_code(st));
-                }
+            if p.code.is_none()
+                && let Ok(Some(st)) = p.child.try_wait()
+            {
+                p.code = Some(exit_code(st));
             }
         }
     }

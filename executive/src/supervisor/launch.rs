@@ -1,6 +1,6 @@
 //! How each process of the run is started (again, for a restart).
 
-use super::children::ROLES;
+use super::policy::Role;
 use crate::clock::Strategy;
 use crate::node::Mode;
 use std::path::PathBuf;
@@ -20,7 +20,6 @@ pub struct Launch {
 
 impl Launch {
     pub fn spawn(&self, i: usize, rejoin: bool) -> std::io::Result<Child> {
-        let name = ROLES[i].1;
         let mut cmd = Proc::new(&self.binaries[i]);
         cmd.arg("--scenario")
             .arg(&self.scenario)
@@ -33,13 +32,9 @@ impl Launch {
             .arg("--strategy")
             .arg(self.strategy.to_string());
         if self.mode == Mode::Realtime && self.priority > 0 {
-            // In data-flow order: the plant, then the observer (whose estimate the controller
-            // waits for), then the controller.
-            let below = match name {
-                "plant" => 0,
-                "observer" => 1,
-                _ => 2,
-            };
+            // In data-flow order (the order of [`Role::ALL`]): the plant, then the observer
+            // (whose estimate the controller waits for), then the controller.
+            let below = i.min(Role::ALL.len() - 1) as u8;
             cmd.arg("--priority")
                 .arg(self.priority.saturating_sub(below).max(1).to_string());
         }

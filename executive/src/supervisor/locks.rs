@@ -2,6 +2,7 @@
 
 use crate::ipc::RunId;
 use crate::node::{self as rt};
+use crate::owned::{Lock, OwnedError};
 
 pub fn clean(id: &str) -> Result<usize, String> {
     let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
@@ -30,8 +31,9 @@ pub fn remove_leftovers(run: &RunId) -> usize {
 /// A run's liveness: its executive holds the run lock, its node processes (however they
 /// were started) the nodes lock. Whoever holds both exclusively owns the run id.
 pub struct RunLocks {
-    pub run: crate::owned::Lock,
-    pub nodes: Option<crate::owned::Lock>,
+    run: RunId,
+    lock: Lock,
+    nodes: Option<Lock>,
 }
 
 /// Why the run's locks could not be taken.
@@ -44,14 +46,15 @@ pub enum LockError {
 
 impl RunLocks {
     pub fn take(run: &RunId) -> Result<Self, LockError> {
-        let refused = |e: crate::owned::OwnedError| LockError::Refused(e.to_string());
+        let refused = |e: OwnedError| LockError::Refused(e.to_string());
         let lock = run.lock().map_err(refused)?.ok_or_else(|| {
             LockError::Live(format!(
                 "another executive holds {}",
                 run.lock_path().display()
             ))
         })?;
-        let nodes = crate::owned::Lock::try_take(&run.nodes_lock_path(), true)
+        let nodes = run
+            .nodes_lock_exclusive()
             .map_err(refused)?
             .ok_or_else(|| {
                 LockError::Live(format!(
@@ -60,7 +63,8 @@ impl RunLocks {
                 ))
             })?;
         Ok(Self {
-            run: lock,
+            run: run.clone(),
+            lock,
             nodes: Some(nodes),
         })
     }
@@ -72,17 +76,12 @@ impl RunLocks {
 
     /// Removes the lock files (the nodes one only if no node process holds it any more).
     pub fn release(self) {
-        let nodes = self.nodes.or_else(|| {
-            crate::owned::Lock::try_take(
-                self.run.path().with_extension("nodes.lock").as_path(),
-                true,
-            )
-            .ok()
-            .flatten()
-        });
+        let nodes = self
+            .nodes
+            .or_else(|| self.run.nodes_lock_exclusive().ok().flatten());
         if let Some(n) = nodes {
             n.remove();
         }
-        self.run.remove();
+        self.lock.remove();
     }
 }

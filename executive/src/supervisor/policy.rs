@@ -31,6 +31,23 @@ impl Role {
     pub fn from_index(i: usize) -> Option<Role> {
         Self::ALL.get(i).copied()
     }
+
+    /// Its code on the wire (`NodeStatus.role`, [`crate::contract::role`]).
+    pub fn wire(self) -> u32 {
+        match self {
+            Role::Plant => crate::contract::role::PLANT,
+            Role::Observer => crate::contract::role::OBSERVER,
+            Role::Controller => crate::contract::role::CONTROLLER,
+        }
+    }
+
+    pub fn from_wire(code: u32) -> Option<Role> {
+        Self::ALL.into_iter().find(|r| r.wire() == code)
+    }
+
+    pub fn from_name(name: &str) -> Option<Role> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
 }
 
 /// What the supervisor saw.

@@ -100,6 +100,8 @@ pub struct Recorder {
     pub events_dropped: u64,
     /// Fault windows done, by the index of their event.
     windows: Vec<(usize, Value)>,
+    /// Injected faults whose window is not done yet.
+    windows_open: usize,
 }
 
 impl Recorder {
@@ -133,6 +135,7 @@ impl Recorder {
             events: vec![],
             events_dropped: 0,
             windows: vec![],
+            windows_open: 0,
         }
     }
 
@@ -187,10 +190,10 @@ impl Recorder {
         self.newest = Some(self.newest.map_or(j.seq, |n| n.max(j.seq)));
         if j.flags & flags::TORQUE_MISSED != 0 {
             self.flagged_misses += 1;
-            if j.seq > 0 {
-                if let Some(f) = self.facts(j.seq - 1) {
-                    f.missed = true;
-                }
+            if j.seq > 0
+                && let Some(f) = self.facts(j.seq - 1)
+            {
+                f.missed = true;
             }
         }
         if j.flags & flags::SAFE_STOP != 0 {
@@ -231,10 +234,10 @@ impl Recorder {
     }
 
     pub fn torque(&mut self, s: &Scenario, c: &TorqueCommand) {
-        if c.mode != 0 {
-            if let Some(f) = self.facts(c.seq) {
-                f.hold += 1;
-            }
+        if c.mode != 0
+            && let Some(f) = self.facts(c.seq)
+        {
+            f.hold += 1;
         }
         if let Some(slot) = self.slot(s, c.seq) {
             slot.tc = Some(*c);
@@ -280,10 +283,10 @@ impl Recorder {
         self.missing += (self.ticks + 1).saturating_sub(self.next.max(reached));
         self.next = self.ticks + 1;
         self.close_windows(true);
-        if let Some(csv) = self.csv.take() {
-            if let Err(e) = csv.finish() {
-                self.csv_error.get_or_insert(e);
-            }
+        if let Some(csv) = self.csv.take()
+            && let Err(e) = csv.finish()
+        {
+            self.csv_error.get_or_insert(e);
         }
         self.csv_error.take()
     }
@@ -328,12 +331,11 @@ impl Recorder {
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
         };
         let d = self.acc.push(s, &row);
-        if self.csv_error.is_none() {
-            if let Some(csv) = self.csv.as_mut() {
-                if let Err(e) = csv.row(&row, &d) {
-                    self.csv_error = Some(e);
-                }
-            }
+        if self.csv_error.is_none()
+            && let Some(csv) = self.csv.as_mut()
+            && let Err(e) = csv.row(&row, &d)
+        {
+            self.csv_error = Some(e);
         }
     }
 
@@ -350,6 +352,7 @@ impl Recorder {
 
     fn push_event(&mut self, tick: u64, injected: bool, text: String) {
         if self.events.len() < MAX_EVENTS {
+            self.windows_open += usize::from(injected);
             self.events.push(Event {
                 tick,
                 injected,
@@ -377,6 +380,9 @@ impl Recorder {
     /// The window of every injected fault whose second after is over (all of them at the end,
     /// those never reached as such).
     fn close_windows(&mut self, end: bool) {
+        if self.windows_open == 0 {
+            return;
+        }
         let w = self.second;
         let reached = self.tick();
         let mut injected: Vec<(usize, u64)> = self
@@ -397,6 +403,7 @@ impl Recorder {
             }
             let text = self.events[i].text.clone();
             if t > reached {
+                self.windows_open -= 1;
                 self.windows.push((
                     i,
                     json!({
@@ -437,6 +444,7 @@ impl Recorder {
                 "frames_expected_1s": (self.frames_per_second * w as f64 * self.period_s).round(),
                 "reactions": reactions,
             });
+            self.windows_open -= 1;
             self.windows.push((i, v));
         }
     }

@@ -1,10 +1,11 @@
 //! `executive run`: set up the run's identity, recorder and processes, supervise them until
 //! the end, and hand what was recorded to the report.
 
-use super::children::{Children, ROLES, Slot};
+use super::children::{Children, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::launch::{Launch, sibling};
 use super::locks::{LockError, RunLocks, remove_leftovers};
+use super::policy::Role;
 use super::recorder::Recorder;
 use super::summary::finish;
 use super::supervise::supervise;
@@ -183,7 +184,7 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
     std::fs::write(&scenario_path, s.to_toml())
         .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
     // A summary left by an earlier run in this folder must not pass for this run's.
-    for (_, name) in ROLES {
+    for name in Role::ALL.map(Role::name) {
         let _ = std::fs::remove_file(out.join(format!("{name}.json")));
     }
     Ok(out)
@@ -228,15 +229,15 @@ fn open_outputs(
 }
 
 /// The executive's own ports: a recorder subscriber per topic and the control publisher.
-struct OwnPorts {
-    js: Subscriber<JointState>,
-    cf: Subscriber<CameraFrame>,
-    pe: Subscriber<PoseEstimate>,
-    tc: Subscriber<TorqueCommand>,
-    tel: Subscriber<ControllerTelemetry>,
-    gt: Subscriber<GroundTruth>,
-    status: Subscriber<NodeStatus>,
-    control: Publisher<RunControl>,
+pub struct OwnPorts {
+    pub js: Subscriber<JointState>,
+    pub cf: Subscriber<CameraFrame>,
+    pub pe: Subscriber<PoseEstimate>,
+    pub tc: Subscriber<TorqueCommand>,
+    pub tel: Subscriber<ControllerTelemetry>,
+    pub gt: Subscriber<GroundTruth>,
+    pub status: Subscriber<NodeStatus>,
+    pub control: Publisher<RunControl>,
 }
 
 impl OwnPorts {
@@ -258,24 +259,13 @@ impl OwnPorts {
     }
 
     fn ports<'a>(&'a mut self, log: &'a mut RunLog, ch: Chans) -> Ports<'a> {
-        Ports {
-            js: &self.js,
-            cf: &self.cf,
-            pe: &self.pe,
-            tc: &self.tc,
-            tel: &self.tel,
-            gt: &self.gt,
-            status: &self.status,
-            control: &mut self.control,
-            log,
-            ch,
-        }
+        Ports { own: self, log, ch }
     }
 }
 
 /// Starts the three processes; on a failure, the ones started get SIGTERM.
 fn spawn_all(launch: &Launch, children: &mut Children) -> Result<(), String> {
-    for (i, (_, name)) in ROLES.iter().enumerate() {
+    for (i, name) in Role::ALL.map(Role::name).into_iter().enumerate() {
         match launch.spawn(i, false) {
             Ok(child) => children.procs.push(Slot {
                 name,
@@ -320,9 +310,9 @@ pub fn run_locked(
     let cpus = cpus(o)?;
     let out = prepare_out(o, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.
-    let binaries: Vec<PathBuf> = ROLES
+    let binaries: Vec<PathBuf> = Role::ALL
         .iter()
-        .map(|(_, name)| sibling(name))
+        .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
     let (mut log, chans, csv) = open_outputs(o, &s, run, &out)?;
     // Recorder and control ports exist before any child starts.
@@ -412,15 +402,9 @@ pub struct Chans {
     pub status: Channel,
 }
 
+/// What the supervision loop works with: the executive's ports, the run log, its channels.
 pub struct Ports<'a> {
-    pub js: &'a Subscriber<JointState>,
-    pub cf: &'a Subscriber<CameraFrame>,
-    pub pe: &'a Subscriber<PoseEstimate>,
-    pub tc: &'a Subscriber<TorqueCommand>,
-    pub tel: &'a Subscriber<ControllerTelemetry>,
-    pub gt: &'a Subscriber<GroundTruth>,
-    pub status: &'a Subscriber<NodeStatus>,
-    pub control: &'a mut Publisher<RunControl>,
+    pub own: &'a mut OwnPorts,
     pub log: &'a mut RunLog,
     pub ch: Chans,
 }
@@ -429,13 +413,13 @@ impl Ports<'_> {
     /// Publishes a run-control command and logs it.
     pub fn send(&mut self, command: u32, start_ns: u64) -> Result<(), String> {
         let c = RunControl {
-            seq: self.control.sent + 1,
+            seq: self.own.control.sent + 1,
             publish_ns: clock::now_ns(),
             command,
             _reserved: 0,
             start_ns,
         };
-        self.control.publish(&c).map_err(|e| e.to_string())?;
+        self.own.control.publish(&c).map_err(|e| e.to_string())?;
         self.log.write(self.ch.control, &c, c.publish_ns);
         Ok(())
     }
@@ -443,7 +427,7 @@ impl Ports<'_> {
     /// The status samples waiting, logged.
     pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, String> {
         let mut v = vec![];
-        while let Some(st) = self.status.receive().map_err(|e| e.to_string())? {
+        while let Some(st) = self.own.status.receive().map_err(|e| e.to_string())? {
             self.log.write(self.ch.status, &st, clock::now_ns());
             v.push(st);
         }
@@ -493,12 +477,12 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
 pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), String> {
     let c = p.ch;
     let r = &mut rec.r;
-    drain(p.gt, p.log, c.gt, |x| r.ground_truth(s, x))?;
-    drain(p.cf, p.log, c.cf, |x| r.camera_frame(x))?;
-    drain(p.js, p.log, c.js, |x| r.joint_state(s, x))?;
-    drain(p.pe, p.log, c.pe, |x| r.pose_estimate(s, x))?;
-    drain(p.tel, p.log, c.tel, |x| r.telemetry(s, x))?;
-    drain(p.tc, p.log, c.tc, |x| r.torque(s, x))?;
+    drain(&p.own.gt, p.log, c.gt, |x| r.ground_truth(s, x))?;
+    drain(&p.own.cf, p.log, c.cf, |x| r.camera_frame(x))?;
+    drain(&p.own.js, p.log, c.js, |x| r.joint_state(s, x))?;
+    drain(&p.own.pe, p.log, c.pe, |x| r.pose_estimate(s, x))?;
+    drain(&p.own.tel, p.log, c.tel, |x| r.telemetry(s, x))?;
+    drain(&p.own.tc, p.log, c.tc, |x| r.torque(s, x))?;
     r.settle(s);
     Ok(())
 }

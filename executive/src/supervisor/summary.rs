@@ -1,7 +1,8 @@
 //! The run report: what was recorded and what the processes said, as report.json and
 //! report.txt.
 
-use super::children::{Children, ROLES};
+use super::children::Children;
+use super::policy::Role;
 use super::run::{Recording, RunOpts};
 use super::say;
 use crate::contract::flags;
@@ -68,7 +69,7 @@ pub fn recording_table(
                 if !slot.history.is_empty() || own.is_none() {
                     killed.push(*who);
                 }
-                let role = ROLES.iter().find(|(_, n)| n == who).map_or(0, |(r, _)| *r);
+                let role = Role::from_name(who).map_or(0, Role::wire);
                 (if topic == "node_status" { role } else { 0 }, own)
             };
             if let Some(own) = own {
@@ -101,7 +102,7 @@ fn node_summaries(
 ) {
     let mut deadlines = serde_json::Map::new();
     let mut nodes = serde_json::Map::new();
-    for (_, name) in ROLES {
+    for name in Role::ALL.map(Role::name) {
         let j = read_json(&out.join(format!("{name}.json")));
         if let Some(paths) = j["paths"].as_object() {
             for (k, v) in paths {
@@ -247,6 +248,37 @@ fn report_text(
     text
 }
 
+/// The plant's own count of torque misses; if the plant left none (killed), the recorded
+/// states' flags.
+fn torque_misses(
+    deadlines: &serde_json::Map<String, Value>,
+    r: &super::recorder::Recorder,
+) -> (u64, &'static str) {
+    match deadlines
+        .get("torque_round_trip")
+        .and_then(|v| v["misses"].as_u64())
+    {
+        Some(m) => (m, "the plant's torque_round_trip path"),
+        None => (
+            r.flagged_misses,
+            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
+        ),
+    }
+}
+
+/// Every tick of the plant is there, and the observer and controller answered from the
+/// warm-up on (realtime: in the first ticks after START a late wake-up can skip a state, and
+/// those ticks have no estimate or torque to report yet).
+fn complete(o: &RunOpts, s: &Scenario, r: &super::recorder::Recorder) -> bool {
+    let warmup_ticks = match o.mode {
+        Mode::Realtime => {
+            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
+        }
+        Mode::Lockstep => 0,
+    };
+    r.missing == 0 && r.before_first <= warmup_ticks && r.acc.rows() + r.before_first == s.ticks + 1
+}
+
 /// Writes the run report (report.json, report.txt, the plots) and prints report.txt; true
 /// when the run passed.
 #[allow(clippy::too_many_arguments)]
@@ -267,17 +299,7 @@ pub fn finish(
     let safe_stop = plant_extra["safe_stop"]
         .as_bool()
         .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
-    // The plant's own count; if the plant left none (killed), the recorded states' flags.
-    let (torque_misses, misses_from) = match deadlines
-        .get("torque_round_trip")
-        .and_then(|v| v["misses"].as_u64())
-    {
-        Some(m) => (m, "the plant's torque_round_trip path"),
-        None => (
-            r.flagged_misses,
-            "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
-        ),
-    };
+    let (torque_misses, misses_from) = torque_misses(&deadlines, r);
     let (processes, exits) = processes(ch);
     let faults = r.faults();
     let facts = RunFacts {
@@ -322,15 +344,6 @@ pub fn finish(
         "miss_budget": s.spec.deadlines.miss_budget,
         "plant_overruns": overruns,
     });
-    // Every tick of the plant is there, and the observer and controller answered from the
-    // warm-up on (realtime: in the first ticks after START a late wake-up can skip a state,
-    // and those ticks have no estimate or torque to report yet).
-    let warmup_ticks = match o.mode {
-        Mode::Realtime => {
-            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
-        }
-        Mode::Lockstep => 0,
-    };
     let verdict = Verdict {
         stopped_by_user: rec.stopped_by_user,
         write_failed: rec.write_error.is_some(),
@@ -343,9 +356,7 @@ pub fn finish(
             .unwrap_or(0),
         safe_stop,
         exits_ok: exits.iter().all(|(_, c)| *c == Some(0)),
-        complete: r.missing == 0
-            && r.before_first <= warmup_ticks
-            && r.acc.rows() + r.before_first == s.ticks + 1,
+        complete: complete(o, s, r),
     };
     let passed = verdict.passed();
     j["passed"] = json!(passed);

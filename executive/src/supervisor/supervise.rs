@@ -2,7 +2,7 @@
 //! record the topics, watch exits, heartbeats and writes, inject the process faults, and carry
 //! out what the [`Policy`] decides, until the plant's final state and every exit.
 
-use super::children::{Children, ROLES};
+use super::children::Children;
 use super::launch::Launch;
 use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
@@ -88,6 +88,7 @@ pub fn supervise(
     while !sup.cycle()? {
         std::thread::sleep(Duration::from_millis(1));
     }
+    sup.rec.stopped_by_user = sup.policy.user_stopped();
     let end = sup.final_at.unwrap_or_else(clock::now_ns);
     sup.rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
     // Whatever is still in the buffers.
@@ -111,7 +112,7 @@ impl Supervision<'_, '_> {
             if let Some((i, code)) = self.ch.next_exit() {
                 return Err(format!(
                     "{} exited with code {code} before the run started (see its message above)",
-                    ROLES[i].1
+                    Role::ALL[i].name()
                 ));
             }
             if rt::stop_requested() {
@@ -124,10 +125,10 @@ impl Supervision<'_, '_> {
                 ));
             }
             for x in [
-                p.js.update_connections(),
-                p.pe.update_connections(),
-                p.status.update_connections(),
-                p.control.update_connections(),
+                p.own.js.update_connections(),
+                p.own.pe.update_connections(),
+                p.own.status.update_connections(),
+                p.own.control.update_connections(),
             ] {
                 x.map_err(|e| e.to_string())?;
             }
@@ -140,8 +141,8 @@ impl Supervision<'_, '_> {
                         contract::CONTRACT_VERSION
                     ));
                 }
-                if let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) {
-                    ready[i] |= st.state == state::READY;
+                if let Some(r) = Role::from_wire(st.role) {
+                    ready[r.index()] |= st.state == state::READY;
                 }
             }
             std::thread::sleep(Duration::from_millis(5));
@@ -149,12 +150,12 @@ impl Supervision<'_, '_> {
         // Let every port see every other (they update their connections while ready).
         std::thread::sleep(Duration::from_millis(50));
         for x in [
-            p.js.update_connections(),
-            p.cf.update_connections(),
-            p.pe.update_connections(),
-            p.tc.update_connections(),
-            p.tel.update_connections(),
-            p.gt.update_connections(),
+            p.own.js.update_connections(),
+            p.own.cf.update_connections(),
+            p.own.pe.update_connections(),
+            p.own.tc.update_connections(),
+            p.own.tel.update_connections(),
+            p.own.gt.update_connections(),
         ] {
             x.map_err(|e| e.to_string())?;
         }
@@ -226,7 +227,6 @@ impl Supervision<'_, '_> {
         // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
         // children also get) comes before anything it caused: no restart or resume after it.
         if rt::stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
-            self.rec.stopped_by_user = true;
             self.rec.note("stopped by the user (SIGINT/SIGTERM)".into());
             let d = self.policy.decide(&Happened::UserStop, self.ch.restarts());
             self.carry_out_stop(&d)?;
@@ -236,6 +236,7 @@ impl Supervision<'_, '_> {
             // A process that joined since (a restart) gets the last command (a STOP, say)
             // from the control topic's history.
             self.p
+                .own
                 .control
                 .update_connections()
                 .map_err(|e| e.to_string())?;
@@ -322,14 +323,14 @@ impl Supervision<'_, '_> {
     /// Heartbeats: a silent process that is back, a restarted one that reports RUNNING.
     fn statuses(&mut self, now: u64) -> Result<(), String> {
         for st in self.p.statuses()? {
-            let Some(i) = ROLES.iter().position(|(r, _)| *r == st.role) else {
+            let Some(role) = Role::from_wire(st.role) else {
                 continue;
             };
+            let i = role.index();
             // Only the current incarnation counts.
             if !self.ch.alive(i) || st.pid != self.ch.pid(i) {
                 continue;
             }
-            let role = Role::ALL[i];
             if self.silent[i] {
                 let resume = self
                     .policy
@@ -425,7 +426,7 @@ impl Supervision<'_, '_> {
         self.pending = later;
         for (_, f) in due {
             let name = f.process.clone().unwrap_or_default();
-            let Some(i) = ROLES.iter().position(|(_, n)| *n == name) else {
+            let Some(i) = Role::from_name(&name).map(Role::index) else {
                 continue;
             };
             if !self.ch.alive(i) {
@@ -456,19 +457,21 @@ impl Supervision<'_, '_> {
         self.to_continue = later;
         for (_, i) in due {
             self.ch.signal(i, libc::SIGCONT);
-            self.rec
-                .note(format!("injected: {} continued (SIGCONT)", ROLES[i].1));
+            self.rec.note(format!(
+                "injected: {} continued (SIGCONT)",
+                Role::ALL[i].name()
+            ));
         }
     }
 
     /// The plant's final state: the run is ending.
     fn check_final(&mut self) {
         if self.final_at.is_some()
-            || !self
+            || self
                 .rec
                 .r
                 .last_js
-                .is_some_and(|j| j.flags & flags::FINAL != 0)
+                .is_none_or(|j| j.flags & flags::FINAL == 0)
         {
             return;
         }
