@@ -2,6 +2,7 @@
 //! path's percentiles and misses, and the share of the period each stage takes.
 
 use crate::stats;
+use executive::monitor::PathId;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -43,29 +44,32 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         .ok_or_else(|| format!("the run wrote no report (exit {status})"))?;
     let d = &report["deadlines"];
     let period_ns = 1e9 / 1000.0;
-    let q = |path: &str, k: &str| d[path][k].as_f64().unwrap_or(f64::NAN);
+    let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
     let share = |ns: f64| 100.0 * ns / period_ns;
     // The hops: what the round trip spends outside the observer's and controller's steps.
-    let hops =
-        |k: &str| q("torque_round_trip", k) - q("observer_step", k) - q("controller_step", k);
+    let hops = |k: &str| {
+        q(PathId::TorqueRoundTrip, k) - q(PathId::ObserverStep, k) - q(PathId::ControllerStep, k)
+    };
     let stages = json!({
-        "plant_step": { "p50_pct": share(q("plant_step", "p50_ns")), "p99_pct": share(q("plant_step", "p99_ns")) },
-        "observer_step": { "p50_pct": share(q("observer_step", "p50_ns")), "p99_pct": share(q("observer_step", "p99_ns")) },
-        "controller_step": { "p50_pct": share(q("controller_step", "p50_ns")), "p99_pct": share(q("controller_step", "p99_ns")) },
+        "plant_step": { "p50_pct": share(q(PathId::PlantStep, "p50_ns")), "p99_pct": share(q(PathId::PlantStep, "p99_ns")) },
+        "observer_step": { "p50_pct": share(q(PathId::ObserverStep, "p50_ns")), "p99_pct": share(q(PathId::ObserverStep, "p99_ns")) },
+        "controller_step": { "p50_pct": share(q(PathId::ControllerStep, "p50_ns")), "p99_pct": share(q(PathId::ControllerStep, "p99_ns")) },
         "hops_and_waits": { "p50_pct": share(hops("p50_ns")), "note": "round trip minus observer and controller steps, at the median" },
-        "round_trip": { "p50_pct": share(q("torque_round_trip", "p50_ns")), "p99_pct": share(q("torque_round_trip", "p99_ns")) },
+        "round_trip": { "p50_pct": share(q(PathId::TorqueRoundTrip, "p50_ns")), "p99_pct": share(q(PathId::TorqueRoundTrip, "p99_ns")) },
     });
     let mut t = executive::report::deadline_table(d);
     let mut lines = vec![];
     if d.is_object() {
         for (node, path) in [
-            ("plant", "torque_round_trip"),
-            ("plant", "plant_wakeup_lateness"),
-            ("controller", "controller_step"),
-            ("observer", "observer_step"),
+            ("plant", PathId::TorqueRoundTrip),
+            ("plant", PathId::PlantWakeupLateness),
+            ("controller", PathId::ControllerStep),
+            ("observer", PathId::ObserverStep),
         ] {
-            if let Ok(text) = std::fs::read_to_string(run_dir.join(format!("{node}.{path}.hgrm"))) {
-                lines.push((path, stats::percentile_points_hgrm(&text)));
+            if let Ok(text) =
+                std::fs::read_to_string(run_dir.join(format!("{node}.{}.hgrm", path.name())))
+            {
+                lines.push((path.name(), stats::percentile_points_hgrm(&text)));
             }
         }
     }
@@ -77,11 +81,11 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
     .map_err(|e| e.to_string())?;
     t += &format!(
         "\nshare of the 1 ms period at p50: plant step {:.1} %, observer step {:.1} %, controller step {:.1} %, hops and waits {:.1} % (round trip {:.1} %)\n",
-        share(q("plant_step", "p50_ns")),
-        share(q("observer_step", "p50_ns")),
-        share(q("controller_step", "p50_ns")),
+        share(q(PathId::PlantStep, "p50_ns")),
+        share(q(PathId::ObserverStep, "p50_ns")),
+        share(q(PathId::ControllerStep, "p50_ns")),
         share(hops("p50_ns")),
-        share(q("torque_round_trip", "p50_ns"))
+        share(q(PathId::TorqueRoundTrip, "p50_ns"))
     );
     let summary = json!({
         "benchmark": "loop",

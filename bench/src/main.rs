@@ -4,7 +4,7 @@
 //! into a long realtime run; `all` runs the benchmarks in sequence.
 
 use bench::{compute, hop, jitter, loop_bench, memory, sim, soak, stats};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use executive::clock::Strategy;
 use executive::report;
 use executive::scenario::Scenario;
@@ -25,146 +25,166 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the closed loop in one process as fast as possible and write the run report.
-    Sim {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// Output folder for report.json, report.txt, trajectory.csv and the SVG plots.
-        #[arg(long, default_value = "runs/sim")]
-        out: PathBuf,
-        /// Override the scenario's duration (s).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Skip the comparison run with the robust term off.
-        #[arg(long)]
-        no_compare: bool,
-    },
+    Sim(SimCmd),
     /// Our cyclic wake-up against cyclictest (same interval, priority, CPU), one after the other.
-    Jitter {
-        #[arg(long, default_value_t = 1000)]
-        interval_us: u64,
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        #[arg(long, default_value_t = 80)]
-        priority: u8,
-        #[arg(long, default_value_t = 1)]
-        cpu: usize,
-        #[arg(long, default_value = "runs/bench-jitter")]
-        out: PathBuf,
-    },
+    Jitter(JitterCmd),
     /// One-way latency between two processes: the executive's IPC path against raw iceoryx2.
-    Hop {
-        #[arg(long, default_value = "event", value_parser = Strategy::parse)]
-        strategy: Strategy,
-        /// Payload size (bytes), rounded up to 64, 1024 or 16384.
-        #[arg(long, default_value_t = 64)]
-        payload: usize,
-        #[arg(long, default_value_t = 20000)]
-        samples: u64,
-        /// SCHED_FIFO priority of both ends (0: SCHED_OTHER).
-        #[arg(long, default_value_t = 80)]
-        priority: u8,
-        #[arg(long, default_value = "runs/bench-hop")]
-        out: PathBuf,
-    },
+    Hop(HopCmd),
     #[command(hide = true)]
-    HopPeer {
-        #[arg(long)]
-        run_id: String,
-        #[arg(long)]
-        r#impl: String,
-        #[arg(long, value_parser = Strategy::parse)]
-        strategy: Strategy,
-        #[arg(long)]
-        payload: usize,
-        #[arg(long)]
-        samples: u64,
-        #[arg(long)]
-        cpu: Option<usize>,
-        #[arg(long, default_value_t = 0)]
-        priority: u8,
-    },
+    HopPeer(HopPeerCmd),
     /// The whole process set in realtime: every deadline path and each stage's share of the period.
-    Loop {
-        scenario: PathBuf,
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        #[arg(long, default_value = "event")]
-        strategy: String,
-        #[arg(long, default_value_t = 80)]
-        priority: u8,
-        #[arg(long, default_value = "runs/bench-loop")]
-        out: PathBuf,
-    },
+    Loop(LoopCmd),
     /// A long realtime run with a fault every few seconds, restarts on and the run log
     /// recording, next to cyclictest on the plant's CPU; writes soak.md.
-    Soak {
-        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
-        scenario: PathBuf,
-        #[arg(long, default_value_t = 60.0)]
-        duration: f64,
-        /// Seconds between faults.
-        #[arg(long, default_value_t = 4.0)]
-        every: f64,
-        #[arg(long, default_value_t = 80)]
-        priority: u8,
-        #[arg(long, default_value = "runs/bench-soak")]
-        out: PathBuf,
-    },
+    Soak(SoakCmd),
     /// A long lockstep run with the executive's resident memory sampled every few seconds
     /// and the run's files against their limits; writes rss.svg, rss.csv and memory.json.
-    Memory {
-        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
-        scenario: PathBuf,
-        #[arg(long, default_value_t = 3600.0)]
-        duration: f64,
-        /// Seconds between samples (wall clock).
-        #[arg(long, default_value_t = 2.0)]
-        every: f64,
-        /// The run log's files (MiB) and how many of the newest to keep.
-        #[arg(long, default_value_t = 256)]
-        log_file_mb: u32,
-        #[arg(long, default_value_t = 4)]
-        log_keep_files: u32,
-        #[arg(long, default_value = "runs/bench-memory")]
-        out: PathBuf,
-    },
+    Memory(MemoryCmd),
     /// Per-step compute cost of plant, observer and controller, with allocations counted.
-    Compute {
-        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
-        scenario: PathBuf,
-        #[arg(long, default_value_t = 20000)]
-        iterations: usize,
-        #[arg(long, default_value = "runs/bench-compute")]
-        out: PathBuf,
-    },
+    Compute(ComputeCmd),
     /// Everything in sequence; one summary.json and a Markdown table (summary.md).
-    All {
-        #[arg(long, default_value = "runs/bench-all")]
-        out: PathBuf,
-        /// Seconds for jitter and loop.
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
-        scenario: PathBuf,
-        /// Round trips per hop measurement.
-        #[arg(long, default_value_t = 20000)]
-        hop_samples: u64,
-        /// Iterations per compute step.
-        #[arg(long, default_value_t = 20000)]
-        iterations: usize,
-    },
+    All(AllCmd),
+}
+
+#[derive(Args)]
+struct SimCmd {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Output folder for report.json, report.txt, trajectory.csv and the SVG plots.
+    #[arg(long, default_value = "runs/sim")]
+    out: PathBuf,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Skip the comparison run with the robust term off.
+    #[arg(long)]
+    no_compare: bool,
+}
+
+#[derive(Args)]
+struct JitterCmd {
+    #[arg(long, default_value_t = 1000)]
+    interval_us: u64,
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    #[arg(long, default_value_t = 80)]
+    priority: u8,
+    #[arg(long, default_value_t = 1)]
+    cpu: usize,
+    #[arg(long, default_value = "runs/bench-jitter")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct HopCmd {
+    #[arg(long, default_value = "event", value_parser = Strategy::parse)]
+    strategy: Strategy,
+    /// Payload size (bytes), rounded up to 64, 1024 or 16384.
+    #[arg(long, default_value_t = 64)]
+    payload: usize,
+    #[arg(long, default_value_t = 20000)]
+    samples: u64,
+    /// SCHED_FIFO priority of both ends (0: SCHED_OTHER).
+    #[arg(long, default_value_t = 80)]
+    priority: u8,
+    #[arg(long, default_value = "runs/bench-hop")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct HopPeerCmd {
+    #[arg(long)]
+    run_id: String,
+    #[arg(long)]
+    r#impl: String,
+    #[arg(long, value_parser = Strategy::parse)]
+    strategy: Strategy,
+    #[arg(long)]
+    payload: usize,
+    #[arg(long)]
+    samples: u64,
+    #[arg(long)]
+    cpu: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    priority: u8,
+}
+
+#[derive(Args)]
+struct LoopCmd {
+    scenario: PathBuf,
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    #[arg(long, default_value = "event")]
+    strategy: String,
+    #[arg(long, default_value_t = 80)]
+    priority: u8,
+    #[arg(long, default_value = "runs/bench-loop")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct SoakCmd {
+    #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// Seconds between faults.
+    #[arg(long, default_value_t = 4.0)]
+    every: f64,
+    #[arg(long, default_value_t = 80)]
+    priority: u8,
+    #[arg(long, default_value = "runs/bench-soak")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct MemoryCmd {
+    #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    #[arg(long, default_value_t = 3600.0)]
+    duration: f64,
+    /// Seconds between samples (wall clock).
+    #[arg(long, default_value_t = 2.0)]
+    every: f64,
+    /// The run log's files (MiB) and how many of the newest to keep.
+    #[arg(long, default_value_t = 256)]
+    log_file_mb: u32,
+    #[arg(long, default_value_t = 4)]
+    log_keep_files: u32,
+    #[arg(long, default_value = "runs/bench-memory")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ComputeCmd {
+    #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    #[arg(long, default_value_t = 20000)]
+    iterations: usize,
+    #[arg(long, default_value = "runs/bench-compute")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct AllCmd {
+    #[arg(long, default_value = "runs/bench-all")]
+    out: PathBuf,
+    /// Seconds for jitter and loop.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    #[arg(long, default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    /// Round trips per hop measurement.
+    #[arg(long, default_value_t = 20000)]
+    hop_samples: u64,
+    /// Iterations per compute step.
+    #[arg(long, default_value_t = 20000)]
+    iterations: usize,
 }
 
 fn fail(what: &str, e: String) -> ExitCode {
     eprintln!("bench {what}: {e}");
     ExitCode::from(2)
-}
-
-fn ok_or_fail(what: &str, r: Result<serde_json::Value, String>) -> ExitCode {
-    match r {
-        Ok(_) => ExitCode::SUCCESS,
-        Err(e) => fail(what, e),
-    }
 }
 
 fn load(path: &PathBuf) -> Result<Scenario, String> {
@@ -175,180 +195,147 @@ fn main() -> ExitCode {
     // `bench ... | head` ends quietly, as a Unix tool does, not with a panic on the closed pipe.
     // SAFETY: restoring the default action of SIGPIPE before any thread or output exists.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
-    let cli = Cli::parse();
-    match cli.command {
-        Command::Jitter {
-            interval_us,
-            duration,
-            priority,
-            cpu,
-            out,
-        } => {
-            if interval_us == 0 || !(duration > 0.0) {
-                return fail(
-                    "jitter",
-                    "--interval-us and --duration must be positive".into(),
-                );
-            }
-            ok_or_fail(
-                "jitter",
-                jitter::run(
-                    &jitter::JitterOpts {
-                        interval_us,
-                        duration_s: duration,
-                        priority,
-                        cpu,
-                    },
-                    &out,
-                ),
-            )
-        }
-        Command::Hop {
-            strategy,
-            payload,
-            samples,
-            priority,
-            out,
-        } => {
-            let payload = match hop::payload_size(payload) {
-                Ok(p) => p,
-                Err(e) => return fail("hop", e),
-            };
-            let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let cpus = if ncpu >= 2 {
-                (Some(0), Some(1))
-            } else {
-                (None, None)
-            };
-            ok_or_fail(
-                "hop",
-                hop::run(
-                    &hop::HopOpts {
-                        strategy,
-                        payload,
-                        samples,
-                        cpus,
-                        priority,
-                    },
-                    &out,
-                ),
-            )
-        }
-        Command::HopPeer {
-            run_id,
-            r#impl,
-            strategy,
-            payload,
-            samples,
-            cpu,
-            priority,
-        } => {
-            let imp = if r#impl == "raw" {
-                hop::Impl::Raw
-            } else {
-                hop::Impl::Ours
-            };
-            let run = match executive::ipc::RunId::new(&run_id) {
-                Ok(r) => r,
-                Err(e) => return fail("hop-peer", e),
-            };
-            match hop::peer(&run, imp, strategy, payload, samples, cpu, priority) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => fail("hop-peer", e),
-            }
-        }
-        Command::Loop {
-            scenario,
-            duration,
-            strategy,
-            priority,
-            out,
-        } => ok_or_fail(
-            "loop",
-            loop_bench::run(
-                &loop_bench::LoopOpts {
-                    scenario: &scenario,
-                    duration_s: duration,
-                    strategy,
-                    priority,
-                },
-                &out,
-            ),
-        ),
-        Command::Soak {
-            scenario,
-            duration,
-            every,
-            priority,
-            out,
-        } => ok_or_fail(
-            "soak",
-            soak::run(
-                &soak::SoakOpts {
-                    scenario: &scenario,
-                    duration_s: duration,
-                    every_s: every,
-                    priority,
-                },
-                &out,
-            ),
-        ),
-        Command::Memory {
-            scenario,
-            duration,
-            every,
-            log_file_mb,
-            log_keep_files,
-            out,
-        } => ok_or_fail(
-            "memory",
-            memory::run(
-                &memory::MemoryOpts {
-                    scenario: &scenario,
-                    duration_s: duration,
-                    sample_s: every,
-                    log_file_mb,
-                    log_keep_files,
-                },
-                &out,
-            ),
-        ),
-        Command::Compute {
-            scenario,
-            iterations,
-            out,
-        } => match load(&scenario) {
-            Ok(s) => ok_or_fail("compute", compute::run(&s, iterations, &out)),
-            Err(e) => fail("compute", e),
-        },
-        Command::All {
-            out,
-            duration,
-            scenario,
-            hop_samples,
-            iterations,
-        } => ok_or_fail(
-            "all",
-            all(&out, duration, &scenario, hop_samples, iterations),
-        ),
-        Command::Sim {
-            scenario,
-            out,
-            duration,
-            no_compare,
-        } => match run_sim(&scenario, &out, duration, no_compare) {
-            Ok(ok) => {
-                if ok {
-                    ExitCode::SUCCESS
-                } else {
-                    ExitCode::from(1)
-                }
-            }
+    let (what, result) = match Cli::parse().command {
+        Command::Sim(c) => return c.run(),
+        Command::HopPeer(c) => ("hop-peer", c.run().map(|()| json!(null))),
+        Command::Jitter(c) => ("jitter", c.run()),
+        Command::Hop(c) => ("hop", c.run()),
+        Command::Loop(c) => ("loop", c.run()),
+        Command::Soak(c) => ("soak", c.run()),
+        Command::Memory(c) => ("memory", c.run()),
+        Command::Compute(c) => ("compute", c.run()),
+        Command::All(c) => ("all", c.run()),
+    };
+    match result {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => fail(what, e),
+    }
+}
+
+impl SimCmd {
+    /// Exit 0 when the run converged, 1 when not, 2 on an error.
+    fn run(self) -> ExitCode {
+        match run_sim(&self.scenario, &self.out, self.duration, self.no_compare) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(1),
             Err(e) => {
                 eprintln!("bench sim: {e}");
                 ExitCode::from(2)
             }
-        },
+        }
+    }
+}
+
+impl JitterCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        if self.interval_us == 0 || !(self.duration > 0.0) {
+            return Err("--interval-us and --duration must be positive".into());
+        }
+        let opts = jitter::JitterOpts {
+            interval_us: self.interval_us,
+            duration_s: self.duration,
+            priority: self.priority,
+            cpu: self.cpu,
+        };
+        jitter::run(&opts, &self.out)
+    }
+}
+
+/// The two ends of a hop on CPUs 0 and 1, where there are two.
+fn hop_cpus() -> (Option<usize>, Option<usize>) {
+    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if ncpu >= 2 {
+        (Some(0), Some(1))
+    } else {
+        (None, None)
+    }
+}
+
+impl HopCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = hop::HopOpts {
+            strategy: self.strategy,
+            payload: hop::payload_size(self.payload)?,
+            samples: self.samples,
+            cpus: hop_cpus(),
+            priority: self.priority,
+        };
+        hop::run(&opts, &self.out)
+    }
+}
+
+impl HopPeerCmd {
+    fn run(self) -> Result<(), String> {
+        let imp = if self.r#impl == "raw" {
+            hop::Impl::Raw
+        } else {
+            hop::Impl::Ours
+        };
+        let run = executive::ipc::RunId::new(&self.run_id)?;
+        hop::peer(
+            &run,
+            imp,
+            self.strategy,
+            self.payload,
+            self.samples,
+            self.cpu,
+            self.priority,
+        )
+    }
+}
+
+impl LoopCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = loop_bench::LoopOpts {
+            scenario: &self.scenario,
+            duration_s: self.duration,
+            strategy: self.strategy.clone(),
+            priority: self.priority,
+        };
+        loop_bench::run(&opts, &self.out)
+    }
+}
+
+impl SoakCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = soak::SoakOpts {
+            scenario: &self.scenario,
+            duration_s: self.duration,
+            every_s: self.every,
+            priority: self.priority,
+        };
+        soak::run(&opts, &self.out)
+    }
+}
+
+impl MemoryCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = memory::MemoryOpts {
+            scenario: &self.scenario,
+            duration_s: self.duration,
+            sample_s: self.every,
+            log_file_mb: self.log_file_mb,
+            log_keep_files: self.log_keep_files,
+        };
+        memory::run(&opts, &self.out)
+    }
+}
+
+impl ComputeCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        compute::run(&load(&self.scenario)?, self.iterations, &self.out)
+    }
+}
+
+impl AllCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        all(
+            &self.out,
+            self.duration,
+            &self.scenario,
+            self.hop_samples,
+            self.iterations,
+        )
     }
 }
 
@@ -382,6 +369,19 @@ fn run_sim(
     Ok(summary.converged)
 }
 
+/// What `bench all` measured.
+struct AllRuns {
+    jit: serde_json::Value,
+    hops: Vec<serde_json::Value>,
+    lp: serde_json::Value,
+    cmp: serde_json::Value,
+    ncpu: usize,
+    rt_cpu: usize,
+}
+
+/// A target of the project: its name, whether it was met, the figure that decides it.
+type Target = (String, bool, String);
+
 /// Every benchmark in sequence, with the targets of the project checked.
 fn all(
     out: &PathBuf,
@@ -391,6 +391,34 @@ fn all(
     iterations: usize,
 ) -> Result<serde_json::Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let runs = measure_all(out, duration, scenario, hop_samples, iterations)?;
+    let targets = targets(&runs);
+    let md = all_markdown(&runs, &targets, duration, iterations);
+    std::fs::write(out.join("summary.md"), &md).map_err(|e| e.to_string())?;
+    let AllRuns {
+        jit, hops, lp, cmp, ..
+    } = runs;
+    let summary = json!({
+        "benchmark": "all",
+        "jitter": jit,
+        "hop": hops,
+        "loop": lp,
+        "compute": cmp,
+        "targets": targets.iter().map(|(n, m, v)| json!({ "target": n, "met": m, "measured": v })).collect::<Vec<_>>(),
+    });
+    stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;
+    println!("\n{md}");
+    Ok(summary)
+}
+
+/// Runs jitter, hop (three strategies, two payloads), loop and compute.
+fn measure_all(
+    out: &PathBuf,
+    duration: f64,
+    scenario: &PathBuf,
+    hop_samples: u64,
+    iterations: usize,
+) -> Result<AllRuns, String> {
     let s = load(scenario)?;
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let rt_cpu = ncpu.saturating_sub(1);
@@ -409,11 +437,7 @@ fn all(
         for payload in [64, 16384] {
             println!("== hop {strategy} {payload} B");
             let st = Strategy::parse(strategy)?;
-            let cpus = if ncpu >= 2 {
-                (Some(0), Some(1))
-            } else {
-                (None, None)
-            };
+            let cpus = hop_cpus();
             hops.push(hop::run(
                 &hop::HopOpts {
                     strategy: st,
@@ -439,7 +463,19 @@ fn all(
     println!("== compute");
     let cmp = compute::run(&s, iterations, &out.join("compute"))?;
 
-    // The targets, each with the figure that decides it.
+    Ok(AllRuns {
+        jit,
+        hops,
+        lp,
+        cmp,
+        ncpu,
+        rt_cpu,
+    })
+}
+
+/// The targets, each with the figure that decides it.
+fn targets(runs: &AllRuns) -> Vec<Target> {
+    let AllRuns { jit, hops, cmp, .. } = runs;
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let mut targets = vec![];
     let r99 = f(&jit["wakeup"]["ratio"]["p99"]);
@@ -448,7 +484,7 @@ fn all(
         r99 <= 1.1,
         format!("{r99:.2}x"),
     ));
-    for h in &hops {
+    for h in hops {
         let name = format!(
             "hop {} {} B within 1.2x raw at p50 and p99",
             h["strategy"].as_str().unwrap_or(""),
@@ -492,13 +528,27 @@ fn all(
         format!("{allocs} allocations"),
     ));
 
+    targets
+}
+
+/// summary.md: every table of `bench all`, and the targets.
+fn all_markdown(runs: &AllRuns, targets: &[Target], duration: f64, iterations: usize) -> String {
+    let AllRuns {
+        jit,
+        hops,
+        lp,
+        cmp,
+        ncpu,
+        rt_cpu,
+    } = runs;
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let mut md = String::from("# bench all\n\n");
     md += &format!(
         "Machine: {ncpu} CPUs; real-time CPU {rt_cpu}; priority 80; {duration} s for jitter and loop.\n\n## Wake-up (1 ms interval)\n\n"
     );
     md += &jitter_table(&jit);
     md += "\n## One-way hop (round trip / 2)\n\n| strategy | payload | ours p50 (µs) | raw p50 | ratio | ours p99 | raw p99 | ratio |\n|---|---|---|---|---|---|---|---|\n";
-    for h in &hops {
+    for h in hops {
         let w = &h["one_way"];
         let us = |v: &serde_json::Value| format!("{:.1}", f(v) / 1000.0);
         md += &format!(
@@ -556,24 +606,13 @@ fn all(
         }
     }
     md += "\n## Targets\n\n| target | met | measured |\n|---|---|---|\n";
-    for (name, met, val) in &targets {
+    for (name, met, val) in targets {
         md += &format!(
             "| {name} | {} | {val} |\n",
             if *met { "yes" } else { "**no**" }
         );
     }
-    std::fs::write(out.join("summary.md"), &md).map_err(|e| e.to_string())?;
-    let summary = json!({
-        "benchmark": "all",
-        "jitter": jit,
-        "hop": hops,
-        "loop": lp,
-        "compute": cmp,
-        "targets": targets.iter().map(|(n, m, v)| json!({ "target": n, "met": m, "measured": v })).collect::<Vec<_>>(),
-    });
-    stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;
-    println!("\n{md}");
-    Ok(summary)
+    md
 }
 
 fn jitter_table(j: &serde_json::Value) -> String {

@@ -6,6 +6,7 @@ use executive::report::{self, Derived, FrameRecord, Row, RunFacts, Summary};
 use executive::scenario::Scenario;
 use observer::{FrameInput, ObserverNode};
 use plant::PlantNode;
+use plant::safety::{Answer, SafeStop};
 use std::time::Instant;
 
 /// A finished in-process run.
@@ -29,6 +30,12 @@ pub fn run(s: &Scenario) -> SimRun {
     let mut telemetry = Vec::with_capacity(n);
     let mut frames = Vec::with_capacity((s.spec.camera.rate_hz * s.spec.duration_s) as usize + 2);
     let mut last_u_c = nalgebra::Vector6::zeros();
+    // The plant's safe stop, as the plant process drives it: no torque is ever late here,
+    // but a non-finite one is held off the robot just the same.
+    let mut safety = SafeStop::new(
+        u64::from(s.spec.deadlines.safe_stop_after),
+        model::robot::JointVector::from_column_slice(&s.spec.controller.hold_damping),
+    );
     let start = Instant::now();
     for k in 0..=s.ticks {
         let (out, frame) = plant.output();
@@ -68,7 +75,11 @@ pub fn run(s: &Scenario) -> SimRun {
         last_u_c = tel.u_c;
         telemetry.push(tel);
         if k < s.ticks {
-            plant.advance(&cmd);
+            let tau = match safety.on_torque(&cmd.into()) {
+                Answer::Apply(tau) => tau,
+                Answer::Hold | Answer::Engaged(_) => safety.hold_torque(&plant),
+            };
+            plant.advance(&tau);
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -78,7 +89,7 @@ pub fn run(s: &Scenario) -> SimRun {
         frames_rejected: obs.observer.frames_rejected,
         frames_dropped: plant.camera.frames_dropped,
         deadlines: serde_json::json!({}),
-        safe_stop: false,
+        safe_stop: safety.engaged(),
         faults: vec![],
         processes: serde_json::json!({ "bench-sim": { "exit": 0 } }),
         wall_time_s: wall,

@@ -4,6 +4,7 @@
 //! the second before and after; per topic, samples published, recorded and lost.
 
 use crate::{jitter, stats};
+use executive::monitor::PathId;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -217,14 +218,14 @@ fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
     let d = &r["deadlines"];
     t += &format!(
         "\nTorque round trip: {} misses of {} ticks (p50 {} µs, p99 {} µs, max {} µs). Plant wake-up lateness p50 {} µs, p99 {} µs, max {} µs; cyclictest on the same CPU over the same {} s: p50 {} µs, p99 {} µs, max {} µs. Restarts {}, safe stop at the end {}.\n",
-        d["torque_round_trip"]["misses"],
+        d[PathId::TorqueRoundTrip.name()]["misses"],
         r["ticks"],
-        us(&d["torque_round_trip"]["p50_ns"]),
-        us(&d["torque_round_trip"]["p99_ns"]),
-        us(&d["torque_round_trip"]["max_ns"]),
-        us(&d["plant_wakeup_lateness"]["p50_ns"]),
-        us(&d["plant_wakeup_lateness"]["p99_ns"]),
-        us(&d["plant_wakeup_lateness"]["max_ns"]),
+        us(&d[PathId::TorqueRoundTrip.name()]["p50_ns"]),
+        us(&d[PathId::TorqueRoundTrip.name()]["p99_ns"]),
+        us(&d[PathId::TorqueRoundTrip.name()]["max_ns"]),
+        us(&d[PathId::PlantWakeupLateness.name()]["p50_ns"]),
+        us(&d[PathId::PlantWakeupLateness.name()]["p99_ns"]),
+        us(&d[PathId::PlantWakeupLateness.name()]["max_ns"]),
         o.duration_s,
         us(&cyc["p50_ns"]),
         us(&cyc["p99_ns"]),

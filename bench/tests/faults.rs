@@ -3,7 +3,7 @@
 //! can be placed deterministically, realtime otherwise.
 
 mod common;
-use common::bin;
+use common::{ExecutiveRun, bin};
 
 use executive::ipc::RunId;
 use std::path::PathBuf;
@@ -55,36 +55,19 @@ fn run_with(
     extra: &[&str],
     tag: &str,
 ) -> Run {
-    let dir = std::env::temp_dir().join(format!("vfx-test-{}-fault-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let run_id = format!("f{}_{tag}", std::process::id() % 100_000);
-    let _turn = (mode == "realtime").then(common::one_realtime_run_at_a_time);
-    let mut cmd = Command::new(bin("executive"));
-    cmd.arg("run").arg(&scenario).args([
-        "--mode",
-        mode,
-        "--quiet",
-        "--run-id",
-        &run_id,
-        "--duration",
-        &duration.to_string(),
-    ]);
+    let mut run = ExecutiveRun::new(scenario, mode, &format!("fault-{tag}"))
+        .duration(duration)
+        .args(extra);
     for f in faults {
-        cmd.args(["--fault", f]);
+        run = run.args(&["--fault", f]);
     }
-    cmd.args(extra);
-    let out = cmd.arg("--out").arg(&dir).output().unwrap();
-    let report = std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
-    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap_or_default();
+    let done = run.output();
     let r = Run {
-        code: out.status.code().unwrap_or(-1),
-        report,
-        csv,
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-        log: common::check_mcap(&dir.join("run.mcap")),
+        code: done.code,
+        report: done.report.clone(),
+        csv: std::fs::read_to_string(done.dir.join("trajectory.csv")).unwrap_or_default(),
+        stderr: done.stderr.clone(),
+        log: common::check_mcap(&done.dir.join("run.mcap")),
     };
     // The run log is a complete MCAP file, whatever the fault, and holds what the report says
     // was recorded; no non-finite value in the recorded state.
@@ -97,23 +80,7 @@ fn run_with(
         );
     }
     // Nothing of the run is left: no process, no iceoryx2 file.
-    let id = RunId::new(&run_id).unwrap();
-    assert!(
-        id.leftover_files().is_empty(),
-        "{tag}: files left {:?}",
-        id.leftover_files()
-    );
-    assert_eq!(
-        r.report["leftover_iceoryx2_files"],
-        serde_json::json!([]),
-        "{tag}"
-    );
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        if let Ok(c) = std::fs::read(entry.path().join("cmdline")) {
-            let ours = c.split(|b| *b == 0).any(|a| a == run_id.as_bytes());
-            assert!(!ours, "{tag}: a process of the run is still there");
-        }
-    }
+    done.nothing_left(tag);
     r
 }
 

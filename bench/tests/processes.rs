@@ -6,7 +6,6 @@ mod common;
 use common::bin;
 
 use bench::sim;
-use executive::ipc::RunId;
 use executive::report;
 use executive::scenario::Scenario;
 use std::path::{Path, PathBuf};
@@ -39,69 +38,24 @@ fn in_process_csv(name: &str, duration: Option<f64>) -> String {
     std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
 }
 
-struct Outcome {
-    code: i32,
-    dir: PathBuf,
-    report: serde_json::Value,
-    run_id: String,
-    stderr: String,
-}
+type Outcome = common::Finished;
 
 fn executive_run(name: &str, mode: &str, duration: Option<f64>, tag: &str) -> Outcome {
     executive_run_path(&scenario_path(name), mode, duration, tag)
 }
 
 fn executive_run_path(scenario: &Path, mode: &str, duration: Option<f64>, tag: &str) -> Outcome {
-    let dir = tmp(tag);
-    // Short: the id ends up in Unix socket paths (108 bytes at most).
-    let hash = tag
-        .bytes()
-        .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
-    let run_id = format!("t{}_{:x}", std::process::id(), hash);
-    let _turn = (mode == "realtime").then(common::one_realtime_run_at_a_time);
-    let mut cmd = Command::new(bin("executive"));
-    cmd.arg("run")
-        .arg(scenario)
-        .args(["--mode", mode, "--quiet", "--run-id", &run_id])
-        .arg("--out")
-        .arg(&dir);
-    if let Some(d) = duration {
-        cmd.args(["--duration", &d.to_string()]);
+    let run = common::ExecutiveRun::new(scenario, mode, tag);
+    match duration {
+        Some(d) => run.duration(d),
+        None => run,
     }
-    let out = cmd.output().expect("executive starts");
-    let report = std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
-    Outcome {
-        code: out.status.code().unwrap_or(-1),
-        dir,
-        report,
-        run_id,
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+    .output()
 }
 
 /// No process of the run still exists and no iceoryx2 file of the run remains.
 fn nothing_left(o: &Outcome) {
-    let run = RunId::new(&o.run_id).unwrap();
-    assert!(
-        run.leftover_files().is_empty(),
-        "files left: {:?}",
-        run.leftover_files()
-    );
-    assert_eq!(o.report["leftover_iceoryx2_files"], serde_json::json!([]));
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
-            let c = String::from_utf8_lossy(&cmdline);
-            let ours = cmdline.split(|b| *b == 0).any(|a| a == o.run_id.as_bytes());
-            assert!(
-                !ours,
-                "process {:?} of the run is still there: {c}",
-                entry.file_name()
-            );
-        }
-    }
+    o.nothing_left("");
 }
 
 fn lockstep_equals_in_process(name: &str) {
@@ -361,6 +315,7 @@ fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
         report: r,
         run_id,
         stderr: String::new(),
+        turn: None,
     });
 }
 
@@ -402,6 +357,7 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
         report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
         run_id,
         stderr: String::new(),
+        turn: None,
     };
     nothing_left(&o);
     // Interrupted in the middle of a realtime run.
@@ -432,6 +388,7 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
         report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
         run_id,
         stderr: String::new(),
+        turn: None,
     };
     nothing_left(&o);
 }

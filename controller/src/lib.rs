@@ -1,6 +1,9 @@
 //! The controller: the passivity-based visual feedback law u_c = K_c B(p_d) e_c (eq. 30) and
 //! the robust torque law τ = Y θ0 + u_ξ (eqs. 38, 44) on the nominal parameters, with the
-//! saturation-type auxiliary input u_s. A pure step function: no clock, no I/O, no state.
+//! saturation-type auxiliary input u_s. A pure step function: no clock, no I/O, no state;
+//! `process` runs it as the `controller` process of the loop.
+
+pub mod process;
 
 use executive::scenario::VelocityInput;
 use model::robot::{JointVector, Model, NJ, Theta, jacobian_inverse};
@@ -36,17 +39,9 @@ pub struct ControllerInput {
     pub u_e: Vector6<f64>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Mode {
-    /// The robust visual feedback law.
-    #[default]
-    Track,
-    /// J_b is singular or too badly conditioned: gravity compensation plus joint damping.
-    SingularHold,
-    /// An input was not finite: gravity compensation plus damping (or zero torque if even q
-    /// is not finite).
-    InvalidInput,
-}
+/// Which law made the torque: the contract's code ([`executive::contract::ControllerMode`]);
+/// `StaleHold` is the node's, when no fresh estimate came.
+pub use executive::contract::ControllerMode as Mode;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerOutput {

@@ -127,7 +127,7 @@ pub struct TorqueCommand {
     pub publish_ns: u64,
     /// Joint torques (N m); for the free camera, its body velocity [v; ω].
     pub tau: [f64; 6],
-    /// 0 track, 1 hold (singular J_b), 2 hold (invalid input), 3 hold (stale estimate).
+    /// A [`ControllerMode`] code.
     pub mode: u32,
     pub _reserved: u32,
     /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
@@ -205,21 +205,133 @@ pub struct GroundTruth {
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
-    /// [`command`] value.
+    /// A [`Command`] code.
     pub command: u32,
     pub _reserved: u32,
     /// For START: the CLOCK_MONOTONIC time of tick 0.
     pub start_ns: u64,
 }
 
-/// [`RunControl::command`] values.
-pub mod command {
-    pub const START: u32 = 1;
-    /// Orderly stop: controller first, plant to its safe stop, everyone flushes.
-    pub const STOP: u32 = 2;
-    /// After a restarted process rejoined: the plant leaves its safe stop (if it is in one)
-    /// and applies the torques that answer its ticks again.
-    pub const RESUME: u32 = 3;
+/// A code on the wire that is not one of its enum's values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnknownCode {
+    /// What the code is of ("role", "node state", ...).
+    pub of: &'static str,
+    pub code: u32,
+}
+
+impl std::fmt::Display for UnknownCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "unknown {} code {}", self.of, self.code)
+    }
+}
+
+impl std::error::Error for UnknownCode {}
+
+/// A `u32` field's values as a `#[repr(u32)]` enum: `code()` to put it on the wire,
+/// `TryFrom<u32>` to read it back, `name()` for reports.
+macro_rules! wire_enum {
+    ($(#[$m:meta])* $name:ident, $of:literal { $($(#[$vm:meta])* $v:ident = $code:literal, $text:literal;)* }) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+        #[repr(u32)]
+        pub enum $name {
+            $($(#[$vm])* $v = $code,)*
+        }
+
+        impl $name {
+            pub const ALL: [$name; [$($code),*].len()] = [$($name::$v),*];
+
+            pub fn code(self) -> u32 {
+                self as u32
+            }
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($name::$v => $text,)*
+                }
+            }
+        }
+
+        impl TryFrom<u32> for $name {
+            type Error = UnknownCode;
+            fn try_from(code: u32) -> Result<Self, UnknownCode> {
+                match code {
+                    $($code => Ok($name::$v),)*
+                    _ => Err(UnknownCode { of: $of, code }),
+                }
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
+wire_enum! {
+    /// `RunControl.command`.
+    Command, "run command" {
+        Start = 1, "start";
+        /// Orderly stop: controller first, plant to its safe stop, everyone flushes.
+        Stop = 2, "stop";
+        /// After a restarted process rejoined: the plant leaves its safe stop (if it is in
+        /// one) and applies the torques that answer its ticks again.
+        Resume = 3, "resume";
+    }
+}
+
+wire_enum! {
+    /// `NodeStatus.role`: one process of the set, in data-flow order.
+    Role, "role" {
+        Plant = 1, "plant";
+        Observer = 2, "observer";
+        Controller = 3, "controller";
+    }
+}
+
+impl Role {
+    /// Its slot in a process table (0, 1, 2 in data-flow order).
+    pub fn index(self) -> usize {
+        self as usize - 1
+    }
+
+    pub fn from_index(i: usize) -> Option<Role> {
+        Self::ALL.get(i).copied()
+    }
+
+    pub fn from_name(name: &str) -> Option<Role> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+}
+
+wire_enum! {
+    /// `NodeStatus.state`.
+    NodeState, "node state" {
+        /// Ports created and connected; waiting for START.
+        Ready = 1, "ready";
+        Running = 2, "running";
+        /// Finished and flushed; about to exit.
+        Done = 3, "done";
+        Failed = 4, "failed";
+    }
+}
+
+wire_enum! {
+    /// `TorqueCommand.mode` and `ControllerTelemetry.mode`: which law made the torque.
+    ControllerMode, "controller mode" {
+        /// The robust visual feedback law.
+        Track = 0, "track";
+        /// J_b is singular or too badly conditioned: gravity compensation plus joint damping.
+        SingularHold = 1, "hold (singular J_b)";
+        /// An input was not finite: gravity compensation plus damping (or zero torque if even
+        /// q is not finite).
+        InvalidInput = 2, "hold (invalid input)";
+        /// The estimate is older than the estimate deadline: the same hold.
+        StaleHold = 3, "hold (stale estimate)";
+    }
 }
 
 /// Nodes → executive, a few times a second: liveness and progress.
@@ -229,9 +341,9 @@ pub mod command {
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
-    /// [`role`] value.
+    /// A [`Role`] code.
     pub role: u32,
-    /// [`state`] value.
+    /// A [`NodeState`] code.
     pub state: u32,
     /// The last tick processed.
     pub tick: u64,
@@ -241,30 +353,6 @@ pub struct NodeStatus {
     pub contract_version: u32,
 }
 
-pub mod role {
-    pub const PLANT: u32 = 1;
-    pub const OBSERVER: u32 = 2;
-    pub const CONTROLLER: u32 = 3;
-    pub fn name(r: u32) -> &'static str {
-        match r {
-            PLANT => "plant",
-            OBSERVER => "observer",
-            CONTROLLER => "controller",
-            _ => "unknown",
-        }
-    }
-}
-
-pub mod state {
-    /// Ports created and connected; waiting for START.
-    pub const READY: u32 = 1;
-    pub const RUNNING: u32 = 2;
-    /// Finished and flushed; about to exit.
-    pub const DONE: u32 = 3;
-    pub const FAILED: u32 = 4;
-}
-
-/// Service names of a run (the run's own iceoryx2 prefix and root keep runs apart).
 pub mod services {
     pub const JOINT_STATE: &str = "vfx/joint_state";
     pub const CAMERA_FRAME: &str = "vfx/camera_frame";
@@ -388,6 +476,40 @@ impl CameraFrame {
 mod tests {
     use super::*;
     use core::mem::{align_of, size_of};
+
+    #[test]
+    fn wire_codes_read_back_and_unknown_codes_are_named() {
+        for r in Role::ALL {
+            assert_eq!(Role::try_from(r.code()), Ok(r));
+            assert_eq!(Role::from_index(r.index()), Some(r));
+        }
+        for c in Command::ALL {
+            assert_eq!(Command::try_from(c.code()), Ok(c));
+        }
+        for st in NodeState::ALL {
+            assert_eq!(NodeState::try_from(st.code()), Ok(st));
+        }
+        for m in ControllerMode::ALL {
+            assert_eq!(ControllerMode::try_from(m.code()), Ok(m));
+        }
+        // The codes external clients mirror (README contract table).
+        assert_eq!(
+            [
+                Role::Plant.code(),
+                Role::Observer.code(),
+                Role::Controller.code()
+            ],
+            [1, 2, 3]
+        );
+        assert_eq!(Command::Stop.code(), 2);
+        assert_eq!(NodeState::Done.code(), 3);
+        assert_eq!(ControllerMode::StaleHold.code(), 3);
+        let e = Role::try_from(0).unwrap_err();
+        assert_eq!(e.to_string(), "unknown role code 0");
+        assert!(NodeState::try_from(5).is_err());
+        assert!(Command::try_from(0).is_err());
+        assert!(ControllerMode::try_from(4).is_err());
+    }
 
     /// The layouts an external client mirrors: a change here must bump CONTRACT_VERSION and
     /// the type names, and update `examples/python/vfx_samples.py`.

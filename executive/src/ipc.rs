@@ -10,20 +10,72 @@ use iceoryx2::prelude::FileDescriptorBased;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
 
-/// An error of the IPC layer, with what was being done.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IpcError(pub String);
+/// An error of the IPC layer: what was being done, and iceoryx2's error (or the system's) as
+/// its source.
+#[derive(Debug)]
+pub struct IpcError {
+    what: String,
+    source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+    /// The source as iceoryx2 prints it (its `Debug` names the variant, e.g.
+    /// `IncompatibleTypes`).
+    detail: String,
+}
 
-impl std::fmt::Display for IpcError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "iceoryx2: {}", self.0)
+impl IpcError {
+    /// An error of ours, with no source.
+    pub fn new(what: impl Into<String>) -> Self {
+        Self {
+            what: what.into(),
+            source: None,
+            detail: String::new(),
+        }
+    }
+
+    /// What was being done when `source` failed.
+    pub fn caused<E: std::error::Error + Send + Sync + 'static>(
+        what: impl Into<String>,
+        source: E,
+    ) -> Self {
+        Self {
+            what: what.into(),
+            detail: format!("{source:?}"),
+            source: Some(Box::new(source)),
+        }
+    }
+
+    /// [`IpcError::caused`] by an error of the system or of ours, printed as it prints itself.
+    pub fn because<E: std::error::Error + Send + Sync + 'static>(
+        what: impl Into<String>,
+        source: E,
+    ) -> Self {
+        Self {
+            what: what.into(),
+            detail: source.to_string(),
+            source: Some(Box::new(source)),
+        }
     }
 }
 
-impl std::error::Error for IpcError {}
+impl std::fmt::Display for IpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.detail.is_empty() {
+            write!(f, "iceoryx2: {}", self.what)
+        } else {
+            write!(f, "iceoryx2: {}: {}", self.what, self.detail)
+        }
+    }
+}
 
-fn e<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
-    move |err| IpcError(format!("{what}: {err:?}"))
+impl std::error::Error for IpcError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.source
+            .as_deref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
+
+fn e<E: std::error::Error + Send + Sync + 'static>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
+    move |err| IpcError::caused(what, err)
 }
 
 /// The identity of a run: its own iceoryx2 prefix and root path, so that runs (and tests)
@@ -146,7 +198,7 @@ impl RunId {
     pub fn config(&self) -> Result<Config, IpcError> {
         let longest = self.longest_socket_path();
         if longest > UNIX_SOCKET_PATH_MAX {
-            return Err(IpcError(format!(
+            return Err(IpcError::new(format!(
                 "run id `{}` is {} characters too long for this user's iceoryx2 root {} \
                  (its socket paths would reach {longest} of {UNIX_SOCKET_PATH_MAX} bytes)",
                 self.0,
@@ -157,7 +209,7 @@ impl RunId {
         check_shm_space()?;
         let root = self
             .prepare()
-            .map_err(|err| IpcError(format!("the run's root directory: {err}")))?;
+            .map_err(|err| IpcError::because("the run's root directory", err))?;
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix().as_bytes()).map_err(e("prefix"))?;
         let root = format!("{}/", root.display());
@@ -231,9 +283,9 @@ pub const SHM_BYTES_NEEDED: u64 = 32 << 20;
 /// end of a full tmpfs is a SIGBUS at its first touch, not an error.
 pub fn check_shm_space() -> Result<(), IpcError> {
     let free = owned::free_bytes(std::path::Path::new(SHM_DIR))
-        .map_err(|err| IpcError(format!("cannot read how full {SHM_DIR} is: {err}")))?;
+        .map_err(|err| IpcError::because(format!("cannot read how full {SHM_DIR} is"), err))?;
     if free < SHM_BYTES_NEEDED {
-        return Err(IpcError(format!(
+        return Err(IpcError::new(format!(
             "{SHM_DIR} has {free} bytes free; a run needs about {SHM_BYTES_NEEDED} for its \
              shared-memory segments (free some, or enlarge the tmpfs)"
         )));
@@ -340,14 +392,14 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
         .history_size(history)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|err| IpcError(format!("opening {name}: {err:?}")))?;
+        .map_err(|err| IpcError::caused(format!("opening {name}"), err))?;
     let event = node
         .service_builder(&sn)
         .event()
         .max_notifiers(max_publishers + 2)
         .max_listeners(MAX_SUBSCRIBERS + 2)
         .open_or_create()
-        .map_err(|err| IpcError(format!("opening the event service {name}: {err:?}")))?;
+        .map_err(|err| IpcError::caused(format!("opening the event service {name}"), err))?;
     Ok((data, event))
 }
 
@@ -368,11 +420,11 @@ impl<T: Debug + ZeroCopySend + Copy + crate::contract::Stamped + 'static> Publis
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
-            .map_err(|err| IpcError(format!("creating a publisher on {name}: {err:?}")))?;
+            .map_err(|err| IpcError::caused(format!("creating a publisher on {name}"), err))?;
         let notifier = event
             .notifier_builder()
             .create()
-            .map_err(|err| IpcError(format!("creating a notifier on {name}: {err:?}")))?;
+            .map_err(|err| IpcError::caused(format!("creating a notifier on {name}"), err))?;
         Ok(Self {
             data,
             notifier,
@@ -427,11 +479,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, max_buffer))
             .create()
-            .map_err(|err| IpcError(format!("creating a subscriber on {name}: {err:?}")))?;
+            .map_err(|err| IpcError::caused(format!("creating a subscriber on {name}"), err))?;
         let listener = event
             .listener_builder()
             .create()
-            .map_err(|err| IpcError(format!("creating a listener on {name}: {err:?}")))?;
+            .map_err(|err| IpcError::caused(format!("creating a listener on {name}"), err))?;
         Ok(Self {
             data,
             listener,
@@ -545,7 +597,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                         // A signal (the stop request) interrupts the wait; the caller checks.
                         return Ok(Wait::TimedOut);
                     }
-                    return Err(IpcError(format!("ppoll on the listener: {err}")));
+                    return Err(IpcError::because("ppoll on the listener", err));
                 }
                 if r > 0 {
                     // Consume the wake-up, or ppoll would return at once again.
@@ -566,7 +618,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                 Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
                     return Ok(Wait::TimedOut);
                 }
-                Err(err) => return Err(IpcError(format!("timed_wait: {err:?}"))),
+                Err(err) => return Err(IpcError::caused("timed_wait", err)),
                 Ok(_) => {}
             }
         }

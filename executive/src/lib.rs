@@ -6,6 +6,7 @@ pub mod contract;
 pub mod ipc;
 pub mod monitor;
 pub mod node;
+pub mod node_summary;
 pub mod owned;
 pub mod report;
 pub mod runlog;

@@ -2,11 +2,67 @@
 //! and output in HdrHistogram's percentile-distribution format (`.hgrm`).
 
 use hdrhistogram::Histogram;
-use serde_json::{Value, json};
 use std::fmt::Write as _;
 
 /// Values above this (60 s) are clamped into the top bucket.
 const HIGHEST_NS: u64 = 60_000_000_000;
+
+/// The loop's timed paths, as their histograms and the reports name them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PathId {
+    /// Plant: joint state k published → torque k received (the torque deadline).
+    TorqueRoundTrip,
+    /// The same during the warm-up, kept apart from the budget.
+    WarmupTorqueRoundTrip,
+    /// Plant: how late it woke for its tick (an overrun past one period).
+    PlantWakeupLateness,
+    PlantStep,
+    /// Observer: frame captured → estimate published (the vision deadline).
+    VisionCaptureToEstimate,
+    /// Observer: joint state published → received.
+    ObserverInputAge,
+    ObserverStep,
+    /// Controller: joint state published → torque published.
+    StateToTorquePublished,
+    /// Controller: how long it waited for the estimate of the tick.
+    ControllerEstimateWait,
+    ControllerStep,
+}
+
+impl PathId {
+    pub const ALL: [PathId; 10] = [
+        PathId::TorqueRoundTrip,
+        PathId::WarmupTorqueRoundTrip,
+        PathId::PlantWakeupLateness,
+        PathId::PlantStep,
+        PathId::VisionCaptureToEstimate,
+        PathId::ObserverInputAge,
+        PathId::ObserverStep,
+        PathId::StateToTorquePublished,
+        PathId::ControllerEstimateWait,
+        PathId::ControllerStep,
+    ];
+
+    /// Its name in `<node>.json`, `report.json` and the `.hgrm` file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            PathId::TorqueRoundTrip => "torque_round_trip",
+            PathId::WarmupTorqueRoundTrip => "warmup_torque_round_trip",
+            PathId::PlantWakeupLateness => "plant_wakeup_lateness",
+            PathId::PlantStep => "plant_step",
+            PathId::VisionCaptureToEstimate => "vision_capture_to_estimate",
+            PathId::ObserverInputAge => "observer_input_age",
+            PathId::ObserverStep => "observer_step",
+            PathId::StateToTorquePublished => "state_to_torque_published",
+            PathId::ControllerEstimateWait => "controller_estimate_wait",
+            PathId::ControllerStep => "controller_step",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<PathId> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+}
 
 /// One timed path: its histogram, its deadline and its misses.
 #[derive(Clone, Debug)]
@@ -23,7 +79,12 @@ pub struct Path {
 impl Path {
     /// Allocates the histogram once (1 ns to 60 s, 3 significant digits); `record` never
     /// allocates.
-    pub fn new(name: &str, deadline_ns: Option<u64>) -> Self {
+    pub fn new(id: PathId, deadline_ns: Option<u64>) -> Self {
+        Self::named(id.name(), deadline_ns)
+    }
+
+    /// A path outside the loop's own (benchmarks, tests).
+    pub fn named(name: &str, deadline_ns: Option<u64>) -> Self {
         let mut hist =
             Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("constant, valid bounds");
         hist.auto(false);
@@ -76,22 +137,6 @@ impl Path {
 
     pub fn histogram(&self) -> &Histogram<u64> {
         &self.hist
-    }
-
-    /// `deadline_ns, samples, misses, p50_ns, p90_ns, p99_ns, p999_ns, max_ns` (and `lost`).
-    pub fn summary(&self) -> Value {
-        json!({
-            "deadline_ns": self.deadline_ns,
-            "samples": self.samples(),
-            "misses": self.misses,
-            "lost": self.lost,
-            "p50_ns": self.quantile(0.5),
-            "p90_ns": self.quantile(0.9),
-            "p99_ns": self.quantile(0.99),
-            "p999_ns": self.quantile(0.999),
-            "max_ns": self.max(),
-            "mean_ns": if self.hist.is_empty() { 0.0 } else { self.hist.mean() },
-        })
     }
 
     /// The percentile distribution in microseconds, as HdrHistogram's
@@ -167,8 +212,18 @@ mod tests {
     use super::*;
 
     #[test]
+    fn path_names_are_distinct_and_read_back() {
+        let names: std::collections::HashSet<_> = PathId::ALL.map(PathId::name).into();
+        assert_eq!(names.len(), PathId::ALL.len());
+        for p in PathId::ALL {
+            assert_eq!(PathId::from_name(p.name()), Some(p));
+        }
+        assert_eq!(PathId::from_name("torque"), None);
+    }
+
+    #[test]
     fn misses_are_counted_as_they_happen() {
-        let mut p = Path::new("rt", Some(1000));
+        let mut p = Path::named("rt", Some(1000));
         assert!(!p.record(999));
         assert!(!p.record(1000));
         assert!(p.record(1001));
@@ -180,7 +235,7 @@ mod tests {
     #[test]
     fn percentiles_of_a_known_distribution() {
         // 1..=10000 ns uniformly: p50 ≈ 5000, p99 ≈ 9900, max 10000, within 0.1 %.
-        let mut p = Path::new("u", None);
+        let mut p = Path::named("u", None);
         for v in 1..=10_000 {
             p.record(v);
         }
@@ -192,7 +247,7 @@ mod tests {
 
     #[test]
     fn hgrm_reads_back_with_monotone_rows_ending_at_the_total() {
-        let mut p = Path::new("u", None);
+        let mut p = Path::named("u", None);
         for v in [1000u64, 2000, 2000, 3000, 50_000] {
             p.record(v);
         }

@@ -2,13 +2,19 @@
 //! control and status topics, signal handling, and writing their histograms when they stop.
 
 use crate::clock::{self, RtReport, RtRequest, Strategy};
-use crate::contract::{self, NodeStatus, RunControl, command, state};
-use crate::ipc::{self, IpcError, Publisher, RunId, Subscriber};
+use crate::contract::{self, Command, JointState, NodeState, NodeStatus, Role, RunControl};
+use crate::ipc::{self, IpcError, Publisher, RunId, Subscriber, Wait};
 use crate::monitor::Path;
+use crate::node_summary::{Figures, NodeSummary, PathSummary, RealtimeFigures, RoleFigures};
 use crate::scenario::Scenario;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, ValueEnum};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How long lockstep waits for a tick's input (a torque, an estimate) before it decides
+/// the process that sends it is gone (README, lockstep).
+pub const LOCKSTEP_INPUT_TIMEOUT_NS: u64 = 10_000_000_000;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Mode {
@@ -126,7 +132,7 @@ pub fn stop_requested() -> bool {
 
 /// The run-control side of a node: START/STOP from the executive, status to it.
 pub struct Control {
-    role: u32,
+    role: Role,
     control: Subscriber<RunControl>,
     status: Publisher<NodeStatus>,
     last_status_ns: u64,
@@ -139,7 +145,7 @@ pub struct Control {
 impl Control {
     pub fn new(
         node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
-        role: u32,
+        role: Role,
     ) -> Result<Self, IpcError> {
         Ok(Self {
             role,
@@ -153,14 +159,14 @@ impl Control {
     }
 
     /// Publishes this node's status now.
-    pub fn status(&mut self, st: u32, tick: u64, misses: u64) -> Result<(), IpcError> {
+    pub fn status(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
         self.seq += 1;
         self.last_status_ns = clock::now_ns();
         self.status.publish(&NodeStatus {
             seq: self.seq,
             publish_ns: self.last_status_ns,
-            role: self.role,
-            state: st,
+            role: self.role.code(),
+            state: st.code(),
             tick,
             misses,
             pid: std::process::id(),
@@ -170,7 +176,7 @@ impl Control {
 
     /// Publishes the status if the last one is older than 100 ms (a heartbeat; not on every
     /// tick, so the hot path stays lean).
-    pub fn heartbeat(&mut self, st: u32, tick: u64, misses: u64) -> Result<(), IpcError> {
+    pub fn heartbeat(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
         if clock::now_ns().saturating_sub(self.last_status_ns) > 100_000_000 {
             self.status(st, tick, misses)?;
         }
@@ -181,11 +187,12 @@ impl Control {
     pub fn poll(&mut self) -> Result<Option<u64>, IpcError> {
         let mut start = None;
         while let Some(c) = self.control.receive()? {
-            match c.command {
-                command::START => start = Some(c.start_ns),
-                command::STOP => self.stop = true,
-                command::RESUME => self.resume = true,
-                _ => {}
+            // An unknown command is not acted on.
+            match Command::try_from(c.command) {
+                Ok(Command::Start) => start = Some(c.start_ns),
+                Ok(Command::Stop) => self.stop = true,
+                Ok(Command::Resume) => self.resume = true,
+                Err(_) => {}
             }
         }
         if stop_requested() {
@@ -205,36 +212,283 @@ impl Control {
     }
 
     pub fn ready(&mut self) -> Result<(), IpcError> {
-        self.heartbeat(state::READY, 0, 0)
+        self.heartbeat(NodeState::Ready, 0, 0)
     }
 }
 
-/// Writes `<run_dir>/<who>.json` (the paths' summaries plus `extra`) and one `.hgrm` per path.
-pub fn write_summary(
-    dir: &std::path::Path,
-    who: &str,
-    paths: &[&Path],
-    extra: serde_json::Value,
-) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let mut obj = serde_json::Map::new();
-    for p in paths {
-        obj.insert(p.name.clone(), p.summary());
-        std::fs::write(dir.join(format!("{who}.{}.hgrm", p.name)), p.hgrm())?;
-    }
-    let doc = serde_json::json!({ "node": who, "paths": obj, "extra": extra });
-    std::fs::write(
-        dir.join(format!("{who}.json")),
-        serde_json::to_string_pretty(&doc).unwrap_or_default(),
-    )
+/// Why a node process stopped with an error.
+#[derive(Debug)]
+pub enum NodeError {
+    /// A command-line value was refused (the message names the flag).
+    Args(String),
+    /// Creating this process's iceoryx2 node for the run failed.
+    Node { run: String, source: IpcError },
+    /// A port of the run failed.
+    Ipc(IpcError),
+    /// The summary or a histogram could not be written to the run folder.
+    Summary {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
 }
 
-/// Creates this process's iceoryx2 node, naming the run in the error.
-pub fn node(
-    run: &RunId,
-    who: &str,
-) -> Result<iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>, String> {
-    ipc::node(run, who).map_err(|e| format!("{who}: run {}: {e}", run.as_str()))
+impl std::fmt::Display for NodeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NodeError::Args(m) => f.write_str(m),
+            NodeError::Node { run, source } => write!(f, "run {run}: {source}"),
+            NodeError::Ipc(e) => e.fmt(f),
+            NodeError::Summary { dir, source } => {
+                write!(f, "writing the summary to {}: {source}", dir.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for NodeError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            NodeError::Args(_) => None,
+            NodeError::Node { source, .. } | NodeError::Ipc(source) => Some(source),
+            NodeError::Summary { source, .. } => Some(source),
+        }
+    }
+}
+
+impl From<IpcError> for NodeError {
+    fn from(e: IpcError) -> Self {
+        NodeError::Ipc(e)
+    }
+}
+
+/// What a node is given to open its ports and build itself from the scenario.
+pub struct Context<'a> {
+    pub args: &'a NodeArgs,
+    pub scenario: &'a Scenario,
+    pub node: &'a iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+}
+
+/// Whether the loop goes on after a tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    /// The node's part of the run is over: it writes its summary and reports DONE.
+    Done,
+}
+
+/// What a node writes when it stops: its deadline paths' histograms, the samples it
+/// published per topic, its own figures, and the tick, misses and exit code of its last
+/// status.
+pub struct Summary<'a> {
+    pub paths: Vec<&'a Path>,
+    pub published: Vec<(&'static str, u64)>,
+    pub figures: RoleFigures,
+    pub tick: u64,
+    pub misses: u64,
+    pub exit: std::process::ExitCode,
+}
+
+/// One process of the loop, as the driver ([`drive`]) runs it: it opens its ports, waits to
+/// be started, runs tick by tick and summarises. The driver owns everything the three share:
+/// the scenario and run from the command line, the iceoryx2 node, the control and status
+/// topics, the real-time set-up, READY while waiting, the summary files and DONE.
+pub trait NodeLoop: Sized {
+    const ROLE: Role;
+
+    /// Opens the node's ports and builds its state from the scenario.
+    fn open(cx: &Context<'_>) -> Result<Self, NodeError>;
+
+    /// Refreshes its ports' connections (while waiting to start).
+    fn connect(&self) -> Result<(), IpcError>;
+
+    /// One round of waiting to start, after the control topic was read (`start`: a START's
+    /// time of tick 0, if one came): `Some(start_ns)` begins the run. A round that returns
+    /// `None` waits a little (a sleep, or for its input) so that the driver does not spin.
+    fn wait(&mut self, control: &mut Control, start: Option<u64>)
+    -> Result<Option<u64>, NodeError>;
+
+    /// The run begins, tick 0 at `start_ns` (the plant starts its clock; a node that runs on
+    /// its inputs has nothing to do).
+    fn begin(&mut self, _control: &mut Control, _start_ns: u64) -> Result<(), NodeError> {
+        Ok(())
+    }
+
+    /// One round of the loop: in the plant one tick; in the observer and controller one
+    /// input waited for and answered.
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError>;
+
+    /// The summary (the driver adds what the real-time set-up achieved and the status
+    /// samples sent).
+    fn summary(&self) -> Summary<'_>;
+}
+
+/// Runs node `N` for the run on the command line, from its ports to its summary.
+pub fn drive<N: NodeLoop>(args: &NodeArgs) -> Result<std::process::ExitCode, NodeError> {
+    let s = args.load_scenario().map_err(NodeError::Args)?;
+    let run = args.run().map_err(NodeError::Args)?;
+    let who = N::ROLE.name();
+    let node = ipc::node(&run, who).map_err(|source| NodeError::Node {
+        run: run.as_str().to_string(),
+        source,
+    })?;
+    let mut control = Control::new(&node, N::ROLE)?;
+    let cx = Context {
+        args,
+        scenario: &s,
+        node: &node,
+    };
+    let mut n = N::open(&cx)?;
+    let rt = args.setup_realtime(who);
+    // Ready: the ports are made; wait to be started.
+    let start_ns = loop {
+        control.update_connections()?;
+        n.connect()?;
+        control.ready()?;
+        let start = control.poll()?;
+        if start.is_none() && control.stop {
+            // Stopped before the run began: nothing to summarise.
+            return Ok(std::process::ExitCode::SUCCESS);
+        }
+        if let Some(t) = n.wait(&mut control, start)? {
+            break t;
+        }
+    };
+    n.begin(&mut control, start_ns)?;
+    while n.tick(&mut control)? == Flow::Continue {}
+    let sum = n.summary();
+    let mut published: BTreeMap<String, u64> = sum
+        .published
+        .iter()
+        .map(|(topic, n)| (topic.to_string(), *n))
+        .collect();
+    // node_status counts the DONE status that follows the summary.
+    published.insert("node_status".into(), control.status_sent() + 1);
+    let file = NodeSummary {
+        node: who.to_string(),
+        paths: sum
+            .paths
+            .iter()
+            .map(|p| (p.name.clone(), PathSummary::of(p)))
+            .collect(),
+        extra: Figures {
+            pid: std::process::id(),
+            realtime: RealtimeFigures {
+                fifo: rt.fifo,
+                pinned: rt.pinned,
+                memory_locked: rt.memory_locked,
+                warnings: rt.warnings.clone(),
+            },
+            published,
+            role: sum.figures,
+        },
+    };
+    file.write(&args.run_dir, &sum.paths)
+        .map_err(|source| NodeError::Summary {
+            dir: args.run_dir.clone(),
+            source,
+        })?;
+    control.status(NodeState::Done, sum.tick, sum.misses)?;
+    Ok(sum.exit)
+}
+
+/// How a node driven by the joint state takes a STOP.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnStop {
+    /// At once: the controller stops answering first, and the plant holds.
+    Now,
+    /// Once no joint state is waiting: the observer handles the states still coming.
+    WhenIdle,
+}
+
+/// What [`JointStateInput::next`] found.
+pub enum Next {
+    /// A joint state to answer.
+    State(JointState),
+    /// Nothing came within 100 ms (or a wake-up had nothing): go round again.
+    Idle,
+    /// Stopped: the node's part of the run is over.
+    Stopped,
+}
+
+/// The joint-state input of the observer and the controller, which run on it: they start
+/// on the first state (the plant is the one that waits for START), report RUNNING on it,
+/// and beat their heart while they wait for the next.
+pub struct JointStateInput {
+    sub: Subscriber<JointState>,
+    mode: Mode,
+    strategy: Strategy,
+    on_stop: OnStop,
+    /// A state is waiting (the wait to start ended on it).
+    pending: bool,
+    /// The first state was taken.
+    running: bool,
+}
+
+impl JointStateInput {
+    pub fn create(cx: &Context<'_>, on_stop: OnStop) -> Result<Self, IpcError> {
+        Ok(Self {
+            sub: Subscriber::create(cx.node, contract::services::JOINT_STATE, 4)?,
+            mode: cx.args.mode,
+            strategy: cx.args.strategy,
+            on_stop,
+            pending: false,
+            running: false,
+        })
+    }
+
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.sub.update_connections()
+    }
+
+    /// [`NodeLoop::wait`] for a node that starts on the first joint state: waits up to
+    /// 100 ms for one.
+    pub fn wait_to_start(&mut self) -> Result<Option<u64>, IpcError> {
+        let until = clock::now_ns() + 100_000_000;
+        self.pending = self.sub.wait_until(self.strategy, until)? == Wait::Ready;
+        Ok(self.pending.then(clock::now_ns))
+    }
+
+    /// The next joint state to answer: lockstep takes every state in order, realtime skips
+    /// to the newest. `tick` and `misses` go into the heartbeat.
+    pub fn next(
+        &mut self,
+        control: &mut Control,
+        tick: u64,
+        misses: u64,
+    ) -> Result<Next, IpcError> {
+        if !std::mem::take(&mut self.pending) {
+            let st = if self.running {
+                NodeState::Running
+            } else {
+                NodeState::Ready
+            };
+            control.heartbeat(st, tick, misses)?;
+            control.poll()?;
+            if control.stop && self.on_stop == OnStop::Now {
+                return Ok(Next::Stopped);
+            }
+            let until = clock::now_ns() + 100_000_000;
+            if self.sub.wait_until(self.strategy, until)? == Wait::TimedOut {
+                return Ok(if control.stop {
+                    Next::Stopped
+                } else {
+                    Next::Idle
+                });
+            }
+        }
+        let js = match self.mode {
+            Mode::Lockstep => self.sub.receive()?,
+            Mode::Realtime => self.sub.latest()?,
+        };
+        let Some(js) = js else {
+            return Ok(Next::Idle);
+        };
+        if !self.running {
+            self.running = true;
+            control.status(NodeState::Running, js.seq, 0)?;
+        }
+        Ok(Next::State(js))
+    }
 }
 
 #[derive(Parser)]
@@ -243,14 +497,11 @@ struct NodeCli {
     args: NodeArgs,
 }
 
-/// The `main` of a node binary: parses the shared command line (named `who`, described by
-/// `about`), installs the signal handlers and runs `body`; an error is printed with the
-/// process's name and exits with 2.
-pub fn main(
-    who: &'static str,
-    about: &'static str,
-    body: fn(&NodeArgs) -> Result<std::process::ExitCode, String>,
-) -> std::process::ExitCode {
+/// The `main` of node binary `N`: parses the shared command line (named after its role,
+/// described by `about`), installs the signal handlers and [`drive`]s it; an error is
+/// printed with the process's name and exits with 2.
+pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
+    let who = N::ROLE.name();
     let matches = NodeCli::command().name(who).about(about).get_matches();
     let cli = match NodeCli::from_arg_matches(&matches) {
         Ok(c) => c,
@@ -272,7 +523,7 @@ pub fn main(
             return std::process::ExitCode::from(2);
         }
     };
-    match body(&cli.args) {
+    match drive::<N>(&cli.args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("{who}: {e}");

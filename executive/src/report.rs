@@ -391,18 +391,22 @@ impl Trajectory {
 /// The four SVG plots, from the decimated rows and frames of `acc`.
 pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Result<()> {
     let kept = acc.plot.items();
-    let frames: Vec<FrameRecord> = acc.frame_plot.items().to_vec();
     let t: Vec<f64> = kept
         .iter()
         .map(|p| p.row.tick as f64 * s.period_s)
         .collect();
-    let col =
-        |f: &dyn Fn(&Derived) -> f64| kept.iter().map(|p| f(&p.derived)).collect::<Vec<f64>>();
-    let pe = col(&|d| d.position_error);
-    let re = col(&|d| d.rotation_error);
-    let ep = col(&|d| d.estimation_position_error);
-    let er = col(&|d| d.estimation_rotation_error);
-    let plot = |title, y_label, log_y| Plot {
+    std::fs::write(dir.join("errors.svg"), errors_plot(s, kept, &t))?;
+    std::fs::write(dir.join("uub.svg"), uub_plot(s, kept, &t))?;
+    std::fs::write(dir.join("commands.svg"), commands_plot(s, kept, &t))?;
+    std::fs::write(
+        dir.join("features.svg"),
+        features_plot(s, acc.frame_plot.items()),
+    )
+}
+
+/// A plot against time.
+fn time_plot<'a>(title: &'a str, y_label: &'a str, log_y: bool) -> Plot<'a> {
+    Plot {
         title,
         x_label: "t (s)",
         y_label,
@@ -411,8 +415,21 @@ pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Resu
         x_range: None,
         y_range: None,
         hlines: vec![],
-    };
-    let mut p = plot(
+    }
+}
+
+/// One derived figure of every kept row.
+fn column(kept: &[Plotted], f: impl Fn(&Derived) -> f64) -> Vec<f64> {
+    kept.iter().map(|p| f(&p.derived)).collect()
+}
+
+/// The true pose error and the estimation error, against the convergence targets.
+fn errors_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
+    let pe = column(kept, |d| d.position_error);
+    let re = column(kept, |d| d.rotation_error);
+    let ep = column(kept, |d| d.estimation_position_error);
+    let er = column(kept, |d| d.estimation_rotation_error);
+    let mut p = time_plot(
         "Pose and estimation errors (true pose)",
         "error (m, rad)",
         true,
@@ -424,93 +441,61 @@ pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Resu
             "rotation target".into(),
         ),
     ];
-    let svg = p.render(&[
-        Series {
-            label: "|p - p_d| (m)",
-            x: &t,
-            y: &pe,
-            points: false,
-        },
-        Series {
-            label: "angle(R R_d') (rad)",
-            x: &t,
-            y: &re,
-            points: false,
-        },
-        Series {
-            label: "|p - p_bar| (m)",
-            x: &t,
-            y: &ep,
-            points: false,
-        },
-        Series {
-            label: "angle(R_bar' R) (rad)",
-            x: &t,
-            y: &er,
-            points: false,
-        },
-    ]);
-    std::fs::write(dir.join("errors.svg"), svg)?;
+    p.render(&[
+        Series::line("|p - p_d| (m)", t, &pe),
+        Series::line("angle(R R_d') (rad)", t, &re),
+        Series::line("|p - p_bar| (m)", t, &ep),
+        Series::line("angle(R_bar' R) (rad)", t, &er),
+    ])
+}
 
-    let nx = col(&|d| d.norm_x);
-    let w = col(&|d| d.w);
+/// ‖x‖ and W against Theorem 1's radius ω.
+fn uub_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
+    let nx = column(kept, |d| d.norm_x);
+    let w = column(kept, |d| d.w);
     let title = if s.arm.is_some() {
         "|x| against Theorem 1's radius omega"
     } else {
         "|x| and V = W (free camera: no Theorem 1)"
     };
-    let mut p = plot(title, "|x|, W", true);
+    let mut p = time_plot(title, "|x|, W", true);
     if let Some((omega, _)) = uub_radius(s) {
         p.hlines = vec![(omega, format!("omega = {omega:.3e}"))];
     }
-    std::fs::write(
-        dir.join("uub.svg"),
-        p.render(&[
-            Series {
-                label: "|x|",
-                x: &t,
-                y: &nx,
-                points: false,
-            },
-            Series {
-                label: "W (eq. 45)",
-                x: &t,
-                y: &w,
-                points: false,
-            },
-        ]),
-    )?;
+    p.render(&[
+        Series::line("|x|", t, &nx),
+        Series::line("W (eq. 45)", t, &w),
+    ])
+}
 
+/// The joint torques (or the free camera's body velocity).
+fn commands_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
     let cmds: Vec<Vec<f64>> = (0..6)
         .map(|j| kept.iter().map(|p| p.row.command[j]).collect())
         .collect();
-    let labels = if s.arm.is_some() {
-        ["tau1 (N m)", "tau2", "tau3", "tau4", "tau5", "tau6"]
+    let (title, labels) = if s.arm.is_some() {
+        (
+            "Joint torques",
+            ["tau1 (N m)", "tau2", "tau3", "tau4", "tau5", "tau6"],
+        )
     } else {
-        ["v_x (m/s)", "v_y", "v_z", "w_x (rad/s)", "w_y", "w_z"]
+        (
+            "Camera body velocity u_c",
+            ["v_x (m/s)", "v_y", "v_z", "w_x (rad/s)", "w_y", "w_z"],
+        )
     };
     let series: Vec<Series<'_>> = (0..6)
-        .map(|j| Series {
-            label: labels[j],
-            x: &t,
-            y: &cmds[j],
-            points: false,
-        })
+        .map(|j| Series::line(labels[j], t, &cmds[j]))
         .collect();
-    let title = if s.arm.is_some() {
-        "Joint torques"
-    } else {
-        "Camera body velocity u_c"
-    };
-    std::fs::write(
-        dir.join("commands.svg"),
-        plot(title, "command", false).render(&series),
-    )?;
+    time_plot(title, "command", false).render(&series)
+}
 
+/// The feature tracks of the published frames in the image.
+fn features_plot(s: &Scenario, frames: &[FrameRecord]) -> String {
     let n = s.target.len().min(MAX_POINTS);
     let mut us: Vec<Vec<f64>> = vec![Vec::new(); n];
     let mut vs: Vec<Vec<f64>> = vec![Vec::new(); n];
-    for f in &frames {
+    for f in frames {
         for i in 0..n {
             if f.features.is_valid(i) {
                 us[i].push(f.features.f[i].x);
@@ -537,7 +522,7 @@ pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Resu
         y_range: Some((0.0, s.intrinsics.height())),
         hlines: vec![],
     };
-    std::fs::write(dir.join("features.svg"), img.render(&series))
+    img.render(&series)
 }
 
 /// The deadline paths of a report as a text table (µs).

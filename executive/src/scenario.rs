@@ -706,9 +706,74 @@ impl Scenario {
         Self::validate(spec)
     }
 
+    /// Checks every section (each error names its key) and derives the run's model, camera
+    /// and target from them.
     pub fn validate(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
         check_name(&spec.name)?;
-        let out = &spec.output;
+        spec.output.validate()?;
+        positive("duration_s", spec.duration_s)?;
+        let p = &spec.plant;
+        let (period_s, ticks) = p.timing(spec.duration_s)?;
+        p.validate()?;
+        let c = &spec.camera;
+        let intrinsics = c.validate(p.period_us)?;
+        let (target, target_pose) = spec.target.validate()?;
+        pose_finite("goal", &spec.goal)?;
+        let goal = spec.goal.to_motion();
+        all_visible("goal", &intrinsics, &goal, &target)?;
+        let o = &spec.observer;
+        o.validate(c.rate_hz)?;
+        let (arm, initial_camera) = body(&spec)?;
+        for (i, k) in spec.controller.k_c.iter().enumerate() {
+            positive(&format!("controller.k_c[{i}]"), *k)?;
+        }
+        let g_co = initial_camera.inverse().compose(&target_pose);
+        all_visible("target", &intrinsics, &g_co, &target)?;
+        let initial_estimate = o.initial_estimate.validate(&g_co)?;
+        for (i, f) in spec.faults.iter().enumerate() {
+            f.validate(i, spec.duration_s)?;
+        }
+        positive("convergence.position_m", spec.convergence.position_m)?;
+        positive("convergence.rotation_deg", spec.convergence.rotation_deg)?;
+        spec.deadlines.validate(p.period_us)?;
+        spec.supervision.validate()?;
+        Ok(Scenario {
+            intrinsics,
+            target,
+            target_pose,
+            goal,
+            arm,
+            initial_camera,
+            initial_estimate,
+            ticks,
+            period_s,
+            spec,
+        })
+    }
+
+    /// The true relative pose at t = 0.
+    pub fn initial_relative_pose(&self) -> RigidMotion {
+        self.initial_camera.inverse().compose(&self.target_pose)
+    }
+
+    /// K_e as a vector (its diagonal).
+    pub fn k_e(&self) -> Vector6<f64> {
+        Vector6::from_column_slice(&self.spec.observer.k_e)
+    }
+
+    /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
+    /// first tick at or after capture + latency).
+    pub fn latency_ticks(&self) -> u64 {
+        (self.spec.camera.latency_s / self.period_s - 1e-9)
+            .ceil()
+            .max(0.0) as u64
+    }
+}
+
+impl OutputSpec {
+    /// `[output]`.
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let out = self;
         if !(1..=1 << 20).contains(&out.log_file_mb) {
             return Err(err(
                 "output.log_file_mb",
@@ -721,8 +786,14 @@ impl Scenario {
                 format!("must be at most 1e8, got {}", out.trajectory_max_rows),
             ));
         }
-        positive("duration_s", spec.duration_s)?;
-        let p = &spec.plant;
+        Ok(())
+    }
+}
+
+impl PlantSpec {
+    /// The period and the number of ticks of a run of `duration_s`.
+    fn timing(&self, duration_s: f64) -> Result<(f64, u64), ScenarioError> {
+        let p = self;
         if !(100..=100_000).contains(&p.period_us) {
             return Err(err(
                 "plant.period_us",
@@ -736,13 +807,21 @@ impl Scenario {
             ));
         }
         let period_s = f64::from(p.period_us) * 1e-6;
-        let ticks = (spec.duration_s / period_s).round() as u64;
+        let ticks = (duration_s / period_s).round() as u64;
         if ticks == 0 || ticks > 100_000_000 {
             return Err(err(
                 "duration_s",
                 format!("gives {ticks} ticks; must be 1..=1e8"),
             ));
         }
+        Ok((period_s, ticks))
+    }
+}
+
+impl PlantSpec {
+    /// `[plant]`, beyond its timing and its kind.
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let p = self;
         pose_finite("plant.mount", &p.mount)?;
         for (i, t) in p.torque_limit_nm.iter().enumerate() {
             positive(&format!("plant.torque_limit_nm[{i}]"), *t)?;
@@ -751,8 +830,14 @@ impl Scenario {
             positive(&format!("plant.truth.mass_scale[{i}]"), *s)?;
         }
         non_negative("plant.truth.payload_kg", p.truth.payload_kg)?;
+        Ok(())
+    }
+}
 
-        let c = &spec.camera;
+impl CameraSpec {
+    /// `[camera]`: its intrinsics; its rate at most the plant's.
+    fn validate(&self, period_us: u32) -> Result<Intrinsics, ScenarioError> {
+        let c = self;
         let intrinsics =
             Intrinsics::new(c.fx, c.fy, c.cx, c.cy, c.width, c.height).map_err(|e| match e {
                 model::ModelError::InvalidIntrinsics { key, value } => err(
@@ -761,7 +846,7 @@ impl Scenario {
                 ),
                 other => err("camera", other.to_string()),
             })?;
-        let max_rate = 1e6 / f64::from(p.period_us);
+        let max_rate = 1e6 / f64::from(period_us);
         if !(c.rate_hz.is_finite() && c.rate_hz > 0.0 && c.rate_hz <= max_rate) {
             return Err(err(
                 "camera.rate_hz",
@@ -782,14 +867,15 @@ impl Scenario {
         non_negative("camera.quantisation_px", c.quantisation_px)?;
         probability("camera.frame_dropout", c.frame_dropout)?;
         probability("camera.point_dropout", c.point_dropout)?;
+        Ok(intrinsics)
+    }
+}
 
-        pose_finite("target.pose", &spec.target.pose)?;
-        let pts: Vec<Vector3<f64>> = spec
-            .target
-            .points_m
-            .iter()
-            .map(|p| Vector3::from(*p))
-            .collect();
+impl TargetSpec {
+    /// `[target]`: its points (not all on one line) and its pose.
+    fn validate(&self) -> Result<(Target, RigidMotion), ScenarioError> {
+        pose_finite("target.pose", &self.pose)?;
+        let pts: Vec<Vector3<f64>> = self.points_m.iter().map(|p| Vector3::from(*p)).collect();
         let target = Target::new(&pts).map_err(|e| match e {
             model::ModelError::NonFinite { index, .. } => {
                 err(format!("target.points_m[{index}]"), "must be finite")
@@ -802,22 +888,25 @@ impl Scenario {
                 "the points lie on one line; the pose is not observable",
             ));
         }
-        let target_pose = spec.target.pose.to_motion();
-        pose_finite("goal", &spec.goal)?;
-        let goal = spec.goal.to_motion();
-        all_visible("goal", &intrinsics, &goal, &target)?;
+        let target_pose = self.pose.to_motion();
+        Ok((target, target_pose))
+    }
+}
 
-        let o = &spec.observer;
+impl ObserverSpec {
+    /// `[observer]`, its gains against the camera's rate.
+    fn validate(&self, rate_hz: f64) -> Result<(), ScenarioError> {
+        let o = self;
         for (i, k) in o.k_e.iter().enumerate() {
             positive(&format!("observer.k_e[{i}]"), *k)?;
             // u_e is held for a frame period: K_e T ≥ 2 makes the held correction diverge.
-            if *k / c.rate_hz >= 2.0 {
+            if *k / rate_hz >= 2.0 {
                 return Err(err(
                     format!("observer.k_e[{i}]"),
                     format!(
                         "{k} times the frame period 1/{} s is {:.2}; keep it below 2 (well below, for a smooth estimate)",
-                        c.rate_hz,
-                        k / c.rate_hz
+                        rate_hz,
+                        k / rate_hz
                     ),
                 ));
             }
@@ -829,69 +918,14 @@ impl Scenario {
                 format!("must be finite and > 1, got {}", o.condition_limit),
             ));
         }
+        Ok(())
+    }
+}
 
-        let (arm, initial_camera) = match p.kind {
-            PlantKind::Puma560 => {
-                if p.initial_camera.is_some() {
-                    return Err(err(
-                        "plant.initial_camera",
-                        "only for kind = \"free-camera\"; the Puma starts from plant.initial_q_deg",
-                    ));
-                }
-                let Some(q_deg) = p.initial_q_deg else {
-                    return Err(err(
-                        "plant.initial_q_deg",
-                        "is required for kind = \"puma560\"",
-                    ));
-                };
-                let arm = build_arm(p, &spec.controller, &q_deg)?;
-                let kin = arm
-                    .truth
-                    .kinematics(&arm.q0)
-                    .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
-                let camera = *kin.camera();
-                (Some(arm), camera)
-            }
-            PlantKind::FreeCamera => {
-                if p.initial_q_deg.is_some() {
-                    return Err(err("plant.initial_q_deg", "only for kind = \"puma560\""));
-                }
-                let c = &spec.controller;
-                for (key, set) in [
-                    ("controller.k_xi", c.k_xi.is_some()),
-                    ("controller.robust", c.robust.is_some()),
-                    ("controller.epsilon", c.epsilon.is_some()),
-                    ("controller.rho", c.rho.is_some()),
-                ] {
-                    if set {
-                        return Err(err(
-                            key,
-                            "only for kind = \"puma560\"; the free camera is driven by u_c = K_c B(p_d) e_c alone",
-                        ));
-                    }
-                }
-                if spec.observer.velocity_input != VelocityInput::Commanded {
-                    return Err(err(
-                        "observer.velocity_input",
-                        "must be \"commanded\" for the free camera, which has no joints to measure",
-                    ));
-                }
-                let Some(pose) = &p.initial_camera else {
-                    return Err(err(
-                        "plant.initial_camera",
-                        "is required for kind = \"free-camera\"",
-                    ));
-                };
-                pose_finite("plant.initial_camera", pose)?;
-                (None, pose.to_motion())
-            }
-        };
-        for (i, k) in spec.controller.k_c.iter().enumerate() {
-            positive(&format!("controller.k_c[{i}]"), *k)?;
-        }
-        let g_co = initial_camera.inverse().compose(&target_pose);
-        all_visible("target", &intrinsics, &g_co, &target)?;
-        let initial_estimate = match o.initial_estimate {
+impl InitialEstimate {
+    /// `observer.initial_estimate`, given the true initial relative pose `g_co`.
+    fn validate(&self, g_co: &RigidMotion) -> Result<RigidMotion, ScenarioError> {
+        let initial_estimate = match *self {
             InitialEstimate::Truth {
                 position_error_m,
                 rotation_error_deg,
@@ -928,75 +962,86 @@ impl Scenario {
                 "puts the target behind the camera",
             ));
         }
-        for (i, f) in spec.faults.iter().enumerate() {
-            let key = |k: &str| format!("faults[{i}].{k}");
-            if !(f.at_s.is_finite() && f.at_s >= 0.0 && f.at_s <= spec.duration_s) {
-                return Err(err(
-                    key("at_s"),
-                    format!(
-                        "must be within the run, 0..={} s, got {}",
-                        spec.duration_s, f.at_s
-                    ),
-                ));
-            }
-            non_negative(&key("duration_s"), f.duration_s)?;
-            match f.magnitude_px {
-                Some(m) if f.kind == FaultKind::Outliers => positive(&key("magnitude_px"), m)?,
-                Some(_) => return Err(err(key("magnitude_px"), "only for outliers")),
-                None => {}
-            }
-            match f.kind {
-                FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {
-                    Some("plant" | "observer" | "controller") => {}
-                    other => {
-                        return Err(err(
-                            key("process"),
-                            match other {
-                                Some(x) => {
-                                    format!("must be plant, observer or controller, got `{x}`")
-                                }
-                                None => "must be given: plant, observer or controller".into(),
-                            },
-                        ));
-                    }
-                },
-                _ if f.process.is_some() => {
-                    return Err(err(key("process"), "only for kill and stall"));
-                }
-                _ => {}
-            }
-            if f.kind == FaultKind::LateTorque && f.ticks == 0 {
-                return Err(err(key("ticks"), "must be at least 1 for late-torque"));
-            }
-            if f.kind != FaultKind::LateTorque && f.ticks != 0 {
-                return Err(err(key("ticks"), "only for late-torque"));
-            }
-            let timed = matches!(
-                f.kind,
-                FaultKind::DropFrames | FaultKind::Outliers | FaultKind::Stall
-            );
-            if timed && !(f.duration_s > 0.0) {
-                return Err(err(
-                    key("duration_s"),
-                    format!("must be positive for {}", f.kind.name()),
-                ));
-            }
-            if !timed && f.duration_s != 0.0 {
-                return Err(err(
-                    key("duration_s"),
-                    "only for drop-frames, outliers and stall",
-                ));
-            }
+        Ok(initial_estimate)
+    }
+}
+
+impl FaultSpec {
+    /// `faults[i]`, within a run of `duration_s`.
+    fn validate(&self, i: usize, duration_s: f64) -> Result<(), ScenarioError> {
+        let f = self;
+        let key = |k: &str| format!("faults[{i}].{k}");
+        if !(f.at_s.is_finite() && f.at_s >= 0.0 && f.at_s <= duration_s) {
+            return Err(err(
+                key("at_s"),
+                format!(
+                    "must be within the run, 0..={} s, got {}",
+                    duration_s, f.at_s
+                ),
+            ));
         }
-        positive("convergence.position_m", spec.convergence.position_m)?;
-        positive("convergence.rotation_deg", spec.convergence.rotation_deg)?;
-        let d = &spec.deadlines;
-        if d.torque_us == 0 || d.torque_us > p.period_us {
+        non_negative(&key("duration_s"), f.duration_s)?;
+        match f.magnitude_px {
+            Some(m) if f.kind == FaultKind::Outliers => positive(&key("magnitude_px"), m)?,
+            Some(_) => return Err(err(key("magnitude_px"), "only for outliers")),
+            None => {}
+        }
+        match f.kind {
+            FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {
+                Some("plant" | "observer" | "controller") => {}
+                other => {
+                    return Err(err(
+                        key("process"),
+                        match other {
+                            Some(x) => {
+                                format!("must be plant, observer or controller, got `{x}`")
+                            }
+                            None => "must be given: plant, observer or controller".into(),
+                        },
+                    ));
+                }
+            },
+            _ if f.process.is_some() => {
+                return Err(err(key("process"), "only for kill and stall"));
+            }
+            _ => {}
+        }
+        if f.kind == FaultKind::LateTorque && f.ticks == 0 {
+            return Err(err(key("ticks"), "must be at least 1 for late-torque"));
+        }
+        if f.kind != FaultKind::LateTorque && f.ticks != 0 {
+            return Err(err(key("ticks"), "only for late-torque"));
+        }
+        let timed = matches!(
+            f.kind,
+            FaultKind::DropFrames | FaultKind::Outliers | FaultKind::Stall
+        );
+        if timed && !(f.duration_s > 0.0) {
+            return Err(err(
+                key("duration_s"),
+                format!("must be positive for {}", f.kind.name()),
+            ));
+        }
+        if !timed && f.duration_s != 0.0 {
+            return Err(err(
+                key("duration_s"),
+                "only for drop-frames, outliers and stall",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl DeadlineSpec {
+    /// `[deadlines]`: the torque deadline within one plant period.
+    fn validate(&self, period_us: u32) -> Result<(), ScenarioError> {
+        let d = self;
+        if d.torque_us == 0 || d.torque_us > period_us {
             return Err(err(
                 "deadlines.torque_us",
                 format!(
                     "must be in 1..={} (one plant period), got {}",
-                    p.period_us, d.torque_us
+                    period_us, d.torque_us
                 ),
             ));
         }
@@ -1009,7 +1054,14 @@ impl Scenario {
         if d.safe_stop_after == 0 {
             return Err(err("deadlines.safe_stop_after", "must be at least 1"));
         }
-        let sv = &spec.supervision;
+        Ok(())
+    }
+}
+
+impl SupervisionSpec {
+    /// `[supervision]`.
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let sv = self;
         if sv.max_restarts > 100 {
             return Err(err(
                 "supervision.max_restarts",
@@ -1040,37 +1092,70 @@ impl Scenario {
                 ),
             ));
         }
-        Ok(Scenario {
-            intrinsics,
-            target,
-            target_pose,
-            goal,
-            arm,
-            initial_camera,
-            initial_estimate,
-            ticks,
-            period_s,
-            spec,
-        })
+        Ok(())
     }
+}
 
-    /// The true relative pose at t = 0.
-    pub fn initial_relative_pose(&self) -> RigidMotion {
-        self.initial_camera.inverse().compose(&self.target_pose)
-    }
-
-    /// K_e as a vector (its diagonal).
-    pub fn k_e(&self) -> Vector6<f64> {
-        Vector6::from_column_slice(&self.spec.observer.k_e)
-    }
-
-    /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
-    /// first tick at or after capture + latency).
-    pub fn latency_ticks(&self) -> u64 {
-        (self.spec.camera.latency_s / self.period_s - 1e-9)
-            .ceil()
-            .max(0.0) as u64
-    }
+/// The robot the kind names, and the camera's initial pose: the Puma from its initial joint
+/// angles, the free camera from its pose.
+fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError> {
+    let p = &spec.plant;
+    Ok(match p.kind {
+        PlantKind::Puma560 => {
+            if p.initial_camera.is_some() {
+                return Err(err(
+                    "plant.initial_camera",
+                    "only for kind = \"free-camera\"; the Puma starts from plant.initial_q_deg",
+                ));
+            }
+            let Some(q_deg) = p.initial_q_deg else {
+                return Err(err(
+                    "plant.initial_q_deg",
+                    "is required for kind = \"puma560\"",
+                ));
+            };
+            let arm = build_arm(p, &spec.controller, &q_deg)?;
+            let kin = arm
+                .truth
+                .kinematics(&arm.q0)
+                .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
+            let camera = *kin.camera();
+            (Some(arm), camera)
+        }
+        PlantKind::FreeCamera => {
+            if p.initial_q_deg.is_some() {
+                return Err(err("plant.initial_q_deg", "only for kind = \"puma560\""));
+            }
+            let c = &spec.controller;
+            for (key, set) in [
+                ("controller.k_xi", c.k_xi.is_some()),
+                ("controller.robust", c.robust.is_some()),
+                ("controller.epsilon", c.epsilon.is_some()),
+                ("controller.rho", c.rho.is_some()),
+            ] {
+                if set {
+                    return Err(err(
+                        key,
+                        "only for kind = \"puma560\"; the free camera is driven by u_c = K_c B(p_d) e_c alone",
+                    ));
+                }
+            }
+            if spec.observer.velocity_input != VelocityInput::Commanded {
+                return Err(err(
+                    "observer.velocity_input",
+                    "must be \"commanded\" for the free camera, which has no joints to measure",
+                ));
+            }
+            let Some(pose) = &p.initial_camera else {
+                return Err(err(
+                    "plant.initial_camera",
+                    "is required for kind = \"free-camera\"",
+                ));
+            };
+            pose_finite("plant.initial_camera", pose)?;
+            (None, pose.to_motion())
+        }
+    })
 }
 
 fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Arm, ScenarioError> {
@@ -1134,8 +1219,28 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
             format!("starts at a singular configuration: {e}"),
         ));
     }
+    let rho = rho_bound(rho_spec, &nominal, &truth, p.truth.physical_link3)?;
+    Ok(Arm {
+        nominal,
+        truth,
+        q0,
+        rho,
+        epsilon: Theta::from_element(epsilon),
+        k_xi: JointVector::from_column_slice(&k_xi),
+        robust,
+    })
+}
+
+/// ρ of eq. (44), the bound on |θ − θ0| the robust term is given: exact (a factor of the
+/// true difference) or a box of mass scale and payload around the nominal θ0.
+fn rho_bound(
+    rho_spec: RhoSpec,
+    nominal: &Model,
+    truth: &Model,
+    physical_link3: bool,
+) -> Result<Theta, ScenarioError> {
     let theta0 = nominal.dynamics.theta();
-    let rho = match rho_spec {
+    Ok(match rho_spec {
         RhoSpec::Exact { factor } => {
             non_negative("controller.rho.factor", factor)?;
             (theta0 - truth.dynamics.theta()).abs() * factor
@@ -1159,7 +1264,7 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
                 })
                 .map_err(|e| err("controller.rho.payload_kg", e.to_string()))?;
             rho += (with_payload.dynamics.theta() - theta0).abs();
-            if p.truth.physical_link3 {
+            if physical_link3 {
                 let fixed = nominal
                     .perturbed(&Perturbation {
                         physical_link3: true,
@@ -1170,15 +1275,6 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
             }
             rho
         }
-    };
-    Ok(Arm {
-        nominal,
-        truth,
-        q0,
-        rho,
-        epsilon: Theta::from_element(epsilon),
-        k_xi: JointVector::from_column_slice(&k_xi),
-        robust,
     })
 }
 

@@ -11,6 +11,18 @@ pub struct Series<'a> {
     pub points: bool,
 }
 
+impl<'a> Series<'a> {
+    /// A line through the points (x[i], y[i]).
+    pub fn line(label: &'a str, x: &'a [f64], y: &'a [f64]) -> Self {
+        Self {
+            label,
+            x,
+            y,
+            points: false,
+        }
+    }
+}
+
 pub struct Plot<'a> {
     pub title: &'a str,
     pub x_label: &'a str,
@@ -37,71 +49,110 @@ const R: f64 = 170.0;
 const T: f64 = 36.0;
 const B: f64 = 50.0;
 
+/// The plot area's data ranges (y after the log, if any) and the mapping to pixels.
+struct Axes {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    log_y: bool,
+    invert_y: bool,
+}
+
+impl Axes {
+    fn ty(&self, y: f64) -> f64 {
+        if self.log_y {
+            y.abs().max(1e-300).log10()
+        } else {
+            y
+        }
+    }
+
+    fn px(&self, x: f64) -> f64 {
+        L + (x - self.x0) / (self.x1 - self.x0) * (W - L - R)
+    }
+
+    fn py(&self, y: f64) -> f64 {
+        let f = (self.ty(y) - self.y0) / (self.y1 - self.y0);
+        if self.invert_y {
+            T + f * (H - T - B)
+        } else {
+            H - B - f * (H - T - B)
+        }
+    }
+
+    /// Whether `y` can be drawn (finite, and positive on a log axis).
+    fn drawable(&self, y: f64) -> bool {
+        y.is_finite() && (!self.log_y || y > 0.0)
+    }
+}
+
 impl Plot<'_> {
     pub fn render(&self, series: &[Series<'_>]) -> String {
-        let ty = |y: f64| {
-            if self.log_y {
-                y.abs().max(1e-300).log10()
-            } else {
-                y
-            }
+        let ax = self.axes(series);
+        let mut s = String::new();
+        self.frame(&mut s, &ax);
+        self.hlines(&mut s, &ax, series.len());
+        for (i, ser) in series.iter().enumerate() {
+            draw_series(&mut s, &ax, ser, i);
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// The ranges: fitted to the data and the reference lines, or as given.
+    fn axes(&self, series: &[Series<'_>]) -> Axes {
+        let mut ax = Axes {
+            x0: f64::INFINITY,
+            x1: f64::NEG_INFINITY,
+            y0: f64::INFINITY,
+            y1: f64::NEG_INFINITY,
+            log_y: self.log_y,
+            invert_y: self.invert_y,
         };
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for s in series {
-            for (&x, &y) in s.x.iter().zip(s.y) {
-                if !(x.is_finite() && y.is_finite()) || (self.log_y && y <= 0.0) {
-                    continue;
-                }
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(ty(y));
-                y1 = y1.max(ty(y));
+        let points = series.iter().flat_map(|s| s.x.iter().zip(s.y));
+        for (&x, &y) in points {
+            if x.is_finite() && ax.drawable(y) {
+                ax.x0 = ax.x0.min(x);
+                ax.x1 = ax.x1.max(x);
+                ax.y0 = ax.y0.min(ax.ty(y));
+                ax.y1 = ax.y1.max(ax.ty(y));
             }
         }
         for (v, _) in &self.hlines {
-            if v.is_finite() && (!self.log_y || *v > 0.0) {
-                y0 = y0.min(ty(*v));
-                y1 = y1.max(ty(*v));
+            if ax.drawable(*v) {
+                ax.y0 = ax.y0.min(ax.ty(*v));
+                ax.y1 = ax.y1.max(ax.ty(*v));
             }
         }
         if let Some((a, b)) = self.x_range {
-            (x0, x1) = (a, b);
+            (ax.x0, ax.x1) = (a, b);
         }
         if let Some((a, b)) = self.y_range {
-            (y0, y1) = (ty(a), ty(b));
+            (ax.y0, ax.y1) = (ax.ty(a), ax.ty(b));
         }
-        if !x0.is_finite() {
-            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        if !ax.x0.is_finite() {
+            (ax.x0, ax.x1, ax.y0, ax.y1) = (0.0, 1.0, 0.0, 1.0);
         }
-        if x1 <= x0 {
-            x1 = x0 + 1.0;
+        if ax.x1 <= ax.x0 {
+            ax.x1 = ax.x0 + 1.0;
         }
-        if y1 <= y0 {
-            y1 = y0 + 1.0;
+        if ax.y1 <= ax.y0 {
+            ax.y1 = ax.y0 + 1.0;
         }
         if self.log_y {
-            y0 = y0.floor();
-            y1 = y1.ceil();
+            ax.y0 = ax.y0.floor();
+            ax.y1 = ax.y1.ceil();
         } else if self.y_range.is_none() {
-            let pad = 0.05 * (y1 - y0);
-            y0 -= pad;
-            y1 += pad;
+            let pad = 0.05 * (ax.y1 - ax.y0);
+            ax.y0 -= pad;
+            ax.y1 += pad;
         }
-        let px = |x: f64| L + (x - x0) / (x1 - x0) * (W - L - R);
-        let py = |y: f64| {
-            let f = (ty(y) - y0) / (y1 - y0);
-            if self.invert_y {
-                T + f * (H - T - B)
-            } else {
-                H - B - f * (H - T - B)
-            }
-        };
-        let mut s = String::new();
+        ax
+    }
+
+    /// The header, the title, the plot area, its ticks and the axis labels.
+    fn frame(&self, s: &mut String, ax: &Axes) {
         let _ = write!(
             s,
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">"#
@@ -119,53 +170,40 @@ impl Plot<'_> {
             W - L - R,
             H - T - B
         );
-        // x ticks
-        for x in nice_ticks(x0, x1) {
+        for x in nice_ticks(ax.x0, ax.x1) {
             let _ = write!(
                 s,
                 r#"<text x="{:.1}" y="{}" text-anchor="middle">{}</text>"#,
-                px(x),
+                ax.px(x),
                 H - B + 16.0,
                 num(x)
             );
         }
-        // y ticks
-        if self.log_y {
-            let mut e = y0 as i32;
-            while e as f64 <= y1 {
-                let y = 10f64.powi(e);
-                let _ = write!(
-                    s,
-                    r##"<line x1="{L}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#ddd"/>"##,
-                    W - R,
-                    py(y),
-                    py(y)
-                );
-                let _ = write!(
-                    s,
-                    r#"<text x="{}" y="{:.1}" text-anchor="end">1e{e}</text>"#,
-                    L - 4.0,
-                    py(y) + 4.0
-                );
-                e += 1;
-            }
+        // y ticks: the decades on a log axis, else round numbers.
+        let y_ticks: Vec<(f64, String, &str)> = if self.log_y {
+            (ax.y0 as i32..=ax.y1 as i32)
+                .map(|e| (10f64.powi(e), format!("1e{e}"), "#ddd"))
+                .collect()
         } else {
-            for y in nice_ticks(y0, y1) {
-                let _ = write!(
-                    s,
-                    r##"<line x1="{L}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#eee"/>"##,
-                    W - R,
-                    py(y),
-                    py(y)
-                );
-                let _ = write!(
-                    s,
-                    r#"<text x="{}" y="{:.1}" text-anchor="end">{}</text>"#,
-                    L - 4.0,
-                    py(y) + 4.0,
-                    num(y)
-                );
-            }
+            nice_ticks(ax.y0, ax.y1)
+                .into_iter()
+                .map(|y| (y, num(y), "#eee"))
+                .collect()
+        };
+        for (y, label, grid) in y_ticks {
+            let _ = write!(
+                s,
+                r#"<line x1="{L}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="{grid}"/>"#,
+                W - R,
+                ax.py(y),
+                ax.py(y)
+            );
+            let _ = write!(
+                s,
+                r#"<text x="{}" y="{:.1}" text-anchor="end">{label}</text>"#,
+                L - 4.0,
+                ax.py(y) + 4.0
+            );
         }
         let _ = write!(
             s,
@@ -180,12 +218,16 @@ impl Plot<'_> {
             (T + H - B) / 2.0,
             esc(self.y_label)
         );
+    }
+
+    /// The dashed reference lines, with their legend entries below the series'.
+    fn hlines(&self, s: &mut String, ax: &Axes, n_series: usize) {
         for (i, (v, label)) in self.hlines.iter().enumerate() {
-            if !v.is_finite() || (self.log_y && *v <= 0.0) {
+            if !ax.drawable(*v) {
                 continue;
             }
-            let y = py(*v);
-            let ly = T + 10.0 + 16.0 * (series.len() + i) as f64;
+            let y = ax.py(*v);
+            let ly = T + 10.0 + 16.0 * (n_series + i) as f64;
             let _ = write!(
                 s,
                 r##"<line x1="{L}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#000" stroke-dasharray="6,4"/>"##,
@@ -201,63 +243,58 @@ impl Plot<'_> {
                 esc(label)
             );
         }
-        for (i, ser) in series.iter().enumerate() {
-            let c = COLOURS[i % COLOURS.len()];
-            let n = ser.x.len().min(ser.y.len());
-            let stride = (n / 2000).max(1);
-            if ser.points {
-                for k in (0..n).step_by(stride) {
-                    let (x, y) = (ser.x[k], ser.y[k]);
-                    if x.is_finite() && y.is_finite() {
-                        let _ = write!(
-                            s,
-                            r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{c}"/>"#,
-                            px(x),
-                            py(y)
-                        );
-                    }
-                }
-            } else {
-                let mut d = String::new();
-                let mut pen_up = true;
-                for k in (0..n).step_by(stride) {
-                    let (x, y) = (ser.x[k], ser.y[k]);
-                    if !(x.is_finite() && y.is_finite()) || (self.log_y && y <= 0.0) {
-                        pen_up = true;
-                        continue;
-                    }
-                    let _ = write!(
-                        d,
-                        "{}{:.1},{:.1} ",
-                        if pen_up { "M" } else { "L" },
-                        px(x),
-                        py(y)
-                    );
-                    pen_up = false;
-                }
+    }
+}
+
+/// Series `i`: its points or its line (at most about 2000 of its samples), and its legend
+/// entry.
+fn draw_series(s: &mut String, ax: &Axes, ser: &Series<'_>, i: usize) {
+    let c = COLOURS[i % COLOURS.len()];
+    let n = ser.x.len().min(ser.y.len());
+    let stride = (n / 2000).max(1);
+    let samples = (0..n).step_by(stride).map(|k| (ser.x[k], ser.y[k]));
+    if ser.points {
+        for (x, y) in samples {
+            if x.is_finite() && y.is_finite() {
                 let _ = write!(
                     s,
-                    r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.4"/>"#
+                    r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{c}"/>"#,
+                    ax.px(x),
+                    ax.py(y)
                 );
             }
-            let ly = T + 14.0 + 16.0 * i as f64;
-            let _ = write!(
-                s,
-                r#"<rect x="{}" y="{}" width="14" height="4" fill="{c}"/>"#,
-                W - R + 8.0,
-                ly - 4.0
-            );
-            let _ = write!(
-                s,
-                r#"<text x="{}" y="{}">{}</text>"#,
-                W - R + 26.0,
-                ly,
-                esc(ser.label)
-            );
         }
-        s.push_str("</svg>\n");
-        s
+    } else {
+        let mut d = String::new();
+        let mut pen_up = true;
+        for (x, y) in samples {
+            if !(x.is_finite() && ax.drawable(y)) {
+                pen_up = true;
+                continue;
+            }
+            let pen = if pen_up { "M" } else { "L" };
+            let _ = write!(d, "{pen}{:.1},{:.1} ", ax.px(x), ax.py(y));
+            pen_up = false;
+        }
+        let _ = write!(
+            s,
+            r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.4"/>"#
+        );
     }
+    let ly = T + 14.0 + 16.0 * i as f64;
+    let _ = write!(
+        s,
+        r#"<rect x="{}" y="{}" width="14" height="4" fill="{c}"/>"#,
+        W - R + 8.0,
+        ly - 4.0
+    );
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="{}">{}</text>"#,
+        W - R + 26.0,
+        ly,
+        esc(ser.label)
+    );
 }
 
 /// Ticks at 1, 2 or 5 times a power of ten, about five across the range.

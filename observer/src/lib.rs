@@ -1,6 +1,9 @@
 //! The nonlinear visual motion observer of eq. (17), corrected from image features through
 //! `y = J†(f − f̄)` (eq. 23) and `u_e = K_e y` (eq. 30), held between frames. Step functions
-//! only: no clock, no I/O, no allocation per tick.
+//! with no clock, no I/O and no allocation per tick; `process` runs them as the `observer`
+//! process of the loop.
+
+pub mod process;
 
 use executive::scenario::VelocityInput;
 use model::ModelError;

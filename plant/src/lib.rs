@@ -1,11 +1,13 @@
 //! The plant: the true robot (Euler–Lagrange dynamics with the true θ) and its eye-in-hand
-//! camera, or the free-flying camera of section 3. Step functions only: no clock, no I/O, no
-//! allocation per tick.
+//! camera, or the free-flying camera of section 3. Step functions with no clock, no I/O and no allocation per tick;
+//! `process` runs them as the `plant` process of the loop, `safety` is its safe stop.
 
 pub mod camera;
 pub mod free_camera;
 pub mod node;
+pub mod process;
 pub mod rng;
+pub mod safety;
 
 pub use camera::{Camera, CameraConfig, Frame};
 pub use free_camera::FreeCamera;

@@ -61,9 +61,33 @@ pub fn log_matches_report(log: &serde_json::Value, report: &serde_json::Value, t
 /// Realtime runs of one test binary take turns: on two shared cores, several at once starve
 /// each other and measure the crowd, not the loop.
 #[allow(dead_code)]
-pub fn one_realtime_run_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+pub fn one_realtime_run_at_a_time() -> Turn {
+    Turn::take()
+}
+
+/// A realtime run's turn ([`one_realtime_run_at_a_time`]) that can be moved to another
+/// thread with the run's outcome: the turn is held until it is dropped.
+pub struct Turn(());
+
+static TURN_TAKEN: std::sync::Mutex<bool> = std::sync::Mutex::new(false);
+static TURN_FREE: std::sync::Condvar = std::sync::Condvar::new();
+
+impl Turn {
+    pub fn take() -> Self {
+        let mut taken = TURN_TAKEN.lock().unwrap_or_else(|e| e.into_inner());
+        while *taken {
+            taken = TURN_FREE.wait(taken).unwrap_or_else(|e| e.into_inner());
+        }
+        *taken = true;
+        Turn(())
+    }
+}
+
+impl Drop for Turn {
+    fn drop(&mut self) {
+        *TURN_TAKEN.lock().unwrap_or_else(|e| e.into_inner()) = false;
+        TURN_FREE.notify_one();
+    }
 }
 
 /// A copy of a shipped scenario (in `dir`) that tolerates 500 consecutive torque misses and
@@ -82,4 +106,119 @@ pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
     let path = dir.join(format!("{name}-tolerant.toml"));
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// `executive run` as every process-level test starts it: a scenario, a mode, an output
+/// folder and a run id of the test's own (from its tag), `--quiet`, and whatever else the
+/// test adds. Realtime runs take turns ([`one_realtime_run_at_a_time`]).
+#[allow(dead_code)]
+pub struct ExecutiveRun {
+    cmd: std::process::Command,
+    realtime: bool,
+    pub dir: PathBuf,
+    pub run_id: String,
+}
+
+/// A finished `executive run`.
+#[allow(dead_code)]
+pub struct Finished {
+    pub code: i32,
+    pub dir: PathBuf,
+    pub run_id: String,
+    /// report.json, or null if the run wrote none.
+    pub report: serde_json::Value,
+    pub stderr: String,
+    /// A realtime run's turn, held until the test is done with what it wrote (its checks
+    /// load the machine too).
+    pub turn: Option<Turn>,
+}
+
+#[allow(dead_code)]
+impl ExecutiveRun {
+    pub fn new(scenario: &Path, mode: &str, tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("vfx-test-{}-{tag}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // Short: the id ends up in Unix socket paths (108 bytes at most).
+        let hash = tag
+            .bytes()
+            .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
+        let run_id = format!("t{}_{hash:x}", std::process::id() % 100_000);
+        let mut cmd = std::process::Command::new(bin("executive"));
+        cmd.arg("run")
+            .arg(scenario)
+            .args(["--mode", mode, "--quiet", "--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir);
+        Self {
+            cmd,
+            realtime: mode == "realtime",
+            dir,
+            run_id,
+        }
+    }
+
+    pub fn duration(mut self, seconds: f64) -> Self {
+        self.cmd.args(["--duration", &seconds.to_string()]);
+        self
+    }
+
+    pub fn args(mut self, args: &[&str]) -> Self {
+        self.cmd.args(args);
+        self
+    }
+
+    /// Runs it to the end.
+    pub fn output(mut self) -> Finished {
+        let turn = self.realtime.then(Turn::take);
+        let out = self.cmd.output().expect("executive starts");
+        Finished {
+            code: out.status.code().unwrap_or(-1),
+            report: read_report(&self.dir),
+            dir: self.dir,
+            run_id: self.run_id,
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+            turn,
+        }
+    }
+}
+
+/// `dir/report.json`, or null.
+#[allow(dead_code)]
+pub fn read_report(dir: &Path) -> serde_json::Value {
+    std::fs::read_to_string(dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null)
+}
+
+#[allow(dead_code)]
+impl Finished {
+    /// No process of the run still exists, no iceoryx2 file of the run remains, and the
+    /// report lists none left.
+    pub fn nothing_left(&self, tag: &str) {
+        let run = executive::ipc::RunId::new(&self.run_id).unwrap();
+        assert!(
+            run.leftover_files().is_empty(),
+            "{tag}: files left {:?}",
+            run.leftover_files()
+        );
+        assert_eq!(
+            self.report["leftover_iceoryx2_files"],
+            serde_json::json!([]),
+            "{tag}"
+        );
+        for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+            if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
+                let ours = cmdline
+                    .split(|b| *b == 0)
+                    .any(|a| a == self.run_id.as_bytes());
+                assert!(
+                    !ours,
+                    "{tag}: process {:?} of the run is still there: {}",
+                    entry.file_name(),
+                    String::from_utf8_lossy(&cmdline)
+                );
+            }
+        }
+    }
 }

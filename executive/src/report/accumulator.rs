@@ -183,7 +183,7 @@ impl Accumulator {
             self.norm_x_window_max = self.norm_x_window_max.max(d.norm_x);
             self.window_n += 1;
         }
-        if row.mode != 0 {
+        if u32::from(row.mode) != crate::contract::ControllerMode::Track.code() {
             self.holds += 1;
         }
         if self.first.is_none() {

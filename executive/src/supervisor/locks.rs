@@ -1,7 +1,6 @@
 //! A run's id and its locks: who may run, or clean up after, a run id.
 
 use crate::ipc::RunId;
-use crate::node::{self as rt};
 use crate::owned::{Lock, OwnedError};
 
 pub fn clean(id: &str) -> Result<usize, String> {
@@ -20,7 +19,7 @@ pub fn remove_leftovers(run: &RunId) -> usize {
     let found = run.leftover_files().len();
     if found > 0 {
         // Let iceoryx2 release what dead nodes held, then remove the rest.
-        if let Ok(node) = rt::node(run, "cleaner") {
+        if let Ok(node) = crate::ipc::node(run, "cleaner") {
             let _ = node.try_cleanup_dead_nodes();
         }
     }

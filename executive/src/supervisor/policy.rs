@@ -4,51 +4,7 @@
 
 use crate::scenario::{OnFailure, SupervisionSpec};
 
-/// One process of the set, in data-flow order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Role {
-    Plant,
-    Observer,
-    Controller,
-}
-
-impl Role {
-    pub const ALL: [Role; 3] = [Role::Plant, Role::Observer, Role::Controller];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Role::Plant => "plant",
-            Role::Observer => "observer",
-            Role::Controller => "controller",
-        }
-    }
-
-    /// Its slot in the process table.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    pub fn from_index(i: usize) -> Option<Role> {
-        Self::ALL.get(i).copied()
-    }
-
-    /// Its code on the wire (`NodeStatus.role`, [`crate::contract::role`]).
-    pub fn wire(self) -> u32 {
-        match self {
-            Role::Plant => crate::contract::role::PLANT,
-            Role::Observer => crate::contract::role::OBSERVER,
-            Role::Controller => crate::contract::role::CONTROLLER,
-        }
-    }
-
-    pub fn from_wire(code: u32) -> Option<Role> {
-        Self::ALL.into_iter().find(|r| r.wire() == code)
-    }
-
-    pub fn from_name(name: &str) -> Option<Role> {
-        Self::ALL.into_iter().find(|r| r.name() == name)
-    }
-}
+pub use crate::contract::Role;
 
 /// What the supervisor saw.
 #[derive(Clone, Debug, PartialEq)]

@@ -5,8 +5,8 @@
 //! needs.
 
 use crate::contract::{
-    self, CameraFrame, ControllerTelemetry, GroundTruth, JointState, PoseEstimate, TorqueCommand,
-    flags,
+    self, CameraFrame, ControllerMode, ControllerTelemetry, GroundTruth, JointState, PoseEstimate,
+    TorqueCommand, flags,
 };
 use crate::report::{Accumulator, FrameRecord, Row, Trajectory};
 use crate::scenario::Scenario;
@@ -234,7 +234,7 @@ impl Recorder {
     }
 
     pub fn torque(&mut self, s: &Scenario, c: &TorqueCommand) {
-        if c.mode != 0
+        if c.mode != ControllerMode::Track.code()
             && let Some(f) = self.facts(c.seq)
         {
             f.hold += 1;

@@ -11,11 +11,11 @@ use super::summary::finish;
 use super::supervise::supervise;
 use crate::clock::{self, Strategy};
 use crate::contract::{
-    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
+    CameraFrame, Command, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
     RunControl, TorqueCommand, flags, services,
 };
 use crate::ipc::{Publisher, RunId, Subscriber};
-use crate::node::{self as rt, Mode};
+use crate::node::Mode;
 use crate::report::{self};
 use crate::runlog::{Channel, Logged, RunLog};
 use crate::scenario::{OnFailure, Scenario};
@@ -316,7 +316,8 @@ pub fn run_locked(
         .collect::<Result<_, _>>()?;
     let (mut log, chans, csv) = open_outputs(o, &s, run, &out)?;
     // Recorder and control ports exist before any child starts.
-    let node = rt::node(run, "executive")?;
+    let node = crate::ipc::node(run, "executive")
+        .map_err(|e| format!("executive: run {}: {e}", run.as_str()))?;
     let mut own = OwnPorts::create(&node)?;
     locks.admit_nodes();
     let launch = Launch {
@@ -411,11 +412,11 @@ pub struct Ports<'a> {
 
 impl Ports<'_> {
     /// Publishes a run-control command and logs it.
-    pub fn send(&mut self, command: u32, start_ns: u64) -> Result<(), String> {
+    pub fn send(&mut self, command: Command, start_ns: u64) -> Result<(), String> {
         let c = RunControl {
             seq: self.own.control.sent + 1,
             publish_ns: clock::now_ns(),
-            command,
+            command: command.code(),
             _reserved: 0,
             start_ns,
         };

@@ -6,7 +6,9 @@ use super::policy::Role;
 use super::run::{Recording, RunOpts};
 use super::say;
 use crate::contract::flags;
+use crate::monitor::PathId;
 use crate::node::Mode;
+use crate::node_summary::NodeSummary;
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
 use crate::scenario::Scenario;
@@ -39,7 +41,7 @@ pub const PUBLISHERS: [(&str, &[&str]); 8] = [
 /// last recorded sample cannot be known (the note says so).
 pub fn recording_table(
     topics: &[TopicCount],
-    nodes: &serde_json::Map<String, Value>,
+    nodes: &[NodeSummary],
     ch: &Children,
     control_sent: u64,
 ) -> Value {
@@ -62,14 +64,14 @@ pub fn recording_table(
                 };
                 // Its own count, from the summary of the current incarnation.
                 let own = nodes
-                    .get(*who)
-                    .filter(|x| x["pid"].as_u64() == Some(u64::from(slot.child.id())))
-                    .and_then(|x| x["published"][topic].as_u64());
+                    .iter()
+                    .find(|n| n.node == *who && n.extra.pid == slot.child.id())
+                    .and_then(|n| n.extra.published.get(topic).copied());
                 // An incarnation that wrote no summary (killed, or failed) gave no count.
                 if !slot.history.is_empty() || own.is_none() {
                     killed.push(*who);
                 }
-                let role = Role::from_name(who).map_or(0, Role::wire);
+                let role = Role::from_name(who).map_or(0, Role::code);
                 (if topic == "node_status" { role } else { 0 }, own)
             };
             if let Some(own) = own {
@@ -93,25 +95,33 @@ pub fn recording_table(
     Value::Object(t)
 }
 
-/// The paths of every process's summary (`<name>.json`), and each one's own account.
-fn node_summaries(
-    out: &Path,
-) -> (
-    serde_json::Map<String, Value>,
-    serde_json::Map<String, Value>,
-) {
-    let mut deadlines = serde_json::Map::new();
-    let mut nodes = serde_json::Map::new();
-    for name in Role::ALL.map(Role::name) {
-        let j = read_json(&out.join(format!("{name}.json")));
-        if let Some(paths) = j["paths"].as_object() {
-            for (k, v) in paths {
-                deadlines.insert(k.clone(), v.clone());
-            }
-        }
-        nodes.insert(name.to_string(), j["extra"].clone());
-    }
-    (deadlines, nodes)
+/// Every process's summary (`<name>.json`) that reads back; a killed process left none.
+fn node_summaries(out: &Path) -> Vec<NodeSummary> {
+    Role::ALL
+        .iter()
+        .filter_map(|r| NodeSummary::read(out, r.name()))
+        .collect()
+}
+
+/// The deadline paths of all the summaries, by name.
+fn deadlines(nodes: &[NodeSummary]) -> serde_json::Map<String, Value> {
+    nodes
+        .iter()
+        .flat_map(|n| &n.paths)
+        .map(|(k, v)| (k.clone(), json!(v)))
+        .collect()
+}
+
+/// Each process's own account, for the report's `nodes` (null for one that left none).
+fn nodes_json(nodes: &[NodeSummary]) -> Value {
+    Role::ALL
+        .iter()
+        .map(|r| {
+            let n = nodes.iter().find(|n| n.node == r.name());
+            (r.name().to_string(), json!(n.map(|n| &n.extra)))
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into()
 }
 
 /// Every incarnation of every process, and each one's last exit.
@@ -175,7 +185,7 @@ impl Verdict {
 fn recording_json(
     r: &super::recorder::Recorder,
     log: &crate::runlog::LogEnd,
-    nodes: &serde_json::Map<String, Value>,
+    nodes: &[NodeSummary],
     ch: &Children,
     control_sent: u64,
 ) -> Value {
@@ -255,7 +265,7 @@ fn torque_misses(
     r: &super::recorder::Recorder,
 ) -> (u64, &'static str) {
     match deadlines
-        .get("torque_round_trip")
+        .get(PathId::TorqueRoundTrip.name())
         .and_then(|v| v["misses"].as_u64())
     {
         Some(m) => (m, "the plant's torque_round_trip path"),
@@ -279,6 +289,32 @@ fn complete(o: &RunOpts, s: &Scenario, r: &super::recorder::Recorder) -> bool {
     r.missing == 0 && r.before_first <= warmup_ticks && r.acc.rows() + r.before_first == s.ticks + 1
 }
 
+/// report.json, the plots and report.txt, an error naming the file and its errno.
+fn write_report(
+    out: &Path,
+    s: &Scenario,
+    acc: &report::Accumulator,
+    summary: &report::Summary,
+    text: &str,
+) -> Result<(), String> {
+    report::write_summary(out, summary)
+        .and_then(|()| report::write_plots(out, s, acc))
+        .map_err(|e| {
+            format!(
+                "writing the report to {}: {}",
+                out.display(),
+                crate::runlog::describe_io(&e)
+            )
+        })?;
+    std::fs::write(out.join("report.txt"), text).map_err(|e| {
+        format!(
+            "{}: {}",
+            out.join("report.txt").display(),
+            crate::runlog::describe_io(&e)
+        )
+    })
+}
+
 /// Writes the run report (report.json, report.txt, the plots) and prints report.txt; true
 /// when the run passed.
 #[allow(clippy::too_many_arguments)]
@@ -293,12 +329,14 @@ pub fn finish(
     control_sent: u64,
 ) -> Result<bool, String> {
     let r = &rec.r;
-    let (deadlines, nodes) = node_summaries(out);
-    let plant_extra = &nodes.get("plant").cloned().unwrap_or(Value::Null);
+    let nodes = node_summaries(out);
+    let deadlines = deadlines(&nodes);
+    let plant = nodes.iter().find_map(NodeSummary::plant);
     // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
-    let safe_stop = plant_extra["safe_stop"]
-        .as_bool()
-        .unwrap_or_else(|| r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0));
+    let safe_stop = plant.map_or_else(
+        || r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
+        |p| p.safe_stop,
+    );
     let (torque_misses, misses_from) = torque_misses(&deadlines, r);
     let (processes, exits) = processes(ch);
     let faults = r.faults();
@@ -306,7 +344,7 @@ pub fn finish(
         mode: o.mode.to_string(),
         frames_accepted: r.last_pe.map_or(0, |e| e.frames_accepted),
         frames_rejected: r.last_pe.map_or(0, |e| e.frames_rejected),
-        frames_dropped: plant_extra["frames_dropped"].as_u64().unwrap_or(0),
+        frames_dropped: plant.map_or(0, |p| p.frames_dropped),
         deadlines: Value::Object(deadlines),
         safe_stop,
         faults: faults.clone(),
@@ -322,7 +360,7 @@ pub fn finish(
     let restarts = ch.restarts();
     j["restarts"] = json!(restarts);
     j["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
-    j["nodes"] = Value::Object(nodes);
+    j["nodes"] = nodes_json(&nodes);
     j["strategy"] = json!(o.strategy.to_string());
     j["leftover_iceoryx2_files"] = json!(
         leftovers
@@ -335,7 +373,7 @@ pub fn finish(
             "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
         );
     }
-    let overruns = j["deadlines"]["plant_wakeup_lateness"]["misses"]
+    let overruns = j["deadlines"][PathId::PlantWakeupLateness.name()]["misses"]
         .as_u64()
         .unwrap_or(0);
     j["deadlines_budget"] = json!({
@@ -361,15 +399,6 @@ pub fn finish(
     let passed = verdict.passed();
     j["passed"] = json!(passed);
     j["output_error"] = json!(rec.write_error);
-    report::write_summary(out, &summary)
-        .and_then(|()| report::write_plots(out, s, &r.acc))
-        .map_err(|e| {
-            format!(
-                "writing the report to {}: {}",
-                out.display(),
-                crate::runlog::describe_io(&e)
-            )
-        })?;
     let text = report_text(
         &summary,
         &faults,
@@ -377,13 +406,7 @@ pub fn finish(
         &verdict,
         s.spec.deadlines.miss_budget,
     );
-    std::fs::write(out.join("report.txt"), &text).map_err(|e| {
-        format!(
-            "{}: {}",
-            out.join("report.txt").display(),
-            crate::runlog::describe_io(&e)
-        )
-    })?;
+    write_report(out, s, &r.acc, &summary, &text)?;
     say(&text);
     say(&format!("report written to {}\n", out.display()));
     Ok(passed)

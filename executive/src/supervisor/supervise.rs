@@ -8,7 +8,7 @@ use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
 use super::run::{Ports, Recording, RunOpts, drain_all};
 use crate::clock;
-use crate::contract::{self, command, flags, role, state};
+use crate::contract::{self, Command, NodeState, flags};
 use crate::node::{self as rt, Mode};
 use crate::report;
 use crate::scenario::{FaultKind, FaultSpec, Scenario};
@@ -116,7 +116,7 @@ impl Supervision<'_, '_> {
                 ));
             }
             if rt::stop_requested() {
-                p.send(command::STOP, 0)?;
+                p.send(Command::Stop, 0)?;
                 return Err("interrupted before the run started".into());
             }
             if clock::now_ns() > t_ready {
@@ -136,13 +136,13 @@ impl Supervision<'_, '_> {
                 if st.contract_version != contract::CONTRACT_VERSION {
                     return Err(format!(
                         "{} speaks contract v{}, this executive v{}",
-                        role::name(st.role),
+                        Role::try_from(st.role).map_or("a process of unknown role", Role::name),
                         st.contract_version,
                         contract::CONTRACT_VERSION
                     ));
                 }
-                if let Some(r) = Role::from_wire(st.role) {
-                    ready[r.index()] |= st.state == state::READY;
+                if let Ok(r) = Role::try_from(st.role) {
+                    ready[r.index()] |= st.state == NodeState::Ready.code();
                 }
             }
             std::thread::sleep(Duration::from_millis(5));
@@ -160,7 +160,7 @@ impl Supervision<'_, '_> {
             x.map_err(|e| e.to_string())?;
         }
         let start_ns = clock::now_ns() + 20_000_000;
-        p.send(command::START, start_ns)?;
+        p.send(Command::Start, start_ns)?;
         let (o, s) = (self.o, self.s);
         let _ = writeln!(
             std::io::stderr(),
@@ -213,7 +213,7 @@ impl Supervision<'_, '_> {
     /// Sends STOP if the policy decided it.
     fn carry_out_stop(&mut self, d: &Decision) -> Result<(), String> {
         if let Decision::StopInOrder { .. } = d {
-            self.p.send(command::STOP, 0)?;
+            self.p.send(Command::Stop, 0)?;
             self.stop_sent = true;
         }
         Ok(())
@@ -323,7 +323,7 @@ impl Supervision<'_, '_> {
     /// Heartbeats: a silent process that is back, a restarted one that reports RUNNING.
     fn statuses(&mut self, now: u64) -> Result<(), String> {
         for st in self.p.statuses()? {
-            let Some(role) = Role::from_wire(st.role) else {
+            let Ok(role) = Role::try_from(st.role) else {
                 continue;
             };
             let i = role.index();
@@ -347,12 +347,12 @@ impl Supervision<'_, '_> {
                     }
                 ));
                 if resume {
-                    self.p.send(command::RESUME, 0)?;
+                    self.p.send(Command::Resume, 0)?;
                 }
                 self.silent[i] = false;
             }
             self.last_beat[i] = now;
-            if let Some(t0) = self.rejoining[i].filter(|_| st.state == state::RUNNING) {
+            if let Some(t0) = self.rejoining[i].filter(|_| st.state == NodeState::Running.code()) {
                 self.rejoining[i] = None;
                 let resume = self
                     .policy
@@ -370,7 +370,7 @@ impl Supervision<'_, '_> {
                     }
                 ));
                 if resume {
-                    self.p.send(command::RESUME, 0)?;
+                    self.p.send(Command::Resume, 0)?;
                 }
             }
         }
@@ -521,7 +521,7 @@ impl Supervision<'_, '_> {
                 Decision::StopInOrder { why } => {
                     // Orderly stop of the rest: the plant goes to its safe stop.
                     self.rec.note(format!("{why}: orderly stop of the rest"));
-                    self.p.send(command::STOP, 0)?;
+                    self.p.send(Command::Stop, 0)?;
                     self.stop_sent = true;
                 }
                 _ => {}

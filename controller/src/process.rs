@@ -1,0 +1,283 @@
+//! The controller process: on each joint state and the estimate for the same tick, computes
+//! the robust torque and publishes its telemetry, then the torque.
+
+use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode};
+use executive::clock::{self, Strategy};
+use executive::contract::{
+    self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, flags,
+    services,
+};
+use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
+use executive::monitor::{Path, PathId};
+use executive::node::{
+    Context, Control, Flow, JointStateInput, LOCKSTEP_INPUT_TIMEOUT_NS, Mode as RunMode, Next,
+    NodeError, NodeLoop, OnStop, Summary,
+};
+use executive::node_summary::{ControllerFigures, RoleFigures};
+use executive::scenario::FaultKind;
+use model::robot::JointVector;
+use nalgebra::Vector6;
+
+struct Ports {
+    js: JointStateInput,
+    est: Subscriber<PoseEstimate>,
+    tel: Publisher<ControllerTelemetry>,
+    tau: Publisher<TorqueCommand>,
+}
+
+struct Paths {
+    latency: Path,
+    estimate_wait: Path,
+    compute: Path,
+}
+
+/// The faults the scenario injects here: a NaN torque at these ticks; torques held back
+/// past the deadline over these ranges.
+struct Faults {
+    nan_ticks: Vec<u64>,
+    late: Vec<std::ops::Range<u64>>,
+}
+
+pub struct ControllerProcess {
+    ports: Ports,
+    paths: Paths,
+    faults: Faults,
+    ctrl: ControllerNode,
+    mode: RunMode,
+    strategy: Strategy,
+    rejoin: bool,
+    torque_deadline_ns: u64,
+    /// An estimate older than this many ticks is stale: the controller holds.
+    stale_ticks: u64,
+    est: Option<PoseEstimate>,
+    holds: u64,
+    last_tick: u64,
+}
+
+impl NodeLoop for ControllerProcess {
+    const ROLE: Role = Role::Controller;
+
+    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+        let (s, args) = (cx.scenario, cx.args);
+        let ports = Ports {
+            js: JointStateInput::create(cx, OnStop::Now)?,
+            est: Subscriber::create(cx.node, services::POSE_ESTIMATE, 4)?,
+            tel: Publisher::create(cx.node, services::CONTROLLER_TELEMETRY)?,
+            tau: Publisher::create(cx.node, services::TORQUE_COMMAND)?,
+        };
+        let period_ns = (s.period_s * 1e9).round() as u64;
+        let torque_deadline_ns = u64::from(s.spec.deadlines.torque_us) * 1000;
+        let paths = Paths {
+            latency: Path::new(
+                PathId::StateToTorquePublished,
+                (args.mode == RunMode::Realtime).then_some(torque_deadline_ns),
+            ),
+            estimate_wait: Path::new(PathId::ControllerEstimateWait, None),
+            compute: Path::new(PathId::ControllerStep, None),
+        };
+        let h = s.period_s;
+        let of = |kind: FaultKind| s.spec.faults.iter().filter(move |f| f.kind == kind);
+        let faults = Faults {
+            nan_ticks: of(FaultKind::NanTorque).map(|f| f.tick(h)).collect(),
+            late: of(FaultKind::LateTorque)
+                .map(|f| f.tick(h)..f.tick(h) + u64::from(f.ticks))
+                .collect(),
+        };
+        Ok(Self {
+            ports,
+            paths,
+            faults,
+            ctrl: ControllerNode::from_scenario(s),
+            mode: args.mode,
+            strategy: args.strategy,
+            rejoin: args.rejoin,
+            torque_deadline_ns,
+            stale_ticks: u64::from(s.spec.deadlines.estimate_us) * 1000 / period_ns,
+            est: None,
+            holds: 0,
+            last_tick: 0,
+        })
+    }
+
+    fn connect(&self) -> Result<(), IpcError> {
+        self.ports.js.update_connections()?;
+        self.ports.est.update_connections()?;
+        self.ports.tel.update_connections()?;
+        self.ports.tau.update_connections()
+    }
+
+    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
+        Ok(self.ports.js.wait_to_start()?)
+    }
+
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+        let misses = self.paths.latency.misses;
+        let js = match self.ports.js.next(control, self.last_tick, misses)? {
+            Next::State(js) => js,
+            // Controller first: stop answering; the plant holds and goes to its safe stop.
+            Next::Stopped => return Ok(Flow::Done),
+            Next::Idle => return Ok(Flow::Continue),
+        };
+        self.await_estimate(control, &js)?;
+        self.answer(&js)?;
+        self.last_tick = js.seq;
+        Ok(if js.flags & flags::FINAL != 0 {
+            Flow::Done
+        } else {
+            Flow::Continue
+        })
+    }
+
+    fn summary(&self) -> Summary<'_> {
+        let p = &self.paths;
+        Summary {
+            paths: vec![&p.latency, &p.estimate_wait, &p.compute],
+            published: vec![
+                ("torque_command", self.ports.tau.sent),
+                ("controller_telemetry", self.ports.tel.sent),
+            ],
+            figures: RoleFigures::Controller(ControllerFigures {
+                rejoined: self.rejoin,
+                last_tick: self.last_tick,
+                hold_ticks: self.holds,
+            }),
+            tick: self.last_tick,
+            misses: p.latency.misses,
+            exit: std::process::ExitCode::SUCCESS,
+        }
+    }
+}
+
+impl ControllerProcess {
+    /// Waits for the estimate of tick k: lockstep waits for it; realtime waits until 40 % of
+    /// the torque deadline, then makes do with the newest one if it is fresh enough, and does
+    /// not wait at all for an observer that already missed the last tick (stalled or gone):
+    /// the wait's timeout is coarse (see `Subscriber::wait_until`) and must not eat the
+    /// plant's deadline.
+    fn await_estimate(&mut self, control: &mut Control, js: &JointState) -> Result<(), IpcError> {
+        let k = js.seq;
+        let w0 = clock::now_ns();
+        let give_up = match self.mode {
+            RunMode::Lockstep => w0 + LOCKSTEP_INPUT_TIMEOUT_NS,
+            RunMode::Realtime if self.est.is_some_and(|e| e.seq + 1 < k) => w0,
+            RunMode::Realtime => js.publish_ns + self.torque_deadline_ns * 4 / 10,
+        };
+        while self.est.is_none_or(|e| e.seq < k) {
+            while let Some(e) = self.ports.est.receive()? {
+                self.est = Some(e);
+            }
+            if self.est.is_some_and(|e| e.seq >= k) {
+                break;
+            }
+            // Lockstep waits in 100 ms slices, beating its heart: waiting for its input is not
+            // being hung.
+            let slice = match self.mode {
+                RunMode::Lockstep => give_up.min(clock::now_ns() + 100_000_000),
+                RunMode::Realtime => give_up,
+            };
+            if self.ports.est.wait_until(self.strategy, slice)? == Wait::TimedOut {
+                if clock::now_ns() >= give_up {
+                    break;
+                }
+                control.heartbeat(
+                    NodeState::Running,
+                    self.last_tick,
+                    self.paths.latency.misses,
+                )?;
+                control.poll()?;
+                if control.stop {
+                    break;
+                }
+            }
+        }
+        self.paths.estimate_wait.record(clock::now_ns() - w0);
+        Ok(())
+    }
+
+    /// The torque that answers `js` (a hold if the estimate is stale), its telemetry first,
+    /// then the torque, with the injected faults.
+    fn answer(&mut self, js: &JointState) -> Result<(), IpcError> {
+        let k = js.seq;
+        let t0 = clock::now_ns();
+        let q = JointVector::from_column_slice(&js.q);
+        let qd = JointVector::from_column_slice(&js.qd);
+        let fresh = self.est.filter(|e| e.seq + self.stale_ticks >= k);
+        let (cmd, out, mode) = match fresh {
+            Some(e) => {
+                let input = ControllerInput {
+                    q,
+                    qd,
+                    estimate: contract::motion(&e.p, &e.r),
+                    u_e: Vector6::from_column_slice(&e.u_e),
+                };
+                let (cmd, out) = self.ctrl.on_tick(&input);
+                (cmd, Some(out), out.mode)
+            }
+            None => {
+                self.holds += 1;
+                let cmd = match &self.ctrl {
+                    ControllerNode::Arm(c) => c.hold_torque(&q, &qd),
+                    ControllerNode::Free { .. } => Vector6::zeros(),
+                };
+                (cmd, None, Mode::StaleHold)
+            }
+        };
+        let c_ns = clock::now_ns() - t0;
+        self.paths.compute.record(c_ns);
+        let mut tel = telemetry(k, mode, c_ns, out.as_ref());
+        if out.is_some_and(|o| o.mode != Mode::Track) {
+            self.holds += 1;
+        }
+        tel.publish_ns = clock::now_ns();
+        tel.latency_ns = tel.publish_ns.saturating_sub(js.publish_ns);
+        // Telemetry first: the observer reads u_c of tick k before the plant moves to k + 1.
+        self.ports.tel.publish(&tel)?;
+        // Injected faults: a NaN torque once; torques held back past the deadline.
+        let mut cmd = cmd;
+        if self.faults.nan_ticks.contains(&k) {
+            cmd = Vector6::repeat(f64::NAN);
+        }
+        if self.mode == RunMode::Realtime && self.faults.late.iter().any(|r| r.contains(&k)) {
+            clock::sleep_until(js.publish_ns + self.torque_deadline_ns + 100_000);
+        }
+        let publish_ns = clock::now_ns();
+        self.ports.tau.publish(&TorqueCommand {
+            seq: k,
+            publish_ns,
+            tau: cmd.into(),
+            mode: mode.code(),
+            _reserved: 0,
+            sample: 0,
+        })?;
+        self.paths
+            .latency
+            .record(publish_ns.saturating_sub(js.publish_ns));
+        Ok(())
+    }
+}
+
+/// The telemetry sample of tick k (the law's internals when it ran, zeros for a hold).
+fn telemetry(
+    k: u64,
+    mode: Mode,
+    compute_ns: u64,
+    out: Option<&ControllerOutput>,
+) -> ControllerTelemetry {
+    let mut tel = ControllerTelemetry {
+        seq: k,
+        mode: mode.code(),
+        compute_ns,
+        ..Default::default()
+    };
+    if let Some(o) = out {
+        tel.u_c = o.u_c.into();
+        tel.e_c = o.e_c.into();
+        tel.xi = o.xi.into();
+        tel.qd_r = o.qd_r.into();
+        tel.qdd_r = o.qdd_r.into();
+        tel.u_s.copy_from_slice(o.u_s.as_slice());
+        tel.jacobian_condition = o.jacobian_condition;
+        tel.saturated = u32::from(o.saturated);
+    }
+    tel
+}

@@ -1,0 +1,211 @@
+//! What a node writes when it stops (`<run_dir>/<node>.json`) and the supervisor reads back
+//! for the run report: its deadline paths and its own figures, as serde types on both sides.
+
+use crate::monitor::Path;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One deadline path: its deadline, the samples, the misses and the percentiles (ns).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PathSummary {
+    pub deadline_ns: Option<u64>,
+    pub samples: u64,
+    pub misses: u64,
+    /// Samples that never came (counted as misses too).
+    pub lost: u64,
+    pub p50_ns: u64,
+    pub p90_ns: u64,
+    pub p99_ns: u64,
+    pub p999_ns: u64,
+    pub max_ns: u64,
+    pub mean_ns: f64,
+}
+
+impl PathSummary {
+    pub fn of(p: &Path) -> Self {
+        Self {
+            deadline_ns: p.deadline_ns,
+            samples: p.samples(),
+            misses: p.misses,
+            lost: p.lost,
+            p50_ns: p.quantile(0.5),
+            p90_ns: p.quantile(0.9),
+            p99_ns: p.quantile(0.99),
+            p999_ns: p.quantile(0.999),
+            max_ns: p.max(),
+            mean_ns: if p.samples() == 0 {
+                0.0
+            } else {
+                p.histogram().mean()
+            },
+        }
+    }
+}
+
+/// What the real-time set-up achieved.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeFigures {
+    pub fifo: bool,
+    pub pinned: bool,
+    pub memory_locked: bool,
+    pub warnings: Vec<String>,
+}
+
+/// The plant's own account.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlantFigures {
+    /// The last tick published.
+    pub ticks: u64,
+    /// Where the run ended: in the safe stop or not.
+    pub safe_stop: bool,
+    /// How often it entered the safe stop, why it last did ("" if never), and how often a
+    /// RESUME took it out.
+    pub safe_stops: u64,
+    pub safe_stop_cause: String,
+    pub resumes: u64,
+    /// The tick a STOP came at, if one came before the end.
+    pub stopped_at_tick: Option<u64>,
+    pub stopped_early: bool,
+    pub frames_captured: u64,
+    pub frames_dropped: u64,
+    pub frames_lost_to_faults: u64,
+    pub mode: String,
+    pub strategy: String,
+}
+
+/// The observer's own account.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ObserverFigures {
+    /// Started with `--rejoin` (a restart).
+    pub rejoined: bool,
+    pub last_tick: u64,
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+}
+
+/// The controller's own account.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ControllerFigures {
+    pub rejoined: bool,
+    pub last_tick: u64,
+    /// Ticks answered by a hold (stale estimate, singular J_b, invalid input).
+    pub hold_ticks: u64,
+}
+
+/// Each role's own figures.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum RoleFigures {
+    Plant(PlantFigures),
+    Observer(ObserverFigures),
+    Controller(ControllerFigures),
+}
+
+/// A node's figures: what every node reports, and its role's own.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Figures {
+    pub pid: u32,
+    pub realtime: RealtimeFigures,
+    /// Samples published per topic (`node_status` counts the DONE that follows the summary).
+    pub published: BTreeMap<String, u64>,
+    #[serde(flatten)]
+    pub role: RoleFigures,
+}
+
+/// `<run_dir>/<node>.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NodeSummary {
+    pub node: String,
+    pub paths: BTreeMap<String, PathSummary>,
+    pub extra: Figures,
+}
+
+impl NodeSummary {
+    /// Writes `<dir>/<node>.json` and one `.hgrm` per path.
+    pub fn write(&self, dir: &std::path::Path, paths: &[&Path]) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        for p in paths {
+            std::fs::write(dir.join(format!("{}.{}.hgrm", self.node, p.name)), p.hgrm())?;
+        }
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(format!("{}.json", self.node)), text)
+    }
+
+    /// `<dir>/<node>.json`, if the node wrote one that reads back.
+    pub fn read(dir: &std::path::Path, node: &str) -> Option<Self> {
+        let text = std::fs::read_to_string(dir.join(format!("{node}.json"))).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// The plant's figures, if this is the plant's summary.
+    pub fn plant(&self) -> Option<&PlantFigures> {
+        match &self.extra.role {
+            RoleFigures::Plant(p) => Some(p),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figures(role: RoleFigures) -> Figures {
+        Figures {
+            pid: 7,
+            realtime: RealtimeFigures::default(),
+            published: BTreeMap::from([("pose_estimate".to_string(), 3)]),
+            role,
+        }
+    }
+
+    #[test]
+    fn each_role_reads_back_as_itself() {
+        let roles = [
+            RoleFigures::Plant(PlantFigures {
+                ticks: 5,
+                safe_stop: true,
+                safe_stop_cause: "torque misses".into(),
+                ..Default::default()
+            }),
+            RoleFigures::Observer(ObserverFigures {
+                rejoined: true,
+                last_tick: 4,
+                frames_accepted: 2,
+                frames_rejected: 1,
+            }),
+            RoleFigures::Controller(ControllerFigures {
+                rejoined: false,
+                last_tick: 4,
+                hold_ticks: 9,
+            }),
+        ];
+        for role in roles {
+            let s = NodeSummary {
+                node: "x".into(),
+                paths: BTreeMap::from([("p".to_string(), PathSummary::default())]),
+                extra: figures(role),
+            };
+            let text = serde_json::to_string(&s).unwrap();
+            let back: NodeSummary = serde_json::from_str(&text).unwrap();
+            assert_eq!(back, s, "{text}");
+        }
+    }
+
+    #[test]
+    fn the_figures_are_flat_under_extra() {
+        let s = NodeSummary {
+            node: "plant".into(),
+            paths: BTreeMap::new(),
+            extra: figures(RoleFigures::Plant(PlantFigures {
+                frames_dropped: 3,
+                ..Default::default()
+            })),
+        };
+        let j = serde_json::to_value(&s).unwrap();
+        assert_eq!(j["extra"]["frames_dropped"], 3);
+        assert_eq!(j["extra"]["pid"], 7);
+        assert_eq!(j["extra"]["published"]["pose_estimate"], 3);
+        assert_eq!(s.plant().map(|p| p.frames_dropped), Some(3));
+    }
+}

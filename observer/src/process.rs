@@ -1,0 +1,233 @@
+//! The observer process: on each joint state, propagates eq. (17) to its tick, corrects
+//! from the camera frames that arrived, and publishes the estimate.
+
+use crate::{FrameInput, ObserverNode};
+use executive::clock;
+use executive::contract::{
+    self, CameraFrame, ControllerTelemetry, JointState, PoseEstimate, Role, flags, services,
+};
+use executive::ipc::{IpcError, Publisher, Subscriber};
+use executive::monitor::{Path, PathId};
+use executive::node::{
+    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
+};
+use executive::node_summary::{ObserverFigures, RoleFigures};
+use model::camera::Features;
+use model::robot::JointVector;
+use nalgebra::Vector6;
+
+/// Frames that can arrive in one tick (more is a backlog after a stall).
+const MAX_FRAMES_PER_TICK: usize = 8;
+
+struct Ports {
+    js: JointStateInput,
+    frame: Subscriber<CameraFrame>,
+    tel: Subscriber<ControllerTelemetry>,
+    est: Publisher<PoseEstimate>,
+}
+
+struct Paths {
+    vision: Path,
+    input_age: Path,
+    compute: Path,
+}
+
+pub struct ObserverProcess {
+    ports: Ports,
+    paths: Paths,
+    obs: ObserverNode,
+    mode: Mode,
+    rejoin: bool,
+    /// The observer is fed the commanded u_c of the last tick (else the measured velocity).
+    commanded: bool,
+    frames: [CameraFrame; MAX_FRAMES_PER_TICK],
+    feats: [Features; MAX_FRAMES_PER_TICK],
+    u_c_prev: Vector6<f64>,
+    /// The capture time of the last accepted frame, kept until the next one.
+    frame_capture_ns: u64,
+    last_tick: u64,
+    /// The first joint state was handled.
+    running: bool,
+}
+
+impl NodeLoop for ObserverProcess {
+    const ROLE: Role = Role::Observer;
+
+    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+        let (s, args) = (cx.scenario, cx.args);
+        let ports = Ports {
+            js: JointStateInput::create(cx, OnStop::WhenIdle)?,
+            frame: Subscriber::create(cx.node, services::CAMERA_FRAME, MAX_FRAMES_PER_TICK)?,
+            tel: Subscriber::create(cx.node, services::CONTROLLER_TELEMETRY, 4)?,
+            est: Publisher::create(cx.node, services::POSE_ESTIMATE)?,
+        };
+        let vision_deadline = u64::from(s.spec.deadlines.vision_us) * 1000;
+        // Lockstep measures the paths but has no deadlines to enforce.
+        let paths = Paths {
+            vision: Path::new(
+                PathId::VisionCaptureToEstimate,
+                (args.mode == Mode::Realtime).then_some(vision_deadline),
+            ),
+            input_age: Path::new(PathId::ObserverInputAge, None),
+            compute: Path::new(PathId::ObserverStep, None),
+        };
+        Ok(Self {
+            ports,
+            paths,
+            obs: ObserverNode::from_scenario(s),
+            mode: args.mode,
+            rejoin: args.rejoin,
+            commanded: s.spec.observer.velocity_input
+                == executive::scenario::VelocityInput::Commanded,
+            frames: [CameraFrame::default(); MAX_FRAMES_PER_TICK],
+            feats: [Features {
+                n: 0,
+                f: [nalgebra::Vector2::zeros(); model::camera::MAX_POINTS],
+                visibility: [model::camera::Visibility::Dropped; model::camera::MAX_POINTS],
+            }; MAX_FRAMES_PER_TICK],
+            u_c_prev: Vector6::zeros(),
+            frame_capture_ns: 0,
+            last_tick: 0,
+            running: false,
+        })
+    }
+
+    fn connect(&self) -> Result<(), IpcError> {
+        self.ports.js.update_connections()?;
+        self.ports.frame.update_connections()?;
+        self.ports.tel.update_connections()?;
+        self.ports.est.update_connections()
+    }
+
+    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
+        Ok(self.ports.js.wait_to_start()?)
+    }
+
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+        let misses = self.paths.vision.misses;
+        let js = match self.ports.js.next(control, self.last_tick, misses)? {
+            Next::State(js) => js,
+            Next::Stopped => return Ok(Flow::Done),
+            Next::Idle => {
+                // A controller that joined meanwhile (a restart) gets the newest estimate
+                // from the topic's history.
+                self.ports.est.update_connections()?;
+                return Ok(Flow::Continue);
+            }
+        };
+        let recv = clock::now_ns();
+        if !std::mem::replace(&mut self.running, true) && self.rejoin {
+            // A restarted observer: the scenario's initial estimate, at this tick.
+            self.obs.rejoin(
+                js.seq,
+                &JointVector::from_column_slice(&js.q),
+                &JointVector::from_column_slice(&js.qd),
+            );
+        }
+        self.paths
+            .input_age
+            .record(recv.saturating_sub(js.publish_ns));
+        self.step(&js)?;
+        self.last_tick = js.seq;
+        Ok(if js.flags & flags::FINAL != 0 {
+            Flow::Done
+        } else {
+            Flow::Continue
+        })
+    }
+
+    fn summary(&self) -> Summary<'_> {
+        let p = &self.paths;
+        let o = &self.obs.observer;
+        Summary {
+            paths: vec![&p.vision, &p.input_age, &p.compute],
+            published: vec![("pose_estimate", self.ports.est.sent)],
+            figures: RoleFigures::Observer(ObserverFigures {
+                rejoined: self.rejoin,
+                last_tick: self.last_tick,
+                frames_accepted: o.frames_accepted,
+                frames_rejected: o.frames_rejected,
+            }),
+            tick: self.last_tick,
+            misses: p.vision.misses,
+            exit: std::process::ExitCode::SUCCESS,
+        }
+    }
+}
+
+impl ObserverProcess {
+    /// Takes the frames that arrived (every frame published up to this tick is already here:
+    /// the plant sends it first) and returns how many.
+    fn take_frames(&mut self) -> Result<usize, IpcError> {
+        let mut n = 0;
+        while n < MAX_FRAMES_PER_TICK {
+            match self.ports.frame.receive()? {
+                Some(f) => {
+                    self.frames[n] = f;
+                    n += 1;
+                }
+                None => break,
+            }
+        }
+        for i in 0..n {
+            self.feats[i] = self.frames[i].to_features();
+        }
+        Ok(n)
+    }
+
+    /// The observer's step for joint state `js` and the estimate it publishes.
+    fn step(&mut self, js: &JointState) -> Result<(), IpcError> {
+        let t0 = clock::now_ns();
+        let n = self.take_frames()?;
+        if self.commanded {
+            // u_c of tick k−1; in lockstep it was published before torque k−1, hence before
+            // this state.
+            while let Some(t) = self.ports.tel.receive()? {
+                if t.seq + 1 == js.seq || self.mode == Mode::Realtime {
+                    self.u_c_prev = Vector6::from_column_slice(&t.u_c);
+                }
+            }
+        }
+        let (frames, feats) = (&self.frames, &self.feats);
+        let inputs: [FrameInput<'_>; MAX_FRAMES_PER_TICK] = std::array::from_fn(|i| FrameInput {
+            seq: frames[i].seq,
+            capture_tick: frames[i].capture_tick,
+            features: &feats[i],
+        });
+        let q = JointVector::from_column_slice(&js.q);
+        let qd = JointVector::from_column_slice(&js.qd);
+        let (est, accepted) = self
+            .obs
+            .on_tick(js.seq, &q, &qd, &self.u_c_prev, &inputs[..n]);
+        let (p, r) = contract::motion_arrays(&est.pose);
+        let last_accepted_capture = if accepted > 0 {
+            (0..n)
+                .rev()
+                .find(|&i| Some(frames[i].seq) == est.frame_seq)
+                .map(|i| frames[i].capture_ns)
+        } else {
+            None
+        };
+        if let Some(c) = last_accepted_capture {
+            self.frame_capture_ns = c;
+        }
+        self.paths.compute.record(clock::now_ns() - t0);
+        let publish_ns = clock::now_ns();
+        self.ports.est.publish(&PoseEstimate {
+            seq: js.seq,
+            publish_ns,
+            p,
+            r,
+            u_e: est.u_e.into(),
+            frame_seq: est.frame_seq.map_or(-1, |x| x as i64),
+            frame_capture_ns: self.frame_capture_ns,
+            frames_accepted: self.obs.observer.frames_accepted,
+            frames_rejected: self.obs.observer.frames_rejected,
+            sample: 0,
+        })?;
+        if let Some(c) = last_accepted_capture {
+            self.paths.vision.record(publish_ns.saturating_sub(c));
+        }
+        Ok(())
+    }
+}

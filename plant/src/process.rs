@@ -1,0 +1,425 @@
+//! The plant process: owns the 1 kHz clock, publishes the joint state, camera frames and the
+//! ground truth, applies the torque that answered each tick if it came in time and otherwise
+//! holds the previous one; its [`SafeStop`] decides when the robot is held instead.
+
+use crate::PlantNode;
+use crate::safety::{Answer, Cause, SafeStop};
+use executive::clock::{self, PeriodicClock, Strategy};
+use executive::contract::{
+    self, CameraFrame, GroundTruth, JointState, NodeState, Role, TorqueCommand, flags, services,
+};
+use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
+use executive::monitor::{Path, PathId};
+use executive::node::{
+    Context, Control, Flow, LOCKSTEP_INPUT_TIMEOUT_NS, Mode, NodeError, NodeLoop, Summary,
+};
+use executive::node_summary::{PlantFigures, RoleFigures};
+use model::robot::JointVector;
+use nalgebra::Vector6;
+
+/// The plant's ports.
+struct Ports {
+    js: Publisher<JointState>,
+    frame: Publisher<CameraFrame>,
+    gt: Publisher<GroundTruth>,
+    torque: Subscriber<TorqueCommand>,
+}
+
+/// Its deadline paths.
+struct Paths {
+    round_trip: Path,
+    warmup_round_trip: Path,
+    /// A wake-up later than one period is an overrun: the robot's interface was not served.
+    lateness: Path,
+    compute: Path,
+}
+
+/// The run's timing, from the scenario and the command line.
+struct Timing {
+    mode: Mode,
+    strategy: Strategy,
+    autostart: bool,
+    period_ns: u64,
+    torque_deadline_ns: u64,
+    warmup_ticks: u64,
+    /// Ticks the robot is held in the safe stop after a STOP before the run ends.
+    hold_ticks: u64,
+    stop_hold_ms: u32,
+    ticks: u64,
+}
+
+/// What the torque that answers a tick was, seen from the plant.
+struct Answered {
+    torque: Option<TorqueCommand>,
+    /// A torque came, but after the deadline.
+    late: bool,
+}
+
+pub struct PlantProcess {
+    ports: Ports,
+    paths: Paths,
+    t: Timing,
+    plant: PlantNode,
+    safety: SafeStop,
+    clk: Option<PeriodicClock>,
+    /// Capture times of recent ticks, for frames published after the camera's latency.
+    tick_ns: Vec<u64>,
+    tau: Vector6<f64>,
+    missed_last: bool,
+    /// The torque that answered the last tick was not finite and was refused.
+    rejected_last: bool,
+    /// A STOP before the end: the tick from which the robot is held in the safe stop, and
+    /// the tick that ends the run.
+    stopping: Option<(u64, u64)>,
+    k: u64,
+}
+
+impl NodeLoop for PlantProcess {
+    const ROLE: Role = Role::Plant;
+
+    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+        let (s, args) = (cx.scenario, cx.args);
+        let ports = Ports {
+            js: Publisher::create(cx.node, services::JOINT_STATE)?,
+            frame: Publisher::create(cx.node, services::CAMERA_FRAME)?,
+            gt: Publisher::create(cx.node, services::GROUND_TRUTH)?,
+            torque: Subscriber::create(cx.node, services::TORQUE_COMMAND, 4)?,
+        };
+        let period_ns = (s.period_s * 1e9).round() as u64;
+        let torque_deadline_ns = u64::from(s.spec.deadlines.torque_us) * 1000;
+        let enforce = |d: u64| (args.mode == Mode::Realtime).then_some(d);
+        let paths = Paths {
+            round_trip: Path::new(PathId::TorqueRoundTrip, enforce(torque_deadline_ns)),
+            warmup_round_trip: Path::new(
+                PathId::WarmupTorqueRoundTrip,
+                enforce(torque_deadline_ns),
+            ),
+            lateness: Path::new(PathId::PlantWakeupLateness, enforce(period_ns)),
+            compute: Path::new(PathId::PlantStep, None),
+        };
+        let t = Timing {
+            mode: args.mode,
+            strategy: args.strategy,
+            autostart: args.autostart,
+            period_ns,
+            torque_deadline_ns,
+            warmup_ticks: match args.mode {
+                Mode::Realtime => u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
+                Mode::Lockstep => 0,
+            },
+            hold_ticks: u64::from(s.spec.supervision.stop_hold_ms) * 1_000_000 / period_ns,
+            stop_hold_ms: s.spec.supervision.stop_hold_ms,
+            ticks: s.ticks,
+        };
+        let ring = s.latency_ticks() as usize
+            + (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize
+            + 2;
+        Ok(Self {
+            ports,
+            paths,
+            t,
+            plant: PlantNode::from_scenario(s),
+            safety: SafeStop::new(
+                u64::from(s.spec.deadlines.safe_stop_after),
+                JointVector::from_column_slice(&s.spec.controller.hold_damping),
+            ),
+            clk: None,
+            tick_ns: vec![0; ring],
+            tau: Vector6::zeros(),
+            missed_last: false,
+            rejected_last: false,
+            stopping: None,
+            k: 0,
+        })
+    }
+
+    fn connect(&self) -> Result<(), IpcError> {
+        self.ports.js.update_connections()?;
+        self.ports.frame.update_connections()?;
+        self.ports.gt.update_connections()?;
+        self.ports.torque.update_connections()
+    }
+
+    /// On START; or, with `--autostart`, once the controller's torque publisher is there.
+    fn wait(&mut self, _: &mut Control, start: Option<u64>) -> Result<Option<u64>, NodeError> {
+        if let Some(t) = start {
+            return Ok(Some(t.max(clock::now_ns())));
+        }
+        if self.t.autostart && self.ports.torque.publishers() > 0 {
+            // Give the observer and controller a moment to connect to our topics.
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            return Ok(Some(clock::now_ns()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        Ok(None)
+    }
+
+    fn begin(&mut self, control: &mut Control, start_ns: u64) -> Result<(), NodeError> {
+        let clk = PeriodicClock::new(start_ns, self.t.period_ns, 0);
+        if self.t.mode == Mode::Realtime {
+            clk.wait(0);
+        }
+        self.clk = Some(clk);
+        control.status(NodeState::Running, 0, 0)?;
+        Ok(())
+    }
+
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+        let k = self.k;
+        if control.stop && self.stopping.is_none() && k < self.t.ticks {
+            self.stopping = Some((k, k + self.t.hold_ticks));
+            self.safety.engage(Cause::Stop);
+            eprintln!(
+                "plant: STOP at tick {k}: safe stop, held for {} ms before the end",
+                self.t.stop_hold_ms
+            );
+        }
+        let last = k >= self.t.ticks || self.stopping.is_some_and(|(_, end)| k >= end);
+        let state_ns = self.publish(last)?;
+        if last {
+            return Ok(Flow::Done);
+        }
+        let warming_up = k < self.t.warmup_ticks;
+        let answered = self.answer(control, state_ns, warming_up)?;
+        self.apply(control, answered, state_ns, warming_up);
+        if self.safety.engaged() {
+            self.tau = self.safety.hold_torque(&self.plant);
+        }
+        control.poll()?;
+        if control.resume {
+            // The executive restarted the process that failed and it rejoined: the torques
+            // that answer the ticks are applied again (a further run of misses, or a
+            // non-finite torque, stops again).
+            control.resume = false;
+            if self.safety.resume(control.stop) {
+                eprintln!("plant: RESUME at tick {k}: leaving the safe stop");
+            }
+        }
+        control.heartbeat(NodeState::Running, k, self.paths.round_trip.misses)?;
+        if self.t.mode == Mode::Realtime
+            && let Some(clk) = &self.clk
+        {
+            let late = clk.wait(k + 1);
+            if !warming_up {
+                self.paths.lateness.record(late);
+            }
+        }
+        let t0 = clock::now_ns();
+        self.plant.advance(&self.tau);
+        self.paths.compute.record(clock::now_ns() - t0);
+        self.k += 1;
+        Ok(Flow::Continue)
+    }
+
+    fn summary(&self) -> Summary<'_> {
+        let p = &self.paths;
+        let cam = &self.plant.camera;
+        let figures = RoleFigures::Plant(PlantFigures {
+            ticks: self.k,
+            safe_stop: self.safety.engaged(),
+            safe_stops: self.safety.entries,
+            safe_stop_cause: self.safety.cause().map_or("", Cause::name).into(),
+            resumes: self.safety.resumes,
+            stopped_at_tick: self.stopping.map(|(k, _)| k),
+            stopped_early: self.k < self.t.ticks,
+            frames_captured: cam.frames_captured,
+            frames_dropped: cam.frames_dropped,
+            frames_lost_to_faults: cam.frames_lost_to_faults,
+            mode: self.t.mode.to_string(),
+            strategy: self.t.strategy.to_string(),
+        });
+        Summary {
+            paths: vec![&p.round_trip, &p.warmup_round_trip, &p.lateness, &p.compute],
+            published: vec![
+                ("joint_state", self.ports.js.sent),
+                ("ground_truth", self.ports.gt.sent),
+                ("camera_frame", self.ports.frame.sent),
+            ],
+            figures,
+            tick: self.k,
+            misses: p.round_trip.misses,
+            // Exit 1 when the plant's own checks (misses, a non-finite torque) put it in the
+            // safe stop and it ended there.
+            exit: if self.safety.ended_failed() {
+                std::process::ExitCode::from(1)
+            } else {
+                std::process::ExitCode::SUCCESS
+            },
+        }
+    }
+}
+
+impl PlantProcess {
+    /// Publishes tick k: the camera frame due, the ground truth, then the joint state (last,
+    /// so that whoever wakes on it finds the rest); returns the joint state's publish time.
+    fn publish(&mut self, last: bool) -> Result<u64, IpcError> {
+        let k = self.k;
+        let ring = self.tick_ns.len();
+        let (out, frame) = self.plant.output();
+        self.tick_ns[(k as usize) % ring] = clock::now_ns();
+        if let Some(f) = frame {
+            let mut cf = CameraFrame::from_features(&f.features);
+            cf.seq = f.seq;
+            cf.capture_tick = f.capture_tick;
+            cf.capture_ns = self.tick_ns[(f.capture_tick as usize) % ring];
+            cf.publish_ns = clock::now_ns();
+            self.ports.frame.publish(&cf)?;
+        }
+        let (p_co, r_co) = contract::motion_arrays(&out.relative_pose);
+        let (p_wc, r_wc) = contract::motion_arrays(&out.camera_pose);
+        self.ports.gt.publish(&GroundTruth {
+            seq: k,
+            publish_ns: clock::now_ns(),
+            p_co,
+            r_co,
+            p_wc,
+            r_wc,
+            sample: 0,
+        })?;
+        let mut fl = out.flags.bits();
+        for (on, bit) in [
+            (self.safety.engaged(), flags::SAFE_STOP),
+            (self.missed_last, flags::TORQUE_MISSED),
+            (self.rejected_last, flags::TORQUE_REJECTED),
+            (last, flags::FINAL),
+        ] {
+            if on {
+                fl |= bit;
+            }
+        }
+        let state_ns = clock::now_ns();
+        self.ports.js.publish(&JointState {
+            seq: k,
+            publish_ns: state_ns,
+            t_ns: k * self.t.period_ns,
+            q: out.q.into(),
+            qd: out.qd.into(),
+            applied: out.applied.into(),
+            flags: fl,
+            _reserved: 0,
+            sample: 0,
+        })?;
+        Ok(state_ns)
+    }
+
+    /// Waits for the torque that answers tick k: in lockstep until it comes (or the
+    /// controller is given up for gone), in realtime until the deadline.
+    fn answer(
+        &mut self,
+        control: &mut Control,
+        state_ns: u64,
+        warming_up: bool,
+    ) -> Result<Answered, IpcError> {
+        let mut a = Answered {
+            torque: None,
+            late: false,
+        };
+        if self.stopping.is_some() {
+            // No torque is expected any more (the controller stopped first).
+            return Ok(a);
+        }
+        let k = self.k;
+        let torque = &self.ports.torque;
+        let rt_path = if warming_up {
+            &mut self.paths.warmup_round_trip
+        } else {
+            &mut self.paths.round_trip
+        };
+        match self.t.mode {
+            Mode::Lockstep => {
+                let give_up = state_ns + LOCKSTEP_INPUT_TIMEOUT_NS;
+                while a.torque.is_none() {
+                    let slice = give_up.min(clock::now_ns() + 100_000_000);
+                    if torque.wait_until(self.t.strategy, slice)? == Wait::Ready {
+                        while let Some(t) = torque.receive()? {
+                            if t.seq == k {
+                                a.torque = Some(t);
+                            }
+                        }
+                    }
+                    control.poll()?;
+                    if control.stop || clock::now_ns() > give_up {
+                        break;
+                    }
+                    if a.torque.is_none() {
+                        // Still waiting: a process that joined meanwhile (a restart) gets
+                        // state k from the topic's history now, not never; and waiting is not
+                        // hanging.
+                        self.ports.js.update_connections()?;
+                        control.heartbeat(NodeState::Running, k, rt_path.misses)?;
+                    }
+                }
+            }
+            Mode::Realtime => {
+                let deadline = state_ns + self.t.torque_deadline_ns;
+                while torque.wait_until_precise(self.t.strategy, deadline)? == Wait::Ready {
+                    let recv = clock::now_ns();
+                    while let Some(t) = torque.receive()? {
+                        // Seen after the deadline (the plant itself woke late) is a miss like
+                        // any other: the previous torque is held.
+                        if t.seq == k {
+                            if rt_path.record(recv - state_ns) {
+                                a.late = true;
+                            } else {
+                                a.torque = Some(t);
+                            }
+                        }
+                    }
+                    if a.torque.is_some() {
+                        break;
+                    }
+                }
+            }
+        }
+        Ok(a)
+    }
+
+    /// Acts on what answered tick k: the torque to hold over the next period, the misses,
+    /// the safe stop.
+    fn apply(&mut self, control: &mut Control, a: Answered, state_ns: u64, warming_up: bool) {
+        let k = self.k;
+        let stopping = self.stopping.is_some();
+        self.missed_last = a.torque.is_none() && !stopping;
+        self.rejected_last = a
+            .torque
+            .is_some_and(|t| !t.tau.iter().all(|x| x.is_finite()));
+        let rt_path = if warming_up {
+            &mut self.paths.warmup_round_trip
+        } else {
+            &mut self.paths.round_trip
+        };
+        match a.torque {
+            None if stopping => {}
+            Some(t) => {
+                if self.t.mode == Mode::Lockstep {
+                    rt_path.record(clock::now_ns() - state_ns);
+                }
+                match self.safety.on_torque(&t.tau) {
+                    Answer::Apply(tau) => self.tau = tau,
+                    Answer::Hold => {}
+                    Answer::Engaged(_) => {
+                        // A non-finite torque is never integrated: safe stop at once.
+                        eprintln!("plant: non-finite torque for tick {k}: safe stop");
+                    }
+                }
+            }
+            None => {
+                if !a.late {
+                    // Nothing arrived at all for this tick.
+                    rt_path.record_lost();
+                }
+                if self.safety.on_miss(!warming_up) {
+                    eprintln!(
+                        "plant: {} consecutive torque misses at tick {k}: safe stop",
+                        self.safety.consecutive_misses()
+                    );
+                }
+                if self.t.mode == Mode::Lockstep && !control.stop {
+                    eprintln!("plant: no torque for tick {k} in lockstep: stopping");
+                    control.stop = true;
+                    self.safety.engage(Cause::NoTorqueInLockstep);
+                }
+            }
+        }
+    }
+}
