@@ -3,7 +3,7 @@
 //! and still complete after Ctrl-C.
 
 mod common;
-use common::{bin, check_mcap, log_matches_report};
+use common::{ExecutiveRun, bin, check_mcap, log_matches_report};
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -35,17 +35,11 @@ fn nothing_lost(r: &serde_json::Value) {
 fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let run_id = format!("m{}", std::process::id() % 1_000_000);
-    let out = Command::new(bin("executive"))
-        .arg("run")
-        .arg(scenario())
-        .args(["--mode", "lockstep", "--quiet", "--duration", "2"])
-        .args(["--run-id", &run_id])
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(out.status.code().is_some_and(|c| c <= 1), "{out:?}");
+    let out = ExecutiveRun::new(&scenario(), "lockstep", "mcap")
+        .duration(2.0)
+        .output();
+    let run_id = out.run_id.clone();
+    assert!(Some(out.code).is_some_and(|c| c <= 1), "{}", out.stderr);
     let r = report(&dir);
     nothing_lost(&r);
     assert_eq!(r["recording"]["joint_state"]["recorded"], 2001);
@@ -256,15 +250,15 @@ fn split_scenario(dir: &std::path::Path, file_mb: u32, keep: u32) -> PathBuf {
 }
 
 fn lockstep(scenario: &std::path::Path, seconds: &str, out: &std::path::Path) -> serde_json::Value {
-    let o = Command::new(bin("executive"))
-        .arg("run")
-        .arg(scenario)
-        .args(["--mode", "lockstep", "--quiet", "--duration", seconds])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(o.status.code().is_some_and(|c| c <= 1), "{o:?}");
+    let tag = format!(
+        "ls-{}",
+        out.file_name().map_or("", |n| n.to_str().unwrap_or(""))
+    );
+    let o = ExecutiveRun::new(scenario, "lockstep", &tag)
+        .out(out)
+        .args(&["--duration", seconds])
+        .output();
+    assert!(Some(o.code).is_some_and(|c| c <= 1), "{}", o.stderr);
     report(out)
 }
 

@@ -113,8 +113,9 @@ pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
 /// test adds. Realtime runs take turns ([`one_realtime_run_at_a_time`]).
 #[allow(dead_code)]
 pub struct ExecutiveRun {
-    cmd: std::process::Command,
-    realtime: bool,
+    scenario: PathBuf,
+    mode: String,
+    args: Vec<String>,
     pub dir: PathBuf,
     pub run_id: String,
 }
@@ -142,35 +143,42 @@ impl ExecutiveRun {
         let hash = tag
             .bytes()
             .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
-        let run_id = format!("t{}_{hash:x}", std::process::id() % 100_000);
-        let mut cmd = std::process::Command::new(bin("executive"));
-        cmd.arg("run")
-            .arg(scenario)
-            .args(["--mode", mode, "--quiet", "--run-id", &run_id])
-            .arg("--out")
-            .arg(&dir);
         Self {
-            cmd,
-            realtime: mode == "realtime",
+            scenario: scenario.to_path_buf(),
+            mode: mode.to_string(),
+            args: vec![],
             dir,
-            run_id,
+            run_id: format!("t{}_{hash:x}", std::process::id() % 100_000),
         }
     }
 
-    pub fn duration(mut self, seconds: f64) -> Self {
-        self.cmd.args(["--duration", &seconds.to_string()]);
+    /// Writes to `dir` instead of the tag's folder.
+    pub fn out(mut self, dir: &Path) -> Self {
+        self.dir = dir.to_path_buf();
         self
     }
 
+    pub fn duration(self, seconds: f64) -> Self {
+        self.args(&["--duration", &seconds.to_string()])
+    }
+
     pub fn args(mut self, args: &[&str]) -> Self {
-        self.cmd.args(args);
+        self.args.extend(args.iter().map(|a| a.to_string()));
         self
     }
 
     /// Runs it to the end.
-    pub fn output(mut self) -> Finished {
-        let turn = self.realtime.then(Turn::take);
-        let out = self.cmd.output().expect("executive starts");
+    pub fn output(self) -> Finished {
+        let turn = (self.mode == "realtime").then(Turn::take);
+        let out = std::process::Command::new(bin("executive"))
+            .arg("run")
+            .arg(&self.scenario)
+            .args(["--mode", &self.mode, "--quiet", "--run-id", &self.run_id])
+            .arg("--out")
+            .arg(&self.dir)
+            .args(&self.args)
+            .output()
+            .expect("executive starts");
         Finished {
             code: out.status.code().unwrap_or(-1),
             report: read_report(&self.dir),
