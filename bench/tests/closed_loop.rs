@@ -140,6 +140,21 @@ fn free_camera_is_passive_and_converges() {
 }
 
 #[test]
+fn the_report_is_built_from_its_types_and_reads_back_into_them() {
+    for name in ["paper-ideal", "free-camera"] {
+        let s = scenario(name).with_duration(1.0).unwrap();
+        let (_, _, sum) = run(&s);
+        let back: executive::report::schema::RunReport =
+            serde_json::from_value(sum.json.clone()).expect(name);
+        assert_eq!(back, sum.report, "{name}");
+        // The Puma has Theorem 1's check and no passivity check; the free camera the reverse.
+        assert_eq!(back.uub.is_some(), name == "paper-ideal", "{name}");
+        assert_eq!(back.passivity.is_some(), name == "free-camera", "{name}");
+        assert_eq!(back.converged, sum.converged, "{name}");
+    }
+}
+
+#[test]
 fn runs_are_bit_for_bit_repeatable() {
     let s = scenario("puma-eye-in-hand");
     let a = sim::run(&s);

@@ -92,6 +92,11 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
     let o = executive_run_path(&path, "realtime", Some(5.0), "rt");
     let r = &o.report;
     assert!(r.is_object(), "no report: {}", o.stderr);
+    // report.json has the shape its types give it, and its verdict is the exit code's.
+    let typed: executive::report::schema::SupervisedReport =
+        serde_json::from_value(r.clone()).expect("report.json reads back into its types");
+    assert_eq!(typed.passed, o.code == 0, "{}", o.stderr);
+    assert_eq!(typed.run.ticks, r["ticks"].as_u64().unwrap());
     for f in [
         "report.json",
         "report.txt",

@@ -13,6 +13,7 @@ use std::io::Write;
 use std::path::Path;
 
 mod accumulator;
+pub mod schema;
 pub use accumulator::{Accumulator, Decimated, PLOT_POINTS, Plotted};
 
 /// One tick of a run as recorded.
@@ -128,7 +129,10 @@ pub const ULTIMATE_WINDOW: f64 = 0.25;
 /// The summary of a run; `json` is report.json.
 #[derive(Clone, Debug)]
 pub struct Summary {
+    /// report.json as written (the executive adds its own sections).
     pub json: Value,
+    /// The typed core of it.
+    pub report: schema::RunReport,
     pub converged: bool,
     pub uub_held: Option<bool>,
 }

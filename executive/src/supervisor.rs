@@ -4,6 +4,7 @@
 
 pub mod children;
 pub mod disk;
+pub mod error;
 pub mod launch;
 pub mod locks;
 pub mod policy;

@@ -3,9 +3,13 @@
 //! memory. The batch [`super::summarise`] feeds the same code, so `bench sim` and
 //! `executive run` compute one report.
 
+use super::schema::{
+    CameraCounts, ConvergenceTargets, ErrorStat, FinalErrors, PassivityCheck, RunReport, Ultimate,
+    UubCheck,
+};
 use super::{Derived, FrameRecord, Row, RunFacts, Summary, ULTIMATE_WINDOW, derive, uub_radius};
 use crate::scenario::Scenario;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 /// The most samples a plot keeps: past it, every other one is dropped and the stride doubles.
 pub const PLOT_POINTS: usize = 4096;
@@ -67,8 +71,11 @@ impl Stat {
         self.sumsq += x.powi(2);
     }
 
-    fn json(&self, n: u64) -> Value {
-        json!({ "max": self.max, "rms": (self.sumsq / n.max(1) as f64).sqrt() })
+    fn of(&self, n: u64) -> ErrorStat {
+        ErrorStat {
+            max: self.max,
+            rms: (self.sumsq / n.max(1) as f64).sqrt(),
+        }
     }
 }
 
@@ -214,10 +221,10 @@ impl Accumulator {
     /// The ultimate window's statistics and max ‖x‖, and how they were taken. A run that
     /// ended before the last quarter of its schedule is judged on the last quarter of what
     /// ran, from the plotted samples.
-    fn window(&self) -> ([Value; 4], f64, String) {
+    fn window(&self) -> ([ErrorStat; 4], f64, String) {
         let pct = ULTIMATE_WINDOW * 100.0;
         if self.window_n > 0 || self.n == 0 {
-            let stats = self.window.map(|st| st.json(self.window_n));
+            let stats = self.window.map(|st| st.of(self.window_n));
             return (
                 stats,
                 self.norm_x_window_max,
@@ -240,7 +247,7 @@ impl Accumulator {
             nx = nx.max(p.derived.norm_x);
         }
         (
-            st.map(|s| s.json(kept.len() as u64)),
+            st.map(|s| s.of(kept.len() as u64)),
             nx,
             format!(
                 "last {pct}% of the {} ticks that ran (the run ended before the last {pct}% of its schedule; from every {}th tick)",
@@ -260,83 +267,85 @@ impl Accumulator {
                 && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
         });
         let (stats, tail_max, window) = self.window();
-        let mut uub = Value::Null;
-        let mut uub_held = None;
-        if let Some((omega, lam)) = self.omega.filter(|_| n > 0) {
+        let uub = self.omega.filter(|_| n > 0).map(|(omega, lam)| {
             let settle = match self.last_outside {
                 None => Some(0),
                 Some(i) if i + 1 < n => Some(i + 1),
                 Some(_) => None,
             };
-            let held = tail_max <= omega;
-            uub_held = Some(held);
-            uub = json!({
-                "omega": omega,
-                "lambda_min_q": lam,
-                "sum_eps_rho": s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
-                "norm_x_max_after_settle": tail_max,
-                "window": window,
-                "settle_time_s": settle.map(|i| i as f64 * h),
-                "held": held,
-                "ratio_to_omega": tail_max / omega,
-                "ticks_outside_ball": self.outside,
-                "w_not_decreasing_outside_ball": self.w_up_outside,
-                "norm_x_initial": self.first.map(|d| d.norm_x),
-            });
-        }
+            UubCheck {
+                omega,
+                lambda_min_q: lam,
+                sum_eps_rho: s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
+                norm_x_max_after_settle: tail_max,
+                window: window.clone(),
+                settle_time_s: settle.map(|i| i as f64 * h),
+                held: tail_max <= omega,
+                ratio_to_omega: tail_max / omega,
+                ticks_outside_ball: self.outside,
+                w_not_decreasing_outside_ball: self.w_up_outside,
+                norm_x_initial: self.first.map(|d| d.norm_x),
+            }
+        });
+        let uub_held = uub.as_ref().map(|u| u.held);
         let passivity = match (&self.passivity, &self.first, &last) {
-            (Some(p), Some(first), Some(last)) if n > 1 => json!({
-                "v_initial": first.v,
-                "v_final": last.v,
-                "delta_v": last.v - first.v,
-                "integral_u_nu": p.integral,
-                "max_abs_residual": p.worst,
+            (Some(p), Some(first), Some(last)) if n > 1 => Some(PassivityCheck {
+                v_initial: first.v,
+                v_final: last.v,
+                delta_v: last.v - first.v,
+                integral_u_nu: p.integral,
+                max_abs_residual: p.worst,
             }),
-            _ => Value::Null,
+            _ => None,
         };
         let [pos, rot, est_pos, est_rot] = stats;
-        let ultimate = json!({
-            "window": window,
-            "position_error_m": pos,
-            "rotation_error_rad": rot,
-            "estimation_position_error_m": est_pos,
-            "estimation_rotation_error_rad": est_rot,
-        });
         let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
-        let json = json!({
-            "scenario": s.spec.name,
-            "mode": facts.mode,
-            "duration_s": (n.saturating_sub(1)) as f64 * h,
-            "ticks": n,
-            "camera_frames": self.frames,
-            "camera": {
-                "accepted": facts.frames_accepted,
-                "rejected": facts.frames_rejected,
-                "dropped": facts.frames_dropped,
+        let report = RunReport {
+            scenario: s.spec.name.clone(),
+            mode: facts.mode.clone(),
+            duration_s: (n.saturating_sub(1)) as f64 * h,
+            ticks: n,
+            camera_frames: self.frames,
+            camera: CameraCounts {
+                accepted: facts.frames_accepted,
+                rejected: facts.frames_rejected,
+                dropped: facts.frames_dropped,
             },
-            "final": {
-                "position_error_m": fin(|d| d.position_error),
-                "rotation_error_rad": fin(|d| d.rotation_error),
-                "estimation_position_error_m": fin(|d| d.estimation_position_error),
-                "estimation_rotation_error_rad": fin(|d| d.estimation_rotation_error),
-                "norm_x": fin(|d| d.norm_x),
-                "w": fin(|d| d.w),
+            final_errors: FinalErrors {
+                position_error_m: fin(|d| d.position_error),
+                rotation_error_rad: fin(|d| d.rotation_error),
+                estimation_position_error_m: fin(|d| d.estimation_position_error),
+                estimation_rotation_error_rad: fin(|d| d.estimation_rotation_error),
+                norm_x: fin(|d| d.norm_x),
+                w: fin(|d| d.w),
             },
-            "ultimate": ultimate,
-            "converged": converged,
-            "convergence": { "position_m": s.spec.convergence.position_m, "rotation_deg": s.spec.convergence.rotation_deg },
-            "uub": uub,
-            "passivity": passivity,
-            "controller_hold_ticks": self.holds,
-            "deadlines": facts.deadlines,
-            "safe_stop": facts.safe_stop,
-            "faults": facts.faults,
-            "processes": facts.processes,
-            "wall_time_s": facts.wall_time_s,
-            "sim_to_wall_ratio": if facts.wall_time_s > 0.0 { Value::from((n as f64 * h) / facts.wall_time_s) } else { Value::Null },
-        });
+            ultimate: Ultimate {
+                window,
+                position_error_m: pos,
+                rotation_error_rad: rot,
+                estimation_position_error_m: est_pos,
+                estimation_rotation_error_rad: est_rot,
+            },
+            converged,
+            convergence: ConvergenceTargets {
+                position_m: s.spec.convergence.position_m,
+                rotation_deg: s.spec.convergence.rotation_deg,
+            },
+            uub,
+            passivity,
+            controller_hold_ticks: self.holds,
+            deadlines: facts.deadlines.clone(),
+            safe_stop: facts.safe_stop,
+            faults: facts.faults.clone(),
+            processes: facts.processes.clone(),
+            wall_time_s: facts.wall_time_s,
+            sim_to_wall_ratio: (facts.wall_time_s > 0.0)
+                .then(|| (n as f64 * h) / facts.wall_time_s),
+        };
+        let json = serde_json::to_value(&report).unwrap_or(Value::Null);
         Summary {
             json,
+            report,
             converged,
             uub_held,
         }

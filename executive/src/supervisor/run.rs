@@ -3,6 +3,7 @@
 
 use super::children::{Children, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
+use super::error::SupervisorError;
 use super::launch::{Launch, sibling};
 use super::locks::{LockError, RunLocks, remove_leftovers};
 use super::policy::Role;
@@ -14,7 +15,7 @@ use crate::contract::{
     CameraFrame, Command, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
     RunControl, TorqueCommand, flags, services,
 };
-use crate::ipc::{Publisher, RunId, Subscriber};
+use crate::ipc::{IpcError, Publisher, RunId, Subscriber};
 use crate::node::Mode;
 use crate::report::{self};
 use crate::runlog::{Channel, Logged, RunLog};
@@ -243,18 +244,17 @@ pub struct OwnPorts {
 impl OwnPorts {
     fn create(
         node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
-    ) -> Result<Self, String> {
-        let ipc = |e: crate::ipc::IpcError| format!("executive: {e}");
+    ) -> Result<Self, IpcError> {
         let buf = crate::ipc::RECORDER_BUFFER;
         Ok(Self {
-            js: Subscriber::create(node, services::JOINT_STATE, buf).map_err(ipc)?,
-            cf: Subscriber::create(node, services::CAMERA_FRAME, buf).map_err(ipc)?,
-            pe: Subscriber::create(node, services::POSE_ESTIMATE, buf).map_err(ipc)?,
-            tc: Subscriber::create(node, services::TORQUE_COMMAND, buf).map_err(ipc)?,
-            tel: Subscriber::create(node, services::CONTROLLER_TELEMETRY, buf).map_err(ipc)?,
-            gt: Subscriber::create(node, services::GROUND_TRUTH, buf).map_err(ipc)?,
-            status: Subscriber::create(node, services::NODE_STATUS, 64).map_err(ipc)?,
-            control: Publisher::create(node, services::RUN_CONTROL).map_err(ipc)?,
+            js: Subscriber::create(node, services::JOINT_STATE, buf)?,
+            cf: Subscriber::create(node, services::CAMERA_FRAME, buf)?,
+            pe: Subscriber::create(node, services::POSE_ESTIMATE, buf)?,
+            tc: Subscriber::create(node, services::TORQUE_COMMAND, buf)?,
+            tel: Subscriber::create(node, services::CONTROLLER_TELEMETRY, buf)?,
+            gt: Subscriber::create(node, services::GROUND_TRUTH, buf)?,
+            status: Subscriber::create(node, services::NODE_STATUS, 64)?,
+            control: Publisher::create(node, services::RUN_CONTROL)?,
         })
     }
 
@@ -331,17 +331,19 @@ pub fn run_locked(
         cpus,
     };
     let mut children = Children { procs: vec![] };
-    let result = spawn_all(&launch, &mut children).and_then(|()| {
-        supervise(
-            o,
-            &s,
-            &node,
-            &launch,
-            &mut children,
-            own.ports(&mut log, chans),
-            csv,
-        )
-    });
+    let result = spawn_all(&launch, &mut children)
+        .map_err(SupervisorError::Setup)
+        .and_then(|()| {
+            supervise(
+                o,
+                &s,
+                &node,
+                &launch,
+                &mut children,
+                own.ports(&mut log, chans),
+                csv,
+            )
+        });
     children.reap(Duration::from_secs(5));
     let control_sent = own.control.sent;
     let _ = node.try_cleanup_dead_nodes();
@@ -379,14 +381,26 @@ pub fn run_locked(
 #[derive(Debug)]
 pub enum RunError {
     /// The run could not be set up, or broke (exit 2).
-    Failed(String),
+    Failed(SupervisorError),
     /// An output file could not be written; the run was stopped for it (exit 74, EX_IOERR).
     Write(String),
 }
 
 impl From<String> for RunError {
     fn from(e: String) -> Self {
+        Self::Failed(SupervisorError::Setup(e))
+    }
+}
+
+impl From<SupervisorError> for RunError {
+    fn from(e: SupervisorError) -> Self {
         Self::Failed(e)
+    }
+}
+
+impl From<IpcError> for RunError {
+    fn from(e: IpcError) -> Self {
+        Self::Failed(SupervisorError::Ipc(e))
     }
 }
 
@@ -412,7 +426,7 @@ pub struct Ports<'a> {
 
 impl Ports<'_> {
     /// Publishes a run-control command and logs it.
-    pub fn send(&mut self, command: Command, start_ns: u64) -> Result<(), String> {
+    pub fn send(&mut self, command: Command, start_ns: u64) -> Result<(), IpcError> {
         let c = RunControl {
             seq: self.own.control.sent + 1,
             publish_ns: clock::now_ns(),
@@ -420,15 +434,15 @@ impl Ports<'_> {
             _reserved: 0,
             start_ns,
         };
-        self.own.control.publish(&c).map_err(|e| e.to_string())?;
+        self.own.control.publish(&c)?;
         self.log.write(self.ch.control, &c, c.publish_ns);
         Ok(())
     }
 
     /// The status samples waiting, logged.
-    pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, String> {
+    pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, IpcError> {
         let mut v = vec![];
-        while let Some(st) = self.own.status.receive().map_err(|e| e.to_string())? {
+        while let Some(st) = self.own.status.receive()? {
             self.log.write(self.ch.status, &st, clock::now_ns());
             v.push(st);
         }
@@ -465,8 +479,8 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
     log: &mut RunLog,
     ch: Channel,
     mut on: impl FnMut(&T),
-) -> Result<(), String> {
-    while let Some(x) = sub.receive().map_err(|e| format!("recorder: {e}"))? {
+) -> Result<(), IpcError> {
+    while let Some(x) = sub.receive()? {
         log.write(ch, &x, clock::now_ns());
         on(&x);
     }
@@ -475,7 +489,7 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
 
 /// Everything waiting on the recorded topics, ground truth first (the plant publishes it
 /// before the state of the same tick); then the ticks every topic has reached become rows.
-pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), String> {
+pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
     let c = p.ch;
     let r = &mut rec.r;
     drain(&p.own.gt, p.log, c.gt, |x| r.ground_truth(s, x))?;

@@ -9,6 +9,7 @@ use crate::contract::flags;
 use crate::monitor::PathId;
 use crate::node::Mode;
 use crate::node_summary::NodeSummary;
+use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
 use crate::scenario::Scenario;
@@ -338,6 +339,10 @@ pub fn finish(
         |p| p.safe_stop,
     );
     let (torque_misses, misses_from) = torque_misses(&deadlines, r);
+    let overruns = deadlines
+        .get(PathId::PlantWakeupLateness.name())
+        .and_then(|p| p["misses"].as_u64())
+        .unwrap_or(0);
     let (processes, exits) = processes(ch);
     let faults = r.faults();
     let facts = RunFacts {
@@ -352,43 +357,15 @@ pub fn finish(
         wall_time_s: rec.wall_s,
     };
     let mut summary = r.acc.summary(s, &facts);
-    let converged = summary.converged;
-    let j = &mut summary.json;
-    j["recording"] = recording_json(r, log, &nodes, ch, control_sent);
-    j["fault_windows"] = r.fault_windows();
-    j["safe_stop_entered"] = json!(r.safe_stop_entered);
+    let recording = recording_json(r, log, &nodes, ch, control_sent);
     let restarts = ch.restarts();
-    j["restarts"] = json!(restarts);
-    j["on_failure"] = json!(s.spec.supervision.on_failure.to_string());
-    j["nodes"] = nodes_json(&nodes);
-    j["strategy"] = json!(o.strategy.to_string());
-    j["leftover_iceoryx2_files"] = json!(
-        leftovers
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-    );
-    if restarts > 0 {
-        j["deadlines_note"] = json!(
-            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)"
-        );
-    }
-    let overruns = j["deadlines"][PathId::PlantWakeupLateness.name()]["misses"]
-        .as_u64()
-        .unwrap_or(0);
-    j["deadlines_budget"] = json!({
-        "torque_misses": torque_misses,
-        "counted_from": misses_from,
-        "miss_budget": s.spec.deadlines.miss_budget,
-        "plant_overruns": overruns,
-    });
     let verdict = Verdict {
         stopped_by_user: rec.stopped_by_user,
         write_failed: rec.write_error.is_some(),
-        converged,
+        converged: summary.converged,
         deadlines_ok: torque_misses + overruns <= s.spec.deadlines.miss_budget,
         // Nothing may be missing from the run log.
-        lost: j["recording"]
+        lost: recording
             .as_object()
             .map(|m| m.values().filter_map(|v| v["lost"].as_u64()).sum())
             .unwrap_or(0),
@@ -397,8 +374,29 @@ pub fn finish(
         complete: complete(o, s, r),
     };
     let passed = verdict.passed();
-    j["passed"] = json!(passed);
-    j["output_error"] = json!(rec.write_error);
+    let report = SupervisedReport {
+        run: summary.report.clone(),
+        recording,
+        fault_windows: r.fault_windows(),
+        safe_stop_entered: r.safe_stop_entered,
+        restarts: restarts as u64,
+        on_failure: s.spec.supervision.on_failure.to_string(),
+        nodes: nodes_json(&nodes),
+        strategy: o.strategy.to_string(),
+        leftover_iceoryx2_files: leftovers.iter().map(|p| p.display().to_string()).collect(),
+        deadlines_note: (restarts > 0).then(|| {
+            "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)".to_string()
+        }),
+        deadlines_budget: DeadlineBudget {
+            torque_misses,
+            counted_from: misses_from.to_string(),
+            miss_budget: s.spec.deadlines.miss_budget,
+            plant_overruns: overruns,
+        },
+        passed,
+        output_error: rec.write_error.clone(),
+    };
+    summary.json = serde_json::to_value(&report).unwrap_or(Value::Null);
     let text = report_text(
         &summary,
         &faults,

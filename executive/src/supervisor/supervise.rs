@@ -3,6 +3,7 @@
 //! out what the [`Policy`] decides, until the plant's final state and every exit.
 
 use super::children::Children;
+use super::error::SupervisorError;
 use super::launch::Launch;
 use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
@@ -51,7 +52,7 @@ pub fn supervise(
     ch: &mut Children,
     p: Ports<'_>,
     csv: Option<report::Trajectory>,
-) -> Result<Recording, String> {
+) -> Result<Recording, SupervisorError> {
     let now = clock::now_ns();
     let mut sup = Supervision {
         o,
@@ -104,25 +105,26 @@ pub fn supervise(
 impl Supervision<'_, '_> {
     /// Waits until every node is alive, its ports made and connected; sends START with the
     /// time of tick 0 and returns it.
-    fn start(&mut self) -> Result<u64, String> {
+    fn start(&mut self) -> Result<u64, SupervisorError> {
         let p = &mut self.p;
         let mut ready = [false; 3];
         let t_ready = clock::now_ns() + 20_000_000_000;
         while !ready.iter().all(|r| *r) {
             if let Some((i, code)) = self.ch.next_exit() {
-                return Err(format!(
-                    "{} exited with code {code} before the run started (see its message above)",
-                    Role::ALL[i].name()
-                ));
+                return Err(SupervisorError::ExitedBeforeStart {
+                    role: Role::ALL[i],
+                    code,
+                });
             }
             if rt::stop_requested() {
                 p.send(Command::Stop, 0)?;
-                return Err("interrupted before the run started".into());
+                return Err(SupervisorError::InterruptedBeforeStart);
             }
             if clock::now_ns() > t_ready {
-                return Err(format!(
-                    "not every process became ready within 20 s: ready {ready:?} (plant, observer, controller)"
-                ));
+                return Err(SupervisorError::NotReady {
+                    ready,
+                    within_s: 20,
+                });
             }
             for x in [
                 p.own.js.update_connections(),
@@ -130,16 +132,15 @@ impl Supervision<'_, '_> {
                 p.own.status.update_connections(),
                 p.own.control.update_connections(),
             ] {
-                x.map_err(|e| e.to_string())?;
+                x?;
             }
             for st in p.statuses()? {
                 if st.contract_version != contract::CONTRACT_VERSION {
-                    return Err(format!(
-                        "{} speaks contract v{}, this executive v{}",
-                        Role::try_from(st.role).map_or("a process of unknown role", Role::name),
-                        st.contract_version,
-                        contract::CONTRACT_VERSION
-                    ));
+                    return Err(SupervisorError::ContractMismatch {
+                        role: Role::try_from(st.role).ok(),
+                        theirs: st.contract_version,
+                        ours: contract::CONTRACT_VERSION,
+                    });
                 }
                 if let Ok(r) = Role::try_from(st.role) {
                     ready[r.index()] |= st.state == NodeState::Ready.code();
@@ -157,7 +158,7 @@ impl Supervision<'_, '_> {
             p.own.tel.update_connections(),
             p.own.gt.update_connections(),
         ] {
-            x.map_err(|e| e.to_string())?;
+            x?;
         }
         let start_ns = clock::now_ns() + 20_000_000;
         p.send(Command::Start, start_ns)?;
@@ -211,7 +212,7 @@ impl Supervision<'_, '_> {
     }
 
     /// Sends STOP if the policy decided it.
-    fn carry_out_stop(&mut self, d: &Decision) -> Result<(), String> {
+    fn carry_out_stop(&mut self, d: &Decision) -> Result<(), SupervisorError> {
         if let Decision::StopInOrder { .. } = d {
             self.p.send(Command::Stop, 0)?;
             self.stop_sent = true;
@@ -220,7 +221,7 @@ impl Supervision<'_, '_> {
     }
 
     /// One cycle of the loop; true when the run is over.
-    fn cycle(&mut self) -> Result<bool, String> {
+    fn cycle(&mut self) -> Result<bool, SupervisorError> {
         drain_all(&mut self.p, &mut self.rec, self.s)?;
         let now = clock::now_ns();
         self.check_writes()?;
@@ -269,7 +270,7 @@ impl Supervision<'_, '_> {
     }
 
     /// The first failed write of the run log or trajectory.csv stops the run in order.
-    fn check_writes(&mut self) -> Result<(), String> {
+    fn check_writes(&mut self) -> Result<(), SupervisorError> {
         if self.rec.write_error.is_some() {
             return Ok(());
         }
@@ -321,7 +322,7 @@ impl Supervision<'_, '_> {
     }
 
     /// Heartbeats: a silent process that is back, a restarted one that reports RUNNING.
-    fn statuses(&mut self, now: u64) -> Result<(), String> {
+    fn statuses(&mut self, now: u64) -> Result<(), SupervisorError> {
         for st in self.p.statuses()? {
             let Ok(role) = Role::try_from(st.role) else {
                 continue;
@@ -488,7 +489,7 @@ impl Supervision<'_, '_> {
 
     /// Every exit, once: noted, the dead node's iceoryx2 resources released, then what the
     /// policy decides (a restart, or an orderly stop of the rest).
-    fn exits(&mut self, now: u64) -> Result<(), String> {
+    fn exits(&mut self, now: u64) -> Result<(), SupervisorError> {
         while let Some((i, code)) = self.ch.next_exit() {
             if code == 0 && self.final_at.is_some() {
                 continue;
@@ -530,7 +531,7 @@ impl Supervision<'_, '_> {
         Ok(())
     }
 
-    fn restart(&mut self, role: Role, now: u64) -> Result<(), String> {
+    fn restart(&mut self, role: Role, now: u64) -> Result<(), SupervisorError> {
         let (i, name) = (role.index(), role.name());
         match self.launch.spawn(i, true) {
             Ok(child) => {

@@ -1,0 +1,136 @@
+//! The run report's shape (report.json) as serde types: what `bench sim` and `executive run`
+//! both write ([`RunReport`]), and what only the supervised run adds ([`SupervisedReport`]).
+//! The report is built from these types and read back into them.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The largest and the root-mean-square value of an error over a window.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStat {
+    pub max: f64,
+    pub rms: f64,
+}
+
+/// The errors over the last quarter of the run: the ultimate error.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ultimate {
+    pub window: String,
+    pub position_error_m: ErrorStat,
+    pub rotation_error_rad: ErrorStat,
+    pub estimation_position_error_m: ErrorStat,
+    pub estimation_rotation_error_rad: ErrorStat,
+}
+
+/// The errors at the last tick (none if no tick ran).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FinalErrors {
+    pub position_error_m: Option<f64>,
+    pub rotation_error_rad: Option<f64>,
+    pub estimation_position_error_m: Option<f64>,
+    pub estimation_rotation_error_rad: Option<f64>,
+    pub norm_x: Option<f64>,
+    pub w: Option<f64>,
+}
+
+/// The frames the observer took and refused, and those the camera dropped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CameraCounts {
+    pub accepted: u64,
+    pub rejected: u64,
+    pub dropped: u64,
+}
+
+/// The scenario's convergence targets.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConvergenceTargets {
+    pub position_m: f64,
+    pub rotation_deg: f64,
+}
+
+/// Theorem 1's check: ‖x‖ against the radius ω of its ultimate bound.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UubCheck {
+    pub omega: f64,
+    pub lambda_min_q: f64,
+    pub sum_eps_rho: Option<f64>,
+    pub norm_x_max_after_settle: f64,
+    pub window: String,
+    /// When ‖x‖ last left the ball (none: it never settled inside).
+    pub settle_time_s: Option<f64>,
+    pub held: bool,
+    pub ratio_to_omega: f64,
+    pub ticks_outside_ball: u64,
+    pub w_not_decreasing_outside_ball: u64,
+    pub norm_x_initial: Option<f64>,
+}
+
+/// The free camera's passivity (eq. 29): ∫ uᵀν dt against ΔV.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassivityCheck {
+    pub v_initial: f64,
+    pub v_final: f64,
+    pub delta_v: f64,
+    pub integral_u_nu: f64,
+    pub max_abs_residual: f64,
+}
+
+/// What every run report holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    pub scenario: String,
+    pub mode: String,
+    pub duration_s: f64,
+    pub ticks: u64,
+    pub camera_frames: u64,
+    pub camera: CameraCounts,
+    #[serde(rename = "final")]
+    pub final_errors: FinalErrors,
+    pub ultimate: Ultimate,
+    pub converged: bool,
+    pub convergence: ConvergenceTargets,
+    /// None for the free camera (no Theorem 1) or a run without ticks.
+    pub uub: Option<UubCheck>,
+    /// The free camera only.
+    pub passivity: Option<PassivityCheck>,
+    pub controller_hold_ticks: u64,
+    /// Per deadline path (`node_summary::PathSummary`).
+    pub deadlines: Value,
+    pub safe_stop: bool,
+    pub faults: Vec<String>,
+    pub processes: Value,
+    pub wall_time_s: f64,
+    pub sim_to_wall_ratio: Option<f64>,
+}
+
+/// Torque misses and plant overruns against the miss budget.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeadlineBudget {
+    pub torque_misses: u64,
+    pub counted_from: String,
+    pub miss_budget: u64,
+    pub plant_overruns: u64,
+}
+
+/// What `executive run` adds: the run log's account, the fault windows, the processes' own
+/// summaries, the restart policy's doing and the verdict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SupervisedReport {
+    #[serde(flatten)]
+    pub run: RunReport,
+    /// Per topic: published, recorded, lost (and the log's files).
+    pub recording: Value,
+    pub fault_windows: Value,
+    pub safe_stop_entered: bool,
+    pub restarts: u64,
+    pub on_failure: String,
+    /// Each process's own account (`node_summary::Figures`), null if it left none.
+    pub nodes: Value,
+    pub strategy: String,
+    pub leftover_iceoryx2_files: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadlines_note: Option<String>,
+    pub deadlines_budget: DeadlineBudget,
+    pub passed: bool,
+    pub output_error: Option<String>,
+}
