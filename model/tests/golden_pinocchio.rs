@@ -120,14 +120,41 @@ fn quantities(m: &Model, s: &State) -> Vec<(&'static str, Vec<f64>, Vec<f64>)> {
 }
 
 #[test]
-fn golden_file_is_what_the_generator_wrote() {
+fn golden_file_is_what_the_generator_writes_with_the_pinned_pinocchio() {
+    // The committed file is regenerated here with the generator and Pinocchio 4.1.0
+    // (`pip install pin==4.1.0 numpy`, which .ci/run does) and must be what it writes, number
+    // for number: a file edited by hand, or a generator changed without regenerating, fails.
     let g = load();
     assert_eq!(g.generator, "scripts/pinocchio_golden.py");
-    assert!(!g.pinocchio_version.is_empty());
+    assert_eq!(g.pinocchio_version, "4.1.0", "regenerate with pin==4.1.0");
     assert!(
         g.states.len() >= 50,
         "{} states, at least 50 are needed",
         g.states.len()
+    );
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let fresh = std::env::temp_dir().join(format!("vfx-golden-{}.json", std::process::id()));
+    let out = std::process::Command::new("python3")
+        .arg(format!("{root}/scripts/pinocchio_golden.py"))
+        .arg(&fresh)
+        .output()
+        .expect("python3 is installed");
+    assert!(
+        out.status.success(),
+        "the generator failed (is `pin==4.1.0` installed? pip install pin==4.1.0 numpy): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let committed = read(std::path::Path::new(&format!(
+        "{root}/model/tests/data/puma560_pinocchio.json"
+    )));
+    let regenerated = read(&fresh);
+    let _ = std::fs::remove_file(&fresh);
+    assert_eq!(
+        regenerated, committed,
+        "model/tests/data/puma560_pinocchio.json is not what scripts/pinocchio_golden.py writes"
     );
 }
 

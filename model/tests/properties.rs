@@ -77,14 +77,28 @@ proptest! {
     }
 
     #[test]
-    fn christoffel_form_is_symmetric_in_the_velocities(q in joints(), x in rates(2.0), y in rates(2.0)) {
-        // C(q, x) y = Γ(x, y) = Γ(y, x) = C(q, y) x: the property that singles out the
-        // Christoffel form among the factorisations of the velocity terms.
+    fn coriolis_matrix_is_built_from_the_christoffel_symbols_of_m(q in joints(), x in rates(2.0)) {
+        // C_ij = Σ_k c_ijk ẋ_k with c_ijk = ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i), the
+        // derivatives of the mass matrix taken by central differences: independent of how
+        // the model computes C (a transposed C, say, still makes Ṁ − 2C skew).
         let m = true_robot();
-        let kin = m.kinematics(&q).unwrap();
-        let a = kin.coriolis_matrix(&x).unwrap() * y;
-        let b = kin.coriolis_matrix(&y).unwrap() * x;
-        prop_assert!((a - b).norm() < 1e-10 * (1.0 + a.norm()));
+        let h = 1e-6;
+        let dm: Vec<Matrix6<f64>> = (0..6)
+            .map(|k| {
+                let mut e = JointVector::zeros();
+                e[k] = h;
+                let mp = m.kinematics(&(q + e)).unwrap().crba();
+                let mm = m.kinematics(&(q - e)).unwrap().crba();
+                (mp - mm) / (2.0 * h)
+            })
+            .collect();
+        let c_fd = Matrix6::from_fn(|i, j| {
+            (0..6)
+                .map(|k| 0.5 * (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * x[k])
+                .sum::<f64>()
+        });
+        let c = m.kinematics(&q).unwrap().coriolis_matrix(&x).unwrap();
+        prop_assert!((c - c_fd).norm() < 1e-6 * (1.0 + c.norm()), "C {c} vs Christoffel {c_fd}");
     }
 
     #[test]

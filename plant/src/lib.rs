@@ -200,19 +200,41 @@ mod tests {
         )
     }
 
+    /// The gravity torques Pinocchio computed for the published table
+    /// (`model/tests/data/puma560_pinocchio.json`): an independent reference.
+    fn pinocchio_gravity() -> Vec<(JointVector, JointVector)> {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../model/tests/data/puma560_pinocchio.json"
+        ))
+        .expect("the golden file is committed");
+        let g: serde_json::Value = serde_json::from_str(&text).expect("it parses");
+        let vec6 =
+            |v: &serde_json::Value| JointVector::from_fn(|j, _| v[j].as_f64().expect("a number"));
+        g["states"]
+            .as_array()
+            .expect("states")
+            .iter()
+            .map(|s| (vec6(&s["q"]), vec6(&s["g"])))
+            .collect()
+    }
+
     #[test]
     fn gravity_compensation_holds_the_arm_still() {
-        let mut a = arm(false);
-        let q0 = a.state().q;
-        for _ in 0..1000 {
-            let g = a.model().kinematics(&a.state().q).unwrap().gravity();
-            a.step(&g);
+        // Held by Pinocchio's gravity torques, not by our own `gravity()`: the plant's
+        // dynamics must balance them exactly for the arm to stay where it is.
+        for (q0, g) in pinocchio_gravity().into_iter().take(8) {
+            let mut a = arm(false);
+            a.state = ArmState {
+                q: q0,
+                qd: JointVector::zeros(),
+            };
+            for _ in 0..1000 {
+                a.step(&g);
+            }
+            let drift = (a.state().q - q0).norm();
+            assert!(drift < 1e-9, "at q0 = {q0}: drifted {drift}");
         }
-        assert!(
-            (a.state().q - q0).norm() < 1e-9,
-            "drifted {}",
-            (a.state().q - q0).norm()
-        );
     }
 
     #[test]
