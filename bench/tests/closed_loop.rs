@@ -52,6 +52,18 @@ fn paper_ideal_converges_and_theorem_1_holds() {
         Some(0)
     );
     assert!(d[0].norm_x > omega);
+    // The bound alone does not tell the robust law from the nominal one: the nominal law (38)
+    // under the same uncertainty also ends inside ω. What u_s adds is the error: without it
+    // the run ends outside the 1 mm / 0.1° bound asserted above.
+    let nominal = sim::without_robust_term(&s).expect("robust term is on in the scenario");
+    let (_, _, plain) = run(&nominal);
+    assert!(f(&plain, "uub", "norm_x_max_after_settle") <= omega);
+    let plain_pos = f(&plain, "final", "position_error_m");
+    let plain_rot = f(&plain, "final", "rotation_error_rad");
+    assert!(
+        plain_pos > 1e-3 && plain_rot > 0.1f64.to_radians(),
+        "without u_s: {plain_pos} m, {plain_rot} rad"
+    );
 }
 
 #[test]
@@ -89,7 +101,7 @@ fn w_dot_follows_eq_47() {
     // torque limits it). With eq. (44)'s printed sign, −J_bᵀB(p_d)e_c, the cross terms do not
     // cancel and the mismatch is ~20 % of the terms: the check tells the two apart.
     assert!(
-        worst <= 1e-3 * scale,
+        worst <= 1e-4 * scale,
         "|dW/dt - eq. 47| up to {worst:e}, terms up to {scale:e}"
     );
 }
@@ -114,8 +126,19 @@ fn robust_term_off_reports_the_ultimate_error_and_the_robust_term_helps() {
     let with = f(&robust, "final", "position_error_m");
     let without = f(&plain, "final", "position_error_m");
     assert!(without.is_finite() && without > 0.0);
-    // Measured, not assumed: with the same uncertainty the nominal law (38) ends farther away.
+    // Measured, not assumed: with the same uncertainty the nominal law (38) ends farther away,
+    // by the factors the README gives (about 38 in position, 16 in rotation).
     assert!(without > with, "robust {with} m vs nominal {without} m");
+    assert!(
+        without > 20.0 * with,
+        "robust {with} m vs nominal {without} m"
+    );
+    let rot_with = f(&robust, "final", "rotation_error_rad");
+    let rot_without = f(&plain, "final", "rotation_error_rad");
+    assert!(
+        rot_without > 8.0 * rot_with,
+        "robust {rot_with} rad vs nominal {rot_without} rad"
+    );
 }
 
 #[test]

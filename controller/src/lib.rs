@@ -418,9 +418,20 @@ mod tests {
             estimate: c.goal,
             u_e: Vector6::zeros(),
         };
+        let unclipped = config().step(&input);
+        assert!(!unclipped.saturated);
+        assert!(
+            unclipped.tau.iter().any(|t| t.abs() > 1.0),
+            "{}",
+            unclipped.tau
+        );
         let out = c.step(&input);
         assert!(out.saturated);
-        assert!(out.tau.iter().all(|t| t.abs() <= 1.0));
+        // Each component is the unclipped torque clipped to its limit: the ones within keep
+        // their value, the others sit at the limit with their sign.
+        for j in 0..NJ {
+            assert_eq!(out.tau[j], unclipped.tau[j].clamp(-1.0, 1.0), "joint {j}");
+        }
     }
 }
 

@@ -50,6 +50,20 @@ mod tests {
     }
 
     #[test]
+    fn a_body_rotation_turns_the_camera_the_right_way() {
+        // ω about the body z axis for t: R = Rz(ωt), the right-hand way (a flow turning the
+        // wrong way would give Rz(−ωt)); and about a turned body x axis, R = R0 Rx(ωt).
+        let mut a = FreeCamera::new(RigidMotion::identity());
+        a.step(&Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.7), 1.0);
+        assert!((a.pose().r - model::se3::rot_z(0.7)).norm() < 1e-12);
+        let r0 = model::se3::rot_z(0.4);
+        let mut b = FreeCamera::new(RigidMotion::rotation(r0));
+        b.step(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.0, 0.0), 1.0);
+        assert!((b.pose().r - r0 * model::se3::rot_x(0.3)).norm() < 1e-12);
+        assert!(b.pose().p.norm() < 1e-15);
+    }
+
+    #[test]
     fn pure_translation_moves_along_the_body_axis() {
         let mut a = FreeCamera::new(RigidMotion::rotation(model::se3::rot_z(
             std::f64::consts::FRAC_PI_2,

@@ -269,19 +269,24 @@ mod tests {
     }
 
     #[test]
-    fn nan_torque_is_refused_and_the_state_stays_finite() {
+    fn nan_torque_is_refused_and_the_previous_torque_held_instead() {
+        // A twin given the previous torque again is where the refused step must end: the
+        // command was replaced, not integrated (nor the state merely kept finite by the
+        // integration guard, which would raise integration_failed instead).
         let mut a = arm(false);
-        let mut tau = JointVector::zeros();
+        let mut twin = arm(false);
+        let previous = JointVector::from_column_slice(&[3.0, -20.0, 5.0, 0.5, -0.2, 0.1]);
+        a.step(&previous);
+        twin.step(&previous);
+        let mut tau = previous;
         tau[2] = f64::NAN;
         let f = a.step(&tau);
+        let ft = twin.step(&previous);
         assert!(f.torque_rejected);
-        assert!(
-            a.state()
-                .q
-                .iter()
-                .chain(a.state().qd.iter())
-                .all(|x| x.is_finite())
-        );
+        assert!(!f.integration_failed && !ft.torque_rejected);
+        assert_eq!(a.state(), twin.state());
+        assert_eq!(a.applied_torque(), &previous);
+        assert!(a.state().qd.norm() > 0.0);
     }
 
     #[test]
