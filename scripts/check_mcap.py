@@ -11,11 +11,14 @@ A file cut short (the executive killed outright) is reported as `complete: false
 streaming read recovers up to its last whole record (`streamed`, messages per topic); anything
 else that does not parse is an error (exit 1).
 
-Usage: scripts/check_mcap.py RUN_DIR/run.mcap
+Usage: scripts/check_mcap.py [--states] RUN_DIR/run.mcap
+
+--states adds `joint_states`: every joint state as [seq, the IEEE-754 bits of q[6] and qd[6]].
 """
 
 import json
 import math
+import struct
 import sys
 
 from mcap.exceptions import EndOfFile
@@ -46,7 +49,10 @@ def plain(v):
     return v
 
 
-def main(path):
+def main(path, with_states=False):
+    # With --states: every joint state's seq and the bits of its q and qd, to compare with the
+    # trajectory.
+    states = [] if with_states else None
     out = {"file": path, "channels": {}}
     # 1. A streaming pass over every record: the file parses from magic to magic (and CRCs).
     kinds, topics, streamed = {}, {}, {}
@@ -108,6 +114,10 @@ def main(path):
                 c["seq_mismatch"] += 1
             c["publish_offsets"].add(message.publish_time - decoded.publish_ns)
             c["last"] = {n: plain(getattr(decoded, n)) for n in decoded.__slots__}
+            if states is not None and channel.topic == "/vfx/joint_state":
+                # As the doubles' bit patterns: exact whatever parses the JSON.
+                bits = [struct.unpack("<Q", struct.pack("<d", x))[0] for x in list(decoded.q) + list(decoded.qd)]
+                states.append([decoded.seq] + bits)
             # How many messages carry each bit of a `flags` field.
             for bit in range(32):
                 if getattr(decoded, "flags", 0) & (1 << bit):
@@ -120,10 +130,13 @@ def main(path):
         offs = c.pop("publish_offsets")
         # One clock offset for the whole file, up to rounding of the realtime clock read.
         c["publish_offset_spread_ns"] = max(offs) - min(offs) if offs else 0
+    if states is not None:
+        out["joint_states"] = states
     print(json.dumps(out, indent=1, sort_keys=True, allow_nan=False))
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    args = [a for a in sys.argv[1:] if a != "--states"]
+    if len(args) != 1:
         sys.exit(__doc__)
-    main(sys.argv[1])
+    main(args[0], with_states="--states" in sys.argv[1:])

@@ -314,14 +314,8 @@ fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
             r["processes"]
         );
     }
-    nothing_left(&Outcome {
-        code: 1,
-        dir,
-        report: r,
-        run_id,
-        stderr: String::new(),
-        turn: None,
-    });
+    assert_eq!(r["leftover_iceoryx2_files"], serde_json::json!([]));
+    common::nothing_of_the_run_left(&run_id, "ctrl-c");
 }
 
 #[test]
@@ -356,20 +350,14 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
     let plant: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
     assert_eq!(plant["extra"]["ticks"], 1000);
-    let o = Outcome {
-        code: 0,
-        dir,
-        report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
-        run_id,
-        stderr: String::new(),
-        turn: None,
-    };
-    nothing_left(&o);
+    common::nothing_of_the_run_left(&run_id, "launch.sh");
     // Interrupted in the middle of a realtime run.
     let dir = tmp("launch-int");
     let run_id = format!("m{}", std::process::id());
+    // A VM stall must not put the plant in its own safe stop before it sees the signal.
+    let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
     let mut child = Command::new(&script)
-        .arg(scenario_path("puma-eye-in-hand"))
+        .arg(&tolerant)
         .args([
             "--mode",
             "realtime",
@@ -383,19 +371,13 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
         .env("VFX_BIN", &bin_dir)
         .spawn()
         .unwrap();
-    sigint_after(&mut child, 2500);
+    let status = sigint_after(&mut child, 2500);
+    // launch.sh exits with the plant's code: 0, a stop it was given is not a failure.
+    assert!(status.success(), "launch.sh exited with {status}");
     let plant: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
     assert_eq!(plant["extra"]["stopped_early"], true);
-    let o = Outcome {
-        code: 0,
-        dir,
-        report: serde_json::json!({ "leftover_iceoryx2_files": [] }),
-        run_id,
-        stderr: String::new(),
-        turn: None,
-    };
-    nothing_left(&o);
+    common::nothing_of_the_run_left(&run_id, "launch.sh interrupted");
 }
 
 #[test]

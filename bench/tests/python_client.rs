@@ -56,7 +56,6 @@ fn a_python_pid_controller_drives_the_plant() {
         .expect("python3 runs");
     let plant_status = plant.wait().expect("plant exits");
     let stdout = String::from_utf8_lossy(&py.stdout);
-    run.remove_files();
     assert!(
         py.status.success(),
         "python: {stdout} {}",
@@ -64,11 +63,26 @@ fn a_python_pid_controller_drives_the_plant() {
     );
     assert!(plant_status.success(), "plant exit {plant_status}");
     assert!(stdout.contains("final tick 3000"), "{stdout}");
+    // The README's figure: every joint held to 0.0124° of its target (lockstep: the same
+    // every run, printed to 4 decimals).
+    let err_deg: f64 = stdout
+        .split("max joint error ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no final error in {stdout}"));
+    assert!(err_deg <= 0.0124, "max joint error {err_deg} deg");
     // The plant's own account: every torque came (lockstep), no safe stop.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
     assert_eq!(summary["extra"]["safe_stop"], false);
     assert_eq!(summary["paths"]["torque_round_trip"]["samples"], 3000);
     assert_eq!(summary["paths"]["torque_round_trip"]["lost"], 0);
-    assert!(run.leftover_files().is_empty());
+    // `executive clean` removes what the hand-started set left, as the README says.
+    let clean = Command::new(bin("executive"))
+        .args(["clean", "--run-id", run.as_str()])
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{clean:?}");
+    common::nothing_of_the_run_left(run.as_str(), "python client");
 }

@@ -3,7 +3,7 @@
 //! and still complete after Ctrl-C.
 
 mod common;
-use common::{ExecutiveRun, bin, check_mcap, log_matches_report};
+use common::{ExecutiveRun, bin, check_mcap, check_mcap_with, log_matches_report};
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -39,11 +39,13 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
         .duration(2.0)
         .output();
     let run_id = out.run_id.clone();
-    assert!(Some(out.code).is_some_and(|c| c <= 1), "{}", out.stderr);
     let r = report(&dir);
+    // Two seconds are too short to converge: that, and only that, fails the run (exit 1).
+    assert_eq!(r["converged"], false);
+    assert_eq!(out.code, 1, "{}", out.stderr);
     nothing_lost(&r);
     assert_eq!(r["recording"]["joint_state"]["recorded"], 2001);
-    let log = check_mcap(&dir.join("run.mcap"));
+    let log = check_mcap_with(&dir.join("run.mcap"), &["--states"]);
     log_matches_report(&log, &r, "nominal");
     assert_eq!(log["profile"], "ros2");
     assert_eq!(log["attachments"], serde_json::json!(["scenario.toml"]));
@@ -55,15 +57,28 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
         (js["first_seq"].as_u64(), js["last_seq"].as_u64()),
         (Some(0), Some(2000))
     );
-    // The values decoded by the ROS 2 decoder are the ones in the report's trajectory.
+    // The values decoded by the ROS 2 decoder are the ones in the report's trajectory, at
+    // every tick.
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
-    let last: Vec<f64> = csv
+    let rows: Vec<Vec<f64>> = csv
         .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .map(|x| x.parse().unwrap())
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
+    let states = log["joint_states"].as_array().expect("joint states");
+    assert_eq!(states.len(), rows.len());
+    for (k, (st, row)) in states.iter().zip(&rows).enumerate() {
+        let st: Vec<u64> = st
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
+        assert_eq!(st[0], k as u64);
+        let csv_bits: Vec<u64> = row[1..13].iter().map(|x| x.to_bits()).collect();
+        assert_eq!(st[1..13], csv_bits[..], "tick {k}: q and qd");
+    }
+    let last = rows.last().unwrap();
     for i in 0..6 {
         assert_eq!(js["last"]["q"][i].as_f64(), Some(last[1 + i]), "q{}", i + 1);
         assert_eq!(
@@ -232,7 +247,16 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
     let log = check_mcap(&dir.join("run.mcap"));
     assert_eq!(log["complete"], false);
     let states = log["streamed"]["/vfx/joint_state"].as_u64().unwrap();
-    assert!((1500..=3100).contains(&states), "{states} joint states");
+    // Up to the last half second: the plant published its states until it stopped (after the
+    // executive's death it heard SIGTERM at once and held stop_hold_ms = 250 ms more, which
+    // nobody recorded, and up to 50 ms to see the signal); at most half a second before that
+    // may be missing from the log.
+    let published = plant["extra"]["ticks"].as_u64().unwrap() + 1;
+    assert!(states > 0, "no joint state readable");
+    assert!(
+        published.saturating_sub(states) <= 500 + 250 + 50,
+        "{states} joint states readable of {published} published"
+    );
 }
 
 /// puma-eye-in-hand with the run log split into files of `file_mb` MiB, the newest `keep`

@@ -17,9 +17,16 @@ pub fn bin(name: &str) -> PathBuf {
 /// (scripts/check_mcap.py; `pip install mcap mcap-ros2-support`) and returns what it found.
 #[allow(dead_code)]
 pub fn check_mcap(path: &Path) -> serde_json::Value {
+    check_mcap_with(path, &[])
+}
+
+/// [`check_mcap`] with the script's options (`--states`: every joint state decoded).
+#[allow(dead_code)]
+pub fn check_mcap_with(path: &Path, options: &[&str]) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/check_mcap.py");
     let out = std::process::Command::new("python3")
         .arg(script)
+        .args(options)
         .arg(path)
         .output()
         .expect("python3 is installed");
@@ -199,34 +206,80 @@ pub fn read_report(dir: &Path) -> serde_json::Value {
         .unwrap_or(serde_json::Value::Null)
 }
 
+/// What the file system holds of run `run_id`, looked at directly (not through the
+/// executive's own cleanup code): the `/dev/shm` entries with the run's prefix
+/// `vfx<euid>_<id>_`, and whatever is inside the run's root `<base>/<id>/` under either base
+/// the README names (`/tmp/vfx_<euid>`, `$XDG_RUNTIME_DIR/vfx`).
+#[allow(dead_code)]
+pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
+    // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { geteuid() };
+    let prefix = format!("vfx{euid}_{run_id}_");
+    let mut found: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .map(|e| e.path())
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut bases = vec![PathBuf::from(format!("/tmp/vfx_{euid}"))];
+    if let Some(x) = std::env::var_os("XDG_RUNTIME_DIR") {
+        bases.push(PathBuf::from(x).join("vfx"));
+    }
+    for base in bases {
+        let mut stack = vec![base.join(run_id)];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+                let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+                if is_dir {
+                    stack.push(e.path());
+                }
+                found.push(e.path());
+            }
+        }
+    }
+    found
+}
+
+unsafe extern "C" {
+    fn geteuid() -> u32;
+}
+
+/// No process of run `run_id` still exists, and no file of it remains: neither by the file
+/// system looked at directly ([`files_of_run`]) nor by the executive's own account.
+#[allow(dead_code)]
+pub fn nothing_of_the_run_left(run_id: &str, tag: &str) {
+    let files = files_of_run(run_id);
+    assert!(files.is_empty(), "{tag}: files of the run left: {files:?}");
+    let run = executive::ipc::RunId::new(run_id).unwrap();
+    assert!(
+        run.leftover_files().is_empty(),
+        "{tag}: files left {:?}",
+        run.leftover_files()
+    );
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
+            let ours = cmdline.split(|b| *b == 0).any(|a| a == run_id.as_bytes());
+            assert!(
+                !ours,
+                "{tag}: process {:?} of the run is still there: {}",
+                entry.file_name(),
+                String::from_utf8_lossy(&cmdline)
+            );
+        }
+    }
+}
+
 #[allow(dead_code)]
 impl Finished {
-    /// No process of the run still exists, no iceoryx2 file of the run remains, and the
-    /// report lists none left.
+    /// Nothing of the run is left ([`nothing_of_the_run_left`]), and the report lists none.
     pub fn nothing_left(&self, tag: &str) {
-        let run = executive::ipc::RunId::new(&self.run_id).unwrap();
-        assert!(
-            run.leftover_files().is_empty(),
-            "{tag}: files left {:?}",
-            run.leftover_files()
-        );
+        nothing_of_the_run_left(&self.run_id, tag);
         assert_eq!(
             self.report["leftover_iceoryx2_files"],
             serde_json::json!([]),
             "{tag}"
         );
-        for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-            if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
-                let ours = cmdline
-                    .split(|b| *b == 0)
-                    .any(|a| a == self.run_id.as_bytes());
-                assert!(
-                    !ours,
-                    "{tag}: process {:?} of the run is still there: {}",
-                    entry.file_name(),
-                    String::from_utf8_lossy(&cmdline)
-                );
-            }
-        }
     }
 }
