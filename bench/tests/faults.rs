@@ -38,10 +38,16 @@ fn variant(tag: &str, replace: &[(&str, &str)], append: &str) -> PathBuf {
     path
 }
 
-/// This shared VM stalls a vCPU for 20 ms and more now and then; with the shipped
-/// `safe_stop_after = 20` that puts the plant in its safe stop, correctly, but that is not
-/// what the restart tests are about. Every miss is still counted and reported.
-const TOLERANT: (&str, &str) = ("safe_stop_after = 20 ", "safe_stop_after = 500 ");
+/// This shared VM stalls a vCPU for 20 ms and more now and then (cyclictest here: a max of
+/// 7.6 ms alone, and the plant catches up tick by tick after a stall); with the shipped
+/// `safe_stop_after = 20` that puts the plant in its safe stop, and a loaded run can spend
+/// the shipped `miss_budget = 100` — correctly, but that is not what the restart tests are
+/// about, and it would fail them for the machine's reasons. Every miss is still counted and
+/// reported; the budget and the safe stop have tests of their own.
+const TOLERANT: [(&str, &str); 2] = [
+    ("safe_stop_after = 20 ", "safe_stop_after = 500 "),
+    ("miss_budget = 100 ", "miss_budget = 5000 "),
+];
 
 fn run(mode: &str, duration: f64, faults: &[&str], tag: &str) -> Run {
     run_with(&shipped(), mode, duration, faults, &[], tag)
@@ -126,6 +132,39 @@ fn a_frame_with_nan_features_is_rejected_and_counted() {
     assert_eq!(r.report["processes"]["observer"]["exit"], 0);
     assert_eq!(r.report["safe_stop"], false);
     no_nan_in_state(&r);
+    // A rejected frame changes nothing: u_e is held from the last accepted frame across it,
+    // so at each fault the correction stays the same for two frame periods instead of one.
+    let gaps = held_spans(&r, "u_e1");
+    for at in [0.5, 1.0] {
+        let held = gaps
+            .iter()
+            .filter(|(t0, _)| (at - 0.02..at + 0.04).contains(t0))
+            .max_by(|x, y| x.1.total_cmp(&y.1))
+            .unwrap_or_else(|| panic!("no u_e change near {at} s: {gaps:?}"));
+        assert!(
+            held.1 > 1.5 / 60.0,
+            "u_e held {} s from {} s",
+            held.1,
+            held.0
+        );
+    }
+    let nominal = gaps.iter().filter(|(t0, _)| (0.2..0.45).contains(t0));
+    assert!(nominal.clone().count() > 10);
+    assert!(
+        nominal.into_iter().all(|(_, d)| *d < 1.5 / 60.0),
+        "{gaps:?}"
+    );
+}
+
+/// The spans (start in s, length in s) over which a recorded column stays the same.
+fn held_spans(r: &Run, name: &str) -> Vec<(f64, f64)> {
+    let t = column(r, "t");
+    let x = column(r, name);
+    let changes: Vec<f64> = (1..x.len())
+        .filter(|&k| x[k] != x[k - 1])
+        .map(|k| t[k])
+        .collect();
+    changes.windows(2).map(|w| (w[0], w[1] - w[0])).collect()
 }
 
 #[test]
@@ -153,6 +192,32 @@ fn dropped_frames_leave_the_estimate_running_on_the_motion_model() {
     assert_eq!(r.report["camera"]["rejected"], 0);
     assert_eq!(r.report["processes"]["controller"]["exit"], 0);
     no_nan_in_state(&r);
+    // No frame, no correction: u_e is held over the whole drop...
+    let gaps = held_spans(&r, "u_e1");
+    assert!(
+        gaps.iter()
+            .any(|(t0, d)| (0.49..0.53).contains(t0) && *d > 0.28),
+        "{gaps:?}"
+    );
+    // ... while the estimate runs on the motion model: the true relative pose moves by more
+    // than a centimetre over the drop, the estimate stays within a few millimetres of it (a
+    // frozen estimate would be off by the whole motion), and it is back within 0.2 mm after.
+    let t = column(&r, "t");
+    let pos = column(&r, "pos_err_m");
+    let est = column(&r, "est_pos_err_m");
+    let at = |s: f64| t.iter().position(|x| *x >= s).unwrap();
+    let (a, b) = (at(0.5), at(0.8));
+    assert!((pos[a] - pos[b]).abs() > 0.01, "{} -> {} m", pos[a], pos[b]);
+    let worst = est[a..b].iter().fold(0.0f64, |m, e| m.max(*e));
+    assert!(
+        worst < 0.005,
+        "estimation error up to {worst} m during the drop"
+    );
+    assert!(
+        est[est.len() - 1] < 2e-4,
+        "estimation error {} m at the end",
+        est[est.len() - 1]
+    );
 }
 
 #[test]
@@ -186,17 +251,34 @@ fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
 
 #[test]
 fn late_torques_lead_to_the_safe_stop_after_the_budget_of_consecutive_misses() {
-    let r = run("realtime", 2.0, &["late-torque@0.5:40"], "late");
+    // 40 torques held back past the deadline from tick 500; the safe stop after 30
+    // consecutive misses (a VM stall would need 30 ms to do the same).
+    let path = variant(
+        "late",
+        &[("safe_stop_after = 20 ", "safe_stop_after = 30 ")],
+        "",
+    );
+    let r = run_with(&path, "realtime", 2.0, &["late-torque@0.5:40"], &[], "late");
     let misses = r.report["deadlines"]["torque_round_trip"]["misses"]
         .as_u64()
         .unwrap();
-    assert!(misses >= 20, "{misses} misses");
+    assert!(misses >= 30, "{misses} misses");
     assert_eq!(r.report["safe_stop"], true, "{}", r.stderr);
     assert!(
         r.stderr.contains("consecutive torque misses"),
         "{}",
         r.stderr
     );
+    // ... and it is the fault's doing: the safe stop comes at the 30th late torque, inside the
+    // injected window, not somewhere a stall put it.
+    let tick: u64 = r
+        .stderr
+        .split("consecutive torque misses at tick ")
+        .nth(1)
+        .and_then(|t| t.split(':').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("{}", r.stderr));
+    assert!((529..540).contains(&tick), "safe stop at tick {tick}");
     assert_eq!(r.code, 1);
     no_nan_in_state(&r);
 }
@@ -216,14 +298,19 @@ fn killing_the_controller_stops_the_rest_in_order() {
         "{f:?}"
     );
     assert_eq!(r.report["processes"]["controller"]["exit"], -9);
-    assert_eq!(
-        r.report["processes"]["plant"]["exit"]
-            .as_i64()
-            .map(|c| c <= 1),
-        Some(true),
-        "{}",
+    // The plant stops in order: 1 if its own misses put it in the safe stop before the STOP
+    // came (which depends on how fast the executive notices), 0 if the STOP did; never killed.
+    let plant_exit = r.report["processes"]["plant"]["exit"].as_i64();
+    let cause = r.report["nodes"]["plant"]["safe_stop_cause"].as_str();
+    assert!(
+        matches!(
+            (plant_exit, cause),
+            (Some(1), Some("torque misses")) | (Some(0), Some("stop"))
+        ),
+        "plant exit {plant_exit:?}, safe stop cause {cause:?}: {}",
         r.report["processes"]
     );
+    assert_eq!(r.report["processes"]["observer"]["exit"], 0);
     assert_eq!(r.report["passed"], false);
     assert_eq!(r.code, 1);
     // The robot is never without a safe torque: the plant held the last one, then the STOP
@@ -279,7 +366,7 @@ fn column(r: &Run, name: &str) -> Vec<f64> {
 
 #[test]
 fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
-    let path = variant("restart-obs", &[TOLERANT], "");
+    let path = variant("restart-obs", &TOLERANT, "");
     let r = run_with(
         &path,
         "realtime",
@@ -320,6 +407,15 @@ fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
         .map(|(e, _)| *e)
         .fold(0.0, f64::max);
     assert!(peak > 10.0 * before, "{before} m, then up to {peak} m");
+    // The README's figures: the jump is to about 14 cm (the scenario's initial estimate error
+    // against the pose at 3 s), and it is back under 1 mm within 0.5 s of the peak.
+    assert!((0.10..0.20).contains(&peak), "peak {peak} m");
+    let k_peak = e.iter().position(|x| *x == peak).unwrap();
+    let back = (k_peak..e.len())
+        .find(|&k| e[k] < 1e-3)
+        .map(|k| t[k] - t[k_peak])
+        .unwrap_or(f64::INFINITY);
+    assert!(back <= 0.5, "back under 1 mm {back} s after the peak");
     assert_eq!(r.report["converged"], true, "{}", r.report["final"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     // Nothing lost on any topic; the estimate's numbering started again with the new
@@ -402,7 +498,7 @@ fn in_lockstep_a_restarted_process_gets_the_current_tick_and_the_run_completes()
 fn restarts_are_bounded_and_the_plant_is_never_restarted() {
     let path = variant(
         "restart-bound",
-        &[TOLERANT],
+        &TOLERANT,
         "\n[supervision]\non_failure = \"restart\"\nmax_restarts = 1\n",
     );
     let r = run_with(
@@ -501,7 +597,7 @@ fn two_processes_killed_at_the_same_moment_are_both_handled() {
 fn a_process_silent_past_hung_after_ms_is_killed_and_restarted() {
     let path = variant(
         "restart-hung",
-        &[TOLERANT],
+        &TOLERANT,
         "\n[supervision]\non_failure = \"restart\"\nhung_after_ms = 800\n",
     );
     let r = run_with(

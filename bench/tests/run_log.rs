@@ -197,9 +197,12 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-kill9", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("k{}", std::process::id() % 1_000_000);
+    // The plant must see the STOP before a VM stall of 20 ms puts it in its safe stop by
+    // itself (see `tolerant_copy`).
+    let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
     let mut child = Command::new(bin("executive"))
         .arg("run")
-        .arg(scenario())
+        .arg(&tolerant)
         .args(["--mode", "realtime", "--quiet", "--duration", "20"])
         .args(["--run-id", &run_id])
         .arg("--out")
