@@ -691,17 +691,21 @@ impl Scenario {
     }
 
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
-        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| {
-            // toml's message names the field; add the line and its text.
+        // toml's message names the field; add the line and its text.
+        let located = |e: &toml::de::Error| {
             let at = e.span().map(|sp| {
                 let line = text[..sp.start.min(text.len())].matches('\n').count() + 1;
                 let src = text.lines().nth(line - 1).unwrap_or("").trim();
                 format!("line {line} (`{src}`): ")
             });
-            err(
-                "",
-                format!("{}{}", at.unwrap_or_default(), e.message().trim_end()),
-            )
+            format!("{}{}", at.unwrap_or_default(), e.message().trim_end())
+        };
+        let de = toml::Deserializer::parse(text).map_err(|e| err("", located(&e)))?;
+        // The path to what failed to deserialise is the key the error names.
+        let spec: ScenarioSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            let key = if key == "." { String::new() } else { key };
+            err(key, located(e.inner()))
         })?;
         Self::validate(spec)
     }

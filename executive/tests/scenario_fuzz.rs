@@ -1,5 +1,6 @@
 //! The scenario parser against arbitrary input: mutated shipped files and random TOML values
-//! in every key. It must return Ok or a named error, never panic.
+//! in every key. It must return Ok or a named error, never panic: 9 000 inputs, all of which
+//! reach the parser.
 
 use executive::scenario::Scenario;
 use proptest::prelude::*;
@@ -47,7 +48,11 @@ proptest! {
             replaced = format!("{}= {v}", key);
             out[i] = &replaced;
         }
-        let _ = Scenario::from_toml(&out.join("\n"));
+        // Every generated value is valid TOML, so the error (if any) is the scenario's: it
+        // names the key it is about (the one replaced, or one that depends on it).
+        if let Err(e) = Scenario::from_toml(&out.join("\n")) {
+            prop_assert!(!e.key.is_empty(), "line {i} = {v}: `{e}` names no key");
+        }
     }
 
     #[test]
@@ -57,13 +62,23 @@ proptest! {
             let n = bytes.len();
             bytes[pos % n] = b;
         }
-        if let Ok(text) = String::from_utf8(bytes) {
-            let _ = Scenario::from_toml(&text);
-        }
+        // Every mutation reaches the parser: bytes that are not UTF-8 become U+FFFD (a file
+        // that is not UTF-8 at all is refused by `Scenario::load`, tested below).
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = Scenario::from_toml(&text);
     }
 
     #[test]
     fn arbitrary_text_never_panics(text in "\\PC{0,400}") {
         let _ = Scenario::from_toml(&text);
     }
+}
+
+#[test]
+fn a_file_that_is_not_utf8_is_refused_naming_it() {
+    let path = std::env::temp_dir().join(format!("vfx-fuzz-{}.toml", std::process::id()));
+    std::fs::write(&path, b"name = \"x\xff\"\n").unwrap();
+    let e = Scenario::load(&path).unwrap_err();
+    let _ = std::fs::remove_file(&path);
+    assert!(e.to_string().contains(&path.display().to_string()), "{e}");
 }

@@ -78,23 +78,48 @@ fn shipped_scenarios_are_valid() {
 
 #[test]
 fn unknown_keys_are_errors() {
-    // toml's own message names the field and where it is.
-    puma("colour", Some("\"blue\""), "", "unknown field `colour`");
-    puma("camera.fxx", Some("800.0"), "", "unknown field `fxx`");
-    puma("plant.truth.mass", Some("1.0"), "", "unknown field `mass`");
+    // toml's own message names the field and where it is; the error's key is its path.
+    puma(
+        "colour",
+        Some("\"blue\""),
+        "colour",
+        "unknown field `colour`",
+    );
+    puma(
+        "camera.fxx",
+        Some("800.0"),
+        "camera.fxx",
+        "unknown field `fxx`",
+    );
+    puma(
+        "plant.truth.mass",
+        Some("1.0"),
+        "plant.truth.mass",
+        "unknown field `mass`",
+    );
 }
 
 #[test]
 fn wrong_types_and_variants_are_errors() {
-    puma("duration_s", Some("\"ten\""), "", "duration_s");
-    puma("plant.kind", Some("\"puma\""), "", "unknown variant `puma`");
+    puma("duration_s", Some("\"ten\""), "duration_s", "duration_s");
+    puma(
+        "plant.kind",
+        Some("\"puma\""),
+        "plant.kind",
+        "unknown variant `puma`",
+    );
     puma(
         "observer.velocity_input",
         Some("\"guessed\""),
-        "",
+        "observer.velocity_input",
         "unknown variant `guessed`",
     );
-    puma("controller.k_c", Some("[1.0, 2.0]"), "", "k_c");
+    puma(
+        "controller.k_c",
+        Some("[1.0, 2.0]"),
+        "controller.k_c",
+        "k_c",
+    );
 }
 
 #[test]
@@ -426,7 +451,7 @@ fn supervision() {
     puma(
         "supervision.on_failure",
         Some("\"reboot\""),
-        "",
+        "supervision.on_failure",
         "unknown variant `reboot`",
     );
     puma(
@@ -450,7 +475,7 @@ fn supervision() {
     puma(
         "supervision.restarts",
         Some("1"),
-        "",
+        "supervision.restarts",
         "unknown field `restarts`",
     );
     let mut t = base("puma-eye-in-hand");
@@ -554,4 +579,63 @@ fn faults_from_the_command_line_and_the_file() {
     f.magnitude_px = Some(-1.0);
     assert_eq!(with(f).unwrap_err().key, "faults[0].magnitude_px");
     assert!(with(FaultSpec::parse("stall@2:observer:0.5").unwrap()).is_ok());
+}
+
+/// The README's validation rules that had no test of their own.
+#[test]
+fn the_rest_of_the_readmes_rules() {
+    puma(
+        "observer.max_residual_px",
+        Some("0.0"),
+        "observer.max_residual_px",
+        "must be finite and positive",
+    );
+    puma(
+        "convergence.rotation_deg",
+        Some("-0.2"),
+        "convergence.rotation_deg",
+        "must be finite and positive",
+    );
+    puma(
+        "deadlines.estimate_us",
+        Some("0"),
+        "deadlines.estimate_us",
+        "must be positive",
+    );
+    puma(
+        "deadlines.torque_us",
+        Some("0"),
+        "deadlines.torque_us",
+        "must be in 1..=1000",
+    );
+    puma(
+        "supervision.stop_hold_ms",
+        Some("10001"),
+        "supervision.stop_hold_ms",
+        "must be in 0..=10000",
+    );
+    puma(
+        "controller.rho.payload_kg",
+        Some("-0.5"),
+        "controller.rho.payload_kg",
+        "must be finite and non-negative",
+    );
+    puma(
+        "observer.initial_estimate.rotation_error_deg",
+        Some("[1.0, nan, 0.0]"),
+        "observer.initial_estimate.rotation_error_deg[1]",
+        "must be finite",
+    );
+    puma(
+        "controller.robust",
+        None,
+        "controller.robust",
+        "is required",
+    );
+    puma(
+        "controller.epsilon",
+        None,
+        "controller.epsilon",
+        "is required",
+    );
 }
