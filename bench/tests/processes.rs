@@ -108,18 +108,32 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
     ] {
         assert!(o.dir.join(f).exists(), "{f} missing");
     }
-    for hgrm in [
-        "plant.torque_round_trip.hgrm",
-        "plant.plant_wakeup_lateness.hgrm",
-        "observer.vision_capture_to_estimate.hgrm",
-        "controller.controller_step.hgrm",
-    ] {
-        let text = std::fs::read_to_string(o.dir.join(hgrm)).unwrap();
-        assert!(
-            !executive::monitor::parse_hgrm(&text).is_empty(),
-            "{hgrm} is empty"
-        );
+    // Every path of every process has its .hgrm, and it holds exactly the samples the
+    // report counts.
+    use executive::monitor::PathId;
+    for path in PathId::ALL {
+        let node = match path {
+            PathId::TorqueRoundTrip
+            | PathId::WarmupTorqueRoundTrip
+            | PathId::PlantWakeupLateness
+            | PathId::PlantStep => "plant",
+            PathId::VisionCaptureToEstimate | PathId::ObserverInputAge | PathId::ObserverStep => {
+                "observer"
+            }
+            PathId::StateToTorquePublished
+            | PathId::ControllerEstimateWait
+            | PathId::ControllerStep => "controller",
+        };
+        let hgrm = format!("{node}.{}.hgrm", path.name());
+        let text =
+            std::fs::read_to_string(o.dir.join(&hgrm)).unwrap_or_else(|e| panic!("{hgrm}: {e}"));
+        let rows = executive::monitor::parse_hgrm(&text);
+        let samples = r["deadlines"][path.name()]["samples"].as_u64().unwrap();
+        assert!(samples > 0, "{hgrm}: no samples");
+        assert_eq!(rows.last().map(|x| x.2), Some(samples), "{hgrm}");
     }
+    // The tolerant copy's budget holds whatever this VM does: the run passes.
+    assert_eq!(o.code, 0, "{}", o.stderr);
     for key in [
         "scenario",
         "mode",

@@ -552,3 +552,53 @@ fn a_run_its_output_file_system_cannot_hold_is_refused_before_it_starts() {
     assert!(!err.contains("started"), "{err}");
     std::fs::remove_dir_all(&mnt).unwrap();
 }
+
+#[test]
+fn an_unprivileged_user_gets_a_run_with_warnings_instead_of_real_time() {
+    // `nobody` may not have SCHED_FIFO, mlockall of everything nor /dev/cpu_dma_latency: each
+    // step fails with one warning, and the run goes on under SCHED_OTHER to its report.
+    require_root();
+    let out = scratch("unpriv");
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let run_out = out.join("run");
+    let id = format!("np{}", std::process::id() % 100_000);
+    let exe = common::bin("executive");
+    let sc = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-ideal.toml"
+    ));
+    let o = as_nobody(&[
+        exe.to_str().unwrap(),
+        "run",
+        sc.to_str().unwrap(),
+        "--mode",
+        "realtime",
+        "--priority",
+        "80",
+        "--duration",
+        "1",
+        "--quiet",
+        "--run-id",
+        &id,
+        "--out",
+        run_out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    let r = report(&run_out);
+    assert!(r.is_object(), "no report: {err}");
+    for p in ["plant", "observer", "controller"] {
+        let rt = &r["nodes"][p]["realtime"];
+        assert_eq!(rt["fifo"], false, "{p}: {rt}");
+        assert!(
+            rt["warnings"].as_array().is_some_and(|w| !w.is_empty()),
+            "{p}: no warning: {rt}"
+        );
+        assert!(err.contains(&format!("{p}: warning:")), "{p}: {err}");
+    }
+    // The run went to its end: every tick is in the report (bar the first few a late first
+    // wake-up of the observer and controller may leave without an answer).
+    let before = r["recording"]["ticks_before_the_first_answer"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(r["ticks"].as_u64().unwrap() + before, 1001, "{err}");
+}

@@ -245,8 +245,9 @@ mod tests {
     }
 
     #[test]
-    fn an_unprivileged_request_degrades_with_warnings_not_errors() {
-        // A CPU that does not exist is a warning, and the call returns.
+    fn a_cpu_that_does_not_exist_is_a_warning_not_an_error() {
+        // A CPU that does not exist is a warning, and the call returns (an unprivileged run as
+        // a whole: bench/tests/shared_machine.rs).
         let r = setup_realtime(&RtRequest {
             priority: None,
             cpu: Some(10_000),
