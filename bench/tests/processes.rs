@@ -321,6 +321,18 @@ fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
         r["faults"]
     );
     assert!(r["ticks"].as_u64().unwrap() > 500, "the run was under way");
+    // In order: the plant took the STOP into its safe stop and held the robot there for
+    // stop_hold_ms (250 ticks) before its final state; the controller answered nothing after
+    // the tick the STOP reached the plant (bar the one it may have been computing).
+    let plant = &r["nodes"]["plant"];
+    let stopped = plant["stopped_at_tick"].as_u64().expect("a STOP tick");
+    assert_eq!(plant["safe_stop_cause"], "stop", "{plant}");
+    assert_eq!(plant["ticks"].as_u64().unwrap(), stopped + 250, "{plant}");
+    let ctrl_last = r["nodes"]["controller"]["last_tick"].as_u64().unwrap();
+    assert!(
+        ctrl_last <= stopped + 1,
+        "controller answered tick {ctrl_last}, STOP at {stopped}"
+    );
     for p in ["plant", "observer", "controller"] {
         assert_eq!(
             r["processes"][p]["exit"], 0,

@@ -86,3 +86,54 @@ fn a_python_pid_controller_drives_the_plant() {
     assert!(clean.status.success(), "{clean:?}");
     common::nothing_of_the_run_left(run.as_str(), "python client");
 }
+
+/// The Python mirrors (`examples/python/vfx_samples.py`, ctypes) have the Rust samples'
+/// size, alignment, type name and every field at the Rust offset.
+#[test]
+fn the_python_mirrors_have_the_rust_layouts() {
+    use executive::contract::{CameraFrame, JointState, TorqueCommand};
+    use executive::runlog::Logged;
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let script = r#"
+import ctypes, json, sys
+sys.path.insert(0, sys.argv[1])
+import vfx_samples as v
+out = {}
+for name in ["JointState", "TorqueCommand", "CameraFrame"]:
+    c = getattr(v, name)
+    out[name] = {
+        "size": ctypes.sizeof(c),
+        "align": ctypes.alignment(c),
+        "type_name": c.type_name(),
+        "offsets": {f[0].lstrip("_"): getattr(c, f[0]).offset for f in c._fields_},
+    }
+print(json.dumps(out))
+"#;
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(root.join("examples/python"))
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let py: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    fn rust<T: Logged + iceoryx2::prelude::ZeroCopySend>() -> serde_json::Value {
+        let offsets: serde_json::Map<String, serde_json::Value> = T::fields()
+            .iter()
+            .map(|f| (f.name.to_string(), serde_json::json!(f.offset)))
+            .collect();
+        serde_json::json!({
+            "size": core::mem::size_of::<T>(),
+            "align": core::mem::align_of::<T>(),
+            // SAFETY: type_name only returns the type's name.
+            "type_name": unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "offsets": offsets,
+        })
+    }
+    for (name, want) in [
+        ("JointState", rust::<JointState>()),
+        ("TorqueCommand", rust::<TorqueCommand>()),
+        ("CameraFrame", rust::<CameraFrame>()),
+    ] {
+        assert_eq!(py[name], want, "{name}");
+    }
+}
