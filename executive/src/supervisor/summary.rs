@@ -409,3 +409,42 @@ pub fn finish(
     say(&format!("report written to {}\n", out.display()));
     Ok(passed)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn good() -> Verdict {
+        Verdict {
+            stopped_by_user: false,
+            write_failed: false,
+            converged: true,
+            deadlines_ok: true,
+            lost: 0,
+            safe_stop: false,
+            exits_ok: true,
+            complete: true,
+        }
+    }
+
+    #[test]
+    fn a_run_passes_only_when_every_condition_holds_and_each_failure_is_named() {
+        assert!(good().passed());
+        let breaks: [(fn(&mut Verdict), &str); 8] = [
+            (|v| v.stopped_by_user = true, "stopped by the user"),
+            (|v| v.write_failed = true, "an output write failed"),
+            (|v| v.converged = false, "not converged"),
+            (|v| v.deadlines_ok = false, "over the miss budget"),
+            (|v| v.lost = 1, "samples lost in the run log"),
+            (|v| v.safe_stop = true, "ended in the safe stop"),
+            (|v| v.exits_ok = false, "a process did not exit 0"),
+            (|v| v.complete = false, "ticks missing"),
+        ];
+        for (brk, why) in breaks {
+            let mut v = good();
+            brk(&mut v);
+            assert!(!v.passed(), "{why}");
+            assert_eq!(v.why(), vec![why]);
+        }
+    }
+}
