@@ -628,10 +628,8 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
     use std::os::unix::fs::PermissionsExt;
     let run_id = format!("u{}", std::process::id() % 100_000);
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-otheruser", std::process::id()));
-    let scenario = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/puma-eye-in-hand.toml"
-    ));
+    // Undisturbed means by the other user: a VM stall must not end it in the safe stop.
+    let scenario = variant("otheruser", &TOLERANT, "");
     let mut exec = Command::new(bin("executive"))
         .arg("run")
         .arg(&scenario)
