@@ -449,3 +449,37 @@ fn bench_all_runs_end_to_end() {
         assert!(dir.join(f).exists(), "{f}");
     }
 }
+
+#[test]
+fn files_a_dead_run_left_under_its_id_are_removed_before_the_run() {
+    // What a run killed outright leaves: a segment in /dev/shm with the run's prefix and a
+    // file in its root. A new run with the id removes them first, says so, and runs.
+    let run = common::ExecutiveRun::new(&scenario_path("paper-ideal"), "lockstep", "dead-run")
+        .duration(0.5);
+    // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { geteuid() };
+    let shm = PathBuf::from(format!(
+        "/dev/shm/vfx{euid}_{}_left_by_a_dead_run",
+        run.run_id
+    ));
+    std::fs::write(&shm, b"x").unwrap();
+    let base = executive::ipc::RunId::base_dir();
+    let root = base.join(&run.run_id);
+    std::fs::create_dir_all(&root).unwrap();
+    let in_root = root.join("left_by_a_dead_run");
+    std::fs::write(&in_root, b"x").unwrap();
+    let o = run.output();
+    assert!(
+        o.stderr.contains("files a dead run") && o.stderr.contains("had left"),
+        "{}",
+        o.stderr
+    );
+    assert!(!shm.exists(), "{} is still there", shm.display());
+    assert!(!in_root.exists(), "{} is still there", in_root.display());
+    assert!(o.report.is_object(), "{}", o.stderr);
+    o.nothing_left("dead run");
+}
+
+unsafe extern "C" {
+    fn geteuid() -> u32;
+}
