@@ -13,7 +13,8 @@ else that does not parse is an error (exit 1).
 
 Usage: scripts/check_mcap.py [--states] RUN_DIR/run.mcap
 
---states adds `joint_states`: every joint state as [seq, the IEEE-754 bits of q[6] and qd[6]].
+--states adds `joint_states`: every joint state as [seq, the IEEE-754 bits of q[6] and qd[6],
+flags].
 """
 
 import json
@@ -117,7 +118,7 @@ def main(path, with_states=False):
             if states is not None and channel.topic == "/vfx/joint_state":
                 # As the doubles' bit patterns: exact whatever parses the JSON.
                 bits = [struct.unpack("<Q", struct.pack("<d", x))[0] for x in list(decoded.q) + list(decoded.qd)]
-                states.append([decoded.seq] + bits)
+                states.append([decoded.seq] + bits + [decoded.flags])
             # How many messages carry each bit of a `flags` field.
             for bit in range(32):
                 if getattr(decoded, "flags", 0) & (1 << bit):
