@@ -42,7 +42,9 @@ fi
 prio() { [ -n "$priority" ] && [ "$mode" = realtime ] && echo "--priority $(( priority - $1 ))"; true; }
 
 pids=()
+stopping=
 stop() {
+  stopping=1
   # Controller first; the plant then misses its torques and holds safely until it stops.
   for p in "${pids[@]:2:1}" "${pids[@]:0:1}" "${pids[@]:1:1}"; do kill -TERM "$p" 2>/dev/null || true; done
 }
@@ -52,6 +54,8 @@ trap stop INT TERM
 "$bin/controller" "${common[@]}" "${pin_other[@]}" $(prio 2) & pids+=($!)
 "$bin/plant" "${common[@]}" "${pin_plant[@]}" $(prio 0) --autostart & plant=$!
 pids=("$plant" "${pids[@]}")   # plant, observer, controller
+# A signal that came while the processes were being started stops them now.
+[ -n "$stopping" ] && stop
 echo "launch.sh: run $run_id ($mode, $strategy): plant $plant, observer ${pids[1]}, controller ${pids[2]}; output in $out"
 
 status=0

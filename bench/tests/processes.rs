@@ -400,9 +400,15 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
     let status = sigint_after(&mut child, 2500);
     // launch.sh exits with the plant's code: 0, a stop it was given is not a failure.
     assert!(status.success(), "launch.sh exited with {status}");
-    let plant: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
-    assert_eq!(plant["extra"]["stopped_early"], true);
+    // Stopped early, or (on a loaded machine, before it started) stopped before tick 0 and
+    // so without a summary: never run to the end of its 30 s.
+    match std::fs::read_to_string(dir.join("plant.json")) {
+        Ok(text) => {
+            let plant: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(plant["extra"]["stopped_early"], true, "{plant}");
+        }
+        Err(_) => eprintln!("launch.sh interrupted: the plant was stopped before it started"),
+    }
     common::nothing_of_the_run_left(&run_id, "launch.sh interrupted");
 }
 
