@@ -44,10 +44,7 @@ fn variant(tag: &str, replace: &[(&str, &str)], append: &str) -> PathBuf {
 /// the shipped `miss_budget = 100` — correctly, but that is not what the restart tests are
 /// about, and it would fail them for the machine's reasons. Every miss is still counted and
 /// reported; the budget and the safe stop have tests of their own.
-const TOLERANT: [(&str, &str); 2] = [
-    ("safe_stop_after = 20 ", "safe_stop_after = 500 "),
-    ("miss_budget = 100 ", "miss_budget = 5000 "),
-];
+use common::TOLERANT;
 
 fn run(mode: &str, duration: f64, faults: &[&str], tag: &str) -> Run {
     run_with(&shipped(), mode, duration, faults, &[], tag)
@@ -651,8 +648,7 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
         }
     }
     assert!(checked > 5, "{checked} segments of the run found");
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc_geteuid() } == 0 {
+    if executive::owned::euid() == 0 {
         // The run's segments cannot even be opened by another user.
         let ours = std::fs::read_dir("/dev/shm")
             .unwrap()
@@ -728,9 +724,4 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
             "{p}: the run must be undisturbed"
         );
     }
-}
-
-unsafe extern "C" {
-    #[link_name = "geteuid"]
-    fn libc_geteuid() -> u32;
 }

@@ -274,13 +274,8 @@ fn check_prints_the_plan_and_refuses_a_bad_file() {
 fn sigint_after(child: &mut std::process::Child, ms: u64) -> std::process::ExitStatus {
     std::thread::sleep(std::time::Duration::from_millis(ms));
     // SAFETY: kill(2) on our own child.
-    unsafe { libc_kill(child.id() as i32, 2) };
+    unsafe { libc::kill(child.id() as i32, 2) };
     child.wait().unwrap()
-}
-
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
 }
 
 #[test]
@@ -462,8 +457,7 @@ fn files_a_dead_run_left_under_its_id_are_removed_before_the_run() {
     // file in its root. A new run with the id removes them first, says so, and runs.
     let run = common::ExecutiveRun::new(&scenario_path("paper-ideal"), "lockstep", "dead-run")
         .duration(0.5);
-    // SAFETY: geteuid has no preconditions.
-    let euid = unsafe { geteuid() };
+    let euid = executive::owned::euid();
     let shm = PathBuf::from(format!(
         "/dev/shm/vfx{euid}_{}_left_by_a_dead_run",
         run.run_id
@@ -484,8 +478,4 @@ fn files_a_dead_run_left_under_its_id_are_removed_before_the_run() {
     assert!(!in_root.exists(), "{} is still there", in_root.display());
     assert!(o.report.is_object(), "{}", o.stderr);
     o.nothing_left("dead run");
-}
-
-unsafe extern "C" {
-    fn geteuid() -> u32;
 }

@@ -96,11 +96,6 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
     assert_eq!(frames["n"], 5);
 }
 
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
-}
-
 #[test]
 fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop() {
     let _turn = common::one_realtime_run_at_a_time();
@@ -126,7 +121,7 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(2500));
     // SAFETY: kill(2) on the process group we just made.
-    unsafe { libc_kill(-(child.id() as i32), 2) };
+    unsafe { libc::kill(-(child.id() as i32), 2) };
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(1), "stopped by the user: not a pass");
     let r = report(&dir);
@@ -170,9 +165,9 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     // SAFETY: kill(2) on our own child.
-    unsafe { libc_kill(child.id() as i32, 19) }; // SIGSTOP
+    unsafe { libc::kill(child.id() as i32, 19) }; // SIGSTOP
     std::thread::sleep(std::time::Duration::from_millis(3000));
-    unsafe { libc_kill(child.id() as i32, 18) }; // SIGCONT
+    unsafe { libc::kill(child.id() as i32, 18) }; // SIGCONT
     child.wait().unwrap();
     let r = report(&dir);
     let js = &r["recording"]["joint_state"];

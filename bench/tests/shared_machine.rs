@@ -14,17 +14,11 @@ use std::process::{Command, Output, Stdio};
 const NOBODY: u32 = 65534;
 
 fn require_root() {
-    // SAFETY: geteuid has no preconditions.
     assert_eq!(
-        unsafe { libc_geteuid() },
+        executive::owned::euid(),
         0,
         "these tests act as another user and mount file systems: run them as root (CI does)"
     );
-}
-
-unsafe extern "C" {
-    #[link_name = "geteuid"]
-    fn libc_geteuid() -> u32;
 }
 
 fn scenario() -> PathBuf {
@@ -327,7 +321,7 @@ fn a_hand_started_plant_makes_only_owner_only_files_and_clean_removes_them() {
         stderr(&clean)
     );
     // SAFETY: kill on our own child.
-    unsafe { libc_kill(plant.id() as i32, 15) };
+    unsafe { libc::kill(plant.id() as i32, 15) };
     plant.wait().unwrap();
     let clean = executive(&["clean", "--run-id", &id], None);
     assert_eq!(clean.status.code(), Some(0), "{}", stderr(&clean));
@@ -341,11 +335,6 @@ fn a_hand_started_plant_makes_only_owner_only_files_and_clean_removes_them() {
         assert!(!lock.exists(), "{} is left", lock.display());
     }
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
 }
 
 #[test]

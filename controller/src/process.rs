@@ -4,8 +4,7 @@
 use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode};
 use executive::clock::{self, Strategy};
 use executive::contract::{
-    self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, flags,
-    services,
+    self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, services,
 };
 use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
 use executive::monitor::{Path, PathId};
@@ -121,11 +120,7 @@ impl NodeLoop for ControllerProcess {
         self.await_estimate(control, &js)?;
         self.answer(&js)?;
         self.last_tick = js.seq;
-        Ok(if js.flags & flags::FINAL != 0 {
-            Flow::Done
-        } else {
-            Flow::Continue
-        })
+        Ok(Flow::after(&js))
     }
 
     fn summary(&self) -> Summary<'_> {

@@ -276,6 +276,17 @@ pub enum Flow {
     Done,
 }
 
+impl Flow {
+    /// After answering joint state `js`: done on the plant's final state.
+    pub fn after(js: &JointState) -> Flow {
+        if js.flags & contract::flags::FINAL != 0 {
+            Flow::Done
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
 /// What a node writes when it stops: its deadline paths' histograms, the samples it
 /// published per topic, its own figures, and the tick, misses and exit code of its last
 /// status.

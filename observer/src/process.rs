@@ -4,7 +4,7 @@
 use crate::{FrameInput, ObserverNode};
 use executive::clock;
 use executive::contract::{
-    self, CameraFrame, ControllerTelemetry, JointState, PoseEstimate, Role, flags, services,
+    self, CameraFrame, ControllerTelemetry, JointState, PoseEstimate, Role, services,
 };
 use executive::ipc::{IpcError, Publisher, Subscriber};
 use executive::monitor::{Path, PathId};
@@ -129,11 +129,7 @@ impl NodeLoop for ObserverProcess {
             .record(recv.saturating_sub(js.publish_ns));
         self.step(&js)?;
         self.last_tick = js.seq;
-        Ok(if js.flags & flags::FINAL != 0 {
-            Flow::Done
-        } else {
-            Flow::Continue
-        })
+        Ok(Flow::after(&js))
     }
 
     fn summary(&self) -> Summary<'_> {

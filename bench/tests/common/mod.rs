@@ -97,6 +97,13 @@ impl Drop for Turn {
     }
 }
 
+/// What a tolerant copy of a shipped scenario changes (see [`tolerant_copy`]).
+#[allow(dead_code)]
+pub const TOLERANT: [(&str, &str); 2] = [
+    ("safe_stop_after = 20 ", "safe_stop_after = 500 "),
+    ("miss_budget = 100 ", "miss_budget = 5000 "),
+];
+
 /// A copy of a shipped scenario (in `dir`) that tolerates 500 consecutive torque misses and
 /// 5000 in all: on this shared VM one vCPU can stall for 20 ms and more, and with the shipped
 /// `safe_stop_after = 20` that ends a run in the safe stop — correct behaviour, with tests of
@@ -105,9 +112,9 @@ impl Drop for Turn {
 pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
     let text = std::fs::read_to_string(src).unwrap();
-    let text = text
-        .replace("safe_stop_after = 20 ", "safe_stop_after = 500 ")
-        .replace("miss_budget = 100 ", "miss_budget = 5000 ");
+    let text = TOLERANT
+        .iter()
+        .fold(text, |t, (from, to)| t.replace(from, to));
     assert!(text.contains("safe_stop_after = 500"), "{name}");
     std::fs::create_dir_all(dir).unwrap();
     let path = dir.join(format!("{name}-tolerant.toml"));
@@ -212,8 +219,7 @@ pub fn read_report(dir: &Path) -> serde_json::Value {
 /// the README names (`/tmp/vfx_<euid>`, `$XDG_RUNTIME_DIR/vfx`).
 #[allow(dead_code)]
 pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
-    // SAFETY: geteuid has no preconditions.
-    let euid = unsafe { geteuid() };
+    let euid = executive::owned::euid();
     let prefix = format!("vfx{euid}_{run_id}_");
     let mut found: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
         .map(|d| {
@@ -240,10 +246,6 @@ pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
         }
     }
     found
-}
-
-unsafe extern "C" {
-    fn geteuid() -> u32;
 }
 
 /// No process of run `run_id` still exists, and no file of it remains: neither by the file

@@ -16,13 +16,6 @@ use crate::scenario::Scenario;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
-pub fn read_json(p: &Path) -> Value {
-    std::fs::read_to_string(p)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null)
-}
-
 /// Who publishes each topic.
 pub const PUBLISHERS: [(&str, &[&str]); 8] = [
     ("joint_state", &["plant"]),
