@@ -16,6 +16,8 @@ struct Run {
     stderr: String,
     /// What the MCAP project's own reader found in run.mcap (scripts/check_mcap.py).
     log: serde_json::Value,
+    /// The run's output folder.
+    dir: std::path::PathBuf,
 }
 
 fn shipped() -> PathBuf {
@@ -71,6 +73,7 @@ fn run_with(
         csv: std::fs::read_to_string(done.dir.join("trajectory.csv")).unwrap_or_default(),
         stderr: done.stderr.clone(),
         log: common::check_mcap(&done.dir.join("run.mcap")),
+        dir: done.dir.clone(),
     };
     // The run log is a complete MCAP file, whatever the fault, and holds what the report says
     // was recorded; no non-finite value in the recorded state.
@@ -243,6 +246,31 @@ fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
         "{}",
         r.log["channels"]["/vfx/joint_state"]["flag_counts"]
     );
+    // At once: the state that follows each NaN torque (ticks 500 and 1000) is the first in the
+    // safe stop and carries the refusal; none before it is in the safe stop, and no other
+    // state carries a refusal.
+    let states = common::check_mcap_with(&r.dir.join("run.mcap"), &["--states"]);
+    let flags: Vec<(u64, u32)> = states["joint_states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let s = s.as_array().unwrap();
+            (
+                s[0].as_u64().unwrap(),
+                s[s.len() - 1].as_u64().unwrap() as u32,
+            )
+        })
+        .collect();
+    use executive::contract::flags::{SAFE_STOP, TORQUE_REJECTED};
+    let first_stop = flags.iter().find(|(_, f)| f & SAFE_STOP != 0).map(|s| s.0);
+    assert_eq!(first_stop, Some(501), "the first state in the safe stop");
+    let rejected: Vec<u64> = flags
+        .iter()
+        .filter(|(_, f)| f & TORQUE_REJECTED != 0)
+        .map(|s| s.0)
+        .collect();
+    assert_eq!(rejected, vec![501, 1001], "the states that carry a refusal");
     no_nan_in_state(&r);
 }
 
@@ -482,6 +510,24 @@ fn in_lockstep_a_restarted_process_gets_the_current_tick_and_the_run_completes()
     }
     // Waiting for an input is not hanging: nobody was declared hung.
     assert!(!f.iter().any(|x| x.contains("hung")), "{f:?}");
+    // At the tick it left: nothing advances in lockstep while a process is gone, so the
+    // restarted process's first tick is the newest state when it died (the executive notes
+    // the death at the newest state it has recorded, which may be one behind the plant's).
+    let tick_after = |who: &str, what: &str| -> u64 {
+        f.iter()
+            .find_map(|x| x.strip_prefix(&format!("{who} {what} at tick ")))
+            .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("{who} {what}: {f:?}"))
+    };
+    for who in ["observer", "controller"] {
+        let died = tick_after(who, "was killed by signal 9");
+        let rejoined = tick_after(who, "rejoined");
+        assert!(
+            (died..=died + 1).contains(&rejoined),
+            "{who} died at tick {died}, rejoined at {rejoined}"
+        );
+    }
     assert_eq!(r.report["restarts"], 2);
     assert_eq!(r.report["ticks"], 3001, "every tick is there");
     assert_eq!(r.report["safe_stop_entered"], false);

@@ -269,6 +269,197 @@ fn check_prints_the_plan_and_refuses_a_bad_file() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`camera.rate_hz`"));
+
+    // The faults in the file and the supervision policy, as given (not the defaults).
+    let with = dir.join("with-faults.toml");
+    let text = format!(
+        "{good}\n[supervision]\non_failure = \"restart\"\nmax_restarts = 2\nheartbeat_timeout_ms = 400\n\
+         hung_after_ms = 900\nstop_hold_ms = 100\n\n\
+         [[faults]]\nkind = \"kill\"\nat_s = 2.0\nprocess = \"observer\"\n\n\
+         [[faults]]\nkind = \"stall\"\nat_s = 3.5\nprocess = \"controller\"\nduration_s = 0.5\n\n\
+         [[faults]]\nkind = \"nan-torque\"\nat_s = 1.25\n"
+    );
+    std::fs::write(&with, text).unwrap();
+    let out = Command::new(bin("executive"))
+        .arg("check")
+        .arg(&with)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for line in [
+        "supervision: on failure restart, at most 2 restarts, heartbeat timeout 400 ms, hung after 900 ms, stop hold 100 ms",
+        "fault: kill at 2 s (tick 2000): SIGKILL to observer",
+        "fault: stall at 3.5 s (tick 3500): controller stopped for 0.5 s",
+        "fault: nan-torque at 1.25 s (tick 1250)",
+    ] {
+        assert!(text.contains(line), "`{line}` not in:\n{text}");
+    }
+}
+
+/// A folder with the executive, the plant and the observer of this build and, as `controller`,
+/// a Python stand-in (tests/fixtures/stand_in_controller.py): the executive starts the
+/// processes next to itself.
+fn binaries_with_stand_in_controller(tag: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(tag);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in ["executive", "plant", "observer"] {
+        std::fs::hard_link(bin(name), dir.join(name)).unwrap();
+    }
+    let fake = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/stand_in_controller.py");
+    std::os::unix::fs::symlink(&fake, dir.join("controller")).unwrap();
+    dir
+}
+
+fn python_examples() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/python").to_string()
+}
+
+/// A process whose samples have the right layouts and type names but whose status reports
+/// another contract version (the stand-in controller) is refused: the run stops in order
+/// before START (the stand-in gets the STOP and exits by itself), the error names the process
+/// and both versions, and nothing of the run is left. The same stand-in reporting v2 is let
+/// through to START, so it is the version the executive refuses, not the stand-in.
+#[test]
+fn a_process_that_reports_another_contract_version_is_refused() {
+    let dir = binaries_with_stand_in_controller("other-contract");
+    for (version, tag) in [("1", "contract-v1"), ("2", "contract-v2")] {
+        let o = common::ExecutiveRun::new(&scenario_path("puma-eye-in-hand"), "lockstep", tag)
+            .executive(&dir.join("executive"))
+            .env("VFX_PYTHON", &python_examples())
+            .env("VFX_FAKE_CONTRACT", version)
+            .duration(0.5)
+            .output();
+        assert_ne!(o.code, 0, "{tag}: {}", o.stderr);
+        let refused = o
+            .stderr
+            .contains("controller speaks contract v1, this executive v2");
+        assert_eq!(refused, version == "1", "{tag}: {}", o.stderr);
+        if version == "1" {
+            assert!(
+                !o.stderr.contains("started:"),
+                "{tag}: the run started: {}",
+                o.stderr
+            );
+            assert!(
+                o.stderr.contains("stand_in_controller: STOP after"),
+                "{tag}: the stand-in never got the STOP: {}",
+                o.stderr
+            );
+        } else {
+            assert!(o.stderr.contains("started:"), "{tag}: {}", o.stderr);
+        }
+        common::nothing_of_the_run_left(&o.run_id, tag);
+    }
+}
+
+/// After the user's STOP: a process that ignores it and SIGTERM (the stand-in controller,
+/// stubborn) gets SIGTERM once the plant's final state is 3 s old, then SIGKILL; a process
+/// that joins the run after the STOP (a real observer started by hand with `--rejoin`) reads
+/// the STOP from the control topic's history and stops; the others stop in order. The
+/// order and the outcomes are asserted, not how long each step took.
+#[test]
+fn after_a_stop_a_late_joiner_stops_and_a_process_that_ignores_it_is_killed() {
+    use std::io::BufRead;
+    let dir = binaries_with_stand_in_controller("stubborn");
+    let out = tmp("stubborn-out");
+    let run_id = format!("s{}", std::process::id() % 100_000);
+    let mut exec = Command::new(dir.join("executive"))
+        .arg("run")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .args([
+            "--mode",
+            "lockstep",
+            "--quiet",
+            "--duration",
+            "30",
+            "--run-id",
+            &run_id,
+        ])
+        .arg("--out")
+        .arg(&out)
+        .env("VFX_PYTHON", python_examples())
+        .env("VFX_FAKE_CONTRACT", "2")
+        .env("VFX_FAKE_STUBBORN", "1")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(exec.stderr.take().unwrap()).lines();
+    let mut seen = vec![];
+    // Up to the run's start, and the plant waiting for its first torque.
+    for l in lines.by_ref() {
+        let l = l.unwrap();
+        let started = l.contains("started:");
+        seen.push(l);
+        if started {
+            break;
+        }
+    }
+    assert!(seen.iter().any(|l| l.contains("started:")), "{seen:?}");
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(exec.id() as i32, libc::SIGINT) };
+    for l in lines.by_ref() {
+        let l = l.unwrap();
+        let ignored = l.contains("STOP after") && l.contains("ignored");
+        seen.push(l);
+        if ignored {
+            break;
+        }
+    }
+    assert!(seen.iter().any(|l| l.contains("ignored")), "{seen:?}");
+    // The run is still there (the stand-in keeps it alive): join it now.
+    let joiner_dir = tmp("stubborn-joiner");
+    let joiner = Command::new(bin("observer"))
+        .arg("--scenario")
+        .arg(out.join("scenario.toml"))
+        .args(["--run-id", &run_id, "--mode", "lockstep", "--rejoin"])
+        .arg("--run-dir")
+        .arg(&joiner_dir)
+        .output()
+        .unwrap();
+    let joiner_err = String::from_utf8_lossy(&joiner.stderr);
+    assert_eq!(
+        joiner.status.code(),
+        Some(0),
+        "the late observer: {joiner_err}"
+    );
+    seen.extend(lines.map(Result::unwrap));
+    let status = exec.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "{seen:#?}");
+    let r = common::read_report(&out);
+    let faults: Vec<&str> = r["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|f| f.as_str())
+        .collect();
+    let at = |what: &str| {
+        faults
+            .iter()
+            .position(|f| f.contains(what))
+            .unwrap_or_else(|| panic!("`{what}` not in {faults:#?}"))
+    };
+    assert!(at("stopped by the user") < at("a process did not exit within 3 s of the final state"));
+    // SIGTERM was ignored: SIGKILL ended it.
+    assert_eq!(
+        r["processes"]["controller"]["exit"], -9,
+        "{}",
+        r["processes"]
+    );
+    for p in ["plant", "observer"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", r["processes"]);
+    }
+    assert_eq!(
+        r["nodes"]["plant"]["safe_stop_cause"], "stop",
+        "{}",
+        r["nodes"]
+    );
+    common::nothing_of_the_run_left(&run_id, "stubborn");
 }
 
 fn sigint_after(child: &mut std::process::Child, ms: u64) -> std::process::ExitStatus {

@@ -91,7 +91,10 @@ fn a_python_pid_controller_drives_the_plant() {
 /// size, alignment, type name and every field at the Rust offset.
 #[test]
 fn the_python_mirrors_have_the_rust_layouts() {
-    use executive::contract::{CameraFrame, JointState, TorqueCommand};
+    use executive::contract::{
+        CONTRACT_VERSION, CameraFrame, Command as Cmd, JointState, NodeState, NodeStatus, Role,
+        RunControl, TorqueCommand, flags,
+    };
     use executive::runlog::Logged;
     let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let script = r#"
@@ -99,7 +102,7 @@ import ctypes, json, sys
 sys.path.insert(0, sys.argv[1])
 import vfx_samples as v
 out = {}
-for name in ["JointState", "TorqueCommand", "CameraFrame"]:
+for name in ["JointState", "TorqueCommand", "CameraFrame", "RunControl", "NodeStatus"]:
     c = getattr(v, name)
     out[name] = {
         "size": ctypes.sizeof(c),
@@ -107,11 +110,34 @@ for name in ["JointState", "TorqueCommand", "CameraFrame"]:
         "type_name": c.type_name(),
         "offsets": {f[0].lstrip("_"): getattr(c, f[0]).offset for f in c._fields_},
     }
+out["codes"] = {k: getattr(v, k) for k in sys.argv[2:]}
 print(json.dumps(out))
 "#;
+    // The codes a client sends and reads, by the Python names.
+    let codes: Vec<(&str, u32)> = vec![
+        ("CONTRACT_VERSION", CONTRACT_VERSION),
+        ("START", Cmd::Start.code()),
+        ("STOP", Cmd::Stop.code()),
+        ("RESUME", Cmd::Resume.code()),
+        ("PLANT", Role::Plant.code()),
+        ("OBSERVER", Role::Observer.code()),
+        ("CONTROLLER", Role::Controller.code()),
+        ("READY", NodeState::Ready.code()),
+        ("RUNNING", NodeState::Running.code()),
+        ("DONE", NodeState::Done.code()),
+        ("FAILED", NodeState::Failed.code()),
+        ("SAFE_STOP", flags::SAFE_STOP),
+        ("TORQUE_SATURATED", flags::TORQUE_SATURATED),
+        ("JOINT_LIMIT", flags::JOINT_LIMIT),
+        ("TORQUE_REJECTED", flags::TORQUE_REJECTED),
+        ("TORQUE_MISSED", flags::TORQUE_MISSED),
+        ("FINAL", flags::FINAL),
+        ("INTEGRATION_FAILED", flags::INTEGRATION_FAILED),
+    ];
     let o = Command::new("python3")
         .args(["-c", script])
         .arg(root.join("examples/python"))
+        .args(codes.iter().map(|(k, _)| k))
         .output()
         .expect("python3 runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -133,7 +159,12 @@ print(json.dumps(out))
         ("JointState", rust::<JointState>()),
         ("TorqueCommand", rust::<TorqueCommand>()),
         ("CameraFrame", rust::<CameraFrame>()),
+        ("RunControl", rust::<RunControl>()),
+        ("NodeStatus", rust::<NodeStatus>()),
     ] {
         assert_eq!(py[name], want, "{name}");
+    }
+    for (k, v) in codes {
+        assert_eq!(py["codes"][k], serde_json::json!(v), "{k}");
     }
 }

@@ -591,3 +591,91 @@ fn an_unprivileged_user_gets_a_run_with_warnings_instead_of_real_time() {
         .unwrap();
     assert_eq!(r["ticks"].as_u64().unwrap() + before, 1001, "{err}");
 }
+
+/// Started with umask 000 (so nothing is owner-only by inheritance), a whole run — the
+/// executive and its three processes — makes only owner-only files: while it runs, every
+/// entry of the run in /dev/shm and under its root (looked at directly); after it, every
+/// file of its output folder.
+#[test]
+fn a_run_started_with_umask_000_makes_only_owner_only_files() {
+    use std::io::BufRead;
+    let id = format!("um{}", std::process::id() % 100_000);
+    let out = scratch("umask").join("out");
+    let mut exec = Command::new("sh")
+        .arg("-c")
+        .arg(r#"umask 000; exec "$0" "$@""#)
+        .arg(bin("executive"))
+        .arg("run")
+        .arg(scenario())
+        .args([
+            "--mode",
+            "lockstep",
+            "--duration",
+            "20",
+            "--quiet",
+            "--run-id",
+            &id,
+        ])
+        .arg("--out")
+        .arg(&out)
+        .env_remove("XDG_RUNTIME_DIR")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(exec.stderr.take().unwrap()).lines();
+    // Every process is READY with its ports made once the executive says the run started.
+    let started = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .any(|l| l.contains("started:"));
+    assert!(started, "the run did not start");
+    let files = common::files_of_run(&id);
+    let euid = executive::owned::euid();
+    let mut checked = 0;
+    for p in &files {
+        let Ok(m) = std::fs::symlink_metadata(p) else {
+            continue; // gone since it was listed (a process's temporary file)
+        };
+        assert_eq!(m.uid(), euid, "{}", p.display());
+        // iceoryx2 sets its directories to 0750 after making them (past the umask); they are
+        // all below the run's root, which is 0700 (asserted below), so no one else enters.
+        let others = if m.is_dir() { 0o027 } else { 0o077 };
+        assert_eq!(
+            m.mode() & others,
+            0,
+            "{} has mode {:o}",
+            p.display(),
+            m.mode()
+        );
+        checked += 1;
+    }
+    assert!(checked > 20, "{checked} files checked: {files:?}");
+    let root = RunId::base_dir().join(&id);
+    for d in [RunId::base_dir(), root] {
+        let m = std::fs::symlink_metadata(&d).unwrap();
+        assert_eq!(m.mode() & 0o777, 0o700, "{}", d.display());
+    }
+    // SAFETY: kill(2) on our own child (the shell exec-ed the executive).
+    unsafe { libc::kill(exec.id() as i32, libc::SIGINT) };
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = exec.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "stopped by the user: {rest:?}");
+    let mut outputs = vec![];
+    walk(&out, &mut outputs);
+    assert!(
+        outputs.iter().any(|p| p.ends_with("run.mcap")),
+        "{outputs:?}"
+    );
+    for p in outputs.iter().chain([&out]) {
+        let m = std::fs::symlink_metadata(p).unwrap();
+        assert_eq!(
+            m.mode() & 0o077,
+            0,
+            "{} has mode {:o}",
+            p.display(),
+            m.mode()
+        );
+    }
+    common::nothing_of_the_run_left(&id, "umask");
+}

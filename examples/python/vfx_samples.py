@@ -69,6 +69,63 @@ class CameraFrame(ctypes.Structure):
         return "vfx::CameraFrame::v2"
 
 
+class RunControl(ctypes.Structure):
+    """Executive -> nodes on `vfx/run_control` (history 1: a node that joins late gets the last
+    command). `command`: START, STOP or RESUME below; for START, `start_ns` is the
+    CLOCK_MONOTONIC time of tick 0."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("command", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+        ("start_ns", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vfx::RunControl::v2"
+
+
+class NodeStatus(ctypes.Structure):
+    """Nodes -> executive on `vfx/node_status`, at least every 100 ms (the heartbeat): `role`
+    and `state` are the codes below, `tick` the last tick processed, `misses` the node's own
+    deadline misses, `contract_version` CONTRACT_VERSION (the executive refuses another)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("role", ctypes.c_uint32),
+        ("state", ctypes.c_uint32),
+        ("tick", ctypes.c_uint64),
+        ("misses", ctypes.c_uint64),
+        ("pid", ctypes.c_uint32),
+        ("contract_version", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vfx::NodeStatus::v2"
+
+
+CONTRACT_VERSION = 2
+
+# RunControl.command
+START = 1
+STOP = 2
+RESUME = 3
+
+# NodeStatus.role
+PLANT = 1
+OBSERVER = 2
+CONTROLLER = 3
+
+# NodeStatus.state
+READY = 1
+RUNNING = 2
+DONE = 3
+FAILED = 4
+
 # JointState.flags
 SAFE_STOP = 1 << 0
 TORQUE_SATURATED = 1 << 1
@@ -76,12 +133,17 @@ JOINT_LIMIT = 1 << 2
 TORQUE_REJECTED = 1 << 3
 TORQUE_MISSED = 1 << 4
 FINAL = 1 << 5
+INTEGRATION_FAILED = 1 << 6
 
 # Service names (each data service has an event service of the same name).
 JOINT_STATE = "vfx/joint_state"
 CAMERA_FRAME = "vfx/camera_frame"
 TORQUE_COMMAND = "vfx/torque_command"
+RUN_CONTROL = "vfx/run_control"
+NODE_STATUS = "vfx/node_status"
 
 assert ctypes.sizeof(JointState) == 184
 assert ctypes.sizeof(TorqueCommand) == 80
 assert ctypes.sizeof(CameraFrame) == 320
+assert ctypes.sizeof(RunControl) == 32
+assert ctypes.sizeof(NodeStatus) == 48

@@ -127,6 +127,8 @@ pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
 /// test adds. Realtime runs take turns ([`one_realtime_run_at_a_time`]).
 #[allow(dead_code)]
 pub struct ExecutiveRun {
+    executive: PathBuf,
+    envs: Vec<(String, String)>,
     scenario: PathBuf,
     mode: String,
     args: Vec<String>,
@@ -158,6 +160,8 @@ impl ExecutiveRun {
             .bytes()
             .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
         Self {
+            executive: bin("executive"),
+            envs: vec![],
             scenario: scenario.to_path_buf(),
             mode: mode.to_string(),
             args: vec![],
@@ -169,6 +173,18 @@ impl ExecutiveRun {
     /// Writes to `dir` instead of the tag's folder.
     pub fn out(mut self, dir: &Path) -> Self {
         self.dir = dir.to_path_buf();
+        self
+    }
+
+    /// Runs this `executive` binary (its processes are the files next to it).
+    pub fn executive(mut self, path: &Path) -> Self {
+        self.executive = path.to_path_buf();
+        self
+    }
+
+    /// Sets an environment variable for the executive (and so its processes).
+    pub fn env(mut self, key: &str, value: &str) -> Self {
+        self.envs.push((key.into(), value.into()));
         self
     }
 
@@ -184,13 +200,14 @@ impl ExecutiveRun {
     /// Runs it to the end.
     pub fn output(self) -> Finished {
         let turn = (self.mode == "realtime").then(Turn::take);
-        let out = std::process::Command::new(bin("executive"))
+        let out = std::process::Command::new(&self.executive)
             .arg("run")
             .arg(&self.scenario)
             .args(["--mode", &self.mode, "--quiet", "--run-id", &self.run_id])
             .arg("--out")
             .arg(&self.dir)
             .args(&self.args)
+            .envs(self.envs.iter().map(|(k, v)| (k, v)))
             .output()
             .expect("executive starts");
         Finished {
@@ -215,8 +232,9 @@ pub fn read_report(dir: &Path) -> serde_json::Value {
 
 /// What the file system holds of run `run_id`, looked at directly (not through the
 /// executive's own cleanup code): the `/dev/shm` entries with the run's prefix
-/// `vfx<euid>_<id>_`, and whatever is inside the run's root `<base>/<id>/` under either base
-/// the README names (`/tmp/vfx_<euid>`, `$XDG_RUNTIME_DIR/vfx`).
+/// `vfx<euid>_<id>_`, and under either base the README names (`/tmp/vfx_<euid>`,
+/// `$XDG_RUNTIME_DIR/vfx`) the run's locks `<id>.lock`, `<id>.nodes.lock` and whatever is
+/// inside its root `<base>/<id>/`.
 #[allow(dead_code)]
 pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
     let euid = executive::owned::euid();
@@ -234,6 +252,12 @@ pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
         bases.push(PathBuf::from(x).join("vfx"));
     }
     for base in bases {
+        // The run's locks, beside its root.
+        for lock in [format!("{run_id}.lock"), format!("{run_id}.nodes.lock")] {
+            if std::fs::symlink_metadata(base.join(&lock)).is_ok() {
+                found.push(base.join(lock));
+            }
+        }
         let mut stack = vec![base.join(run_id)];
         while let Some(dir) = stack.pop() {
             for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {

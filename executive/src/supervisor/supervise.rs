@@ -82,7 +82,15 @@ pub fn supervise(
         // pipe. SAFETY: isatty has no preconditions.
         progress: !o.quiet && unsafe { libc::isatty(2) } == 1,
     };
-    let start_ns = sup.start()?;
+    // A run that cannot start is stopped in order: every process waiting for START gets STOP
+    // (and exits by itself) rather than being killed when the reaping times out.
+    let start_ns = match sup.start() {
+        Ok(t) => t,
+        Err(e) => {
+            let _ = sup.p.send(Command::Stop, 0);
+            return Err(e);
+        }
+    };
     sup.schedule_faults();
     sup.last_beat = [clock::now_ns(); 3];
     sup.last_flush = clock::now_ns();
@@ -117,7 +125,6 @@ impl Supervision<'_, '_> {
                 });
             }
             if rt::stop_requested() {
-                p.send(Command::Stop, 0)?;
                 return Err(SupervisorError::InterruptedBeforeStart);
             }
             if clock::now_ns() > t_ready {
