@@ -673,16 +673,15 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-otheruser", std::process::id()));
     // Undisturbed means by the other user: a VM stall must not end it in the safe stop.
     let scenario = variant("otheruser", &TOLERANT, "");
-    let mut exec = Command::new(bin("executive"))
-        .arg("run")
-        .arg(&scenario)
-        .args(["--duration", "3", "--quiet", "--run-id", &run_id])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1200));
+    let exec = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(&scenario)
+            .args(["--duration", "3", "--quiet", "--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(std::process::Stdio::null()),
+    );
     // Every shared-memory segment and socket of the run is the owner's alone.
     let prefix = RunId::new(&run_id).unwrap().prefix();
     let mut checked = 0;
@@ -761,7 +760,7 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
     } else {
         panic!("not root: the other-user half of this test needs runuser (CI runs as root)");
     }
-    exec.wait().unwrap();
+    exec.wait();
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     for p in ["plant", "observer", "controller"] {

@@ -192,18 +192,16 @@ fn a_run_id_that_is_live_is_refused() {
     let _turn = common::one_realtime_run_at_a_time();
     let dir = tmp("dup");
     let run_id = format!("d{}", std::process::id() % 1_000_000);
-    let mut first = Command::new(bin("executive"))
-        .arg("run")
-        .arg(scenario_path("puma-eye-in-hand"))
-        .args(["--mode", "realtime", "--quiet", "--duration", "3"])
-        .args(["--run-id", &run_id])
-        .arg("--out")
-        .arg(dir.join("a"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let first = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(scenario_path("puma-eye-in-hand"))
+            .args(["--mode", "realtime", "--quiet", "--duration", "3"])
+            .args(["--run-id", &run_id])
+            .arg("--out")
+            .arg(dir.join("a"))
+            .stdout(std::process::Stdio::null()),
+    );
     let second = Command::new(bin("executive"))
         .arg("run")
         .arg(scenario_path("puma-eye-in-hand"))
@@ -220,7 +218,7 @@ fn a_run_id_that_is_live_is_refused() {
         "{err}"
     );
     assert!(!dir.join("b").join("report.json").exists());
-    first.wait().unwrap();
+    first.wait();
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("a/report.json")).unwrap()).unwrap();
     // The first run was not touched: every sample accounted for, one publisher each.

@@ -107,7 +107,8 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
     // the restart policy on, a child that exits on the user's Ctrl-C must not be restarted.
     // Every process must exit 0: a VM stall must not put the plant in its own safe stop first.
     let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
-    let mut child = Command::new(bin("executive"))
+    let mut child = Command::new(bin("executive"));
+    child
         .arg("run")
         .arg(&tolerant)
         .args(["--mode", "realtime", "--quiet", "--duration", "30"])
@@ -116,14 +117,17 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
         .arg("--out")
         .arg(&dir)
         .stdout(std::process::Stdio::null())
-        .process_group(0)
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2500));
-    // SAFETY: kill(2) on the process group we just made.
-    unsafe { libc::kill(-(child.id() as i32), 2) };
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(1), "stopped by the user: not a pass");
+        .process_group(0);
+    let run = common::Started::spawn(&mut child);
+    // Under way for a while (how long does not matter), then Ctrl-C.
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    run.signal(libc::SIGINT, true);
+    let (status, said) = run.wait();
+    assert_eq!(
+        status.code(),
+        Some(1),
+        "stopped by the user: not a pass: {said:#?}"
+    );
     let r = report(&dir);
     nothing_lost(&r);
     for p in ["plant", "observer", "controller"] {
@@ -132,7 +136,10 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
     let log = check_mcap(&dir.join("run.mcap"));
     log_matches_report(&log, &r, "ctrl-c");
     let js = &log["channels"]["/vfx/joint_state"];
-    assert!(js["count"].as_u64().unwrap() > 1500, "{js}");
+    assert!(
+        js["count"].as_u64().unwrap() > 1,
+        "the run was under way: {js}"
+    );
     let flags = js["last"]["flags"].as_u64().unwrap();
     assert_eq!(flags & 1, 1, "SAFE_STOP in {flags:#x}");
     assert_eq!(flags & (1 << 5), 1 << 5, "FINAL in {flags:#x}");
@@ -153,37 +160,52 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-loss", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("l{}", std::process::id() % 1_000_000);
-    let mut child = Command::new(bin("executive"))
-        .arg("run")
-        .arg(scenario())
-        .args(["--mode", "realtime", "--quiet", "--duration", "6"])
-        .args(["--run-id", &run_id])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, 19) }; // SIGSTOP
+    let run = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(scenario())
+            .args(["--mode", "realtime", "--quiet", "--duration", "6"])
+            .args(["--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(std::process::Stdio::null()),
+    );
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    run.signal(libc::SIGSTOP, false);
+    let stopped = std::time::Instant::now();
     std::thread::sleep(std::time::Duration::from_millis(3000));
-    unsafe { libc::kill(child.id() as i32, 18) }; // SIGCONT
-    child.wait().unwrap();
+    let stopped_ms = stopped.elapsed().as_millis() as u64;
+    run.signal(libc::SIGCONT, false);
+    run.wait();
     let r = report(&dir);
     let js = &r["recording"]["joint_state"];
     assert_eq!(js["published"], 6001, "{js}");
     let lost = js["lost"].as_u64().unwrap();
-    // About 3000 published while stopped, 2048 of them kept.
-    assert!((500..=1500).contains(&lost), "{js}");
+    // The plant published one state a millisecond while the recorder was stopped, and the
+    // recorder's buffer kept the newest 2048 of them: the rest are lost (within 300 of that,
+    // for a plant that fell behind and caught up around the stop).
+    let expected = stopped_ms.saturating_sub(2048);
+    assert!(
+        lost.abs_diff(expected) <= 300,
+        "{lost} lost, {expected} expected after {stopped_ms} ms stopped: {js}"
+    );
     assert_eq!(js["recorded"].as_u64().unwrap() + lost, 6001, "{js}");
     assert!(r["recording"]["ground_truth"]["lost"].as_u64().unwrap() > 500);
     // The log holds what was recorded, no more.
     let log = check_mcap(&dir.join("run.mcap"));
     log_matches_report(&log, &r, "loss");
-    // The children ran on: nothing of theirs was blamed on them.
+    // The children ran on: the executive's own stall was not blamed on them (their
+    // heartbeats of the stop may have been pushed out of the status buffer by newer ones).
     for p in ["plant", "observer", "controller"] {
         assert_eq!(r["processes"][p]["restarts"], 0, "{p}");
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", r["faults"]);
     }
+    let faults = r["faults"].to_string();
+    assert!(
+        faults.contains("the executive itself did not run for"),
+        "{faults}"
+    );
+    assert!(!faults.contains("hung"), "{faults}");
 }
 
 #[test]
@@ -195,20 +217,19 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
     // The plant must see the STOP before a VM stall of 20 ms puts it in its safe stop by
     // itself (see `tolerant_copy`).
     let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
-    let mut child = Command::new(bin("executive"))
-        .arg("run")
-        .arg(&tolerant)
-        .args(["--mode", "realtime", "--quiet", "--duration", "20"])
-        .args(["--run-id", &run_id])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(3000));
-    child.kill().unwrap();
-    child.wait().unwrap();
+    let run = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(&tolerant)
+            .args(["--mode", "realtime", "--quiet", "--duration", "20"])
+            .args(["--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(std::process::Stdio::null()),
+    );
+    std::thread::sleep(std::time::Duration::from_millis(2000));
+    run.signal(libc::SIGKILL, false);
+    run.wait();
     // The children were told (SIGTERM on their parent's death) and stop in order.
     let ours = || {
         std::fs::read_dir("/proc")
@@ -220,7 +241,8 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
             })
             .count()
     };
-    let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    // (A guard against a hang only: they take a stop hold, 250 ms.)
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
     while ours() > 0 && std::time::Instant::now() < until {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }

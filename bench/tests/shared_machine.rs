@@ -598,38 +598,30 @@ fn an_unprivileged_user_gets_a_run_with_warnings_instead_of_real_time() {
 /// file of its output folder.
 #[test]
 fn a_run_started_with_umask_000_makes_only_owner_only_files() {
-    use std::io::BufRead;
     let id = format!("um{}", std::process::id() % 100_000);
     let out = scratch("umask").join("out");
-    let mut exec = Command::new("sh")
-        .arg("-c")
-        .arg(r#"umask 000; exec "$0" "$@""#)
-        .arg(bin("executive"))
-        .arg("run")
-        .arg(scenario())
-        .args([
-            "--mode",
-            "lockstep",
-            "--duration",
-            "20",
-            "--quiet",
-            "--run-id",
-            &id,
-        ])
-        .arg("--out")
-        .arg(&out)
-        .env_remove("XDG_RUNTIME_DIR")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = std::io::BufReader::new(exec.stderr.take().unwrap()).lines();
     // Every process is READY with its ports made once the executive says the run started.
-    let started = lines
-        .by_ref()
-        .map_while(Result::ok)
-        .any(|l| l.contains("started:"));
-    assert!(started, "the run did not start");
+    let run = common::Started::spawn(
+        Command::new("sh")
+            .arg("-c")
+            .arg(r#"umask 000; exec "$0" "$@""#)
+            .arg(bin("executive"))
+            .arg("run")
+            .arg(scenario())
+            .args([
+                "--mode",
+                "lockstep",
+                "--duration",
+                "20",
+                "--quiet",
+                "--run-id",
+                &id,
+            ])
+            .arg("--out")
+            .arg(&out)
+            .env_remove("XDG_RUNTIME_DIR")
+            .stdout(Stdio::null()),
+    );
     let files = common::files_of_run(&id);
     let euid = executive::owned::euid();
     let mut checked = 0;
@@ -656,11 +648,10 @@ fn a_run_started_with_umask_000_makes_only_owner_only_files() {
         let m = std::fs::symlink_metadata(&d).unwrap();
         assert_eq!(m.mode() & 0o777, 0o700, "{}", d.display());
     }
-    // SAFETY: kill(2) on our own child (the shell exec-ed the executive).
-    unsafe { libc::kill(exec.id() as i32, libc::SIGINT) };
-    let rest: Vec<String> = lines.map_while(Result::ok).collect();
-    let status = exec.wait().unwrap();
-    assert_eq!(status.code(), Some(1), "stopped by the user: {rest:?}");
+    // The shell exec-ed the executive: its pid is the executive's.
+    run.signal(libc::SIGINT, false);
+    let (status, said) = run.wait();
+    assert_eq!(status.code(), Some(1), "stopped by the user: {said:?}");
     let mut outputs = vec![];
     walk(&out, &mut outputs);
     assert!(

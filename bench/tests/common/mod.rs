@@ -309,3 +309,55 @@ impl Finished {
         );
     }
 }
+
+/// A spawned `executive run` whose stderr is read on a thread of its own (so the pipe never
+/// fills), returned once the executive has said the run started: every process is READY with
+/// its ports made, and START is sent.
+#[allow(dead_code)]
+pub struct Started {
+    pub child: std::process::Child,
+    /// What stderr said up to the start.
+    pub before: Vec<String>,
+    rest: std::thread::JoinHandle<Vec<String>>,
+}
+
+#[allow(dead_code)]
+impl Started {
+    /// Spawns `cmd` with stderr piped and waits for its "started:" line; panics with what it
+    /// said if it ends without one.
+    pub fn spawn(cmd: &mut std::process::Command) -> Self {
+        use std::io::BufRead;
+        let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+        let mut before = vec![];
+        for l in lines.by_ref().map_while(Result::ok) {
+            let started = l.contains("started:");
+            before.push(l);
+            if started {
+                let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect());
+                return Self {
+                    child,
+                    before,
+                    rest,
+                };
+            }
+        }
+        let status = child.wait().unwrap();
+        panic!("the run never started ({status}): {before:#?}");
+    }
+
+    /// Sends `signal` to the executive (or, with `group`, to its process group).
+    pub fn signal(&self, signal: i32, group: bool) {
+        let pid = self.child.id() as i32;
+        // SAFETY: kill(2) on our own child or the process group it leads.
+        unsafe { libc::kill(if group { -pid } else { pid }, signal) };
+    }
+
+    /// Waits for the end: the exit status and everything stderr said.
+    pub fn wait(mut self) -> (std::process::ExitStatus, Vec<String>) {
+        let status = self.child.wait().unwrap();
+        let mut all = self.before;
+        all.extend(self.rest.join().unwrap());
+        (status, all)
+    }
+}

@@ -18,6 +18,10 @@ use std::time::Duration;
 
 type Node = iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>;
 
+/// The longest gap between two reads of the status topic not taken for the executive's own
+/// stall.
+const OWN_STALL_NS: u64 = 100_000_000;
+
 /// Everything the loop keeps between its cycles.
 struct Supervision<'a, 'p> {
     o: &'a RunOpts,
@@ -39,6 +43,8 @@ struct Supervision<'a, 'p> {
     /// A restarted process, until it reports RUNNING: when it was started.
     rejoining: [Option<u64>; 3],
     last_flush: u64,
+    /// When the status topic was last read: a longer gap is the executive's own stall.
+    last_status_read: u64,
     last_progress: u64,
     progress: bool,
 }
@@ -77,6 +83,7 @@ pub fn supervise(
         silent: [false; 3],
         rejoining: [None; 3],
         last_flush: now,
+        last_status_read: now,
         last_progress: 0,
         // The progress line rewrites itself with \r: only on a terminal, not in a log or a
         // pipe. SAFETY: isatty has no preconditions.
@@ -94,6 +101,7 @@ pub fn supervise(
     sup.schedule_faults();
     sup.last_beat = [clock::now_ns(); 3];
     sup.last_flush = clock::now_ns();
+    sup.last_status_read = sup.last_flush;
     while !sup.cycle()? {
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -253,6 +261,7 @@ impl Supervision<'_, '_> {
         if self.stop_grace_is_over(now) {
             return Ok(true);
         }
+        self.own_stall(now);
         self.statuses(now)?;
         self.silences(now);
         self.inject(now);
@@ -274,6 +283,27 @@ impl Supervision<'_, '_> {
         }
         self.progress_line();
         Ok(false)
+    }
+
+    /// A gap between two reads of the status topic (1 ms apart) longer than
+    /// [`OWN_STALL_NS`] is the executive's own stall (the machine did not schedule it, or it
+    /// was stopped): the heartbeats that came meanwhile may have been pushed out of the
+    /// topic's buffer by newer ones, so the processes' silence clocks do not count the gap. A
+    /// process really silent is still found once it is as quiet after the gap as it may be.
+    fn own_stall(&mut self, now: u64) {
+        let gap = now.saturating_sub(self.last_status_read);
+        self.last_status_read = now;
+        if gap <= OWN_STALL_NS {
+            return;
+        }
+        for b in &mut self.last_beat {
+            *b = b.saturating_add(gap).min(now);
+        }
+        self.rec.note(format!(
+            "the executive itself did not run for {} ms at tick {}; heartbeat clocks moved on by as much",
+            gap / 1_000_000,
+            self.rec.tick()
+        ));
     }
 
     /// The first failed write of the run log or trajectory.csv stops the run in order.
