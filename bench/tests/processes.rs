@@ -566,7 +566,19 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
     let run_id = format!("m{}", std::process::id());
     // A VM stall must not put the plant in its own safe stop before it sees the signal.
     let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
-    let mut child = Command::new(&script)
+    // As from a terminal: Ctrl-C not ignored. (A test run started in the background of a
+    // non-interactive shell inherits SIGINT ignored, and bash cannot trap a signal ignored on
+    // entry; the stress run here found exactly that.)
+    use std::os::unix::process::CommandExt;
+    let mut launch = Command::new(&script);
+    // SAFETY: between fork and exec only signal(2), which is async-signal-safe.
+    unsafe {
+        launch.pre_exec(|| {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    let mut child = launch
         .arg(&tolerant)
         .args([
             "--mode",
