@@ -18,7 +18,7 @@ fn steps(c: &mut Criterion) {
     let s = scenario();
     // 0.5 s into the run, so every node is mid-manoeuvre.
     let m = bench::sim::mid_run(&s, 500);
-    let (plant, obs, ctrl, ci, cmd, u_c) =
+    let (plant, obs, mut ctrl, ci, cmd, u_c) =
         (m.plant, m.observer, m.controller, m.input, m.command, m.u_c);
     let Some(frame) = m.frame else { return };
 

@@ -41,7 +41,7 @@ fn time<F: FnMut()>(name: &'static str, n: usize, mut f: F) -> StepCost {
 /// Measures every step `n` times from a state 0.5 s into the scenario.
 pub fn measure(s: &Scenario, n: usize) -> Vec<StepCost> {
     let m = crate::sim::mid_run(s, 500);
-    let (plant, obs, ctrl, ci, cmd, u_c, frame) = (
+    let (plant, obs, mut ctrl, ci, cmd, u_c, frame) = (
         m.plant,
         m.observer,
         m.controller,

@@ -56,7 +56,7 @@ struct SimCmd {
     /// Override the scenario's duration (s).
     #[arg(long)]
     duration: Option<f64>,
-    /// Skip the comparison run with the robust term off.
+    /// Skip the comparison runs (the robust term off; the parameter update off).
     #[arg(long)]
     no_compare: bool,
 }
@@ -359,6 +359,15 @@ fn run_sim(
             summary.json["comparison"] = serde_json::json!({
                 "nominal": { "final": j["final"], "ultimate": j["ultimate"], "uub": j["uub"], "converged": j["converged"] },
                 "robust": { "final": summary.json["final"], "ultimate": summary.json["ultimate"], "uub": summary.json["uub"], "converged": summary.json["converged"] },
+            });
+        }
+        if let Some(plain) = sim::without_adaptation(&s) {
+            let prun = sim::run(&plain);
+            let (_, psum) = sim::analyse(&plain, &prun);
+            let j = &psum.json;
+            summary.json["comparison"]["without_adaptation"] = serde_json::json!({
+                "final": j["final"], "ultimate": j["ultimate"], "converged": j["converged"],
+                "parameters": j["parameters"],
             });
         }
     }

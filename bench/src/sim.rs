@@ -24,7 +24,7 @@ pub struct SimRun {
 pub fn run(s: &Scenario) -> SimRun {
     let mut plant = PlantNode::from_scenario(s);
     let mut obs = ObserverNode::from_scenario(s);
-    let ctrl = ControllerNode::from_scenario(s);
+    let mut ctrl = ControllerNode::from_scenario(s);
     let n = s.ticks as usize + 1;
     let mut rows = Vec::with_capacity(n);
     let mut telemetry = Vec::with_capacity(n);
@@ -71,6 +71,7 @@ pub fn run(s: &Scenario) -> SimRun {
             xi: tel.xi,
             mode: tel.mode as u8,
             flags: out.flags.bits(),
+            w_theta: report::parameters::storage_term(s, &tel.theta_hat),
         });
         last_u_c = tel.u_c;
         telemetry.push(tel);
@@ -93,6 +94,7 @@ pub fn run(s: &Scenario) -> SimRun {
         faults: vec![],
         processes: serde_json::json!({ "bench-sim": { "exit": 0 } }),
         wall_time_s: wall,
+        theta_hat: ctrl.theta_hat().and(telemetry.last().map(|t| t.theta_hat)),
     };
     SimRun {
         rows,
@@ -108,6 +110,16 @@ pub fn analyse(s: &Scenario, run: &SimRun) -> (Vec<Derived>, Summary) {
     let derived: Vec<Derived> = run.rows.iter().map(|r| report::derive(s, r)).collect();
     let summary = report::summarise(s, &run.rows, &derived, &run.frames, &run.facts);
     (derived, summary)
+}
+
+/// The same scenario without the parameter update (the robust law on θ0), if it had one.
+pub fn without_adaptation(s: &Scenario) -> Option<Scenario> {
+    let mut n = s.clone();
+    n.arm.as_mut()?.adaptation.take()?;
+    if let Some(a) = n.spec.controller.adaptation.as_mut() {
+        a.enabled = false;
+    }
+    Some(n)
 }
 
 /// The same scenario with the robust term off (the nominal law (38) with u_s = 0).
@@ -139,7 +151,7 @@ pub struct MidRun {
 pub fn mid_run(s: &Scenario, ticks: u64) -> MidRun {
     let mut plant = PlantNode::from_scenario(s);
     let mut observer = ObserverNode::from_scenario(s);
-    let controller = ControllerNode::from_scenario(s);
+    let mut controller = ControllerNode::from_scenario(s);
     let mut u_c = nalgebra::Vector6::zeros();
     let mut frame = None;
     let mut last = None;

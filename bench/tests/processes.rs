@@ -86,6 +86,23 @@ fn lockstep_puma_eye_in_hand_is_the_in_process_run_bit_for_bit_twice() {
 }
 
 #[test]
+fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit_twice() {
+    lockstep_equals_in_process("puma-heavy-payload");
+    // ... and its parameter check, from the controller's last θ̂ in its telemetry, is the
+    // in-process one.
+    let s = Scenario::load(&scenario_path("puma-heavy-payload")).unwrap();
+    let r = sim::run(&s);
+    let (_, sum) = sim::analyse(&s, &r);
+    let o = executive_run("puma-heavy-payload", "lockstep", None, "heavy-params");
+    assert_eq!(
+        o.report["parameters"], sum.json["parameters"],
+        "{}",
+        o.stderr
+    );
+    assert_eq!(o.report["parameters"]["adaptation"], true);
+}
+
+#[test]
 fn a_realtime_run_converges_and_writes_a_complete_report() {
     // A copy of paper-ideal that tolerates VM stalls (see `tolerant_copy`).
     let path = common::tolerant_copy("paper-ideal", &tmp("rt-scenario"));
@@ -321,24 +338,27 @@ fn python_examples() -> String {
 /// A process whose samples have the right layouts and type names but whose status reports
 /// another contract version (the stand-in controller) is refused: the run stops in order
 /// before START (the stand-in gets the STOP and exits by itself), the error names the process
-/// and both versions, and nothing of the run is left. The same stand-in reporting v2 is let
+/// and both versions, and nothing of the run is left. The same stand-in reporting ours is let
 /// through to START, so it is the version the executive refuses, not the stand-in.
 #[test]
 fn a_process_that_reports_another_contract_version_is_refused() {
     let dir = binaries_with_stand_in_controller("other-contract");
-    for (version, tag) in [("1", "contract-v1"), ("2", "contract-v2")] {
+    let ours = executive::contract::CONTRACT_VERSION;
+    for (version, tag) in [(ours - 1, "contract-other"), (ours, "contract-ours")] {
+        let refusal = format!(
+            "controller speaks contract v{}, this executive v{ours}",
+            ours - 1
+        );
         let o = common::ExecutiveRun::new(&scenario_path("puma-eye-in-hand"), "lockstep", tag)
             .executive(&dir.join("executive"))
             .env("VFX_PYTHON", &python_examples())
-            .env("VFX_FAKE_CONTRACT", version)
+            .env("VFX_FAKE_CONTRACT", &version.to_string())
             .duration(0.5)
             .output();
         assert_ne!(o.code, 0, "{tag}: {}", o.stderr);
-        let refused = o
-            .stderr
-            .contains("controller speaks contract v1, this executive v2");
-        assert_eq!(refused, version == "1", "{tag}: {}", o.stderr);
-        if version == "1" {
+        let refused = o.stderr.contains(&refusal);
+        assert_eq!(refused, version != ours, "{tag}: {}", o.stderr);
+        if version != ours {
             assert!(
                 !o.stderr.contains("started:"),
                 "{tag}: the run started: {}",

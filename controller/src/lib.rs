@@ -1,11 +1,13 @@
 //! The controller: the passivity-based visual feedback law u_c = K_c B(p_d) e_c (eq. 30) and
 //! the robust torque law τ = Y θ0 + u_ξ (eqs. 38, 44) on the nominal parameters, with the
-//! saturation-type auxiliary input u_s. A pure step function: no clock, no I/O, no state;
-//! `process` runs it as the `controller` process of the loop.
+//! saturation-type auxiliary input u_s; optionally θ0 replaced by an estimate θ̂ that the
+//! Slotine–Li update θ̂̇ = −Γ Yᵀξ moves within a box ([`adapt`]). The step is a pure function
+//! (no clock, no I/O); [`ControllerNode`] keeps θ̂ between ticks; `process` runs it as the
+//! `controller` process of the loop.
 
 pub mod process;
 
-use executive::scenario::VelocityInput;
+use executive::scenario::{Adaptation, VelocityInput};
 use model::robot::{JointVector, Model, NJ, Theta, jacobian_inverse};
 use model::se3::{RigidMotion, b_matrix, e_r, hat, sk, vee};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
@@ -27,6 +29,9 @@ pub struct ControllerConfig {
     pub hold_damping: JointVector,
     /// The camera velocity the observer uses; ė_c follows the same equations (17).
     pub velocity_input: VelocityInput,
+    /// The parameter update, if any, and the period it integrates over (s).
+    pub adaptation: Option<Adaptation>,
+    pub period_s: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,6 +62,8 @@ pub struct ControllerOutput {
     /// Yᵀξ and u_s of eq. (44).
     pub y_t_xi: Theta,
     pub u_s: Theta,
+    /// The parameters the torque was computed with: θ0, or the update's θ̂ of this tick.
+    pub theta_hat: Theta,
     /// The 1-norm condition number of J_b.
     pub jacobian_condition: f64,
 }
@@ -74,8 +81,19 @@ impl ControllerOutput {
             qdd_r: JointVector::zeros(),
             y_t_xi: Theta::zeros(),
             u_s: Theta::zeros(),
+            theta_hat: Theta::zeros(),
             jacobian_condition: condition,
         }
+    }
+}
+
+/// One period of the parameter update: θ̂ ← clip(θ̂ − h Γ s, lower, upper), s = Yᵀξ, component
+/// by component. With Γ diagonal, clipping to the box is the Γ⁻¹-weighted projection onto it,
+/// so for a true θ inside the box ½θ̃ᵀΓ⁻¹θ̃ never grows by the clipping.
+pub fn adapt(a: &Adaptation, theta_hat: &mut Theta, s: &Theta, h: f64) {
+    for i in 0..theta_hat.len() {
+        let next = theta_hat[i] - h * a.gamma[i] * s[i];
+        theta_hat[i] = next.clamp(a.lower[i], a.upper[i]);
     }
 }
 
@@ -149,8 +167,14 @@ impl ControllerConfig {
         (out, hit)
     }
 
-    /// One control step. Never returns a non-finite torque.
+    /// One control step on the nominal parameters θ0. Never returns a non-finite torque.
     pub fn step(&self, input: &ControllerInput) -> ControllerOutput {
+        self.step_with(input, &self.nominal.dynamics.theta())
+    }
+
+    /// One control step with `theta` in place of θ0 in τ = Y θ + u_ξ. Never returns a
+    /// non-finite torque.
+    pub fn step_with(&self, input: &ControllerInput, theta: &Theta) -> ControllerOutput {
         let finite = input.q.iter().chain(input.qd.iter()).all(|x| x.is_finite())
             && input.estimate.is_finite()
             && input.u_e.iter().all(|x| x.is_finite());
@@ -207,7 +231,6 @@ impl ControllerConfig {
                 condition,
             );
         };
-        let theta0 = self.nominal.dynamics.theta();
         let y_t_xi: Theta = y.transpose() * xi;
         let u_s = if self.robust {
             u_s(&y_t_xi, &self.rho, &self.epsilon)
@@ -218,7 +241,7 @@ impl ControllerConfig {
         // u_ξ = +J_bᵀ B(p_d) e_c − K_ξ ξ + Y u_s.
         let bt: Matrix6<f64> = jb.transpose() * b;
         let u_xi = bt * e_c - self.k_xi.component_mul(&xi) + y * u_s;
-        let tau = y * theta0 + u_xi;
+        let tau = y * theta + u_xi;
         if !tau.iter().all(|x| x.is_finite()) {
             return ControllerOutput::hold(
                 self.hold_torque(&input.q, &input.qd),
@@ -238,6 +261,7 @@ impl ControllerConfig {
             qdd_r,
             y_t_xi,
             u_s,
+            theta_hat: *theta,
             jacobian_condition: condition,
         }
     }
@@ -263,11 +287,68 @@ mod tests {
             jacobian_condition_limit: 1e3,
             hold_damping: JointVector::repeat(5.0),
             velocity_input: VelocityInput::Measured,
+            adaptation: None,
+            period_s: 1e-3,
         }
     }
 
     fn qn_down() -> JointVector {
         JointVector::from_column_slice(&[0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians))
+    }
+
+    #[test]
+    fn the_update_steps_by_minus_h_gamma_s_and_stops_at_the_box() {
+        let mut a = Adaptation {
+            gamma: Theta::repeat(2.0),
+            lower: Theta::repeat(-1.0),
+            upper: Theta::repeat(1.0),
+        };
+        a.gamma[3] = 0.0;
+        let mut t = Theta::zeros();
+        let mut s = Theta::repeat(0.5);
+        s[1] = -0.5;
+        s[2] = 1e4; // pushes far below the box
+        s[3] = 1e4; // but Γ = 0 here
+        adapt(&a, &mut t, &s, 1e-3);
+        assert_eq!(t[0], -1e-3); // −h Γ s
+        assert_eq!(t[1], 1e-3);
+        assert_eq!(t[2], -1.0); // clipped to the box
+        assert_eq!(t[3], 0.0);
+        // At the box, a step back inward is taken at once.
+        s[2] = -100.0;
+        adapt(&a, &mut t, &s, 1e-3);
+        assert_eq!(t[2], -1.0 + 0.2);
+    }
+
+    #[test]
+    fn a_hold_does_not_adapt_and_a_tracking_step_does() {
+        let mut law = config();
+        law.adaptation = Some(Adaptation {
+            gamma: Theta::repeat(1.0),
+            lower: Theta::repeat(-1e3),
+            upper: Theta::repeat(1e3),
+        });
+        let theta0 = law.nominal.dynamics.theta();
+        let mut node = ControllerNode::Arm {
+            law,
+            theta_hat: theta0,
+        };
+        let est = RigidMotion::translation(Vector3::new(0.02, -0.01, 0.45));
+        let mut input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::repeat(0.1),
+            estimate: est,
+            u_e: Vector6::zeros(),
+        };
+        let (_, out) = node.on_tick(&input);
+        assert_eq!(out.mode, Mode::Track);
+        assert_eq!(out.theta_hat, theta0, "the torque used θ̂ as it was");
+        let moved = *node.theta_hat().unwrap();
+        assert_eq!(moved, theta0 - out.y_t_xi * 1e-3, "θ̂ ← θ̂ − h Γ Yᵀξ");
+        input.qd[0] = f64::NAN;
+        let (_, out) = node.on_tick(&input);
+        assert_eq!(out.mode, Mode::InvalidInput);
+        assert_eq!(*node.theta_hat().unwrap(), moved);
     }
 
     #[test]
@@ -438,8 +519,12 @@ mod tests {
 /// The controller as one node of the loop (what the `controller` binary wraps).
 #[derive(Clone, Debug)]
 pub enum ControllerNode {
-    /// The robust torque law on the Puma.
-    Arm(ControllerConfig),
+    /// The robust torque law on the Puma, with the parameters it uses (θ0, or θ̂ as the
+    /// update has moved it).
+    Arm {
+        law: ControllerConfig,
+        theta_hat: Theta,
+    },
     /// The free camera: u_c = K_c B(p_d) e_c is the command.
     Free {
         goal: RigidMotion,
@@ -451,29 +536,41 @@ impl ControllerNode {
     pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
         let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
         match &s.arm {
-            Some(arm) => ControllerNode::Arm(ControllerConfig {
-                nominal: arm.nominal,
-                goal: s.goal,
-                k_c,
-                k_xi: arm.k_xi,
-                robust: arm.robust,
-                rho: arm.rho,
-                epsilon: arm.epsilon,
-                torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
-                jacobian_condition_limit: s.spec.controller.jacobian_condition_limit,
-                hold_damping: JointVector::from_column_slice(&s.spec.controller.hold_damping),
-                velocity_input: s.spec.observer.velocity_input,
-            }),
+            Some(arm) => ControllerNode::Arm {
+                theta_hat: arm.nominal.dynamics.theta(),
+                law: ControllerConfig {
+                    nominal: arm.nominal,
+                    goal: s.goal,
+                    k_c,
+                    k_xi: arm.k_xi,
+                    robust: arm.robust,
+                    rho: arm.rho,
+                    epsilon: arm.epsilon,
+                    torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
+                    jacobian_condition_limit: s.spec.controller.jacobian_condition_limit,
+                    hold_damping: JointVector::from_column_slice(&s.spec.controller.hold_damping),
+                    velocity_input: s.spec.observer.velocity_input,
+                    adaptation: arm.adaptation,
+                    period_s: s.period_s,
+                },
+            },
             None => ControllerNode::Free { goal: s.goal, k_c },
         }
     }
 
     /// One tick: the command (joint torque, or the free camera's body velocity) and the
-    /// telemetry.
-    pub fn on_tick(&self, input: &ControllerInput) -> (Vector6<f64>, ControllerOutput) {
+    /// telemetry. With the parameter update, θ̂ then moves by one period, unless the law held
+    /// (a hold's torque does not come from θ̂, and its ξ is not the law's).
+    pub fn on_tick(&mut self, input: &ControllerInput) -> (Vector6<f64>, ControllerOutput) {
         match self {
-            ControllerNode::Arm(c) => {
-                let out = c.step(input);
+            ControllerNode::Arm { law, theta_hat } => {
+                let mut out = law.step_with(input, theta_hat);
+                out.theta_hat = *theta_hat;
+                if let Some(a) = &law.adaptation
+                    && out.mode == Mode::Track
+                {
+                    adapt(a, theta_hat, &out.y_t_xi, law.period_s);
+                }
                 (out.tau, out)
             }
             ControllerNode::Free { goal, k_c } => {
@@ -489,6 +586,14 @@ impl ControllerNode {
                 out.e_c = e;
                 (u_c, out)
             }
+        }
+    }
+
+    /// The parameters the arm's law uses now (None for the free camera).
+    pub fn theta_hat(&self) -> Option<&Theta> {
+        match self {
+            ControllerNode::Arm { theta_hat, .. } => Some(theta_hat),
+            ControllerNode::Free { .. } => None,
         }
     }
 }

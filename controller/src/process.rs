@@ -211,7 +211,7 @@ impl ControllerProcess {
             None => {
                 self.holds += 1;
                 let cmd = match &self.ctrl {
-                    ControllerNode::Arm(c) => c.hold_torque(&q, &qd),
+                    ControllerNode::Arm { law, .. } => law.hold_torque(&q, &qd),
                     ControllerNode::Free { .. } => Vector6::zeros(),
                 };
                 (cmd, None, Mode::StaleHold)
@@ -219,7 +219,7 @@ impl ControllerProcess {
         };
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);
-        let mut tel = telemetry(k, mode, c_ns, out.as_ref());
+        let mut tel = telemetry(k, mode, c_ns, out.as_ref(), self.ctrl.theta_hat());
         if out.is_some_and(|o| o.mode != Mode::Track) {
             self.holds += 1;
         }
@@ -257,6 +257,7 @@ fn telemetry(
     mode: Mode,
     compute_ns: u64,
     out: Option<&ControllerOutput>,
+    theta_now: Option<&model::robot::Theta>,
 ) -> ControllerTelemetry {
     let mut tel = ControllerTelemetry {
         seq: k,
@@ -264,6 +265,10 @@ fn telemetry(
         compute_ns,
         ..Default::default()
     };
+    // A stale hold ran no law: the parameters as they stand.
+    if let Some(t) = theta_now {
+        tel.theta_hat.copy_from_slice(t.as_slice());
+    }
     if let Some(o) = out {
         tel.u_c = o.u_c.into();
         tel.e_c = o.e_c.into();
@@ -271,6 +276,7 @@ fn telemetry(
         tel.qd_r = o.qd_r.into();
         tel.qdd_r = o.qdd_r.into();
         tel.u_s.copy_from_slice(o.u_s.as_slice());
+        tel.theta_hat.copy_from_slice(o.theta_hat.as_slice());
         tel.jacobian_condition = o.jacobian_condition;
         tel.saturated = u32::from(o.saturated);
     }

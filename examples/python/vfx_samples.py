@@ -29,7 +29,7 @@ class JointState(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::JointState::v2"
+        return "vfx::JointState::v3"
 
 
 class TorqueCommand(ctypes.Structure):
@@ -46,7 +46,7 @@ class TorqueCommand(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::TorqueCommand::v2"
+        return "vfx::TorqueCommand::v3"
 
 
 class CameraFrame(ctypes.Structure):
@@ -66,7 +66,7 @@ class CameraFrame(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::CameraFrame::v2"
+        return "vfx::CameraFrame::v3"
 
 
 class RunControl(ctypes.Structure):
@@ -84,7 +84,7 @@ class RunControl(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::RunControl::v2"
+        return "vfx::RunControl::v3"
 
 
 class NodeStatus(ctypes.Structure):
@@ -105,10 +105,10 @@ class NodeStatus(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::NodeStatus::v2"
+        return "vfx::NodeStatus::v3"
 
 
-CONTRACT_VERSION = 2
+CONTRACT_VERSION = 3
 
 # RunControl.command
 START = 1

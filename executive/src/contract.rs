@@ -6,7 +6,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a layout changes; part of every type name.
-pub const CONTRACT_VERSION: u32 = 2;
+pub const CONTRACT_VERSION: u32 = 3;
 
 /// Capacity of a camera frame.
 pub const MAX_FEATURES: usize = 16;
@@ -32,7 +32,7 @@ pub mod flags {
 /// Plant → everyone, every tick: the joint state at t_k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::JointState::v2")]
+#[type_name("vfx::JointState::v3")]
 pub struct JointState {
     /// The tick k.
     pub seq: u64,
@@ -56,7 +56,7 @@ pub struct JointState {
 /// Plant → observer, at the camera's rate: one frame's image features.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::CameraFrame::v2")]
+#[type_name("vfx::CameraFrame::v3")]
 pub struct CameraFrame {
     /// Capture counter; gaps are lost frames.
     pub seq: u64,
@@ -95,7 +95,7 @@ impl Default for CameraFrame {
 /// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::PoseEstimate::v2")]
+#[type_name("vfx::PoseEstimate::v3")]
 pub struct PoseEstimate {
     /// The tick k this estimate is for.
     pub seq: u64,
@@ -120,7 +120,7 @@ pub struct PoseEstimate {
 /// Controller → plant, every tick: the command that answers JointState `seq`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::TorqueCommand::v2")]
+#[type_name("vfx::TorqueCommand::v3")]
 pub struct TorqueCommand {
     /// The tick k this answers.
     pub seq: u64,
@@ -138,7 +138,7 @@ pub struct TorqueCommand {
 /// Controller → recorder, every tick: the robust law's internals.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::ControllerTelemetry::v2")]
+#[type_name("vfx::ControllerTelemetry::v3")]
 pub struct ControllerTelemetry {
     pub seq: u64,
     pub publish_ns: u64,
@@ -149,6 +149,9 @@ pub struct ControllerTelemetry {
     pub qdd_r: [f64; 6],
     /// u_s of eq. (44), 72 components.
     pub u_s: [f64; 72],
+    /// The parameters τ was computed with: θ0, or the update's θ̂ (`[controller.adaptation]`),
+    /// in θ's layout (12 per joint).
+    pub theta_hat: [f64; 72],
     pub jacobian_condition: f64,
     /// Time from JointState k's publication to this sample (ns), and the step's compute time.
     pub latency_ns: u64,
@@ -171,6 +174,7 @@ impl Default for ControllerTelemetry {
             qd_r: [0.0; 6],
             qdd_r: [0.0; 6],
             u_s: [0.0; 72],
+            theta_hat: [0.0; 72],
             jacobian_condition: 0.0,
             latency_ns: 0,
             compute_ns: 0,
@@ -184,7 +188,7 @@ impl Default for ControllerTelemetry {
 /// Plant → recorder only, every tick: what no other process can measure.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::GroundTruth::v2")]
+#[type_name("vfx::GroundTruth::v3")]
 pub struct GroundTruth {
     pub seq: u64,
     pub publish_ns: u64,
@@ -201,7 +205,7 @@ pub struct GroundTruth {
 /// Executive → nodes: start and stop.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::RunControl::v2")]
+#[type_name("vfx::RunControl::v3")]
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
@@ -337,7 +341,7 @@ wire_enum! {
 /// Nodes → executive, a few times a second: liveness and progress.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::NodeStatus::v2")]
+#[type_name("vfx::NodeStatus::v3")]
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
@@ -529,7 +533,7 @@ mod tests {
         }
         assert_eq!(
             unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "vfx::JointState::v2"
+            "vfx::JointState::v3"
         );
     }
 }

@@ -13,6 +13,7 @@ use std::io::Write;
 use std::path::Path;
 
 mod accumulator;
+pub mod parameters;
 pub mod schema;
 pub use accumulator::{Accumulator, Decimated, PLOT_POINTS, Plotted};
 
@@ -35,6 +36,9 @@ pub struct Row {
     /// Controller mode (0 track, 1 singular hold, 2 invalid input) and plant flag bits.
     pub mode: u8,
     pub flags: u32,
+    /// ½θ̃ᵀΓ⁻¹θ̃ for the θ̂ the controller used (`parameters::storage_term`; 0 without
+    /// adaptation): W's parameter term.
+    pub w_theta: f64,
 }
 
 /// A published camera frame, for the feature-track plot.
@@ -96,7 +100,7 @@ pub fn derive(s: &Scenario, row: &Row) -> Derived {
         e_e,
         norm_x,
         v,
-        w: v + kinetic,
+        w: v + kinetic + row.w_theta,
         u_nu,
         position_error: p_ec.norm(),
         rotation_error: log_so3(&r_ec).norm(),
@@ -149,6 +153,8 @@ pub struct RunFacts {
     pub faults: Vec<String>,
     pub processes: Value,
     pub wall_time_s: f64,
+    /// The controller's last θ̂ (its telemetry), for the parameter check.
+    pub theta_hat: Option<model::robot::Theta>,
 }
 
 /// The summary of a run held in memory (`bench sim`): the rows fed to an [`Accumulator`],
@@ -240,6 +246,9 @@ pub fn text(summary: &Summary) -> String {
             u["ticks_outside_ball"]
         );
     }
+    if let Some(p) = &summary.report.parameters {
+        s += &parameter_lines(p);
+    }
     if !j["passivity"].is_null() {
         let p = &j["passivity"];
         s += &format!(
@@ -249,7 +258,18 @@ pub fn text(summary: &Summary) -> String {
             f(&p["max_abs_residual"])
         );
     }
-    if let Some(c) = j.get("comparison") {
+    if let Some(c) = j
+        .get("comparison")
+        .and_then(|c| c.get("without_adaptation"))
+    {
+        s += &format!(
+            "adaptation off (robust law on theta0): final error {} m, {} rad; converged: {}\n",
+            f(&c["final"]["position_error_m"]),
+            f(&c["final"]["rotation_error_rad"]),
+            c["converged"]
+        );
+    }
+    if let Some(c) = j.get("comparison").filter(|c| c.get("nominal").is_some()) {
         s += &format!(
             "robust term off: final error {} m, {} rad; max |x| over the window {}\n",
             f(&c["nominal"]["final"]["position_error_m"]),
@@ -261,6 +281,55 @@ pub fn text(summary: &Summary) -> String {
         s += &format!(
             "simulated/wall time: {:.1}x\n",
             j["sim_to_wall_ratio"].as_f64().unwrap_or(0.0)
+        );
+    }
+    s
+}
+
+/// The parameter check in report.txt: the bound's assumption, and θ̂'s way to θ.
+fn parameter_lines(p: &schema::ParameterCheck) -> String {
+    let outside: Vec<String> = p
+        .groups
+        .iter()
+        .filter(|g| g.outside > 0)
+        .map(|g| {
+            format!(
+                "{} {} of {} (worst {} by {:.3e})",
+                g.group, g.outside, g.components, g.worst_at, g.worst_excess
+            )
+        })
+        .collect();
+    let mut s = if p.within_rho {
+        "parameters: the true theta is inside theta0 +- rho (the robust law's assumption)
+"
+        .into()
+    } else {
+        format!(
+            "parameters: the true theta is OUTSIDE theta0 +- rho, so omega does not bound the run: {}
+",
+            outside.join("; ")
+        )
+    };
+    if p.adaptation {
+        let moved: Vec<String> = p
+            .groups
+            .iter()
+            .filter(|g| g.distance_initial > 0.0)
+            .map(|g| {
+                format!(
+                    "{} {:.3e} -> {}",
+                    g.group,
+                    g.distance_initial,
+                    g.distance_final
+                        .map_or("n/a".into(), |d| format!("{d:.3e}"))
+                )
+            })
+            .collect();
+        s += &format!(
+            "            adaptation: theta inside the projection box: {}; |theta_hat - theta| {}
+",
+            p.within_projection.unwrap_or(false),
+            moved.join(", ")
         );
     }
     s

@@ -237,6 +237,50 @@ pub enum RhoSpec {
     Box { mass_scale: f64, payload_kg: f64 },
 }
 
+/// Γ of the parameter update, one gain per parameter group of every joint's 12 (see
+/// [`Theta`]): θ̂ moves by Γ (Yᵀξ) per second, Yᵀξ in W per unit of the parameter; 0 keeps
+/// the group at its nominal value.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GammaSpec {
+    /// The link masses m.
+    pub mass: f64,
+    /// m c_x, m c_y, m c_z.
+    pub first_moment: f64,
+    /// The six inertia components about the joint frame's origin.
+    pub inertia: f64,
+    #[serde(default)]
+    pub armature: f64,
+    #[serde(default)]
+    pub viscous: f64,
+}
+
+impl GammaSpec {
+    /// Γ's diagonal in θ's layout.
+    pub fn diagonal(&self) -> Theta {
+        Theta::from_fn(|i, _| match i % model::robot::PARAMS_PER_JOINT {
+            0 => self.mass,
+            1..=3 => self.first_moment,
+            4..=9 => self.inertia,
+            10 => self.armature,
+            _ => self.viscous,
+        })
+    }
+}
+
+/// `[controller.adaptation]`: the Slotine–Li update θ̂̇ = −Γ Yᵀξ of the parameters the torque
+/// law uses in place of θ0, kept inside θ0 ± `bounds` by projection. Puma only.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptationSpec {
+    /// false: the robust law alone on θ0, as without the section (for comparing the two).
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    pub gamma: GammaSpec,
+    /// The projection set, in the form of `controller.rho`: θ̂ stays in θ0 ± this box.
+    pub bounds: RhoSpec,
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -255,6 +299,9 @@ pub struct ControllerSpec {
     /// The uncertainty bound ρ of eq. (35). Puma only.
     #[serde(default)]
     pub rho: Option<RhoSpec>,
+    /// The parameter update; absent, the law uses θ0 throughout. Puma only.
+    #[serde(default)]
+    pub adaptation: Option<AdaptationSpec>,
     #[serde(default = "default_jacobian_condition")]
     pub jacobian_condition_limit: f64,
     /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad.
@@ -614,6 +661,19 @@ pub struct Arm {
     /// Diagonal of K_ξ.
     pub k_xi: JointVector,
     pub robust: bool,
+    /// The parameter update, when `[controller.adaptation]` is given.
+    pub adaptation: Option<Adaptation>,
+}
+
+/// The parameter update of the torque law: θ̂ starts at θ0, moves by −h Γ Yᵀξ each period the
+/// law runs, and is clipped to `[lower, upper]` (the projection onto a box, which for a
+/// diagonal Γ is the Γ⁻¹-weighted one: with θ in the box it never increases ½θ̃ᵀΓ⁻¹θ̃).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Adaptation {
+    /// Γ's diagonal.
+    pub gamma: Theta,
+    pub lower: Theta,
+    pub upper: Theta,
 }
 
 /// A scenario that passed every check. Construct with [`Scenario::load`] or
@@ -1136,6 +1196,7 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
                 ("controller.robust", c.robust.is_some()),
                 ("controller.epsilon", c.epsilon.is_some()),
                 ("controller.rho", c.rho.is_some()),
+                ("controller.adaptation", c.adaptation.is_some()),
             ] {
                 if set {
                     return Err(err(
@@ -1223,7 +1284,19 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
             format!("starts at a singular configuration: {e}"),
         ));
     }
-    let rho = rho_bound(rho_spec, &nominal, &truth, p.truth.physical_link3)?;
+    let rho = rho_bound(
+        "controller.rho",
+        rho_spec,
+        &nominal,
+        &truth,
+        p.truth.physical_link3,
+    )?;
+    // Checked even when switched off, so that switching it on cannot reveal an error.
+    let adaptation = cs
+        .adaptation
+        .map(|a| adaptation(&a, &nominal, &truth, p.truth.physical_link3))
+        .transpose()?
+        .filter(|_| cs.adaptation.is_some_and(|a| a.enabled));
     Ok(Arm {
         nominal,
         truth,
@@ -1232,12 +1305,54 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         epsilon: Theta::from_element(epsilon),
         k_xi: JointVector::from_column_slice(&k_xi),
         robust,
+        adaptation,
+    })
+}
+
+/// `[controller.adaptation]` checked: every Γ finite and non-negative, at least one positive;
+/// the projection box as `controller.rho`'s.
+fn adaptation(
+    a: &AdaptationSpec,
+    nominal: &Model,
+    truth: &Model,
+    physical_link3: bool,
+) -> Result<Adaptation, ScenarioError> {
+    let g = &a.gamma;
+    for (key, v) in [
+        ("mass", g.mass),
+        ("first_moment", g.first_moment),
+        ("inertia", g.inertia),
+        ("armature", g.armature),
+        ("viscous", g.viscous),
+    ] {
+        non_negative(&format!("controller.adaptation.gamma.{key}"), v)?;
+    }
+    let gamma = g.diagonal();
+    if gamma.iter().all(|x| *x == 0.0) {
+        return Err(err(
+            "controller.adaptation.gamma",
+            "every gain is 0: nothing would adapt (leave [controller.adaptation] out instead)",
+        ));
+    }
+    let theta0 = nominal.dynamics.theta();
+    let half = rho_bound(
+        "controller.adaptation.bounds",
+        a.bounds,
+        nominal,
+        truth,
+        physical_link3,
+    )?;
+    Ok(Adaptation {
+        gamma,
+        lower: theta0 - half,
+        upper: theta0 + half,
     })
 }
 
 /// ρ of eq. (44), the bound on |θ − θ0| the robust term is given: exact (a factor of the
 /// true difference) or a box of mass scale and payload around the nominal θ0.
 fn rho_bound(
+    key: &str,
     rho_spec: RhoSpec,
     nominal: &Model,
     truth: &Model,
@@ -1246,15 +1361,15 @@ fn rho_bound(
     let theta0 = nominal.dynamics.theta();
     Ok(match rho_spec {
         RhoSpec::Exact { factor } => {
-            non_negative("controller.rho.factor", factor)?;
+            non_negative(&format!("{key}.factor"), factor)?;
             (theta0 - truth.dynamics.theta()).abs() * factor
         }
         RhoSpec::Box {
             mass_scale,
             payload_kg,
         } => {
-            non_negative("controller.rho.mass_scale", mass_scale)?;
-            non_negative("controller.rho.payload_kg", payload_kg)?;
+            non_negative(&format!("{key}.mass_scale"), mass_scale)?;
+            non_negative(&format!("{key}.payload_kg"), payload_kg)?;
             let mut rho = theta0.abs() * mass_scale;
             // Armature and viscous friction are not uncertain in this box.
             for j in 0..NJ {
@@ -1266,7 +1381,7 @@ fn rho_bound(
                     payload_kg,
                     ..Perturbation::default()
                 })
-                .map_err(|e| err("controller.rho.payload_kg", e.to_string()))?;
+                .map_err(|e| err(format!("{key}.payload_kg"), e.to_string()))?;
             rho += (with_payload.dynamics.theta() - theta0).abs();
             if physical_link3 {
                 let fixed = nominal

@@ -71,9 +71,83 @@ fn puma(path: &str, v: Option<&str>, key: &str, text: &str) {
 
 #[test]
 fn shipped_scenarios_are_valid() {
-    for name in ["paper-ideal", "puma-eye-in-hand", "free-camera"] {
+    for name in [
+        "paper-ideal",
+        "puma-eye-in-hand",
+        "puma-heavy-payload",
+        "free-camera",
+    ] {
         load(&base(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
+}
+
+fn heavy(path: &str, v: Option<&str>, key: &str, text: &str) {
+    refuses("puma-heavy-payload", path, v, key, text);
+}
+
+#[test]
+fn adaptation_values() {
+    heavy(
+        "controller.adaptation.gamma.mass",
+        Some("-1.0"),
+        "controller.adaptation.gamma.mass",
+        "non-negative",
+    );
+    heavy(
+        "controller.adaptation.gamma.viscous",
+        Some("nan"),
+        "controller.adaptation.gamma.viscous",
+        "non-negative",
+    );
+    heavy(
+        "controller.adaptation.gamma",
+        Some("{ mass = 0.0, first_moment = 0.0, inertia = 0.0 }"),
+        "controller.adaptation.gamma",
+        "nothing would adapt",
+    );
+    heavy(
+        "controller.adaptation.gamma.inertia",
+        None,
+        "controller.adaptation.gamma",
+        "inertia",
+    );
+    heavy(
+        "controller.adaptation.bounds.payload_kg",
+        Some("-5.0"),
+        "controller.adaptation.bounds.payload_kg",
+        "non-negative",
+    );
+    heavy(
+        "controller.adaptation.bounds",
+        Some("{ mode = \"exact\", factor = -1.0 }"),
+        "controller.adaptation.bounds.factor",
+        "non-negative",
+    );
+    // Switched off, it is still checked.
+    let mut t = base("puma-heavy-payload");
+    set(
+        &mut t,
+        "controller.adaptation.enabled",
+        Some(Value::Boolean(false)),
+    );
+    set(
+        &mut t,
+        "controller.adaptation.gamma.mass",
+        Some(Value::Float(-1.0)),
+    );
+    assert_eq!(
+        load(&t).unwrap_err().key,
+        "controller.adaptation.gamma.mass"
+    );
+    refuses(
+        "free-camera",
+        "controller.adaptation",
+        Some(
+            "{ gamma = { mass = 1.0, first_moment = 0.0, inertia = 0.0 }, bounds = { mode = \"exact\", factor = 1.0 } }",
+        ),
+        "controller.adaptation",
+        "only for kind = \"puma560\"",
+    );
 }
 
 #[test]

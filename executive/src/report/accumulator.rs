@@ -298,6 +298,7 @@ impl Accumulator {
             }),
             _ => None,
         };
+        let parameters = super::parameters::check(s, facts.theta_hat.as_ref());
         let [pos, rot, est_pos, est_rot] = stats;
         let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
         let report = RunReport {
@@ -333,6 +334,7 @@ impl Accumulator {
             },
             uub,
             passivity,
+            parameters,
             controller_hold_ticks: self.holds,
             deadlines: facts.deadlines.clone(),
             safe_stop: facts.safe_stop,

@@ -75,6 +75,34 @@ pub struct PassivityCheck {
     pub max_abs_residual: f64,
 }
 
+/// One parameter group (over every joint) against the bounds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GroupBound {
+    pub group: String,
+    pub components: u32,
+    /// Components with |θ_i − θ0_i| > ρ_i.
+    pub outside: u32,
+    /// The largest |θ_i − θ0_i| − ρ_i in the group: positive, by how much ρ is too small.
+    pub worst_excess: f64,
+    /// Where it is ("joint 6 m").
+    pub worst_at: String,
+    /// ‖θ0 − θ‖ over the group, and ‖θ̂ − θ‖ for the controller's last θ̂ (when it reported
+    /// one).
+    pub distance_initial: f64,
+    pub distance_final: Option<f64>,
+}
+
+/// The parameters against the bounds the controller was given (the plant's true θ is known).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParameterCheck {
+    /// The robust law's assumption (eq. 35), |θ − θ0| ≤ ρ in every component.
+    pub within_rho: bool,
+    pub adaptation: bool,
+    /// With adaptation: θ in the projection box (the update's guarantee needs it).
+    pub within_projection: Option<bool>,
+    pub groups: Vec<GroupBound>,
+}
+
 /// What every run report holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
@@ -93,6 +121,8 @@ pub struct RunReport {
     pub uub: Option<UubCheck>,
     /// The free camera only.
     pub passivity: Option<PassivityCheck>,
+    /// The Puma only.
+    pub parameters: Option<ParameterCheck>,
     pub controller_hold_ticks: u64,
     /// Per deadline path (`node_summary::PathSummary`).
     pub deadlines: Value,

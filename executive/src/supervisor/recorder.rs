@@ -227,6 +227,12 @@ impl Recorder {
         }
     }
 
+    /// The θ̂ of the last telemetry joined into a row.
+    pub fn last_theta_hat(&self) -> Option<model::robot::Theta> {
+        self.t
+            .map(|t| model::robot::Theta::from_column_slice(&t.theta_hat))
+    }
+
     pub fn telemetry(&mut self, s: &Scenario, t: &ControllerTelemetry) {
         if let Some(slot) = self.slot(s, t.seq) {
             slot.tel = Some(*t);
@@ -329,6 +335,10 @@ impl Recorder {
             xi: JointVector::from_column_slice(&t.xi),
             mode: t.mode as u8,
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
+            w_theta: crate::report::parameters::storage_term(
+                s,
+                &model::robot::Theta::from_column_slice(&t.theta_hat),
+            ),
         };
         let d = self.acc.push(s, &row);
         if self.csv_error.is_none()

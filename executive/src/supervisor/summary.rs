@@ -348,6 +348,7 @@ pub fn finish(
         faults: faults.clone(),
         processes,
         wall_time_s: rec.wall_s,
+        theta_hat: r.last_theta_hat(),
     };
     let mut summary = r.acc.summary(s, &facts);
     let recording = recording_json(r, log, &nodes, ch, control_sent);
