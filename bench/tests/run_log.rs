@@ -209,6 +209,47 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
 }
 
 #[test]
+fn in_lockstep_a_stalled_recorder_slows_the_run_and_loses_nothing() {
+    // The executive stopped for 1.5 s in the middle of a lockstep run: the plant, which runs
+    // at several times real time, would overrun the recorder's 2048-sample buffers in a
+    // fraction of that. It waits instead (at most RECORDER_SLACK ticks ahead of the
+    // recording), and the run is complete.
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-ls-stall", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("w{}", std::process::id() % 1_000_000);
+    let run = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(scenario())
+            .args(["--mode", "lockstep", "--quiet", "--duration", "30"])
+            .args(["--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(std::process::Stdio::null()),
+    );
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    run.signal(libc::SIGSTOP, false);
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    run.signal(libc::SIGCONT, false);
+    let (status, said) = run.wait();
+    let r = report(&dir);
+    // The stall happened while the run was under way (so this test is not vacuous) ...
+    assert!(
+        r["faults"]
+            .to_string()
+            .contains("the executive itself did not run for"),
+        "{}",
+        r["faults"]
+    );
+    let plant = &r["nodes"]["plant"];
+    assert!(plant["recorder_waits"].as_u64().unwrap() > 0, "{plant}");
+    // ... and nothing was lost: every topic complete, every tick there, the run passed.
+    nothing_lost(&r);
+    assert_eq!(r["ticks"], 30001, "{}", r["recording"]);
+    assert_eq!(status.code(), Some(0), "{said:#?}");
+}
+
+#[test]
 fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log() {
     let _turn = common::one_realtime_run_at_a_time();
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-kill9", std::process::id()));

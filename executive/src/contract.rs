@@ -216,6 +216,25 @@ pub struct RunControl {
     pub start_ns: u64,
 }
 
+/// Executive → plant in lockstep, after each cycle of the supervision loop: the newest tick
+/// it has recorded. The plant runs at most [`RECORDER_SLACK`] ticks ahead of it, so that a
+/// recorder the machine stalls slows a lockstep run down instead of losing samples from its
+/// buffers. Not in the run log (it is the recorder's own account).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("vfx::Recorded::v3")]
+pub struct Recorded {
+    pub seq: u64,
+    pub publish_ns: u64,
+    /// The newest joint state recorded.
+    pub tick: u64,
+    pub sample: u64,
+}
+
+/// How far a lockstep plant may run ahead of the recording: half the recorder's buffer
+/// (`ipc::RECORDER_BUFFER`), so that the samples of every topic still unread fit.
+pub const RECORDER_SLACK: u64 = 1024;
+
 /// A code on the wire that is not one of its enum's values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct UnknownCode {
@@ -366,12 +385,13 @@ pub mod services {
     pub const GROUND_TRUTH: &str = "vfx/ground_truth";
     pub const RUN_CONTROL: &str = "vfx/run_control";
     pub const NODE_STATUS: &str = "vfx/node_status";
+    pub const RECORDED: &str = "vfx/recorded";
 
     /// The topics that keep their newest sample (iceoryx2 history) for a process that joins a
     /// run under way (a restart): it receives the current joint state and estimate at once,
     /// and the last run command, so that it stops if a STOP came before it.
     pub fn keeps_newest(name: &str) -> bool {
-        matches!(name, JOINT_STATE | POSE_ESTIMATE | RUN_CONTROL)
+        matches!(name, JOINT_STATE | POSE_ESTIMATE | RUN_CONTROL | RECORDED)
     }
 }
 
@@ -395,7 +415,8 @@ stamped!(
     PoseEstimate,
     TorqueCommand,
     ControllerTelemetry,
-    GroundTruth
+    GroundTruth,
+    Recorded
 );
 
 // The control and status topics number their samples in `seq` (from 1) already.

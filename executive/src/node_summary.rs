@@ -71,6 +71,12 @@ pub struct PlantFigures {
     pub frames_lost_to_faults: u64,
     pub mode: String,
     pub strategy: String,
+    /// Lockstep: ticks at which it waited for the recording to catch up, and for how long in
+    /// all (ms).
+    #[serde(default)]
+    pub recorder_waits: u64,
+    #[serde(default)]
+    pub recorder_wait_ms: u64,
 }
 
 /// The observer's own account.

@@ -6,7 +6,8 @@ use crate::PlantNode;
 use crate::safety::{Answer, Cause, SafeStop};
 use executive::clock::{self, PeriodicClock, Strategy};
 use executive::contract::{
-    self, CameraFrame, GroundTruth, JointState, NodeState, Role, TorqueCommand, flags, services,
+    self, CameraFrame, GroundTruth, JointState, NodeState, RECORDER_SLACK, Recorded, Role,
+    TorqueCommand, flags, services,
 };
 use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
 use executive::monitor::{Path, PathId};
@@ -23,6 +24,8 @@ struct Ports {
     frame: Publisher<CameraFrame>,
     gt: Publisher<GroundTruth>,
     torque: Subscriber<TorqueCommand>,
+    /// Lockstep: the executive's newest recorded tick.
+    recorded: Option<Subscriber<Recorded>>,
 }
 
 /// Its deadline paths.
@@ -72,6 +75,11 @@ pub struct PlantProcess {
     /// the tick that ends the run.
     stopping: Option<(u64, u64)>,
     k: u64,
+    /// Lockstep: the newest tick the executive said it recorded; how often and how long the
+    /// plant waited for it.
+    recorded: u64,
+    recorder_waits: u64,
+    recorder_wait_ns: u64,
 }
 
 impl NodeLoop for PlantProcess {
@@ -84,6 +92,10 @@ impl NodeLoop for PlantProcess {
             frame: Publisher::create(cx.node, services::CAMERA_FRAME)?,
             gt: Publisher::create(cx.node, services::GROUND_TRUTH)?,
             torque: Subscriber::create(cx.node, services::TORQUE_COMMAND, 4)?,
+            recorded: match args.mode {
+                Mode::Lockstep => Some(Subscriber::create(cx.node, services::RECORDED, 2)?),
+                Mode::Realtime => None,
+            },
         };
         let period_ns = (s.period_s * 1e9).round() as u64;
         let torque_deadline_ns = u64::from(s.spec.deadlines.torque_us) * 1000;
@@ -130,6 +142,9 @@ impl NodeLoop for PlantProcess {
             rejected_last: false,
             stopping: None,
             k: 0,
+            recorded: 0,
+            recorder_waits: 0,
+            recorder_wait_ns: 0,
         })
     }
 
@@ -166,6 +181,7 @@ impl NodeLoop for PlantProcess {
 
     fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
         let k = self.k;
+        self.keep_behind_recorder(control, k)?;
         if control.stop && self.stopping.is_none() && k < self.t.ticks {
             self.stopping = Some((k, k + self.t.hold_ticks));
             self.safety.engage(Cause::Stop);
@@ -227,6 +243,8 @@ impl NodeLoop for PlantProcess {
             frames_lost_to_faults: cam.frames_lost_to_faults,
             mode: self.t.mode.to_string(),
             strategy: self.t.strategy.to_string(),
+            recorder_waits: self.recorder_waits,
+            recorder_wait_ms: self.recorder_wait_ns / 1_000_000,
         });
         Summary {
             paths: vec![&p.round_trip, &p.warmup_round_trip, &p.lateness, &p.compute],
@@ -304,6 +322,36 @@ impl PlantProcess {
 
     /// Waits for the torque that answers tick k: in lockstep until it comes (or the
     /// controller is given up for gone), in realtime until the deadline.
+    /// Lockstep: runs at most [`RECORDER_SLACK`] ticks ahead of the executive's recording,
+    /// waiting (in 100 ms slices, with heartbeats) while it is further behind, so that a
+    /// recorder the machine stalls slows the run down instead of losing samples. A plant
+    /// without an executive (started by hand) has nobody to wait for; a STOP ends the wait.
+    fn keep_behind_recorder(&mut self, control: &mut Control, k: u64) -> Result<(), IpcError> {
+        let Some(sub) = &self.ports.recorded else {
+            return Ok(());
+        };
+        if let Some(r) = sub.latest()? {
+            self.recorded = self.recorded.max(r.tick);
+        }
+        let t0 = clock::now_ns();
+        let behind = k > self.recorded + RECORDER_SLACK;
+        while k > self.recorded + RECORDER_SLACK && sub.publishers() > 0 && !control.stop {
+            let until = clock::now_ns() + 100_000_000;
+            if sub.wait_until(self.t.strategy, until)? == Wait::TimedOut {
+                control.heartbeat(NodeState::Running, k, self.paths.round_trip.misses)?;
+                control.poll()?;
+            }
+            if let Some(r) = sub.latest()? {
+                self.recorded = self.recorded.max(r.tick);
+            }
+        }
+        if behind {
+            self.recorder_waits += 1;
+            self.recorder_wait_ns += clock::now_ns() - t0;
+        }
+        Ok(())
+    }
+
     fn answer(
         &mut self,
         control: &mut Control,

@@ -239,6 +239,8 @@ pub struct OwnPorts {
     pub gt: Subscriber<GroundTruth>,
     pub status: Subscriber<NodeStatus>,
     pub control: Publisher<RunControl>,
+    /// The newest tick recorded, for a lockstep plant not to run ahead of the recording.
+    pub recorded: Publisher<crate::contract::Recorded>,
 }
 
 impl OwnPorts {
@@ -255,6 +257,7 @@ impl OwnPorts {
             gt: Subscriber::create(node, services::GROUND_TRUTH, buf)?,
             status: Subscriber::create(node, services::NODE_STATUS, 64)?,
             control: Publisher::create(node, services::RUN_CONTROL)?,
+            recorded: Publisher::create(node, services::RECORDED)?,
         })
     }
 

@@ -45,6 +45,8 @@ struct Supervision<'a, 'p> {
     last_flush: u64,
     /// When the status topic was last read: a longer gap is the executive's own stall.
     last_status_read: u64,
+    /// The newest tick told to the plant as recorded (lockstep).
+    told_recorded: u64,
     last_progress: u64,
     progress: bool,
 }
@@ -84,6 +86,7 @@ pub fn supervise(
         rejoining: [None; 3],
         last_flush: now,
         last_status_read: now,
+        told_recorded: 0,
         last_progress: 0,
         // The progress line rewrites itself with \r: only on a terminal, not in a log or a
         // pipe. SAFETY: isatty has no preconditions.
@@ -238,6 +241,7 @@ impl Supervision<'_, '_> {
     /// One cycle of the loop; true when the run is over.
     fn cycle(&mut self) -> Result<bool, SupervisorError> {
         drain_all(&mut self.p, &mut self.rec, self.s)?;
+        self.tell_recorded()?;
         let now = clock::now_ns();
         self.check_writes()?;
         // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
@@ -283,6 +287,24 @@ impl Supervision<'_, '_> {
         }
         self.progress_line();
         Ok(false)
+    }
+
+    /// Lockstep: tells the plant the newest tick recorded, so that it does not run more than
+    /// [`contract::RECORDER_SLACK`] ticks ahead of the recording (a stalled executive then
+    /// slows the run instead of losing samples). Realtime cannot wait, and is not told.
+    fn tell_recorded(&mut self) -> Result<(), SupervisorError> {
+        let tick = self.rec.tick();
+        if self.o.mode != Mode::Lockstep || tick <= self.told_recorded {
+            return Ok(());
+        }
+        self.told_recorded = tick;
+        self.p.own.recorded.publish(&contract::Recorded {
+            seq: tick,
+            publish_ns: clock::now_ns(),
+            tick,
+            sample: 0,
+        })?;
+        Ok(())
     }
 
     /// A gap between two reads of the status topic (1 ms apart) longer than
