@@ -402,7 +402,10 @@ fn after_a_stop_a_late_joiner_stops_and_a_process_that_ignores_it_is_killed() {
         .arg("--out")
         .arg(&out)
         .env("VFX_PYTHON", python_examples())
-        .env("VFX_FAKE_CONTRACT", "2")
+        .env(
+            "VFX_FAKE_CONTRACT",
+            executive::contract::CONTRACT_VERSION.to_string(),
+        )
         .env("VFX_FAKE_STUBBORN", "1")
         .stderr(std::process::Stdio::piped())
         .spawn()
