@@ -27,7 +27,11 @@ fn tmp(name: &str) -> PathBuf {
 
 /// The in-process run's trajectory.csv, written by the same report code.
 fn in_process_csv(name: &str, duration: Option<f64>) -> String {
-    let mut s = Scenario::load(&scenario_path(name)).unwrap();
+    in_process_csv_of(&scenario_path(name), name, duration)
+}
+
+fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> String {
+    let mut s = Scenario::load(path).unwrap();
     if let Some(d) = duration {
         s = s.with_duration(d).unwrap();
     }
@@ -100,6 +104,32 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
         o.stderr
     );
     assert_eq!(o.report["parameters"]["adaptation"], true);
+}
+
+#[test]
+fn lockstep_puma_heavy_payload_without_adaptation_is_the_in_process_run_and_names_the_bound() {
+    let dir = tmp("heavy-off");
+    let text = std::fs::read_to_string(scenario_path("puma-heavy-payload")).unwrap();
+    let off = dir.join("puma-heavy-payload-off.toml");
+    std::fs::write(&off, text.replace("enabled = true", "enabled = false")).unwrap();
+    let expected = in_process_csv_of(&off, "heavy-off", None);
+    let o = executive_run_path(&off, "lockstep", None, "heavy-off-ls");
+    let got = std::fs::read_to_string(o.dir.join("trajectory.csv")).unwrap();
+    assert!(
+        got == expected,
+        "the lockstep trajectory differs from the in-process one"
+    );
+    // Not converged (the bound is wrong), and the report says so, as in-process.
+    assert_eq!(o.report["converged"], false);
+    assert_ne!(o.code, 0);
+    let p = &o.report["parameters"];
+    assert_eq!(p["within_rho"], false, "{p}");
+    assert_eq!(p["adaptation"], false, "{p}");
+    assert_eq!(p["groups"][0]["worst_at"], "joint 6 m", "{p}");
+    for proc in ["plant", "observer", "controller"] {
+        assert_eq!(o.report["processes"][proc]["exit"], 0, "{proc}");
+    }
+    nothing_left(&o);
 }
 
 #[test]
