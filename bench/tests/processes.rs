@@ -104,6 +104,18 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
         o.stderr
     );
     assert_eq!(o.report["parameters"]["adaptation"], true);
+    // The run log has θ̂ and its distance to θ in every telemetry sample: the last one's are
+    // the in-process run's at that tick.
+    let log = common::check_mcap(&o.dir.join("run.mcap"));
+    let last = &log["channels"]["/vfx/controller_telemetry"]["last"];
+    let k = last["seq"].as_u64().unwrap() as usize;
+    let theta_hat = r.telemetry[k].theta_hat;
+    let json: Vec<f64> = theta_hat.iter().copied().collect();
+    assert_eq!(last["theta_hat"], serde_json::json!(json), "tick {k}");
+    let truth = s.arm.as_ref().unwrap().truth.dynamics.theta();
+    let d = executive::report::parameters::distances(&theta_hat, &truth);
+    assert_eq!(last["theta_distance"], serde_json::json!(d), "tick {k}");
+    assert!(d[0] > 0.0, "{d:?}");
 }
 
 #[test]

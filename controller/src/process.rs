@@ -51,6 +51,9 @@ pub struct ControllerProcess {
     est: Option<PoseEstimate>,
     holds: u64,
     last_tick: u64,
+    /// The scenario's true θ, only for the telemetry's distance of θ̂ to it (the law never
+    /// sees it).
+    truth: Option<model::robot::Theta>,
 }
 
 impl NodeLoop for ControllerProcess {
@@ -95,6 +98,7 @@ impl NodeLoop for ControllerProcess {
             est: None,
             holds: 0,
             last_tick: 0,
+            truth: s.arm.as_ref().map(|a| a.truth.dynamics.theta()),
         })
     }
 
@@ -220,6 +224,10 @@ impl ControllerProcess {
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);
         let mut tel = telemetry(k, mode, c_ns, out.as_ref(), self.ctrl.theta_hat());
+        if let Some(truth) = &self.truth {
+            let used = model::robot::Theta::from_column_slice(&tel.theta_hat);
+            tel.theta_distance = executive::report::parameters::distances(&used, truth);
+        }
         if out.is_some_and(|o| o.mode != Mode::Track) {
             self.holds += 1;
         }

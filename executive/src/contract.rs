@@ -152,6 +152,9 @@ pub struct ControllerTelemetry {
     /// The parameters τ was computed with: θ0, or the update's θ̂ (`[controller.adaptation]`),
     /// in θ's layout (12 per joint).
     pub theta_hat: [f64; 72],
+    /// ‖θ̂ − θ‖ per parameter group (mass, first moments, inertia, armature, viscous), against
+    /// the scenario's true robot: for the record, never used by the law.
+    pub theta_distance: [f64; 5],
     pub jacobian_condition: f64,
     /// Time from JointState k's publication to this sample (ns), and the step's compute time.
     pub latency_ns: u64,
@@ -175,6 +178,7 @@ impl Default for ControllerTelemetry {
             qdd_r: [0.0; 6],
             u_s: [0.0; 72],
             theta_hat: [0.0; 72],
+            theta_distance: [0.0; 5],
             jacobian_condition: 0.0,
             latency_ns: 0,
             compute_ns: 0,

@@ -276,7 +276,7 @@ impl RunId {
 
 /// What a run's iceoryx2 segments take in `/dev/shm`, with room to spare: the executive and
 /// the three processes of `puma-eye-in-hand` hold about 27 MB (measured, 2026-12-16, contract
-/// v3: 2048 samples of recorder buffer per topic dominate, the 1448-byte telemetry most); a
+/// v3: 2048 samples of recorder buffer per topic dominate, the 1488-byte telemetry most); a
 /// restarted process adds its own (the controller's telemetry publisher about 9 MB).
 pub const SHM_BYTES_NEEDED: u64 = 48 << 20;
 

@@ -102,6 +102,7 @@ logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
 logged!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "vfx_msgs/msg/ControllerTelemetry", {
     seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[6]",
     qd_r: "float64[6]", qdd_r: "float64[6]", u_s: "float64[72]", theta_hat: "float64[72]",
+    theta_distance: "float64[5]",
     jacobian_condition: "float64",
     latency_ns: "uint64", compute_ns: "uint64", mode: "uint32", saturated: "uint32",
     sample: "uint64",

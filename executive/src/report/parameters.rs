@@ -41,6 +41,16 @@ fn component(i: usize) -> String {
     )
 }
 
+/// ‖θ̂_g − θ_g‖ for each group g of [`GROUPS`], in that order.
+pub fn distances(theta_hat: &Theta, theta: &Theta) -> [f64; GROUPS.len()] {
+    GROUPS.each_ref().map(|(_, range)| {
+        in_group(range)
+            .map(|i| (theta_hat[i] - theta[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    })
+}
+
 /// ½ θ̃ᵀ Γ⁻¹ θ̃ over the components that adapt (Γ_i > 0), θ̃ = θ̂ − θ: the parameter term of
 /// the storage function with adaptation. 0 without adaptation (θ̂ = θ0 is not a state then).
 pub fn storage_term(s: &Scenario, theta_hat: &Theta) -> f64 {
@@ -60,9 +70,16 @@ pub fn check(s: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> 
     let arm = s.arm.as_ref()?;
     let theta = arm.truth.dynamics.theta();
     let theta0 = arm.nominal.dynamics.theta();
+    let initial = distances(&theta0, &theta);
+    let end = theta_hat.map(|t| distances(t, &theta));
     let groups: Vec<GroupBound> = GROUPS
         .iter()
-        .map(|(name, range)| group(arm, name, range, &theta, &theta0, theta_hat))
+        .enumerate()
+        .map(|(g, (name, range))| GroupBound {
+            distance_initial: initial[g],
+            distance_final: end.map(|d| d[g]),
+            ..group(arm, name, range, &theta, &theta0)
+        })
         .collect();
     let within_projection = arm.adaptation.as_ref().map(|a| {
         (0..NP).all(|i| {
@@ -84,7 +101,6 @@ fn group(
     range: &std::ops::Range<usize>,
     theta: &Theta,
     theta0: &Theta,
-    theta_hat: Option<&Theta>,
 ) -> GroupBound {
     let (mut outside, mut worst, mut at) = (0, f64::NEG_INFINITY, String::new());
     let mut components = 0;
@@ -99,20 +115,14 @@ fn group(
             at = component(i);
         }
     }
-    let distance = |t: &Theta| {
-        in_group(range)
-            .map(|i| (t[i] - theta[i]).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    };
     GroupBound {
         group: name.to_string(),
         components,
         outside,
         worst_excess: worst,
         worst_at: at,
-        distance_initial: distance(theta0),
-        distance_final: theta_hat.map(distance),
+        distance_initial: 0.0,
+        distance_final: None,
     }
 }
 
