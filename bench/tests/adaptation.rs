@@ -76,7 +76,7 @@ fn with_adaptation_the_heavy_payload_converges_and_without_it_the_report_names_t
     let text = executive::report::text(&without);
     assert!(text.contains("OUTSIDE theta0 +- rho"), "{text}");
     assert!(
-        text.contains("mass 1 of 6 (worst joint 6 m by 2.500e0)"),
+        text.contains("mass 1 of 6 (worst joint 6 m by 2.500e0 kg)"),
         "{text}"
     );
 }

@@ -327,6 +327,23 @@ fn check_prints_the_plan_and_refuses_a_bad_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`camera.rate_hz`"));
 
+    // The parameters against the bounds, and the update, before any run.
+    let heavy = Command::new(bin("executive"))
+        .arg("check")
+        .arg(scenario_path("puma-heavy-payload"))
+        .output()
+        .unwrap();
+    let heavy = String::from_utf8_lossy(&heavy.stdout);
+    for line in [
+        "adaptation: on, gamma mass 100, first moments 10, inertia 1",
+        "parameters: the true theta is OUTSIDE theta0 +- rho; inside the adaptation's box",
+    ] {
+        assert!(heavy.contains(line), "`{line}` not in:\n{heavy}");
+    }
+    assert!(
+        text.contains("parameters: the true theta is inside theta0 +- rho\n"),
+        "{text}"
+    );
     // The faults in the file and the supervision policy, as given (not the defaults).
     let with = dir.join("with-faults.toml");
     let text = format!(

@@ -5,7 +5,7 @@
 use clap::{Parser, Subcommand};
 use executive::node as rt;
 use executive::report;
-use executive::scenario::{FaultKind, Scenario};
+use executive::scenario::{FaultKind, RhoSpec, Scenario};
 use executive::supervisor::disk::{DiskUse, mb};
 use executive::supervisor::locks::clean;
 use executive::supervisor::run::{RunError, RunOpts, run};
@@ -107,6 +107,36 @@ fn describe(s: &Scenario) -> String {
             a.robust,
             a.epsilon[0],
             a.rho.sum()
+        );
+    }
+    if let (Some(spec), true) = (
+        &sp.controller.adaptation,
+        s.arm.as_ref().is_some_and(|a| a.adaptation.is_some()),
+    ) {
+        let g = &spec.gamma;
+        let bounds = match spec.bounds {
+            RhoSpec::Exact { factor } => format!("{factor} x |theta0 - theta|"),
+            RhoSpec::Box {
+                mass_scale,
+                payload_kg,
+            } => format!("a box of mass scale {mass_scale} and a payload up to {payload_kg} kg"),
+        };
+        t += &format!(
+            "  adaptation: on, gamma mass {}, first moments {}, inertia {}, armature {}, viscous {}; theta_hat kept in theta0 +- {bounds}\n",
+            g.mass, g.first_moment, g.inertia, g.armature, g.viscous
+        );
+    } else if sp.controller.adaptation.is_some() {
+        t += "  adaptation: off (enabled = false): the robust law on theta0\n";
+    }
+    if let Some(p) = report::parameters::check(s, None) {
+        t += &format!(
+            "  parameters: the true theta is {} theta0 +- rho{}\n",
+            if p.within_rho { "inside" } else { "OUTSIDE" },
+            match p.within_projection {
+                Some(true) => "; inside the adaptation's box",
+                Some(false) => "; OUTSIDE the adaptation's box (the update's guarantee needs it)",
+                None => "",
+            }
         );
     }
     if let Some((omega, lam)) = report::uub_radius(s) {

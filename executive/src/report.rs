@@ -237,11 +237,19 @@ pub fn text(summary: &Summary) -> String {
             u["held"],
             u["ratio_to_omega"].as_f64().unwrap_or(f64::NAN)
         );
+        if j["parameters"]["within_rho"] == false {
+            s += "           (its assumption |theta - theta0| <= rho does not hold: see parameters)\n";
+        }
         s += &format!(
-            "           settles at {} s; W not decreasing on {} of {} ticks outside the ball\n",
+            "           {}; {} not decreasing on {} of {} ticks outside the ball\n",
             u["settle_time_s"]
                 .as_f64()
-                .map_or("never".into(), |t| format!("{t:.3}")),
+                .map_or("never settles".into(), |t| format!("settles at {t:.3} s")),
+            if j["parameters"]["adaptation"] == true {
+                "W_a (W plus the parameter term)"
+            } else {
+                "W"
+            },
             u["w_not_decreasing_outside_ball"],
             u["ticks_outside_ball"]
         );
@@ -294,8 +302,13 @@ fn parameter_lines(p: &schema::ParameterCheck) -> String {
         .filter(|g| g.outside > 0)
         .map(|g| {
             format!(
-                "{} {} of {} (worst {} by {:.3e})",
-                g.group, g.outside, g.components, g.worst_at, g.worst_excess
+                "{} {} of {} (worst {} by {:.3e} {})",
+                g.group,
+                g.outside,
+                g.components,
+                g.worst_at,
+                g.worst_excess,
+                parameters::unit(&g.group)
             )
         })
         .collect();

@@ -17,8 +17,19 @@ pub const GROUPS: [(&str, std::ops::Range<usize>); 5] = [
 
 /// The names of a joint's 12 parameters, in θ's layout.
 pub const NAMES: [&str; PARAMS_PER_JOINT] = [
-    "m", "m cx", "m cy", "m cz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "armature", "viscous",
+    "m", "m c_x", "m c_y", "m c_z", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "armature", "viscous",
 ];
+
+/// The unit of a group's parameters.
+pub fn unit(group: &str) -> &'static str {
+    match group {
+        "mass" => "kg",
+        "first_moment" => "kg m",
+        "inertia" | "armature" => "kg m^2",
+        "viscous" => "N m s/rad",
+        _ => "",
+    }
+}
 
 /// Rounding's share of a comparison at the bound: a truth built as θ0 (1 ± s) against a box
 /// of s |θ0| lies on the box mathematically, and a few ulps either side in floating point.

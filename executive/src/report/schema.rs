@@ -82,7 +82,8 @@ pub struct GroupBound {
     pub components: u32,
     /// Components with |θ_i − θ0_i| > ρ_i.
     pub outside: u32,
-    /// The largest |θ_i − θ0_i| − ρ_i in the group: positive, by how much ρ is too small.
+    /// The largest |θ_i − θ0_i| − ρ_i in the group: positive, by how much ρ is too small;
+    /// zero or negative (a group inside its bound), the tightest margin.
     pub worst_excess: f64,
     /// Where it is ("joint 6 m").
     pub worst_at: String,
