@@ -71,7 +71,7 @@ pub fn run(s: &Scenario) -> SimRun {
             xi: tel.xi,
             mode: tel.mode as u8,
             flags: out.flags.bits(),
-            w_theta: report::parameters::storage_term(s, &tel.theta_hat),
+            w_theta: report::parameters::storage_term(s, tel.theta_hat.as_slice()),
         });
         last_u_c = tel.u_c;
         telemetry.push(tel);

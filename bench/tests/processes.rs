@@ -113,7 +113,7 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
     let json: Vec<f64> = theta_hat.iter().copied().collect();
     assert_eq!(last["theta_hat"], serde_json::json!(json), "tick {k}");
     let truth = s.arm.as_ref().unwrap().truth.dynamics.theta();
-    let d = executive::report::parameters::distances(&theta_hat, &truth);
+    let d = executive::report::parameters::distances(theta_hat.as_slice(), &truth);
     assert_eq!(last["theta_distance"], serde_json::json!(d), "tick {k}");
     assert!(d[0] > 0.0, "{d:?}");
 }

@@ -223,11 +223,14 @@ impl ControllerProcess {
         };
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);
-        let mut tel = telemetry(k, mode, c_ns, out.as_ref(), self.ctrl.theta_hat());
-        if let Some(truth) = &self.truth {
-            let used = model::robot::Theta::from_column_slice(&tel.theta_hat);
-            tel.theta_distance = executive::report::parameters::distances(&used, truth);
-        }
+        let mut tel = telemetry(
+            k,
+            mode,
+            c_ns,
+            out.as_ref(),
+            self.ctrl.theta_hat(),
+            self.truth.as_ref(),
+        );
         if out.is_some_and(|o| o.mode != Mode::Track) {
             self.holds += 1;
         }
@@ -266,6 +269,7 @@ fn telemetry(
     compute_ns: u64,
     out: Option<&ControllerOutput>,
     theta_now: Option<&model::robot::Theta>,
+    truth: Option<&model::robot::Theta>,
 ) -> ControllerTelemetry {
     let mut tel = ControllerTelemetry {
         seq: k,
@@ -273,9 +277,12 @@ fn telemetry(
         compute_ns,
         ..Default::default()
     };
-    // A stale hold ran no law: the parameters as they stand.
-    if let Some(t) = theta_now {
+    // The parameters the law used; a stale hold ran no law: the parameters as they stand.
+    if let Some(t) = out.map(|o| &o.theta_hat).or(theta_now) {
         tel.theta_hat.copy_from_slice(t.as_slice());
+    }
+    if let Some(truth) = truth {
+        tel.theta_distance = executive::report::parameters::distances(&tel.theta_hat, truth);
     }
     if let Some(o) = out {
         tel.u_c = o.u_c.into();
@@ -284,7 +291,6 @@ fn telemetry(
         tel.qd_r = o.qd_r.into();
         tel.qdd_r = o.qdd_r.into();
         tel.u_s.copy_from_slice(o.u_s.as_slice());
-        tel.theta_hat.copy_from_slice(o.theta_hat.as_slice());
         tel.jacobian_condition = o.jacobian_condition;
         tel.saturated = u32::from(o.saturated);
     }

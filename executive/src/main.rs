@@ -99,6 +99,47 @@ fn describe(s: &Scenario) -> String {
         "  observer: velocity {:?}, K_e {:?}\n",
         sp.observer.velocity_input, sp.observer.k_e
     );
+    t += &describe_controller(s);
+    t += &format!(
+        "  deadlines: torque {} us, vision {} us, estimate {} us; safe stop after {} misses, budget {}\n",
+        sp.deadlines.torque_us,
+        sp.deadlines.vision_us,
+        sp.deadlines.estimate_us,
+        sp.deadlines.safe_stop_after,
+        sp.deadlines.miss_budget
+    );
+    let du = DiskUse::of(s);
+    let out = &sp.output;
+    t += &format!(
+        "  output: run log about {} in all, in files of {} MiB, {}; trajectory.csv {} rows, about {}; at most {} on disk\n",
+        mb(du.log_total),
+        out.log_file_mb,
+        if out.log_keep_files == 0 {
+            "all kept".to_string()
+        } else {
+            format!(
+                "the newest {} kept (at most {})",
+                out.log_keep_files,
+                mb(du.log_kept)
+            )
+        },
+        report::trajectory_rows(s),
+        mb(du.csv),
+        mb(du.needed())
+    );
+    let sv = &sp.supervision;
+    t += &format!(
+        "  supervision: on failure {}, at most {} restarts, heartbeat timeout {} ms, hung after {} ms, stop hold {} ms\n",
+        sv.on_failure, sv.max_restarts, sv.heartbeat_timeout_ms, sv.hung_after_ms, sv.stop_hold_ms
+    );
+    t += &describe_faults(s);
+    t
+}
+
+/// The controller, the parameter update, the parameters against their bounds, Theorem 1.
+fn describe_controller(s: &Scenario) -> String {
+    let sp = &s.spec;
+    let mut t = String::new();
     if let Some(a) = &s.arm {
         t += &format!(
             "  controller: K_c {:?}, K_xi {:?}, robust {}, epsilon {}, sum rho {:.3}\n",
@@ -142,38 +183,13 @@ fn describe(s: &Scenario) -> String {
     if let Some((omega, lam)) = report::uub_radius(s) {
         t += &format!("  Theorem 1: omega = {omega:.4e} (lambda_min(Q) = {lam:.4})\n");
     }
-    t += &format!(
-        "  deadlines: torque {} us, vision {} us, estimate {} us; safe stop after {} misses, budget {}\n",
-        sp.deadlines.torque_us,
-        sp.deadlines.vision_us,
-        sp.deadlines.estimate_us,
-        sp.deadlines.safe_stop_after,
-        sp.deadlines.miss_budget
-    );
-    let du = DiskUse::of(s);
-    let out = &sp.output;
-    t += &format!(
-        "  output: run log about {} in all, in files of {} MiB, {}; trajectory.csv {} rows, about {}; at most {} on disk\n",
-        mb(du.log_total),
-        out.log_file_mb,
-        if out.log_keep_files == 0 {
-            "all kept".to_string()
-        } else {
-            format!(
-                "the newest {} kept (at most {})",
-                out.log_keep_files,
-                mb(du.log_kept)
-            )
-        },
-        report::trajectory_rows(s),
-        mb(du.csv),
-        mb(du.needed())
-    );
-    let sv = &sp.supervision;
-    t += &format!(
-        "  supervision: on failure {}, at most {} restarts, heartbeat timeout {} ms, hung after {} ms, stop hold {} ms\n",
-        sv.on_failure, sv.max_restarts, sv.heartbeat_timeout_ms, sv.hung_after_ms, sv.stop_hold_ms
-    );
+    t
+}
+
+/// The faults in the file, each at its tick.
+fn describe_faults(s: &Scenario) -> String {
+    let sp = &s.spec;
+    let mut t = String::new();
     if sp.faults.is_empty() {
         t += "  faults: none\n";
     }

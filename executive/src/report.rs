@@ -188,7 +188,7 @@ fn accumulate(
 /// A short human-readable summary.
 pub fn text(summary: &Summary) -> String {
     let j = &summary.json;
-    let f = |v: &Value| v.as_f64().map_or("n/a".into(), |x| format!("{x:.3e}"));
+    let f = sci;
     let mut s = format!(
         "scenario {}  mode {}  {} ticks, {} camera frames\n",
         j["scenario"].as_str().unwrap_or(""),
@@ -228,31 +228,7 @@ pub fn text(summary: &Summary) -> String {
         j["convergence"]["position_m"], j["convergence"]["rotation_deg"], summary.converged
     );
     if !j["uub"].is_null() {
-        let u = &j["uub"];
-        s += &format!(
-            "Theorem 1: omega {}  max |x| over the {} {}  held: {}  (ratio {:.3})\n",
-            f(&u["omega"]),
-            u["window"].as_str().unwrap_or(""),
-            f(&u["norm_x_max_after_settle"]),
-            u["held"],
-            u["ratio_to_omega"].as_f64().unwrap_or(f64::NAN)
-        );
-        if j["parameters"]["within_rho"] == false {
-            s += "           (its assumption |theta - theta0| <= rho does not hold: see parameters)\n";
-        }
-        s += &format!(
-            "           {}; {} not decreasing on {} of {} ticks outside the ball\n",
-            u["settle_time_s"]
-                .as_f64()
-                .map_or("never settles".into(), |t| format!("settles at {t:.3} s")),
-            if j["parameters"]["adaptation"] == true {
-                "W_a (W plus the parameter term)"
-            } else {
-                "W"
-            },
-            u["w_not_decreasing_outside_ball"],
-            u["ticks_outside_ball"]
-        );
+        s += &uub_lines(j);
     }
     if let Some(p) = &summary.report.parameters {
         s += &parameter_lines(p);
@@ -291,6 +267,44 @@ pub fn text(summary: &Summary) -> String {
             j["sim_to_wall_ratio"].as_f64().unwrap_or(0.0)
         );
     }
+    s
+}
+
+/// A number of report.json as report.txt prints it (`n/a` when absent).
+fn sci(v: &Value) -> String {
+    v.as_f64().map_or("n/a".into(), |x| format!("{x:.3e}"))
+}
+
+/// Theorem 1's check in report.txt: ω against ‖x‖, where the run settled, and W (W_a with the
+/// parameter update) outside the ball.
+fn uub_lines(j: &Value) -> String {
+    let f = sci;
+    let mut s = String::new();
+    let u = &j["uub"];
+    s += &format!(
+        "Theorem 1: omega {}  max |x| over the {} {}  held: {}  (ratio {:.3})\n",
+        f(&u["omega"]),
+        u["window"].as_str().unwrap_or(""),
+        f(&u["norm_x_max_after_settle"]),
+        u["held"],
+        u["ratio_to_omega"].as_f64().unwrap_or(f64::NAN)
+    );
+    if j["parameters"]["within_rho"] == false {
+        s += "           (its assumption |theta - theta0| <= rho does not hold: see parameters)\n";
+    }
+    s += &format!(
+        "           {}; {} not decreasing on {} of {} ticks outside the ball\n",
+        u["settle_time_s"]
+            .as_f64()
+            .map_or("never settles".into(), |t| format!("settles at {t:.3} s")),
+        if j["parameters"]["adaptation"] == true {
+            "W_a (W plus the parameter term)"
+        } else {
+            "W"
+        },
+        u["w_not_decreasing_outside_ball"],
+        u["ticks_outside_ball"]
+    );
     s
 }
 

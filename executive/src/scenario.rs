@@ -258,13 +258,15 @@ pub struct GammaSpec {
 impl GammaSpec {
     /// Γ's diagonal in θ's layout.
     pub fn diagonal(&self) -> Theta {
-        Theta::from_fn(|i, _| match i % model::robot::PARAMS_PER_JOINT {
-            0 => self.mass,
-            1..=3 => self.first_moment,
-            4..=9 => self.inertia,
-            10 => self.armature,
-            _ => self.viscous,
-        })
+        // In the order of `model::robot::PARAM_GROUPS`.
+        let g = [
+            self.mass,
+            self.first_moment,
+            self.inertia,
+            self.armature,
+            self.viscous,
+        ];
+        Theta::from_fn(|i, _| g[model::robot::param_group(i)])
     }
 }
 
@@ -1292,11 +1294,12 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         p.truth.physical_link3,
     )?;
     // Checked even when switched off, so that switching it on cannot reveal an error.
-    let adaptation = cs
-        .adaptation
-        .map(|a| adaptation(&a, &nominal, &truth, p.truth.physical_link3))
-        .transpose()?
-        .filter(|_| cs.adaptation.is_some_and(|a| a.enabled));
+    let adaptation = match &cs.adaptation {
+        Some(a) => {
+            Some(adaptation(a, &nominal, &truth, p.truth.physical_link3)?).filter(|_| a.enabled)
+        }
+        None => None,
+    };
     Ok(Arm {
         nominal,
         truth,

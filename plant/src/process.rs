@@ -333,8 +333,10 @@ impl PlantProcess {
         if let Some(r) = sub.latest()? {
             self.recorded = self.recorded.max(r.tick);
         }
+        if k <= self.recorded + RECORDER_SLACK || sub.publishers() == 0 {
+            return Ok(());
+        }
         let t0 = clock::now_ns();
-        let behind = k > self.recorded + RECORDER_SLACK;
         while k > self.recorded + RECORDER_SLACK && sub.publishers() > 0 && !control.stop {
             let until = clock::now_ns() + 100_000_000;
             if sub.wait_until(self.t.strategy, until)? == Wait::TimedOut {
@@ -345,10 +347,8 @@ impl PlantProcess {
                 self.recorded = self.recorded.max(r.tick);
             }
         }
-        if behind {
-            self.recorder_waits += 1;
-            self.recorder_wait_ns += clock::now_ns() - t0;
-        }
+        self.recorder_waits += 1;
+        self.recorder_wait_ns += clock::now_ns() - t0;
         Ok(())
     }
 

@@ -4,16 +4,7 @@
 
 use super::schema::{GroupBound, ParameterCheck};
 use crate::scenario::{Arm, Scenario};
-use model::robot::{NP, PARAMS_PER_JOINT, Theta};
-
-/// The parameter groups of every joint's 12, and which of the 12 they hold.
-pub const GROUPS: [(&str, std::ops::Range<usize>); 5] = [
-    ("mass", 0..1),
-    ("first_moment", 1..4),
-    ("inertia", 4..10),
-    ("armature", 10..11),
-    ("viscous", 11..12),
-];
+use model::robot::{NP, PARAM_GROUPS, PARAMS_PER_JOINT, Theta, param_group};
 
 /// The names of a joint's 12 parameters, in θ's layout.
 pub const NAMES: [&str; PARAMS_PER_JOINT] = [
@@ -39,8 +30,8 @@ fn slack(theta0: f64, width: f64) -> f64 {
     ROUNDING * (theta0.abs() + width.abs())
 }
 
-fn in_group(range: &std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
-    (0..NP).filter(move |i| range.contains(&(i % PARAMS_PER_JOINT)))
+fn in_group(g: usize) -> impl Iterator<Item = usize> {
+    (0..NP).filter(move |&i| param_group(i) == g)
 }
 
 /// "joint j, name" of component i.
@@ -52,19 +43,19 @@ fn component(i: usize) -> String {
     )
 }
 
-/// ‖θ̂_g − θ_g‖ for each group g of [`GROUPS`], in that order.
-pub fn distances(theta_hat: &Theta, theta: &Theta) -> [f64; GROUPS.len()] {
-    GROUPS.each_ref().map(|(_, range)| {
-        in_group(range)
-            .map(|i| (theta_hat[i] - theta[i]).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    })
+/// ‖θ̂_g − θ_g‖ for each group g of `PARAM_GROUPS`, in that order; one pass, no allocation
+/// (the controller fills its telemetry with it every tick).
+pub fn distances(theta_hat: &[f64], theta: &Theta) -> [f64; PARAM_GROUPS.len()] {
+    let mut d = [0.0; PARAM_GROUPS.len()];
+    for (i, (a, b)) in theta_hat.iter().zip(theta.iter()).enumerate() {
+        d[param_group(i)] += (a - b).powi(2);
+    }
+    d.map(f64::sqrt)
 }
 
 /// ½ θ̃ᵀ Γ⁻¹ θ̃ over the components that adapt (Γ_i > 0), θ̃ = θ̂ − θ: the parameter term of
 /// the storage function with adaptation. 0 without adaptation (θ̂ = θ0 is not a state then).
-pub fn storage_term(s: &Scenario, theta_hat: &Theta) -> f64 {
+pub fn storage_term(s: &Scenario, theta_hat: &[f64]) -> f64 {
     let Some(arm) = &s.arm else { return 0.0 };
     let Some(a) = &arm.adaptation else {
         return 0.0;
@@ -81,15 +72,13 @@ pub fn check(s: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> 
     let arm = s.arm.as_ref()?;
     let theta = arm.truth.dynamics.theta();
     let theta0 = arm.nominal.dynamics.theta();
-    let initial = distances(&theta0, &theta);
-    let end = theta_hat.map(|t| distances(t, &theta));
-    let groups: Vec<GroupBound> = GROUPS
-        .iter()
-        .enumerate()
-        .map(|(g, (name, range))| GroupBound {
+    let initial = distances(theta0.as_slice(), &theta);
+    let end = theta_hat.map(|t| distances(t.as_slice(), &theta));
+    let groups: Vec<GroupBound> = (0..PARAM_GROUPS.len())
+        .map(|g| GroupBound {
             distance_initial: initial[g],
             distance_final: end.map(|d| d[g]),
-            ..group(arm, name, range, &theta, &theta0)
+            ..bound(arm, g, &theta, &theta0)
         })
         .collect();
     let within_projection = arm.adaptation.as_ref().map(|a| {
@@ -106,16 +95,11 @@ pub fn check(s: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> 
     })
 }
 
-fn group(
-    arm: &Arm,
-    name: &str,
-    range: &std::ops::Range<usize>,
-    theta: &Theta,
-    theta0: &Theta,
-) -> GroupBound {
+/// Group `g` against ρ (its distances are the caller's).
+fn bound(arm: &Arm, g: usize, theta: &Theta, theta0: &Theta) -> GroupBound {
     let (mut outside, mut worst, mut at) = (0, f64::NEG_INFINITY, String::new());
     let mut components = 0;
-    for i in in_group(range) {
+    for i in in_group(g) {
         components += 1;
         let excess = (theta[i] - theta0[i]).abs() - arm.rho[i];
         if excess > slack(theta0[i], arm.rho[i]) {
@@ -127,7 +111,7 @@ fn group(
         }
     }
     GroupBound {
-        group: name.to_string(),
+        group: PARAM_GROUPS[g].to_string(),
         components,
         outside,
         worst_excess: worst,
@@ -181,18 +165,21 @@ mod tests {
     fn the_storage_term_is_zero_at_the_truth_and_without_adaptation() {
         let plain = scenario("", 3.0);
         let arm = plain.arm.as_ref().unwrap();
-        assert_eq!(storage_term(&plain, &arm.nominal.dynamics.theta()), 0.0);
+        assert_eq!(
+            storage_term(&plain, arm.nominal.dynamics.theta().as_slice()),
+            0.0
+        );
         let adaptive = scenario(
             "[controller.adaptation]\ngamma = { mass = 2.0, first_moment = 0.5, inertia = 0.1 }\nbounds = { mode = \"box\", mass_scale = 0.5, payload_kg = 5.0 }\n",
             3.0,
         );
         let arm = adaptive.arm.as_ref().unwrap();
         let theta = arm.truth.dynamics.theta();
-        assert_eq!(storage_term(&adaptive, &theta), 0.0);
+        assert_eq!(storage_term(&adaptive, theta.as_slice()), 0.0);
         // θ̂ = θ0: ½ Σ θ̃²/γ over the adapting components, of which link 6's mass alone is
         // off by 3.018 kg (the payload and +20 % of its 0.09 kg).
         let t0 = arm.nominal.dynamics.theta();
-        assert!(storage_term(&adaptive, &t0) >= 0.5 * 3.018f64.powi(2) / 2.0);
+        assert!(storage_term(&adaptive, t0.as_slice()) >= 0.5 * 3.018f64.powi(2) / 2.0);
         let c = check(&adaptive, Some(&theta)).unwrap();
         assert_eq!(c.within_projection, Some(true));
         assert!(c.groups.iter().all(|g| g.distance_final == Some(0.0)));

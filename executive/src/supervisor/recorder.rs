@@ -335,10 +335,7 @@ impl Recorder {
             xi: JointVector::from_column_slice(&t.xi),
             mode: t.mode as u8,
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
-            w_theta: crate::report::parameters::storage_term(
-                s,
-                &model::robot::Theta::from_column_slice(&t.theta_hat),
-            ),
+            w_theta: crate::report::parameters::storage_term(s, &t.theta_hat),
         };
         let d = self.acc.push(s, &row);
         if self.csv_error.is_none()

@@ -32,6 +32,20 @@ pub const PARAMS_PER_JOINT: usize = 12;
 /// Length of θ.
 pub const NP: usize = NJ * PARAMS_PER_JOINT;
 
+/// θ's parameter groups, over every joint, in the order [`param_group`] numbers them.
+pub const PARAM_GROUPS: [&str; 5] = ["mass", "first_moment", "inertia", "armature", "viscous"];
+
+/// The group of component `i` of θ (an index into [`PARAM_GROUPS`]).
+pub const fn param_group(i: usize) -> usize {
+    match i % PARAMS_PER_JOINT {
+        0 => 0,
+        1..=3 => 1,
+        4..=9 => 2,
+        10 => 3,
+        _ => 4,
+    }
+}
+
 /// Joint-space vector.
 pub type JointVector = Vector6<f64>;
 /// The parameter vector θ of eq. (33): per joint `[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy,
