@@ -1,11 +1,14 @@
 //! Benchmarks and batch simulation: the in-process closed loop (`sim`), the cyclic wake-up
 //! against cyclictest (`jitter`), the IPC hop against raw iceoryx2 (`hop`), the whole process
-//! set (`loop_bench`), the fault soak (`soak`), the executive's memory over a long run (`memory`), the per-step compute cost (`compute`), and what they share (`stats`).
+//! set against a minimal chain of its shape on iceoryx2 (`loop_bench`, `chain`), lockstep's speed
+//! (`lockstep`), the fault soak (`soak`), the executive's memory over a long run (`memory`), the per-step compute cost (`compute`), and what they share (`stats`).
 
 pub mod alloc_count;
+pub mod chain;
 pub mod compute;
 pub mod hop;
 pub mod jitter;
+pub mod lockstep;
 pub mod loop_bench;
 pub mod memory;
 pub mod sim;

@@ -1,8 +1,16 @@
-//! `bench loop`: the whole process set in realtime through the executive; every deadline
+//! `bench loop`: the whole process set in realtime through the executive, in alternating
+//! rounds with a minimal chain of the same shape written directly on iceoryx2 ([`chain`]):
+//! the torque round trip (state k published → torque k received) of ours against the chain's,
+//! and against the chain plus the observer's and controller's measured steps; every deadline
 //! path's percentiles and misses, and the share of the period each stage takes.
 
-use crate::stats;
+use crate::chain::{self, ChainOpts};
+use crate::stats::{self, Comparison, Percentiles};
+use executive::clock::Strategy;
 use executive::monitor::PathId;
+use executive::node::Mode;
+use executive::scenario::Scenario;
+use hdrhistogram::Histogram;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -12,14 +20,25 @@ pub struct LoopOpts<'a> {
     pub duration_s: f64,
     pub strategy: String,
     pub priority: u8,
+    /// Rounds of each (ours, then the chain), the duration split evenly among them.
+    pub rounds: usize,
 }
 
-pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+/// The CPUs `executive run --cpus auto` gives plant, observer and controller in realtime.
+fn auto_cpus() -> Vec<usize> {
+    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if ncpu >= 2 {
+        vec![ncpu - 1, 0, 0]
+    } else {
+        vec![]
+    }
+}
+
+/// One realtime `executive run` of `duration_s`; its report.
+fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, String> {
     let exe = std::env::current_exe()
         .map_err(|e| e.to_string())?
         .with_file_name("executive");
-    let run_dir = out.join("loop_run");
     let status = Command::new(&exe)
         .arg("run")
         .arg(o.scenario)
@@ -28,20 +47,87 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
             "realtime",
             "--quiet",
             "--duration",
-            &o.duration_s.to_string(),
+            &duration_s.to_string(),
             "--strategy",
             &o.strategy,
         ])
         .args(["--priority", &o.priority.to_string()])
         .arg("--out")
-        .arg(&run_dir)
+        .arg(run_dir)
         .stdout(std::process::Stdio::null())
         .status()
         .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
-    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
+    std::fs::read_to_string(run_dir.join("report.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("the run wrote no report (exit {status})"))?;
+        .ok_or_else(|| format!("the run wrote no report (exit {status})"))
+}
+
+/// Adds a node's path counts (`<node>.<path>.counts.csv`) of a run to `h`.
+fn add_counts(
+    h: &mut Histogram<u64>,
+    run_dir: &Path,
+    node: &str,
+    path: PathId,
+) -> Result<(), String> {
+    let file = run_dir.join(format!("{node}.{}.counts.csv", path.name()));
+    let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    executive::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
+}
+
+/// Percentile by percentile, the chain's round trip plus the two steps: the loop's limit
+/// with our compute in it.
+fn plus(a: Percentiles, b: Percentiles, c: Percentiles) -> Percentiles {
+    Percentiles {
+        samples: a.samples,
+        p50: a.p50 + b.p50 + c.p50,
+        p90: a.p90 + b.p90 + c.p90,
+        p99: a.p99 + b.p99 + c.p99,
+        p999: a.p999 + b.p999 + c.p999,
+        max: a.max + b.max + c.max,
+    }
+}
+
+pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let strategy = Strategy::parse(&o.strategy)?;
+    let rounds = o.rounds.max(1);
+    let round_s = o.duration_s / rounds as f64;
+    let period_ns = (s.period_s * 1e9).round() as u64;
+    let copts = ChainOpts {
+        mode: Mode::Realtime,
+        strategy,
+        ticks: (round_s / s.period_s).round() as u64,
+        warmup_ticks: u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
+        period_ns,
+        deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
+        cpus: auto_cpus(),
+        priority: o.priority,
+    };
+    let (mut ours, mut raw) = (stats::histogram(), stats::histogram());
+    let (mut obs_step, mut ctrl_step) = (stats::histogram(), stats::histogram());
+    let (mut ours_misses, mut raw_misses) = (0u64, 0u64);
+    let run_dir = out.join("loop_run");
+    let mut report = Value::Null;
+    for i in 0..rounds {
+        let _ = std::fs::remove_dir_all(&run_dir);
+        report = ours_round(o, round_s, &run_dir)?;
+        add_counts(&mut ours, &run_dir, "plant", PathId::TorqueRoundTrip)?;
+        add_counts(&mut obs_step, &run_dir, "observer", PathId::ObserverStep)?;
+        add_counts(
+            &mut ctrl_step,
+            &run_dir,
+            "controller",
+            PathId::ControllerStep,
+        )?;
+        ours_misses += report["deadlines"][PathId::TorqueRoundTrip.name()]["misses"]
+            .as_u64()
+            .unwrap_or(0);
+        let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
+        raw.add(&c.round_trip).map_err(|e| e.to_string())?;
+        raw_misses += c.misses;
+    }
     let d = &report["deadlines"];
     let period_ns = 1e9 / 1000.0;
     let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
@@ -73,6 +159,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
             }
         }
     }
+    lines.push(("raw chain round trip", stats::percentile_points(&raw)));
     let named: Vec<(&str, Vec<(f64, f64)>)> = lines.into_iter().collect();
     std::fs::write(
         out.join("loop.svg"),
@@ -87,8 +174,37 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         share(hops("p50_ns")),
         share(q(PathId::TorqueRoundTrip, "p50_ns"))
     );
+    let cmps = [
+        Comparison {
+            name: "torque round trip".into(),
+            ours: Percentiles::of(&ours),
+            limit: Percentiles::of(&raw),
+            limit_name: "raw chain".into(),
+        },
+        Comparison {
+            name: "torque round trip".into(),
+            ours: Percentiles::of(&ours),
+            limit: plus(
+                Percentiles::of(&raw),
+                Percentiles::of(&obs_step),
+                Percentiles::of(&ctrl_step),
+            ),
+            limit_name: "raw chain + steps".into(),
+        },
+    ];
+    t = format!(
+        "{rounds} rounds of {round_s:.1} s each, alternating; misses: ours {ours_misses}, raw chain {raw_misses}\n{}\nthe last round's process set:\n{t}",
+        stats::table(&cmps),
+    );
+    stats::write_hgrm(out, "round_trip_ours", &ours).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, "round_trip_raw_chain", &raw).map_err(|e| e.to_string())?;
     let summary = json!({
         "benchmark": "loop",
+        "rounds": rounds,
+        "round_s": round_s,
+        "round_trip": cmps[0].json(),
+        "round_trip_vs_chain_plus_steps": cmps[1].json(),
+        "misses": { "ours": ours_misses, "raw_chain": raw_misses },
         "scenario": report["scenario"],
         "duration_s": o.duration_s,
         "strategy": o.strategy,

@@ -3,7 +3,7 @@
 //! our figure and the machine's limit in the same run; `soak` injects a fault every few seconds
 //! into a long realtime run; `all` runs the benchmarks in sequence.
 
-use bench::{compute, hop, jitter, loop_bench, memory, sim, soak, stats};
+use bench::{chain, compute, hop, jitter, lockstep, loop_bench, memory, sim, soak, stats};
 use clap::{Args, Parser, Subcommand};
 use executive::clock::Strategy;
 use executive::report;
@@ -32,8 +32,14 @@ enum Command {
     Hop(HopCmd),
     #[command(hide = true)]
     HopPeer(HopPeerCmd),
-    /// The whole process set in realtime: every deadline path and each stage's share of the period.
+    /// The whole process set in realtime against a minimal chain of its shape on iceoryx2, in
+    /// alternating rounds: the torque round trip, every deadline path, each stage's share.
     Loop(LoopCmd),
+    /// Lockstep's speed (simulated / wall time) next to the in-process loop and a minimal
+    /// lockstep chain on iceoryx2, in alternating rounds.
+    Lockstep(LockstepCmd),
+    #[command(hide = true)]
+    ChainPeer(ChainPeerCmd),
     /// A long realtime run with a fault every few seconds, restarts on and the run log
     /// recording, next to cyclictest on the plant's CPU; writes soak.md.
     Soak(SoakCmd),
@@ -118,8 +124,42 @@ struct LoopCmd {
     strategy: String,
     #[arg(long, default_value_t = 80)]
     priority: u8,
+    /// Rounds of each (ours, then the raw chain); the duration is split among them.
+    #[arg(long, default_value_t = 4)]
+    rounds: usize,
     #[arg(long, default_value = "runs/bench-loop")]
     out: PathBuf,
+}
+
+#[derive(Args)]
+struct LockstepCmd {
+    #[arg(default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    /// Simulated seconds per round.
+    #[arg(long, default_value_t = 20.0)]
+    duration: f64,
+    #[arg(long, default_value = "event")]
+    strategy: String,
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    #[arg(long, default_value = "runs/bench-lockstep")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ChainPeerCmd {
+    #[arg(long)]
+    run_id: String,
+    #[arg(long)]
+    role: String,
+    #[arg(long, value_enum)]
+    mode: executive::node::Mode,
+    #[arg(long, value_parser = Strategy::parse)]
+    strategy: Strategy,
+    #[arg(long)]
+    cpu: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    priority: u8,
 }
 
 #[derive(Args)]
@@ -201,6 +241,8 @@ fn main() -> ExitCode {
         Command::Jitter(c) => ("jitter", c.run()),
         Command::Hop(c) => ("hop", c.run()),
         Command::Loop(c) => ("loop", c.run()),
+        Command::Lockstep(c) => ("lockstep", c.run()),
+        Command::ChainPeer(c) => ("chain-peer", c.run().map(|()| json!(null))),
         Command::Soak(c) => ("soak", c.run()),
         Command::Memory(c) => ("memory", c.run()),
         Command::Compute(c) => ("compute", c.run()),
@@ -291,8 +333,35 @@ impl LoopCmd {
             duration_s: self.duration,
             strategy: self.strategy.clone(),
             priority: self.priority,
+            rounds: self.rounds,
         };
         loop_bench::run(&opts, &self.out)
+    }
+}
+
+impl LockstepCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = lockstep::LockstepOpts {
+            scenario: &self.scenario,
+            duration_s: self.duration,
+            strategy: self.strategy.clone(),
+            rounds: self.rounds,
+        };
+        lockstep::run(&opts, &self.out)
+    }
+}
+
+impl ChainPeerCmd {
+    fn run(self) -> Result<(), String> {
+        let run = executive::ipc::RunId::new(&self.run_id)?;
+        chain::peer(
+            &run,
+            chain::Role::parse(&self.role)?,
+            self.mode,
+            self.strategy,
+            self.cpu,
+            self.priority,
+        )
     }
 }
 
@@ -466,6 +535,7 @@ fn measure_all(
             duration_s: duration,
             strategy: "event".into(),
             priority: 80,
+            rounds: 4,
         },
         &out.join("loop"),
     )?;

@@ -115,6 +115,15 @@ impl NodeLoop for ControllerProcess {
 
     fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
         let misses = self.paths.latency.misses;
+        if self.mode == RunMode::Lockstep && !self.ports.js.has_state()? {
+            // Lockstep: the estimate of tick k comes after state k, so the controller sleeps
+            // until the estimate alone and finds the state there: one wake-up per tick, not
+            // one for the state and another for its estimate. After 100 ms without it (an
+            // observer restarting, a STOP) the state's own wait below takes over.
+            self.ports
+                .est
+                .wait_until(self.strategy, clock::now_ns() + 100_000_000)?;
+        }
         let js = match self.ports.js.next(control, self.last_tick, misses)? {
             Next::State(js) => js,
             // Controller first: stop answering; the plant holds and goes to its safe stop.

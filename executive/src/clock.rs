@@ -145,13 +145,9 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
         }
     }
     if let Some(cpu) = req.cpu {
-        let ids = core_affinity::get_core_ids().unwrap_or_default();
-        match ids.into_iter().find(|c| c.id == cpu) {
-            Some(id) if core_affinity::set_for_current(id) => rep.pinned = true,
-            Some(_) => rep.warnings.push(format!("could not pin to CPU {cpu}")),
-            None => rep
-                .warnings
-                .push(format!("CPU {cpu} does not exist here; not pinned")),
+        match pin(cpu) {
+            Ok(()) => rep.pinned = true,
+            Err(e) => rep.warnings.push(e),
         }
     }
     if let Some(p) = req.priority {
@@ -176,6 +172,49 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
         }
     }
     rep
+}
+
+/// Pins the calling thread (and the threads it starts afterwards) to `cpu`, whatever CPUs it
+/// was allowed before (a process started by one kept off `cpu` inherits that mask).
+pub fn pin(cpu: usize) -> Result<(), String> {
+    // SAFETY: sysconf has no preconditions.
+    let configured = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    if cpu >= usize::try_from(configured).unwrap_or(0) || cpu >= libc::CPU_SETSIZE as usize {
+        return Err(format!("CPU {cpu} does not exist here; not pinned"));
+    }
+    // The CPU by number, not from core_affinity's list of the CPUs allowed now.
+    if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
+        Ok(())
+    } else {
+        Err(format!("could not pin to CPU {cpu}"))
+    }
+}
+
+/// Keeps the calling thread (and the threads it starts afterwards) off `cpu`: on every other
+/// CPU it may run on now. Nothing changes when that would leave no CPU.
+pub fn keep_off(cpu: usize) -> Result<(), String> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls get its true size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+            return Err(format!(
+                "sched_getaffinity: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        if !libc::CPU_ISSET(cpu, &set) || libc::CPU_COUNT(&set) < 2 {
+            return Ok(());
+        }
+        libc::CPU_CLR(cpu, &mut set);
+        if libc::sched_setaffinity(0, size, &set) != 0 {
+            return Err(format!(
+                "keeping off CPU {cpu}: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A periodic clock on absolute deadlines: tick k is due at `start + k·period`.

@@ -566,11 +566,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             }
             break;
         }
-        // Blocking: consume stale wake-ups first (samples already drained leave their events
-        // behind), look once more, then sleep.
+        // Blocking. A stale wake-up (samples already drained leave their events behind) ends
+        // the first block at once and is consumed by it; the loop then looks again and
+        // sleeps. Not draining first saves its syscalls on every wait where none is stale.
         // SAFETY: the descriptor belongs to the listener, which outlives this call.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
-        let _ = self.listener.try_wait(|_| {});
         loop {
             if self.has_samples()? {
                 return Ok(Wait::Ready);

@@ -191,6 +191,30 @@ pub fn hgrm(h: &Histogram<u64>, scale: f64) -> String {
     s
 }
 
+/// Every distinct recorded value with its count, as CSV (`value_ns,count`): the histogram
+/// without loss, so that runs can be merged (the `.hgrm` percentile text cannot be).
+pub fn counts_csv(h: &Histogram<u64>) -> String {
+    let mut s = String::from("value_ns,count\n");
+    for v in h.iter_recorded() {
+        let _ = writeln!(s, "{},{}", v.value_iterated_to(), v.count_at_value());
+    }
+    s
+}
+
+/// Adds the counts of a [`counts_csv`] text to `h`; an unreadable line is an error naming it.
+pub fn add_counts_csv(h: &mut Histogram<u64>, text: &str) -> Result<(), String> {
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let parsed = line.split_once(',').and_then(|(v, c)| {
+            Some((v.trim().parse::<u64>().ok()?, c.trim().parse::<u64>().ok()?))
+        });
+        let Some((v, c)) = parsed else {
+            return Err(format!("line {}: `{line}` is not value_ns,count", i + 1));
+        };
+        h.saturating_record_n(v, c);
+    }
+    Ok(())
+}
+
 /// Reads back the (value, percentile, total count) rows of an `.hgrm` text.
 pub fn parse_hgrm(text: &str) -> Vec<(f64, f64, u64)> {
     text.lines()
@@ -243,6 +267,22 @@ mod tests {
         assert!(near(p.quantile(0.5), 5000), "{}", p.quantile(0.5));
         assert!(near(p.quantile(0.99), 9900), "{}", p.quantile(0.99));
         assert!(near(p.max(), 10_000));
+    }
+
+    #[test]
+    fn counts_read_back_into_the_same_histogram() {
+        let mut p = Path::named("c", None);
+        for v in [1, 5, 5, 700, 123_456, 9_999_999] {
+            p.record(v);
+        }
+        let mut back = Histogram::new_from(p.histogram());
+        add_counts_csv(&mut back, &counts_csv(p.histogram())).unwrap();
+        assert_eq!(&back, p.histogram());
+        assert!(
+            add_counts_csv(&mut back, "value_ns,count\n12;3\n")
+                .unwrap_err()
+                .contains("line 2")
+        );
     }
 
     #[test]

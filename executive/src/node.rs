@@ -90,10 +90,22 @@ impl NodeArgs {
         RunId::new(&self.run_id).map_err(|e| format!("--run-id: {e}"))
     }
 
-    /// Real-time set-up for realtime mode (lockstep runs as fast as it can, unprivileged).
+    /// Real-time set-up for realtime mode. Lockstep runs as fast as it can, unprivileged: it
+    /// is only pinned where `--cpu` says (the process set shares one CPU there, see
+    /// `executive run --cpus`).
     pub fn setup_realtime(&self, who: &str) -> RtReport {
         if self.mode != Mode::Realtime {
-            return RtReport::default();
+            let mut rep = RtReport::default();
+            if let Some(cpu) = self.cpu {
+                match clock::pin(cpu) {
+                    Ok(()) => rep.pinned = true,
+                    Err(e) => {
+                        eprintln!("{who}: warning: {e}");
+                        rep.warnings.push(e);
+                    }
+                }
+            }
+            return rep;
         }
         let rep = clock::setup_realtime(&RtRequest {
             priority: self.priority,
@@ -453,6 +465,11 @@ impl JointStateInput {
 
     /// [`NodeLoop::wait`] for a node that starts on the first joint state: waits up to
     /// 100 ms for one.
+    /// A state is there to take now.
+    pub fn has_state(&self) -> Result<bool, IpcError> {
+        Ok(self.pending || self.sub.has_samples()?)
+    }
+
     pub fn wait_to_start(&mut self) -> Result<Option<u64>, IpcError> {
         let until = clock::now_ns() + 100_000_000;
         self.pending = self.sub.wait_until(self.strategy, until)? == Wait::Ready;

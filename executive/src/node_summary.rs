@@ -127,11 +127,15 @@ pub struct NodeSummary {
 }
 
 impl NodeSummary {
-    /// Writes `<dir>/<node>.json` and one `.hgrm` per path.
+    /// Writes `<dir>/<node>.json`, and per path its `.hgrm` and its counts (`.counts.csv`).
     pub fn write(&self, dir: &std::path::Path, paths: &[&Path]) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
         for p in paths {
             std::fs::write(dir.join(format!("{}.{}.hgrm", self.node, p.name)), p.hgrm())?;
+            std::fs::write(
+                dir.join(format!("{}.{}.counts.csv", self.node, p.name)),
+                crate::monitor::counts_csv(p.histogram()),
+            )?;
         }
         let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
         std::fs::write(dir.join(format!("{}.json", self.node)), text)

@@ -454,23 +454,25 @@ impl Trajectory {
         })
     }
 
-    /// Writes the row if its tick is on the stride.
+    /// Writes the row if its tick is on the stride. Every number is the shortest text that
+    /// reads back to the same f64 (zmij: several times faster than `{}`, on the recorder's
+    /// path once per tick).
     pub fn row(&mut self, r: &Row, d: &Derived) -> std::io::Result<()> {
         if !r.tick.is_multiple_of(self.stride) {
             return Ok(());
         }
+        let mut b = zmij::Buffer::new();
         let w = &mut self.w;
-        write!(w, "{}", r.tick as f64 * self.period_s)?;
+        w.write_all(b.format(r.tick as f64 * self.period_s).as_bytes())?;
         for v in [
             &r.q, &r.qd, &r.command, &d.e_c, &d.e_e, &r.xi, &r.u_c, &r.u_e,
         ] {
             for x in v.iter() {
-                write!(w, ",{x}")?;
+                w.write_all(b",")?;
+                w.write_all(b.format(*x).as_bytes())?;
             }
         }
-        writeln!(
-            w,
-            ",{},{},{},{},{},{},{},{},{}",
+        for x in [
             d.norm_x,
             d.w,
             d.v,
@@ -478,9 +480,11 @@ impl Trajectory {
             d.rotation_error,
             d.estimation_position_error,
             d.estimation_rotation_error,
-            r.mode,
-            r.flags
-        )
+        ] {
+            w.write_all(b",")?;
+            w.write_all(b.format(x).as_bytes())?;
+        }
+        writeln!(w, ",{},{}", r.mode, r.flags)
     }
 
     pub fn finish(mut self) -> std::io::Result<()> {

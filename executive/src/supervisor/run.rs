@@ -42,8 +42,9 @@ pub struct RunOpts {
     /// 0 keeps SCHED_OTHER. Realtime mode only.
     #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
     pub priority: u8,
-    /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (realtime default): the
-    /// plant alone on the last CPU, the others on CPU 0; `none`: no pinning.
+    /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (the default): in realtime
+    /// the plant alone on the last CPU, the others on CPU 0; in lockstep all three on the
+    /// last CPU and the executive off it; `none`: no pinning.
     #[arg(long, default_value = "auto")]
     pub cpus: String,
     /// The run's iceoryx2 identity (default: a fresh one).
@@ -129,23 +130,26 @@ pub fn run(o: &RunOpts) -> Result<bool, RunError> {
 /// The CPUs of plant, observer and controller from `--cpus`.
 fn cpus(o: &RunOpts) -> Result<Vec<usize>, String> {
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let cpus: Vec<usize> = if o.cpus == "none"
-        || o.cpus.is_empty()
-        || (o.cpus == "auto" && (o.mode == Mode::Lockstep || ncpu < 2))
-    {
-        vec![]
-    } else if o.cpus == "auto" {
-        vec![ncpu - 1, 0, 0]
-    } else {
-        o.cpus
-            .split(',')
-            .map(|c| {
-                c.trim()
-                    .parse::<usize>()
-                    .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))
-            })
-            .collect::<Result<_, _>>()?
-    };
+    let cpus: Vec<usize> =
+        if o.cpus == "none" || o.cpus.is_empty() || (o.cpus == "auto" && ncpu < 2) {
+            vec![]
+        } else if o.cpus == "auto" && o.mode == Mode::Lockstep {
+            // Lockstep's processes take turns: on one CPU each hop is a context switch, where a
+            // wake-up on another CPU costs several times that on a virtual machine (bench
+            // lockstep); the executive records on the others.
+            vec![ncpu - 1; 3]
+        } else if o.cpus == "auto" {
+            vec![ncpu - 1, 0, 0]
+        } else {
+            o.cpus
+                .split(',')
+                .map(|c| {
+                    c.trim()
+                        .parse::<usize>()
+                        .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))
+                })
+                .collect::<Result<_, _>>()?
+        };
     if !cpus.is_empty() && cpus.len() != 3 {
         return Err(format!(
             "--cpus: give three CPUs (plant,observer,controller), got {}",
@@ -311,6 +315,13 @@ pub fn run_locked(
 ) -> Result<bool, RunError> {
     crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
+    if o.mode == Mode::Lockstep
+        && let Some(&c) = cpus.first()
+        && cpus.iter().all(|&x| x == c)
+        && let Err(e) = crate::clock::keep_off(c)
+    {
+        eprintln!("executive: warning: {e}; the recorder may share the process set's CPU");
+    }
     let out = prepare_out(o, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.
     let binaries: Vec<PathBuf> = Role::ALL

@@ -1,0 +1,416 @@
+//! The loop's limit: a minimal chain with the process set's shape, written directly on
+//! iceoryx2's API. A plant thread publishes `JointState` k and waits for `TorqueCommand` k;
+//! an observer process answers every state with a `PoseEstimate`; a controller process waits
+//! for the state and the estimate of the same tick and answers with the torque. The same
+//! samples, services paired with event services, strategy, pinning and priorities as an
+//! `executive run`, and nothing else: no compute, no telemetry, no recording, no supervision.
+//! In realtime the plant publishes on a 1 ms clock and measures the round trip (state k
+//! published → torque k received); in lockstep it publishes the next state as soon as the
+//! torque came, and the run's wall time is the chain's lockstep speed.
+
+use crate::stats;
+use executive::clock::{self, RtRequest, Strategy};
+use executive::contract::{JointState, PoseEstimate, TorqueCommand, flags};
+use executive::ipc::RunId;
+use executive::node::Mode;
+use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::process::Command;
+use std::time::Duration;
+
+const JS: &str = "chain/joint_state";
+const EST: &str = "chain/pose_estimate";
+const TAU: &str = "chain/torque_command";
+const BUFFER: usize = 4;
+/// A peer that sees no state for this long takes the plant for gone.
+const SILENCE_NS: u64 = 10_000_000_000;
+
+/// One of the two processes the plant thread talks to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    Observer,
+    Controller,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Observer => "observer",
+            Role::Controller => "controller",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "observer" => Ok(Role::Observer),
+            "controller" => Ok(Role::Controller),
+            _ => Err(format!("--role: `{s}` is not observer or controller")),
+        }
+    }
+}
+
+/// How a chain run is set up: as `executive run` sets up the process set.
+#[derive(Clone, Debug)]
+pub struct ChainOpts {
+    pub mode: Mode,
+    pub strategy: Strategy,
+    /// Measured ticks (after the warm-up).
+    pub ticks: u64,
+    /// Ticks before the measured ones (realtime: the plant's warm-up).
+    pub warmup_ticks: u64,
+    pub period_ns: u64,
+    /// The torque deadline (realtime).
+    pub deadline_ns: u64,
+    /// CPUs of plant, observer, controller (empty: not pinned).
+    pub cpus: Vec<usize>,
+    /// SCHED_FIFO priority of the plant; the observer and controller one and two below
+    /// (0: SCHED_OTHER for all).
+    pub priority: u8,
+}
+
+/// What a chain run measured.
+pub struct ChainRun {
+    /// State k published → torque k received, over the measured ticks (ns).
+    pub round_trip: Histogram<u64>,
+    /// Torques that did not come by the deadline (realtime).
+    pub misses: u64,
+    /// Wall time of the measured ticks (s).
+    pub wall_s: f64,
+}
+
+/// A publisher with its notifier, a subscriber with its listener: iceoryx2's ports as its
+/// examples use them.
+struct Out<T: Debug + ZeroCopySend + Copy + 'static> {
+    tx: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+struct In<T: Debug + ZeroCopySend + Copy + 'static> {
+    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+fn name(s: &str) -> Result<ServiceName, String> {
+    ServiceName::new(s).map_err(|e| format!("{s}: {e:?}"))
+}
+
+fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    s: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    String,
+> {
+    node.service_builder(&name(s)?)
+        .publish_subscribe::<T>()
+        .max_publishers(1)
+        .max_subscribers(2)
+        .subscriber_max_buffer_size(BUFFER)
+        .open_or_create()
+        .map_err(|e| format!("{s}: {e:?}"))
+}
+
+fn event(
+    node: &Node<ipc::Service>,
+    s: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+    node.service_builder(&name(s)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("{s} (event): {e:?}"))
+}
+
+fn out<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    s: &str,
+) -> Result<Out<T>, String> {
+    Ok(Out {
+        tx: pubsub::<T>(node, s)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| format!("{s}: {e:?}"))?,
+        notifier: event(node, s)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| format!("{s}: {e:?}"))?,
+    })
+}
+
+fn input<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    s: &str,
+) -> Result<In<T>, String> {
+    Ok(In {
+        rx: pubsub::<T>(node, s)?
+            .subscriber_builder()
+            .buffer_size(BUFFER)
+            .create()
+            .map_err(|e| format!("{s}: {e:?}"))?,
+        listener: event(node, s)?
+            .listener_builder()
+            .create()
+            .map_err(|e| format!("{s}: {e:?}"))?,
+    })
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
+    fn send(&mut self, v: T) -> Result<(), String> {
+        let s = self.tx.loan_uninit().map_err(|e| format!("loan: {e:?}"))?;
+        s.write_payload(v)
+            .send()
+            .map_err(|e| format!("send: {e:?}"))?;
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
+    /// Waits for a sample for which `want` holds (older ones are dropped) until `until_ns`:
+    /// receive, and in between spin or wait on the listener as the strategy says.
+    fn wait_for(
+        &self,
+        strategy: Strategy,
+        until_ns: u64,
+        want: impl Fn(&T) -> bool,
+    ) -> Result<Option<T>, String> {
+        let spin_until = match strategy {
+            Strategy::Event => 0,
+            Strategy::Spin => u64::MAX,
+            Strategy::Hybrid { spin_ns } => clock::now_ns() + spin_ns,
+        };
+        loop {
+            while let Some(s) = self.rx.receive().map_err(|e| format!("receive: {e:?}"))? {
+                if want(&s) {
+                    return Ok(Some(*s));
+                }
+            }
+            let now = clock::now_ns();
+            if now >= until_ns {
+                return Ok(None);
+            }
+            if now < spin_until {
+                std::hint::spin_loop();
+            } else {
+                let _ = self
+                    .listener
+                    .timed_wait(|_| {}, Duration::from_nanos((until_ns - now).max(1000)));
+            }
+        }
+    }
+}
+
+/// As the node processes set themselves up: realtime's full set-up; in lockstep only the pin.
+fn rt_setup(mode: Mode, cpu: Option<usize>, priority: u8) -> Vec<String> {
+    match (mode, cpu) {
+        (Mode::Realtime, _) => {
+            clock::setup_realtime(&RtRequest {
+                priority: (priority > 0).then_some(priority),
+                cpu,
+                lock_memory: true,
+            })
+            .warnings
+        }
+        (Mode::Lockstep, Some(c)) => clock::pin(c).err().into_iter().collect(),
+        (Mode::Lockstep, None) => vec![],
+    }
+}
+
+/// A peer process (`bench chain-peer`): answers every state until the final one.
+pub fn peer(
+    run: &RunId,
+    role: Role,
+    mode: Mode,
+    strategy: Strategy,
+    cpu: Option<usize>,
+    priority: u8,
+) -> Result<(), String> {
+    for w in rt_setup(mode, cpu, priority) {
+        eprintln!("bench chain {}: warning: {w}", role.name());
+    }
+    let node = executive::ipc::node(run, role.name()).map_err(|e| e.to_string())?;
+    let js = input::<JointState>(&node, JS)?;
+    match role {
+        Role::Observer => {
+            let mut est = out::<PoseEstimate>(&node, EST)?;
+            loop {
+                let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
+                    return Err("no joint state for 10 s: the plant is gone".into());
+                };
+                est.send(PoseEstimate {
+                    seq: s.seq,
+                    publish_ns: clock::now_ns(),
+                    ..Default::default()
+                })?;
+                if s.flags & flags::FINAL != 0 {
+                    return Ok(());
+                }
+            }
+        }
+        Role::Controller => {
+            let est = input::<PoseEstimate>(&node, EST)?;
+            let mut tau = out::<TorqueCommand>(&node, TAU)?;
+            loop {
+                let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
+                    return Err("no joint state for 10 s: the plant is gone".into());
+                };
+                let k = s.seq;
+                if est
+                    .wait_for(strategy, clock::now_ns() + SILENCE_NS, |e| e.seq >= k)?
+                    .is_none()
+                {
+                    return Err(format!("no estimate for tick {k} for 10 s"));
+                }
+                tau.send(TorqueCommand {
+                    seq: k,
+                    publish_ns: clock::now_ns(),
+                    ..Default::default()
+                })?;
+                if s.flags & flags::FINAL != 0 {
+                    return Ok(());
+                }
+            }
+        }
+    }
+}
+
+/// The plant's side: waits for both peers, then publishes the ticks and times the answers.
+fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
+    let node = executive::ipc::node(run, "plant").map_err(|e| e.to_string())?;
+    let mut js = out::<JointState>(&node, JS)?;
+    let tau = input::<TorqueCommand>(&node, TAU)?;
+    let js_service = pubsub::<JointState>(&node, JS)?;
+    let tau_service = pubsub::<TorqueCommand>(&node, TAU)?;
+    let ready_by = clock::now_ns() + 20_000_000_000;
+    while js_service.dynamic_config().number_of_subscribers() < 2
+        || tau_service.dynamic_config().number_of_publishers() < 1
+    {
+        if clock::now_ns() > ready_by {
+            return Err("the chain's observer and controller did not connect within 20 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // Let every port see every other, as the executive does before START.
+    std::thread::sleep(Duration::from_millis(50));
+    js.tx.update_connections().map_err(|e| format!("{e:?}"))?;
+    tau.rx.update_connections().map_err(|e| format!("{e:?}"))?;
+    let mut h = stats::histogram();
+    let mut misses = 0;
+    let n = o.warmup_ticks + o.ticks;
+    let start = clock::now_ns() + 20_000_000;
+    let clk = clock::PeriodicClock::new(start, o.period_ns, 0);
+    let mut measured_from = start;
+    for k in 0..=n {
+        if k == o.warmup_ticks {
+            measured_from = clock::now_ns();
+        }
+        if o.mode == Mode::Realtime {
+            clk.wait(k);
+        }
+        let t0 = clock::now_ns();
+        js.send(JointState {
+            seq: k,
+            publish_ns: t0,
+            t_ns: k * o.period_ns,
+            flags: if k == n { flags::FINAL } else { 0 },
+            ..Default::default()
+        })?;
+        let until = match o.mode {
+            Mode::Realtime => t0 + o.deadline_ns,
+            Mode::Lockstep => t0 + SILENCE_NS,
+        };
+        let got = tau.wait_for(o.strategy, until, |t| t.seq == k)?;
+        let rt = clock::now_ns() - t0;
+        match got {
+            None if o.mode == Mode::Lockstep => {
+                return Err(format!(
+                    "no torque for tick {k} within 10 s: a peer is gone"
+                ));
+            }
+            None => misses += u64::from(k >= o.warmup_ticks),
+            Some(_) if k >= o.warmup_ticks && k < n => h.saturating_record(rt.max(1)),
+            Some(_) => {}
+        }
+    }
+    Ok(ChainRun {
+        round_trip: h,
+        misses,
+        wall_s: (clock::now_ns() - measured_from) as f64 * 1e-9,
+    })
+}
+
+/// One chain run: the observer and controller as child processes (this binary,
+/// `chain-peer`), the plant in a thread of this process, each set up as `executive run` sets
+/// up its process.
+pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
+    let run = RunId::fresh();
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let realtime = o.mode == Mode::Realtime && o.priority > 0;
+    let mut children = vec![];
+    for (i, role) in [Role::Observer, Role::Controller].into_iter().enumerate() {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("chain-peer")
+            .args(["--run-id", run.as_str(), "--role", role.name()])
+            .args(["--mode", &o.mode.to_string()])
+            .args(["--strategy", &o.strategy.to_string()]);
+        if realtime {
+            cmd.args(["--priority", &(o.priority - 1 - i as u8).max(1).to_string()]);
+        }
+        if let Some(c) = o.cpus.get(i + 1) {
+            cmd.args(["--cpu", &c.to_string()]);
+        }
+        match cmd.spawn() {
+            Ok(c) => children.push(c),
+            Err(e) => {
+                for mut c in children {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                }
+                return Err(format!("starting a chain peer: {e}"));
+            }
+        }
+    }
+    let result = std::thread::scope(|sc| {
+        sc.spawn(|| {
+            for w in rt_setup(o.mode, o.cpus.first().copied(), o.priority) {
+                eprintln!("bench chain plant: warning: {w}");
+            }
+            plant(&run, o)
+        })
+        .join()
+        .unwrap_or_else(|_| Err("the chain's plant thread panicked".into()))
+    });
+    let mut failed = vec![];
+    for mut c in children {
+        if result.is_err() {
+            let _ = c.kill();
+        }
+        match c.wait() {
+            Ok(s) if s.success() => {}
+            Ok(s) => failed.push(s.to_string()),
+            Err(e) => failed.push(e.to_string()),
+        }
+    }
+    run.remove_files();
+    let r = result?;
+    if !failed.is_empty() {
+        return Err(format!("a chain peer failed: {}", failed.join(", ")));
+    }
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roles_parse_and_bad_names_are_refused() {
+        for r in [Role::Observer, Role::Controller] {
+            assert_eq!(Role::parse(r.name()), Ok(r));
+        }
+        assert!(Role::parse("plant").unwrap_err().contains("--role"));
+    }
+}

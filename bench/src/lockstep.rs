@@ -1,0 +1,145 @@
+//! `bench lockstep`: how fast lockstep runs a scenario (simulated time over wall time), next to
+//! the in-process loop (`bench sim`'s, the same steps without processes) and to the minimal
+//! lockstep chain on iceoryx2 ([`chain`], the same hops without compute or recording), in
+//! alternating rounds.
+
+use crate::chain::{self, ChainOpts};
+use crate::sim;
+use executive::clock::Strategy;
+use executive::node::Mode;
+use executive::scenario::Scenario;
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+pub struct LockstepOpts<'a> {
+    pub scenario: &'a Path,
+    /// Simulated seconds per round.
+    pub duration_s: f64,
+    pub strategy: String,
+    pub rounds: usize,
+}
+
+/// Simulated and wall seconds, summed over the rounds.
+#[derive(Clone, Copy, Debug, Default)]
+struct Speed {
+    sim_s: f64,
+    wall_s: f64,
+}
+
+impl Speed {
+    fn add(&mut self, sim_s: f64, wall_s: f64) {
+        self.sim_s += sim_s;
+        self.wall_s += wall_s;
+    }
+
+    fn ratio(&self) -> f64 {
+        self.sim_s / self.wall_s
+    }
+
+    fn json(&self) -> Value {
+        json!({ "sim_s": self.sim_s, "wall_s": self.wall_s, "sim_to_wall": self.ratio() })
+    }
+}
+
+/// The CPUs `executive run --mode lockstep --cpus auto` gives plant, observer and controller.
+fn lockstep_cpus() -> Vec<usize> {
+    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if ncpu >= 2 { vec![ncpu - 1; 3] } else { vec![] }
+}
+
+/// One lockstep `executive run`: its simulated and wall seconds (from its report).
+fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String> {
+    let exe = std::env::current_exe()
+        .map_err(|e| e.to_string())?
+        .with_file_name("executive");
+    let _ = std::fs::remove_dir_all(run_dir);
+    let status = Command::new(&exe)
+        .arg("run")
+        .arg(o.scenario)
+        .args(["--mode", "lockstep", "--quiet", "--strategy", &o.strategy])
+        .args(["--duration", &o.duration_s.to_string()])
+        .arg("--out")
+        .arg(run_dir)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| format!("the lockstep run wrote no report (exit {status})"))?;
+    let wall = report["wall_time_s"]
+        .as_f64()
+        .ok_or("the lockstep run's report has no wall_time_s")?;
+    Ok((report["duration_s"].as_f64().unwrap_or(o.duration_s), wall))
+}
+
+pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    if !(o.duration_s > 0.0) {
+        return Err("--duration must be positive".into());
+    }
+    let s = Scenario::load(o.scenario)
+        .and_then(|s| s.with_duration(o.duration_s))
+        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let strategy = Strategy::parse(&o.strategy)?;
+    let period_ns = (s.period_s * 1e9).round() as u64;
+    let copts = ChainOpts {
+        mode: Mode::Lockstep,
+        strategy,
+        ticks: s.ticks,
+        warmup_ticks: 0,
+        period_ns,
+        deadline_ns: 0,
+        // As `executive run --mode lockstep --cpus auto`: the three on the last CPU,
+        // SCHED_OTHER.
+        cpus: lockstep_cpus(),
+        priority: 0,
+    };
+    let (mut ours, mut raw, mut inproc) = (Speed::default(), Speed::default(), Speed::default());
+    for i in 0..o.rounds.max(1) {
+        let (sim_s, wall_s) = ours_round(o, &out.join("lockstep_run"))?;
+        ours.add(sim_s, wall_s);
+        let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
+        raw.add(s.ticks as f64 * s.period_s, c.wall_s);
+        let t0 = Instant::now();
+        let r = sim::run(&s);
+        inproc.add(s.ticks as f64 * s.period_s, t0.elapsed().as_secs_f64());
+        drop(r);
+    }
+    let per_tick = |r: f64| s.period_s * 1e6 / r;
+    let t = format!(
+        "lockstep, {} × {} s of {}, {} strategy (simulated / wall time):\n\
+         | loop | × real time | µs per tick |\n|---|---|---|\n\
+         | in-process (bench sim) | {:.1} | {:.1} |\n\
+         | raw lockstep chain | {:.1} | {:.1} |\n\
+         | executive run --mode lockstep | {:.1} | {:.1} |\n\
+         ours against the raw chain: {:.2}× its wall time per tick\n",
+        o.rounds.max(1),
+        o.duration_s,
+        o.scenario.display(),
+        o.strategy,
+        inproc.ratio(),
+        per_tick(inproc.ratio()),
+        raw.ratio(),
+        per_tick(raw.ratio()),
+        ours.ratio(),
+        per_tick(ours.ratio()),
+        raw.ratio() / ours.ratio(),
+    );
+    let summary = json!({
+        "benchmark": "lockstep",
+        "scenario": o.scenario.display().to_string(),
+        "strategy": o.strategy,
+        "rounds": o.rounds.max(1),
+        "duration_s": o.duration_s,
+        "in_process": inproc.json(),
+        "raw_chain": raw.json(),
+        "ours": ours.json(),
+        "ours_wall_over_raw_chain": raw.ratio() / ours.ratio(),
+    });
+    crate::stats::write_json(&out.join("lockstep.json"), &summary).map_err(|e| e.to_string())?;
+    print!("{t}");
+    Ok(summary)
+}
