@@ -324,14 +324,20 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
         };
         let got = tau.wait_for(o.strategy, until, |t| t.seq == k)?;
         let rt = clock::now_ns() - t0;
+        let measured = k >= o.warmup_ticks && k < n;
         match got {
             None if o.mode == Mode::Lockstep => {
                 return Err(format!(
                     "no torque for tick {k} within 10 s: a peer is gone"
                 ));
             }
-            None => misses += u64::from(k >= o.warmup_ticks),
-            Some(_) if k >= o.warmup_ticks && k < n => h.saturating_record(rt.max(1)),
+            None => misses += u64::from(measured),
+            Some(_) if measured => {
+                // As the plant counts: a torque seen after the deadline (the plant itself
+                // woke late) is a miss too.
+                h.saturating_record(rt.max(1));
+                misses += u64::from(o.mode == Mode::Realtime && rt > o.deadline_ns);
+            }
             Some(_) => {}
         }
     }

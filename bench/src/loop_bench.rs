@@ -98,7 +98,9 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
     let copts = ChainOpts {
         mode: Mode::Realtime,
         strategy,
-        ticks: (round_s / s.period_s).round() as u64,
+        // As many measured ticks as a round of ours has after its warm-up.
+        ticks: ((round_s / s.period_s).round() as u64)
+            .saturating_sub(u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns),
         warmup_ticks: u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
         period_ns,
         deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
@@ -128,6 +130,28 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         raw.add(&c.round_trip).map_err(|e| e.to_string())?;
         raw_misses += c.misses;
     }
+    // The machine's wake-up on the plant's CPU in the same invocation, for the misses.
+    let cyc = copts.cpus.first().map(|&cpu| {
+        crate::jitter::cyclictest(&crate::jitter::JitterOpts {
+            interval_us: period_ns / 1000,
+            duration_s: round_s.max(1.0),
+            priority: o.priority,
+            cpu,
+        })
+    });
+    let cyc_line = match &cyc {
+        Some(Ok(h)) => {
+            let p = Percentiles::of(h);
+            format!(
+                "cyclictest on the plant's CPU ({round_s:.0} s, same priority): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs\n",
+                p.p50 as f64 / 1e3,
+                p.p99 as f64 / 1e3,
+                p.max as f64 / 1e3
+            )
+        }
+        Some(Err(e)) => format!("cyclictest: {e}\n"),
+        None => String::new(),
+    };
     let d = &report["deadlines"];
     let period_ns = 1e9 / 1000.0;
     let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
@@ -193,7 +217,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         },
     ];
     t = format!(
-        "{rounds} rounds of {round_s:.1} s each, alternating; misses: ours {ours_misses}, raw chain {raw_misses}\n{}\nthe last round's process set:\n{t}",
+        "{rounds} rounds of {round_s:.1} s each, alternating; misses: ours {ours_misses}, raw chain {raw_misses}\n{cyc_line}{}\nthe last round's process set:\n{t}",
         stats::table(&cmps),
     );
     stats::write_hgrm(out, "round_trip_ours", &ours).map_err(|e| e.to_string())?;
@@ -205,6 +229,11 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         "round_trip": cmps[0].json(),
         "round_trip_vs_chain_plus_steps": cmps[1].json(),
         "misses": { "ours": ours_misses, "raw_chain": raw_misses },
+        "cyclictest": match &cyc {
+            Some(Ok(h)) => Percentiles::of(h).json(),
+            Some(Err(e)) => json!({ "error": e }),
+            None => Value::Null,
+        },
         "scenario": report["scenario"],
         "duration_s": o.duration_s,
         "strategy": o.strategy,

@@ -470,13 +470,15 @@ fn a_full_dev_shm_is_a_clear_error_before_any_segment() {
 #[test]
 fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_enospc() {
     require_root();
-    // A private mount namespace with a 96 MiB tmpfs as the output folder: enough for the
-    // 20 s run (`run` checks that first), until another writer fills it a second into the run.
+    // A private mount namespace with a 512 MiB tmpfs as the output folder: enough for the
+    // 100 s run (`run` checks that first), until another writer fills it once the run is
+    // recording (a lockstep run of 100 s takes a few seconds of wall time here).
     let mnt = scratch("fulldisk");
     let script = format!(
-        "mount -t tmpfs -o size=96m tmpfs {mnt} || exit 9; \
-         {exe} run {sc} --mode lockstep --duration 20 --quiet --run-id fulldisk --out {mnt}/run & \
-         pid=$!; sleep 1; head -c 200000000 /dev/zero > {mnt}/filler 2>/dev/null; wait $pid",
+        "mount -t tmpfs -o size=512m tmpfs {mnt} || exit 9; \
+         {exe} run {sc} --mode lockstep --duration 100 --quiet --run-id fulldisk --out {mnt}/run & \
+         pid=$!; while [ ! -s {mnt}/run/trajectory.csv ]; do sleep 0.02; done; \
+         head -c 700000000 /dev/zero > {mnt}/filler 2>/dev/null; wait $pid",
         mnt = mnt.display(),
         exe = bin("executive").display(),
         sc = scenario().display(),
@@ -497,7 +499,7 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
         })
         .unwrap_or_else(|| panic!("no orderly stop for the write error: {err}"));
     let at: u64 = stop.rsplit(' ').next().unwrap().parse().unwrap();
-    assert!(at < 20_000, "{stop}");
+    assert!(at < 100_000, "{stop}");
     let last = err
         .lines()
         .find(|l| {
@@ -511,7 +513,7 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
         .unwrap_or_else(|| panic!("not in its safe stop: {last}"));
     let end: u64 = ended.split(' ').next().unwrap().parse().unwrap();
     // The run was cut short at the stop: the plant held its safe stop for stop_hold_ms
-    // (250 ms by default), then ended; it did not run on to tick 20000.
+    // (250 ms by default), then ended; it did not run on to tick 100000.
     assert!(
         end >= at && end < at + 2_000,
         "stopped at {at}, ended at {end}: {last}"

@@ -232,21 +232,17 @@ impl ControllerProcess {
         };
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);
-        let mut tel = telemetry(
-            k,
-            mode,
-            c_ns,
-            out.as_ref(),
-            self.ctrl.theta_hat(),
-            self.truth.as_ref(),
-        );
         if out.is_some_and(|o| o.mode != Mode::Track) {
             self.holds += 1;
         }
-        tel.publish_ns = clock::now_ns();
-        tel.latency_ns = tel.publish_ns.saturating_sub(js.publish_ns);
-        // Telemetry first: the observer reads u_c of tick k before the plant moves to k + 1.
-        self.ports.tel.publish(&tel)?;
+        // Lockstep: telemetry first, so that the observer has u_c of tick k before the plant
+        // moves to k + 1 (the run is then deterministic). Realtime: the torque first, off
+        // the plant's round trip; the observer takes the newest u_c, of tick k − 1 for state
+        // k + 1 published a period later.
+        let lockstep = self.mode == RunMode::Lockstep;
+        if lockstep {
+            self.publish_telemetry(js, mode, c_ns, out.as_ref())?;
+        }
         // Injected faults: a NaN torque once; torques held back past the deadline.
         let mut cmd = cmd;
         if self.faults.nan_ticks.contains(&k) {
@@ -264,10 +260,35 @@ impl ControllerProcess {
             _reserved: 0,
             sample: 0,
         })?;
+        if !lockstep {
+            self.publish_telemetry(js, mode, c_ns, out.as_ref())?;
+        }
         self.paths
             .latency
             .record(publish_ns.saturating_sub(js.publish_ns));
         Ok(())
+    }
+}
+
+impl ControllerProcess {
+    fn publish_telemetry(
+        &mut self,
+        js: &JointState,
+        mode: Mode,
+        c_ns: u64,
+        out: Option<&ControllerOutput>,
+    ) -> Result<(), IpcError> {
+        let mut tel = telemetry(
+            js.seq,
+            mode,
+            c_ns,
+            out,
+            self.ctrl.theta_hat(),
+            self.truth.as_ref(),
+        );
+        tel.publish_ns = clock::now_ns();
+        tel.latency_ns = tel.publish_ns.saturating_sub(js.publish_ns);
+        self.ports.tel.publish(&tel)
     }
 }
 

@@ -315,12 +315,15 @@ pub fn run_locked(
 ) -> Result<bool, RunError> {
     crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
+    // Lockstep: the executive records off the CPU the three share. (In realtime it is left
+    // unpinned: kept off the plant's CPU it shares CPU 0 with the observer and controller,
+    // which measured no better, see the README.)
     if o.mode == Mode::Lockstep
         && let Some(&c) = cpus.first()
         && cpus.iter().all(|&x| x == c)
         && let Err(e) = crate::clock::keep_off(c)
     {
-        eprintln!("executive: warning: {e}; the recorder may share the process set's CPU");
+        eprintln!("executive: warning: {e}; the executive may share the plant's CPU");
     }
     let out = prepare_out(o, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.
