@@ -98,11 +98,13 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         priority: 0,
     };
     let (mut ours, mut raw, mut inproc) = (Speed::default(), Speed::default(), Speed::default());
+    let mut answered = 0;
     for i in 0..o.rounds.max(1) {
         let (sim_s, wall_s) = ours_round(o, &out.join("lockstep_run"))?;
         ours.add(sim_s, wall_s);
         let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
         raw.add(s.ticks as f64 * s.period_s, c.wall_s);
+        answered += c.round_trip.len();
         let t0 = Instant::now();
         let r = sim::run(&s);
         inproc.add(s.ticks as f64 * s.period_s, t0.elapsed().as_secs_f64());
@@ -136,6 +138,8 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         "duration_s": o.duration_s,
         "in_process": inproc.json(),
         "raw_chain": raw.json(),
+        "raw_chain_ticks_answered": answered,
+        "ticks_per_round": s.ticks,
         "ours": ours.json(),
         "ours_wall_over_raw_chain": raw.ratio() / ours.ratio(),
     });

@@ -554,7 +554,9 @@ fn measure_all(
 
 /// The targets, each with the figure that decides it.
 fn targets(runs: &AllRuns) -> Vec<Target> {
-    let AllRuns { jit, hops, cmp, .. } = runs;
+    let AllRuns {
+        jit, hops, cmp, lp, ..
+    } = runs;
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let mut targets = vec![];
     let r99 = f(&jit["wakeup"]["ratio"]["p99"]);
@@ -579,6 +581,15 @@ fn targets(runs: &AllRuns) -> Vec<Target> {
             format!("p50 {a:.2}x, p99 {b:.2}x"),
         ));
     }
+    let (a, b) = (
+        f(&lp["round_trip_vs_chain_plus_steps"]["ratio"]["p50"]),
+        f(&lp["round_trip_vs_chain_plus_steps"]["ratio"]["p99"]),
+    );
+    targets.push((
+        "loop round trip within 1.2x (p50) and 1.5x (p99) of the raw chain + steps".into(),
+        a <= 1.2 && b <= 1.5,
+        format!("p50 {a:.2}x, p99 {b:.2}x"),
+    ));
     let step = |name: &str| f(&cmp["steps"][name]["p99_ns"]) / 1000.0;
     let c = step("controller step");
     targets.push((

@@ -720,6 +720,13 @@ fn bench_all_runs_end_to_end() {
     assert_eq!(s["hop"].as_array().unwrap().len(), 6);
     assert!(s["targets"].as_array().unwrap().len() >= 10);
     assert!(s["compute"]["steps"]["controller step"]["allocations"].is_number());
+    // The loop ran ours and the raw chain, both measured the round trip.
+    for side in ["ours", "limit"] {
+        let n = s["loop"]["round_trip"][side]["samples"]
+            .as_u64()
+            .unwrap_or(0);
+        assert!(n > 0, "loop: no {side} round trips: {}", s["loop"]);
+    }
     let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
     assert!(md.contains("## Targets") && md.contains("| hop event 64 B within 1.2x raw"));
     for f in [
@@ -732,6 +739,42 @@ fn bench_all_runs_end_to_end() {
     ] {
         assert!(dir.join(f).exists(), "{f}");
     }
+}
+
+#[test]
+fn bench_lockstep_runs_ours_the_raw_chain_and_the_in_process_loop_over_the_same_ticks() {
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-bench-lockstep", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(bin("bench"))
+        .arg("lockstep")
+        .arg(scenario_path("paper-ideal"))
+        .args(["--duration", "0.5", "--rounds", "2"])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("lockstep.json")).unwrap()).unwrap();
+    // Two rounds of 0.5 s: every tick of the chain answered in order (it stops at the first
+    // one that is not), and each loop ran the same simulated time.
+    assert_eq!(s["ticks_per_round"], 500);
+    assert_eq!(s["raw_chain_ticks_answered"], 1000);
+    for k in ["in_process", "raw_chain", "ours"] {
+        assert!(
+            (s[k]["sim_s"].as_f64().unwrap() - 1.0).abs() < 1e-9,
+            "{k}: {}",
+            s[k]
+        );
+        assert!(s[k]["wall_s"].as_f64().unwrap() > 0.0, "{k}: {}", s[k]);
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("| raw lockstep chain |"), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

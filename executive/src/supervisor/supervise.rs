@@ -244,13 +244,7 @@ impl Supervision<'_, '_> {
         self.tell_recorded()?;
         let now = clock::now_ns();
         self.check_writes()?;
-        // The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
-        // children also get) comes before anything it caused: no restart or resume after it.
-        if rt::stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
-            self.rec.note("stopped by the user (SIGINT/SIGTERM)".into());
-            let d = self.policy.decide(&Happened::UserStop, self.ch.restarts());
-            self.carry_out_stop(&d)?;
-        }
+        self.user_stop()?;
         if now - self.last_flush > 500_000_000 {
             self.p.log.flush();
             // A process that joined since (a restart) gets the last command (a STOP, say)
@@ -548,8 +542,24 @@ impl Supervision<'_, '_> {
 
     /// Every exit, once: noted, the dead node's iceoryx2 resources released, then what the
     /// policy decides (a restart, or an orderly stop of the rest).
+    /// The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
+    /// children also get) comes before anything it caused: no restart or resume after it.
+    fn user_stop(&mut self) -> Result<(), SupervisorError> {
+        if rt::stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
+            self.rec.note("stopped by the user (SIGINT/SIGTERM)".into());
+            let d = self.policy.decide(&Happened::UserStop, self.ch.restarts());
+            self.carry_out_stop(&d)?;
+        }
+        Ok(())
+    }
+
     fn exits(&mut self, now: u64) -> Result<(), SupervisorError> {
         while let Some((i, code)) = self.ch.next_exit() {
+            // A child that exited on the group's Ctrl-C can be reaped before the cycle's first
+            // look at the signal saw it; the signal reached the executive before that exit
+            // did (its handler has run by the time waitpid returns), so looking again here
+            // makes the exit the stop's, never a failure to restart.
+            self.user_stop()?;
             if code == 0 && self.final_at.is_some() {
                 continue;
             }
