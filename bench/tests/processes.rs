@@ -690,14 +690,35 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
     common::nothing_of_the_run_left(&run_id, "launch.sh interrupted");
 }
 
+/// Runs `bench ARGS --out DIR` from the repository's root; its JSON file `json` and stdout.
+fn run_bench(args: &[&str], dir: &Path, json: &str) -> (serde_json::Value, String) {
+    let _ = std::fs::remove_dir_all(dir);
+    let out = Command::new(bin("bench"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args(args)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "bench {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join(json)).unwrap();
+    (
+        serde_json::from_str(&text).unwrap(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
 #[test]
 fn bench_all_runs_end_to_end() {
     let _turn = common::one_realtime_run_at_a_time();
     // Short, and only that it runs and writes its files: timings are not a test's business.
     let dir = tmp("bench-all");
-    let out = Command::new(bin("bench"))
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .args([
+    let (s, _) = run_bench(
+        &[
             "all",
             "--duration",
             "1",
@@ -705,18 +726,10 @@ fn bench_all_runs_end_to_end() {
             "500",
             "--iterations",
             "500",
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &dir,
+        "summary.json",
     );
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["hop"].as_array().unwrap().len(), 6);
     assert!(s["targets"].as_array().unwrap().len() >= 10);
     assert!(s["compute"]["steps"]["controller step"]["allocations"].is_number());
@@ -743,23 +756,20 @@ fn bench_all_runs_end_to_end() {
 
 #[test]
 fn bench_lockstep_runs_ours_the_raw_chain_and_the_in_process_loop_over_the_same_ticks() {
-    let dir = std::env::temp_dir().join(format!("vfx-test-{}-bench-lockstep", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let out = Command::new(bin("bench"))
-        .arg("lockstep")
-        .arg(scenario_path("paper-ideal"))
-        .args(["--duration", "0.5", "--rounds", "2"])
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let dir = tmp("bench-lockstep");
+    let scenario = scenario_path("paper-ideal");
+    let (s, text) = run_bench(
+        &[
+            "lockstep",
+            scenario.to_str().unwrap(),
+            "--duration",
+            "0.5",
+            "--rounds",
+            "2",
+        ],
+        &dir,
+        "lockstep.json",
     );
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("lockstep.json")).unwrap()).unwrap();
     // Two rounds of 0.5 s: every tick of the chain answered in order (it stops at the first
     // one that is not), and each loop ran the same simulated time.
     assert_eq!(s["ticks_per_round"], 500);
@@ -772,7 +782,6 @@ fn bench_lockstep_runs_ours_the_raw_chain_and_the_in_process_loop_over_the_same_
         );
         assert!(s[k]["wall_s"].as_f64().unwrap() > 0.0, "{k}: {}", s[k]);
     }
-    let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("| raw lockstep chain |"), "{text}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -101,6 +101,11 @@ pub fn supervise(
             return Err(e);
         }
     };
+    // Lockstep starts on START at once (realtime at start_ns): its wall time runs from here.
+    let wall_from = match o.mode {
+        Mode::Lockstep => clock::now_ns(),
+        Mode::Realtime => start_ns,
+    };
     sup.schedule_faults();
     sup.last_beat = [clock::now_ns(); 3];
     sup.last_flush = clock::now_ns();
@@ -110,7 +115,7 @@ pub fn supervise(
     }
     sup.rec.stopped_by_user = sup.policy.user_stopped();
     let end = sup.final_at.unwrap_or_else(clock::now_ns);
-    sup.rec.wall_s = end.saturating_sub(start_ns) as f64 * 1e-9;
+    sup.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
     drain_all(&mut sup.p, &mut sup.rec, s)?;
