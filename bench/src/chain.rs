@@ -195,28 +195,49 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
             if now < spin_until {
                 std::hint::spin_loop();
             } else {
-                let _ = self
-                    .listener
-                    .timed_wait(|_| {}, Duration::from_nanos((until_ns - now).max(1000)));
+                self.block_until(until_ns - now)?;
             }
         }
     }
+
+    /// Blocks on the listener's descriptor (ppoll, a high-resolution timeout, as the plant's
+    /// torque wait) for at most `left_ns`, then consumes the wake-up.
+    fn block_until(&self, left_ns: u64) -> Result<(), String> {
+        // SAFETY: the descriptor belongs to the listener, which outlives this call.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let ts = libc::timespec {
+            tv_sec: (left_ns / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left_ns % 1_000_000_000) as libc::c_long,
+        };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if r < 0 {
+            let err = std::io::Error::last_os_error();
+            if err.raw_os_error() != Some(libc::EINTR) {
+                return Err(format!("ppoll on the listener: {err}"));
+            }
+        } else if r > 0 {
+            let _ = self.listener.try_wait(|_| {});
+        }
+        Ok(())
+    }
 }
 
-/// As the node processes set themselves up: realtime's full set-up; in lockstep only the pin.
 fn rt_setup(mode: Mode, cpu: Option<usize>, priority: u8) -> Vec<String> {
-    match (mode, cpu) {
-        (Mode::Realtime, _) => {
-            clock::setup_realtime(&RtRequest {
-                priority: (priority > 0).then_some(priority),
-                cpu,
-                lock_memory: true,
-            })
-            .warnings
-        }
-        (Mode::Lockstep, Some(c)) => clock::pin(c).err().into_iter().collect(),
-        (Mode::Lockstep, None) => vec![],
-    }
+    executive::node::set_up(
+        mode,
+        &RtRequest {
+            priority: (priority > 0).then_some(priority),
+            cpu,
+            lock_memory: true,
+        },
+    )
+    .warnings
 }
 
 /// A peer process (`bench chain-peer`): answers every state until the final one.
@@ -240,14 +261,15 @@ pub fn peer(
                 let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
                     return Err("no joint state for 10 s: the plant is gone".into());
                 };
+                if s.flags & flags::FINAL != 0 {
+                    // The plant's final state is answered by nobody (as in the process set).
+                    return Ok(());
+                }
                 est.send(PoseEstimate {
                     seq: s.seq,
                     publish_ns: clock::now_ns(),
                     ..Default::default()
                 })?;
-                if s.flags & flags::FINAL != 0 {
-                    return Ok(());
-                }
             }
         }
         Role::Controller => {
@@ -257,6 +279,9 @@ pub fn peer(
                 let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
                     return Err("no joint state for 10 s: the plant is gone".into());
                 };
+                if s.flags & flags::FINAL != 0 {
+                    return Ok(());
+                }
                 let k = s.seq;
                 if est
                     .wait_for(strategy, clock::now_ns() + SILENCE_NS, |e| e.seq >= k)?
@@ -269,9 +294,6 @@ pub fn peer(
                     publish_ns: clock::now_ns(),
                     ..Default::default()
                 })?;
-                if s.flags & flags::FINAL != 0 {
-                    return Ok(());
-                }
             }
         }
     }
@@ -318,13 +340,17 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
             flags: if k == n { flags::FINAL } else { 0 },
             ..Default::default()
         })?;
+        if k == n {
+            // The final state, answered by nobody: n round trips, as the plant's.
+            break;
+        }
         let until = match o.mode {
             Mode::Realtime => t0 + o.deadline_ns,
             Mode::Lockstep => t0 + SILENCE_NS,
         };
         let got = tau.wait_for(o.strategy, until, |t| t.seq == k)?;
         let rt = clock::now_ns() - t0;
-        let measured = k >= o.warmup_ticks && k < n;
+        let measured = k >= o.warmup_ticks;
         match got {
             None if o.mode == Mode::Lockstep => {
                 return Err(format!(
@@ -363,7 +389,8 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
             .args(["--mode", &o.mode.to_string()])
             .args(["--strategy", &o.strategy.to_string()]);
         if realtime {
-            cmd.args(["--priority", &(o.priority - 1 - i as u8).max(1).to_string()]);
+            let p = executive::supervisor::launch::priority_of(i + 1, o.priority);
+            cmd.args(["--priority", &p.to_string()]);
         }
         if let Some(c) = o.cpus.get(i + 1) {
             cmd.args(["--cpu", &c.to_string()]);

@@ -10,7 +10,6 @@ use executive::node::Mode;
 use executive::scenario::Scenario;
 use serde_json::{Value, json};
 use std::path::Path;
-use std::process::Command;
 use std::time::Instant;
 
 pub struct LockstepOpts<'a> {
@@ -43,32 +42,18 @@ impl Speed {
     }
 }
 
-/// The CPUs `executive run --mode lockstep --cpus auto` gives plant, observer and controller.
-fn lockstep_cpus() -> Vec<usize> {
-    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if ncpu >= 2 { vec![ncpu - 1; 3] } else { vec![] }
-}
-
 /// One lockstep `executive run`: its simulated and wall seconds (from its report).
 fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String> {
-    let exe = std::env::current_exe()
-        .map_err(|e| e.to_string())?
-        .with_file_name("executive");
-    let _ = std::fs::remove_dir_all(run_dir);
-    let status = Command::new(&exe)
-        .arg("run")
-        .arg(o.scenario)
-        .args(["--mode", "lockstep", "--quiet", "--strategy", &o.strategy])
-        .args(["--duration", &o.duration_s.to_string()])
-        .arg("--out")
-        .arg(run_dir)
-        .stdout(std::process::Stdio::null())
-        .status()
-        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
-    let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("the lockstep run wrote no report (exit {status})"))?;
+    let d = o.duration_s.to_string();
+    let args = [
+        "--mode",
+        "lockstep",
+        "--strategy",
+        &o.strategy,
+        "--duration",
+        &d,
+    ];
+    let report = crate::loop_bench::executive_run(o.scenario, &args, run_dir)?;
     let wall = report["wall_time_s"]
         .as_f64()
         .ok_or("the lockstep run's report has no wall_time_s")?;
@@ -78,12 +63,18 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String
 pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     if !(o.duration_s > 0.0) {
-        return Err("--duration must be positive".into());
+        return Err(format!(
+            "--duration: must be positive, got {}",
+            o.duration_s
+        ));
+    }
+    if o.rounds == 0 {
+        return Err("--rounds: at least 1".into());
     }
     let s = Scenario::load(o.scenario)
         .and_then(|s| s.with_duration(o.duration_s))
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let strategy = Strategy::parse(&o.strategy)?;
+    let strategy = Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?;
     let period_ns = (s.period_s * 1e9).round() as u64;
     let copts = ChainOpts {
         mode: Mode::Lockstep,
@@ -94,12 +85,12 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         deadline_ns: 0,
         // As `executive run --mode lockstep --cpus auto`: the three on the last CPU,
         // SCHED_OTHER.
-        cpus: lockstep_cpus(),
+        cpus: executive::supervisor::run::auto_cpus(Mode::Lockstep),
         priority: 0,
     };
     let (mut ours, mut raw, mut inproc) = (Speed::default(), Speed::default(), Speed::default());
     let mut answered = 0;
-    for i in 0..o.rounds.max(1) {
+    for i in 0..o.rounds {
         let (sim_s, wall_s) = ours_round(o, &out.join("lockstep_run"))?;
         ours.add(sim_s, wall_s);
         let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
@@ -118,7 +109,7 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
          | raw lockstep chain | {:.1} | {:.1} |\n\
          | executive run --mode lockstep | {:.1} | {:.1} |\n\
          ours against the raw chain: {:.2}× its wall time per tick\n",
-        o.rounds.max(1),
+        o.rounds,
         o.duration_s,
         o.scenario.display(),
         o.strategy,
@@ -134,7 +125,7 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         "benchmark": "lockstep",
         "scenario": o.scenario.display().to_string(),
         "strategy": o.strategy,
-        "rounds": o.rounds.max(1),
+        "rounds": o.rounds,
         "duration_s": o.duration_s,
         "in_process": inproc.json(),
         "raw_chain": raw.json(),

@@ -24,43 +24,51 @@ pub struct LoopOpts<'a> {
     pub rounds: usize,
 }
 
-/// The CPUs `executive run --cpus auto` gives plant, observer and controller in realtime.
-fn auto_cpus() -> Vec<usize> {
-    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if ncpu >= 2 {
-        vec![ncpu - 1, 0, 0]
-    } else {
-        vec![]
-    }
-}
-
-/// One realtime `executive run` of `duration_s`; its report.
-fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, String> {
+/// One `executive run SCENARIO ARGS --quiet --out RUN_DIR`; its report. A run that failed its
+/// checks (exit 1: not converged in a short round, say) still measured its paths; any other
+/// exit is an error.
+pub fn executive_run(scenario: &Path, args: &[&str], run_dir: &Path) -> Result<Value, String> {
     let exe = std::env::current_exe()
         .map_err(|e| e.to_string())?
         .with_file_name("executive");
+    let _ = std::fs::remove_dir_all(run_dir);
     let status = Command::new(&exe)
         .arg("run")
-        .arg(o.scenario)
-        .args([
-            "--mode",
-            "realtime",
-            "--quiet",
-            "--duration",
-            &duration_s.to_string(),
-            "--strategy",
-            &o.strategy,
-        ])
-        .args(["--priority", &o.priority.to_string()])
+        .arg(scenario)
+        .args(args)
+        .arg("--quiet")
         .arg("--out")
         .arg(run_dir)
         .stdout(std::process::Stdio::null())
         .status()
         .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    if !matches!(status.code(), Some(0 | 1)) {
+        return Err(format!(
+            "executive run {} {}: {status}",
+            scenario.display(),
+            args.join(" ")
+        ));
+    }
     std::fs::read_to_string(run_dir.join("report.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("the run wrote no report (exit {status})"))
+        .ok_or_else(|| format!("the run wrote no report ({status})"))
+}
+
+/// One realtime round of ours.
+fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, String> {
+    let (d, p) = (duration_s.to_string(), o.priority.to_string());
+    let args = [
+        "--mode",
+        "realtime",
+        "--duration",
+        &d,
+        "--strategy",
+        &o.strategy,
+        "--priority",
+        &p,
+    ];
+    executive_run(o.scenario, &args, run_dir)
 }
 
 /// Adds a node's path counts (`<node>.<path>.counts.csv`) of a run to `h`.
@@ -89,10 +97,19 @@ fn plus(a: Percentiles, b: Percentiles, c: Percentiles) -> Percentiles {
 }
 
 pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
+    if !(o.duration_s > 0.0) {
+        return Err(format!(
+            "--duration: must be positive, got {}",
+            o.duration_s
+        ));
+    }
+    if o.rounds == 0 {
+        return Err("--rounds: at least 1".into());
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let strategy = Strategy::parse(&o.strategy)?;
-    let rounds = o.rounds.max(1);
+    let strategy = Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?;
+    let rounds = o.rounds;
     let round_s = o.duration_s / rounds as f64;
     let period_ns = (s.period_s * 1e9).round() as u64;
     let copts = ChainOpts {
@@ -104,7 +121,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         warmup_ticks: u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
         period_ns,
         deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
-        cpus: auto_cpus(),
+        cpus: executive::supervisor::run::auto_cpus(Mode::Realtime),
         priority: o.priority,
     };
     let (mut ours, mut raw) = (stats::histogram(), stats::histogram());
@@ -153,7 +170,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         None => String::new(),
     };
     let d = &report["deadlines"];
-    let period_ns = 1e9 / 1000.0;
+    let period_ns = period_ns as f64;
     let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
     let share = |ns: f64| 100.0 * ns / period_ns;
     // The hops: what the round trip spends outside the observer's and controller's steps.
@@ -171,7 +188,6 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
     let mut lines = vec![];
     if d.is_object() {
         for (node, path) in [
-            ("plant", PathId::TorqueRoundTrip),
             ("plant", PathId::PlantWakeupLateness),
             ("controller", PathId::ControllerStep),
             ("observer", PathId::ObserverStep),
@@ -183,7 +199,15 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
             }
         }
     }
-    lines.push(("raw chain round trip", stats::percentile_points(&raw)));
+    // The round trips over every round; the other paths are the last round's.
+    lines.push((
+        "torque round trip, all rounds",
+        stats::percentile_points(&ours),
+    ));
+    lines.push((
+        "raw chain round trip, all rounds",
+        stats::percentile_points(&raw),
+    ));
     let named: Vec<(&str, Vec<(f64, f64)>)> = lines.into_iter().collect();
     std::fs::write(
         out.join("loop.svg"),

@@ -237,8 +237,8 @@ impl ControllerProcess {
         }
         // Lockstep: telemetry first, so that the observer has u_c of tick k before the plant
         // moves to k + 1 (the run is then deterministic). Realtime: the torque first, off
-        // the plant's round trip; the observer takes the newest u_c, of tick k − 1 for state
-        // k + 1 published a period later.
+        // the plant's round trip; the observer takes the newest u_c, and telemetry k follows
+        // torque k by microseconds, a period before state k + 1.
         let lockstep = self.mode == RunMode::Lockstep;
         if lockstep {
             self.publish_telemetry(js, mode, c_ns, out.as_ref())?;

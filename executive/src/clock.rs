@@ -177,9 +177,7 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
 /// Pins the calling thread (and the threads it starts afterwards) to `cpu`, whatever CPUs it
 /// was allowed before (a process started by one kept off `cpu` inherits that mask).
 pub fn pin(cpu: usize) -> Result<(), String> {
-    // SAFETY: sysconf has no preconditions.
-    let configured = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
-    if cpu >= usize::try_from(configured).unwrap_or(0) || cpu >= libc::CPU_SETSIZE as usize {
+    if !cpu_exists(cpu) {
         return Err(format!("CPU {cpu} does not exist here; not pinned"));
     }
     // The CPU by number, not from core_affinity's list of the CPUs allowed now.
@@ -190,10 +188,36 @@ pub fn pin(cpu: usize) -> Result<(), String> {
     }
 }
 
+/// Whether `cpu` is a CPU of this machine (and fits a cpu_set_t).
+pub fn cpu_exists(cpu: usize) -> bool {
+    // SAFETY: sysconf has no preconditions.
+    let configured = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    cpu < usize::try_from(configured).unwrap_or(0) && cpu < libc::CPU_SETSIZE as usize
+}
+
+/// The CPUs the calling thread may run on, in order (empty if they cannot be read).
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the call gets its true size; every
+    // index asked is below CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return vec![];
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
 /// Keeps the calling thread (and the threads it starts afterwards) off `cpu`: on every other
 /// CPU it may run on now. Nothing changes when that would leave no CPU.
 pub fn keep_off(cpu: usize) -> Result<(), String> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls get its true size.
+    if !cpu_exists(cpu) {
+        return Err(format!("CPU {cpu} does not exist here"));
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls get its true size; cpu is
+    // below CPU_SETSIZE.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         let size = std::mem::size_of::<libc::cpu_set_t>();

@@ -90,28 +90,16 @@ impl NodeArgs {
         RunId::new(&self.run_id).map_err(|e| format!("--run-id: {e}"))
     }
 
-    /// Real-time set-up for realtime mode. Lockstep runs as fast as it can, unprivileged: it
-    /// is only pinned where `--cpu` says (the process set shares one CPU there, see
-    /// `executive run --cpus`).
+    /// The process's set-up for its mode ([`set_up`]), each warning printed.
     pub fn setup_realtime(&self, who: &str) -> RtReport {
-        if self.mode != Mode::Realtime {
-            let mut rep = RtReport::default();
-            if let Some(cpu) = self.cpu {
-                match clock::pin(cpu) {
-                    Ok(()) => rep.pinned = true,
-                    Err(e) => {
-                        eprintln!("{who}: warning: {e}");
-                        rep.warnings.push(e);
-                    }
-                }
-            }
-            return rep;
-        }
-        let rep = clock::setup_realtime(&RtRequest {
-            priority: self.priority,
-            cpu: self.cpu,
-            lock_memory: !self.no_mlock,
-        });
+        let rep = set_up(
+            self.mode,
+            &RtRequest {
+                priority: self.priority,
+                cpu: self.cpu,
+                lock_memory: !self.no_mlock,
+            },
+        );
         for w in &rep.warnings {
             eprintln!("{who}: warning: {w}");
         }
@@ -433,6 +421,24 @@ pub enum Next {
     Stopped,
 }
 
+/// How a node process (or the raw chain standing in for one) sets itself up: realtime gets
+/// the whole real-time set-up; lockstep runs as fast as it can, unprivileged, and is only
+/// pinned where `cpu` says (the process set shares one CPU there, see `executive run
+/// --cpus`).
+pub fn set_up(mode: Mode, req: &RtRequest) -> RtReport {
+    if mode == Mode::Realtime {
+        return clock::setup_realtime(req);
+    }
+    let mut rep = RtReport::default();
+    if let Some(cpu) = req.cpu {
+        match clock::pin(cpu) {
+            Ok(()) => rep.pinned = true,
+            Err(e) => rep.warnings.push(e),
+        }
+    }
+    rep
+}
+
 /// The joint-state input of the observer and the controller, which run on it: they start
 /// on the first state (the plant is the one that waits for START), report RUNNING on it,
 /// and beat their heart while they wait for the next.
@@ -463,13 +469,13 @@ impl JointStateInput {
         self.sub.update_connections()
     }
 
-    /// [`NodeLoop::wait`] for a node that starts on the first joint state: waits up to
-    /// 100 ms for one.
     /// A state is there to take now.
     pub fn has_state(&self) -> Result<bool, IpcError> {
         Ok(self.pending || self.sub.has_samples()?)
     }
 
+    /// [`NodeLoop::wait`] for a node that starts on the first joint state: waits up to
+    /// 100 ms for one.
     pub fn wait_to_start(&mut self) -> Result<Option<u64>, IpcError> {
         let until = clock::now_ns() + 100_000_000;
         self.pending = self.sub.wait_until(self.strategy, until)? == Wait::Ready;

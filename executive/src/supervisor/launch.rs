@@ -32,11 +32,8 @@ impl Launch {
             .arg("--strategy")
             .arg(self.strategy.to_string());
         if self.mode == Mode::Realtime && self.priority > 0 {
-            // In data-flow order (the order of [`Role::ALL`]): the plant, then the observer
-            // (whose estimate the controller waits for), then the controller.
-            let below = i.min(Role::ALL.len() - 1) as u8;
             cmd.arg("--priority")
-                .arg(self.priority.saturating_sub(below).max(1).to_string());
+                .arg(priority_of(i, self.priority).to_string());
         }
         if let Some(c) = self.cpus.get(i) {
             cmd.arg("--cpu").arg(c.to_string());
@@ -60,6 +57,14 @@ impl Launch {
         }
         cmd.spawn()
     }
+}
+
+/// The SCHED_FIFO priority of process `i` (in the order of [`Role::ALL`]) for a run at
+/// `priority`: in data-flow order, the plant, then the observer (whose estimate the
+/// controller waits for), then the controller, one step each, never below 1.
+pub fn priority_of(i: usize, priority: u8) -> u8 {
+    let below = i.min(Role::ALL.len() - 1) as u8;
+    priority.saturating_sub(below).max(1)
 }
 
 pub fn sibling(name: &str) -> Result<PathBuf, String> {

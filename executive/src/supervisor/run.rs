@@ -127,29 +127,42 @@ pub fn run(o: &RunOpts) -> Result<bool, RunError> {
     result
 }
 
+/// Where `--cpus auto` puts plant, observer and controller, from the CPUs this process may
+/// run on (empty: fewer than two, no pinning). Realtime: the plant alone on the last, the
+/// others on the first. Lockstep: all three on the last (its processes take turns: on one
+/// CPU each hop is a context switch, where a wake-up on another CPU costs several times that
+/// on a virtual machine, see `bench lockstep`); the executive records on the others.
+pub fn auto_cpus(mode: Mode) -> Vec<usize> {
+    let allowed = crate::clock::allowed_cpus();
+    match (allowed.first(), allowed.last()) {
+        (Some(&first), Some(&last)) if first != last => match mode {
+            Mode::Lockstep => vec![last; 3],
+            Mode::Realtime => vec![last, first, first],
+        },
+        _ => vec![],
+    }
+}
+
 /// The CPUs of plant, observer and controller from `--cpus`.
 fn cpus(o: &RunOpts) -> Result<Vec<usize>, String> {
-    let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let cpus: Vec<usize> =
-        if o.cpus == "none" || o.cpus.is_empty() || (o.cpus == "auto" && ncpu < 2) {
-            vec![]
-        } else if o.cpus == "auto" && o.mode == Mode::Lockstep {
-            // Lockstep's processes take turns: on one CPU each hop is a context switch, where a
-            // wake-up on another CPU costs several times that on a virtual machine (bench
-            // lockstep); the executive records on the others.
-            vec![ncpu - 1; 3]
-        } else if o.cpus == "auto" {
-            vec![ncpu - 1, 0, 0]
-        } else {
-            o.cpus
-                .split(',')
-                .map(|c| {
-                    c.trim()
-                        .parse::<usize>()
-                        .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))
-                })
-                .collect::<Result<_, _>>()?
-        };
+    let cpus: Vec<usize> = match o.cpus.as_str() {
+        "none" | "" => vec![],
+        "auto" => auto_cpus(o.mode),
+        list => list
+            .split(',')
+            .map(|c| {
+                let n = c
+                    .trim()
+                    .parse::<usize>()
+                    .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))?;
+                if crate::clock::cpu_exists(n) {
+                    Ok(n)
+                } else {
+                    Err(format!("--cpus: CPU {n} does not exist here"))
+                }
+            })
+            .collect::<Result<_, _>>()?,
+    };
     if !cpus.is_empty() && cpus.len() != 3 {
         return Err(format!(
             "--cpus: give three CPUs (plant,observer,controller), got {}",

@@ -545,8 +545,6 @@ impl Supervision<'_, '_> {
         }
     }
 
-    /// Every exit, once: noted, the dead node's iceoryx2 resources released, then what the
-    /// policy decides (a restart, or an orderly stop of the rest).
     /// The user's stop (a signal to the executive, or Ctrl-C to the whole group, which the
     /// children also get) comes before anything it caused: no restart or resume after it.
     fn user_stop(&mut self) -> Result<(), SupervisorError> {
@@ -558,6 +556,8 @@ impl Supervision<'_, '_> {
         Ok(())
     }
 
+    /// Every exit, once: noted, the dead node's iceoryx2 resources released, then what the
+    /// policy decides (a restart, or an orderly stop of the rest).
     fn exits(&mut self, now: u64) -> Result<(), SupervisorError> {
         while let Some((i, code)) = self.ch.next_exit() {
             // A child that exited on the group's Ctrl-C can be reaped before the cycle's first
