@@ -170,11 +170,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     /// Waits for a sample for which `want` holds (older ones are dropped) until `until_ns`:
-    /// receive, and in between spin or wait on the listener as the strategy says.
+    /// receive, and in between spin or wait on the listener as the strategy says. `precise`:
+    /// the block is ppoll with a high-resolution timeout (the plant's torque deadline, as
+    /// the plant's); otherwise the listener's own timed wait (as the observer's and the
+    /// controller's).
     fn wait_for(
         &self,
         strategy: Strategy,
         until_ns: u64,
+        precise: bool,
         want: impl Fn(&T) -> bool,
     ) -> Result<Option<T>, String> {
         let spin_until = match strategy {
@@ -194,8 +198,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
             }
             if now < spin_until {
                 std::hint::spin_loop();
-            } else {
+            } else if precise {
                 self.block_until(until_ns - now)?;
+            } else {
+                let left = Duration::from_nanos((until_ns - now).max(1000));
+                let _ = self.listener.timed_wait(|_| {}, left);
             }
         }
     }
@@ -205,29 +212,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     fn block_until(&self, left_ns: u64) -> Result<(), String> {
         // SAFETY: the descriptor belongs to the listener, which outlives this call.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
-        let ts = libc::timespec {
-            tv_sec: (left_ns / 1_000_000_000) as libc::time_t,
-            tv_nsec: (left_ns % 1_000_000_000) as libc::c_long,
-        };
-        let mut pfd = libc::pollfd {
-            fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
-        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-        if r < 0 {
-            let err = std::io::Error::last_os_error();
-            if err.raw_os_error() != Some(libc::EINTR) {
-                return Err(format!("ppoll on the listener: {err}"));
+        match executive::ipc::poll_readable(fd, left_ns) {
+            Ok(true) => {
+                let _ = self.listener.try_wait(|_| {});
             }
-        } else if r > 0 {
-            let _ = self.listener.try_wait(|_| {});
+            Ok(false) => {}
+            Err(e) if e.raw_os_error() == Some(libc::EINTR) => {}
+            Err(e) => return Err(format!("ppoll on the listener: {e}")),
         }
         Ok(())
     }
 }
 
+/// Set up as a node process of the mode ([`executive::node::set_up`]); its warnings.
 fn rt_setup(mode: Mode, cpu: Option<usize>, priority: u8) -> Vec<String> {
     executive::node::set_up(
         mode,
@@ -258,7 +255,9 @@ pub fn peer(
         Role::Observer => {
             let mut est = out::<PoseEstimate>(&node, EST)?;
             loop {
-                let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
+                let Some(s) =
+                    js.wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |_| true)?
+                else {
                     return Err("no joint state for 10 s: the plant is gone".into());
                 };
                 if s.flags & flags::FINAL != 0 {
@@ -276,7 +275,9 @@ pub fn peer(
             let est = input::<PoseEstimate>(&node, EST)?;
             let mut tau = out::<TorqueCommand>(&node, TAU)?;
             loop {
-                let Some(s) = js.wait_for(strategy, clock::now_ns() + SILENCE_NS, |_| true)? else {
+                let Some(s) =
+                    js.wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |_| true)?
+                else {
                     return Err("no joint state for 10 s: the plant is gone".into());
                 };
                 if s.flags & flags::FINAL != 0 {
@@ -284,7 +285,9 @@ pub fn peer(
                 }
                 let k = s.seq;
                 if est
-                    .wait_for(strategy, clock::now_ns() + SILENCE_NS, |e| e.seq >= k)?
+                    .wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |e| {
+                        e.seq >= k
+                    })?
                     .is_none()
                 {
                     return Err(format!("no estimate for tick {k} for 10 s"));
@@ -348,7 +351,7 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
             Mode::Realtime => t0 + o.deadline_ns,
             Mode::Lockstep => t0 + SILENCE_NS,
         };
-        let got = tau.wait_for(o.strategy, until, |t| t.seq == k)?;
+        let got = tau.wait_for(o.strategy, until, o.mode == Mode::Realtime, |t| t.seq == k)?;
         let rt = clock::now_ns() - t0;
         let measured = k >= o.warmup_ticks;
         match got {

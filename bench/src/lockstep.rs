@@ -62,15 +62,7 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String
 
 pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
-    if !(o.duration_s > 0.0) {
-        return Err(format!(
-            "--duration: must be positive, got {}",
-            o.duration_s
-        ));
-    }
-    if o.rounds == 0 {
-        return Err("--rounds: at least 1".into());
-    }
+    crate::loop_bench::check_rounds(o.duration_s, o.rounds)?;
     let s = Scenario::load(o.scenario)
         .and_then(|s| s.with_duration(o.duration_s))
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;

@@ -55,6 +55,17 @@ pub fn executive_run(scenario: &Path, args: &[&str], run_dir: &Path) -> Result<V
         .ok_or_else(|| format!("the run wrote no report ({status})"))
 }
 
+/// `--duration` and `--rounds` of an alternating benchmark, checked.
+pub fn check_rounds(duration_s: f64, rounds: usize) -> Result<(), String> {
+    if !(duration_s > 0.0) {
+        return Err(format!("--duration: must be positive, got {duration_s}"));
+    }
+    if rounds == 0 {
+        return Err("--rounds: at least 1".into());
+    }
+    Ok(())
+}
+
 /// One realtime round of ours.
 fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, String> {
     let (d, p) = (duration_s.to_string(), o.priority.to_string());
@@ -97,15 +108,7 @@ fn plus(a: Percentiles, b: Percentiles, c: Percentiles) -> Percentiles {
 }
 
 pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
-    if !(o.duration_s > 0.0) {
-        return Err(format!(
-            "--duration: must be positive, got {}",
-            o.duration_s
-        ));
-    }
-    if o.rounds == 0 {
-        return Err("--rounds: at least 1".into());
-    }
+    check_rounds(o.duration_s, o.rounds)?;
     std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
     let strategy = Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?;

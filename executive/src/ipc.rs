@@ -349,6 +349,25 @@ fn service_name(s: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(s).map_err(e("service name"))
 }
 
+/// Waits (ppoll, a high-resolution timeout) at most `left_ns` for `fd` to be readable:
+/// whether it is. A signal ends the wait with EINTR.
+pub fn poll_readable(fd: i32, left_ns: u64) -> std::io::Result<bool> {
+    let ts = libc::timespec {
+        tv_sec: (left_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (left_ns % 1_000_000_000) as libc::c_long,
+    };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+    match unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) } {
+        r if r < 0 => Err(std::io::Error::last_os_error()),
+        r => Ok(r > 0),
+    }
+}
+
 /// A publisher and the notifier of its paired event service.
 pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
     data: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
@@ -581,26 +600,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             }
             let left = until_ns - now;
             if precise {
-                let ts = libc::timespec {
-                    tv_sec: (left / 1_000_000_000) as libc::time_t,
-                    tv_nsec: (left % 1_000_000_000) as libc::c_long,
-                };
-                let mut pfd = libc::pollfd {
-                    fd,
-                    events: libc::POLLIN,
-                    revents: 0,
-                };
-                // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
-                let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-                if r < 0 {
-                    let err = std::io::Error::last_os_error();
-                    if err.raw_os_error() == Some(libc::EINTR) {
-                        // A signal (the stop request) interrupts the wait; the caller checks.
+                let readable = match poll_readable(fd, left) {
+                    Ok(r) => r,
+                    // A signal (the stop request) interrupts the wait; the caller checks.
+                    Err(err) if err.raw_os_error() == Some(libc::EINTR) => {
                         return Ok(Wait::TimedOut);
                     }
-                    return Err(IpcError::because("ppoll on the listener", err));
-                }
-                if r > 0 {
+                    Err(err) => return Err(IpcError::because("ppoll on the listener", err)),
+                };
+                if readable {
                     // Consume the wake-up, or ppoll would return at once again.
                     let _ = self.listener.try_wait(|_| {});
                 }
