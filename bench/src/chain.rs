@@ -8,24 +8,22 @@
 //! published → torque k received); in lockstep it publishes the next state as soon as the
 //! torque came, and the run's wall time is the chain's lockstep speed.
 
-use crate::stats;
-use executive::clock::{self, RtRequest, Strategy};
+use crate::{raw, stats};
+use executive::clock::{self, Strategy};
 use executive::contract::{JointState, PoseEstimate, TorqueCommand, flags};
 use executive::ipc::RunId;
 use executive::node::Mode;
 use hdrhistogram::Histogram;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use std::fmt::Debug;
 use std::process::Command;
 use std::time::Duration;
 
 const JS: &str = "chain/joint_state";
 const EST: &str = "chain/pose_estimate";
 const TAU: &str = "chain/torque_command";
-const BUFFER: usize = 4;
+/// Subscribers per service: the observer and the controller both read the state.
+const SUBSCRIBERS: usize = 2;
 /// A peer that sees no state for this long takes the plant for gone.
 const SILENCE_NS: u64 = 10_000_000_000;
 
@@ -82,161 +80,6 @@ pub struct ChainRun {
     pub wall_s: f64,
 }
 
-/// A publisher with its notifier, a subscriber with its listener: iceoryx2's ports as its
-/// examples use them.
-struct Out<T: Debug + ZeroCopySend + Copy + 'static> {
-    tx: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-}
-
-struct In<T: Debug + ZeroCopySend + Copy + 'static> {
-    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
-}
-
-fn name(s: &str) -> Result<ServiceName, String> {
-    ServiceName::new(s).map_err(|e| format!("{s}: {e:?}"))
-}
-
-fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    s: &str,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    String,
-> {
-    node.service_builder(&name(s)?)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(2)
-        .subscriber_max_buffer_size(BUFFER)
-        .open_or_create()
-        .map_err(|e| format!("{s}: {e:?}"))
-}
-
-fn event(
-    node: &Node<ipc::Service>,
-    s: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
-    node.service_builder(&name(s)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| format!("{s} (event): {e:?}"))
-}
-
-fn out<T: Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    s: &str,
-) -> Result<Out<T>, String> {
-    Ok(Out {
-        tx: pubsub::<T>(node, s)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
-        notifier: event(node, s)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
-    })
-}
-
-fn input<T: Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    s: &str,
-) -> Result<In<T>, String> {
-    Ok(In {
-        rx: pubsub::<T>(node, s)?
-            .subscriber_builder()
-            .buffer_size(BUFFER)
-            .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
-        listener: event(node, s)?
-            .listener_builder()
-            .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
-    })
-}
-
-impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
-    fn send(&mut self, v: T) -> Result<(), String> {
-        let s = self.tx.loan_uninit().map_err(|e| format!("loan: {e:?}"))?;
-        s.write_payload(v)
-            .send()
-            .map_err(|e| format!("send: {e:?}"))?;
-        let _ = self.notifier.notify();
-        Ok(())
-    }
-}
-
-impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
-    /// Waits for a sample for which `want` holds (older ones are dropped) until `until_ns`:
-    /// receive, and in between spin or wait on the listener as the strategy says. `precise`:
-    /// the block is ppoll with a high-resolution timeout (the plant's torque deadline, as
-    /// the plant's); otherwise the listener's own timed wait (as the observer's and the
-    /// controller's).
-    fn wait_for(
-        &self,
-        strategy: Strategy,
-        until_ns: u64,
-        precise: bool,
-        want: impl Fn(&T) -> bool,
-    ) -> Result<Option<T>, String> {
-        let spin_until = match strategy {
-            Strategy::Event => 0,
-            Strategy::Spin => u64::MAX,
-            Strategy::Hybrid { spin_ns } => clock::now_ns() + spin_ns,
-        };
-        loop {
-            while let Some(s) = self.rx.receive().map_err(|e| format!("receive: {e:?}"))? {
-                if want(&s) {
-                    return Ok(Some(*s));
-                }
-            }
-            let now = clock::now_ns();
-            if now >= until_ns {
-                return Ok(None);
-            }
-            if now < spin_until {
-                std::hint::spin_loop();
-            } else if precise {
-                self.block_until(until_ns - now)?;
-            } else {
-                let left = Duration::from_nanos((until_ns - now).max(1000));
-                let _ = self.listener.timed_wait(|_| {}, left);
-            }
-        }
-    }
-
-    /// Blocks on the listener's descriptor (ppoll, a high-resolution timeout, as the plant's
-    /// torque wait) for at most `left_ns`, then consumes the wake-up.
-    fn block_until(&self, left_ns: u64) -> Result<(), String> {
-        // SAFETY: the descriptor belongs to the listener, which outlives this call.
-        let fd = unsafe { self.listener.file_descriptor().native_handle() };
-        match executive::ipc::poll_readable(fd, left_ns) {
-            Ok(true) => {
-                let _ = self.listener.try_wait(|_| {});
-            }
-            Ok(false) => {}
-            Err(e) if e.raw_os_error() == Some(libc::EINTR) => {}
-            Err(e) => return Err(format!("ppoll on the listener: {e}")),
-        }
-        Ok(())
-    }
-}
-
-/// Set up as a node process of the mode ([`executive::node::set_up`]); its warnings.
-fn rt_setup(mode: Mode, cpu: Option<usize>, priority: u8) -> Vec<String> {
-    executive::node::set_up(
-        mode,
-        &RtRequest {
-            priority: (priority > 0).then_some(priority),
-            cpu,
-            lock_memory: true,
-        },
-    )
-    .warnings
-}
-
 /// A peer process (`bench chain-peer`): answers every state until the final one.
 pub fn peer(
     run: &RunId,
@@ -246,48 +89,29 @@ pub fn peer(
     cpu: Option<usize>,
     priority: u8,
 ) -> Result<(), String> {
-    for w in rt_setup(mode, cpu, priority) {
+    for w in raw::set_up(mode, cpu, priority) {
         eprintln!("bench chain {}: warning: {w}", role.name());
     }
     let node = executive::ipc::node(run, role.name()).map_err(|e| e.to_string())?;
-    let js = input::<JointState>(&node, JS)?;
+    let js = raw::input::<JointState>(&node, JS, SUBSCRIBERS)?;
     match role {
         Role::Observer => {
-            let mut est = out::<PoseEstimate>(&node, EST)?;
-            loop {
-                let Some(s) =
-                    js.wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |_| true)?
-                else {
-                    return Err("no joint state for 10 s: the plant is gone".into());
-                };
-                if s.flags & flags::FINAL != 0 {
-                    // The plant's final state is answered by nobody (as in the process set).
-                    return Ok(());
-                }
+            let mut est = raw::out::<PoseEstimate>(&node, EST, SUBSCRIBERS)?;
+            while let Some(k) = next_state(&js, strategy)? {
                 est.send(PoseEstimate {
-                    seq: s.seq,
+                    seq: k,
                     publish_ns: clock::now_ns(),
                     ..Default::default()
                 })?;
             }
         }
         Role::Controller => {
-            let est = input::<PoseEstimate>(&node, EST)?;
-            let mut tau = out::<TorqueCommand>(&node, TAU)?;
-            loop {
-                let Some(s) =
-                    js.wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |_| true)?
-                else {
-                    return Err("no joint state for 10 s: the plant is gone".into());
-                };
-                if s.flags & flags::FINAL != 0 {
-                    return Ok(());
-                }
-                let k = s.seq;
+            let est = raw::input::<PoseEstimate>(&node, EST, SUBSCRIBERS)?;
+            let mut tau = raw::out::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
+            while let Some(k) = next_state(&js, strategy)? {
+                let until = clock::now_ns() + SILENCE_NS;
                 if est
-                    .wait_for(strategy, clock::now_ns() + SILENCE_NS, false, |e| {
-                        e.seq >= k
-                    })?
+                    .wait_for(strategy, until, false, |e| (e.seq >= k).then_some(()))?
                     .is_none()
                 {
                     return Err(format!("no estimate for tick {k} for 10 s"));
@@ -300,15 +124,27 @@ pub fn peer(
             }
         }
     }
+    Ok(())
+}
+
+/// A peer's next state to answer, its tick; None at the plant's final state, which nobody
+/// answers (as in the process set).
+fn next_state(js: &raw::In<JointState>, strategy: Strategy) -> Result<Option<u64>, String> {
+    let until = clock::now_ns() + SILENCE_NS;
+    match js.wait_for(strategy, until, false, |s| Some((s.seq, s.flags)))? {
+        None => Err("no joint state for 10 s: the plant is gone".into()),
+        Some((_, f)) if f & flags::FINAL != 0 => Ok(None),
+        Some((k, _)) => Ok(Some(k)),
+    }
 }
 
 /// The plant's side: waits for both peers, then publishes the ticks and times the answers.
 fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
     let node = executive::ipc::node(run, "plant").map_err(|e| e.to_string())?;
-    let mut js = out::<JointState>(&node, JS)?;
-    let tau = input::<TorqueCommand>(&node, TAU)?;
-    let js_service = pubsub::<JointState>(&node, JS)?;
-    let tau_service = pubsub::<TorqueCommand>(&node, TAU)?;
+    let mut js = raw::out::<JointState>(&node, JS, SUBSCRIBERS)?;
+    let tau = raw::input::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
+    let js_service = raw::pubsub::<JointState>(&node, JS, SUBSCRIBERS)?;
+    let tau_service = raw::pubsub::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
     let ready_by = clock::now_ns() + 20_000_000_000;
     while js_service.dynamic_config().number_of_subscribers() < 2
         || tau_service.dynamic_config().number_of_publishers() < 1
@@ -351,7 +187,8 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
             Mode::Realtime => t0 + o.deadline_ns,
             Mode::Lockstep => t0 + SILENCE_NS,
         };
-        let got = tau.wait_for(o.strategy, until, o.mode == Mode::Realtime, |t| t.seq == k)?;
+        let precise = o.mode == Mode::Realtime;
+        let got = tau.wait_for(o.strategy, until, precise, |t| (t.seq == k).then_some(()))?;
         let rt = clock::now_ns() - t0;
         let measured = k >= o.warmup_ticks;
         match got {
@@ -411,7 +248,7 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
     }
     let result = std::thread::scope(|sc| {
         sc.spawn(|| {
-            for w in rt_setup(o.mode, o.cpus.first().copied(), o.priority) {
+            for w in raw::set_up(o.mode, o.cpus.first().copied(), o.priority) {
                 eprintln!("bench chain plant: warning: {w}");
             }
             plant(&run, o)

@@ -3,16 +3,17 @@
 //! iceoryx2's API with the same strategy, payload and pinning. One-way = round trip / 2, as
 //! iceoryx2's own benchmark counts it, but as a histogram instead of a mean.
 
+use crate::raw;
 use crate::stats::{self, Comparison, Percentiles};
-use executive::clock::{self, RtRequest, Strategy};
+use executive::clock::{self, Strategy};
 use executive::ipc::{Publisher, RunId, Subscriber, Wait};
+use executive::node::Mode;
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use serde_json::{Value, json};
 use std::fmt::Debug;
 use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
 
 /// A fixed-size payload: a sequence number, then padding to the size.
 pub trait Blob: Debug + Copy + ZeroCopySend + executive::contract::Stamped + 'static {
@@ -115,44 +116,20 @@ impl<T: Blob> End<T> for OursEnd<T> {
 }
 
 struct RawEnd<T: Blob> {
-    tx: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
-    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    tx: raw::Out<T>,
+    rx: raw::In<T>,
     strategy: Strategy,
 }
 
 impl<T: Blob> End<T> for RawEnd<T> {
     fn send(&mut self, v: &T) -> Result<(), String> {
-        let s = self.tx.loan_uninit().map_err(|e| format!("{e:?}"))?;
-        s.write_payload(*v).send().map_err(|e| format!("{e:?}"))?;
-        self.notifier.notify().map_err(|e| format!("{e:?}"))?;
-        Ok(())
+        self.tx.send(*v)
     }
     fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
-        let spin_until = match self.strategy {
-            Strategy::Event => 0,
-            Strategy::Spin => u64::MAX,
-            Strategy::Hybrid { spin_ns } => clock::now_ns() + spin_ns,
-        };
-        loop {
-            while let Some(s) = self.rx.receive().map_err(|e| format!("{e:?}"))? {
-                if s.seq() == seq {
-                    return Ok(true);
-                }
-            }
-            let now = clock::now_ns();
-            if now >= until_ns {
-                return Ok(false);
-            }
-            if now < spin_until {
-                std::hint::spin_loop();
-            } else {
-                let _ = self
-                    .listener
-                    .timed_wait(|_| {}, Duration::from_nanos((until_ns - now).max(1000)));
-            }
-        }
+        let got = self.rx.wait_for(self.strategy, until_ns, false, |s| {
+            (s.seq() == seq).then_some(())
+        })?;
+        Ok(got.is_some())
     }
 }
 
@@ -177,42 +154,9 @@ fn raw_end<T: Blob>(
     strategy: Strategy,
 ) -> Result<(Node<ipc::Service>, RawEnd<T>), String> {
     let node = executive::ipc::node(run, me).map_err(|e| e.to_string())?;
-    let name = |s: &str| ServiceName::new(s).map_err(|e| format!("{e:?}"));
-    let pubsub = |s: &str| {
-        node.service_builder(&name(s)?)
-            .publish_subscribe::<T>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .subscriber_max_buffer_size(BUFFER)
-            .open_or_create()
-            .map_err(|e| format!("{s}: {e:?}"))
-    };
-    let event = |s: &str| {
-        node.service_builder(&name(s)?)
-            .event()
-            .open_or_create()
-            .map_err(|e| format!("{s}: {e:?}"))
-    };
-    let tx_s = pubsub(tx)?;
-    let rx_s = pubsub(rx)?;
     let end = RawEnd {
-        tx: tx_s
-            .publisher_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
-        notifier: event(tx)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
-        rx: rx_s
-            .subscriber_builder()
-            .buffer_size(BUFFER)
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
-        listener: event(rx)?
-            .listener_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
+        tx: raw::out(&node, tx, 1)?,
+        rx: raw::input(&node, rx, 1)?,
         strategy,
     };
     Ok((node, end))
@@ -225,15 +169,6 @@ fn services(imp: Impl) -> (&'static str, &'static str) {
     }
 }
 
-fn setup(cpu: Option<usize>, priority: u8) -> Vec<String> {
-    clock::setup_realtime(&RtRequest {
-        priority: (priority > 0).then_some(priority),
-        cpu,
-        lock_memory: true,
-    })
-    .warnings
-}
-
 /// The pong side (a child process): echoes every ping until the last.
 pub fn peer(
     run: &RunId,
@@ -244,7 +179,7 @@ pub fn peer(
     cpu: Option<usize>,
     priority: u8,
 ) -> Result<(), String> {
-    for w in setup(cpu, priority) {
+    for w in raw::set_up(Mode::Realtime, cpu, priority) {
         eprintln!("bench hop peer: warning: {w}");
     }
     match payload {
@@ -350,7 +285,7 @@ pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, String> {
     let mut child = cmd.spawn().map_err(|e| format!("starting the peer: {e}"))?;
     let result = std::thread::scope(|sc| {
         sc.spawn(|| {
-            for w in setup(o.cpus.0, o.priority) {
+            for w in raw::set_up(Mode::Realtime, o.cpus.0, o.priority) {
                 eprintln!("bench hop: warning: {w}");
             }
             match o.payload {

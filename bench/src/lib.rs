@@ -11,6 +11,7 @@ pub mod jitter;
 pub mod lockstep;
 pub mod loop_bench;
 pub mod memory;
+pub mod raw;
 pub mod sim;
 pub mod soak;
 pub mod stats;

@@ -107,63 +107,91 @@ fn plus(a: Percentiles, b: Percentiles, c: Percentiles) -> Percentiles {
     }
 }
 
-pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
-    check_rounds(o.duration_s, o.rounds)?;
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
-    let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let strategy = Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?;
-    let rounds = o.rounds;
-    let round_s = o.duration_s / rounds as f64;
+/// What the alternating rounds measured: ours and the chain, merged over every round.
+struct Rounds {
+    ours: Histogram<u64>,
+    raw: Histogram<u64>,
+    obs_step: Histogram<u64>,
+    ctrl_step: Histogram<u64>,
+    ours_misses: u64,
+    raw_misses: u64,
+    /// The last round's report of ours.
+    report: Value,
+}
+
+/// The chain set up as `executive run` sets up the process set in realtime, with as many
+/// measured ticks as a round of ours has after its warm-up.
+fn chain_opts(o: &LoopOpts<'_>, s: &Scenario, round_s: f64) -> Result<ChainOpts, String> {
     let period_ns = (s.period_s * 1e9).round() as u64;
-    let copts = ChainOpts {
+    let warmup_ticks = u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns;
+    Ok(ChainOpts {
         mode: Mode::Realtime,
-        strategy,
-        // As many measured ticks as a round of ours has after its warm-up.
-        ticks: ((round_s / s.period_s).round() as u64)
-            .saturating_sub(u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns),
-        warmup_ticks: u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
+        strategy: Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?,
+        ticks: ((round_s / s.period_s).round() as u64).saturating_sub(warmup_ticks),
+        warmup_ticks,
         period_ns,
         deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
         cpus: executive::supervisor::run::auto_cpus(Mode::Realtime),
         priority: o.priority,
+    })
+}
+
+/// `rounds` rounds of ours, each followed by one of the chain.
+fn measure_rounds(
+    o: &LoopOpts<'_>,
+    copts: &ChainOpts,
+    round_s: f64,
+    run_dir: &Path,
+) -> Result<Rounds, String> {
+    let mut r = Rounds {
+        ours: stats::histogram(),
+        raw: stats::histogram(),
+        obs_step: stats::histogram(),
+        ctrl_step: stats::histogram(),
+        ours_misses: 0,
+        raw_misses: 0,
+        report: Value::Null,
     };
-    let (mut ours, mut raw) = (stats::histogram(), stats::histogram());
-    let (mut obs_step, mut ctrl_step) = (stats::histogram(), stats::histogram());
-    let (mut ours_misses, mut raw_misses) = (0u64, 0u64);
-    let run_dir = out.join("loop_run");
-    let mut report = Value::Null;
-    for i in 0..rounds {
-        let _ = std::fs::remove_dir_all(&run_dir);
-        report = ours_round(o, round_s, &run_dir)?;
-        add_counts(&mut ours, &run_dir, "plant", PathId::TorqueRoundTrip)?;
-        add_counts(&mut obs_step, &run_dir, "observer", PathId::ObserverStep)?;
+    for i in 0..o.rounds {
+        r.report = ours_round(o, round_s, run_dir)?;
+        add_counts(&mut r.ours, run_dir, "plant", PathId::TorqueRoundTrip)?;
+        add_counts(&mut r.obs_step, run_dir, "observer", PathId::ObserverStep)?;
         add_counts(
-            &mut ctrl_step,
-            &run_dir,
+            &mut r.ctrl_step,
+            run_dir,
             "controller",
             PathId::ControllerStep,
         )?;
-        ours_misses += report["deadlines"][PathId::TorqueRoundTrip.name()]["misses"]
+        r.ours_misses += r.report["deadlines"][PathId::TorqueRoundTrip.name()]["misses"]
             .as_u64()
             .unwrap_or(0);
-        let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
-        raw.add(&c.round_trip).map_err(|e| e.to_string())?;
-        raw_misses += c.misses;
+        let c = chain::measure(copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
+        r.raw.add(&c.round_trip).map_err(|e| e.to_string())?;
+        r.raw_misses += c.misses;
     }
-    // The machine's wake-up on the plant's CPU in the same invocation, for the misses.
+    Ok(r)
+}
+
+/// cyclictest on the plant's CPU for `duration_s`, at the same priority and period (None
+/// when nothing is pinned), and its line for the table.
+fn machine_wakeup(
+    copts: &ChainOpts,
+    duration_s: f64,
+    priority: u8,
+) -> (Option<Result<Histogram<u64>, String>>, String) {
     let cyc = copts.cpus.first().map(|&cpu| {
         crate::jitter::cyclictest(&crate::jitter::JitterOpts {
-            interval_us: period_ns / 1000,
-            duration_s: round_s.max(1.0),
-            priority: o.priority,
+            interval_us: copts.period_ns / 1000,
+            duration_s: duration_s.max(1.0),
+            priority,
             cpu,
         })
     });
-    let cyc_line = match &cyc {
+    let line = match &cyc {
         Some(Ok(h)) => {
             let p = Percentiles::of(h);
             format!(
-                "cyclictest on the plant's CPU ({round_s:.0} s, same priority): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs\n",
+                "cyclictest on the plant's CPU ({duration_s:.0} s, same priority): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs\n",
                 p.p50 as f64 / 1e3,
                 p.p99 as f64 / 1e3,
                 p.max as f64 / 1e3
@@ -172,8 +200,11 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         Some(Err(e)) => format!("cyclictest: {e}\n"),
         None => String::new(),
     };
-    let d = &report["deadlines"];
-    let period_ns = period_ns as f64;
+    (cyc, line)
+}
+
+/// Each stage's share of the period in a run's deadlines: as JSON, and the table's line.
+fn stage_shares(d: &Value, period_ns: f64) -> (Value, String) {
     let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
     let share = |ns: f64| 100.0 * ns / period_ns;
     // The hops: what the round trip spends outside the observer's and controller's steps.
@@ -187,75 +218,96 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         "hops_and_waits": { "p50_pct": share(hops("p50_ns")), "note": "round trip minus observer and controller steps, at the median" },
         "round_trip": { "p50_pct": share(q(PathId::TorqueRoundTrip, "p50_ns")), "p99_pct": share(q(PathId::TorqueRoundTrip, "p99_ns")) },
     });
-    let mut t = executive::report::deadline_table(d);
-    let mut lines = vec![];
-    if d.is_object() {
-        for (node, path) in [
-            ("plant", PathId::PlantWakeupLateness),
-            ("controller", PathId::ControllerStep),
-            ("observer", PathId::ObserverStep),
-        ] {
-            if let Ok(text) =
-                std::fs::read_to_string(run_dir.join(format!("{node}.{}.hgrm", path.name())))
-            {
-                lines.push((path.name(), stats::percentile_points_hgrm(&text)));
-            }
-        }
-    }
-    // The round trips over every round; the other paths are the last round's.
-    lines.push((
-        "torque round trip, all rounds",
-        stats::percentile_points(&ours),
-    ));
-    lines.push((
-        "raw chain round trip, all rounds",
-        stats::percentile_points(&raw),
-    ));
-    let named: Vec<(&str, Vec<(f64, f64)>)> = lines.into_iter().collect();
-    std::fs::write(
-        out.join("loop.svg"),
-        stats::percentile_svg_points("The process set at 1 kHz", &named),
-    )
-    .map_err(|e| e.to_string())?;
-    t += &format!(
-        "\nshare of the 1 ms period at p50: plant step {:.1} %, observer step {:.1} %, controller step {:.1} %, hops and waits {:.1} % (round trip {:.1} %)\n",
+    let line = format!(
+        "\nshare of the period at p50: plant step {:.1} %, observer step {:.1} %, controller step {:.1} %, hops and waits {:.1} % (round trip {:.1} %)\n",
         share(q(PathId::PlantStep, "p50_ns")),
         share(q(PathId::ObserverStep, "p50_ns")),
         share(q(PathId::ControllerStep, "p50_ns")),
         share(hops("p50_ns")),
         share(q(PathId::TorqueRoundTrip, "p50_ns"))
     );
+    (stages, line)
+}
+
+/// loop.svg: both round trips over every round, the last round's other paths.
+fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), String> {
+    let mut lines = vec![];
+    for (node, path) in [
+        ("plant", PathId::PlantWakeupLateness),
+        ("controller", PathId::ControllerStep),
+        ("observer", PathId::ObserverStep),
+    ] {
+        if let Ok(text) =
+            std::fs::read_to_string(run_dir.join(format!("{node}.{}.hgrm", path.name())))
+        {
+            lines.push((path.name(), stats::percentile_points_hgrm(&text)));
+        }
+    }
+    lines.push((
+        "torque round trip, all rounds",
+        stats::percentile_points(&r.ours),
+    ));
+    lines.push((
+        "raw chain round trip, all rounds",
+        stats::percentile_points(&r.raw),
+    ));
+    std::fs::write(
+        out.join("loop.svg"),
+        stats::percentile_svg_points("The process set at 1 kHz", &lines),
+    )
+    .map_err(|e| e.to_string())
+}
+
+pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
+    check_rounds(o.duration_s, o.rounds)?;
+    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let round_s = o.duration_s / o.rounds as f64;
+    let copts = chain_opts(o, &s, round_s)?;
+    let run_dir = out.join("loop_run");
+    let r = measure_rounds(o, &copts, round_s, &run_dir)?;
+    // The machine's wake-up on the plant's CPU in the same invocation, for the misses.
+    let (cyc, cyc_line) = machine_wakeup(&copts, round_s, o.priority);
+    let d = &r.report["deadlines"];
+    let (stages, shares) = stage_shares(d, copts.period_ns as f64);
+    plot(out, &run_dir, &r)?;
+    let ours = Percentiles::of(&r.ours);
     let cmps = [
         Comparison {
             name: "torque round trip".into(),
-            ours: Percentiles::of(&ours),
-            limit: Percentiles::of(&raw),
+            ours,
+            limit: Percentiles::of(&r.raw),
             limit_name: "raw chain".into(),
         },
         Comparison {
             name: "torque round trip".into(),
-            ours: Percentiles::of(&ours),
+            ours,
             limit: plus(
-                Percentiles::of(&raw),
-                Percentiles::of(&obs_step),
-                Percentiles::of(&ctrl_step),
+                Percentiles::of(&r.raw),
+                Percentiles::of(&r.obs_step),
+                Percentiles::of(&r.ctrl_step),
             ),
             limit_name: "raw chain + steps".into(),
         },
     ];
-    t = format!(
-        "{rounds} rounds of {round_s:.1} s each, alternating; misses: ours {ours_misses}, raw chain {raw_misses}\n{cyc_line}{}\nthe last round's process set:\n{t}",
+    let t = format!(
+        "{} rounds of {round_s:.1} s each, alternating; misses: ours {}, raw chain {}\n{cyc_line}{}\nthe last round's process set:\n{}{shares}",
+        o.rounds,
+        r.ours_misses,
+        r.raw_misses,
         stats::table(&cmps),
+        executive::report::deadline_table(d),
     );
-    stats::write_hgrm(out, "round_trip_ours", &ours).map_err(|e| e.to_string())?;
-    stats::write_hgrm(out, "round_trip_raw_chain", &raw).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, "round_trip_ours", &r.ours).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, "round_trip_raw_chain", &r.raw).map_err(|e| e.to_string())?;
+    let report = &r.report;
     let summary = json!({
         "benchmark": "loop",
-        "rounds": rounds,
+        "rounds": o.rounds,
         "round_s": round_s,
         "round_trip": cmps[0].json(),
         "round_trip_vs_chain_plus_steps": cmps[1].json(),
-        "misses": { "ours": ours_misses, "raw_chain": raw_misses },
+        "misses": { "ours": r.ours_misses, "raw_chain": r.raw_misses },
         "cyclictest": match &cyc {
             Some(Ok(h)) => Percentiles::of(h).json(),
             Some(Err(e)) => json!({ "error": e }),

@@ -2,12 +2,12 @@
 //! Slotine–Li parameter update `[controller.adaptation]` (README, "When the bound is wrong").
 //! In one process, deterministic, not timed.
 
+mod lyapunov;
+
 use bench::sim::{self, SimRun};
 use executive::report::{Derived, Summary};
 use executive::scenario::Scenario;
 use model::robot::Theta;
-use model::se3::b_matrix;
-use nalgebra::{Matrix6, Vector6};
 
 fn shipped(name: &str) -> String {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
@@ -138,11 +138,7 @@ fn w_dot_of_the_combined_law_follows_its_derivation() {
     let arm = s.arm.as_ref().unwrap();
     let a = arm.adaptation.unwrap();
     let theta = arm.truth.dynamics.theta();
-    let b = b_matrix(&s.goal.p);
-    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
-    let k_ctrl = b.transpose() * kc * b;
-    let ke = s.k_e();
-    let fv = nalgebra::Vector6::from_column_slice(&arm.truth.dynamics.viscous);
+    let q = lyapunov::Dissipation::of(&s).unwrap();
     let h = s.period_s;
     let (mut worst, mut scale) = (0.0f64, 0.0f64);
     // Where the projection does not act the update cancels the θ̃ term; where it holds a
@@ -152,9 +148,7 @@ fn w_dot_of_the_combined_law_follows_its_derivation() {
     for k in 1000..d.len() - 1 {
         let xi = r.rows[k].xi;
         let (e_c, e_e) = (d[k].e_c, d[k].e_e);
-        let xqx = xi.dot(&arm.k_xi.component_mul(&xi))
-            + e_c.dot(&(k_ctrl * e_c))
-            + e_e.dot(&ke.component_mul(&e_e));
+        let xqx = q.xqx(&xi, &e_c, &e_e);
         let tel = &r.telemetry[k];
         let tilde: Theta = tel.theta_hat - theta;
         let robust = tel.y_t_xi.dot(&(tilde + tel.u_s));
@@ -167,7 +161,7 @@ fn w_dot_of_the_combined_law_follows_its_derivation() {
                 mid * (next[i] - prev[i]) / (2.0 * h) / a.gamma[i]
             })
             .sum();
-        let predicted = -xqx - xi.dot(&fv.component_mul(&xi)) + robust + update;
+        let predicted = -xqx - q.friction(&xi) + robust + update;
         let measured = (d[k + 1].w - d[k - 1].w) / (2.0 * h);
         worst = worst.max((measured - predicted).abs());
         scale = scale.max(xqx.abs() + robust.abs() + update.abs());

@@ -2,11 +2,11 @@
 //! Lyapunov function W of eq. (45) and its derivative (47), the passivity identity (28) for
 //! the free camera. Deterministic, not timed.
 
+mod lyapunov;
+
 use bench::sim::{self, SimRun};
 use executive::report::{Derived, Summary};
 use executive::scenario::Scenario;
-use model::se3::b_matrix;
-use nalgebra::{Matrix6, Vector6};
 
 fn scenario(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
@@ -76,23 +76,17 @@ fn w_dot_follows_eq_47() {
     let (r, d, _) = run(&s);
     let arm = s.arm.as_ref().unwrap();
     let theta_tilde = arm.nominal.dynamics.theta() - arm.truth.dynamics.theta();
-    let b = b_matrix(&s.goal.p);
-    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
-    let k_ctrl = b.transpose() * kc * b;
-    let ke = s.k_e();
-    let fv = nalgebra::Vector6::from_column_slice(&arm.truth.dynamics.viscous);
+    let q = lyapunov::Dissipation::of(&s).unwrap();
     let h = s.period_s;
     let (mut worst, mut scale) = (0.0f64, 0.0f64);
     for k in 1000..d.len() - 1 {
         let xi = r.rows[k].xi;
         let e_c = d[k].e_c;
         let e_e = d[k].e_e;
-        let xqx = xi.dot(&arm.k_xi.component_mul(&xi))
-            + e_c.dot(&(k_ctrl * e_c))
-            + e_e.dot(&ke.component_mul(&e_e));
+        let xqx = q.xqx(&xi, &e_c, &e_e);
         let tel = &r.telemetry[k];
         let robust: f64 = tel.y_t_xi.dot(&(theta_tilde + tel.u_s));
-        let predicted = -xqx - xi.dot(&fv.component_mul(&xi)) + robust;
+        let predicted = -xqx - q.friction(&xi) + robust;
         let measured = (d[k + 1].w - d[k - 1].w) / (2.0 * h);
         worst = worst.max((measured - predicted).abs());
         scale = scale.max(xqx.abs() + robust.abs());
