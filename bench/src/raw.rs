@@ -53,6 +53,8 @@ fn event(
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
     node.service_builder(&name(s)?)
         .event()
+        // As the process set's event services (executive::ipc::open).
+        .event_id_max_value(0)
         .open_or_create()
         .map_err(|e| format!("{s} (event): {e:?}"))
 }

@@ -416,6 +416,10 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     let event = node
         .service_builder(&sn)
         .event()
+        // Only event id 0 is ever notified. Every wake-up of a listener resets each id's
+        // counter (one atomic swap per id): iceoryx2's default of 256 ids cost about 1 µs a
+        // wake-up here, three times a tick.
+        .event_id_max_value(0)
         .max_notifiers(max_publishers + 2)
         .max_listeners(MAX_SUBSCRIBERS + 2)
         .open_or_create()

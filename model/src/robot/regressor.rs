@@ -3,54 +3,42 @@
 use super::rnea::AXIS;
 use super::{JointVector, Kinematics, NJ, NP, PARAMS_PER_JOINT};
 use crate::error::{ModelError, check_finite};
-use crate::se3::hat;
-use nalgebra::{SMatrix, Vector3, Vector6};
+use nalgebra::{SMatrix, Vector6};
 
 /// `Y` with `Y θ = M q̈_r + C(q, q̇) q̇_r + g + F_v q̇_r`, C in the Christoffel form.
 pub type Regressor = SMatrix<f64, NJ, NP>;
 
-type LinkBlock = SMatrix<f64, 6, 10>;
-
-/// `G(w)` with `G(w) π = I w` for the 10 inertial parameters `π` of [`super::Inertia::to_params`].
+/// `uᵀ G(w)`, where `G(w) π = I w` for the 10 inertial parameters `π` of
+/// [`super::Inertia::to_params`]: the power of the force `I w` against the twist `u`, as a
+/// row over `π`. With `I w = (m w_l + w_a × h, Ī w_a − w_l × h)`.
 #[inline]
-fn momentum_block(w: &Vector6<f64>) -> LinkBlock {
-    let (lx, ly, lz) = (w[0], w[1], w[2]);
-    let (ax, ay, az) = (w[3], w[4], w[5]);
-    let mut g = LinkBlock::zeros();
-    // linear: m w_l + ŵ_a h
-    g[(0, 0)] = lx;
-    g[(1, 0)] = ly;
-    g[(2, 0)] = lz;
-    g.fixed_view_mut::<3, 3>(0, 1)
-        .copy_from(&hat(&Vector3::new(ax, ay, az)));
-    // angular: ī w_a − ŵ_l h
-    g.fixed_view_mut::<3, 3>(3, 1)
-        .copy_from(&(-hat(&Vector3::new(lx, ly, lz))));
-    // ī w_a over [I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
-    g[(3, 4)] = ax;
-    g[(3, 5)] = ay;
-    g[(3, 7)] = az;
-    g[(4, 5)] = ax;
-    g[(4, 6)] = ay;
-    g[(4, 8)] = az;
-    g[(5, 7)] = ax;
-    g[(5, 8)] = ay;
-    g[(5, 9)] = az;
-    g
+fn power_row(u: &Vector6<f64>, w: &Vector6<f64>) -> [f64; 10] {
+    let (ul, ua) = (u.fixed_rows::<3>(0), u.fixed_rows::<3>(3));
+    let (wl, wa) = (w.fixed_rows::<3>(0), w.fixed_rows::<3>(3));
+    // u_l · (ŵ_a h) − u_a · (ŵ_l h) = (u_l × w_a − u_a × w_l) · h
+    let h = ul.cross(&wa) - ua.cross(&wl);
+    [
+        ul.dot(&wl),
+        h.x,
+        h.y,
+        h.z,
+        ua.x * wa.x,
+        ua.x * wa.y + ua.y * wa.x,
+        ua.y * wa.y,
+        ua.x * wa.z + ua.z * wa.x,
+        ua.y * wa.z + ua.z * wa.y,
+        ua.z * wa.z,
+    ]
 }
 
-/// `v ×*` applied to every column of a 6×10 block.
+/// The motion cross product `u ×ₘ v`, so that `uᵀ (v ×* f) = (u ×ₘ v)ᵀ f` for a force `f`.
 #[inline]
-fn force_cross_block(v: &Vector6<f64>, b: &LinkBlock) -> LinkBlock {
-    let lv = hat(&Vector3::new(v[0], v[1], v[2]));
-    let w = hat(&Vector3::new(v[3], v[4], v[5]));
-    let top = b.fixed_rows::<3>(0);
-    let bottom = b.fixed_rows::<3>(3);
-    let mut out = LinkBlock::zeros();
-    out.fixed_rows_mut::<3>(0).copy_from(&(w * top));
-    out.fixed_rows_mut::<3>(3)
-        .copy_from(&(w * bottom + lv * top));
-    out
+fn motion_cross(u: &Vector6<f64>, v: &Vector6<f64>) -> Vector6<f64> {
+    let (ul, ua) = (u.fixed_rows::<3>(0), u.fixed_rows::<3>(3));
+    let (vl, va) = (v.fixed_rows::<3>(0), v.fixed_rows::<3>(3));
+    let l = ua.cross(&vl) + ul.cross(&va);
+    let a = ua.cross(&va);
+    Vector6::new(l.x, l.y, l.z, a.x, a.y, a.z)
 }
 
 impl Kinematics<'_> {
@@ -68,7 +56,7 @@ impl Kinematics<'_> {
         check_finite("qd", qd.iter())?;
         check_finite("qd_r", qd_r.iter())?;
         check_finite("qdd_r", qdd_r.iter())?;
-        let fp = self.forward_pass(qd, qd_r, qdd_r, true);
+        let fp = self.forward_pass(qd, qd_r, qdd_r, true, qd == qd_r);
         let mut y = Regressor::zeros();
         // axes[i]: joint i's unit twist expressed in link j's frame, for i ≤ j. Joint i's
         // torque from link j's force f_j is S_iᵀ X*_{i←j} f_j = axes[i] · f_j.
@@ -78,15 +66,14 @@ impl Kinematics<'_> {
                 *axis = self.parent[j].twist_to_child(axis);
             }
             axes[j] = AXIS;
-            let gx = momentum_block(&fp.vx[j]);
-            let gy = momentum_block(&fp.vy[j]);
-            let b = momentum_block(&fp.acc[j])
-                + (force_cross_block(&fp.vx[j], &gy) + force_cross_block(&fp.vy[j], &gx)) * 0.5;
             let col = PARAMS_PER_JOINT * j;
             for (i, axis) in axes.iter().enumerate().take(j + 1) {
-                let row = axis.transpose() * b;
+                // axisᵀ (G(a) + ½ (v_x ×* G(v_y) + v_y ×* G(v_x))) over link j's parameters.
+                let ga = power_row(axis, &fp.acc[j]);
+                let gy = power_row(&motion_cross(axis, &fp.vx[j]), &fp.vy[j]);
+                let gx = power_row(&motion_cross(axis, &fp.vy[j]), &fp.vx[j]);
                 for k in 0..10 {
-                    y[(i, col + k)] = row[k];
+                    y[(i, col + k)] = ga[k] + 0.5 * (gy[k] + gx[k]);
                 }
             }
             y[(j, col + 10)] = qdd_r[j];

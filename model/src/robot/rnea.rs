@@ -23,13 +23,15 @@ pub(crate) struct ForwardPass {
 impl Kinematics<'_> {
     /// Link twists for the joint velocities `x` and `y`, and the spatial acceleration
     /// `a_j = X a_{j−1} + S a_j + ½ (v_j(x) × S y_j + v_j(y) × S x_j)`, gravity entering as a
-    /// base acceleration when `with_gravity`.
+    /// base acceleration when `with_gravity`. `same` says `x == y` (inverse dynamics): the
+    /// second pass is then skipped: `½ (c + c)` is `c` exactly, so the result is the same to the bit.
     pub(crate) fn forward_pass(
         &self,
         x: &JointVector,
         y: &JointVector,
         a: &JointVector,
         with_gravity: bool,
+        same: bool,
     ) -> ForwardPass {
         let g = -self.model.geometry.gravity;
         let base_acc = if with_gravity {
@@ -50,14 +52,17 @@ impl Kinematics<'_> {
                 (out.vx[j - 1], out.vy[j - 1], out.acc[j - 1])
             };
             let vx = x_j.twist_to_child(&vx0) + AXIS * x[j];
-            let vy = x_j.twist_to_child(&vy0) + AXIS * y[j];
             // v × S q̇ for the revolute axis S = e_z(angular): (ω × 0 + v × e_z, ω × e_z) q̇.
             let cross_axis = |v: &Vector6<f64>, s: f64| {
                 Vector6::new(v[1] * s, -v[0] * s, 0.0, v[4] * s, -v[3] * s, 0.0)
             };
-            let acc = x_j.twist_to_child(&a0)
-                + AXIS * a[j]
-                + (cross_axis(&vx, y[j]) + cross_axis(&vy, x[j])) * 0.5;
+            let (vy, velocity_product) = if same {
+                (vx, cross_axis(&vx, x[j]))
+            } else {
+                let vy = x_j.twist_to_child(&vy0) + AXIS * y[j];
+                (vy, (cross_axis(&vx, y[j]) + cross_axis(&vy, x[j])) * 0.5)
+            };
+            let acc = x_j.twist_to_child(&a0) + AXIS * a[j] + velocity_product;
             out.vx[j] = vx;
             out.vy[j] = vy;
             out.acc[j] = acc;
@@ -73,15 +78,31 @@ impl Kinematics<'_> {
         a: &JointVector,
         with_gravity: bool,
     ) -> JointVector {
-        let fp = self.forward_pass(x, y, a, with_gravity);
+        self.bilinear_rnea_with(x, y, a, with_gravity, x == y)
+    }
+
+    /// [`Kinematics::bilinear_rnea`], told whether `x == y` (`same`).
+    fn bilinear_rnea_with(
+        &self,
+        x: &JointVector,
+        y: &JointVector,
+        a: &JointVector,
+        with_gravity: bool,
+        same: bool,
+    ) -> JointVector {
+        let fp = self.forward_pass(x, y, a, with_gravity, same);
         let links = &self.model.dynamics.links;
         let mut f = [Vector6::zeros(); NJ];
         for j in 0..NJ {
             let i = &links[j];
-            f[j] = i.apply(&fp.acc[j])
-                + (force_cross(&fp.vx[j], &i.apply(&fp.vy[j]))
+            let velocity_product = if same {
+                force_cross(&fp.vx[j], &i.apply(&fp.vx[j]))
+            } else {
+                (force_cross(&fp.vx[j], &i.apply(&fp.vy[j]))
                     + force_cross(&fp.vy[j], &i.apply(&fp.vx[j])))
-                    * 0.5;
+                    * 0.5
+            };
+            f[j] = i.apply(&fp.acc[j]) + velocity_product;
         }
         let mut tau = JointVector::zeros();
         for j in (0..NJ).rev() {
@@ -123,5 +144,38 @@ impl Kinematics<'_> {
 
     pub(crate) fn viscous(&self, v: &JointVector) -> JointVector {
         JointVector::from_fn(|j, _| self.model.dynamics.viscous[j] * v[j])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::Model;
+
+    /// Inverse dynamics through the one-pass shortcut equals the two-pass bilinear form to the
+    /// bit (so the shortcut changes no trajectory), at states that reach every term.
+    #[test]
+    fn the_shortcut_for_equal_velocities_is_exact() {
+        let m = Model::puma560(crate::se3::RigidMotion::identity());
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+        };
+        for _ in 0..200 {
+            let q = JointVector::from_fn(|_, _| next());
+            let qd = JointVector::from_fn(|_, _| next());
+            let qdd = JointVector::from_fn(|_, _| next());
+            let kin = m.kinematics(&q).unwrap();
+            for g in [true, false] {
+                let one = kin.bilinear_rnea_with(&qd, &qd, &qdd, g, true);
+                let two = kin.bilinear_rnea_with(&qd, &qd, &qdd, g, false);
+                let bits = |v: &JointVector| v.map(f64::to_bits);
+                assert_eq!(bits(&one), bits(&two), "q {q:?} qd {qd:?} qdd {qdd:?}");
+                assert_ne!(one, kin.bilinear_rnea_with(&qd, &qdd, &qdd, g, false));
+            }
+        }
     }
 }
