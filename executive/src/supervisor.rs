@@ -7,6 +7,7 @@ pub mod disk;
 pub mod error;
 pub mod launch;
 pub mod locks;
+pub mod metrics;
 pub mod policy;
 pub mod recorder;
 pub mod run;

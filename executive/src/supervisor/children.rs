@@ -69,6 +69,11 @@ impl Children {
         self.procs[i].child.id()
     }
 
+    /// Restarts of process `i` so far.
+    pub fn restarts_of(&self, i: usize) -> u32 {
+        self.procs.get(i).map_or(0, |p| p.history.len() as u32)
+    }
+
     /// Restarts so far, all processes together.
     pub fn restarts(&self) -> u32 {
         self.procs.iter().map(|p| p.history.len() as u32).sum()

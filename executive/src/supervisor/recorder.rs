@@ -8,6 +8,8 @@ use crate::contract::{
     self, CameraFrame, ControllerMode, ControllerTelemetry, GroundTruth, JointState, PoseEstimate,
     TorqueCommand, flags,
 };
+use crate::monitor::{Path, PathId};
+use crate::node::Mode;
 use crate::report::{Accumulator, FrameRecord, Row, Trajectory};
 use crate::scenario::Scenario;
 use model::robot::JointVector;
@@ -63,8 +65,40 @@ pub struct Event {
     pub text: String,
 }
 
+/// Paths the executive measures from the samples' own stamps while the run goes (for
+/// `--metrics`; the processes' own histograms come with their summaries at the end). Fixed
+/// histograms: bounded however long the run.
+pub struct LivePaths {
+    /// Joint state k published → torque k published (the controller's path).
+    pub state_to_torque: Path,
+    /// Frame captured → the first estimate that used it published (the observer's path).
+    pub vision: Path,
+    /// The controller's compute, from its telemetry.
+    pub controller_step: Path,
+    last_frame: i64,
+}
+
+impl LivePaths {
+    /// With the deadlines the processes enforce in `mode` (none in lockstep).
+    pub fn new(s: &Scenario, mode: Mode) -> Self {
+        let enforce = |us: u32| (mode == Mode::Realtime).then_some(u64::from(us) * 1000);
+        let d = &s.spec.deadlines;
+        Self {
+            state_to_torque: Path::new(PathId::StateToTorquePublished, enforce(d.torque_us)),
+            vision: Path::new(PathId::VisionCaptureToEstimate, enforce(d.vision_us)),
+            controller_step: Path::new(PathId::ControllerStep, None),
+            last_frame: -1,
+        }
+    }
+
+    pub fn all(&self) -> Vec<&Path> {
+        vec![&self.state_to_torque, &self.vision, &self.controller_step]
+    }
+}
+
 /// Everything the supervisor records for the report.
 pub struct Recorder {
+    pub live: LivePaths,
     ticks: u64,
     period_s: f64,
     latency_ticks: u64,
@@ -106,8 +140,9 @@ pub struct Recorder {
 
 impl Recorder {
     /// `csv`: trajectory.csv, written as the rows complete.
-    pub fn new(s: &Scenario, csv: Option<Trajectory>) -> Self {
+    pub fn new(s: &Scenario, mode: Mode, csv: Option<Trajectory>) -> Self {
         Self {
+            live: LivePaths::new(s, mode),
             ticks: s.ticks,
             period_s: s.period_s,
             latency_ticks: s.latency_ticks(),
@@ -222,6 +257,12 @@ impl Recorder {
             }
         }
         self.prev_rejected = Some(e.frames_rejected);
+        if e.frame_seq >= 0 && e.frame_seq != self.live.last_frame {
+            self.live.last_frame = e.frame_seq;
+            self.live
+                .vision
+                .record(e.publish_ns.saturating_sub(e.frame_capture_ns));
+        }
         if let Some(slot) = self.slot(s, e.seq) {
             slot.pe = Some(*e);
         }
@@ -234,6 +275,9 @@ impl Recorder {
     }
 
     pub fn telemetry(&mut self, s: &Scenario, t: &ControllerTelemetry) {
+        if t.compute_ns > 0 {
+            self.live.controller_step.record(t.compute_ns);
+        }
         if let Some(slot) = self.slot(s, t.seq) {
             slot.tel = Some(*t);
         }
@@ -245,8 +289,14 @@ impl Recorder {
         {
             f.hold += 1;
         }
-        if let Some(slot) = self.slot(s, c.seq) {
+        let state = self.slot(s, c.seq).and_then(|slot| {
             slot.tc = Some(*c);
+            slot.js
+        });
+        if let Some(j) = state {
+            self.live
+                .state_to_torque
+                .record(c.publish_ns.saturating_sub(j.publish_ns));
         }
     }
 
@@ -567,7 +617,7 @@ mod tests {
     #[test]
     fn skipped_answers_are_filled_from_the_previous_tick_and_gaps_are_counted() {
         let s = scenario(3.0);
-        let mut r = Recorder::new(&s, None);
+        let mut r = Recorder::new(&s, Mode::Lockstep, None);
         for k in 0..=s.ticks {
             if k == 100 {
                 continue; // the plant's state of tick 100 never recorded
@@ -596,7 +646,7 @@ mod tests {
     #[test]
     fn a_tick_is_held_until_its_answers_come_or_the_plant_is_far_past_it() {
         let s = scenario(5.0);
-        let mut r = Recorder::new(&s, None);
+        let mut r = Recorder::new(&s, Mode::Lockstep, None);
         for k in 0..=1200 {
             plant(&mut r, &s, k, 0);
             observer(&mut r, &s, k, 0);
@@ -620,7 +670,7 @@ mod tests {
     #[test]
     fn the_ring_never_wraps_over_an_open_tick() {
         let s = scenario(30.0);
-        let mut r = Recorder::new(&s, None);
+        let mut r = Recorder::new(&s, Mode::Lockstep, None);
         // The executive stalled: the plant's states of many seconds arrive before anything else.
         for k in 0..20_000 {
             plant(&mut r, &s, k, 0);
@@ -634,7 +684,7 @@ mod tests {
     #[test]
     fn fault_windows_count_the_second_before_and_after() {
         let s = scenario(6.0);
-        let mut r = Recorder::new(&s, None);
+        let mut r = Recorder::new(&s, Mode::Lockstep, None);
         r.injected(2000, "injected: a fault".into());
         r.injected(5500, "injected: one never reached".into());
         let mut rejected = 0;

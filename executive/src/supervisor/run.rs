@@ -6,6 +6,7 @@ use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::error::SupervisorError;
 use super::launch::{Launch, sibling};
 use super::locks::{LockError, RunLocks, remove_leftovers};
+use super::metrics::MetricsServer;
 use super::policy::Role;
 use super::recorder::Recorder;
 use super::summary::finish;
@@ -63,6 +64,10 @@ pub struct RunOpts {
     /// at most supervision.max_restarts times).
     #[arg(long, value_parser = parse_on_failure)]
     pub on_failure: Option<OnFailure>,
+    /// Serve the run's figures in Prometheus' text format at http://ADDR/metrics while it
+    /// runs (ADDR is HOST:PORT; port 0 takes a free one, printed at the start)
+    #[arg(long, value_name = "ADDR")]
+    pub metrics: Option<String>,
 }
 
 pub fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
@@ -278,8 +283,18 @@ impl OwnPorts {
         })
     }
 
-    fn ports<'a>(&'a mut self, log: &'a mut RunLog, ch: Chans) -> Ports<'a> {
-        Ports { own: self, log, ch }
+    fn ports<'a>(
+        &'a mut self,
+        log: &'a mut RunLog,
+        ch: Chans,
+        metrics: Option<&'a MetricsServer>,
+    ) -> Ports<'a> {
+        Ports {
+            own: self,
+            log,
+            ch,
+            metrics,
+        }
     }
 }
 
@@ -326,6 +341,11 @@ pub fn run_locked(
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
+    // Before anything is made: a bad or taken address leaves nothing behind.
+    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
+    if let Some(m) = &metrics {
+        eprintln!("executive: metrics on http://{}/metrics", m.addr());
+    }
     crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
@@ -370,7 +390,7 @@ pub fn run_locked(
                 &node,
                 &launch,
                 &mut children,
-                own.ports(&mut log, chans),
+                own.ports(&mut log, chans, metrics.as_ref()),
                 csv,
             )
         });
@@ -447,11 +467,13 @@ pub struct Chans {
     pub status: Channel,
 }
 
-/// What the supervision loop works with: the executive's ports, the run log, its channels.
+/// What the supervision loop works with: the executive's ports, the run log, its channels,
+/// the metrics endpoint.
 pub struct Ports<'a> {
     pub own: &'a mut OwnPorts,
     pub log: &'a mut RunLog,
     pub ch: Chans,
+    pub metrics: Option<&'a MetricsServer>,
 }
 
 impl Ports<'_> {

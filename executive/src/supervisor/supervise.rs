@@ -5,6 +5,7 @@
 use super::children::Children;
 use super::error::SupervisorError;
 use super::launch::Launch;
+use super::metrics;
 use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
 use super::run::{Ports, Recording, RunOpts, drain_all};
@@ -49,6 +50,8 @@ struct Supervision<'a, 'p> {
     told_recorded: u64,
     last_progress: u64,
     progress: bool,
+    /// When the metrics text was last rendered.
+    last_metrics: u64,
 }
 
 /// Supervises the run until its end and returns what was recorded.
@@ -70,7 +73,7 @@ pub fn supervise(
         ch,
         p,
         rec: Recording {
-            r: Recorder::new(s, csv),
+            r: Recorder::new(s, o.mode, csv),
             stopped_by_user: false,
             write_error: None,
             wall_s: 0.0,
@@ -91,6 +94,7 @@ pub fn supervise(
         // The progress line rewrites itself with \r: only on a terminal, not in a log or a
         // pipe. SAFETY: isatty has no preconditions.
         progress: !o.quiet && unsafe { libc::isatty(2) } == 1,
+        last_metrics: 0,
     };
     // A run that cannot start is stopped in order: every process waiting for START gets STOP
     // (and exits by itself) rather than being killed when the reaping times out.
@@ -113,6 +117,8 @@ pub fn supervise(
     while !sup.cycle()? {
         std::thread::sleep(Duration::from_millis(1));
     }
+    sup.last_metrics = 0;
+    sup.metrics();
     sup.rec.stopped_by_user = sup.policy.user_stopped();
     let end = sup.final_at.unwrap_or_else(clock::now_ns);
     sup.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
@@ -285,7 +291,44 @@ impl Supervision<'_, '_> {
             return Ok(true);
         }
         self.progress_line();
+        self.metrics();
         Ok(false)
+    }
+
+    /// Renders the metrics text for `--metrics`, ten times a second.
+    fn metrics(&mut self) {
+        let Some(m) = self.p.metrics else {
+            return;
+        };
+        let now = clock::now_ns();
+        if self.last_metrics != 0 && now - self.last_metrics < metrics::EVERY_NS {
+            return;
+        }
+        self.last_metrics = now;
+        let r = &self.rec.r;
+        let restarts = [0, 1, 2].map(|i| self.ch.restarts_of(i));
+        let mode = self.o.mode.to_string();
+        let text = metrics::render(&metrics::Snapshot {
+            run_id: &self.launch.run_id,
+            mode: &mode,
+            scenario: &self.s.spec.name,
+            tick: r.tick(),
+            ticks: self.s.ticks,
+            period_s: self.s.period_s,
+            torque_misses: r.flagged_misses,
+            safe_stop: r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
+            safe_stop_entered: r.safe_stop_entered,
+            restarts,
+            topics: self
+                .p
+                .log
+                .topics
+                .iter()
+                .map(|t| (t.topic, t.recorded, t.missing))
+                .collect(),
+            paths: r.live.all(),
+        });
+        m.publish(text);
     }
 
     /// Lockstep: tells the plant the newest tick recorded, so that it does not run more than

@@ -1,0 +1,395 @@
+//! `executive run --metrics ADDR`: the run's figures in Prometheus' text format over HTTP,
+//! for dashboards. The supervision loop renders the text every [`EVERY_NS`] from what it has
+//! recorded; a thread of its own answers the scrapes with the newest text, one connection at
+//! a time, so a slow or absent scraper costs the loop nothing (it never waits for the
+//! thread: it swaps the text under a lock the thread holds only to clone it).
+
+use crate::monitor::Path;
+use std::fmt::Write as _;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// How often the supervision loop renders the text: ten times a second.
+pub const EVERY_NS: u64 = 100_000_000;
+
+/// The longest a scraper may take to send its request or read the answer.
+const CLIENT_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// The quantiles every path is exported at.
+const QUANTILES: [f64; 4] = [0.5, 0.9, 0.99, 0.999];
+
+/// The HTTP end: a listener and the thread that answers on it.
+pub struct MetricsServer {
+    addr: SocketAddr,
+    text: Arc<Mutex<String>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl MetricsServer {
+    /// Listens on `addr` (`HOST:PORT`; port 0 takes a free one, see [`MetricsServer::addr`]).
+    pub fn bind(addr: &str) -> Result<Self, String> {
+        let parsed: SocketAddr = addr.parse().map_err(|_| {
+            format!("--metrics `{addr}`: not an address (HOST:PORT, e.g. 127.0.0.1:9184)")
+        })?;
+        let listener = TcpListener::bind(parsed)
+            .map_err(|e| format!("--metrics {addr}: cannot listen: {e}"))?;
+        let bound = listener
+            .local_addr()
+            .map_err(|e| format!("--metrics {addr}: {e}"))?;
+        listener
+            .set_nonblocking(true)
+            .map_err(|e| format!("--metrics {addr}: {e}"))?;
+        let text = Arc::new(Mutex::new(String::from("# the run has not started yet\n")));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (t, s) = (text.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("metrics".into())
+            .spawn(move || serve(&listener, &t, &s))
+            .map_err(|e| format!("--metrics {addr}: cannot start its thread: {e}"))?;
+        Ok(Self {
+            addr: bound,
+            text,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The address it listens on.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Replaces the text the scrapes get.
+    pub fn publish(&self, text: String) {
+        // A poisoned lock (the thread panicked while cloning) still holds a valid String.
+        let mut t = self.text.lock().unwrap_or_else(|p| p.into_inner());
+        *t = text;
+    }
+}
+
+impl Drop for MetricsServer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Accepts until told to stop; looks for a connection every 10 ms.
+fn serve(listener: &TcpListener, text: &Mutex<String>, stop: &AtomicBool) {
+    while !stop.load(Ordering::Relaxed) {
+        match listener.accept() {
+            Ok((stream, _)) => {
+                let body = text.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                // A client that goes away or sends garbage is its own problem.
+                let _ = answer(stream, &body);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+        }
+    }
+}
+
+/// Reads one request and answers it: the text for `GET /metrics` (or `/`), 404 for other
+/// paths, 405 for other methods.
+fn answer(mut stream: TcpStream, body: &str) -> std::io::Result<()> {
+    stream.set_nonblocking(false)?;
+    stream.set_read_timeout(Some(CLIENT_TIMEOUT))?;
+    stream.set_write_timeout(Some(CLIENT_TIMEOUT))?;
+    let mut req = Vec::with_capacity(1024);
+    let mut buf = [0u8; 1024];
+    while !req.windows(4).any(|w| w == b"\r\n\r\n") && req.len() < 16 * 1024 {
+        let n = stream.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        req.extend_from_slice(&buf[..n]);
+    }
+    let line = String::from_utf8_lossy(&req);
+    let mut words = line.lines().next().unwrap_or("").split_whitespace();
+    let (method, target) = (words.next().unwrap_or(""), words.next().unwrap_or(""));
+    let path = target.split('?').next().unwrap_or("");
+    let (status, kind, content) = match (method, path) {
+        ("GET" | "HEAD", "/metrics" | "/") => {
+            ("200 OK", "text/plain; version=0.0.4; charset=utf-8", body)
+        }
+        ("GET" | "HEAD", _) => ("404 Not Found", "text/plain", "only /metrics is served\n"),
+        _ => ("405 Method Not Allowed", "text/plain", "GET /metrics\n"),
+    };
+    let head = format!(
+        "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        content.len()
+    );
+    stream.write_all(head.as_bytes())?;
+    if method != "HEAD" {
+        stream.write_all(content.as_bytes())?;
+    }
+    stream.flush()
+}
+
+/// What the text is made of, as the supervision loop has it.
+pub struct Snapshot<'a> {
+    pub run_id: &'a str,
+    pub mode: &'a str,
+    pub scenario: &'a str,
+    /// The newest tick recorded, and the run's planned ticks.
+    pub tick: u64,
+    pub ticks: u64,
+    pub period_s: f64,
+    /// States flagged TORQUE_MISSED so far.
+    pub torque_misses: u64,
+    pub safe_stop: bool,
+    pub safe_stop_entered: bool,
+    /// Restarts of plant, observer and controller.
+    pub restarts: [u32; 3],
+    /// Per topic: its service name, samples recorded, samples numbered but never recorded.
+    pub topics: Vec<(&'a str, u64, u64)>,
+    pub paths: Vec<&'a Path>,
+}
+
+/// Prometheus' text exposition format (version 0.0.4) of `s`.
+pub fn render(s: &Snapshot<'_>) -> String {
+    let mut o = String::with_capacity(4096);
+    let _ = writeln!(
+        o,
+        "# HELP vfx_run_info The run: its id, mode and scenario (always 1).\n# TYPE vfx_run_info gauge\nvfx_run_info{{run_id=\"{}\",mode=\"{}\",scenario=\"{}\"}} 1",
+        escape(s.run_id),
+        escape(s.mode),
+        escape(s.scenario)
+    );
+    let gauge = |o: &mut String, name: &str, kind: &str, help: &str, v: String| {
+        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {v}");
+    };
+    gauge(
+        &mut o,
+        "vfx_tick",
+        "gauge",
+        "The newest tick recorded (the plant's joint state).",
+        s.tick.to_string(),
+    );
+    gauge(
+        &mut o,
+        "vfx_ticks_planned",
+        "gauge",
+        "The ticks the run is to take.",
+        s.ticks.to_string(),
+    );
+    gauge(
+        &mut o,
+        "vfx_simulated_seconds",
+        "gauge",
+        "Simulated time at the newest tick recorded.",
+        float(s.tick as f64 * s.period_s),
+    );
+    gauge(
+        &mut o,
+        "vfx_torque_misses_total",
+        "counter",
+        "States the plant flagged TORQUE_MISSED: the torque for the tick before came late or never.",
+        s.torque_misses.to_string(),
+    );
+    gauge(
+        &mut o,
+        "vfx_safe_stop",
+        "gauge",
+        "1 while the plant is in its safe stop (the newest state's SAFE_STOP flag).",
+        u8::from(s.safe_stop).to_string(),
+    );
+    gauge(
+        &mut o,
+        "vfx_safe_stop_entered",
+        "gauge",
+        "1 once the plant has been in its safe stop in this run.",
+        u8::from(s.safe_stop_entered).to_string(),
+    );
+    let _ = writeln!(
+        o,
+        "# HELP vfx_restarts_total Restarts of each process by the executive.\n# TYPE vfx_restarts_total counter"
+    );
+    for (who, r) in ["plant", "observer", "controller"].iter().zip(s.restarts) {
+        let _ = writeln!(o, "vfx_restarts_total{{process=\"{who}\"}} {r}");
+    }
+    for (name, help, col) in [
+        (
+            "vfx_samples_recorded_total",
+            "Samples the executive recorded, per topic.",
+            0,
+        ),
+        (
+            "vfx_samples_lost_total",
+            "Samples a publisher numbered that the recording never got, per topic.",
+            1,
+        ),
+    ] {
+        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} counter");
+        for (topic, recorded, lost) in &s.topics {
+            let v = if col == 0 { recorded } else { lost };
+            let _ = writeln!(o, "{name}{{topic=\"{}\"}} {v}", escape(topic));
+        }
+    }
+    let _ = writeln!(
+        o,
+        "# HELP vfx_path_latency_seconds Latency of each timed path, from the recorded samples' stamps.\n# TYPE vfx_path_latency_seconds summary"
+    );
+    for p in &s.paths {
+        let l = escape(&p.name);
+        for q in QUANTILES {
+            let _ = writeln!(
+                o,
+                "vfx_path_latency_seconds{{path=\"{l}\",quantile=\"{q}\"}} {}",
+                float(p.quantile(q) as f64 / 1e9)
+            );
+        }
+        let _ = writeln!(
+            o,
+            "vfx_path_latency_seconds_sum{{path=\"{l}\"}} {}\nvfx_path_latency_seconds_count{{path=\"{l}\"}} {}",
+            float(mean_ns(p) * p.samples() as f64 / 1e9),
+            p.samples()
+        );
+    }
+    for (name, kind, help) in [
+        (
+            "vfx_path_max_seconds",
+            "gauge",
+            "The largest latency of each timed path so far.",
+        ),
+        (
+            "vfx_path_misses_total",
+            "counter",
+            "Latencies over the path's deadline, and samples that never came.",
+        ),
+        (
+            "vfx_path_deadline_seconds",
+            "gauge",
+            "The path's deadline (paths without one are measured, not enforced).",
+        ),
+    ] {
+        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}");
+        for p in &s.paths {
+            let v = match name {
+                "vfx_path_max_seconds" => Some(float(p.max() as f64 / 1e9)),
+                "vfx_path_misses_total" => Some(p.misses.to_string()),
+                _ => p.deadline_ns.map(|d| float(d as f64 / 1e9)),
+            };
+            if let Some(v) = v {
+                let _ = writeln!(o, "{name}{{path=\"{}\"}} {v}", escape(&p.name));
+            }
+        }
+    }
+    o
+}
+
+fn mean_ns(p: &Path) -> f64 {
+    if p.samples() == 0 {
+        0.0
+    } else {
+        p.histogram().mean()
+    }
+}
+
+/// A float as Prometheus reads it (`NaN`, `+Inf`, `-Inf` by their names).
+fn float(x: f64) -> String {
+    if x.is_nan() {
+        "NaN".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "+Inf" } else { "-Inf" }.into()
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A label value: backslash, double quote and line feed escaped.
+fn escape(v: &str) -> String {
+    v.replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace('\n', "\\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::monitor::PathId;
+
+    fn snapshot<'a>(paths: Vec<&'a Path>) -> Snapshot<'a> {
+        Snapshot {
+            run_id: "r1",
+            mode: "realtime",
+            scenario: "a \"quoted\" \\ name",
+            tick: 1500,
+            ticks: 3000,
+            period_s: 0.001,
+            torque_misses: 4,
+            safe_stop: false,
+            safe_stop_entered: true,
+            restarts: [0, 1, 2],
+            topics: vec![("vfx/joint_state", 1501, 0), ("vfx/pose_estimate", 1490, 3)],
+            paths,
+        }
+    }
+
+    #[test]
+    fn every_family_is_declared_once_before_its_samples() {
+        let mut p = Path::new(PathId::StateToTorquePublished, Some(900_000));
+        for v in [10_000, 20_000, 1_000_000] {
+            p.record(v);
+        }
+        let text = render(&snapshot(vec![&p]));
+        let mut declared = vec![];
+        for line in text.lines() {
+            if let Some(rest) = line.strip_prefix("# TYPE ") {
+                let name = rest.split(' ').next().unwrap().to_string();
+                assert!(!declared.contains(&name), "{name} declared twice");
+                declared.push(name);
+            } else if !line.starts_with('#') {
+                let name = line.split(['{', ' ']).next().unwrap();
+                let base = name
+                    .strip_suffix("_sum")
+                    .or(name.strip_suffix("_count"))
+                    .unwrap_or(name);
+                assert_eq!(declared.last().map(String::as_str), Some(base), "{line}");
+            }
+        }
+        assert!(
+            text.contains("scenario=\"a \\\"quoted\\\" \\\\ name\""),
+            "{text}"
+        );
+        assert!(text.contains("vfx_path_misses_total{path=\"state_to_torque_published\"} 1"));
+        assert!(text.contains("vfx_restarts_total{process=\"controller\"} 2"));
+        assert!(text.contains("vfx_samples_lost_total{topic=\"vfx/pose_estimate\"} 3"));
+        assert!(
+            text.contains("vfx_path_latency_seconds_count{path=\"state_to_torque_published\"} 3")
+        );
+    }
+
+    #[test]
+    fn a_scrape_gets_the_newest_text_and_other_paths_do_not() {
+        let m = MetricsServer::bind("127.0.0.1:0").unwrap();
+        m.publish("vfx_tick 7\n".into());
+        let get = |target: &str| {
+            let mut s = TcpStream::connect(m.addr()).unwrap();
+            write!(s, "GET {target} HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+            let mut r = String::new();
+            s.read_to_string(&mut r).unwrap();
+            r
+        };
+        let ok = get("/metrics");
+        assert!(ok.starts_with("HTTP/1.1 200 OK\r\n"), "{ok}");
+        assert!(ok.ends_with("\r\n\r\nvfx_tick 7\n"), "{ok}");
+        m.publish("vfx_tick 8\n".into());
+        assert!(get("/metrics?x=1").ends_with("vfx_tick 8\n"));
+        assert!(get("/other").starts_with("HTTP/1.1 404"));
+    }
+
+    #[test]
+    fn a_bad_address_is_named() {
+        let e = MetricsServer::bind("localhost").err().unwrap();
+        assert!(e.contains("--metrics `localhost`"), "{e}");
+    }
+}
