@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Reads a run log (run.mcap) with the MCAP project's own Python reader and ROS 2 decoder
 (pip install mcap mcap-ros2-support), independently of the executive's code, and prints what
-it found as JSON: per topic the schema, the message count, whether every message decoded, the
-first and last sequence number, the last message's fields, non-finite floats, how many
+it found as JSON: per recorded topic (`/vfx/...`) the schema, the message count, whether
+every message decoded, the first and last sequence number, the last message's fields, non-finite floats, how many
 messages carry each bit of a `flags` field, and two layout checks — the decoded `seq`
 must equal the record's sequence field and the decoded `publish_ns` must stand at one fixed
-offset from the record's publish time, for every message.
+offset from the record's publish time, for every message. The channels derived for viewers
+(`/joint_states`, `/tf`, ...) are counted under `derived`.
 
 A file cut short (the executive killed outright) is reported as `complete: false` with what a
 streaming read recovers up to its last whole record (`streamed`, messages per topic); anything
@@ -92,6 +93,14 @@ def main(path, with_states=False):
         for schema, channel, message, decoded in reader.iter_decoded_messages(
             log_time_order=False
         ):
+            if not channel.topic.startswith("/vfx/"):
+                # The standard channels derived for viewers (scripts/check_viewer_channels.py
+                # checks their contents): counted, and they decode.
+                d = out.setdefault("derived", {}).setdefault(
+                    channel.topic, {"schema": schema.name, "count": 0}
+                )
+                d["count"] += 1
+                continue
             c = out["channels"].setdefault(
                 channel.topic,
                 {

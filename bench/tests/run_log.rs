@@ -48,7 +48,10 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
     let log = check_mcap_with(&dir.join("run.mcap"), &["--states"]);
     log_matches_report(&log, &r, "nominal");
     assert_eq!(log["profile"], "ros2");
-    assert_eq!(log["attachments"], serde_json::json!(["scenario.toml"]));
+    assert_eq!(
+        log["attachments"],
+        serde_json::json!(["scenario.toml", "robot.urdf"])
+    );
     assert_eq!(log["metadata"]["run"]["scenario"], "puma-eye-in-hand");
     assert_eq!(log["metadata"]["run"]["run_id"], run_id.as_str());
     let js = &log["channels"]["/vfx/joint_state"];
@@ -94,6 +97,82 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
     let frames = &log["channels"]["/vfx/camera_frame"]["last"];
     assert_eq!(frames["visibility"].as_array().map(|a| a.len()), Some(16));
     assert_eq!(frames["n"], 5);
+    viewer_channels_follow_the_recording(&dir.join("run.mcap"), &log, 2001);
+}
+
+/// The standard channels for viewers, read back independently (MCAP's reader, the ROS 2
+/// decoder, an XML parser: `scripts/check_viewer_channels.py`): `/joint_states` with the
+/// URDF's joint names and the recorded q to the bit, one per recorded state; `/tf` forms one
+/// tree rooted at `world` whose camera is the ground truth's; the URDF is there and its own
+/// chain with the recorded q puts the camera where the ground truth has it.
+fn viewer_channels_follow_the_recording(path: &std::path::Path, log: &serde_json::Value, n: u64) {
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scripts/check_viewer_channels.py"
+    );
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let names = serde_json::json!(["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"]);
+    assert_eq!(v["recorded"]["/vfx/joint_state"], n, "{v}");
+    let js = &v["joint_states"];
+    assert_eq!(
+        (&js["count"], &js["names"]),
+        (&serde_json::json!(n), &names),
+        "{v}"
+    );
+    assert_eq!(js["not_the_recorded_q"], 0, "{v}");
+    let tf = &v["tf"];
+    assert_eq!(tf["count"], n, "{v}");
+    assert_eq!(tf["one_tree_rooted_at_world"], true, "{v}");
+    assert_eq!(tf["compared_with_ground_truth"], n, "{v}");
+    assert!(
+        tf["camera_position_error_m"].as_f64().unwrap() < 1e-9,
+        "{v}"
+    );
+    assert!(tf["camera_rotation_error"].as_f64().unwrap() < 1e-9, "{v}");
+    assert_eq!(
+        tf["static_frames"],
+        serde_json::json!(["base_link", "camera", "flange", "target"]),
+        "{v}"
+    );
+    assert_eq!(
+        tf["frames"],
+        serde_json::json!([
+            "link1",
+            "link2",
+            "link3",
+            "link4",
+            "link5",
+            "link6",
+            "target_estimate"
+        ]),
+        "{v}"
+    );
+    let u = &v["urdf"];
+    assert_eq!(
+        (&u["described"], &u["same_as_attachment"]),
+        (&serde_json::json!(1), &serde_json::json!(true)),
+        "{v}"
+    );
+    assert_eq!(
+        (&u["revolute_joints"], &u["tip"]),
+        (&names, &serde_json::json!("camera")),
+        "{v}"
+    );
+    assert_eq!(u["compared_with_ground_truth"], n, "{v}");
+    assert!(u["camera_position_error_m"].as_f64().unwrap() < 1e-9, "{v}");
+    assert!(u["camera_rotation_error"].as_f64().unwrap() < 1e-9, "{v}");
+    // check_mcap.py decoded them too, and counts them apart from the recorded topics.
+    for topic in ["/joint_states", "/tf"] {
+        assert_eq!(log["derived"][topic]["count"], n, "{topic}");
+    }
+    assert_eq!(log["derived"]["/robot_description"]["count"], 1);
+    assert_eq!(log["derived"]["/tf_static"]["count"], 1);
 }
 
 #[test]
@@ -375,13 +454,17 @@ fn a_split_log_loses_no_sample_across_its_files_and_is_as_large_as_check_says() 
         assert_eq!(log["summary"], true, "{f}");
         assert_eq!(
             log["attachments"],
-            serde_json::json!(["scenario.toml"]),
+            serde_json::json!(["scenario.toml", "robot.urdf"]),
             "{f}"
         );
         assert_eq!(
             log["metadata"]["run"]["scenario"], "puma-eye-in-hand",
             "{f}"
         );
+        // A viewer opening any one file gets the robot and the static transforms.
+        for latched in ["/robot_description", "/tf_static"] {
+            assert_eq!(log["derived"][latched]["count"], 1, "{f}: {latched}");
+        }
         states += log["channels"]["/vfx/joint_state"]["count"]
             .as_u64()
             .unwrap();

@@ -13,3 +13,4 @@ pub mod runlog;
 pub mod scenario;
 pub mod supervisor;
 pub mod svg;
+pub mod viewer;

@@ -171,7 +171,7 @@ pub fn check_layout<T: Logged>() -> Result<(), String> {
 }
 
 /// CDR's encapsulation header for this machine's byte order (CDR_LE or CDR_BE).
-const CDR_HEADER: [u8; 4] = if cfg!(target_endian = "little") {
+pub const CDR_HEADER: [u8; 4] = if cfg!(target_endian = "little") {
     [0, 1, 0, 0]
 } else {
     [0, 0, 0, 0]
@@ -275,8 +275,14 @@ struct ChannelDef {
     schema: &'static str,
     text: String,
     topic: String,
+    /// The iceoryx2 service it records; for a derived channel, the one it is derived from.
     service: &'static str,
 }
+
+/// A channel derived from the recorded samples for viewers (`sensor_msgs/JointState`, the
+/// transforms, the robot description), encoded by its writer: see [`RunLog::derived_channel`].
+#[derive(Clone, Copy, Debug)]
+pub struct Derived(usize);
 
 /// How the run log ended.
 #[derive(Debug, Default)]
@@ -295,6 +301,11 @@ pub struct LogEnd {
 pub struct RunLog {
     file: LogFile,
     defs: Vec<ChannelDef>,
+    derived: Vec<ChannelDef>,
+    /// Messages every file begins with (the robot description, the static transforms).
+    latched: Vec<(Derived, Vec<u8>)>,
+    /// Messages written to each derived channel.
+    pub derived_written: Vec<u64>,
     pub topics: Vec<TopicCount>,
     buf: Vec<u8>,
     /// CLOCK_REALTIME − CLOCK_MONOTONIC at creation: MCAP times are wall-clock nanoseconds.
@@ -302,7 +313,7 @@ pub struct RunLog {
     error: Option<String>,
     first: std::path::PathBuf,
     metadata: BTreeMap<String, String>,
-    scenario: Option<String>,
+    attachments: Vec<Attachment>,
     split: Split,
     index: u32,
     files: std::collections::VecDeque<std::path::PathBuf>,
@@ -325,15 +336,20 @@ struct LogFile {
     writer: mcap::Writer<Counting>,
     written: std::rc::Rc<std::cell::Cell<u64>>,
     ids: Vec<u16>,
+    derived_ids: Vec<u16>,
 }
 
-/// Opens one file of the log with its metadata, scenario and channels.
+/// A file attached to every file of the log: its name, media type and text.
+pub type Attachment = (String, String, String);
+
+/// Opens one file of the log with its metadata, attachments and channels.
 fn open_file(
     path: &Path,
     metadata: &BTreeMap<String, String>,
-    scenario: Option<&str>,
+    attachments: &[Attachment],
     offset_ns: i128,
     defs: &[ChannelDef],
+    derived: &[ChannelDef],
 ) -> Result<LogFile, String> {
     let at = |e: mcap::McapError| format!("{}: {}", path.display(), describe(&e));
     let file =
@@ -359,14 +375,14 @@ fn open_file(
             metadata: metadata.clone(),
         })
         .map_err(at)?;
-    if let Some(text) = scenario {
+    for (name, media_type, text) in attachments {
         let t = (crate::clock::now_ns() as i128 + offset_ns).max(0) as u64;
         writer
             .attach(&mcap::Attachment {
                 log_time: t,
                 create_time: t,
-                name: "scenario.toml".into(),
-                media_type: "application/toml".into(),
+                name: name.clone(),
+                media_type: media_type.clone(),
                 data: std::borrow::Cow::Borrowed(text.as_bytes()),
             })
             .map_err(at)?;
@@ -375,10 +391,15 @@ fn open_file(
     for d in defs {
         ids.push(add_channel(&mut writer, d).map_err(at)?);
     }
+    let mut derived_ids = vec![];
+    for d in derived {
+        derived_ids.push(add_channel(&mut writer, d).map_err(at)?);
+    }
     Ok(LogFile {
         writer,
         written,
         ids,
+        derived_ids,
     })
 }
 
@@ -390,26 +411,30 @@ fn add_channel(w: &mut mcap::Writer<Counting>, d: &ChannelDef) -> Result<u16, mc
 }
 
 impl RunLog {
-    /// Creates `path` (the first file). `metadata` goes into a `run` metadata record; the
-    /// scenario text, if given, into an attachment `scenario.toml`; both are in every file.
+    /// Creates `path` (the first file). `metadata` goes into a `run` metadata record, the
+    /// attachments (the scenario as `scenario.toml`, the robot as `robot.urdf`) into
+    /// attachments; both are in every file.
     pub fn create(
         path: &Path,
         metadata: &BTreeMap<String, String>,
-        scenario: Option<&str>,
+        attachments: Vec<Attachment>,
         split: Split,
     ) -> Result<Self, String> {
         let offset_ns = realtime_minus_monotonic();
-        let file = open_file(path, metadata, scenario, offset_ns, &[])?;
+        let file = open_file(path, metadata, &attachments, offset_ns, &[], &[])?;
         Ok(Self {
             file,
             defs: vec![],
+            derived: vec![],
+            latched: vec![],
+            derived_written: vec![],
             topics: vec![],
             buf: Vec::with_capacity(4096),
             offset_ns,
             error: None,
             first: path.to_path_buf(),
             metadata: metadata.clone(),
-            scenario: scenario.map(String::from),
+            attachments,
             split,
             index: 0,
             files: std::collections::VecDeque::from([path.to_path_buf()]),
@@ -434,9 +459,10 @@ impl RunLog {
         let opened = open_file(
             &next,
             &self.metadata,
-            self.scenario.as_deref(),
+            &self.attachments,
             self.offset_ns,
             &self.defs,
+            &self.derived,
         );
         let file = match opened {
             Ok(x) => x,
@@ -451,6 +477,13 @@ impl RunLog {
         }
         self.index += 1;
         self.files.push_back(next);
+        // Each file stands alone: it begins with the latched messages again.
+        let latched = std::mem::take(&mut self.latched);
+        let now = crate::clock::now_ns();
+        for (ch, payload) in &latched {
+            self.write_derived(*ch, 0, now, now, payload);
+        }
+        self.latched = latched;
         let keep = self.split.keep_files as usize;
         while keep > 0 && self.files.len() > keep {
             if let Some(oldest) = self.files.pop_front() {
@@ -480,7 +513,64 @@ impl RunLog {
         Ok(Channel(self.file.ids.len() - 1))
     }
 
-    fn wall(&self, mono_ns: u64) -> u64 {
+    /// A channel derived from the samples, with its schema (`ros2msg` text) and CDR messages
+    /// its writer encodes; `from` is the service it is derived from.
+    pub fn derived_channel(
+        &mut self,
+        topic: &str,
+        schema: &'static str,
+        text: &str,
+        from: &'static str,
+    ) -> Result<Derived, String> {
+        let def = ChannelDef {
+            schema,
+            text: text.to_string(),
+            topic: topic.to_string(),
+            service: from,
+        };
+        let id = add_channel(&mut self.file.writer, &def)
+            .map_err(|e| format!("run log, {topic}: {}", describe(&e)))?;
+        self.derived.push(def);
+        self.file.derived_ids.push(id);
+        self.derived_written.push(0);
+        Ok(Derived(self.derived.len() - 1))
+    }
+
+    /// Writes one derived message (CDR, with its encapsulation header) whose source sample
+    /// was received at `recv_ns` and published at `publish_ns` (CLOCK_MONOTONIC).
+    pub fn write_derived(
+        &mut self,
+        ch: Derived,
+        sequence: u64,
+        recv_ns: u64,
+        publish_ns: u64,
+        payload: &[u8],
+    ) {
+        self.derived_written[ch.0] += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.file.derived_ids[ch.0],
+            sequence: sequence as u32,
+            log_time: self.wall(recv_ns),
+            publish_time: self.wall(publish_ns),
+        };
+        if let Err(e) = self.file.writer.write_to_known_channel(&header, payload) {
+            self.error.get_or_insert_with(|| describe(&e));
+        }
+        if self.file.written.get() >= self.split.file_bytes && self.error.is_none() {
+            self.rotate();
+        }
+    }
+
+    /// Writes `payload` now and again at the start of every later file (a message a viewer
+    /// needs whichever file it opens: the robot description, the static transforms).
+    pub fn latch(&mut self, ch: Derived, payload: Vec<u8>) {
+        let now = crate::clock::now_ns();
+        self.write_derived(ch, 0, now, now, &payload);
+        self.latched.push((ch, payload));
+    }
+
+    /// CLOCK_MONOTONIC nanoseconds as the log's wall-clock nanoseconds.
+    pub fn wall(&self, mono_ns: u64) -> u64 {
         (mono_ns as i128 + self.offset_ns).max(0) as u64
     }
 
@@ -554,7 +644,7 @@ fn close(mut w: mcap::Writer<Counting>) -> Result<(), String> {
 
 /// Bytes an MCAP message takes besides its sample: the record (opcode, length, channel,
 /// sequence, two times), the CDR header, and its message-index entry.
-const MESSAGE_OVERHEAD: usize = 1 + 8 + 2 + 4 + 8 + 8 + 4 + 16;
+pub const MESSAGE_OVERHEAD: usize = 1 + 8 + 2 + 4 + 8 + 8 + 4 + 16;
 
 /// What the run log takes per tick of a run with a camera at `camera_rate_hz`, from the
 /// samples' sizes: five topics every tick, the camera's frames, three 10 Hz heartbeats, and

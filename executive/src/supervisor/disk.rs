@@ -22,7 +22,8 @@ pub const REPORT_BYTES: u64 = 2 << 20;
 
 impl DiskUse {
     pub fn of(s: &Scenario) -> Self {
-        let per_tick = crate::runlog::bytes_per_tick(s.spec.camera.rate_hz, s.period_s);
+        let per_tick = crate::runlog::bytes_per_tick(s.spec.camera.rate_hz, s.period_s)
+            + crate::viewer::bytes_per_tick(s, crate::runlog::MESSAGE_OVERHEAD);
         let log_total = (per_tick * (s.ticks + 1) as f64) as u64;
         let out = &s.spec.output;
         let file = u64::from(out.log_file_mb) << 20;

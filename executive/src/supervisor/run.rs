@@ -21,6 +21,7 @@ use crate::node::Mode;
 use crate::report::{self};
 use crate::runlog::{Channel, Logged, RunLog};
 use crate::scenario::{OnFailure, Scenario};
+use crate::viewer::ViewerChannels;
 use clap::Args;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -219,7 +220,7 @@ fn open_outputs(
     s: &Scenario,
     run: &RunId,
     out: &std::path::Path,
-) -> Result<(RunLog, Chans, Option<report::Trajectory>), String> {
+) -> Result<(RunLog, Chans, ViewerChannels, Option<report::Trajectory>), String> {
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("scenario".to_string(), s.spec.name.clone());
     meta.insert("mode".to_string(), o.mode.to_string());
@@ -231,7 +232,19 @@ fn open_outputs(
         file_bytes: u64::from(s.spec.output.log_file_mb) << 20,
         keep_files: s.spec.output.log_keep_files,
     };
-    let mut log = RunLog::create(&out.join("run.mcap"), &meta, Some(&s.to_toml()), split)?;
+    let mut attachments = vec![(
+        "scenario.toml".to_string(),
+        "application/toml".to_string(),
+        s.to_toml(),
+    )];
+    if let Some(a) = &s.arm {
+        attachments.push((
+            "robot.urdf".to_string(),
+            "application/xml".to_string(),
+            a.truth.urdf(&s.spec.name),
+        ));
+    }
+    let mut log = RunLog::create(&out.join("run.mcap"), &meta, attachments, split)?;
     let csv_path = out.join("trajectory.csv");
     let _ = std::fs::remove_file(&csv_path);
     let csv = (report::trajectory_rows(s) > 0)
@@ -248,7 +261,8 @@ fn open_outputs(
         control: log.channel::<RunControl>()?,
         status: log.channel::<NodeStatus>()?,
     };
-    Ok((log, chans, csv))
+    let viewer = ViewerChannels::create(&mut log, s)?;
+    Ok((log, chans, viewer, csv))
 }
 
 /// The executive's own ports: a recorder subscriber per topic and the control publisher.
@@ -287,12 +301,14 @@ impl OwnPorts {
         &'a mut self,
         log: &'a mut RunLog,
         ch: Chans,
+        viewer: ViewerChannels,
         metrics: Option<&'a MetricsServer>,
     ) -> Ports<'a> {
         Ports {
             own: self,
             log,
             ch,
+            viewer,
             metrics,
         }
     }
@@ -364,7 +380,7 @@ pub fn run_locked(
         .iter()
         .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
-    let (mut log, chans, csv) = open_outputs(o, &s, run, &out)?;
+    let (mut log, chans, viewer, csv) = open_outputs(o, &s, run, &out)?;
     // Recorder and control ports exist before any child starts.
     let node = crate::ipc::node(run, "executive")
         .map_err(|e| format!("executive: run {}: {e}", run.as_str()))?;
@@ -390,7 +406,7 @@ pub fn run_locked(
                 &node,
                 &launch,
                 &mut children,
-                own.ports(&mut log, chans, metrics.as_ref()),
+                own.ports(&mut log, chans, viewer, metrics.as_ref()),
                 csv,
             )
         });
@@ -467,12 +483,13 @@ pub struct Chans {
     pub status: Channel,
 }
 
-/// What the supervision loop works with: the executive's ports, the run log, its channels,
-/// the metrics endpoint.
+/// What the supervision loop works with: the executive's ports, the run log, its channels
+/// (the recorded topics' and those derived for viewers), the metrics endpoint.
 pub struct Ports<'a> {
     pub own: &'a mut OwnPorts,
     pub log: &'a mut RunLog,
     pub ch: Chans,
+    pub viewer: ViewerChannels,
     pub metrics: Option<&'a MetricsServer>,
 }
 
@@ -530,11 +547,12 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
     sub: &Subscriber<T>,
     log: &mut RunLog,
     ch: Channel,
-    mut on: impl FnMut(&T),
+    mut on: impl FnMut(&T, &mut RunLog, u64),
 ) -> Result<(), IpcError> {
     while let Some(x) = sub.receive()? {
-        log.write(ch, &x, clock::now_ns());
-        on(&x);
+        let recv = clock::now_ns();
+        log.write(ch, &x, recv);
+        on(&x, log, recv);
     }
     Ok(())
 }
@@ -544,12 +562,19 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
 pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
     let c = p.ch;
     let r = &mut rec.r;
-    drain(&p.own.gt, p.log, c.gt, |x| r.ground_truth(s, x))?;
-    drain(&p.own.cf, p.log, c.cf, |x| r.camera_frame(x))?;
-    drain(&p.own.js, p.log, c.js, |x| r.joint_state(s, x))?;
-    drain(&p.own.pe, p.log, c.pe, |x| r.pose_estimate(s, x))?;
-    drain(&p.own.tel, p.log, c.tel, |x| r.telemetry(s, x))?;
-    drain(&p.own.tc, p.log, c.tc, |x| r.torque(s, x))?;
+    let v = &mut p.viewer;
+    drain(&p.own.gt, p.log, c.gt, |x, log, recv| {
+        r.ground_truth(s, x);
+        v.ground_truth(log, x, recv, r.last_pe.as_ref());
+    })?;
+    drain(&p.own.cf, p.log, c.cf, |x, _, _| r.camera_frame(x))?;
+    drain(&p.own.js, p.log, c.js, |x, log, recv| {
+        r.joint_state(s, x);
+        v.joint_state(log, x, recv, r.last_pe.as_ref());
+    })?;
+    drain(&p.own.pe, p.log, c.pe, |x, _, _| r.pose_estimate(s, x))?;
+    drain(&p.own.tel, p.log, c.tel, |x, _, _| r.telemetry(s, x))?;
+    drain(&p.own.tc, p.log, c.tc, |x, _, _| r.torque(s, x))?;
     r.settle(s);
     Ok(())
 }

@@ -16,6 +16,7 @@ mod kinematics;
 mod regressor;
 mod rnea;
 mod spatial;
+mod urdf;
 
 pub use kinematics::{DEFAULT_JACOBIAN_CONDITION_LIMIT, Kinematics, jacobian_inverse};
 pub use regressor::Regressor;
