@@ -13,6 +13,12 @@ as JSON:
 - `urdf`: the document from `/robot_description` equals the `robot.urdf` attachment; its
   revolute joints (in chain order) and links; the largest difference between the camera pose
   from the URDF's own chain (its joint origins and the recorded q) and the ground truth;
+- `camera`: counts of `/camera/calibration` and `/camera/annotations` (one each per recorded
+  `/vfx/camera_frame`), the calibration's size and K, how many annotations' measured points
+  are not the recorded frame's visible features to the bit, and the mean distance (px) between
+  the estimate's projection and the measured points in the last frame; the images' count,
+  whether each is a PNG (chunk CRCs, zlib) of the calibration's size, and whether each
+  image's stamp is its frame's annotations' stamp;
 - the counts of the recorded `/vfx/joint_state` and `/vfx/ground_truth`.
 
 Usage: scripts/check_viewer_channels.py RUN_DIR/run.mcap
@@ -23,6 +29,7 @@ import math
 import struct
 import sys
 import xml.etree.ElementTree as ET
+import zlib
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -79,6 +86,27 @@ def bits(x):
     return struct.unpack("<Q", struct.pack("<d", x))[0]
 
 
+def png_size(data):
+    """(width, height) of a PNG whose chunks' CRCs hold and whose image data inflates to one
+    filter byte and `width` bytes per row; None otherwise."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        return None
+    i, chunks = 8, []
+    while i < len(data):
+        (n,) = struct.unpack(">I", data[i:i + 4])
+        kind, body = data[i + 4:i + 8], data[i + 8:i + 8 + n]
+        (crc,) = struct.unpack(">I", data[i + 8 + n:i + 12 + n])
+        if zlib.crc32(kind + body) != crc:
+            return None
+        chunks.append((kind, body))
+        i += 12 + n
+    w, h, depth, color = struct.unpack(">IIBB", chunks[0][1][:10])
+    raw = zlib.decompress(b"".join(b for k, b in chunks if k == b"IDAT"))
+    if depth != 8 or color != 0 or len(raw) != h * (w + 1):
+        return None
+    return w, h
+
+
 def urdf_chain(doc):
     """The joints from base_link to camera, in order: (name, type, (R, p) of the origin)."""
     root = ET.fromstring(doc)
@@ -105,7 +133,8 @@ def main(path):
         q_by_tick, truth, statics, described = {}, {}, [], []
         js_names, js_count, js_wrong = None, 0, 0
         tf_msgs = []
-        counts = {"/vfx/joint_state": 0, "/vfx/ground_truth": 0}
+        counts = {"/vfx/joint_state": 0, "/vfx/ground_truth": 0, "/vfx/camera_frame": 0}
+        frames, calibrations, annotations, images = {}, [], [], []
         for schema, channel, message, d in reader.iter_decoded_messages(log_time_order=False):
             t = channel.topic
             if t == "/vfx/joint_state":
@@ -126,6 +155,19 @@ def main(path):
                 statics.append(d.transforms)
             elif t == "/robot_description":
                 described.append(d.data)
+            elif t == "/vfx/camera_frame":
+                counts[t] += 1
+                frames[d.seq] = [
+                    [d.features[2 * k], d.features[2 * k + 1]]
+                    for k in range(d.n)
+                    if d.visibility[k] == 0
+                ]
+            elif t == "/camera/calibration":
+                calibrations.append((d.width, d.height, list(d.k)))
+            elif t == "/camera/annotations":
+                annotations.append((message.sequence, d))
+            elif t == "/camera/image":
+                images.append((message.sequence, d.header.stamp, d.format, bytes(d.data)))
     # Joint states against the recorded ones, to the bit.
     for kind, (seq, payload) in tf_msgs:
         if kind == "js":
@@ -202,6 +244,34 @@ def main(path):
         u.update({"compared_with_ground_truth": compared, "camera_position_error_m": max_dp,
                   "camera_rotation_error": max_dr})
     out["urdf"] = u
+    cam = {"calibrations": len(calibrations), "annotations": len(annotations)}
+    if calibrations:
+        cam["width"], cam["height"], cam["k"] = calibrations[0]
+    wrong, last_error = 0, None
+    for seq, d in annotations:
+        measured = [[p.x, p.y] for p in d.points[0].points]
+        want = frames.get(seq)
+        if want is None or [[bits(x) for x in p] for p in measured] != [
+            [bits(x) for x in p] for p in want
+        ]:
+            wrong += 1
+        projected = [[p.x, p.y] for p in d.points[1].points]
+        if projected and len(projected) == len(measured):
+            last_error = sum(
+                math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(projected, measured)
+            ) / len(measured)
+    cam["measured_not_the_recorded_features"] = wrong
+    cam["images"] = len(images)
+    size = (cam.get("width"), cam.get("height"))
+    cam["images_not_png_of_the_camera"] = sum(
+        1 for _, _, fmt, data in images if fmt != "png" or png_size(data) != size
+    )
+    stamp = {seq: (a.points[0].timestamp.sec, a.points[0].timestamp.nanosec) for seq, a in annotations}
+    cam["images_not_stamped_as_their_annotations"] = sum(
+        1 for seq, st, _, _ in images if stamp.get(seq) != (st.sec, st.nanosec)
+    )
+    cam["last_mean_projection_error_px"] = last_error
+    out["camera"] = cam
     out["recorded"] = counts
     print(json.dumps(out, indent=1, sort_keys=True))
 

@@ -98,6 +98,40 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
     assert_eq!(frames["visibility"].as_array().map(|a| a.len()), Some(16));
     assert_eq!(frames["n"], 5);
     viewer_channels_follow_the_recording(&dir.join("run.mcap"), &log, 2001);
+    layout_names_only_channels_the_log_has(&log);
+}
+
+/// Every topic the shipped Foxglove layout (docs/foxglove-layout.json) shows is a channel of
+/// the run log, recorded or derived.
+fn layout_names_only_channels_the_log_has(log: &serde_json::Value) {
+    fn strings<'a>(v: &'a serde_json::Value, out: &mut Vec<&'a str>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s),
+            serde_json::Value::Array(a) => a.iter().for_each(|x| strings(x, out)),
+            serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| {
+                out.push(k);
+                strings(x, out)
+            }),
+            _ => {}
+        }
+    }
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/foxglove-layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut all = vec![];
+    strings(&layout, &mut all);
+    let topics: Vec<&str> = all
+        .into_iter()
+        .filter(|s| s.starts_with('/'))
+        .map(|s| s.split('.').next().unwrap())
+        .collect();
+    assert!(topics.len() >= 6, "{topics:?}");
+    for t in topics {
+        assert!(
+            log["channels"].get(t).is_some() || log["derived"].get(t).is_some(),
+            "the layout shows {t}, which the log does not have"
+        );
+    }
 }
 
 /// The standard channels for viewers, read back independently (MCAP's reader, the ROS 2
@@ -167,6 +201,34 @@ fn viewer_channels_follow_the_recording(path: &std::path::Path, log: &serde_json
     assert_eq!(u["compared_with_ground_truth"], n, "{v}");
     assert!(u["camera_position_error_m"].as_f64().unwrap() < 1e-9, "{v}");
     assert!(u["camera_rotation_error"].as_f64().unwrap() < 1e-9, "{v}");
+    // The camera: one calibration and one annotation per recorded frame, the scenario's K,
+    // the measured points those recorded, and the estimate's projection on them (the
+    // observer has converged by the last frame: within a few pixels of 0.5 px noise).
+    let cam = &v["camera"];
+    let frames = &v["recorded"]["/vfx/camera_frame"];
+    assert!(frames.as_u64().unwrap() > 100, "{v}");
+    assert_eq!(
+        (&cam["calibrations"], &cam["annotations"]),
+        (frames, frames),
+        "{v}"
+    );
+    assert_eq!(
+        cam["k"],
+        serde_json::json!([800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0]),
+        "{v}"
+    );
+    assert_eq!(
+        (&cam["width"], &cam["height"]),
+        (&serde_json::json!(640), &serde_json::json!(480))
+    );
+    assert_eq!(cam["measured_not_the_recorded_features"], 0, "{v}");
+    assert_eq!(cam["images"], *frames, "{v}");
+    assert_eq!(cam["images_not_png_of_the_camera"], 0, "{v}");
+    assert_eq!(cam["images_not_stamped_as_their_annotations"], 0, "{v}");
+    assert!(
+        cam["last_mean_projection_error_px"].as_f64().unwrap() < 3.0,
+        "{v}"
+    );
     // check_mcap.py decoded them too, and counts them apart from the recorded topics.
     for topic in ["/joint_states", "/tf"] {
         assert_eq!(log["derived"][topic]["count"], n, "{topic}");

@@ -8,6 +8,7 @@ pub mod monitor;
 pub mod node;
 pub mod node_summary;
 pub mod owned;
+pub mod png;
 pub mod report;
 pub mod runlog;
 pub mod scenario;

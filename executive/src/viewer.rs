@@ -6,9 +6,13 @@
 //! file). Frames: `world` (the robot's base frame too) → `base_link` → `link1` … `link6` →
 //! `flange` → `camera` → `target_estimate` (the observer's estimate of the target), and
 //! `world` → `target` (the true target). Free-camera scenarios (no arm) get `world` →
-//! `camera` from the ground truth instead.
+//! `camera` from the ground truth instead. The camera, per frame: `foxglove_msgs/CameraCalibration`
+//! (`/camera/calibration`), a black image of the camera's size (`/camera/image`,
+//! `sensor_msgs/CompressedImage`, PNG) and `foxglove_msgs/ImageAnnotations`
+//! (`/camera/annotations`: the measured features, and the target projected through the newest
+//! estimate) to draw on it, all stamped with the capture time.
 
-use crate::contract::{GroundTruth, JointState, PoseEstimate, services};
+use crate::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, services};
 use crate::runlog::{Derived, RunLog};
 use crate::scenario::Scenario;
 use model::robot::{JointVector, Model, NJ};
@@ -28,6 +32,16 @@ impl Default for Cdr {
 }
 
 impl Cdr {
+    pub fn u8(&mut self, x: u8) {
+        self.buf.push(x);
+    }
+
+    /// `builtin_interfaces/Time` of wall-clock nanoseconds.
+    pub fn time(&mut self, ns: u64) {
+        self.i32((ns / 1_000_000_000) as i32);
+        self.u32((ns % 1_000_000_000) as u32);
+    }
+
     pub fn new() -> Self {
         let mut buf = Vec::with_capacity(2048);
         buf.extend_from_slice(&crate::runlog::CDR_HEADER);
@@ -74,8 +88,7 @@ impl Cdr {
 
     /// `std_msgs/Header`: the stamp (wall-clock nanoseconds) and the frame.
     pub fn header(&mut self, stamp_ns: u64, frame: &str) {
-        self.i32((stamp_ns / 1_000_000_000) as i32);
-        self.u32((stamp_ns % 1_000_000_000) as u32);
+        self.time(stamp_ns);
         self.string(frame);
     }
 
@@ -129,6 +142,79 @@ float64 w
 "
     )
 }
+
+const TIME_DEF: &str =
+    "================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+";
+
+/// `sensor_msgs/msg/CompressedImage` with its dependencies.
+pub fn image_schema() -> String {
+    format!("std_msgs/Header header\nstring format\nuint8[] data\n{HEADER_DEFS}")
+}
+
+/// `foxglove_msgs/msg/CameraCalibration`.
+pub fn calibration_schema() -> String {
+    format!(
+        "builtin_interfaces/Time timestamp\nstring frame_id\nuint32 width\nuint32 height\nstring distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\n{TIME_DEF}"
+    )
+}
+
+/// `foxglove_msgs/msg/ImageAnnotations` with its dependencies.
+pub fn annotations_schema() -> String {
+    format!(
+        "foxglove_msgs/CircleAnnotation[] circles
+foxglove_msgs/PointsAnnotation[] points
+foxglove_msgs/TextAnnotation[] texts
+================================================================================
+MSG: foxglove_msgs/CircleAnnotation
+builtin_interfaces/Time timestamp
+foxglove_msgs/Point2 position
+float64 diameter
+float64 thickness
+foxglove_msgs/Color fill_color
+foxglove_msgs/Color outline_color
+================================================================================
+MSG: foxglove_msgs/PointsAnnotation
+builtin_interfaces/Time timestamp
+uint8 UNKNOWN=0
+uint8 POINTS=1
+uint8 LINE_LOOP=2
+uint8 LINE_STRIP=3
+uint8 LINE_LIST=4
+uint8 type
+foxglove_msgs/Point2[] points
+foxglove_msgs/Color outline_color
+foxglove_msgs/Color[] outline_colors
+foxglove_msgs/Color fill_color
+float64 thickness
+================================================================================
+MSG: foxglove_msgs/TextAnnotation
+builtin_interfaces/Time timestamp
+foxglove_msgs/Point2 position
+string text
+float64 font_size
+foxglove_msgs/Color text_color
+foxglove_msgs/Color background_color
+================================================================================
+MSG: foxglove_msgs/Point2
+float64 x
+float64 y
+================================================================================
+MSG: foxglove_msgs/Color
+float64 r
+float64 g
+float64 b
+float64 a
+{TIME_DEF}"
+    )
+}
+
+/// Measured features (green) and the estimate's projection (red).
+const MEASURED: [f64; 4] = [0.1, 0.9, 0.2, 1.0];
+const PROJECTED: [f64; 4] = [1.0, 0.2, 0.2, 1.0];
 
 /// The joints' names in `/joint_states`, as the URDF names them.
 pub const JOINT_NAMES: [&str; NJ] = ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"];
@@ -217,6 +303,79 @@ fn encode_links(
     true
 }
 
+/// The pinhole camera without distortion, as `CameraCalibration` in the `camera` frame.
+fn encode_calibration(c: &mut Cdr, stamp: u64, i: &model::camera::Intrinsics) {
+    c.clear();
+    c.time(stamp);
+    c.string("camera");
+    c.u32(i.width().round() as u32);
+    c.u32(i.height().round() as u32);
+    c.string("plumb_bob");
+    c.len(5);
+    for _ in 0..5 {
+        c.f64(0.0);
+    }
+    let (fx, fy, cx, cy) = (i.fx(), i.fy(), i.cx(), i.cy());
+    let k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0];
+    let r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
+    for x in k.iter().chain(&r).chain(&p) {
+        c.f64(*x);
+    }
+}
+
+fn camera_png(i: &model::camera::Intrinsics) -> Vec<u8> {
+    crate::png::black(i.width().round() as u32, i.height().round() as u32)
+}
+
+fn encode_image(c: &mut Cdr, stamp: u64, png: &[u8]) {
+    c.clear();
+    c.header(stamp, "camera");
+    c.string("png");
+    c.len(png.len());
+    c.buf.extend_from_slice(png);
+}
+
+fn color(c: &mut Cdr, rgba: [f64; 4]) {
+    for x in rgba {
+        c.f64(x);
+    }
+}
+
+/// Two point sets (measured, projected) and a label, as `ImageAnnotations`.
+fn encode_annotations(
+    c: &mut Cdr,
+    stamp: u64,
+    measured: &[[f64; 2]],
+    projected: &[[f64; 2]],
+    frame: u64,
+) {
+    c.clear();
+    c.len(0); // circles
+    c.len(2);
+    for (pts, rgba, size) in [(measured, MEASURED, 6.0), (projected, PROJECTED, 4.0)] {
+        c.time(stamp);
+        c.u8(1); // POINTS
+        c.len(pts.len());
+        for p in pts {
+            c.f64(p[0]);
+            c.f64(p[1]);
+        }
+        color(c, rgba);
+        c.len(0); // outline_colors
+        color(c, rgba);
+        c.f64(size);
+    }
+    c.len(1);
+    c.time(stamp);
+    c.f64(8.0);
+    c.f64(20.0);
+    c.string(&format!("frame {frame}: measured (green), estimate (red)"));
+    c.f64(14.0);
+    color(c, [1.0, 1.0, 1.0, 1.0]);
+    color(c, [0.0, 0.0, 0.0, 0.6]);
+}
+
 /// The observer's estimate of the target in the camera.
 fn estimate_tf(e: &PoseEstimate) -> Tf<'static> {
     Tf {
@@ -233,37 +392,54 @@ fn estimate_tf(e: &PoseEstimate) -> Tf<'static> {
 /// sizes; `overhead` is what the log adds to each message).
 pub fn bytes_per_tick(s: &Scenario, overhead: usize) -> f64 {
     let mut c = Cdr::new();
-    match &s.arm {
-        Some(arm) => {
-            let j = JointState::default();
-            encode_joint_state(&mut c, 0, &j);
-            let n = c.bytes().len();
-            let e = PoseEstimate {
-                r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                ..Default::default()
-            };
-            encode_links(&mut c, 0, &arm.truth, &j, Some(&e));
-            (n + c.bytes().len() + 2 * overhead) as f64
+    // Per camera frame: the calibration (fixed), the annotations with every point twice.
+    encode_calibration(&mut c, 0, &s.intrinsics);
+    let calibration = c.bytes().len();
+    encode_image(&mut c, 0, &camera_png(&s.intrinsics));
+    let image = c.bytes().len();
+    let n = s.target.len();
+    encode_annotations(&mut c, 0, &vec![[0.0; 2]; n], &vec![[0.0; 2]; n], 100_000);
+    let per_frame = calibration + image + c.bytes().len() + 3 * overhead;
+    let frames = s.spec.camera.rate_hz * s.period_s * per_frame as f64;
+    frames
+        + match &s.arm {
+            Some(arm) => {
+                let j = JointState::default();
+                encode_joint_state(&mut c, 0, &j);
+                let n = c.bytes().len();
+                let e = PoseEstimate {
+                    r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                    ..Default::default()
+                };
+                encode_links(&mut c, 0, &arm.truth, &j, Some(&e));
+                (n + c.bytes().len() + 2 * overhead) as f64
+            }
+            None => {
+                let two = [
+                    Tf {
+                        parent: "world",
+                        child: "camera",
+                        pose: RigidMotion::identity(),
+                    },
+                    estimate_tf(&PoseEstimate::default()),
+                ];
+                transforms(&mut c, 0, &two);
+                (c.bytes().len() + overhead) as f64
+            }
         }
-        None => {
-            let two = [
-                Tf {
-                    parent: "world",
-                    child: "camera",
-                    pose: RigidMotion::identity(),
-                },
-                estimate_tf(&PoseEstimate::default()),
-            ];
-            transforms(&mut c, 0, &two);
-            (c.bytes().len() + overhead) as f64
-        }
-    }
 }
 
 /// The channels and what they are derived with.
 pub struct ViewerChannels {
     joint_states: Option<Derived>,
     tf: Derived,
+    calibration: Derived,
+    image: Derived,
+    annotations: Derived,
+    /// The black PNG of the camera's size.
+    png: Vec<u8>,
+    intrinsics: model::camera::Intrinsics,
+    target: model::camera::Target,
     /// The true robot, for the link frames.
     arm: Option<Model>,
     cdr: Cdr,
@@ -300,6 +476,24 @@ impl ViewerChannels {
             "tf2_msgs/msg/TFMessage",
             &tf_schema(),
             services::JOINT_STATE,
+        )?;
+        let calibration = log.derived_channel(
+            "/camera/calibration",
+            "foxglove_msgs/msg/CameraCalibration",
+            &calibration_schema(),
+            services::CAMERA_FRAME,
+        )?;
+        let image = log.derived_channel(
+            "/camera/image",
+            "sensor_msgs/msg/CompressedImage",
+            &image_schema(),
+            services::CAMERA_FRAME,
+        )?;
+        let annotations = log.derived_channel(
+            "/camera/annotations",
+            "foxglove_msgs/msg/ImageAnnotations",
+            &annotations_schema(),
+            services::CAMERA_FRAME,
         )?;
         let mut statics = vec![Tf {
             parent: "world",
@@ -340,6 +534,12 @@ impl ViewerChannels {
         Ok(Self {
             joint_states,
             tf,
+            calibration,
+            image,
+            annotations,
+            png: camera_png(&s.intrinsics),
+            intrinsics: s.intrinsics,
+            target: s.target,
             arm,
             cdr,
         })
@@ -363,6 +563,44 @@ impl ViewerChannels {
         if encode_links(&mut self.cdr, stamp, arm, j, estimate) {
             log.write_derived(self.tf, j.seq, recv_ns, j.publish_ns, self.cdr.bytes());
         }
+    }
+
+    /// `/camera/calibration` and `/camera/annotations` of camera frame `f`, stamped with its
+    /// capture time: the measured features, the target projected through the newest estimate.
+    pub fn camera_frame(
+        &mut self,
+        log: &mut RunLog,
+        f: &CameraFrame,
+        recv_ns: u64,
+        estimate: Option<&PoseEstimate>,
+    ) {
+        let stamp = log.wall(f.capture_ns);
+        let i = &self.intrinsics;
+        let c = &mut self.cdr;
+        encode_calibration(c, stamp, i);
+        log.write_derived(self.calibration, f.seq, recv_ns, f.publish_ns, c.bytes());
+        encode_image(c, stamp, &self.png);
+        log.write_derived(self.image, f.seq, recv_ns, f.publish_ns, c.bytes());
+        let measured = f.to_features();
+        let seen: Vec<[f64; 2]> = (0..measured.n)
+            .filter(|&k| measured.visibility[k] == model::camera::Visibility::Visible)
+            .map(|k| [measured.f[k].x, measured.f[k].y])
+            .collect();
+        let projected: Vec<[f64; 2]> = estimate
+            .map(|e| {
+                let g = RigidMotion::new(
+                    Vector3::from_column_slice(&e.p),
+                    Matrix3::from_row_slice(&e.r),
+                );
+                let p = model::camera::project(i, &g, &self.target);
+                (0..p.n)
+                    .filter(|&k| p.visibility[k] != model::camera::Visibility::BehindCamera)
+                    .map(|k| [p.f[k].x, p.f[k].y])
+                    .collect()
+            })
+            .unwrap_or_default();
+        encode_annotations(c, stamp, &seen, &projected, f.seq);
+        log.write_derived(self.annotations, f.seq, recv_ns, f.publish_ns, c.bytes());
     }
 
     /// Free-camera scenarios: `/tf` of the camera in the world from the ground truth, and the

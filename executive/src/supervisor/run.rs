@@ -567,7 +567,10 @@ pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result
         r.ground_truth(s, x);
         v.ground_truth(log, x, recv, r.last_pe.as_ref());
     })?;
-    drain(&p.own.cf, p.log, c.cf, |x, _, _| r.camera_frame(x))?;
+    drain(&p.own.cf, p.log, c.cf, |x, log, recv| {
+        r.camera_frame(x);
+        v.camera_frame(log, x, recv, r.last_pe.as_ref());
+    })?;
     drain(&p.own.js, p.log, c.js, |x, log, recv| {
         r.joint_state(s, x);
         v.joint_state(log, x, recv, r.last_pe.as_ref());
