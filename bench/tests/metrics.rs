@@ -72,22 +72,9 @@ fn metrics_scraped_during_a_realtime_run_parse_and_follow_the_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let scenario = common::tolerant_copy("puma-eye-in-hand", &dir);
     let run_id = format!("m{}", std::process::id() % 1_000_000);
-    let run = common::Started::spawn(
-        Command::new(bin("executive"))
-            .arg("run")
-            .arg(&scenario)
-            .args(["--mode", "realtime", "--quiet", "--duration", "4"])
-            .args(["--run-id", &run_id, "--metrics", "127.0.0.1:0"])
-            .arg("--out")
-            .arg(dir.join("out"))
-            .stdout(std::process::Stdio::null()),
-    );
-    let url = run
-        .before
-        .iter()
-        .find_map(|l| l.strip_prefix("executive: metrics on "))
-        .unwrap_or_else(|| panic!("no metrics address: {:?}", run.before))
-        .to_string();
+    let out = dir.join("out");
+    let run = common::Started::realtime(&scenario, "4", "m", &out, &["--metrics", "127.0.0.1:0"]);
+    let url = run.said_after("executive: metrics on ");
     // Twice while the run goes, half a second apart (the text is renewed ten times a second).
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let a = scrape(&url);

@@ -6,6 +6,7 @@ pub mod children;
 pub mod disk;
 pub mod error;
 pub mod launch;
+pub mod live;
 pub mod locks;
 pub mod metrics;
 pub mod policy;

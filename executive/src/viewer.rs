@@ -15,6 +15,7 @@
 use crate::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, services};
 use crate::runlog::{Derived, RunLog};
 use crate::scenario::Scenario;
+use crate::supervisor::live::{LiveChannel, LiveServer};
 use model::robot::{JointVector, Model, NJ};
 use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -429,13 +430,54 @@ pub fn bytes_per_tick(s: &Scenario, overhead: usize) -> f64 {
         }
 }
 
+/// The rate the live view gets the per-tick channels at (`/joint_states`, `/tf`); the camera's
+/// come at the camera's rate.
+pub const LIVE_RATE_HZ: f64 = 50.0;
+
+/// A derived channel: where it goes in the log, and its id in the live view.
+#[derive(Clone, Copy)]
+struct Ch {
+    log: Derived,
+    live: u32,
+}
+
+/// Makes the channels in the log and lists them for the live view.
+struct Builder<'a> {
+    log: &'a mut RunLog,
+    live: Vec<LiveChannel>,
+}
+
+impl Builder<'_> {
+    fn add(
+        &mut self,
+        topic: &str,
+        schema_name: &'static str,
+        schema: &str,
+        from: &'static str,
+        rate_hz: f64,
+    ) -> Result<Ch, String> {
+        let log = self.log.derived_channel(topic, schema_name, schema, from)?;
+        self.live.push(LiveChannel {
+            topic: topic.to_string(),
+            schema_name: schema_name.to_string(),
+            schema: schema.to_string(),
+            latched: rate_hz == 0.0,
+            rate_hz,
+        });
+        Ok(Ch {
+            log,
+            live: self.live.len() as u32 - 1,
+        })
+    }
+}
+
 /// The channels and what they are derived with.
 pub struct ViewerChannels {
-    joint_states: Option<Derived>,
-    tf: Derived,
-    calibration: Derived,
-    image: Derived,
-    annotations: Derived,
+    joint_states: Option<Ch>,
+    tf: Ch,
+    calibration: Ch,
+    image: Ch,
+    annotations: Ch,
     /// The black PNG of the camera's size.
     png: Vec<u8>,
     intrinsics: model::camera::Intrinsics,
@@ -443,6 +485,12 @@ pub struct ViewerChannels {
     /// The true robot, for the link frames.
     arm: Option<Model>,
     cdr: Cdr,
+    /// The live view, once attached; its channels; the latched messages to give it.
+    live: Option<LiveServer>,
+    live_channels: Vec<LiveChannel>,
+    latched: Vec<(u32, Vec<u8>)>,
+    /// Every how many ticks the per-tick channels go to the live view.
+    live_every: u64,
 }
 
 impl ViewerChannels {
@@ -450,66 +498,80 @@ impl ViewerChannels {
     /// transforms).
     pub fn create(log: &mut RunLog, s: &Scenario) -> Result<Self, String> {
         let arm = s.arm.as_ref().map(|a| a.truth);
+        let live_every = ((1.0 / (LIVE_RATE_HZ * s.period_s)).round() as u64).max(1);
+        let per_tick = 1.0 / (s.period_s * live_every as f64);
+        let camera = s.spec.camera.rate_hz;
+        let mut b = Builder { log, live: vec![] };
         let mut cdr = Cdr::new();
         let joint_states = arm
             .map(|_| {
-                log.derived_channel(
+                b.add(
                     "/joint_states",
                     "sensor_msgs/msg/JointState",
                     &joint_state_schema(),
                     services::JOINT_STATE,
+                    per_tick,
                 )
             })
             .transpose()?;
-        let tf = log.derived_channel(
+        let tf_from = if arm.is_some() {
+            services::JOINT_STATE
+        } else {
+            services::GROUND_TRUTH
+        };
+        let tf = b.add(
             "/tf",
             "tf2_msgs/msg/TFMessage",
             &tf_schema(),
-            if arm.is_some() {
-                services::JOINT_STATE
-            } else {
-                services::GROUND_TRUTH
-            },
+            tf_from,
+            per_tick,
         )?;
-        let tf_static = log.derived_channel(
+        let tf_static = b.add(
             "/tf_static",
             "tf2_msgs/msg/TFMessage",
             &tf_schema(),
             services::JOINT_STATE,
+            0.0,
         )?;
-        let calibration = log.derived_channel(
+        let calibration = b.add(
             "/camera/calibration",
             "foxglove_msgs/msg/CameraCalibration",
             &calibration_schema(),
             services::CAMERA_FRAME,
+            camera,
         )?;
-        let image = log.derived_channel(
+        let image = b.add(
             "/camera/image",
             "sensor_msgs/msg/CompressedImage",
             &image_schema(),
             services::CAMERA_FRAME,
+            camera,
         )?;
-        let annotations = log.derived_channel(
+        let annotations = b.add(
             "/camera/annotations",
             "foxglove_msgs/msg/ImageAnnotations",
             &annotations_schema(),
             services::CAMERA_FRAME,
+            camera,
         )?;
         let mut statics = vec![Tf {
             parent: "world",
             child: "target",
             pose: s.target_pose,
         }];
+        let mut latched = vec![];
         if let Some(m) = &arm {
-            let robot = log.derived_channel(
+            let robot = b.add(
                 "/robot_description",
                 "std_msgs/msg/String",
                 "string data\n",
                 services::JOINT_STATE,
+                0.0,
             )?;
             cdr.clear();
             cdr.string(&m.urdf(&s.spec.name));
-            log.latch(robot, cdr.bytes().to_vec());
+            b.log.latch(robot.log, cdr.bytes().to_vec());
+            latched.push((robot.live, cdr.bytes().to_vec()));
             statics.extend([
                 Tf {
                     parent: "world",
@@ -528,9 +590,10 @@ impl ViewerChannels {
                 },
             ]);
         }
-        let now = log.wall(crate::clock::now_ns());
+        let now = b.log.wall(crate::clock::now_ns());
         transforms(&mut cdr, now, &statics);
-        log.latch(tf_static, cdr.bytes().to_vec());
+        b.log.latch(tf_static.log, cdr.bytes().to_vec());
+        latched.push((tf_static.live, cdr.bytes().to_vec()));
         Ok(Self {
             joint_states,
             tf,
@@ -542,7 +605,43 @@ impl ViewerChannels {
             target: s.target,
             arm,
             cdr,
+            live: None,
+            live_channels: b.live,
+            latched,
+            live_every,
         })
+    }
+
+    /// Serves the channels live on `server` from now on (`--live`).
+    pub fn attach_live(&mut self, mut server: LiveServer, s: &Scenario) -> Result<(), String> {
+        let meta = vec![
+            ("scenario".to_string(), s.spec.name.clone()),
+            ("live_rate_hz".to_string(), LIVE_RATE_HZ.to_string()),
+        ];
+        server.start(
+            format!("vfx executive: {}", s.spec.name),
+            self.live_channels.clone(),
+            meta,
+        )?;
+        for (ch, payload) in &self.latched {
+            server.offer(*ch, crate::clock::now_ns(), payload);
+        }
+        self.live = Some(server);
+        Ok(())
+    }
+
+    /// Messages the live view dropped (its queue was full).
+    pub fn live_dropped(&self) -> u64 {
+        self.live.as_ref().map_or(0, LiveServer::dropped)
+    }
+
+    /// Writes the message in the encoder to channel `ch` of the log, and offers it to the live
+    /// view if `live`.
+    fn emit(&self, log: &mut RunLog, ch: Ch, seq: u64, recv_ns: u64, publish_ns: u64, live: bool) {
+        log.write_derived(ch.log, seq, recv_ns, publish_ns, self.cdr.bytes());
+        if live && let Some(l) = &self.live {
+            l.offer(ch.live, log.wall(publish_ns), self.cdr.bytes());
+        }
     }
 
     /// `/joint_states` and `/tf` of joint state `j`, received at `recv_ns`, with the newest
@@ -558,10 +657,12 @@ impl ViewerChannels {
             return;
         };
         let stamp = log.wall(j.publish_ns);
+        let live = j.seq.is_multiple_of(self.live_every);
         encode_joint_state(&mut self.cdr, stamp, j);
-        log.write_derived(ch, j.seq, recv_ns, j.publish_ns, self.cdr.bytes());
-        if encode_links(&mut self.cdr, stamp, arm, j, estimate) {
-            log.write_derived(self.tf, j.seq, recv_ns, j.publish_ns, self.cdr.bytes());
+        self.emit(log, ch, j.seq, recv_ns, j.publish_ns, live);
+        let arm = *arm;
+        if encode_links(&mut self.cdr, stamp, &arm, j, estimate) {
+            self.emit(log, self.tf, j.seq, recv_ns, j.publish_ns, live);
         }
     }
 
@@ -575,12 +676,11 @@ impl ViewerChannels {
         estimate: Option<&PoseEstimate>,
     ) {
         let stamp = log.wall(f.capture_ns);
-        let i = &self.intrinsics;
-        let c = &mut self.cdr;
-        encode_calibration(c, stamp, i);
-        log.write_derived(self.calibration, f.seq, recv_ns, f.publish_ns, c.bytes());
-        encode_image(c, stamp, &self.png);
-        log.write_derived(self.image, f.seq, recv_ns, f.publish_ns, c.bytes());
+        let i = self.intrinsics;
+        encode_calibration(&mut self.cdr, stamp, &i);
+        self.emit(log, self.calibration, f.seq, recv_ns, f.publish_ns, true);
+        encode_image(&mut self.cdr, stamp, &self.png);
+        self.emit(log, self.image, f.seq, recv_ns, f.publish_ns, true);
         let measured = f.to_features();
         let seen: Vec<[f64; 2]> = (0..measured.n)
             .filter(|&k| measured.visibility[k] == model::camera::Visibility::Visible)
@@ -592,15 +692,15 @@ impl ViewerChannels {
                     Vector3::from_column_slice(&e.p),
                     Matrix3::from_row_slice(&e.r),
                 );
-                let p = model::camera::project(i, &g, &self.target);
+                let p = model::camera::project(&i, &g, &self.target);
                 (0..p.n)
                     .filter(|&k| p.visibility[k] != model::camera::Visibility::BehindCamera)
                     .map(|k| [p.f[k].x, p.f[k].y])
                     .collect()
             })
             .unwrap_or_default();
-        encode_annotations(c, stamp, &seen, &projected, f.seq);
-        log.write_derived(self.annotations, f.seq, recv_ns, f.publish_ns, c.bytes());
+        encode_annotations(&mut self.cdr, stamp, &seen, &projected, f.seq);
+        self.emit(log, self.annotations, f.seq, recv_ns, f.publish_ns, true);
     }
 
     /// Free-camera scenarios: `/tf` of the camera in the world from the ground truth, and the
@@ -627,7 +727,8 @@ impl ViewerChannels {
         }];
         tfs.extend(estimate.map(estimate_tf));
         transforms(&mut self.cdr, stamp, &tfs);
-        log.write_derived(self.tf, g.seq, recv_ns, g.publish_ns, self.cdr.bytes());
+        let live = g.seq.is_multiple_of(self.live_every);
+        self.emit(log, self.tf, g.seq, recv_ns, g.publish_ns, live);
     }
 }
 

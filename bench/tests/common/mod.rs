@@ -346,6 +346,36 @@ impl Started {
         panic!("the run never started ({status}): {before:#?}");
     }
 
+    /// A realtime `executive run` of `scenario` for `seconds`, quiet, with its own run id (from
+    /// `tag`), its output in `out`, and `extra` flags.
+    pub fn realtime(scenario: &Path, seconds: &str, tag: &str, out: &Path, extra: &[&str]) -> Self {
+        Self::spawn(
+            std::process::Command::new(bin("executive"))
+                .arg("run")
+                .arg(scenario)
+                .args(["--mode", "realtime", "--quiet", "--duration", seconds])
+                .args([
+                    "--run-id",
+                    &format!("{tag}{}", std::process::id() % 1_000_000),
+                ])
+                .args(extra)
+                .arg("--out")
+                .arg(out)
+                .stdout(std::process::Stdio::null()),
+        )
+    }
+
+    /// What a line said before the start after `prefix` (its first word), e.g. the address
+    /// of `--metrics` or `--live`.
+    pub fn said_after(&self, prefix: &str) -> String {
+        self.before
+            .iter()
+            .find_map(|l| l.strip_prefix(prefix))
+            .and_then(|l| l.split_whitespace().next())
+            .unwrap_or_else(|| panic!("nothing said after `{prefix}`: {:?}", self.before))
+            .to_string()
+    }
+
     /// Sends `signal` to the executive (or, with `group`, to its process group).
     pub fn signal(&self, signal: i32, group: bool) {
         let pid = self.child.id() as i32;

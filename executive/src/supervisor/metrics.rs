@@ -32,17 +32,7 @@ pub struct MetricsServer {
 impl MetricsServer {
     /// Listens on `addr` (`HOST:PORT`; port 0 takes a free one, see [`MetricsServer::addr`]).
     pub fn bind(addr: &str) -> Result<Self, String> {
-        let parsed: SocketAddr = addr.parse().map_err(|_| {
-            format!("--metrics `{addr}`: not an address (HOST:PORT, e.g. 127.0.0.1:9184)")
-        })?;
-        let listener = TcpListener::bind(parsed)
-            .map_err(|e| format!("--metrics {addr}: cannot listen: {e}"))?;
-        let bound = listener
-            .local_addr()
-            .map_err(|e| format!("--metrics {addr}: {e}"))?;
-        listener
-            .set_nonblocking(true)
-            .map_err(|e| format!("--metrics {addr}: {e}"))?;
+        let (listener, bound) = listen("--metrics", addr, "127.0.0.1:9184")?;
         let text = Arc::new(Mutex::new(String::from("# the run has not started yet\n")));
         let stop = Arc::new(AtomicBool::new(false));
         let (t, s) = (text.clone(), stop.clone());
@@ -78,6 +68,23 @@ impl Drop for MetricsServer {
             let _ = t.join();
         }
     }
+}
+
+/// A nonblocking listener on `addr`, the value of command-line flag `flag` (errors name both;
+/// `example` shows the form); and the address it got (port 0 takes a free one).
+pub fn listen(flag: &str, addr: &str, example: &str) -> Result<(TcpListener, SocketAddr), String> {
+    let parsed: SocketAddr = addr
+        .parse()
+        .map_err(|_| format!("{flag} `{addr}`: not an address (HOST:PORT, e.g. {example})"))?;
+    let listener =
+        TcpListener::bind(parsed).map_err(|e| format!("{flag} {addr}: cannot listen: {e}"))?;
+    let bound = listener
+        .local_addr()
+        .map_err(|e| format!("{flag} {addr}: {e}"))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| format!("{flag} {addr}: {e}"))?;
+    Ok((listener, bound))
 }
 
 /// Accepts until told to stop; looks for a connection every 10 ms.

@@ -5,6 +5,7 @@ use super::children::{Children, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::error::SupervisorError;
 use super::launch::{Launch, sibling};
+use super::live::LiveServer;
 use super::locks::{LockError, RunLocks, remove_leftovers};
 use super::metrics::MetricsServer;
 use super::policy::Role;
@@ -69,6 +70,11 @@ pub struct RunOpts {
     /// runs (ADDR is HOST:PORT; port 0 takes a free one, printed at the start)
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
+    /// Serve the run log's standard channels live over the Foxglove WebSocket protocol at
+    /// ws://ADDR (default 127.0.0.1:8765; port 0 takes a free one), per-tick channels at
+    /// 50 Hz, the camera's at its rate
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
 }
 
 pub fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
@@ -362,6 +368,13 @@ pub fn run_locked(
     if let Some(m) = &metrics {
         eprintln!("executive: metrics on http://{}/metrics", m.addr());
     }
+    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
+            l.addr()
+        );
+    }
     crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
@@ -380,7 +393,10 @@ pub fn run_locked(
         .iter()
         .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
-    let (mut log, chans, viewer, csv) = open_outputs(o, &s, run, &out)?;
+    let (mut log, chans, mut viewer, csv) = open_outputs(o, &s, run, &out)?;
+    if let Some(l) = live {
+        viewer.attach_live(l, &s)?;
+    }
     // Recorder and control ports exist before any child starts.
     let node = crate::ipc::node(run, "executive")
         .map_err(|e| format!("executive: run {}: {e}", run.as_str()))?;

@@ -119,6 +119,12 @@ pub fn supervise(
     }
     sup.last_metrics = 0;
     sup.metrics();
+    let dropped = sup.p.viewer.live_dropped();
+    if dropped > 0 {
+        sup.rec.note(format!(
+            "the live view dropped {dropped} messages (its queue was full; the run log has them all)"
+        ));
+    }
     sup.rec.stopped_by_user = sup.policy.user_stopped();
     let end = sup.final_at.unwrap_or_else(clock::now_ns);
     sup.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
