@@ -9,7 +9,8 @@ as JSON:
 - `tf`: count; whether the frames form one tree rooted at `world` (every child has one
   parent); the largest difference between the camera pose composed along the tree
   (world → base_link → link1 … link6 → flange → camera) and the recorded ground truth's camera
-  pose of the same tick (metres, and the Frobenius norm of the rotations' difference);
+  pose of the same tick (metres, and the Frobenius norm of the rotations' difference); and
+  in the last one, how far `target_estimate` is from `target` in the world (metres);
 - `urdf`: the document from `/robot_description` equals the `robot.urdf` attachment; its
   revolute joints (in chain order) and links; the largest difference between the camera pose
   from the URDF's own chain (its joint origins and the recorded q) and the ground truth;
@@ -80,6 +81,19 @@ def difference(g, r_true, p_true):
     dp = math.sqrt(sum((a - b) ** 2 for a, b in zip(p, p_true)))
     dr = math.sqrt(sum((r[i][j] - r_true[i][j]) ** 2 for i in range(3) for j in range(3)))
     return dp, dr
+
+
+def to_world(parent, frame):
+    """The pose of `frame` in `world`, composed along the tree (`parent`: child → (its
+    parent, its pose in the parent))."""
+    path, f = [], frame
+    while f != "world":
+        path.append(parent[f][1])
+        f = parent[f][0]
+    g = ([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0, 0, 0])
+    for h in reversed(path):
+        g = compose(g, h)
+    return g
 
 
 def bits(x):
@@ -182,6 +196,7 @@ def main(path):
             static[t.child_frame_id] = (t.header.frame_id, tf_pose(t))
     tf_count, max_dp, max_dr, one_tree, compared = 0, 0.0, 0.0, True, 0
     dynamic = set()
+    estimate_error = None
     for kind, (seq, transforms) in tf_msgs:
         if kind != "tf":
             continue
@@ -201,16 +216,12 @@ def main(path):
                     break
                 seen.add(f)
                 f = parent[f][0]
+        if "target_estimate" in parent and "target" in parent:
+            # The estimate composed into the world against the true target (the last tf's).
+            est, true = to_world(parent, "target_estimate"), to_world(parent, "target")
+            estimate_error = difference(est, true[0], true[1])[0]
         if seq in truth and "camera" in parent:
-            g, f = None, "camera"
-            path = []
-            while f != "world":
-                path.append(parent[f][1])
-                f = parent[f][0]
-            g = ([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0, 0, 0])
-            for h in reversed(path):
-                g = compose(g, h)
-            dp, dr = difference(g, *truth[seq])
+            dp, dr = difference(to_world(parent, "camera"), *truth[seq])
             max_dp, max_dr, compared = max(max_dp, dp), max(max_dr, dr), compared + 1
     out["tf"] = {
         "count": tf_count,
@@ -220,6 +231,7 @@ def main(path):
         "compared_with_ground_truth": compared,
         "camera_position_error_m": max_dp,
         "camera_rotation_error": max_dr,
+        "last_estimate_position_error_m": estimate_error,
     }
     # The URDF: its own chain with the recorded q gives the true camera pose.
     doc = described[0] if described else None

@@ -16,6 +16,7 @@ import time
 
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 
@@ -57,6 +58,10 @@ def main(url, seconds, topics):
                 frame = ws.recv(timeout=0.5)
             except TimeoutError:
                 continue
+            except ConnectionClosed:
+                # The run ended: what came is what there is.
+                out["closed_by_server"] = True
+                break
             if isinstance(frame, str):
                 continue
             op, sub_id, stamp = struct.unpack_from("<BIQ", frame, 0)

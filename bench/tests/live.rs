@@ -14,8 +14,13 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let scenario = common::tolerant_copy("puma-eye-in-hand", &dir);
     let out = dir.join("out");
-    let run = common::Started::realtime(&scenario, "5", "lv", &out, &["--live", "127.0.0.1:0"]);
+    // Long enough for the stalled viewer's 2 s and the client's 3 s of watching.
+    let run = common::Started::realtime(&scenario, "8", "lv", &out, &["--live=127.0.0.1:0"]);
     let url = run.said_after("executive: live view on ");
+    // A viewer that connects and stalls in the middle of its handshake (and never finishes
+    // it) must not keep the real one out: it gets 2 s, then is dropped.
+    let mut stalled = std::net::TcpStream::connect(url.trim_start_matches("ws://")).unwrap();
+    std::io::Write::write_all(&mut stalled, b"GET / HTTP/1.1\r\nHost: x\r\n").unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/live_client.py");
     let client = Command::new("python3")
         .args([script, &url, "3"])
@@ -23,6 +28,7 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
         .args(["/camera/annotations"])
         .output()
         .unwrap();
+    drop(stalled);
     let (status, said) = run.wait();
     assert!(
         client.status.success(),
@@ -31,6 +37,10 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
     );
     assert!(matches!(status.code(), Some(0 | 1)), "{status}: {said:?}");
     let v: serde_json::Value = serde_json::from_slice(&client.stdout).unwrap();
+    assert!(
+        v["closed_by_server"].is_null(),
+        "the run ended before the client: {v}"
+    );
     assert_eq!(v["subprotocol"], "foxglove.websocket.v1", "{v}");
     assert_eq!(v["server_info"]["op"], "serverInfo");
     for t in [
@@ -131,18 +141,20 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
 
 #[test]
 fn a_live_address_that_is_not_one_is_refused_by_name() {
+    let out = std::env::temp_dir().join(format!("vfx-test-{}-badlive", std::process::id()));
     let o = Command::new(bin("executive"))
         .arg("run")
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../scenarios/paper-ideal.toml"
         ))
-        .args(["--mode", "lockstep", "--duration", "0.1", "--live", "here"])
+        .args(["--mode", "lockstep", "--duration", "0.1", "--live=here"])
         .arg("--out")
-        .arg(std::env::temp_dir().join(format!("vfx-test-{}-badlive", std::process::id())))
+        .arg(&out)
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--live `here`: not an address"), "{err}");
+    assert!(!out.exists(), "refused, yet {} was made", out.display());
 }

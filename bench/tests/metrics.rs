@@ -155,25 +155,32 @@ fn metrics_scraped_during_a_realtime_run_parse_and_follow_the_run() {
 
 #[test]
 fn a_metrics_address_that_is_not_one_is_refused_by_name() {
-    let o = Command::new(bin("executive"))
-        .arg("run")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../scenarios/paper-ideal.toml"
-        ))
-        .args(["--mode", "lockstep", "--duration", "0.1"])
-        .args(["--metrics", "nowhere"])
-        .arg("--out")
-        .arg(std::env::temp_dir().join(format!("vfx-test-{}-badmetrics", std::process::id())))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let out = std::env::temp_dir().join(format!("vfx-test-{}-badmetrics", std::process::id()));
+    let refused = |addr: &str| {
+        let o = Command::new(bin("executive"))
+            .arg("run")
+            .arg(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../scenarios/paper-ideal.toml"
+            ))
+            .args(["--mode", "lockstep", "--duration", "0.1", "--metrics", addr])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{addr}");
+        // Refused before anything was made.
+        assert!(!out.exists(), "{addr}: {} was made", out.display());
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let err = refused("nowhere");
     assert!(err.contains("--metrics `nowhere`: not an address"), "{err}");
-    // Refused before anything was made.
+    // A port another program holds.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let at = taken.local_addr().unwrap().to_string();
+    let err = refused(&at);
     assert!(
-        !std::env::temp_dir()
-            .join(format!("vfx-test-{}-badmetrics", std::process::id()))
-            .exists()
+        err.contains(&format!("--metrics {at}: cannot listen")),
+        "{err}"
     );
 }

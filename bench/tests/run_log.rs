@@ -169,6 +169,12 @@ fn viewer_channels_follow_the_recording(path: &std::path::Path, log: &serde_json
         "{v}"
     );
     assert!(tf["camera_rotation_error"].as_f64().unwrap() < 1e-9, "{v}");
+    // The estimate, through the tree, is where the true target is (the observer converges
+    // within the run: 0.3 mm after these 2 s).
+    assert!(
+        tf["last_estimate_position_error_m"].as_f64().unwrap() < 5e-3,
+        "{v}"
+    );
     assert_eq!(
         tf["static_frames"],
         serde_json::json!(["base_link", "camera", "flange", "target"]),

@@ -488,7 +488,8 @@ pub struct ViewerChannels {
     /// The live view, once attached; its channels; the latched messages to give it.
     live: Option<LiveServer>,
     live_channels: Vec<LiveChannel>,
-    latched: Vec<(u32, Vec<u8>)>,
+    /// (live channel, wall-clock stamp, payload).
+    latched: Vec<(u32, u64, Vec<u8>)>,
     /// Every how many ticks the per-tick channels go to the live view.
     live_every: u64,
 }
@@ -571,7 +572,8 @@ impl ViewerChannels {
             cdr.clear();
             cdr.string(&m.urdf(&s.spec.name));
             b.log.latch(robot.log, cdr.bytes().to_vec());
-            latched.push((robot.live, cdr.bytes().to_vec()));
+            let now = b.log.wall(crate::clock::now_ns());
+            latched.push((robot.live, now, cdr.bytes().to_vec()));
             statics.extend([
                 Tf {
                     parent: "world",
@@ -593,7 +595,7 @@ impl ViewerChannels {
         let now = b.log.wall(crate::clock::now_ns());
         transforms(&mut cdr, now, &statics);
         b.log.latch(tf_static.log, cdr.bytes().to_vec());
-        latched.push((tf_static.live, cdr.bytes().to_vec()));
+        latched.push((tf_static.live, now, cdr.bytes().to_vec()));
         Ok(Self {
             joint_states,
             tf,
@@ -623,8 +625,8 @@ impl ViewerChannels {
             self.live_channels.clone(),
             meta,
         )?;
-        for (ch, payload) in &self.latched {
-            server.offer(*ch, crate::clock::now_ns(), payload);
+        for (ch, stamp, payload) in &self.latched {
+            server.offer(*ch, *stamp, payload);
         }
         self.live = Some(server);
         Ok(())

@@ -8,7 +8,9 @@
 //! each subscriber the messages of its channels (and, on subscribing, the newest message of a
 //! latched channel: the robot, the static transforms) and reads their subscribe and
 //! unsubscribe requests. A viewer whose socket does not take a message within
-//! [`WRITE_TIMEOUT`] is disconnected, so a slow viewer costs the thread, never the loop.
+//! [`WRITE_TIMEOUT`] is disconnected, so a slow viewer costs the thread, never the loop; a
+//! handshake gets [`HANDSHAKE_TIMEOUT`] in all; at most [`MAX_VIEWERS`] are served, each pinged
+//! every second so that one gone without closing is found and dropped.
 
 use std::collections::HashMap;
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -24,6 +26,12 @@ pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 const QUEUE: usize = 1024;
 /// The longest a viewer's socket may take to accept a message.
 const WRITE_TIMEOUT: Duration = Duration::from_millis(200);
+/// The longest a viewer may take over its WebSocket handshake, in all.
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(2);
+/// Viewers served at once; more are turned away.
+const MAX_VIEWERS: usize = 8;
+/// How often each viewer is pinged (a viewer gone without closing is found by the write).
+const PING_EVERY: Duration = Duration::from_secs(1);
 
 /// A channel as the viewers are told of it.
 #[derive(Clone, Debug)]
@@ -174,9 +182,39 @@ fn advertise(channels: &[LiveChannel]) -> String {
     serde_json::json!({"op": "advertise", "channels": list}).to_string()
 }
 
+/// A viewer's socket; reads during the handshake end at its deadline, however slowly the
+/// request trickles in.
+struct Conn {
+    tcp: TcpStream,
+    deadline: Option<std::time::Instant>,
+}
+
+impl std::io::Read for Conn {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if let Some(d) = self.deadline {
+            let left = d.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(std::io::ErrorKind::TimedOut.into());
+            }
+            self.tcp.set_read_timeout(Some(left))?;
+        }
+        self.tcp.read(buf)
+    }
+}
+
+impl std::io::Write for Conn {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.tcp.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.tcp.flush()
+    }
+}
+
 /// One connected viewer: its socket and its subscriptions (channel → subscription id).
 struct Viewer {
-    ws: WebSocket<TcpStream>,
+    ws: WebSocket<Conn>,
     subs: HashMap<u32, u32>,
 }
 
@@ -194,8 +232,14 @@ struct Serve {
 
 impl Serve {
     fn run(mut self) {
+        let mut last_ping = std::time::Instant::now();
         while !self.stop.load(Ordering::Relaxed) {
             self.accept();
+            if last_ping.elapsed() >= PING_EVERY {
+                last_ping = std::time::Instant::now();
+                self.viewers
+                    .retain_mut(|v| v.ws.send(Message::Ping(Vec::new().into())).is_ok());
+            }
             match self.rx.recv_timeout(Duration::from_millis(10)) {
                 Ok(o) => {
                     self.send(&o);
@@ -219,10 +263,17 @@ impl Serve {
     /// then the server info and the channels.
     fn accept(&mut self) {
         while let Ok((stream, _)) = self.listener.accept() {
+            if self.viewers.len() >= MAX_VIEWERS {
+                // Turned away: the socket closes as it drops.
+                continue;
+            }
             let _ = stream.set_nonblocking(false);
-            let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
             let _ = stream.set_write_timeout(Some(WRITE_TIMEOUT));
             let _ = stream.set_nodelay(true);
+            let conn = Conn {
+                tcp: stream,
+                deadline: Some(std::time::Instant::now() + HANDSHAKE_TIMEOUT),
+            };
             let answer =
                 |req: &tungstenite::handshake::server::Request,
                  mut resp: tungstenite::handshake::server::Response| {
@@ -239,12 +290,14 @@ impl Serve {
                     }
                     Ok(resp)
                 };
-            let Ok(mut ws) = tungstenite::accept_hdr(stream, answer) else {
+            let Ok(mut ws) = tungstenite::accept_hdr(conn, answer) else {
                 continue;
             };
             // After the handshake, reads only look for what is there.
+            ws.get_mut().deadline = None;
             let _ = ws
                 .get_mut()
+                .tcp
                 .set_read_timeout(Some(Duration::from_micros(500)));
             let hello = ws
                 .send(Message::text(self.info.clone()))

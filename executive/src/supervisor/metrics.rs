@@ -15,7 +15,7 @@ use std::time::Duration;
 /// How often the supervision loop renders the text: ten times a second.
 pub const EVERY_NS: u64 = 100_000_000;
 
-/// The longest a scraper may take to send its request or read the answer.
+/// The longest a scraper may take to send its whole request, and to read the answer.
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// The quantiles every path is exported at.
@@ -73,9 +73,13 @@ impl Drop for MetricsServer {
 /// A nonblocking listener on `addr`, the value of command-line flag `flag` (errors name both;
 /// `example` shows the form); and the address it got (port 0 takes a free one).
 pub fn listen(flag: &str, addr: &str, example: &str) -> Result<(TcpListener, SocketAddr), String> {
-    let parsed: SocketAddr = addr
-        .parse()
-        .map_err(|_| format!("{flag} `{addr}`: not an address (HOST:PORT, e.g. {example})"))?;
+    use std::net::ToSocketAddrs;
+    let not = || format!("{flag} `{addr}`: not an address (HOST:PORT, e.g. {example})");
+    let parsed = addr
+        .to_socket_addrs()
+        .map_err(|_| not())?
+        .next()
+        .ok_or_else(not)?;
     let listener =
         TcpListener::bind(parsed).map_err(|e| format!("{flag} {addr}: cannot listen: {e}"))?;
     let bound = listener
@@ -112,7 +116,14 @@ fn answer(mut stream: TcpStream, body: &str) -> std::io::Result<()> {
     stream.set_write_timeout(Some(CLIENT_TIMEOUT))?;
     let mut req = Vec::with_capacity(1024);
     let mut buf = [0u8; 1024];
+    // However slowly the request trickles in, it gets CLIENT_TIMEOUT in all.
+    let deadline = std::time::Instant::now() + CLIENT_TIMEOUT;
     while !req.windows(4).any(|w| w == b"\r\n\r\n") && req.len() < 16 * 1024 {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Err(std::io::ErrorKind::TimedOut.into());
+        }
+        stream.set_read_timeout(Some(left))?;
         let n = stream.read(&mut buf)?;
         if n == 0 {
             break;
@@ -251,7 +262,11 @@ pub fn render(s: &Snapshot<'_>) -> String {
             let _ = writeln!(
                 o,
                 "vfx_path_latency_seconds{{path=\"{l}\",quantile=\"{q}\"}} {}",
-                float(p.quantile(q) as f64 / 1e9)
+                if p.samples() == 0 {
+                    "NaN".to_string()
+                } else {
+                    float(p.quantile(q) as f64 / 1e9)
+                }
             );
         }
         let _ = writeln!(
@@ -270,7 +285,7 @@ pub fn render(s: &Snapshot<'_>) -> String {
         (
             "vfx_path_misses_total",
             "counter",
-            "Latencies over the path's deadline, and samples that never came.",
+            "Latencies over the path's deadline.",
         ),
         (
             "vfx_path_deadline_seconds",

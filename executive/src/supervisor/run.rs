@@ -70,10 +70,16 @@ pub struct RunOpts {
     /// runs (ADDR is HOST:PORT; port 0 takes a free one, printed at the start)
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
-    /// Serve the run log's standard channels live over the Foxglove WebSocket protocol at
-    /// ws://ADDR (default 127.0.0.1:8765; port 0 takes a free one), per-tick channels at
-    /// 50 Hz, the camera's at its rate
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    /// Serve the run log's standard channels live over the Foxglove WebSocket protocol:
+    /// `--live` at ws://127.0.0.1:8765, `--live=HOST:PORT` elsewhere (port 0 takes a free
+    /// one); per-tick channels at 50 Hz, the camera's at its rate
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "127.0.0.1:8765"
+    )]
     pub live: Option<String>,
 }
 
@@ -363,18 +369,6 @@ pub fn run_locked(
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
-    // Before anything is made: a bad or taken address leaves nothing behind.
-    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
-    if let Some(m) = &metrics {
-        eprintln!("executive: metrics on http://{}/metrics", m.addr());
-    }
-    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
-    if let Some(l) = &live {
-        eprintln!(
-            "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
-            l.addr()
-        );
-    }
     crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
@@ -386,6 +380,19 @@ pub fn run_locked(
         && let Err(e) = crate::clock::keep_off(c)
     {
         eprintln!("executive: warning: {e}; the executive may share the plant's CPU");
+    }
+    // Before anything is made (a bad or taken address leaves nothing behind), and after
+    // keep_off: their threads stay off the lockstep CPU too.
+    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
+    if let Some(m) = &metrics {
+        eprintln!("executive: metrics on http://{}/metrics", m.addr());
+    }
+    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
+            l.addr()
+        );
     }
     let out = prepare_out(o, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.

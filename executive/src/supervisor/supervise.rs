@@ -117,6 +117,13 @@ pub fn supervise(
     while !sup.cycle()? {
         std::thread::sleep(Duration::from_millis(1));
     }
+    sup.rec.stopped_by_user = sup.policy.user_stopped();
+    let end = sup.final_at.unwrap_or_else(clock::now_ns);
+    sup.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
+    // Whatever is still in the buffers.
+    std::thread::sleep(Duration::from_millis(20));
+    drain_all(&mut sup.p, &mut sup.rec, s)?;
+    // The final figures, with the last samples.
     sup.last_metrics = 0;
     sup.metrics();
     let dropped = sup.p.viewer.live_dropped();
@@ -125,12 +132,6 @@ pub fn supervise(
             "the live view dropped {dropped} messages (its queue was full; the run log has them all)"
         ));
     }
-    sup.rec.stopped_by_user = sup.policy.user_stopped();
-    let end = sup.final_at.unwrap_or_else(clock::now_ns);
-    sup.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
-    // Whatever is still in the buffers.
-    std::thread::sleep(Duration::from_millis(20));
-    drain_all(&mut sup.p, &mut sup.rec, s)?;
     for _ in sup.p.statuses()? {}
     if sup.progress {
         let _ = writeln!(std::io::stderr());

@@ -22,6 +22,10 @@ impl Model {
     pub fn urdf(&self, name: &str) -> String {
         let g = &self.geometry;
         let mut u = String::new();
+        let name = name
+            .replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('"', "&quot;");
         let _ = writeln!(u, "<?xml version=\"1.0\"?>\n<robot name=\"{name}\">");
         u.push_str("  <link name=\"base_link\"/>\n");
         for j in 0..NJ {
