@@ -9,6 +9,7 @@ pub mod node;
 pub mod node_summary;
 pub mod owned;
 pub mod png;
+pub mod replay;
 pub mod report;
 pub mod runlog;
 pub mod scenario;

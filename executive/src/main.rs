@@ -35,6 +35,9 @@ enum Cmd {
     },
     /// Launch, supervise and report a run.
     Run(RunOpts),
+    /// Drive an observer and a controller with a recorded run's joint states and camera
+    /// frames (lockstep) and compare their estimates and torques with the recorded ones.
+    Replay(executive::replay::ReplayOpts),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +65,42 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Replay(opts) => {
+            rt::install_signal_handlers();
+            match executive::replay::replay(&opts) {
+                Ok(o) => {
+                    let c = &o.comparison;
+                    let mut t = format!(
+                        "replay of {}: {} ticks compared, {} without a recorded answer\n",
+                        opts.run_dir.display(),
+                        c.ticks,
+                        o.unrecorded
+                    );
+                    match &c.first {
+                        None => t += "identical: every estimate and torque, bit for bit\n",
+                        Some(d) => {
+                            t += &format!(
+                                "first divergence at tick {}: {} recorded {} replayed {}\n",
+                                d.tick, d.field, d.recorded, d.replayed
+                            );
+                            for (f, x) in &c.largest {
+                                t += &format!("  largest difference of {f}: {x:e}\n");
+                            }
+                        }
+                    }
+                    say(&t);
+                    if c.first.is_none() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("executive replay: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
         Cmd::Run(opts) => {
             rt::install_signal_handlers();
             match run(&opts) {

@@ -1,0 +1,648 @@
+//! `executive replay RUN_DIR`: the recorded joint states and camera frames of a run drive an
+//! observer and a controller in lockstep (a replayer in the plant's place), and their estimates
+//! and torques are compared with the recorded ones, tick by tick.
+//!
+//! The replayer takes the plant's place in a run of its own: it publishes each recorded
+//! joint state (and, before it, the camera frames the plant published at that tick: captured
+//! `latency` ticks earlier), waits for the torque of the tick, and compares the estimate and
+//! the torque with the recorded ones to the bit. The log is read from memory maps in order,
+//! with a bounded window (the recorder may write a frame up to a drain cycle after its state,
+//! and a lockstep plant runs at most `RECORDER_SLACK` ticks ahead of it), so an hour's log
+//! costs no hour of memory. A recording made in lockstep replays identically with the same
+//! build and scenario; a realtime one does not (its observer and controller took the newest
+//! state, not every state, and their timing shaped what they saw).
+
+use crate::clock::{self, Strategy};
+use crate::contract::{
+    CameraFrame, Command, JointState, NodeState, NodeStatus, PoseEstimate, RunControl,
+    TorqueCommand, flags, services,
+};
+use crate::ipc::{Publisher, RunId, Subscriber};
+use crate::node::Mode;
+use crate::runlog::{CDR_HEADER, Logged};
+use crate::scenario::Scenario;
+use crate::supervisor::launch::{Launch, sibling};
+use crate::supervisor::locks::RunLocks;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// `executive replay`'s options.
+#[derive(clap::Args)]
+pub struct ReplayOpts {
+    /// The output folder of a recorded run (its run.mcap and scenario.toml)
+    pub run_dir: PathBuf,
+    /// The observer binary to replay into (default: the one next to the executive)
+    #[arg(long)]
+    pub observer: Option<PathBuf>,
+    /// The controller binary to replay into (default: the one next to the executive)
+    #[arg(long)]
+    pub controller: Option<PathBuf>,
+    /// The scenario the observer and controller load (default: the run's own); to try
+    /// changed gains on a recorded run
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Where the replay's report and the processes' summaries go (default RUN_DIR/replay)
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// What a replay found.
+pub struct Outcome {
+    /// The run id the replay ran under (its iceoryx2 files are removed at the end).
+    pub run_id: String,
+    /// Where its report went.
+    pub out: PathBuf,
+    pub comparison: Comparison,
+    /// Ticks whose recorded estimate or torque was not in the log (not compared).
+    pub unrecorded: u64,
+}
+
+/// One tick of the recording: its state, and the estimate and torque that answered it.
+#[derive(Default)]
+struct Slot {
+    js: Option<JointState>,
+    pe: Option<PoseEstimate>,
+    tc: Option<TorqueCommand>,
+}
+
+/// The replayer's ports: it publishes as the plant did and reads what the others answer.
+struct Ports {
+    js: Publisher<JointState>,
+    cf: Publisher<CameraFrame>,
+    control: Publisher<RunControl>,
+    pe: Subscriber<PoseEstimate>,
+    tc: Subscriber<TorqueCommand>,
+    status: Subscriber<NodeStatus>,
+}
+
+/// How long the replayer waits for a process's answer before it gives the process up.
+const ANSWER_TIMEOUT_NS: u64 = 10_000_000_000;
+/// How far behind the log's newest state the replay drives (see [`drive`]).
+const WINDOW: u64 = 2 * crate::contract::RECORDER_SLACK;
+
+/// Replays the run in `o.run_dir`; see the module's documentation.
+pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
+    let scenario_path = o
+        .scenario
+        .clone()
+        .unwrap_or_else(|| o.run_dir.join("scenario.toml"));
+    let s =
+        Scenario::load(&scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    let files = log_files(&o.run_dir);
+    if files.is_empty() {
+        return Err(format!("{}: no run.mcap", o.run_dir.display()));
+    }
+    let out = o.out.clone().unwrap_or_else(|| o.run_dir.join("replay"));
+    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let copy = out.join("scenario.toml");
+    std::fs::write(&copy, s.to_toml()).map_err(|e| format!("{}: {e}", copy.display()))?;
+    let run = RunId::fresh();
+    let mut locks = RunLocks::take(&run).map_err(|e| match e {
+        crate::supervisor::locks::LockError::Live(why)
+        | crate::supervisor::locks::LockError::Refused(why) => {
+            format!("replay: {why}")
+        }
+    })?;
+    let node = crate::ipc::node(&run, "executive").map_err(|e| e.to_string())?;
+    let mut p = Ports {
+        js: Publisher::create(&node, services::JOINT_STATE).map_err(|e| e.to_string())?,
+        cf: Publisher::create(&node, services::CAMERA_FRAME).map_err(|e| e.to_string())?,
+        control: Publisher::create(&node, services::RUN_CONTROL).map_err(|e| e.to_string())?,
+        pe: Subscriber::create(&node, services::POSE_ESTIMATE, crate::ipc::RECORDER_BUFFER)
+            .map_err(|e| e.to_string())?,
+        tc: Subscriber::create(&node, services::TORQUE_COMMAND, crate::ipc::RECORDER_BUFFER)
+            .map_err(|e| e.to_string())?,
+        status: Subscriber::create(&node, services::NODE_STATUS, crate::ipc::RECORDER_BUFFER)
+            .map_err(|e| e.to_string())?,
+    };
+    locks.admit_nodes();
+    let bin = |given: &Option<PathBuf>, name: &str| match given {
+        Some(b) => Ok(b.clone()),
+        None => sibling(name),
+    };
+    let launch = Launch {
+        binaries: vec![
+            PathBuf::new(),
+            bin(&o.observer, "observer")?,
+            bin(&o.controller, "controller")?,
+        ],
+        scenario: copy,
+        run_id: run.as_str().to_string(),
+        out: out.clone(),
+        mode: Mode::Lockstep,
+        strategy: Strategy::Event,
+        priority: 0,
+        cpus: crate::supervisor::run::auto_cpus(Mode::Lockstep),
+    };
+    let mut children = vec![];
+    for i in [1, 2] {
+        children.push(
+            launch
+                .spawn(i, false)
+                .map_err(|e| format!("{}: {e}", launch.binaries[i].display()))?,
+        );
+    }
+    let result = drive(&mut p, &s, &files);
+    let _ = p.control.publish(&RunControl {
+        seq: p.control.sent + 1,
+        publish_ns: clock::now_ns(),
+        command: Command::Stop.code(),
+        _reserved: 0,
+        start_ns: 0,
+    });
+    for c in &mut children {
+        let t0 = clock::now_ns();
+        while c.try_wait().ok().flatten().is_none() {
+            if clock::now_ns() - t0 > 5_000_000_000 {
+                let _ = c.kill();
+                let _ = c.wait();
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+    drop(p);
+    let _ = node.try_cleanup_dead_nodes();
+    drop(node);
+    run.remove_files();
+    locks.release();
+    let mut o2 = result?;
+    o2.run_id = run.as_str().to_string();
+    o2.out = out.clone();
+    let mut j = o2.comparison.to_json();
+    j["run_id"] = run.as_str().into();
+    j["unrecorded_ticks"] = o2.unrecorded.into();
+    j["recording"] = o.run_dir.display().to_string().into();
+    j["scenario"] = scenario_path.display().to_string().into();
+    let write = |name: &str, text: String| {
+        let f = out.join(name);
+        std::fs::write(&f, text).map_err(|e| format!("{}: {e}", f.display()))
+    };
+    write(
+        "replay.json",
+        serde_json::to_string_pretty(&j).unwrap_or_default(),
+    )?;
+    write("replay.svg", o2.comparison.svg())?;
+    Ok(o2)
+}
+
+/// Waits until observer and controller are ready, starts them, and drives every tick.
+fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, String> {
+    let e = |x: crate::ipc::IpcError| x.to_string();
+    let mut ready = [false; 2];
+    let until = clock::now_ns() + 20_000_000_000;
+    while !ready.iter().all(|r| *r) {
+        if clock::now_ns() > until {
+            return Err("observer and controller not ready within 20 s".into());
+        }
+        for x in [
+            p.pe.update_connections(),
+            p.tc.update_connections(),
+            p.status.update_connections(),
+            p.control.update_connections(),
+            p.js.update_connections(),
+            p.cf.update_connections(),
+        ] {
+            x.map_err(e)?;
+        }
+        while let Some(st) = p.status.receive().map_err(e)? {
+            // Observer 2, controller 3 (the plant, 1, is the replayer's place).
+            if st.state == NodeState::Ready.code() && (2..=3).contains(&st.role) {
+                ready[st.role as usize - 2] = true;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    for x in [
+        p.js.update_connections(),
+        p.cf.update_connections(),
+        p.pe.update_connections(),
+        p.tc.update_connections(),
+    ] {
+        x.map_err(e)?;
+    }
+    p.control
+        .publish(&RunControl {
+            seq: 1,
+            publish_ns: clock::now_ns(),
+            command: Command::Start.code(),
+            _reserved: 0,
+            start_ns: clock::now_ns(),
+        })
+        .map_err(e)?;
+    let latency = s.latency_ticks();
+    let mut d = Driver {
+        window: BTreeMap::new(),
+        frames: BTreeMap::new(),
+        next: 0,
+        done: false,
+        out: Outcome {
+            run_id: String::new(),
+            out: PathBuf::new(),
+            comparison: Comparison::new(),
+            unrecorded: 0,
+        },
+    };
+    let mut newest = 0u64;
+    // Tick k is driven once the log is WINDOW states past it (or at its end): the recorder
+    // writes a frame up to a drain cycle after the state it came with, and a lockstep plant
+    // runs at most RECORDER_SLACK ticks ahead of the recording.
+    read_log(files, |r| {
+        match r {
+            Recorded::State(j) => {
+                newest = newest.max(j.seq);
+                d.window.entry(j.seq).or_default().js = Some(j);
+            }
+            Recorded::Estimate(x) => d.window.entry(x.seq).or_default().pe = Some(x),
+            Recorded::Torque(x) => d.window.entry(x.seq).or_default().tc = Some(x),
+            Recorded::Frame(f) => d
+                .frames
+                .entry(f.capture_tick + latency)
+                .or_default()
+                .push(f),
+        }
+        if newest >= d.next + WINDOW {
+            d.drive_up_to(p, newest - WINDOW)?;
+        }
+        Ok(())
+    })?;
+    d.drive_up_to(p, newest)?;
+    Ok(d.out)
+}
+
+/// The ticks read and not yet driven, and what the driven ones gave.
+struct Driver {
+    window: BTreeMap<u64, Slot>,
+    /// Camera frames by the tick the plant published them at.
+    frames: BTreeMap<u64, Vec<CameraFrame>>,
+    next: u64,
+    /// The final state was published.
+    done: bool,
+    out: Outcome,
+}
+
+impl Driver {
+    /// Drives every tick up to `upto` not driven yet.
+    fn drive_up_to(&mut self, p: &mut Ports, upto: u64) -> Result<(), String> {
+        while self.next <= upto && !self.done {
+            let slot = self.window.remove(&self.next).unwrap_or_default();
+            self.done = tick(p, self.next, slot, &mut self.frames, &mut self.out)?;
+            self.next += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Publishes tick k's frames and state and compares what answers it; true after the final
+/// state.
+fn tick(
+    p: &mut Ports,
+    k: u64,
+    slot: Slot,
+    frames: &mut BTreeMap<u64, Vec<CameraFrame>>,
+    out: &mut Outcome,
+) -> Result<bool, String> {
+    let e = |x: crate::ipc::IpcError| x.to_string();
+    let Some(js) = slot.js else {
+        return Err(format!("tick {k}: no joint state recorded"));
+    };
+    let due: Vec<u64> = frames.range(..=k).map(|(t, _)| *t).collect();
+    for t in due {
+        for f in frames.remove(&t).unwrap_or_default() {
+            p.cf.publish(&f).map_err(e)?;
+        }
+    }
+    let mut js = js;
+    js.publish_ns = clock::now_ns();
+    p.js.publish(&js).map_err(e)?;
+    if js.flags & flags::FINAL != 0 {
+        return Ok(true);
+    }
+    let give_up = clock::now_ns() + ANSWER_TIMEOUT_NS;
+    let (mut pe, mut tc) = (None, None);
+    while tc.is_none() {
+        if clock::now_ns() > give_up {
+            return Err(format!("tick {k}: no torque within 10 s"));
+        }
+        let _ =
+            p.tc.wait_until(
+                Strategy::Event,
+                (clock::now_ns() + 100_000_000).min(give_up),
+            )
+            .map_err(e)?;
+        while let Some(t) = p.tc.receive().map_err(e)? {
+            if t.seq == k {
+                tc = Some(t);
+            }
+        }
+    }
+    while let Some(x) = p.pe.receive().map_err(e)? {
+        if x.seq == k {
+            pe = Some(x);
+        }
+    }
+    match (slot.pe, slot.tc, pe, tc) {
+        (Some(a), Some(b), Some(c), Some(d)) => out.comparison.tick(k, (&a, &b), (&c, &d)),
+        _ => out.unrecorded += 1,
+    }
+    Ok(false)
+}
+
+/// A read-only memory map of one file of the log (the OS pages it in as it is read: a
+/// gigabyte file costs no gigabyte of memory).
+struct Mapped {
+    ptr: *mut libc::c_void,
+    len: usize,
+}
+
+impl Mapped {
+    fn open(path: &Path) -> Result<Self, String> {
+        let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let len = f
+            .metadata()
+            .map_err(|e| format!("{}: {e}", path.display()))?
+            .len() as usize;
+        if len == 0 {
+            return Err(format!("{}: empty", path.display()));
+        }
+        use std::os::fd::AsRawFd;
+        // SAFETY: a fresh read-only private mapping of an open file, checked for failure.
+        let ptr = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ,
+                libc::MAP_PRIVATE,
+                f.as_raw_fd(),
+                0,
+            )
+        };
+        if ptr == libc::MAP_FAILED {
+            return Err(format!(
+                "{}: mmap: {}",
+                path.display(),
+                std::io::Error::last_os_error()
+            ));
+        }
+        Ok(Self { ptr, len })
+    }
+
+    fn bytes(&self) -> &[u8] {
+        // SAFETY: the mapping is `len` bytes long and lives as long as `self`.
+        unsafe { std::slice::from_raw_parts(self.ptr.cast::<u8>(), self.len) }
+    }
+}
+
+impl Drop for Mapped {
+    fn drop(&mut self) {
+        // SAFETY: unmapping exactly what `open` mapped.
+        unsafe { libc::munmap(self.ptr, self.len) };
+    }
+}
+
+/// A recorded sample back from its CDR message: the header, then exactly the sample's bytes.
+pub fn decode<T: Logged>(data: &[u8]) -> Option<T> {
+    if data.len() != 4 + size_of::<T>() || data[..4] != CDR_HEADER {
+        return None;
+    }
+    // SAFETY: the length is the sample's; every bit pattern is a valid sample (integers,
+    // floats and byte arrays only, as `runlog::check_layout` proves field by field).
+    Some(unsafe { std::ptr::read_unaligned(data[4..].as_ptr().cast::<T>()) })
+}
+
+/// One recorded message the replay uses.
+pub enum Recorded {
+    State(JointState),
+    Frame(CameraFrame),
+    Estimate(PoseEstimate),
+    Torque(TorqueCommand),
+}
+
+/// The run log's files, oldest first: `run.mcap`, `run.1.mcap`, ...
+pub fn log_files(run_dir: &Path) -> Vec<PathBuf> {
+    let mut files = vec![];
+    for i in 0.. {
+        let p = crate::runlog::RunLog::file_name(&run_dir.join("run.mcap"), i);
+        if !p.exists() {
+            break;
+        }
+        files.push(p);
+    }
+    files
+}
+
+/// Calls `on` with every recorded state, frame, estimate and torque of the log's files in
+/// the order they were written.
+pub fn read_log(
+    files: &[PathBuf],
+    mut on: impl FnMut(Recorded) -> Result<(), String>,
+) -> Result<u64, String> {
+    let mut n = 0;
+    for f in files {
+        let m = Mapped::open(f)?;
+        let stream =
+            mcap::MessageStream::new(m.bytes()).map_err(|e| format!("{}: {e}", f.display()))?;
+        for msg in stream {
+            let msg = msg.map_err(|e| format!("{}: {e}", f.display()))?;
+            let topic = msg.channel.topic.as_str();
+            let bad = || {
+                format!(
+                    "{}: a {topic} message of {} bytes",
+                    f.display(),
+                    msg.data.len()
+                )
+            };
+            let r = match topic.strip_prefix('/') {
+                Some(JointState::SERVICE) => Recorded::State(decode(&msg.data).ok_or_else(bad)?),
+                Some(CameraFrame::SERVICE) => Recorded::Frame(decode(&msg.data).ok_or_else(bad)?),
+                Some(PoseEstimate::SERVICE) => {
+                    Recorded::Estimate(decode(&msg.data).ok_or_else(bad)?)
+                }
+                Some(TorqueCommand::SERVICE) => {
+                    Recorded::Torque(decode(&msg.data).ok_or_else(bad)?)
+                }
+                _ => continue,
+            };
+            n += 1;
+            on(r)?;
+        }
+    }
+    Ok(n)
+}
+
+/// Where a replayed value first differs from the recorded one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Divergence {
+    pub tick: u64,
+    pub field: String,
+    pub recorded: f64,
+    pub replayed: f64,
+}
+
+/// Rows of the difference plot at most; past it every other row goes and the stride doubles.
+const PLOT_ROWS: usize = 4096;
+
+/// Compares two samples field by field (`name[i]` for array entries), to the bit; records
+/// the first difference overall and per topic, the largest absolute one per field, and a
+/// decimated series of each tick's largest differences for the plot.
+pub struct Comparison {
+    pub first: Option<Divergence>,
+    pub first_by_topic: BTreeMap<String, Divergence>,
+    pub largest: BTreeMap<String, f64>,
+    pub ticks: u64,
+    /// (tick, largest |Δτ|, largest |Δp|), every `stride`-th tick.
+    pub plot: Vec<(u64, f64, f64)>,
+    stride: u64,
+    /// This tick's largest differences, by topic.
+    now: (f64, f64),
+}
+
+impl Comparison {
+    pub fn new() -> Self {
+        Self {
+            first: None,
+            first_by_topic: BTreeMap::new(),
+            largest: BTreeMap::new(),
+            ticks: 0,
+            plot: vec![],
+            stride: 1,
+            now: (0.0, 0.0),
+        }
+    }
+
+    pub fn values(&mut self, tick: u64, field: &str, recorded: &[f64], replayed: &[f64]) {
+        for (i, (a, b)) in recorded.iter().zip(replayed).enumerate() {
+            if a.to_bits() == b.to_bits() {
+                continue;
+            }
+            let d = (a - b).abs();
+            let e = self.largest.entry(field.to_string()).or_insert(0.0);
+            if d > *e || d.is_nan() {
+                *e = d;
+            }
+            if field.starts_with("torque") {
+                self.now.0 = self.now.0.max(d);
+            } else if field == "pose_estimate.p" {
+                self.now.1 = self.now.1.max(d);
+            }
+            let here = Divergence {
+                tick,
+                field: format!("{field}[{i}]"),
+                recorded: *a,
+                replayed: *b,
+            };
+            let topic = field.split('.').next().unwrap_or(field).to_string();
+            self.first_by_topic
+                .entry(topic)
+                .or_insert_with(|| here.clone());
+            if self.first.as_ref().is_none_or(|f| tick < f.tick) {
+                self.first = Some(here);
+            }
+        }
+    }
+
+    /// Ends tick `k`: its largest differences go to the plot's series.
+    fn end_tick(&mut self, k: u64) {
+        if k.is_multiple_of(self.stride) {
+            if self.plot.len() == PLOT_ROWS {
+                let kept: Vec<_> = self.plot.iter().copied().step_by(2).collect();
+                self.plot = kept;
+                self.stride *= 2;
+            }
+            if k.is_multiple_of(self.stride) {
+                self.plot.push((k, self.now.0, self.now.1));
+            }
+        }
+        self.now = (0.0, 0.0);
+    }
+
+    /// An estimate and a torque of the same tick against their recorded ones.
+    pub fn tick(
+        &mut self,
+        k: u64,
+        rec: (&PoseEstimate, &TorqueCommand),
+        rep: (&PoseEstimate, &TorqueCommand),
+    ) {
+        self.ticks += 1;
+        self.values(k, "pose_estimate.p", &rec.0.p, &rep.0.p);
+        self.values(k, "pose_estimate.r", &rec.0.r, &rep.0.r);
+        self.values(k, "pose_estimate.u_e", &rec.0.u_e, &rep.0.u_e);
+        self.values(k, "torque_command.tau", &rec.1.tau, &rep.1.tau);
+        self.end_tick(k);
+    }
+
+    /// The comparison as JSON (report.json of the replay).
+    pub fn to_json(&self) -> serde_json::Value {
+        let d = |x: &Divergence| serde_json::json!({"tick": x.tick, "field": x.field, "recorded": x.recorded, "replayed": x.replayed});
+        serde_json::json!({
+            "ticks_compared": self.ticks,
+            "identical": self.first.is_none(),
+            "first_divergence": self.first.as_ref().map(d),
+            "first_divergence_by_topic": self.first_by_topic.iter().map(|(t, x)| (t.clone(), d(x))).collect::<serde_json::Map<_, _>>(),
+            "largest_difference": self.largest,
+        })
+    }
+
+    /// The largest differences per tick, as an SVG plot.
+    pub fn svg(&self) -> String {
+        let x: Vec<f64> = self.plot.iter().map(|r| r.0 as f64).collect();
+        let tau: Vec<f64> = self.plot.iter().map(|r| r.1).collect();
+        let p: Vec<f64> = self.plot.iter().map(|r| r.2).collect();
+        crate::svg::Plot {
+            title: "replayed minus recorded",
+            x_label: "tick",
+            y_label: "largest |difference|",
+            log_y: false,
+            invert_y: false,
+            x_range: None,
+            y_range: None,
+            hlines: vec![],
+        }
+        .render(&[
+            crate::svg::Series::line("torque (N m)", &x, &tau),
+            crate::svg::Series::line("estimate p (m)", &x, &p),
+        ])
+    }
+}
+
+impl Default for Comparison {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_divergence_is_the_earliest_tick() {
+        let mut c = Comparison::new();
+        c.values(5, "x", &[1.0, 2.0], &[1.0, 2.5]);
+        c.values(3, "y", &[0.0], &[-0.0]);
+        c.values(7, "x", &[1.0, 2.0], &[1.0, 4.0]);
+        let f = c.first.unwrap();
+        assert_eq!((f.tick, f.field.as_str()), (3, "y[0]"));
+        assert_eq!(c.largest["x"], 2.0);
+    }
+
+    #[test]
+    fn a_sample_comes_back_from_its_message() {
+        let js = JointState {
+            seq: 7,
+            q: [0.5; 6],
+            ..Default::default()
+        };
+        let mut m = CDR_HEADER.to_vec();
+        // SAFETY: a sample's bytes (no padding, see runlog::check_layout).
+        m.extend_from_slice(unsafe {
+            std::slice::from_raw_parts(
+                (&js as *const JointState).cast::<u8>(),
+                size_of::<JointState>(),
+            )
+        });
+        assert_eq!(decode::<JointState>(&m), Some(js));
+        assert_eq!(decode::<JointState>(&m[1..]), None);
+    }
+}
