@@ -127,6 +127,15 @@ impl Path {
         }
     }
 
+    /// The mean of the values (0 before any).
+    pub fn mean_ns(&self) -> f64 {
+        if self.hist.is_empty() {
+            0.0
+        } else {
+            self.hist.mean()
+        }
+    }
+
     pub fn max(&self) -> u64 {
         if self.hist.is_empty() {
             0

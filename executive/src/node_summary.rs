@@ -33,11 +33,7 @@ impl PathSummary {
             p99_ns: p.quantile(0.99),
             p999_ns: p.quantile(0.999),
             max_ns: p.max(),
-            mean_ns: if p.samples() == 0 {
-                0.0
-            } else {
-                p.histogram().mean()
-            },
+            mean_ns: p.mean_ns(),
         }
     }
 }

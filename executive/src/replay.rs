@@ -143,24 +143,7 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         );
     }
     let result = drive(&mut p, &s, &files);
-    let _ = p.control.publish(&RunControl {
-        seq: p.control.sent + 1,
-        publish_ns: clock::now_ns(),
-        command: Command::Stop.code(),
-        _reserved: 0,
-        start_ns: 0,
-    });
-    for c in &mut children {
-        let t0 = clock::now_ns();
-        while c.try_wait().ok().flatten().is_none() {
-            if clock::now_ns() - t0 > 5_000_000_000 {
-                let _ = c.kill();
-                let _ = c.wait();
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(10));
-        }
-    }
+    stop(&mut p, &mut children);
     drop(p);
     let _ = node.try_cleanup_dead_nodes();
     drop(node);
@@ -184,6 +167,35 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     )?;
     write("replay.svg", o2.comparison.svg())?;
     Ok(o2)
+}
+
+/// Sends STOP and reaps the two processes, killing one that has not exited after 5 s.
+fn stop(p: &mut Ports, children: &mut [std::process::Child]) {
+    let _ = send(p, Command::Stop, 0);
+    for c in children {
+        let t0 = clock::now_ns();
+        while c.try_wait().ok().flatten().is_none() {
+            if clock::now_ns() - t0 > 5_000_000_000 {
+                let _ = c.kill();
+                let _ = c.wait();
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+}
+
+/// Publishes a run-control command.
+fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), String> {
+    p.control
+        .publish(&RunControl {
+            seq: p.control.sent + 1,
+            publish_ns: clock::now_ns(),
+            command: command.code(),
+            _reserved: 0,
+            start_ns,
+        })
+        .map_err(|e| e.to_string())
 }
 
 /// Waits until observer and controller are ready, starts them, and drives every tick.
@@ -222,15 +234,7 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Stri
     ] {
         x.map_err(e)?;
     }
-    p.control
-        .publish(&RunControl {
-            seq: 1,
-            publish_ns: clock::now_ns(),
-            command: Command::Start.code(),
-            _reserved: 0,
-            start_ns: clock::now_ns(),
-        })
-        .map_err(e)?;
+    send(p, Command::Start, clock::now_ns())?;
     let latency = s.latency_ticks();
     let mut d = Driver {
         window: BTreeMap::new(),

@@ -377,6 +377,36 @@ fn encode_annotations(
     color(c, [0.0, 0.0, 0.0, 0.6]);
 }
 
+/// `/tf_static`: the true target in the world; with an arm, its base (the world frame), the
+/// flange on link 6 and the camera on the flange.
+fn static_transforms(s: &Scenario, arm: Option<&Model>) -> Vec<Tf<'static>> {
+    let mut t = vec![Tf {
+        parent: "world",
+        child: "target",
+        pose: s.target_pose,
+    }];
+    if let Some(m) = arm {
+        t.extend([
+            Tf {
+                parent: "world",
+                child: "base_link",
+                pose: RigidMotion::identity(),
+            },
+            Tf {
+                parent: "link6",
+                child: "flange",
+                pose: m.geometry.flange,
+            },
+            Tf {
+                parent: "flange",
+                child: "camera",
+                pose: m.geometry.mount,
+            },
+        ]);
+    }
+    t
+}
+
 /// The observer's estimate of the target in the camera.
 fn estimate_tf(e: &PoseEstimate) -> Tf<'static> {
     Tf {
@@ -555,11 +585,6 @@ impl ViewerChannels {
             services::CAMERA_FRAME,
             camera,
         )?;
-        let mut statics = vec![Tf {
-            parent: "world",
-            child: "target",
-            pose: s.target_pose,
-        }];
         let mut latched = vec![];
         if let Some(m) = &arm {
             let robot = b.add(
@@ -574,26 +599,9 @@ impl ViewerChannels {
             b.log.latch(robot.log, cdr.bytes().to_vec());
             let now = b.log.wall(crate::clock::now_ns());
             latched.push((robot.live, now, cdr.bytes().to_vec()));
-            statics.extend([
-                Tf {
-                    parent: "world",
-                    child: "base_link",
-                    pose: RigidMotion::identity(),
-                },
-                Tf {
-                    parent: "link6",
-                    child: "flange",
-                    pose: m.geometry.flange,
-                },
-                Tf {
-                    parent: "flange",
-                    child: "camera",
-                    pose: m.geometry.mount,
-                },
-            ]);
         }
         let now = b.log.wall(crate::clock::now_ns());
-        transforms(&mut cdr, now, &statics);
+        transforms(&mut cdr, now, &static_transforms(s, arm.as_ref()));
         b.log.latch(tf_static.log, cdr.bytes().to_vec());
         latched.push((tf_static.live, now, cdr.bytes().to_vec()));
         Ok(Self {

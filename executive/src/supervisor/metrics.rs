@@ -175,6 +175,14 @@ pub struct Snapshot<'a> {
 /// Prometheus' text exposition format (version 0.0.4) of `s`.
 pub fn render(s: &Snapshot<'_>) -> String {
     let mut o = String::with_capacity(4096);
+    run_figures(&mut o, s);
+    counters(&mut o, s);
+    paths(&mut o, s);
+    o
+}
+
+/// Which run, how far, its misses and safe stop.
+fn run_figures(o: &mut String, s: &Snapshot<'_>) {
     let _ = writeln!(
         o,
         "# HELP vfx_run_info The run: its id, mode and scenario (always 1).\n# TYPE vfx_run_info gauge\nvfx_run_info{{run_id=\"{}\",mode=\"{}\",scenario=\"{}\"}} 1",
@@ -186,47 +194,51 @@ pub fn render(s: &Snapshot<'_>) -> String {
         let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {v}");
     };
     gauge(
-        &mut o,
+        o,
         "vfx_tick",
         "gauge",
         "The newest tick recorded (the plant's joint state).",
         s.tick.to_string(),
     );
     gauge(
-        &mut o,
+        o,
         "vfx_ticks_planned",
         "gauge",
         "The ticks the run is to take.",
         s.ticks.to_string(),
     );
     gauge(
-        &mut o,
+        o,
         "vfx_simulated_seconds",
         "gauge",
         "Simulated time at the newest tick recorded.",
         float(s.tick as f64 * s.period_s),
     );
     gauge(
-        &mut o,
+        o,
         "vfx_torque_misses_total",
         "counter",
         "States the plant flagged TORQUE_MISSED: the torque for the tick before came late or never.",
         s.torque_misses.to_string(),
     );
     gauge(
-        &mut o,
+        o,
         "vfx_safe_stop",
         "gauge",
         "1 while the plant is in its safe stop (the newest state's SAFE_STOP flag).",
         u8::from(s.safe_stop).to_string(),
     );
     gauge(
-        &mut o,
+        o,
         "vfx_safe_stop_entered",
         "gauge",
         "1 once the plant has been in its safe stop in this run.",
         u8::from(s.safe_stop_entered).to_string(),
     );
+}
+
+/// Restarts per process, samples recorded and lost per topic.
+fn counters(o: &mut String, s: &Snapshot<'_>) {
     let _ = writeln!(
         o,
         "# HELP vfx_restarts_total Restarts of each process by the executive.\n# TYPE vfx_restarts_total counter"
@@ -252,6 +264,10 @@ pub fn render(s: &Snapshot<'_>) -> String {
             let _ = writeln!(o, "{name}{{topic=\"{}\"}} {v}", escape(topic));
         }
     }
+}
+
+/// Each timed path: a summary of its latencies, its largest, misses and deadline.
+fn paths(o: &mut String, s: &Snapshot<'_>) {
     let _ = writeln!(
         o,
         "# HELP vfx_path_latency_seconds Latency of each timed path, from the recorded samples' stamps.\n# TYPE vfx_path_latency_seconds summary"
@@ -272,7 +288,7 @@ pub fn render(s: &Snapshot<'_>) -> String {
         let _ = writeln!(
             o,
             "vfx_path_latency_seconds_sum{{path=\"{l}\"}} {}\nvfx_path_latency_seconds_count{{path=\"{l}\"}} {}",
-            float(mean_ns(p) * p.samples() as f64 / 1e9),
+            float(p.mean_ns() * p.samples() as f64 / 1e9),
             p.samples()
         );
     }
@@ -304,15 +320,6 @@ pub fn render(s: &Snapshot<'_>) -> String {
                 let _ = writeln!(o, "{name}{{path=\"{}\"}} {v}", escape(&p.name));
             }
         }
-    }
-    o
-}
-
-fn mean_ns(p: &Path) -> f64 {
-    if p.samples() == 0 {
-        0.0
-    } else {
-        p.histogram().mean()
     }
 }
 
