@@ -14,7 +14,7 @@ else that does not parse is an error (exit 1).
 
 Usage: scripts/check_mcap.py [--states] RUN_DIR/run.mcap
 
---states adds `joint_states`: every joint state as [seq, the IEEE-754 bits of q[6] and qd[6],
+--states adds `joint_states`: every joint state as [seq, the IEEE-754 bits of q[n] and qd[n],
 flags].
 """
 
@@ -126,7 +126,10 @@ def main(path, with_states=False):
             c["last"] = {n: plain(getattr(decoded, n)) for n in decoded.__slots__}
             if states is not None and channel.topic == "/vfx/joint_state":
                 # As the doubles' bit patterns: exact whatever parses the JSON.
-                bits = [struct.unpack("<Q", struct.pack("<d", x))[0] for x in list(decoded.q) + list(decoded.qd)]
+                # The arm's n joints (the arrays hold the largest arm's).
+                n = decoded.n
+                values = list(decoded.q)[:n] + list(decoded.qd)[:n]
+                bits = [struct.unpack("<Q", struct.pack("<d", x))[0] for x in values]
                 states.append([decoded.seq] + bits + [decoded.flags])
             # How many messages carry each bit of a `flags` field.
             for bit in range(32):

@@ -153,7 +153,7 @@ def main(path):
             t = channel.topic
             if t == "/vfx/joint_state":
                 counts[t] += 1
-                q_by_tick[d.seq] = list(d.q)
+                q_by_tick[d.seq] = list(d.q)[:d.n]  # the arm's n joints
             elif t == "/vfx/ground_truth":
                 counts[t] += 1
                 truth[d.seq] = ([list(d.r_wc[0:3]), list(d.r_wc[3:6]), list(d.r_wc[6:9])],

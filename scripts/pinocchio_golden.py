@@ -1,19 +1,36 @@
 #!/usr/bin/env python3
 """Golden data for the model crate from an independent implementation: Pinocchio (`pin` on PyPI).
 
-Builds the Puma 560 of shared/data/puma560.md programmatically (standard DH, the published table
-as it stands, link 3 included, armature G^2 Jm, no friction) and writes, at random states, the
-quantities `model/tests/rnea_golden.rs` compares against.
+`puma560`: builds the Puma 560 of shared/data/puma560.md programmatically (standard DH, the
+published table as it stands, link 3 included, armature G^2 Jm, no friction).
+`ur5`, `panda`: loads the URDF that PyPI's example-robot-data 6.0.0 ships (the same bytes as the
+copy in robots/, which the Rust side reads), keeps the chain from the base link to the tip link
+and locks every other joint at zero (the Panda's fingers), as the model's loader does.
 
-    pip install pin==4.1.0 numpy
-    python3 scripts/pinocchio_golden.py model/tests/data/puma560_pinocchio.json
+Writes, at random states, the quantities `model/tests/golden_pinocchio.rs` compares against.
+
+    pip install pin==4.1.0 example-robot-data==6.0.0 numpy
+    python3 scripts/pinocchio_golden.py puma560 model/tests/data/puma560_pinocchio.json
+    python3 scripts/pinocchio_golden.py ur5 model/tests/data/ur5_pinocchio.json
+    python3 scripts/pinocchio_golden.py panda model/tests/data/panda_pinocchio.json
 """
 
+import hashlib
+import importlib.metadata
 import json
+import pathlib
 import sys
 
 import numpy as np
 import pinocchio as pin
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+
+# robot: (copy in the repo, file in example-robot-data, base link, tip link, seed)
+URDF_ROBOTS = {
+    "ur5": ("robots/ur5_robot.urdf", "ur_description/urdf/ur5_robot.urdf", "base_link", "tool0", 5),
+    "panda": ("robots/panda.urdf", "panda_description/urdf/panda.urdf", "panda_link0", "panda_link8", 7),
+}
 
 N_STATES = 64
 SEED = 560
@@ -54,6 +71,29 @@ def build():
     return model, flange
 
 
+def build_urdf(robot):
+    """The chain of `robot` from its packaged URDF, every joint off the chain locked at zero."""
+    committed, packaged, base, tip, _ = URDF_ROBOTS[robot]
+    dist = importlib.metadata.distribution("example-robot-data")
+    assert dist.version == "6.0.0", f"example-robot-data {dist.version}, 6.0.0 is pinned"
+    path = pathlib.Path(dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{packaged}"))
+    digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()
+    assert digest(path) == digest(REPO / committed), f"{committed} is not example-robot-data's {packaged}"
+    full = pin.buildModelFromUrdf(str(path))
+    on_chain = set()
+    j = full.frames[full.getFrameId(tip)].parentJoint
+    while j != 0:
+        on_chain.add(j)
+        j = full.parents[j]
+    locked = [j for j in range(1, full.njoints) if j not in on_chain]
+    model = pin.buildReducedModel(full, locked, pin.neutral(full))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    base_pose = data.oMf[model.getFrameId(base)]
+    assert np.allclose(base_pose.homogeneous, np.eye(4), atol=0), f"{base} is not the world frame"
+    return model, model.getFrameId(tip), committed, base, tip
+
+
 def theta(model):
     """Per joint: Pinocchio's 10 dynamic parameters (inertia about the joint frame's origin),
     armature, viscous friction (0 here)."""
@@ -64,15 +104,29 @@ def theta(model):
     return out
 
 
-def main(path):
-    model, flange = build()
+def main(robot, path):
+    if robot == "puma560":
+        model, flange = build()
+        seed, extra = SEED, {}
+    else:
+        model, flange, urdf, base, tip = build_urdf(robot)
+        seed = URDF_ROBOTS[robot][4]
+        extra = {
+            "urdf": urdf, "base": base, "tip": tip,
+            "joint_names": [model.names[j] for j in range(1, model.njoints)],
+            "link_mass": [float(model.inertias[j].mass) for j in range(1, model.njoints)],
+            "lower": model.lowerPositionLimit.tolist(), "upper": model.upperPositionLimit.tolist(),
+            "effort": model.effortLimit.tolist(), "velocity": model.velocityLimit.tolist(),
+            "damping": model.damping.tolist(), "friction": model.friction.tolist(),
+        }
+    n = model.nv
     data = model.createData()
-    rng = np.random.default_rng(SEED)
+    rng = np.random.default_rng(seed)
     states = []
     for _ in range(N_STATES):
-        q = rng.uniform(-np.pi, np.pi, 6)
-        dq, ddq = rng.normal(0, 1.5, 6), rng.normal(0, 3.0, 6)
-        dq_r, ddq_r = rng.normal(0, 1.5, 6), rng.normal(0, 3.0, 6)
+        q = rng.uniform(-np.pi, np.pi, n)
+        dq, ddq = rng.normal(0, 1.5, n), rng.normal(0, 3.0, n)
+        dq_r, ddq_r = rng.normal(0, 1.5, n), rng.normal(0, 3.0, n)
 
         tau = pin.rnea(model, data, q, dq, ddq).copy()
         mass = pin.crba(model, data, q).copy()
@@ -93,7 +147,7 @@ def main(path):
         # Self-checks of the reference itself, so a misused Pinocchio call cannot slip through.
         assert np.allclose(tau, mass @ ddq + cor @ dq + grav, atol=1e-9), "rnea vs M, C, g"
         yr = lambda v, a: pin.computeJointTorqueRegressor(model, data, q, v, a).copy()
-        th = np.array(theta(model)).reshape(6, 12)
+        th = np.array(theta(model)).reshape(n, 12)
         th_rb = th[:, :10].reshape(-1)
         y_sl = yr((dq + dq_r) / 2, ddq_r) - yr((dq - dq_r) / 2, 0 * ddq_r) + yr(0 * dq, 0 * ddq_r)
         assert np.allclose(y_sl @ th_rb + model.armature * ddq_r, y_theta, atol=1e-9), "regressor"
@@ -113,8 +167,10 @@ def main(path):
     out = {
         "generator": "scripts/pinocchio_golden.py",
         "pinocchio_version": pin.__version__,
-        "seed": SEED,
+        "robot": robot,
+        "seed": seed,
         "theta": theta(model),
+        **extra,
         "states": states,
     }
     with open(path, "w") as f:
@@ -124,4 +180,6 @@ def main(path):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "model/tests/data/puma560_pinocchio.json")
+    if len(sys.argv) != 3 or sys.argv[1] not in ("puma560", *URDF_ROBOTS):
+        sys.exit(f"usage: {sys.argv[0]} puma560|{'|'.join(URDF_ROBOTS)} OUT.json")
+    main(sys.argv[1], sys.argv[2])

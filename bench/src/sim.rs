@@ -34,7 +34,9 @@ pub fn run(s: &Scenario) -> SimRun {
     // but a non-finite one is held off the robot just the same.
     let mut safety = SafeStop::new(
         u64::from(s.spec.deadlines.safe_stop_after),
-        model::robot::JointVector::from_column_slice(&s.spec.controller.hold_damping),
+        s.arm
+            .as_ref()
+            .map_or(model::robot::JointVector::zeros(), |a| a.hold_damping),
     );
     let start = Instant::now();
     for k in 0..=s.ticks {
@@ -76,7 +78,12 @@ pub fn run(s: &Scenario) -> SimRun {
         last_u_c = tel.u_c;
         telemetry.push(tel);
         if k < s.ticks {
-            let tau = match safety.on_torque(&cmd.into()) {
+            let command = executive::contract::TorqueCommand {
+                tau: cmd.into(),
+                n: ctrl.dof() as u32,
+                ..Default::default()
+            };
+            let tau = match safety.on_torque(&command, plant.dof()) {
                 Answer::Apply(tau) => tau,
                 Answer::Hold | Answer::Engaged(_) => safety.hold_torque(&plant),
             };
@@ -141,7 +148,7 @@ pub struct MidRun {
     pub controller: ControllerNode,
     /// The controller's input and its command at the last tick.
     pub input: ControllerInput,
-    pub command: nalgebra::Vector6<f64>,
+    pub command: model::robot::JointVector,
     pub u_c: nalgebra::Vector6<f64>,
     /// The last camera frame published.
     pub frame: Option<plant::Frame>,

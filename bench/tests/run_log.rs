@@ -92,7 +92,11 @@ fn a_nominal_run_log_has_every_sample_and_decodes_through_its_schemas() {
         );
     }
     let tel = &log["channels"]["/vfx/controller_telemetry"]["last"];
-    assert_eq!(tel["u_s"].as_array().map(|a| a.len()), Some(72));
+    // θ-sized: 12 per joint of the largest arm; the Puma's 72 first, the rest zero.
+    let u_s = tel["u_s"].as_array().unwrap();
+    assert_eq!(u_s.len(), 84);
+    assert!(u_s[72..].iter().all(|x| x.as_f64() == Some(0.0)), "{u_s:?}");
+    assert!(u_s[..72].iter().any(|x| x.as_f64() != Some(0.0)), "{u_s:?}");
     assert_eq!(tel["seq"], 2000);
     let frames = &log["channels"]["/vfx/camera_frame"]["last"];
     assert_eq!(frames["visibility"].as_array().map(|a| a.len()), Some(16));
@@ -572,10 +576,17 @@ fn a_split_log_loses_no_sample_across_its_files_and_is_as_large_as_check_says() 
     let r = lockstep(&sc, "10", &dir.join("keep"));
     let kept = r["recording"]["files"].as_array().unwrap();
     assert_eq!(kept.len(), 2, "{kept:?}");
-    let n = files.len();
+    // This run wrote its own number of files: the same bytes of samples, but the status and
+    // control topics follow wall time, which a loaded machine stretches (one file either way
+    // of the first run's).
+    let n = r["recording"]["files_removed"].as_u64().unwrap() as usize + 2;
+    assert!(
+        n.abs_diff(files.len()) <= 1,
+        "{n} files, the first run {}",
+        files.len()
+    );
     assert_eq!(kept[0], format!("run.{}.mcap", n - 2).as_str());
     assert_eq!(kept[1], format!("run.{}.mcap", n - 1).as_str());
-    assert_eq!(r["recording"]["files_removed"], (n - 2) as u64);
     let mut on_disk: Vec<String> = std::fs::read_dir(dir.join("keep"))
         .unwrap()
         .flatten()

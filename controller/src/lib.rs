@@ -8,9 +8,9 @@
 pub mod process;
 
 use executive::scenario::{Adaptation, VelocityInput};
-use model::robot::{JointVector, Model, NJ, Theta, jacobian_inverse};
+use model::robot::{JointVector, Model, Theta, jacobian_inverse};
 use model::se3::{RigidMotion, b_matrix, e_r, hat, sk, vee};
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 
 #[derive(Clone, Debug)]
 pub struct ControllerConfig {
@@ -157,7 +157,7 @@ impl ControllerConfig {
     fn saturate(&self, tau: &JointVector) -> (JointVector, bool) {
         let mut out = *tau;
         let mut hit = false;
-        for j in 0..NJ {
+        for j in 0..self.nominal.dof() {
             let l = self.torque_limit[j];
             if out[j].abs() > l {
                 out[j] = out[j].clamp(-l, l);
@@ -189,7 +189,8 @@ impl ControllerConfig {
             return ControllerOutput::hold(JointVector::zeros(), Mode::InvalidInput, f64::NAN);
         };
         let jb = kin.body_jacobian();
-        let (jinv, condition) = match jacobian_inverse(&jb, self.jacobian_condition_limit) {
+        let n = self.nominal.dof();
+        let (jinv, condition) = match jacobian_inverse(&jb, n, self.jacobian_condition_limit) {
             Ok(x) => x,
             Err(e) => {
                 let c = match e {
@@ -239,7 +240,7 @@ impl ControllerConfig {
         };
         // Eq. (44) with the sign that makes the cross terms of Ẇ cancel (see the README):
         // u_ξ = +J_bᵀ B(p_d) e_c − K_ξ ξ + Y u_s.
-        let bt: Matrix6<f64> = jb.transpose() * b;
+        let bt = jb.transpose() * b;
         let u_xi = bt * e_c - self.k_xi.component_mul(&xi) + y * u_s;
         let tau = y * theta + u_xi;
         if !tau.iter().all(|x| x.is_finite()) {
@@ -270,6 +271,7 @@ impl ControllerConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use model::robot::NJ;
     use model::se3::{exp_so3, rot_z};
     use std::f64::consts::PI;
 
@@ -293,7 +295,7 @@ mod tests {
     }
 
     fn qn_down() -> JointVector {
-        JointVector::from_column_slice(&[0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians))
+        model::robot::joint_vector([0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians))
     }
 
     #[test]
@@ -517,6 +519,11 @@ mod tests {
 }
 
 /// The controller as one node of the loop (what the `controller` binary wraps).
+/// The free camera's body velocity as a command (the first six entries of a joint vector).
+pub fn free_command(u_c: &Vector6<f64>) -> JointVector {
+    JointVector::from_fn(|j, _| if j < 6 { u_c[j] } else { 0.0 })
+}
+
 #[derive(Clone, Debug)]
 pub enum ControllerNode {
     /// The robust torque law on the Puma, with the parameters it uses (θ0, or θ̂ as the
@@ -546,9 +553,9 @@ impl ControllerNode {
                     robust: arm.robust,
                     rho: arm.rho,
                     epsilon: arm.epsilon,
-                    torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
+                    torque_limit: arm.torque_limit,
                     jacobian_condition_limit: s.spec.controller.jacobian_condition_limit,
-                    hold_damping: JointVector::from_column_slice(&s.spec.controller.hold_damping),
+                    hold_damping: arm.hold_damping,
                     velocity_input: s.spec.observer.velocity_input,
                     adaptation: arm.adaptation,
                     period_s: s.period_s,
@@ -558,10 +565,11 @@ impl ControllerNode {
         }
     }
 
-    /// One tick: the command (joint torque, or the free camera's body velocity) and the
-    /// telemetry. With the parameter update, θ̂ then moves by one period, unless the law held
-    /// (a hold's torque does not come from θ̂, and its ξ is not the law's).
-    pub fn on_tick(&mut self, input: &ControllerInput) -> (Vector6<f64>, ControllerOutput) {
+    /// One tick: the command (joint torque, or the free camera's body velocity in its first
+    /// six entries) and the telemetry. With the parameter update, θ̂ then moves by one
+    /// period, unless the law held (a hold's torque does not come from θ̂, and its ξ is not
+    /// the law's).
+    pub fn on_tick(&mut self, input: &ControllerInput) -> (JointVector, ControllerOutput) {
         match self {
             ControllerNode::Arm { law, theta_hat } => {
                 let mut out = law.step_with(input, theta_hat);
@@ -584,8 +592,16 @@ impl ControllerNode {
                 let mut out = ControllerOutput::hold(JointVector::zeros(), Mode::Track, f64::NAN);
                 out.u_c = u_c;
                 out.e_c = e;
-                (u_c, out)
+                (free_command(&u_c), out)
             }
+        }
+    }
+
+    /// The number of entries of the command: the arm's joints, or the free camera's six.
+    pub fn dof(&self) -> usize {
+        match self {
+            ControllerNode::Arm { law, .. } => law.nominal.dof(),
+            ControllerNode::Free { .. } => 6,
         }
     }
 

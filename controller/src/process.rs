@@ -225,7 +225,7 @@ impl ControllerProcess {
                 self.holds += 1;
                 let cmd = match &self.ctrl {
                     ControllerNode::Arm { law, .. } => law.hold_torque(&q, &qd),
-                    ControllerNode::Free { .. } => Vector6::zeros(),
+                    ControllerNode::Free { .. } => JointVector::zeros(),
                 };
                 (cmd, None, Mode::StaleHold)
             }
@@ -246,7 +246,7 @@ impl ControllerProcess {
         // Injected faults: a NaN torque once; torques held back past the deadline.
         let mut cmd = cmd;
         if self.faults.nan_ticks.contains(&k) {
-            cmd = Vector6::repeat(f64::NAN);
+            cmd = JointVector::from_fn(|j, _| if j < self.ctrl.dof() { f64::NAN } else { 0.0 });
         }
         if self.mode == RunMode::Realtime && self.faults.late.iter().any(|r| r.contains(&k)) {
             clock::sleep_until(js.publish_ns + self.torque_deadline_ns + 100_000);
@@ -257,7 +257,7 @@ impl ControllerProcess {
             publish_ns,
             tau: cmd.into(),
             mode: mode.code(),
-            _reserved: 0,
+            n: self.ctrl.dof() as u32,
             sample: 0,
         })?;
         if !lockstep {

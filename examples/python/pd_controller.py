@@ -88,26 +88,27 @@ def main() -> int:
             qd = list(js.qd)
             seq = js.seq
             flags = js.flags
+            n = js.n  # the arm's joints (the gains below are the Puma's six)
             sample.delete()
             if goal is None:
                 goal = [x + math.radians(a.offset_deg) for x in q]
             safe_stop |= bool(flags & vfx.SAFE_STOP)
             tau = []
-            for j in range(6):
+            for j in range(n):
                 e = goal[j] - q[j]
                 integral[j] += e * period
                 tau.append(KP[j] * e - KD[j] * qd[j] + KI[j] * integral[j])
             out = pub.loan_uninit()
-            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0, sample=sent)
+            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0, n=n, sample=sent)
             sent += 1
-            for j in range(6):
+            for j in range(n):
                 cmd.tau[j] = tau[j]
             out = out.write_payload(cmd)
             out.send()
             notifier.notify()
             last = (seq, q, flags)
             if flags & vfx.FINAL:
-                err = max(abs(goal[j] - q[j]) for j in range(6))
+                err = max(abs(goal[j] - q[j]) for j in range(n))
                 print(f"pd_controller: final tick {seq}, max joint error {math.degrees(err):.4f} deg, safe stop {safe_stop}")
                 return 0 if math.degrees(err) < a.tolerance_deg and not safe_stop else 1
     print(f"pd_controller: timed out; last state {last}", file=sys.stderr)

@@ -10,43 +10,47 @@ so a client that publishes numbers its samples too.
 import ctypes
 
 MAX_FEATURES = 16
+# Every joint array holds the largest arm's joints; an arm of n fills the first n.
+JOINTS = 7
 
 
 class JointState(ctypes.Structure):
-    """Plant -> everyone, every tick: q (rad), qd (rad/s), the applied torque (N m)."""
+    """Plant -> everyone, every tick: q (rad), qd (rad/s), the applied torque (N m), the first
+    `n` entries of each the arm's."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("publish_ns", ctypes.c_uint64),
         ("t_ns", ctypes.c_uint64),
-        ("q", ctypes.c_double * 6),
-        ("qd", ctypes.c_double * 6),
-        ("applied", ctypes.c_double * 6),
+        ("q", ctypes.c_double * JOINTS),
+        ("qd", ctypes.c_double * JOINTS),
+        ("applied", ctypes.c_double * JOINTS),
         ("flags", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("n", ctypes.c_uint32),
         ("sample", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::JointState::v3"
+        return "vfx::JointState::v4"
 
 
 class TorqueCommand(ctypes.Structure):
-    """Controller -> plant, every tick: the torque (N m) answering JointState `seq`."""
+    """Controller -> plant, every tick: the torque (N m) answering JointState `seq`; `n` must be
+    the arm's number of joints (the plant refuses a command for another)."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("publish_ns", ctypes.c_uint64),
-        ("tau", ctypes.c_double * 6),
+        ("tau", ctypes.c_double * JOINTS),
         ("mode", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("n", ctypes.c_uint32),
         ("sample", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::TorqueCommand::v3"
+        return "vfx::TorqueCommand::v4"
 
 
 class CameraFrame(ctypes.Structure):
@@ -66,7 +70,7 @@ class CameraFrame(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::CameraFrame::v3"
+        return "vfx::CameraFrame::v4"
 
 
 class RunControl(ctypes.Structure):
@@ -84,7 +88,7 @@ class RunControl(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::RunControl::v3"
+        return "vfx::RunControl::v4"
 
 
 class NodeStatus(ctypes.Structure):
@@ -105,10 +109,10 @@ class NodeStatus(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vfx::NodeStatus::v3"
+        return "vfx::NodeStatus::v4"
 
 
-CONTRACT_VERSION = 3
+CONTRACT_VERSION = 4
 
 # RunControl.command
 START = 1
@@ -142,8 +146,8 @@ TORQUE_COMMAND = "vfx/torque_command"
 RUN_CONTROL = "vfx/run_control"
 NODE_STATUS = "vfx/node_status"
 
-assert ctypes.sizeof(JointState) == 184
-assert ctypes.sizeof(TorqueCommand) == 80
+assert ctypes.sizeof(JointState) == 208
+assert ctypes.sizeof(TorqueCommand) == 88
 assert ctypes.sizeof(CameraFrame) == 320
 assert ctypes.sizeof(RunControl) == 32
 assert ctypes.sizeof(NodeStatus) == 48

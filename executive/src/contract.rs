@@ -6,7 +6,13 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a layout changes; part of every type name.
-pub const CONTRACT_VERSION: u32 = 3;
+pub const CONTRACT_VERSION: u32 = 4;
+
+/// The length of every joint array: the largest arm ([`model::robot::NJ`]); a run's arm of
+/// `n` joints fills the first `n` entries and leaves the rest zero.
+pub const JOINTS: usize = model::robot::NJ;
+/// The length of θ-sized arrays (12 per joint, [`JOINTS`] joints).
+pub const PARAMETERS: usize = model::robot::NP;
 
 /// Capacity of a camera frame.
 pub const MAX_FEATURES: usize = 16;
@@ -32,7 +38,7 @@ pub mod flags {
 /// Plant → everyone, every tick: the joint state at t_k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::JointState::v3")]
+#[type_name("vfx::JointState::v4")]
 pub struct JointState {
     /// The tick k.
     pub seq: u64,
@@ -40,14 +46,16 @@ pub struct JointState {
     pub publish_ns: u64,
     /// t_k = k h (ns since the start of the run).
     pub t_ns: u64,
-    /// Joint angles (rad) and rates (rad/s), DH convention of puma560.md.
-    pub q: [f64; 6],
-    pub qd: [f64; 6],
+    /// Joint angles (rad) and rates (rad/s), in the robot's joint frames (the Puma's: DH
+    /// convention of puma560.md; a URDF arm's: its joints' own); the first `n` are the arm's.
+    pub q: [f64; JOINTS],
+    pub qd: [f64; JOINTS],
     /// The torque applied over [t_{k−1}, t_k] (N m); for the free camera its body velocity.
-    pub applied: [f64; 6],
+    pub applied: [f64; JOINTS],
     /// [`flags`] bits.
     pub flags: u32,
-    pub _reserved: u32,
+    /// The number of joints n of the arm (6 for the free camera's body velocity).
+    pub n: u32,
     /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
     /// samples lost on the way. Set by `ipc::Publisher`.
     pub sample: u64,
@@ -56,7 +64,7 @@ pub struct JointState {
 /// Plant → observer, at the camera's rate: one frame's image features.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::CameraFrame::v3")]
+#[type_name("vfx::CameraFrame::v4")]
 pub struct CameraFrame {
     /// Capture counter; gaps are lost frames.
     pub seq: u64,
@@ -95,7 +103,7 @@ impl Default for CameraFrame {
 /// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::PoseEstimate::v3")]
+#[type_name("vfx::PoseEstimate::v4")]
 pub struct PoseEstimate {
     /// The tick k this estimate is for.
     pub seq: u64,
@@ -120,16 +128,18 @@ pub struct PoseEstimate {
 /// Controller → plant, every tick: the command that answers JointState `seq`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::TorqueCommand::v3")]
+#[type_name("vfx::TorqueCommand::v4")]
 pub struct TorqueCommand {
     /// The tick k this answers.
     pub seq: u64,
     pub publish_ns: u64,
-    /// Joint torques (N m); for the free camera, its body velocity [v; ω].
-    pub tau: [f64; 6],
+    /// Joint torques (N m), the first `n` the arm's, the rest zero; for the free camera, its
+    /// body velocity [v; ω].
+    pub tau: [f64; JOINTS],
     /// A [`ControllerMode`] code.
     pub mode: u32,
-    pub _reserved: u32,
+    /// The number of joints n the command is for (the plant refuses another).
+    pub n: u32,
     /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
     /// samples lost on the way. Set by `ipc::Publisher`.
     pub sample: u64,
@@ -138,20 +148,20 @@ pub struct TorqueCommand {
 /// Controller → recorder, every tick: the robust law's internals.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::ControllerTelemetry::v3")]
+#[type_name("vfx::ControllerTelemetry::v4")]
 pub struct ControllerTelemetry {
     pub seq: u64,
     pub publish_ns: u64,
     pub u_c: [f64; 6],
     pub e_c: [f64; 6],
-    pub xi: [f64; 6],
-    pub qd_r: [f64; 6],
-    pub qdd_r: [f64; 6],
-    /// u_s of eq. (44), 72 components.
-    pub u_s: [f64; 72],
+    pub xi: [f64; JOINTS],
+    pub qd_r: [f64; JOINTS],
+    pub qdd_r: [f64; JOINTS],
+    /// u_s of eq. (44), 12 components per joint.
+    pub u_s: [f64; PARAMETERS],
     /// The parameters τ was computed with: θ0, or the update's θ̂ (`[controller.adaptation]`),
     /// in θ's layout (12 per joint).
-    pub theta_hat: [f64; 72],
+    pub theta_hat: [f64; PARAMETERS],
     /// ‖θ̂ − θ‖ per parameter group (mass, first moments, inertia, armature, viscous), against
     /// the scenario's true robot: for the record, never used by the law.
     pub theta_distance: [f64; 5],
@@ -173,11 +183,11 @@ impl Default for ControllerTelemetry {
             publish_ns: 0,
             u_c: [0.0; 6],
             e_c: [0.0; 6],
-            xi: [0.0; 6],
-            qd_r: [0.0; 6],
-            qdd_r: [0.0; 6],
-            u_s: [0.0; 72],
-            theta_hat: [0.0; 72],
+            xi: [0.0; JOINTS],
+            qd_r: [0.0; JOINTS],
+            qdd_r: [0.0; JOINTS],
+            u_s: [0.0; PARAMETERS],
+            theta_hat: [0.0; PARAMETERS],
             theta_distance: [0.0; 5],
             jacobian_condition: 0.0,
             latency_ns: 0,
@@ -192,7 +202,7 @@ impl Default for ControllerTelemetry {
 /// Plant → recorder only, every tick: what no other process can measure.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::GroundTruth::v3")]
+#[type_name("vfx::GroundTruth::v4")]
 pub struct GroundTruth {
     pub seq: u64,
     pub publish_ns: u64,
@@ -209,7 +219,7 @@ pub struct GroundTruth {
 /// Executive → nodes: start and stop.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::RunControl::v3")]
+#[type_name("vfx::RunControl::v4")]
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
@@ -226,7 +236,7 @@ pub struct RunControl {
 /// buffers. Not in the run log (it is the recorder's own account).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::Recorded::v3")]
+#[type_name("vfx::Recorded::v4")]
 pub struct Recorded {
     pub seq: u64,
     pub publish_ns: u64,
@@ -364,7 +374,7 @@ wire_enum! {
 /// Nodes → executive, a few times a second: liveness and progress.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::NodeStatus::v3")]
+#[type_name("vfx::NodeStatus::v4")]
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
@@ -544,10 +554,14 @@ mod tests {
     /// the type names, and update `examples/python/vfx_samples.py`.
     #[test]
     fn layouts_are_fixed() {
-        assert_eq!(size_of::<JointState>(), 24 + 18 * 8 + 8 + 8);
+        assert_eq!(size_of::<JointState>(), 24 + 3 * JOINTS * 8 + 8 + 8);
         assert_eq!(size_of::<CameraFrame>(), 40 + 16 + 256 + 8);
         assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32 + 8);
-        assert_eq!(size_of::<TorqueCommand>(), 16 + 48 + 8 + 8);
+        assert_eq!(size_of::<TorqueCommand>(), 16 + JOINTS * 8 + 8 + 8);
+        assert_eq!(
+            (size_of::<JointState>(), size_of::<TorqueCommand>()),
+            (208, 88)
+        );
         assert_eq!(size_of::<GroundTruth>(), 16 + 24 * 8 + 8);
         for a in [
             align_of::<JointState>(),
@@ -558,7 +572,7 @@ mod tests {
         }
         assert_eq!(
             unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "vfx::JointState::v3"
+            "vfx::JointState::v4"
         );
     }
 }

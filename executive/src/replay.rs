@@ -635,7 +635,7 @@ mod tests {
     fn a_sample_comes_back_from_its_message() {
         let js = JointState {
             seq: 7,
-            q: [0.5; 6],
+            q: [0.5; 7],
             ..Default::default()
         };
         let mut m = CDR_HEADER.to_vec();

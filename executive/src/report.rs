@@ -23,8 +23,9 @@ pub struct Row {
     pub tick: u64,
     pub q: JointVector,
     pub qd: JointVector,
-    /// The command applied over the next period: joint torque, or the free camera's u_c.
-    pub command: Vector6<f64>,
+    /// The command applied over the next period: joint torque, or the free camera's u_c
+    /// (its first six entries).
+    pub command: JointVector,
     /// The true g_co.
     pub truth: RigidMotion,
     /// The observer's (p̄, R̄).
@@ -117,7 +118,12 @@ pub fn uub_radius(s: &Scenario) -> Option<(f64, f64)> {
     let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
     let k = b.transpose() * kc * b;
     let lam_k = k.symmetric_eigenvalues().min();
-    let lam = arm.k_xi.min().min(lam_k).min(s.k_e().min());
+    let n = arm.nominal.dof();
+    let k_xi_min = arm.k_xi.as_slice()[..n]
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let lam = k_xi_min.min(lam_k).min(s.k_e().min());
     let sum: f64 = arm
         .epsilon
         .iter()
@@ -411,6 +417,8 @@ pub struct Trajectory {
     w: std::io::BufWriter<std::fs::File>,
     period_s: f64,
     stride: u64,
+    /// Joints of the arm (6 for the free camera's velocity command).
+    n: usize,
 }
 
 impl Trajectory {
@@ -418,13 +426,14 @@ impl Trajectory {
     pub fn create(path: &Path, s: &Scenario) -> std::io::Result<Self> {
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
         let mut head = vec!["t".to_string()];
+        let joints = s.dof();
         for (name, n) in [
-            ("q", 6),
-            ("qd", 6),
-            ("cmd", 6),
+            ("q", joints),
+            ("qd", joints),
+            ("cmd", joints),
             ("e_c", 6),
             ("e_e", 6),
-            ("xi", 6),
+            ("xi", joints),
             ("u_c", 6),
             ("u_e", 6),
         ] {
@@ -451,6 +460,7 @@ impl Trajectory {
             w,
             period_s: s.period_s,
             stride: trajectory_stride(s),
+            n: joints,
         })
     }
 
@@ -464,8 +474,16 @@ impl Trajectory {
         let mut b = zmij::Buffer::new();
         let w = &mut self.w;
         w.write_all(b.format(r.tick as f64 * self.period_s).as_bytes())?;
+        let n = self.n;
         for v in [
-            &r.q, &r.qd, &r.command, &d.e_c, &d.e_e, &r.xi, &r.u_c, &r.u_e,
+            &r.q.as_slice()[..n],
+            &r.qd.as_slice()[..n],
+            &r.command.as_slice()[..n],
+            d.e_c.as_slice(),
+            d.e_e.as_slice(),
+            &r.xi.as_slice()[..n],
+            r.u_c.as_slice(),
+            r.u_e.as_slice(),
         ] {
             for x in v.iter() {
                 w.write_all(b",")?;

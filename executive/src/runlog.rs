@@ -82,8 +82,8 @@ macro_rules! logged {
 
 logged!(JointState, services::JOINT_STATE, "vfx_msgs/msg/JointState", {
     seq: "uint64", publish_ns: "uint64", t_ns: "uint64",
-    q: "float64[6]", qd: "float64[6]", applied: "float64[6]",
-    flags: "uint32", _reserved: "uint32", sample: "uint64",
+    q: "float64[7]", qd: "float64[7]", applied: "float64[7]",
+    flags: "uint32", n: "uint32", sample: "uint64",
 });
 logged!(CameraFrame, services::CAMERA_FRAME, "vfx_msgs/msg/CameraFrame", {
     seq: "uint64", publish_ns: "uint64", capture_tick: "uint64", capture_ns: "uint64",
@@ -96,12 +96,12 @@ logged!(PoseEstimate, services::POSE_ESTIMATE, "vfx_msgs/msg/PoseEstimate", {
     frames_rejected: "uint64", sample: "uint64",
 });
 logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
-    seq: "uint64", publish_ns: "uint64", tau: "float64[6]", mode: "uint32", _reserved: "uint32",
+    seq: "uint64", publish_ns: "uint64", tau: "float64[7]", mode: "uint32", n: "uint32",
     sample: "uint64",
 });
 logged!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "vfx_msgs/msg/ControllerTelemetry", {
-    seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[6]",
-    qd_r: "float64[6]", qdd_r: "float64[6]", u_s: "float64[72]", theta_hat: "float64[72]",
+    seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[7]",
+    qd_r: "float64[7]", qdd_r: "float64[7]", u_s: "float64[84]", theta_hat: "float64[84]",
     theta_distance: "float64[5]",
     jacobian_condition: "float64",
     latency_ns: "uint64", compute_ns: "uint64", mode: "uint32", saturated: "uint32",
@@ -759,11 +759,10 @@ mod tests {
 
     #[test]
     fn schema_names_have_no_leading_underscore() {
-        let t = schema_text::<JointState>();
-        assert!(
-            t.ends_with("uint32 flags\nuint32 reserved\nuint64 sample\n"),
-            "{t}"
-        );
+        let t = schema_text::<TorqueCommand>();
+        assert!(t.ends_with("uint32 mode\nuint32 n\nuint64 sample\n"), "{t}");
+        let t = schema_text::<CameraFrame>();
+        assert!(t.contains("\nuint32 reserved\n"), "{t}");
         assert_eq!(t.lines().count(), 9);
     }
 }

@@ -10,7 +10,7 @@ use model::se3::{RigidMotion, rot_x, rot_y, rot_z};
 use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A scenario that failed to load: the key (dotted path) and what is wrong with it.
 #[derive(Clone, Debug, PartialEq)]
@@ -65,6 +65,9 @@ impl PoseSpec {
 pub enum PlantKind {
     /// The Puma 560 with its dynamics and the eye-in-hand camera (section 4).
     Puma560,
+    /// Any serial arm of up to 7 revolute joints from its URDF (`[plant.urdf]`), with the
+    /// eye-in-hand camera on its tip link.
+    Urdf,
     /// The camera's body velocity u_c applied directly (section 3, eqs. 9–13).
     FreeCamera,
 }
@@ -72,16 +75,27 @@ pub enum PlantKind {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TruthSpec {
-    #[serde(default = "ones")]
-    pub mass_scale: [f64; NJ],
+    /// Per link; absent, every link as nominal.
+    #[serde(default)]
+    pub mass_scale: Option<Vec<f64>>,
     #[serde(default)]
     pub payload_kg: f64,
+    /// The Puma's only.
     #[serde(default)]
     pub physical_link3: bool,
 }
 
-fn ones() -> [f64; NJ] {
-    [1.0; NJ]
+/// `[plant.urdf]`: which file, and the chain in it.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct UrdfSpec {
+    /// The URDF file; a relative path is relative to the scenario file's folder (and is
+    /// made absolute when the scenario is loaded, so that a run folder's copy finds it).
+    pub path: PathBuf,
+    /// The chain's first link (fixed to the world) and its last (the flange the camera is
+    /// mounted on).
+    pub base_link: String,
+    pub tip_link: String,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -92,9 +106,12 @@ pub struct PlantSpec {
     pub period_us: u32,
     #[serde(default = "one")]
     pub substeps: u32,
-    /// Puma: initial joint angles (degrees).
+    /// An arm's initial joint angles (degrees), one per joint.
     #[serde(default)]
-    pub initial_q_deg: Option<[f64; NJ]>,
+    pub initial_q_deg: Option<Vec<f64>>,
+    /// `kind = "urdf"`: the robot.
+    #[serde(default)]
+    pub urdf: Option<UrdfSpec>,
     /// Free camera: initial camera pose in the world.
     #[serde(default)]
     pub initial_camera: Option<PoseSpec>,
@@ -103,8 +120,9 @@ pub struct PlantSpec {
     pub mount: PoseSpec,
     #[serde(default)]
     pub coulomb_friction: bool,
-    #[serde(default = "default_torque_limit")]
-    pub torque_limit_nm: [f64; NJ],
+    /// Per joint; absent, the Puma's peak torques, or a URDF's effort limits.
+    #[serde(default)]
+    pub torque_limit_nm: Option<Vec<f64>>,
     #[serde(default = "default_truth")]
     pub truth: TruthSpec,
 }
@@ -123,15 +141,13 @@ fn identity_pose() -> PoseSpec {
 }
 fn default_truth() -> TruthSpec {
     TruthSpec {
-        mass_scale: ones(),
+        mass_scale: None,
         payload_kg: 0.0,
         physical_link3: false,
     }
 }
 /// Peak joint torques of the Puma 560 (Corke's toolbox, `tlimit` after the gearbox), rounded.
-fn default_torque_limit() -> [f64; NJ] {
-    [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
-}
+const PUMA_TORQUE_LIMIT: [f64; 6] = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3];
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -288,9 +304,9 @@ pub struct AdaptationSpec {
 pub struct ControllerSpec {
     /// Diagonal of the control gain K_c (1/s).
     pub k_c: [f64; 6],
-    /// Diagonal of K_ξ (N m s/rad). Puma only.
+    /// Diagonal of K_ξ (N m s/rad), one per joint. Arms only.
     #[serde(default)]
-    pub k_xi: Option<[f64; NJ]>,
+    pub k_xi: Option<Vec<f64>>,
     /// The saturation-type auxiliary input u_s of eq. (44); off gives the nominal law (38).
     /// Puma only.
     #[serde(default)]
@@ -306,17 +322,16 @@ pub struct ControllerSpec {
     pub adaptation: Option<AdaptationSpec>,
     #[serde(default = "default_jacobian_condition")]
     pub jacobian_condition_limit: f64,
-    /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad.
-    #[serde(default = "default_hold_damping")]
-    pub hold_damping: [f64; NJ],
+    /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad, one
+    /// per joint; absent, the Puma's [30, 30, 30, 3, 3, 3] (required for a URDF arm).
+    #[serde(default)]
+    pub hold_damping: Option<Vec<f64>>,
 }
 
 fn default_jacobian_condition() -> f64 {
     DEFAULT_JACOBIAN_CONDITION_LIMIT.min(1e3)
 }
-fn default_hold_damping() -> [f64; NJ] {
-    [30.0, 30.0, 30.0, 3.0, 3.0, 3.0]
-}
+const PUMA_HOLD_DAMPING: [f64; 6] = [30.0, 30.0, 30.0, 3.0, 3.0, 3.0];
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -651,7 +666,10 @@ impl FaultSpec {
 /// The robot side of a validated scenario.
 #[derive(Clone, Debug)]
 pub struct Arm {
-    /// The controller's nominal model θ0 (the published table).
+    /// The robot's name (`puma560`, or the URDF's `<robot name>`) and its joints' names.
+    pub name: String,
+    pub joint_names: Vec<String>,
+    /// The controller's nominal model θ0 (the published table, or the URDF's).
     pub nominal: Model,
     /// The plant's true robot θ.
     pub truth: Model,
@@ -662,6 +680,9 @@ pub struct Arm {
     pub epsilon: Theta,
     /// Diagonal of K_ξ.
     pub k_xi: JointVector,
+    /// The torque limit (N m) of plant and controller, and the hold mode's joint damping.
+    pub torque_limit: JointVector,
+    pub hold_damping: JointVector,
     pub robust: bool,
     /// The parameter update, when `[controller.adaptation]` is given.
     pub adaptation: Option<Adaptation>,
@@ -689,7 +710,7 @@ pub struct Scenario {
     pub target_pose: RigidMotion,
     /// g_d.
     pub goal: RigidMotion,
-    /// Some for the Puma plant.
+    /// Some for an arm (the Puma or a URDF's), none for the free camera.
     pub arm: Option<Arm>,
     /// The camera in the world at t = 0, g_wc(0).
     pub initial_camera: RigidMotion,
@@ -746,13 +767,20 @@ impl Scenario {
         toml::to_string(&self.spec).unwrap_or_default()
     }
 
+    /// The scenario file at `path`; a relative `plant.urdf.path` is taken from its folder.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
-        Self::from_toml(&text)
+        Self::parse(&text, path.parent())
     }
 
+    /// A scenario from its text; a relative `plant.urdf.path` is taken from the current
+    /// directory.
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        Self::parse(text, None)
+    }
+
+    fn parse(text: &str, folder: Option<&Path>) -> Result<Self, ScenarioError> {
         // toml's message names the field; add the line and its text.
         let located = |e: &toml::de::Error| {
             let at = e.span().map(|sp| {
@@ -764,11 +792,19 @@ impl Scenario {
         };
         let de = toml::Deserializer::parse(text).map_err(|e| err("", located(&e)))?;
         // The path to what failed to deserialise is the key the error names.
-        let spec: ScenarioSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+        let mut spec: ScenarioSpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             let key = if key == "." { String::new() } else { key };
             err(key, located(e.inner()))
         })?;
+        if let Some(u) = spec.plant.urdf.as_mut() {
+            let joined = match folder {
+                Some(f) if u.path.is_relative() => f.join(&u.path),
+                _ => u.path.clone(),
+            };
+            u.path = std::path::absolute(&joined)
+                .map_err(|e| err("plant.urdf.path", format!("{}: {e}", joined.display())))?;
+        }
         Self::validate(spec)
     }
 
@@ -820,6 +856,11 @@ impl Scenario {
     /// The true relative pose at t = 0.
     pub fn initial_relative_pose(&self) -> RigidMotion {
         self.initial_camera.inverse().compose(&self.target_pose)
+    }
+
+    /// The number of joints: the arm's, or 6 for the free camera (its velocity command).
+    pub fn dof(&self) -> usize {
+        self.arm.as_ref().map_or(6, |a| a.nominal.dof())
     }
 
     /// K_e as a vector (its diagonal).
@@ -889,10 +930,10 @@ impl PlantSpec {
     fn validate(&self) -> Result<(), ScenarioError> {
         let p = self;
         pose_finite("plant.mount", &p.mount)?;
-        for (i, t) in p.torque_limit_nm.iter().enumerate() {
+        for (i, t) in p.torque_limit_nm.iter().flatten().enumerate() {
             positive(&format!("plant.torque_limit_nm[{i}]"), *t)?;
         }
-        for (i, s) in p.truth.mass_scale.iter().enumerate() {
+        for (i, s) in p.truth.mass_scale.iter().flatten().enumerate() {
             positive(&format!("plant.truth.mass_scale[{i}]"), *s)?;
         }
         non_negative("plant.truth.payload_kg", p.truth.payload_kg)?;
@@ -1162,25 +1203,22 @@ impl SupervisionSpec {
     }
 }
 
-/// The robot the kind names, and the camera's initial pose: the Puma from its initial joint
+/// The robot the kind names, and the camera's initial pose: an arm from its initial joint
 /// angles, the free camera from its pose.
 fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError> {
     let p = &spec.plant;
+    if p.kind != PlantKind::Urdf && p.urdf.is_some() {
+        return Err(err("plant.urdf", "only for kind = \"urdf\""));
+    }
     Ok(match p.kind {
-        PlantKind::Puma560 => {
+        PlantKind::Puma560 | PlantKind::Urdf => {
             if p.initial_camera.is_some() {
                 return Err(err(
                     "plant.initial_camera",
-                    "only for kind = \"free-camera\"; the Puma starts from plant.initial_q_deg",
+                    "only for kind = \"free-camera\"; an arm starts from plant.initial_q_deg",
                 ));
             }
-            let Some(q_deg) = p.initial_q_deg else {
-                return Err(err(
-                    "plant.initial_q_deg",
-                    "is required for kind = \"puma560\"",
-                ));
-            };
-            let arm = build_arm(p, &spec.controller, &q_deg)?;
+            let arm = build_arm(p, &spec.controller)?;
             let kin = arm
                 .truth
                 .kinematics(&arm.q0)
@@ -1189,8 +1227,14 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
             (Some(arm), camera)
         }
         PlantKind::FreeCamera => {
-            if p.initial_q_deg.is_some() {
-                return Err(err("plant.initial_q_deg", "only for kind = \"puma560\""));
+            for (key, set) in [
+                ("plant.initial_q_deg", p.initial_q_deg.is_some()),
+                ("plant.torque_limit_nm", p.torque_limit_nm.is_some()),
+                ("plant.truth.mass_scale", p.truth.mass_scale.is_some()),
+            ] {
+                if set {
+                    return Err(err(key, "only for an arm (kind = \"puma560\" or \"urdf\")"));
+                }
             }
             let c = &spec.controller;
             for (key, set) in [
@@ -1199,11 +1243,12 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
                 ("controller.epsilon", c.epsilon.is_some()),
                 ("controller.rho", c.rho.is_some()),
                 ("controller.adaptation", c.adaptation.is_some()),
+                ("controller.hold_damping", c.hold_damping.is_some()),
             ] {
                 if set {
                     return Err(err(
                         key,
-                        "only for kind = \"puma560\"; the free camera is driven by u_c = K_c B(p_d) e_c alone",
+                        "only for an arm; the free camera is driven by u_c = K_c B(p_d) e_c alone",
                     ));
                 }
             }
@@ -1225,16 +1270,88 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
     })
 }
 
-fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Arm, ScenarioError> {
-    for (i, q) in q_deg.iter().enumerate() {
-        if !q.is_finite() {
-            return Err(err(format!("plant.initial_q_deg[{i}]"), "must be finite"));
+/// The nominal robot the kind names, with its joint names and its default torque limit.
+fn nominal_robot(
+    p: &PlantSpec,
+    mount: RigidMotion,
+) -> Result<(Model, String, Vec<String>, Option<Vec<f64>>), ScenarioError> {
+    match (&p.kind, &p.urdf) {
+        (PlantKind::Urdf, Some(u)) => {
+            let r = model::robot::UrdfRobot::load(&u.path, &u.base_link, &u.tip_link, mount)
+                .map_err(|e| {
+                    let key = match e {
+                        model::robot::UrdfError::UnknownLink { role: "base", .. } => {
+                            "plant.urdf.base_link"
+                        }
+                        model::robot::UrdfError::UnknownLink { role: "tip", .. }
+                        | model::robot::UrdfError::NotAChain { .. } => "plant.urdf.tip_link",
+                        _ => "plant.urdf.path",
+                    };
+                    err(key, e.to_string())
+                })?;
+            if r.model.dof() < 6 {
+                return Err(err(
+                    "plant.urdf.tip_link",
+                    format!(
+                        "the chain has {} joints; the camera's 6 velocities need at least 6",
+                        r.model.dof()
+                    ),
+                ));
+            }
+            let n = r.model.dof();
+            let effort = r.effort_limit[..n]
+                .iter()
+                .all(|e| e.is_finite())
+                .then(|| r.effort_limit[..n].to_vec());
+            Ok((r.model, r.name, r.joint_names, effort))
+        }
+        (PlantKind::Urdf, None) => Err(err("plant.urdf", "is required for kind = \"urdf\"")),
+        _ => Ok((
+            Model::puma560(mount),
+            "puma560".to_string(),
+            (1..=6).map(|j| format!("joint{j}")).collect(),
+            Some(PUMA_TORQUE_LIMIT.to_vec()),
+        )),
+    }
+}
+
+/// `key`'s list, one value per joint of an arm of `n`, as a joint vector (zero padding).
+fn per_joint(key: &str, values: &[f64], n: usize) -> Result<JointVector, ScenarioError> {
+    if values.len() != n {
+        return Err(err(
+            key,
+            format!(
+                "has {} entries; the arm has {n} joints, one each",
+                values.len()
+            ),
+        ));
+    }
+    for (i, v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(err(format!("{key}[{i}]"), "must be finite"));
         }
     }
+    Ok(JointVector::from_fn(
+        |j, _| if j < n { values[j] } else { 0.0 },
+    ))
+}
+
+fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
     let mount = p.mount.to_motion();
-    let nominal = Model::puma560(mount);
-    let q0 = JointVector::from_column_slice(&q_deg.map(f64::to_radians));
-    for j in 0..NJ {
+    let (nominal, name, joint_names, effort) = nominal_robot(p, mount)?;
+    let n = nominal.dof();
+    let kind = if p.kind == PlantKind::Urdf {
+        "urdf"
+    } else {
+        "puma560"
+    };
+    let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
+    let q_deg = p
+        .initial_q_deg
+        .as_ref()
+        .ok_or_else(|| required("plant.initial_q_deg"))?;
+    let q0 = per_joint("plant.initial_q_deg", q_deg, n)?.map(f64::to_radians);
+    for j in 0..n {
         if q0[j] < nominal.q_min[j] || q0[j] > nominal.q_max[j] {
             return Err(err(
                 format!("plant.initial_q_deg[{j}]"),
@@ -1247,26 +1364,55 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
             ));
         }
     }
+    if p.truth.physical_link3 && p.kind != PlantKind::Puma560 {
+        return Err(err(
+            "plant.truth.physical_link3",
+            "only for kind = \"puma560\"",
+        ));
+    }
+    let ones = vec![1.0; n];
+    let mass_scale = per_joint(
+        "plant.truth.mass_scale",
+        p.truth.mass_scale.as_ref().unwrap_or(&ones),
+        n,
+    )?;
     let pert = Perturbation {
-        mass_scale: p.truth.mass_scale,
+        mass_scale: std::array::from_fn(|j| if j < n { mass_scale[j] } else { 1.0 }),
         payload_kg: p.truth.payload_kg,
         physical_link3: p.truth.physical_link3,
     };
     let truth = nominal
         .perturbed(&pert)
         .map_err(|e| err("plant.truth", e.to_string()))?;
-    let required = |key: &str| err(key, "is required for kind = \"puma560\"");
-    let k_xi = cs.k_xi.ok_or_else(|| required("controller.k_xi"))?;
+    let torque_limit = match (&p.torque_limit_nm, &effort) {
+        (Some(t), _) | (None, Some(t)) => per_joint("plant.torque_limit_nm", t, n)?,
+        (None, None) => {
+            return Err(err(
+                "plant.torque_limit_nm",
+                "is required: the URDF gives no effort limit for some joint",
+            ));
+        }
+    };
+    let hold_damping = match (&cs.hold_damping, p.kind) {
+        (Some(d), _) => per_joint("controller.hold_damping", d, n)?,
+        (None, PlantKind::Puma560) => per_joint("controller.hold_damping", &PUMA_HOLD_DAMPING, n)?,
+        (None, _) => return Err(required("controller.hold_damping")),
+    };
+    for j in 0..n {
+        non_negative(&format!("controller.hold_damping[{j}]"), hold_damping[j])?;
+    }
+    let k_xi = cs
+        .k_xi
+        .as_ref()
+        .ok_or_else(|| required("controller.k_xi"))?;
+    let k_xi = per_joint("controller.k_xi", k_xi, n)?;
     let robust = cs.robust.ok_or_else(|| required("controller.robust"))?;
     let epsilon = cs.epsilon.ok_or_else(|| required("controller.epsilon"))?;
     let rho_spec = cs.rho.ok_or_else(|| required("controller.rho"))?;
-    for (i, k) in k_xi.iter().enumerate() {
-        positive(&format!("controller.k_xi[{i}]"), *k)?;
+    for i in 0..n {
+        positive(&format!("controller.k_xi[{i}]"), k_xi[i])?;
     }
     positive("controller.epsilon", epsilon)?;
-    for (i, d) in cs.hold_damping.iter().enumerate() {
-        non_negative(&format!("controller.hold_damping[{i}]"), *d)?;
-    }
     if !(cs.jacobian_condition_limit.is_finite() && cs.jacobian_condition_limit > 1.0) {
         return Err(err(
             "controller.jacobian_condition_limit",
@@ -1280,7 +1426,7 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         .kinematics(&q0)
         .map_err(|e| err("plant.initial_q_deg", e.to_string()))?
         .body_jacobian();
-    if let Err(e) = jacobian_inverse(&jb, cs.jacobian_condition_limit) {
+    if let Err(e) = jacobian_inverse(&jb, n, cs.jacobian_condition_limit) {
         return Err(err(
             "plant.initial_q_deg",
             format!("starts at a singular configuration: {e}"),
@@ -1300,13 +1446,20 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec, q_deg: &[f64; NJ]) -> Result<Ar
         }
         None => None,
     };
+    // Only the arm's own parameters are uncertain (or adapt); the padding's stay zero.
+    let arm_part = |t: Theta| Theta::from_fn(|i, _| if i < 12 * n { t[i] } else { 0.0 });
     Ok(Arm {
+        name,
+        joint_names,
         nominal,
         truth,
         q0,
-        rho,
+        rho: arm_part(rho),
+        // ε stays positive on the padding too: there u_s = −ρ s/ε with ρ = s = 0 is 0.
         epsilon: Theta::from_element(epsilon),
-        k_xi: JointVector::from_column_slice(&k_xi),
+        k_xi,
+        torque_limit,
+        hold_damping,
         robust,
         adaptation,
     })

@@ -16,7 +16,7 @@ use crate::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, servic
 use crate::runlog::{Derived, RunLog};
 use crate::scenario::Scenario;
 use crate::supervisor::live::{LiveChannel, LiveServer};
-use model::robot::{JointVector, Model, NJ};
+use model::robot::{JointVector, Model};
 use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -217,8 +217,14 @@ float64 a
 const MEASURED: [f64; 4] = [0.1, 0.9, 0.2, 1.0];
 const PROJECTED: [f64; 4] = [1.0, 0.2, 0.2, 1.0];
 
-/// The joints' names in `/joint_states`, as the URDF names them.
-pub const JOINT_NAMES: [&str; NJ] = ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"];
+/// The link frames' names, as the robot description names them: `base_link`, then `link1` …
+/// `linkn`, the model's joint frames (for a URDF arm whose axes are not all z these are not
+/// its own link frames, whose names the description does not use).
+fn link_names(n: usize) -> Vec<String> {
+    std::iter::once("base_link".to_string())
+        .chain((1..=n).map(|j| format!("link{j}")))
+        .collect()
+}
 
 /// One transform: the child frame's pose in its parent's.
 struct Tf<'a> {
@@ -247,16 +253,18 @@ fn quaternion(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r))
 }
 
-fn encode_joint_state(c: &mut Cdr, stamp: u64, j: &JointState) {
+/// `sensor_msgs/JointState` of the arm's joints (the sample's first `names.len()` entries).
+fn encode_joint_state(c: &mut Cdr, stamp: u64, j: &JointState, names: &[String]) {
     c.clear();
     c.header(stamp, "base_link");
-    c.len(NJ);
-    for n in JOINT_NAMES {
-        c.string(n);
+    let n = names.len();
+    c.len(n);
+    for name in names {
+        c.string(name);
     }
     for v in [&j.q, &j.qd, &j.applied] {
-        c.len(NJ);
-        for x in v {
+        c.len(n);
+        for x in &v[..n] {
             c.f64(*x);
         }
     }
@@ -269,22 +277,14 @@ fn encode_links(
     c: &mut Cdr,
     stamp: u64,
     arm: &Model,
+    links: &[String],
     j: &JointState,
     estimate: Option<&PoseEstimate>,
 ) -> bool {
     let Ok(kin) = arm.kinematics(&JointVector::from_column_slice(&j.q)) else {
         return false;
     };
-    const LINKS: [&str; NJ + 1] = [
-        "base_link",
-        "link1",
-        "link2",
-        "link3",
-        "link4",
-        "link5",
-        "link6",
-    ];
-    let mut tfs: Vec<Tf<'_>> = (0..NJ)
+    let mut tfs: Vec<Tf<'_>> = (0..arm.dof())
         .map(|i| {
             let to = *kin.joint_frame(i);
             let pose = if i == 0 {
@@ -293,8 +293,8 @@ fn encode_links(
                 kin.joint_frame(i - 1).inverse().compose(&to)
             };
             Tf {
-                parent: LINKS[i],
-                child: LINKS[i + 1],
+                parent: &links[i],
+                child: &links[i + 1],
                 pose,
             }
         })
@@ -378,8 +378,8 @@ fn encode_annotations(
 }
 
 /// `/tf_static`: the true target in the world; with an arm, its base (the world frame), the
-/// flange on link 6 and the camera on the flange.
-fn static_transforms(s: &Scenario, arm: Option<&Model>) -> Vec<Tf<'static>> {
+/// flange on the last link and the camera on the flange.
+fn static_transforms<'a>(s: &Scenario, arm: Option<&Model>, links: &'a [String]) -> Vec<Tf<'a>> {
     let mut t = vec![Tf {
         parent: "world",
         child: "target",
@@ -393,7 +393,7 @@ fn static_transforms(s: &Scenario, arm: Option<&Model>) -> Vec<Tf<'static>> {
                 pose: RigidMotion::identity(),
             },
             Tf {
-                parent: "link6",
+                parent: &links[m.dof()],
                 child: "flange",
                 pose: m.geometry.flange,
             },
@@ -436,13 +436,14 @@ pub fn bytes_per_tick(s: &Scenario, overhead: usize) -> f64 {
         + match &s.arm {
             Some(arm) => {
                 let j = JointState::default();
-                encode_joint_state(&mut c, 0, &j);
+                encode_joint_state(&mut c, 0, &j, &arm.joint_names);
                 let n = c.bytes().len();
                 let e = PoseEstimate {
                     r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
                     ..Default::default()
                 };
-                encode_links(&mut c, 0, &arm.truth, &j, Some(&e));
+                let links = link_names(arm.truth.dof());
+                encode_links(&mut c, 0, &arm.truth, &links, &j, Some(&e));
                 (n + c.bytes().len() + 2 * overhead) as f64
             }
             None => {
@@ -512,8 +513,10 @@ pub struct ViewerChannels {
     png: Vec<u8>,
     intrinsics: model::camera::Intrinsics,
     target: model::camera::Target,
-    /// The true robot, for the link frames.
+    /// The true robot, for the link frames; its joints' and links' names.
     arm: Option<Model>,
+    joint_names: Vec<String>,
+    links: Vec<String>,
     cdr: Cdr,
     /// The live view, once attached; its channels; the latched messages to give it.
     live: Option<LiveServer>,
@@ -529,6 +532,8 @@ impl ViewerChannels {
     /// transforms).
     pub fn create(log: &mut RunLog, s: &Scenario) -> Result<Self, String> {
         let arm = s.arm.as_ref().map(|a| a.truth);
+        let joint_names = s.arm.as_ref().map_or(vec![], |a| a.joint_names.clone());
+        let links = link_names(s.arm.as_ref().map_or(0, |a| a.truth.dof()));
         let live_every = ((1.0 / (LIVE_RATE_HZ * s.period_s)).round() as u64).max(1);
         let per_tick = 1.0 / (s.period_s * live_every as f64);
         let camera = s.spec.camera.rate_hz;
@@ -595,13 +600,13 @@ impl ViewerChannels {
                 0.0,
             )?;
             cdr.clear();
-            cdr.string(&m.urdf(&s.spec.name));
+            cdr.string(&m.urdf(&s.spec.name, &joint_names));
             b.log.latch(robot.log, cdr.bytes().to_vec());
             let now = b.log.wall(crate::clock::now_ns());
             latched.push((robot.live, now, cdr.bytes().to_vec()));
         }
         let now = b.log.wall(crate::clock::now_ns());
-        transforms(&mut cdr, now, &static_transforms(s, arm.as_ref()));
+        transforms(&mut cdr, now, &static_transforms(s, arm.as_ref(), &links));
         b.log.latch(tf_static.log, cdr.bytes().to_vec());
         latched.push((tf_static.live, now, cdr.bytes().to_vec()));
         Ok(Self {
@@ -614,6 +619,8 @@ impl ViewerChannels {
             intrinsics: s.intrinsics,
             target: s.target,
             arm,
+            joint_names,
+            links,
             cdr,
             live: None,
             live_channels: b.live,
@@ -668,10 +675,10 @@ impl ViewerChannels {
         };
         let stamp = log.wall(j.publish_ns);
         let live = j.seq.is_multiple_of(self.live_every);
-        encode_joint_state(&mut self.cdr, stamp, j);
+        encode_joint_state(&mut self.cdr, stamp, j, &self.joint_names);
         self.emit(log, ch, j.seq, recv_ns, j.publish_ns, live);
         let arm = *arm;
-        if encode_links(&mut self.cdr, stamp, &arm, j, estimate) {
+        if encode_links(&mut self.cdr, stamp, &arm, &self.links, j, estimate) {
             self.emit(log, self.tf, j.seq, recv_ns, j.publish_ns, live);
         }
     }

@@ -146,7 +146,7 @@ fn adaptation_values() {
             "{ gamma = { mass = 1.0, first_moment = 0.0, inertia = 0.0 }, bounds = { mode = \"exact\", factor = 1.0 } }",
         ),
         "controller.adaptation",
-        "only for kind = \"puma560\"",
+        "only for an arm",
     );
 }
 
@@ -573,7 +573,7 @@ fn free_camera_rules() {
         "controller.k_xi",
         Some("[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]"),
         "controller.k_xi",
-        "only for kind = \"puma560\"",
+        "only for an arm",
     );
     refuses(
         "free-camera",
@@ -594,7 +594,7 @@ fn free_camera_rules() {
         "plant.initial_q_deg",
         Some("[0.0, 45.0, -180.0, 0.0, -45.0, 0.0]"),
         "plant.initial_q_deg",
-        "only for kind = \"puma560\"",
+        "only for an arm",
     );
 }
 

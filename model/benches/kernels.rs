@@ -3,23 +3,23 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use model::camera::{self, Intrinsics, Target};
-use model::robot::{JointVector, Model};
+use model::robot::{JointVector, Model, joint_vector};
 use model::se3::{RigidMotion, exp_so3, rot_x};
 use nalgebra::Vector3;
 use std::hint::black_box;
 
 fn state() -> (Model, JointVector, JointVector, JointVector, JointVector) {
     let m = Model::puma560(RigidMotion::translation(Vector3::new(0.0, 0.0, 0.08)));
-    let q = JointVector::from_column_slice(&[0.1, 0.8, -3.0, 0.2, -0.7, 0.3]);
-    let qd = JointVector::from_column_slice(&[0.3, -0.2, 0.5, 0.1, -0.4, 0.6]);
-    let qdr = JointVector::from_column_slice(&[0.25, -0.1, 0.45, 0.15, -0.35, 0.5]);
-    let qddr = JointVector::from_column_slice(&[1.0, -0.5, 0.7, 2.0, -1.5, 0.4]);
+    let q = joint_vector([0.1, 0.8, -3.0, 0.2, -0.7, 0.3]);
+    let qd = joint_vector([0.3, -0.2, 0.5, 0.1, -0.4, 0.6]);
+    let qdr = joint_vector([0.25, -0.1, 0.45, 0.15, -0.35, 0.5]);
+    let qddr = joint_vector([1.0, -0.5, 0.7, 2.0, -1.5, 0.4]);
     (m, q, qd, qdr, qddr)
 }
 
 fn robot(c: &mut Criterion) {
     let (m, q, qd, qdr, qddr) = state();
-    let tau = JointVector::from_column_slice(&[5.0, 60.0, -10.0, 0.5, 0.2, -0.1]);
+    let tau = joint_vector([5.0, 60.0, -10.0, 0.5, 0.2, -0.1]);
     c.bench_function("fk + J_b + dJ_b", |b| {
         b.iter(|| {
             let kin = m.kinematics(black_box(&q)).unwrap();

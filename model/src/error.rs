@@ -13,6 +13,8 @@ pub enum ModelError {
         condition: f64,
         limit: f64,
     },
+    /// The arm has too few joints for what was asked (a camera velocity needs six).
+    TooFewJoints { n: usize, needed: usize },
     /// The mass matrix is not positive definite (physically invalid parameters).
     MassMatrixNotPositiveDefinite,
     /// A camera intrinsic parameter is out of range; `key` names it.
@@ -40,6 +42,9 @@ impl fmt::Display for ModelError {
                 f,
                 "{what} is singular or nearly so: condition number {condition:.3e} exceeds {limit:.1e}"
             ),
+            ModelError::TooFewJoints { n, needed } => {
+                write!(f, "the arm has {n} joints, at least {needed} are needed")
+            }
             ModelError::MassMatrixNotPositiveDefinite => {
                 write!(
                     f,

@@ -255,6 +255,25 @@ pub fn rot_z(a: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
+/// The rotation that turns the z axis into the unit vector `d` (Rodrigues): the identity for
+/// z itself, half a turn about x for −z.
+pub fn rotation_z_to(d: &Vector3<f64>) -> Matrix3<f64> {
+    let z = Vector3::z();
+    let axis = z.cross(d);
+    let s = axis.norm();
+    let c = z.dot(d);
+    if s < 1e-12 {
+        return if c > 0.0 {
+            Matrix3::identity()
+        } else {
+            // Half a turn about x.
+            Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0))
+        };
+    }
+    let k = hat(&(axis / s));
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
+}
+
 /// The motion cross product `m₁ × m₂` for twists `[v; ω]`:
 /// `(ω₁ × v₂ + v₁ × ω₂, ω₁ × ω₂)`.
 #[inline]

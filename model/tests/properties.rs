@@ -3,11 +3,14 @@
 
 use model::ModelError;
 use model::camera::{self, Intrinsics, Target};
-use model::robot::{JointVector, Model, Perturbation, jacobian_inverse};
+use model::robot::{
+    JointMatrix, JointVector, Model, NJ, Perturbation, UrdfRobot, jacobian_inverse, joint_vector,
+};
 use model::se3::*;
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use proptest::prelude::*;
 use std::f64::consts::PI;
+use std::sync::OnceLock;
 
 fn mount() -> RigidMotion {
     // A camera 8 cm beyond the flange, turned 90° about the tool axis and tilted slightly.
@@ -19,7 +22,7 @@ fn mount() -> RigidMotion {
 
 fn true_robot() -> Model {
     let p = Perturbation {
-        mass_scale: [1.0, 1.2, 0.8, 1.1, 0.9, 1.2],
+        mass_scale: [1.0, 1.2, 0.8, 1.1, 0.9, 1.2, 1.0],
         payload_kg: 0.5,
         physical_link3: true,
     };
@@ -28,12 +31,57 @@ fn true_robot() -> Model {
         .expect("valid perturbation")
 }
 
-fn joints() -> impl Strategy<Value = JointVector> {
-    prop::array::uniform6(-PI..PI).prop_map(|a| JointVector::from_column_slice(&a))
+/// The arms every property is checked on: the perturbed Puma from its table, the UR5 (axes
+/// other than z) and the 7-joint Panda (viscous friction, its hand folded in, a payload) from
+/// their URDFs.
+fn arm(i: usize) -> &'static Model {
+    static ARMS: OnceLock<[Model; 3]> = OnceLock::new();
+    let arms = ARMS.get_or_init(|| {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/");
+        let load = |file: &str, base: &str, tip: &str| {
+            UrdfRobot::load(
+                std::path::Path::new(&format!("{root}{file}")),
+                base,
+                tip,
+                mount(),
+            )
+            .expect("committed URDF loads")
+            .model
+        };
+        let panda = load("panda.urdf", "panda_link0", "panda_link8");
+        let heavy = Perturbation {
+            mass_scale: [1.1, 0.9, 1.2, 1.0, 0.8, 1.1, 1.3],
+            payload_kg: 0.4,
+            physical_link3: false,
+        };
+        [
+            true_robot(),
+            load("ur5_robot.urdf", "base_link", "tool0"),
+            panda.perturbed(&heavy).unwrap(),
+        ]
+    });
+    &arms[i]
 }
 
-fn rates(scale: f64) -> impl Strategy<Value = JointVector> {
-    prop::array::uniform6(-scale..scale).prop_map(|a| JointVector::from_column_slice(&a))
+/// Which arm, and a joint vector for it (zero on its padding).
+fn arm_and(scale: f64) -> impl Strategy<Value = (usize, JointVector)> {
+    (0..3usize, prop::array::uniform7(-scale..scale)).prop_map(|(i, a)| {
+        let n = arm(i).dof();
+        (
+            i,
+            JointVector::from_fn(|j, _| if j < n { a[j] } else { 0.0 }),
+        )
+    })
+}
+
+/// A joint vector of `scale` for arm `i` (zero on its padding).
+fn rates_for(i: usize, a: [f64; NJ], scale: f64) -> JointVector {
+    let n = arm(i).dof();
+    JointVector::from_fn(|j, _| if j < n { a[j] * scale } else { 0.0 })
+}
+
+fn unit7() -> impl Strategy<Value = [f64; NJ]> {
+    prop::array::uniform7(-1.0..1.0f64)
 }
 
 fn unit_vector() -> impl Strategy<Value = Vector3<f64>> {
@@ -47,7 +95,7 @@ fn rotation() -> impl Strategy<Value = Matrix3<f64>> {
     (unit_vector(), 0.0..PI).prop_map(|(n, t)| exp_so3(&(n * t)))
 }
 
-fn is_skew(a: &Matrix6<f64>, tol: f64) -> bool {
+fn is_skew(a: &JointMatrix, tol: f64) -> bool {
     (a + a.transpose()).norm() <= tol
 }
 
@@ -55,8 +103,8 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
 
     #[test]
-    fn mass_matrix_is_symmetric_positive_definite(q in joints()) {
-        let m = true_robot();
+    fn mass_matrix_is_symmetric_positive_definite((i, q) in arm_and(PI)) {
+        let m = arm(i);
         let mass = m.kinematics(&q).unwrap().crba();
         prop_assert!((mass - mass.transpose()).norm() < 1e-12);
         let eig = mass.symmetric_eigenvalues();
@@ -64,8 +112,8 @@ proptest! {
     }
 
     #[test]
-    fn mdot_minus_2c_is_skew(q in joints(), qd in rates(2.0)) {
-        let m = true_robot();
+    fn mdot_minus_2c_is_skew((i, q) in arm_and(PI), qd in unit7()) {
+        let (m, qd) = (arm(i), rates_for(i, qd, 2.0));
         let h = 1e-6;
         let mp = m.kinematics(&(q + qd * h)).unwrap().crba();
         let mm = m.kinematics(&(q - qd * h)).unwrap().crba();
@@ -77,13 +125,14 @@ proptest! {
     }
 
     #[test]
-    fn coriolis_matrix_is_built_from_the_christoffel_symbols_of_m(q in joints(), x in rates(2.0)) {
+    fn coriolis_matrix_is_built_from_the_christoffel_symbols_of_m((i, q) in arm_and(PI), x in unit7()) {
         // C_ij = Σ_k c_ijk ẋ_k with c_ijk = ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i), the
         // derivatives of the mass matrix taken by central differences: independent of how
         // the model computes C (a transposed C, say, still makes Ṁ − 2C skew).
-        let m = true_robot();
+        let (m, x) = (arm(i), rates_for(i, x, 2.0));
+        let n = m.dof();
         let h = 1e-6;
-        let dm: Vec<Matrix6<f64>> = (0..6)
+        let dm: Vec<JointMatrix> = (0..n)
             .map(|k| {
                 let mut e = JointVector::zeros();
                 e[k] = h;
@@ -92,8 +141,11 @@ proptest! {
                 (mp - mm) / (2.0 * h)
             })
             .collect();
-        let c_fd = Matrix6::from_fn(|i, j| {
-            (0..6)
+        let c_fd = JointMatrix::from_fn(|i, j| {
+            if i >= n || j >= n {
+                return 0.0;
+            }
+            (0..n)
                 .map(|k| 0.5 * (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * x[k])
                 .sum::<f64>()
         });
@@ -102,8 +154,8 @@ proptest! {
     }
 
     #[test]
-    fn regressor_times_theta_is_rnea_along_the_trajectory(q in joints(), qd in rates(2.0), qdd in rates(5.0)) {
-        let m = true_robot();
+    fn regressor_times_theta_is_rnea_along_the_trajectory((i, q) in arm_and(PI), qd in unit7(), qdd in unit7()) {
+        let (m, qd, qdd) = (arm(i), rates_for(i, qd, 2.0), rates_for(i, qdd, 5.0));
         let kin = m.kinematics(&q).unwrap();
         let y = kin.regressor(&qd, &qd, &qdd).unwrap();
         let tau = kin.rnea(&qd, &qdd).unwrap();
@@ -112,10 +164,12 @@ proptest! {
     }
 
     #[test]
-    fn regressor_is_m_qddr_plus_c_qdr_plus_g(q in joints(), qd in rates(2.0), qdr in rates(2.0), qddr in rates(5.0)) {
-        let m = true_robot();
+    fn regressor_is_m_qddr_plus_c_qdr_plus_g((i, q) in arm_and(PI), qd in unit7(), qdr in unit7(), qddr in unit7()) {
+        let m = arm(i);
+        let (qd, qdr, qddr) = (rates_for(i, qd, 2.0), rates_for(i, qdr, 2.0), rates_for(i, qddr, 5.0));
         let kin = m.kinematics(&q).unwrap();
         let y = kin.regressor(&qd, &qdr, &qddr).unwrap();
+        // M is the identity on the padding, where q̈_r is zero.
         let expect = kin.crba() * qddr + kin.coriolis_matrix(&qd).unwrap() * qdr + kin.gravity()
             + JointVector::from_fn(|j, _| m.dynamics.viscous[j] * qdr[j]);
         let yt = y * m.dynamics.theta();
@@ -123,8 +177,8 @@ proptest! {
     }
 
     #[test]
-    fn forward_dynamics_inverts_rnea(q in joints(), qd in rates(2.0), tau in rates(50.0)) {
-        let m = true_robot();
+    fn forward_dynamics_inverts_rnea((i, q) in arm_and(PI), qd in unit7(), tau in unit7()) {
+        let (m, qd, tau) = (arm(i), rates_for(i, qd, 2.0), rates_for(i, tau, 50.0));
         let kin = m.kinematics(&q).unwrap();
         let qdd = kin.forward_dynamics(&qd, &tau).unwrap();
         let back = kin.rnea(&qd, &qdd).unwrap();
@@ -132,8 +186,8 @@ proptest! {
     }
 
     #[test]
-    fn body_jacobian_dot_matches_finite_differences(q in joints(), qd in rates(2.0)) {
-        let m = true_robot();
+    fn body_jacobian_dot_matches_finite_differences((i, q) in arm_and(PI), qd in unit7()) {
+        let (m, qd) = (arm(i), rates_for(i, qd, 2.0));
         let h = 1e-6;
         let jp = m.kinematics(&(q + qd * h)).unwrap().body_jacobian();
         let jm = m.kinematics(&(q - qd * h)).unwrap().body_jacobian();
@@ -144,10 +198,10 @@ proptest! {
     }
 
     #[test]
-    fn body_jacobian_gives_the_camera_body_velocity(q in joints(), qd in rates(2.0)) {
+    fn body_jacobian_gives_the_camera_body_velocity((i, q) in arm_and(PI), qd in unit7()) {
         // u_c = J_b q̇ (eq. 31) against the body velocity of the camera pose's motion:
         // g(t)⁻¹ ġ(t) from a central difference of g_wc.
-        let m = true_robot();
+        let (m, qd) = (arm(i), rates_for(i, qd, 2.0));
         let h = 1e-6;
         let g0 = *m.kinematics(&q).unwrap().camera();
         let gp = *m.kinematics(&(q + qd * h)).unwrap().camera();
@@ -307,14 +361,14 @@ fn singular_jacobian_inverse_is_refused() {
     // qz = 0 is exactly singular (puma560.md); qn_down is a good working pose.
     let m = Model::puma560(RigidMotion::identity());
     let jb = m.kinematics(&JointVector::zeros()).unwrap().body_jacobian();
-    let e = jacobian_inverse(&jb, 1e6).unwrap_err();
+    let e = jacobian_inverse(&jb, 6, 1e6).unwrap_err();
     assert!(matches!(e, ModelError::SingularJacobian { .. }), "{e}");
     assert!(e.to_string().contains("body Jacobian is singular"));
-    let qn =
-        JointVector::from_column_slice(&[0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians));
+    let qn = joint_vector([0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians));
     let jb = m.kinematics(&qn).unwrap().body_jacobian();
-    let (inv, cond) = jacobian_inverse(&jb, 1e6).unwrap();
-    assert!((inv * jb - Matrix6::identity()).norm() < 1e-12);
+    let (inv, cond) = jacobian_inverse(&jb, 6, 1e6).unwrap();
+    assert!((jb * inv - Matrix6::identity()).norm() < 1e-12);
+    assert!(inv.row(6).iter().all(|x| *x == 0.0));
     assert!(cond > 1.0 && cond < 1e3);
 }
 
@@ -323,8 +377,7 @@ fn qn_down_matches_the_published_pose() {
     // puma560.md: flange at about (0.596, −0.150, 0.657) m, tool z pointing down, smallest
     // singular value of J_b ≈ 0.242.
     let m = Model::puma560(RigidMotion::identity());
-    let qn =
-        JointVector::from_column_slice(&[0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians));
+    let qn = joint_vector([0.0, 45.0, -180.0, 0.0, -45.0, 0.0].map(f64::to_radians));
     let kin = m.kinematics(&qn).unwrap();
     let f = kin.flange();
     assert!(
@@ -340,12 +393,44 @@ fn qn_down_matches_the_published_pose() {
 #[test]
 fn gravity_vanishes_without_gravity_and_rnea_is_linear_in_qdd() {
     let mut m = true_robot();
-    let q = JointVector::from_column_slice(&[0.3, 0.9, -2.0, 0.4, -0.7, 1.1]);
+    let q = joint_vector([0.3, 0.9, -2.0, 0.4, -0.7, 1.1]);
     let qd = JointVector::zeros();
-    let a = JointVector::from_column_slice(&[1.0, -2.0, 0.5, 3.0, -1.0, 0.2]);
+    let a = joint_vector([1.0, -2.0, 0.5, 3.0, -1.0, 0.2]);
     let kin = m.kinematics(&q).unwrap();
     let lhs = kin.rnea(&qd, &a).unwrap() - kin.gravity();
     assert!((lhs - kin.crba() * a).norm() < 1e-10);
     m.geometry.gravity = Vector3::zeros();
     assert!(m.kinematics(&q).unwrap().gravity().norm() == 0.0);
+}
+
+/// For the 7-joint Panda the right inverse is the least-norm one: `J J⁺ = 1`, and `J⁺ u` is
+/// orthogonal to the null space of J (any `q̇` with the same camera velocity is longer).
+#[test]
+fn a_redundant_arms_jacobian_inverse_is_the_least_norm_right_inverse() {
+    let m = arm(2);
+    assert_eq!(m.dof(), 7);
+    let q = joint_vector([0.1, -0.4, 0.3, -2.0, 0.2, 1.6, 0.7]);
+    let jb = m.kinematics(&q).unwrap().body_jacobian();
+    let (inv, cond) = jacobian_inverse(&jb, 7, 1e6).unwrap();
+    assert!((jb * inv - Matrix6::identity()).norm() < 1e-10);
+    assert!(cond > 1.0 && cond.is_finite());
+    let u = Vector6::new(0.1, -0.2, 0.05, 0.3, 0.1, -0.2);
+    let least = inv * u;
+    let null = JointVector::identity_generic(nalgebra::Const::<NJ>, nalgebra::Const::<1>);
+    let projector = JointMatrix::identity() - inv * jb;
+    let z = projector * null;
+    assert!(
+        (jb * z).norm() < 1e-10 && z.norm() > 1e-3,
+        "a null-space direction"
+    );
+    assert!(
+        least.dot(&z).abs() < 1e-10,
+        "J⁺u is orthogonal to the null space"
+    );
+    assert!((least + z * 0.5).norm() > least.norm());
+    let e = jacobian_inverse(&jb, 5, 1e6).unwrap_err();
+    assert!(
+        matches!(e, ModelError::TooFewJoints { n: 5, needed: 6 }),
+        "{e}"
+    );
 }

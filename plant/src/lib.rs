@@ -14,7 +14,7 @@ pub use free_camera::FreeCamera;
 pub use node::{PlantNode, PlantOutput};
 
 use model::ModelError;
-use model::robot::{JointVector, Model, NJ};
+use model::robot::{JointVector, Model};
 use model::se3::RigidMotion;
 
 /// Flags a step raises; none is a panic.
@@ -125,12 +125,14 @@ impl Arm {
     /// is held and flagged); a command over the limit is clipped; the state never becomes NaN.
     pub fn step(&mut self, tau: &JointVector) -> PlantFlags {
         let mut flags = PlantFlags::default();
-        let mut applied = *tau;
-        if !tau.iter().all(|x| x.is_finite()) {
+        let n = self.cfg.truth.dof();
+        // Only the arm's joints are driven: the padding's entries are not torques.
+        let mut applied = JointVector::from_fn(|j, _| if j < n { tau[j] } else { 0.0 });
+        if !applied.iter().all(|x| x.is_finite()) {
             flags.torque_rejected = true;
             applied = self.last_tau;
         }
-        for j in 0..NJ {
+        for j in 0..n {
             let lim = self.cfg.torque_limit[j];
             if applied[j].abs() > lim {
                 applied[j] = applied[j].clamp(-lim, lim);
@@ -183,6 +185,7 @@ pub fn relative_pose(g_wc: &RigidMotion, g_wo: &RigidMotion) -> RigidMotion {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use model::robot::NJ;
 
     fn arm(coulomb: bool) -> Arm {
         let mut truth = Model::puma560(RigidMotion::identity());
@@ -196,7 +199,7 @@ mod tests {
         };
         Arm::new(
             cfg,
-            JointVector::from_column_slice(&[0.0, 0.8, -2.5, 0.3, -0.6, 0.2]),
+            model::robot::joint_vector([0.0, 0.8, -2.5, 0.3, -0.6, 0.2]),
         )
     }
 
@@ -210,7 +213,7 @@ mod tests {
         .expect("the golden file is committed");
         let g: serde_json::Value = serde_json::from_str(&text).expect("it parses");
         let vec6 =
-            |v: &serde_json::Value| JointVector::from_fn(|j, _| v[j].as_f64().expect("a number"));
+            |v: &serde_json::Value| JointVector::from_fn(|j, _| v[j].as_f64().unwrap_or(0.0));
         g["states"]
             .as_array()
             .expect("states")
@@ -275,7 +278,7 @@ mod tests {
         // integration guard, which would raise integration_failed instead).
         let mut a = arm(false);
         let mut twin = arm(false);
-        let previous = JointVector::from_column_slice(&[3.0, -20.0, 5.0, 0.5, -0.2, 0.1]);
+        let previous = model::robot::joint_vector([3.0, -20.0, 5.0, 0.5, -0.2, 0.1]);
         a.step(&previous);
         twin.step(&previous);
         let mut tau = previous;
@@ -294,20 +297,23 @@ mod tests {
         let mut a = arm(false);
         let f = a.step(&JointVector::repeat(1e4));
         assert!(f.torque_saturated);
-        assert!(a.applied_torque().iter().all(|t| (t - 500.0).abs() < 1e-12));
+        let applied = a.applied_torque().as_slice();
+        assert!(applied[..6].iter().all(|t| (t - 500.0).abs() < 1e-12));
+        assert_eq!(applied[6], 0.0, "the padding is never driven");
     }
 
     #[test]
     fn coulomb_friction_opposes_motion() {
         let mut a = arm(true);
-        a.state.qd = JointVector::repeat(0.5);
+        let half = model::robot::joint_vector([0.5; 6]);
+        a.state.qd = half;
         let g = a.model().kinematics(&a.state().q).unwrap().gravity();
         let mut b = arm(false);
-        b.state.qd = JointVector::repeat(0.5);
+        b.state.qd = half;
         a.step(&g);
         b.step(&g);
         // With friction, every joint is slower than without.
-        for j in 0..NJ {
+        for j in 0..6 {
             assert!(a.state().qd[j] < b.state().qd[j], "joint {j}");
         }
     }

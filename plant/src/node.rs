@@ -25,8 +25,9 @@ pub struct PlantOutput {
     /// g_wc and the true relative pose g_co.
     pub camera_pose: RigidMotion,
     pub relative_pose: RigidMotion,
-    /// The torque (or, free camera, the body velocity) applied over the last period.
-    pub applied: Vector6<f64>,
+    /// The torque (or, free camera, the body velocity in the first six entries) applied over
+    /// the last period.
+    pub applied: JointVector,
     pub flags: PlantFlags,
 }
 
@@ -37,7 +38,7 @@ pub struct PlantNode {
     target_pose: RigidMotion,
     period_s: f64,
     tick: u64,
-    applied: Vector6<f64>,
+    applied: JointVector,
     flags: PlantFlags,
 }
 
@@ -85,7 +86,7 @@ impl PlantNode {
                     period_s: s.period_s,
                     substeps: s.spec.plant.substeps,
                     coulomb_friction: s.spec.plant.coulomb_friction,
-                    torque_limit: JointVector::from_column_slice(&s.spec.plant.torque_limit_nm),
+                    torque_limit: arm.torque_limit,
                 },
                 arm.q0,
             )),
@@ -97,13 +98,21 @@ impl PlantNode {
             target_pose: s.target_pose,
             period_s: s.period_s,
             tick: 0,
-            applied: Vector6::zeros(),
+            applied: JointVector::zeros(),
             flags: PlantFlags::default(),
         }
     }
 
     pub fn tick(&self) -> u64 {
         self.tick
+    }
+
+    /// The entries of a command: the arm's joints, or the free camera's six velocities.
+    pub fn dof(&self) -> usize {
+        match &self.body {
+            Body::Arm(a) => a.model().dof(),
+            Body::Free(_) => 6,
+        }
     }
 
     /// The state at the current tick, and the camera frame published at it, if any.
@@ -132,7 +141,7 @@ impl PlantNode {
 
     /// Holds `command` (the joint torque, or for the free camera its body velocity) over one
     /// period and advances to the next tick.
-    pub fn advance(&mut self, command: &Vector6<f64>) -> PlantFlags {
+    pub fn advance(&mut self, command: &JointVector) -> PlantFlags {
         self.flags = match &mut self.body {
             Body::Arm(a) => {
                 let f = a.step(command);
@@ -140,8 +149,9 @@ impl PlantNode {
                 f
             }
             Body::Free(c) => {
-                c.step(command, self.period_s);
-                self.applied = *command;
+                let u = Vector6::from_fn(|i, _| command[i]);
+                c.step(&u, self.period_s);
+                self.applied = JointVector::from_fn(|j, _| if j < 6 { u[j] } else { 0.0 });
                 PlantFlags::default()
             }
         };

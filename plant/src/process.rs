@@ -16,7 +16,6 @@ use executive::node::{
 };
 use executive::node_summary::{PlantFigures, RoleFigures};
 use model::robot::JointVector;
-use nalgebra::Vector6;
 
 /// The plant's ports.
 struct Ports {
@@ -67,7 +66,7 @@ pub struct PlantProcess {
     clk: Option<PeriodicClock>,
     /// Capture times of recent ticks, for frames published after the camera's latency.
     tick_ns: Vec<u64>,
-    tau: Vector6<f64>,
+    tau: JointVector,
     missed_last: bool,
     /// The torque that answered the last tick was not finite and was refused.
     rejected_last: bool,
@@ -133,11 +132,13 @@ impl NodeLoop for PlantProcess {
             plant: PlantNode::from_scenario(s),
             safety: SafeStop::new(
                 u64::from(s.spec.deadlines.safe_stop_after),
-                JointVector::from_column_slice(&s.spec.controller.hold_damping),
+                s.arm
+                    .as_ref()
+                    .map_or(JointVector::zeros(), |a| a.hold_damping),
             ),
             clk: None,
             tick_ns: vec![0; ring],
-            tau: Vector6::zeros(),
+            tau: JointVector::zeros(),
             missed_last: false,
             rejected_last: false,
             stopping: None,
@@ -314,7 +315,7 @@ impl PlantProcess {
             qd: out.qd.into(),
             applied: out.applied.into(),
             flags: fl,
-            _reserved: 0,
+            n: self.plant.dof() as u32,
             sample: 0,
         })?;
         Ok(state_ns)
@@ -428,9 +429,10 @@ impl PlantProcess {
         let k = self.k;
         let stopping = self.stopping.is_some();
         self.missed_last = a.torque.is_none() && !stopping;
+        let n = self.plant.dof();
         self.rejected_last = a
             .torque
-            .is_some_and(|t| !t.tau.iter().all(|x| x.is_finite()));
+            .is_some_and(|t| t.n as usize != n || !t.tau[..n].iter().all(|x| x.is_finite()));
         let rt_path = if warming_up {
             &mut self.paths.warmup_round_trip
         } else {
@@ -442,12 +444,16 @@ impl PlantProcess {
                 if self.t.mode == Mode::Lockstep {
                     rt_path.record(clock::now_ns() - state_ns);
                 }
-                match self.safety.on_torque(&t.tau) {
+                match self.safety.on_torque(&t, n) {
                     Answer::Apply(tau) => self.tau = tau,
                     Answer::Hold => {}
-                    Answer::Engaged(_) => {
-                        // A non-finite torque is never integrated: safe stop at once.
-                        eprintln!("plant: non-finite torque for tick {k}: safe stop");
+                    Answer::Engaged(cause) => {
+                        // A refused torque is never integrated: safe stop at once.
+                        eprintln!(
+                            "plant: {} for tick {k} (a command for {} joints, the robot has {n}): safe stop",
+                            cause.name(),
+                            t.n
+                        );
                     }
                 }
             }

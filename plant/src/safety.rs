@@ -4,8 +4,8 @@
 //! in-process run (`bench sim`) both drive it.
 
 use crate::node::{Body, PlantNode};
+use executive::contract::TorqueCommand;
 use model::robot::JointVector;
-use nalgebra::Vector6;
 
 /// Why the plant entered its safe stop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -14,6 +14,8 @@ pub enum Cause {
     Stop,
     /// A torque that answered a tick was not finite; it was never integrated.
     NonFiniteTorque,
+    /// A torque command for an arm of another number of joints (its `n`).
+    WrongJointCount,
     /// `safe_stop_after` consecutive ticks without a torque in time.
     TorqueMisses,
     /// Lockstep waited for a torque that never came (the controller is gone).
@@ -26,6 +28,7 @@ impl Cause {
         match self {
             Cause::Stop => "stop",
             Cause::NonFiniteTorque => "non-finite torque",
+            Cause::WrongJointCount => "torque for another number of joints",
             Cause::TorqueMisses => "torque misses",
             Cause::NoTorqueInLockstep => "no torque in lockstep",
         }
@@ -35,11 +38,11 @@ impl Cause {
 /// What to do with a torque that answered a tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Answer {
-    /// Apply it.
-    Apply(Vector6<f64>),
+    /// Apply it (zero beyond the arm's joints).
+    Apply(JointVector),
     /// Keep holding: the safe stop is engaged.
     Hold,
-    /// It engaged the safe stop now (a non-finite torque).
+    /// It engaged the safe stop now (a non-finite torque, or one for another arm).
     Engaged(Cause),
 }
 
@@ -97,16 +100,28 @@ impl SafeStop {
         true
     }
 
-    /// A torque answered the tick in time.
-    pub fn on_torque(&mut self, tau: &[f64; 6]) -> Answer {
+    /// A torque answered the tick in time, for a robot of `n` joints (the free camera's
+    /// six velocities): one for another `n`, or not finite in its first `n`, is refused.
+    pub fn on_torque(&mut self, t: &TorqueCommand, n: usize) -> Answer {
         self.consecutive = 0;
-        if !tau.iter().all(|x| x.is_finite()) && self.engage(Cause::NonFiniteTorque) {
-            return Answer::Engaged(Cause::NonFiniteTorque);
+        let refused = if t.n as usize != n {
+            Some(Cause::WrongJointCount)
+        } else if !t.tau[..n].iter().all(|x| x.is_finite()) {
+            Some(Cause::NonFiniteTorque)
+        } else {
+            None
+        };
+        if let Some(cause) = refused
+            && self.engage(cause)
+        {
+            return Answer::Engaged(cause);
         }
-        if self.engaged {
+        if self.engaged || refused.is_some() {
             Answer::Hold
         } else {
-            Answer::Apply(Vector6::from_column_slice(tau))
+            Answer::Apply(JointVector::from_fn(
+                |j, _| if j < n { t.tau[j] } else { 0.0 },
+            ))
         }
     }
 
@@ -138,7 +153,7 @@ impl SafeStop {
 
     /// The torque that holds the robot: gravity compensation of the true arm and joint
     /// damping; zero for the free camera.
-    pub fn hold_torque(&self, plant: &PlantNode) -> Vector6<f64> {
+    pub fn hold_torque(&self, plant: &PlantNode) -> JointVector {
         match &plant.body {
             Body::Arm(a) => {
                 let st = a.state();
@@ -149,7 +164,7 @@ impl SafeStop {
                     .unwrap_or_default();
                 g - self.hold_damping.component_mul(&st.qd)
             }
-            Body::Free(_) => Vector6::zeros(),
+            Body::Free(_) => JointVector::zeros(),
         }
     }
 }
@@ -162,12 +177,25 @@ mod tests {
         SafeStop::new(3, JointVector::repeat(2.0))
     }
 
+    /// A command of `n` joints, each `x`.
+    fn torque(n: usize, x: f64) -> TorqueCommand {
+        TorqueCommand {
+            tau: std::array::from_fn(|j| if j < n { x } else { 0.0 }),
+            n: n as u32,
+            ..Default::default()
+        }
+    }
+
+    fn ones(n: usize) -> JointVector {
+        JointVector::from_fn(|j, _| if j < n { 1.0 } else { 0.0 })
+    }
+
     #[test]
     fn misses_engage_after_the_set_number_and_a_torque_in_time_resets_the_count() {
         let mut s = machine();
         assert!(!s.on_miss(true));
         assert!(!s.on_miss(true));
-        assert_eq!(s.on_torque(&[1.0; 6]), Answer::Apply(Vector6::repeat(1.0)));
+        assert_eq!(s.on_torque(&torque(6, 1.0), 6), Answer::Apply(ones(6)));
         assert_eq!(s.consecutive_misses(), 0);
         assert!(!s.on_miss(true));
         assert!(!s.on_miss(true));
@@ -176,7 +204,7 @@ mod tests {
         assert_eq!(s.cause(), Some(Cause::TorqueMisses));
         // Engaged: further misses do not engage again, torques are not applied.
         assert!(!s.on_miss(true));
-        assert_eq!(s.on_torque(&[1.0; 6]), Answer::Hold);
+        assert_eq!(s.on_torque(&torque(6, 1.0), 6), Answer::Hold);
         assert_eq!(s.entries, 1);
         assert!(s.ended_failed());
     }
@@ -193,13 +221,32 @@ mod tests {
     #[test]
     fn a_non_finite_torque_engages_at_once_and_is_never_applied() {
         let mut s = machine();
-        let mut tau = [0.5; 6];
-        tau[3] = f64::NAN;
-        assert_eq!(s.on_torque(&tau), Answer::Engaged(Cause::NonFiniteTorque));
+        let mut tau = torque(6, 0.5);
+        tau.tau[3] = f64::NAN;
+        assert_eq!(
+            s.on_torque(&tau, 6),
+            Answer::Engaged(Cause::NonFiniteTorque)
+        );
         assert!(s.engaged());
-        tau[3] = f64::INFINITY;
-        assert_eq!(s.on_torque(&tau), Answer::Hold);
+        tau.tau[3] = f64::INFINITY;
+        assert_eq!(s.on_torque(&tau, 6), Answer::Hold);
         assert_eq!(s.entries, 1);
+    }
+
+    /// A command for another arm (a client that believes the robot has 6 joints when it has
+    /// 7) is refused at once, as a non-finite one is; entries beyond the arm's joints are
+    /// ignored, never applied.
+    #[test]
+    fn a_torque_for_another_number_of_joints_is_refused_and_padding_is_ignored() {
+        let mut s = machine();
+        let mut t = torque(7, 1.0);
+        t.tau[6] = 5.0;
+        t.n = 6;
+        assert_eq!(s.on_torque(&t, 7), Answer::Engaged(Cause::WrongJointCount));
+        let mut s = machine();
+        assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
+        t.tau[6] = f64::NAN;
+        assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
     }
 
     #[test]

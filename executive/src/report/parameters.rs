@@ -30,8 +30,9 @@ fn slack(theta0: f64, width: f64) -> f64 {
     ROUNDING * (theta0.abs() + width.abs())
 }
 
-fn in_group(g: usize) -> impl Iterator<Item = usize> {
-    (0..NP).filter(move |&i| param_group(i) == g)
+/// The components of group `g` for an arm of `n` joints (the padding's are not parameters).
+fn in_group(g: usize, n: usize) -> impl Iterator<Item = usize> {
+    (0..PARAMS_PER_JOINT * n).filter(move |&i| param_group(i) == g)
 }
 
 /// "joint j, name" of component i.
@@ -99,7 +100,7 @@ pub fn check(s: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> 
 fn bound(arm: &Arm, g: usize, theta: &Theta, theta0: &Theta) -> GroupBound {
     let (mut outside, mut worst, mut at) = (0, f64::NEG_INFINITY, String::new());
     let mut components = 0;
-    for i in in_group(g) {
+    for i in in_group(g, arm.nominal.dof()) {
         components += 1;
         let excess = (theta[i] - theta0[i]).abs() - arm.rho[i];
         if excess > slack(theta0[i], arm.rho[i]) {

@@ -377,7 +377,7 @@ impl Recorder {
             tick: k,
             q: JointVector::from_column_slice(&j.q),
             qd: JointVector::from_column_slice(&j.qd),
-            command: Vector6::from_column_slice(&c.tau),
+            command: JointVector::from_column_slice(&c.tau),
             truth: contract::motion(&g.p_co, &g.r_co),
             estimate: contract::motion(&e.p, &e.r),
             u_c: Vector6::from_column_slice(&t.u_c),

@@ -253,7 +253,7 @@ fn open_outputs(
         attachments.push((
             "robot.urdf".to_string(),
             "application/xml".to_string(),
-            a.truth.urdf(&s.spec.name),
+            a.truth.urdf(&s.spec.name, &a.joint_names),
         ));
     }
     let mut log = RunLog::create(&out.join("run.mcap"), &meta, attachments, split)?;

@@ -1,33 +1,46 @@
-//! The Puma 560: standard DH kinematics, rigid-body dynamics and the Slotine–Li regressor.
+//! Serial arms of up to [`NJ`] revolute joints: kinematics, rigid-body dynamics and the
+//! Slotine–Li regressor. The Puma 560 comes from its published table ([`Model::puma560`]),
+//! any other arm from its URDF ([`Model::from_urdf`]).
 //!
 //! The robot's constants ([`Model`]) are kept apart from what one configuration yields
 //! ([`Kinematics`], computed once per tick from `q` and reused by every algorithm). Each
 //! algorithm has its own file and the textbook's name: [`Kinematics::rnea`],
 //! [`Kinematics::crba`], [`Kinematics::coriolis_matrix`], [`Kinematics::regressor`], ...
 //!
-//! Frames follow Featherstone and Pinocchio: joint j's frame is DH frame j−1 turned by `q_j`
-//! about its z axis; link j's inertia is expressed in that frame; spatial vectors are ordered
-//! `[linear; angular]`.
+//! Frames follow Featherstone and Pinocchio: joint j's frame is turned by `q_j` about its own
+//! z axis (a URDF joint about another axis gets a frame whose z axis is that axis); link j's
+//! inertia is expressed in that frame; spatial vectors are ordered `[linear; angular]`.
+//!
+//! Every joint-space quantity is sized for the largest arm, [`NJ`] joints, so that one type
+//! serves every robot and nothing is allocated: an arm of `n < NJ` joints ([`Model::dof`])
+//! leaves the entries from `n` on as padding. Padding joints have no inertia, no friction and
+//! an identity placement; the algorithms never touch them; vectors and Jacobian columns are
+//! zero there, and the mass matrix is the identity there (so that it stays invertible and
+//! the padding's acceleration is zero).
 
 mod coriolis;
 mod crba;
 mod forward_dynamics;
+mod from_urdf;
 mod kinematics;
+mod puma560;
 mod regressor;
 mod rnea;
 mod spatial;
 mod urdf;
 
+pub use from_urdf::{UrdfError, UrdfRobot};
 pub use kinematics::{DEFAULT_JACOBIAN_CONDITION_LIMIT, Kinematics, jacobian_inverse};
+pub use puma560::LINK3_PHYSICAL_IYY;
 pub use regressor::Regressor;
 pub use spatial::Inertia;
 
 use crate::error::{ModelError, check_finite};
 use crate::se3::{RigidMotion, rot_x};
-use nalgebra::{Matrix3, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// Number of joints.
-pub const NJ: usize = 6;
+/// The largest number of joints an arm may have (a redundant 7-joint arm).
+pub const NJ: usize = 7;
 /// Parameters per joint in θ: 10 inertial (see [`Inertia::to_params`]), armature, viscous friction.
 pub const PARAMS_PER_JOINT: usize = 12;
 /// Length of θ.
@@ -47,8 +60,21 @@ pub const fn param_group(i: usize) -> usize {
     }
 }
 
-/// Joint-space vector.
-pub type JointVector = Vector6<f64>;
+/// Joint-space vector (entries from [`Model::dof`] on are padding).
+pub type JointVector = SVector<f64, NJ>;
+/// The joint vector of the `K ≤ NJ` values given, padded with zeros.
+pub fn joint_vector<const K: usize>(values: [f64; K]) -> JointVector {
+    const { assert!(K <= NJ) };
+    JointVector::from_fn(|j, _| if j < K { values[j] } else { 0.0 })
+}
+
+/// A joint-space matrix: the mass matrix (the identity on the padding), the Coriolis matrix
+/// (zero there).
+pub type JointMatrix = SMatrix<f64, NJ, NJ>;
+/// A body Jacobian, rows `[v; ω]`, one column per joint (zero on the padding).
+pub type Jacobian = SMatrix<f64, 6, NJ>;
+/// A right inverse of a [`Jacobian`]: `J J⁺ = 1` (zero rows on the padding).
+pub type JacobianInverse = SMatrix<f64, NJ, 6>;
 /// The parameter vector θ of eq. (33): per joint `[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy,
 /// I_xz, I_yz, I_zz, armature, viscous]`, inertia about the joint frame's origin.
 pub type Theta = SVector<f64, NP>;
@@ -81,10 +107,11 @@ pub struct LinkTable {
 /// mount and gravity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Geometry {
-    pub dh: [Dh; NJ],
+    /// The number of joints, 1 ..= [`NJ`].
+    pub n: usize,
     /// Joint j's frame before its rotation, in joint j−1's frame (the base for j = 0).
     pub placement: [RigidMotion; NJ],
-    /// The flange (DH frame 6) in joint 6's frame.
+    /// The flange (the tip link's frame) in the last joint's frame.
     pub flange: RigidMotion,
     /// The camera frame on the flange, `g_fc`.
     pub mount: RigidMotion,
@@ -93,15 +120,17 @@ pub struct Geometry {
 }
 
 impl Geometry {
-    pub fn from_dh(dh: [Dh; NJ], mount: RigidMotion) -> Self {
+    /// The placements of a standard DH table of `K ≤ NJ` rows.
+    pub fn from_dh<const K: usize>(dh: [Dh; K], mount: RigidMotion) -> Self {
+        const { assert!(K >= 1 && K <= NJ) };
         let mut placement = [RigidMotion::identity(); NJ];
-        for j in 1..NJ {
+        for j in 1..K {
             placement[j] = dh[j - 1].constant();
         }
         Self {
-            dh,
+            n: K,
             placement,
-            flange: dh[NJ - 1].constant(),
+            flange: dh[K - 1].constant(),
             mount,
             gravity: Vector3::new(0.0, 0.0, -9.81),
         }
@@ -109,7 +138,7 @@ impl Geometry {
 }
 
 /// The dynamic parameters: one spatial inertia per link (in its joint frame), reflected motor
-/// inertia, viscous and Coulomb friction, all joint-side.
+/// inertia, viscous and Coulomb friction, all joint-side (all zero on the padding).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Dynamics {
     pub links: [Inertia; NJ],
@@ -165,7 +194,7 @@ impl Dynamics {
     }
 }
 
-/// The robot: geometry plus dynamic parameters, and joint limits.
+/// The robot: geometry plus dynamic parameters, and joint limits (padding: 0 and 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Model {
     pub geometry: Geometry,
@@ -181,9 +210,10 @@ pub struct Perturbation {
     /// Scale of each link's mass; the centre of mass stays, the inertia scales with the mass
     /// (a uniformly denser or lighter link).
     pub mass_scale: [f64; NJ],
-    /// A point mass at the camera frame's origin (kg), carried by link 6.
+    /// A point mass at the camera frame's origin (kg), carried by the last link.
     pub payload_kg: f64,
-    /// Replace link 3's published inertia by the physically valid one (Iyy = 0.0785).
+    /// The Puma's only: replace link 3's published inertia by the physically valid one
+    /// (Iyy = 0.0785).
     pub physical_link3: bool,
 }
 
@@ -197,105 +227,7 @@ impl Default for Perturbation {
     }
 }
 
-/// Link 3's published Iyy (0.086) breaks the triangle inequality; Ixx + Izz = 0.0785 is the
-/// largest physically valid value (`puma560.md`).
-pub const LINK3_PHYSICAL_IYY: f64 = 0.0785;
-
 impl Model {
-    /// The published Puma 560 (Armstrong, Khatib and Burdick 1986; Corke and
-    /// Armstrong-Hélouvry 1994) as `puma560.md` tabulates it, link 3 as published, with the
-    /// camera mounted at `mount` on the flange.
-    pub fn puma560(mount: RigidMotion) -> Self {
-        use std::f64::consts::FRAC_PI_2;
-        let dh = [
-            Dh {
-                d: 0.67183,
-                a: 0.0,
-                alpha: FRAC_PI_2,
-            },
-            Dh {
-                d: 0.0,
-                a: 0.4318,
-                alpha: 0.0,
-            },
-            Dh {
-                d: 0.15005,
-                a: 0.0203,
-                alpha: -FRAC_PI_2,
-            },
-            Dh {
-                d: 0.4318,
-                a: 0.0,
-                alpha: FRAC_PI_2,
-            },
-            Dh {
-                d: 0.0,
-                a: 0.0,
-                alpha: -FRAC_PI_2,
-            },
-            Dh {
-                d: 0.0,
-                a: 0.0,
-                alpha: 0.0,
-            },
-        ];
-        let link = |m: f64, r: [f64; 3], i: [f64; 3]| LinkTable {
-            mass: m,
-            com: Vector3::from(r),
-            inertia_com: Matrix3::from_diagonal(&Vector3::from(i)),
-        };
-        let table = [
-            link(0.0, [0.0, 0.0, 0.0], [0.0, 0.35, 0.0]),
-            link(17.4, [-0.3638, 0.006, 0.2275], [0.13, 0.524, 0.539]),
-            link(4.8, [-0.0203, -0.0141, 0.070], [0.066, 0.086, 0.0125]),
-            link(0.82, [0.0, 0.019, 0.0], [1.8e-3, 1.3e-3, 1.8e-3]),
-            link(0.34, [0.0, 0.0, 0.0], [0.3e-3, 0.4e-3, 0.3e-3]),
-            link(0.09, [0.0, 0.0, 0.032], [0.15e-3, 0.15e-3, 0.04e-3]),
-        ];
-        let jm = [200e-6, 200e-6, 200e-6, 33e-6, 33e-6, 33e-6];
-        let gear = [-62.6111, 107.815, -53.7063, 76.0364, 71.923, 76.686];
-        let b = [1.48e-3, 0.817e-3, 1.38e-3, 71.2e-6, 82.6e-6, 36.7e-6];
-        let tc_pos = [0.395, 0.126, 0.132, 11.2e-3, 9.26e-3, 3.96e-3];
-        let tc_neg = [-0.435, -0.071, -0.105, -16.9e-3, -14.5e-3, -10.5e-3];
-        let qlim_deg: [(f64, f64); NJ] = [
-            (-160.0, 160.0),
-            (-45.0, 225.0),
-            (-225.0, 45.0),
-            (-110.0, 170.0),
-            (-100.0, 100.0),
-            (-266.0, 266.0),
-        ];
-        let geometry = Geometry::from_dh(dh, mount);
-        let mut links = [Inertia::zero(); NJ];
-        for j in 0..NJ {
-            links[j] = Inertia::from_table(&table[j], &dh[j].constant());
-        }
-        let mut dynamics = Dynamics {
-            links,
-            armature: [0.0; NJ],
-            viscous: [0.0; NJ],
-            coulomb_pos: [0.0; NJ],
-            coulomb_neg: [0.0; NJ],
-        };
-        let mut q_min = [0.0; NJ];
-        let mut q_max = [0.0; NJ];
-        for j in 0..NJ {
-            let g2 = gear[j] * gear[j];
-            dynamics.armature[j] = g2 * jm[j];
-            dynamics.viscous[j] = g2 * b[j];
-            dynamics.coulomb_pos[j] = gear[j].abs() * tc_pos[j];
-            dynamics.coulomb_neg[j] = gear[j].abs() * tc_neg[j];
-            q_min[j] = qlim_deg[j].0.to_radians();
-            q_max[j] = qlim_deg[j].1.to_radians();
-        }
-        Model {
-            geometry,
-            dynamics,
-            q_min,
-            q_max,
-        }
-    }
-
     /// The published model perturbed into a "true" robot: masses scaled per link, a payload
     /// at the camera, optionally link 3's inertia made physical.
     pub fn perturbed(&self, p: &Perturbation) -> Result<Self, ModelError> {
@@ -303,18 +235,22 @@ impl Model {
         check_finite("payload_kg", [p.payload_kg].iter())?;
         let mut m = *self;
         if p.physical_link3 {
-            let mut t = link3_published();
-            t.inertia_com[(1, 1)] = LINK3_PHYSICAL_IYY;
-            m.dynamics.links[2] = Inertia::from_table(&t, &m.geometry.dh[2].constant());
+            puma560::make_link3_physical(&mut m);
         }
-        for j in 0..NJ {
+        let n = m.dof();
+        for j in 0..n {
             m.dynamics.links[j] = m.dynamics.links[j].scaled(p.mass_scale[j]);
         }
-        // The camera origin in joint 6's frame: flange ∘ mount.
+        // The camera origin in the last joint's frame: flange ∘ mount.
         let c = m.geometry.flange.compose(&m.geometry.mount).p;
-        m.dynamics.links[NJ - 1] =
-            m.dynamics.links[NJ - 1].add(&Inertia::point_mass(p.payload_kg, &c));
+        m.dynamics.links[n - 1] =
+            m.dynamics.links[n - 1].add(&Inertia::point_mass(p.payload_kg, &c));
         Ok(m)
+    }
+
+    /// The number of joints n.
+    pub fn dof(&self) -> usize {
+        self.geometry.n
     }
 
     /// Computes the configuration-dependent quantities at `q`; every algorithm starts here.
@@ -336,17 +272,9 @@ impl Model {
         })
     }
 
-    /// Which joints are outside their limits.
+    /// Which joints are outside their limits (never a padding joint).
     pub fn joint_limits_hit(&self, q: &JointVector) -> [bool; NJ] {
-        std::array::from_fn(|j| q[j] < self.q_min[j] || q[j] > self.q_max[j])
-    }
-}
-
-fn link3_published() -> LinkTable {
-    LinkTable {
-        mass: 4.8,
-        com: Vector3::new(-0.0203, -0.0141, 0.070),
-        inertia_com: Matrix3::from_diagonal(&Vector3::new(0.066, 0.086, 0.0125)),
+        std::array::from_fn(|j| j < self.dof() && (q[j] < self.q_min[j] || q[j] > self.q_max[j]))
     }
 }
 
@@ -359,7 +287,8 @@ mod tests {
         let m = Model::puma560(RigidMotion::identity());
         let armature = [0.784, 2.325, 0.577, 0.191, 0.171, 0.194];
         let viscous = [5.80, 9.50, 3.98, 0.412, 0.427, 0.216];
-        for j in 0..NJ {
+        assert_eq!(m.dof(), 6);
+        for j in 0..6 {
             assert!(
                 (m.dynamics.armature[j] - armature[j]).abs() < 5e-3,
                 "armature {j}"

@@ -61,7 +61,7 @@ impl Kinematics<'_> {
         // axes[i]: joint i's unit twist expressed in link j's frame, for i ≤ j. Joint i's
         // torque from link j's force f_j is S_iᵀ X*_{i←j} f_j = axes[i] · f_j.
         let mut axes = [Vector6::zeros(); NJ];
-        for j in 0..NJ {
+        for j in 0..self.model.dof() {
             for axis in axes.iter_mut().take(j) {
                 *axis = self.parent[j].twist_to_child(axis);
             }

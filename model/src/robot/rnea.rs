@@ -44,7 +44,7 @@ impl Kinematics<'_> {
             vy: [Vector6::zeros(); NJ],
             acc: [Vector6::zeros(); NJ],
         };
-        for j in 0..NJ {
+        for j in 0..self.model.dof() {
             let x_j = &self.parent[j];
             let (vx0, vy0, a0) = if j == 0 {
                 (Vector6::zeros(), Vector6::zeros(), base_acc)
@@ -92,8 +92,9 @@ impl Kinematics<'_> {
     ) -> JointVector {
         let fp = self.forward_pass(x, y, a, with_gravity, same);
         let links = &self.model.dynamics.links;
+        let n = self.model.dof();
         let mut f = [Vector6::zeros(); NJ];
-        for j in 0..NJ {
+        for j in 0..n {
             let i = &links[j];
             let velocity_product = if same {
                 force_cross(&fp.vx[j], &i.apply(&fp.vx[j]))
@@ -105,7 +106,7 @@ impl Kinematics<'_> {
             f[j] = i.apply(&fp.acc[j]) + velocity_product;
         }
         let mut tau = JointVector::zeros();
-        for j in (0..NJ).rev() {
+        for j in (0..n).rev() {
             tau[j] = f[j][5] + self.model.dynamics.armature[j] * a[j];
             if j > 0 {
                 let fj = force_to_parent(&self.parent[j], &f[j]);
