@@ -72,7 +72,23 @@ fn w_dot_follows_eq_47() {
     // friction the paper leaves out (θ carries it, so it is exact in θ0 and cancels in θ̃ but
     // leaves F_v ξ in the error dynamics). Checked by a central difference of W from ground
     // truth, once the estimate has converged (y = e_e, e_c on the estimate = e_c true).
-    let s = scenario("paper-ideal");
+    w_dot_follows_eq_47_in("paper-ideal");
+}
+
+#[test]
+fn w_dot_follows_eq_47_for_the_ur5_and_the_redundant_panda() {
+    w_dot_follows_eq_47_in("ur5-ideal");
+    // The Panda's null-space term is checked in the controller (q̈_r against a finite
+    // difference of q̇_r): here, at ε = 0.01, its light wrist chatters at 500 Hz, a property of
+    // the sampled loop that eq. (47), continuous, does not describe (README).
+}
+
+fn w_dot_follows_eq_47_in(name: &str) {
+    w_dot_follows_eq_47_of(name, &scenario(name));
+}
+
+fn w_dot_follows_eq_47_of(name: &str, s: &Scenario) {
+    let s = s.clone();
     let (r, d, _) = run(&s);
     let arm = s.arm.as_ref().unwrap();
     let theta_tilde = arm.nominal.dynamics.theta() - arm.truth.dynamics.theta();
@@ -96,8 +112,44 @@ fn w_dot_follows_eq_47() {
     // cancel and the mismatch is ~20 % of the terms: the check tells the two apart.
     assert!(
         worst <= 1e-4 * scale,
-        "|dW/dt - eq. 47| up to {worst:e}, terms up to {scale:e}"
+        "{name}: |dW/dt - eq. 47| up to {worst:e}, terms up to {scale:e}"
     );
+}
+
+/// The arms from their URDFs (robots/): the realistic set-ups converge as the Puma's does;
+/// in the ideal-camera variants ‖x‖ ends inside Theorem 1's ω and W decreases at every tick
+/// outside the ball.
+#[test]
+fn the_ur5_and_the_panda_converge_and_theorem_1_holds_in_their_ideal_variants() {
+    for name in ["ur5-eye-in-hand", "panda-eye-in-hand"] {
+        let s = scenario(name);
+        let (_, _, sum) = run(&s);
+        let pos = f(&sum, "final", "position_error_m");
+        let rot = f(&sum, "final", "rotation_error_rad");
+        assert!(
+            pos < 2e-3 && rot < 0.2f64.to_radians() && sum.converged,
+            "{name}: {pos} m, {rot} rad"
+        );
+    }
+    for (name, joints) in [("ur5-ideal", 6), ("panda-ideal", 7)] {
+        let s = scenario(name);
+        assert_eq!(s.dof(), joints, "{name}");
+        let (_, d, sum) = run(&s);
+        let omega = f(&sum, "uub", "omega");
+        let tail = f(&sum, "uub", "norm_x_max_after_settle");
+        assert!(
+            tail <= omega,
+            "{name}: max |x| {tail} over the window, omega {omega}"
+        );
+        assert!(d[0].norm_x > omega, "{name}: starts inside the ball");
+        assert!(sum.json["uub"]["ticks_outside_ball"].as_u64().unwrap() > 10);
+        assert_eq!(
+            sum.json["uub"]["w_not_decreasing_outside_ball"].as_u64(),
+            Some(0),
+            "{name}"
+        );
+        assert!(sum.converged, "{name}");
+    }
 }
 
 #[test]

@@ -90,6 +90,12 @@ fn lockstep_puma_eye_in_hand_is_the_in_process_run_bit_for_bit_twice() {
 }
 
 #[test]
+fn lockstep_ur5_and_panda_from_their_urdfs_are_the_in_process_runs_bit_for_bit_twice() {
+    lockstep_equals_in_process("ur5-eye-in-hand");
+    lockstep_equals_in_process("panda-eye-in-hand");
+}
+
+#[test]
 fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit_twice() {
     lockstep_equals_in_process("puma-heavy-payload");
     // ... and its parameter check, from the controller's last θ̂ in its telemetry, is the

@@ -32,6 +32,17 @@ pub struct ControllerConfig {
     /// The parameter update, if any, and the period it integrates over (s).
     pub adaptation: Option<Adaptation>,
     pub period_s: f64,
+    /// A redundant arm's (n > 6) null-space task: q̇_r gets `N k_n (q_rest − q)`.
+    pub null_space: NullSpace,
+}
+
+/// The null-space term of a redundant arm's reference velocity: damping of the self-motion
+/// toward a rest posture, `z = k_n (q_rest − q)` projected by `N = 1 − J_b⁺ J_b`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NullSpace {
+    /// k_n (1/s).
+    pub gain: f64,
+    pub rest: JointVector,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -208,7 +219,13 @@ impl ControllerConfig {
         let e_c = e_c(&input.estimate, &self.goal);
         // Eq. (30): u_c = K_c B(p_d) e_c.
         let u_c = self.k_c.component_mul(&(b * e_c));
-        let qd_r = jinv * u_c;
+        // A redundant arm: the least-norm J_b⁺ u_c plus the null-space task.
+        let z = (self.null_space.rest - input.q) * self.null_space.gain;
+        let null = (n > 6).then(|| model::robot::JointMatrix::identity() - jinv * jb);
+        let qd_r = match &null {
+            Some(null) => jinv * u_c + null * z,
+            None => jinv * u_c,
+        };
         // q̈_r = J_b⁻¹ (u̇_c − J̇_b q̇_r), with u̇_c = K_c B(p_d) ė_c from eq. (17).
         let u_cam = match self.velocity_input {
             VelocityInput::Measured => jb * input.qd,
@@ -223,7 +240,13 @@ impl ControllerConfig {
                 condition,
             );
         };
-        let qdd_r = jinv * (u_c_dot - jd * qd_r);
+        let qdd_r = match &null {
+            // d/dt (J⁺ u_c + N z), term by term: the derivative the passivity argument needs.
+            Some(null) => {
+                redundant_qdd_r(&jb, &jd, &jinv, null, &u_c, &u_c_dot, &z, &input.qd, self)
+            }
+            None => jinv * (u_c_dot - jd * qd_r),
+        };
         let xi = input.qd - qd_r; // eq. (36)
         let Ok(y) = kin.regressor(&input.qd, &qd_r, &qdd_r) else {
             return ControllerOutput::hold(
@@ -291,7 +314,67 @@ mod tests {
             velocity_input: VelocityInput::Measured,
             adaptation: None,
             period_s: 1e-3,
+            null_space: NullSpace {
+                gain: 0.0,
+                rest: JointVector::zeros(),
+            },
         }
+    }
+
+    /// For the redundant Panda, q̈_r is the time derivative of q̇_r = J⁺u_c + N k_n (q_rest − q):
+    /// with u_c held (u̇_c = 0), against a central difference of q̇_r along q̇; and q̇_r moves
+    /// the camera as u_c asks (J N = 0), whatever the null-space term.
+    #[test]
+    fn a_redundant_arms_qdd_r_is_the_derivative_of_its_qd_r() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
+        let mount = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.05));
+        let robot = model::robot::UrdfRobot::load(
+            std::path::Path::new(path),
+            "panda_link0",
+            "panda_link8",
+            mount,
+        )
+        .unwrap();
+        let rest = model::robot::joint_vector([0.0, -0.5, 0.0, -2.1, 0.0, 1.6, 0.8]);
+        let mut law = config();
+        law.nominal = robot.model;
+        law.null_space = NullSpace { gain: 2.0, rest };
+        let q = model::robot::joint_vector([0.2, -0.3, 0.4, -1.8, 0.3, 1.9, 0.5]);
+        let qd = model::robot::joint_vector([0.3, -0.2, 0.5, 0.4, -0.6, 0.2, 0.7]);
+        let u_c = Vector6::new(0.05, -0.02, 0.03, 0.1, -0.2, 0.15);
+        let qd_r_at = |q: &JointVector| {
+            let jb = law.nominal.kinematics(q).unwrap().body_jacobian();
+            let (jinv, _) = jacobian_inverse(&jb, 7, 1e6).unwrap();
+            let null = model::robot::JointMatrix::identity() - jinv * jb;
+            (jinv * u_c + null * ((rest - q) * 2.0), jb)
+        };
+        let kin = law.nominal.kinematics(&q).unwrap();
+        let jb = kin.body_jacobian();
+        let (jinv, _) = jacobian_inverse(&jb, 7, 1e6).unwrap();
+        let null = model::robot::JointMatrix::identity() - jinv * jb;
+        let jd = kin.body_jacobian_dot(&jb, &qd).unwrap();
+        let z = (rest - q) * 2.0;
+        let qdd_r = redundant_qdd_r(
+            &jb,
+            &jd,
+            &jinv,
+            &null,
+            &u_c,
+            &Vector6::zeros(),
+            &z,
+            &qd,
+            &law,
+        );
+        let h = 1e-6;
+        let fd = (qd_r_at(&(q + qd * h)).0 - qd_r_at(&(q - qd * h)).0) / (2.0 * h);
+        assert!(
+            (qdd_r - fd).norm() < 1e-7 * (1.0 + fd.norm()),
+            "{qdd_r} vs {fd}"
+        );
+        let (qd_r, jb) = qd_r_at(&q);
+        assert!((jb * qd_r - u_c).norm() < 1e-12);
+        // The null-space term is not idle here: without it q̇_r is another vector.
+        assert!((qd_r - jinv * u_c).norm() > 1e-2);
     }
 
     fn qn_down() -> JointVector {
@@ -519,6 +602,36 @@ mod tests {
 }
 
 /// The controller as one node of the loop (what the `controller` binary wraps).
+/// `q̈_r = d/dt (J⁺ u_c + N z)` for a redundant arm, with `J⁺ = Jᵀ A⁻¹`, `A = J Jᵀ`:
+/// `J̇⁺ = J̇ᵀ A⁻¹ − J⁺ (J̇ Jᵀ + J J̇ᵀ) A⁻¹`, `Ṅ = −(J̇⁺ J + J⁺ J̇)`, `ż = −k_n q̇` (padding stays 0).
+#[allow(clippy::too_many_arguments)]
+fn redundant_qdd_r(
+    jb: &model::robot::Jacobian,
+    jd: &model::robot::Jacobian,
+    jinv: &model::robot::JacobianInverse,
+    null: &model::robot::JointMatrix,
+    u_c: &Vector6<f64>,
+    u_c_dot: &Vector6<f64>,
+    z: &JointVector,
+    qd: &JointVector,
+    law: &ControllerConfig,
+) -> JointVector {
+    let n = law.nominal.dof();
+    // A⁻¹ from J⁺ itself: J⁺ᵀ J⁺ = A⁻¹ J Jᵀ A⁻¹ = A⁻¹.
+    let a_inv = jinv.transpose() * jinv;
+    let a_dot = jd * jb.transpose() + jb * jd.transpose();
+    let jinv_dot = jd.transpose() * a_inv - jinv * a_dot * a_inv;
+    let null_dot = -(jinv_dot * jb + jinv * jd);
+    let z_dot = JointVector::from_fn(|j, _| {
+        if j < n {
+            -law.null_space.gain * qd[j]
+        } else {
+            0.0
+        }
+    });
+    jinv_dot * u_c + jinv * u_c_dot + null_dot * z + null * z_dot
+}
+
 /// The free camera's body velocity as a command (the first six entries of a joint vector).
 pub fn free_command(u_c: &Vector6<f64>) -> JointVector {
     JointVector::from_fn(|j, _| if j < 6 { u_c[j] } else { 0.0 })
@@ -559,6 +672,10 @@ impl ControllerNode {
                     velocity_input: s.spec.observer.velocity_input,
                     adaptation: arm.adaptation,
                     period_s: s.period_s,
+                    null_space: NullSpace {
+                        gain: arm.null_space_gain,
+                        rest: arm.rest_q,
+                    },
                 },
             },
             None => ControllerNode::Free { goal: s.goal, k_c },

@@ -326,6 +326,13 @@ pub struct ControllerSpec {
     /// per joint; absent, the Puma's [30, 30, 30, 3, 3, 3] (required for a URDF arm).
     #[serde(default)]
     pub hold_damping: Option<Vec<f64>>,
+    /// A redundant arm's (more than 6 joints) null-space task: the self-motion is damped
+    /// toward `rest_q_deg` (default `plant.initial_q_deg`) at `null_space_gain` (1/s,
+    /// default 1).
+    #[serde(default)]
+    pub null_space_gain: Option<f64>,
+    #[serde(default)]
+    pub rest_q_deg: Option<Vec<f64>>,
 }
 
 fn default_jacobian_condition() -> f64 {
@@ -683,6 +690,9 @@ pub struct Arm {
     /// The torque limit (N m) of plant and controller, and the hold mode's joint damping.
     pub torque_limit: JointVector,
     pub hold_damping: JointVector,
+    /// The null-space task of a redundant arm (unused for n ≤ 6): k_n (1/s), q_rest.
+    pub null_space_gain: f64,
+    pub rest_q: JointVector,
     pub robust: bool,
     /// The parameter update, when `[controller.adaptation]` is given.
     pub adaptation: Option<Adaptation>,
@@ -1446,6 +1456,7 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
         }
         None => None,
     };
+    let (null_space_gain, rest_q) = null_space(cs, n, &q0, &nominal)?;
     // Only the arm's own parameters are uncertain (or adapt); the padding's stay zero.
     let arm_part = |t: Theta| Theta::from_fn(|i, _| if i < 12 * n { t[i] } else { 0.0 });
     Ok(Arm {
@@ -1460,9 +1471,50 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
         k_xi,
         torque_limit,
         hold_damping,
+        null_space_gain,
+        rest_q,
         robust,
         adaptation,
     })
+}
+
+/// `controller.null_space_gain` and `controller.rest_q_deg`: for an arm of more than 6
+/// joints only; the rest posture within the joint limits.
+fn null_space(
+    cs: &ControllerSpec,
+    n: usize,
+    q0: &JointVector,
+    nominal: &Model,
+) -> Result<(f64, JointVector), ScenarioError> {
+    if n <= 6 {
+        for (key, set) in [
+            ("controller.null_space_gain", cs.null_space_gain.is_some()),
+            ("controller.rest_q_deg", cs.rest_q_deg.is_some()),
+        ] {
+            if set {
+                return Err(err(
+                    key,
+                    format!("only for an arm of more than 6 joints (this one has {n})"),
+                ));
+            }
+        }
+        return Ok((0.0, *q0));
+    }
+    let gain = cs.null_space_gain.unwrap_or(1.0);
+    non_negative("controller.null_space_gain", gain)?;
+    let rest = match &cs.rest_q_deg {
+        Some(deg) => per_joint("controller.rest_q_deg", deg, n)?.map(f64::to_radians),
+        None => *q0,
+    };
+    for j in 0..n {
+        if rest[j] < nominal.q_min[j] || rest[j] > nominal.q_max[j] {
+            return Err(err(
+                format!("controller.rest_q_deg[{j}]"),
+                "is outside the joint's limits",
+            ));
+        }
+    }
+    Ok((gain, rest))
 }
 
 /// `[controller.adaptation]` checked: every Γ finite and non-negative, at least one positive;

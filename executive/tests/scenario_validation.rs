@@ -713,3 +713,76 @@ fn the_rest_of_the_readmes_rules() {
         "is required",
     );
 }
+
+/// An arm from a URDF: its lists one per joint, its keys named, its file and links checked.
+/// (The shipped files' `../robots/` paths resolve from this crate's folder, where the tests
+/// run.)
+#[test]
+fn urdf_arm_rules() {
+    let s = load(&base("panda-eye-in-hand")).expect("the Panda scenario is valid");
+    assert_eq!(s.dof(), 7);
+    assert_eq!(s.arm.as_ref().unwrap().joint_names[6], "panda_joint7");
+    refuses(
+        "panda-eye-in-hand",
+        "plant.initial_q_deg",
+        Some("[0.0, -30.0, 0.0, -120.0, 0.0, 90.0]"),
+        "plant.initial_q_deg",
+        "has 6 entries; the arm has 7 joints",
+    );
+    refuses(
+        "panda-eye-in-hand",
+        "controller.k_xi",
+        Some("[40.0, 40.0, 40.0, 40.0, 4.0, 4.0, 4.0, 4.0]"),
+        "controller.k_xi",
+        "has 8 entries",
+    );
+    refuses(
+        "panda-eye-in-hand",
+        "plant.urdf.tip_link",
+        Some("\"panda_link9\""),
+        "plant.urdf.tip_link",
+        "`panda_link9` is not in the URDF",
+    );
+    refuses(
+        "panda-eye-in-hand",
+        "plant.urdf.path",
+        Some("\"no/such.urdf\""),
+        "plant.urdf.path",
+        "cannot read URDF",
+    );
+    refuses(
+        "panda-eye-in-hand",
+        "controller.hold_damping",
+        None,
+        "controller.hold_damping",
+        "is required for kind = \"urdf\"",
+    );
+    refuses(
+        "panda-eye-in-hand",
+        "controller.rest_q_deg",
+        Some("[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"),
+        "controller.rest_q_deg[3]",
+        "outside the joint's limits",
+    );
+    refuses(
+        "ur5-eye-in-hand",
+        "controller.null_space_gain",
+        Some("1.0"),
+        "controller.null_space_gain",
+        "only for an arm of more than 6 joints",
+    );
+    refuses(
+        "puma-eye-in-hand",
+        "plant.urdf",
+        Some("{ path = \"x.urdf\", base_link = \"a\", tip_link = \"b\" }"),
+        "plant.urdf",
+        "only for kind = \"urdf\"",
+    );
+    refuses(
+        "ur5-eye-in-hand",
+        "plant.truth.physical_link3",
+        Some("true"),
+        "plant.truth.physical_link3",
+        "only for kind = \"puma560\"",
+    );
+}

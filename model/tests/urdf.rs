@@ -363,3 +363,23 @@ fn an_arm_of_more_than_seven_joints_is_refused() {
     let seven = Model::from_urdf(&doc, "l0", "l7", RigidMotion::identity()).unwrap();
     assert_eq!(seven.model.dof(), 7);
 }
+
+/// Every load of a file gives the same bits (the processes of a run each load it, and
+/// lockstep must equal the in-process run): nothing depends on a hash map's order, which
+/// differs from one map to the next.
+#[test]
+fn loading_a_urdf_twice_gives_the_same_bits() {
+    let load = || {
+        UrdfRobot::load(
+            &repo().join("robots/panda.urdf"),
+            "panda_link0",
+            "panda_link8",
+            mount(),
+        )
+        .unwrap()
+    };
+    let first = load();
+    for _ in 0..30 {
+        assert!(load() == first);
+    }
+}

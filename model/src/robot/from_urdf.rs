@@ -239,12 +239,16 @@ impl Model {
         }
         let line = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
         let mut links: HashMap<&str, Link> = HashMap::new();
+        // In document order: a body's inertia is summed in this order, the same in every
+        // process (a HashMap's order is not), so that every process builds the same bits.
+        let mut link_order: Vec<&str> = Vec::new();
         let mut joints: Vec<Joint> = Vec::new();
         for node in root.children().filter(|n| n.is_element()) {
             match node.tag_name().name() {
                 "link" => {
                     let name = required(node, "name", "link", line(node))?;
                     let link = read_link(node, name, line(node))?;
+                    link_order.push(name);
                     if links.insert(name, link).is_some() {
                         return Err(UrdfError::Duplicate {
                             element: format!("link `{name}`"),
@@ -280,7 +284,7 @@ impl Model {
             }
         }
         // Every walk up the tree below ends at the root: a cycle is refused here, once.
-        for link in links.keys() {
+        for link in &link_order {
             let mut at = *link;
             for _ in 0..=joints.len() {
                 match parent_of.get(at) {
@@ -341,7 +345,8 @@ impl Model {
             .map(|(k, &j)| (joints[j].child, k))
             .collect();
         let mut inertia = [Inertia::zero(); NJ];
-        for (name, link) in &links {
+        for name in &link_order {
+            let link = &links[name];
             // Up from the link to its body's frame, through joints held at zero.
             let mut pose = RigidMotion::identity();
             let mut at = *name;
