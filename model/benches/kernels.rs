@@ -54,6 +54,53 @@ fn robot(c: &mut Criterion) {
     });
 }
 
+/// The 7-joint kernels on the Panda from its URDF (robots/panda.urdf).
+fn panda(c: &mut Criterion) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
+    let m = model::robot::UrdfRobot::load(
+        std::path::Path::new(path),
+        "panda_link0",
+        "panda_link8",
+        RigidMotion::translation(Vector3::new(0.0, 0.0, 0.05)),
+    )
+    .unwrap()
+    .model;
+    let q = joint_vector([0.1, -0.5, 0.2, -2.0, 0.3, 1.6, 0.7]);
+    let qd = joint_vector([0.3, -0.2, 0.5, 0.1, -0.4, 0.6, 0.2]);
+    let qdr = joint_vector([0.25, -0.1, 0.45, 0.15, -0.35, 0.5, 0.1]);
+    let qddr = joint_vector([1.0, -0.5, 0.7, 2.0, -1.5, 0.4, 0.3]);
+    let tau = joint_vector([5.0, 20.0, -10.0, 0.5, 0.2, -0.1, 0.1]);
+    c.bench_function("panda: fk + J_b + dJ_b", |b| {
+        b.iter(|| {
+            let kin = m.kinematics(black_box(&q)).unwrap();
+            let jb = kin.body_jacobian();
+            let jd = kin.body_jacobian_dot(&jb, black_box(&qd)).unwrap();
+            (jb, jd)
+        })
+    });
+    let kin = m.kinematics(&q).unwrap();
+    c.bench_function("panda: rnea", |b| {
+        b.iter(|| kin.rnea(black_box(&qd), black_box(&qddr)).unwrap())
+    });
+    c.bench_function("panda: crba", |b| b.iter(|| black_box(&kin).crba()));
+    c.bench_function("panda: regressor", |b| {
+        b.iter(|| {
+            kin.regressor(black_box(&qd), black_box(&qdr), black_box(&qddr))
+                .unwrap()
+        })
+    });
+    c.bench_function("panda: forward dynamics", |b| {
+        b.iter(|| {
+            kin.forward_dynamics(black_box(&qd), black_box(&tau))
+                .unwrap()
+        })
+    });
+    let jb = kin.body_jacobian();
+    c.bench_function("panda: J_b pseudo-inverse", |b| {
+        b.iter(|| model::robot::jacobian_inverse(black_box(&jb), 7, 1e6).unwrap())
+    });
+}
+
 fn grid(n: usize) -> Target {
     let side = (n as f64).sqrt().ceil() as usize;
     let pts: Vec<_> = (0..n)
@@ -97,5 +144,5 @@ fn vision(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, robot, vision);
+criterion_group!(benches, robot, panda, vision);
 criterion_main!(benches);
