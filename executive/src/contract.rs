@@ -5,6 +5,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod spec;
+
 /// Bumped whenever a layout changes; part of every type name.
 pub const CONTRACT_VERSION: u32 = 4;
 

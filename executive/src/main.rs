@@ -35,6 +35,12 @@ enum Cmd {
     },
     /// Launch, supervise and report a run.
     Run(RunOpts),
+    /// Print the sample contract (every sample's fields with type, offset, size and
+    /// meaning; the codes and flags), generated from the Rust types.
+    Contract {
+        #[arg(long, default_value = "md", value_parser = ["md", "json"])]
+        format: String,
+    },
     /// Drive an observer and a controller with a recorded run's joint states and camera
     /// frames (lockstep) and compare their estimates and torques with the recorded ones.
     Replay(executive::replay::ReplayOpts),
@@ -65,6 +71,13 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Contract { format } => {
+            match format.as_str() {
+                "json" => println!("{:#}", executive::contract::spec::json()),
+                _ => print!("{}", executive::contract::spec::markdown()),
+            }
+            ExitCode::SUCCESS
+        }
         Cmd::Replay(opts) => {
             rt::install_signal_handlers();
             match executive::replay::replay(&opts) {

@@ -1,0 +1,262 @@
+//! The contract as data, from the Rust types themselves: every sample's type name, size and
+//! fields (type, offset, size, meaning and units), the wire codes and the flags. Printed by
+//! `executive contract --format md|json`; the README's table is that output (a test checks).
+
+use super::*;
+use core::any::type_name_of_val;
+use core::mem::{offset_of, size_of, size_of_val};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// One field of a sample.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FieldSpec {
+    pub name: &'static str,
+    /// The Rust type (`u64`, `[f64; 7]`): little-endian, C layout.
+    pub ty: &'static str,
+    pub offset: usize,
+    pub size: usize,
+    pub meaning: &'static str,
+}
+
+/// One sample type and its service.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SampleSpec {
+    pub service: &'static str,
+    pub type_name: &'static str,
+    pub size: usize,
+    pub align: usize,
+    pub direction: &'static str,
+    pub rate: &'static str,
+    pub fields: Vec<FieldSpec>,
+}
+
+macro_rules! sample {
+    ($t:ty, $service:expr, $dir:literal, $rate:literal, { $($f:ident : $m:expr),* $(,)? }) => {{
+        let x = <$t>::default();
+        SampleSpec {
+            service: $service,
+            // SAFETY: the type name is a constant of the type, read and not written.
+            type_name: unsafe { <$t as ZeroCopySend>::type_name() },
+            size: size_of::<$t>(),
+            align: core::mem::align_of::<$t>(),
+            direction: $dir,
+            rate: $rate,
+            fields: vec![$(FieldSpec {
+                name: stringify!($f),
+                ty: type_name_of_val(&x.$f),
+                offset: offset_of!($t, $f),
+                size: size_of_val(&x.$f),
+                meaning: $m,
+            }),*],
+        }
+    }};
+}
+
+const SEQ: &str = "sequence number (per sample type, see the service)";
+const PUBLISH: &str = "CLOCK_MONOTONIC time of publication (ns)";
+const SAMPLE: &str = "this publisher's own sample number from 0 (gaps are losses; a restarted publisher starts again)";
+
+/// Every sample of the contract, in data-flow order.
+pub fn samples() -> Vec<SampleSpec> {
+    vec![
+        sample!(JointState, services::JOINT_STATE, "plant → all", "every tick", {
+            seq: "tick k",
+            publish_ns: "CLOCK_MONOTONIC time of publication (ns)",
+            t_ns: "t_k = k h (ns since tick 0)",
+            q: "joint angles (rad), the first n the arm's, the rest 0",
+            qd: "joint rates (rad/s), the first n",
+            applied: "torque applied over the last period (N m), the first n; free camera: its body velocity [v; ω] (m/s, rad/s)",
+            flags: "JointState flags (below)",
+            n: "the arm's number of joints (6 for the free camera)",
+            sample: SAMPLE,
+        }),
+        sample!(CameraFrame, services::CAMERA_FRAME, "plant → observer", "camera rate", {
+            seq: "frame number (gaps: dropouts)",
+            publish_ns: PUBLISH,
+            capture_tick: "the tick the image was taken at",
+            capture_ns: "CLOCK_MONOTONIC time of capture (ns)",
+            n: "number of target points (the first n entries are meaningful)",
+            _reserved: "0",
+            visibility: "per point: 0 visible, 1 behind the camera, 2 outside the image, 3 dropped",
+            features: "pixel coordinates (u, v) per point (px)",
+            sample: SAMPLE,
+        }),
+        sample!(PoseEstimate, services::POSE_ESTIMATE, "observer → controller", "every tick", {
+            seq: "the tick k the estimate is for",
+            publish_ns: PUBLISH,
+            p: "p̄: the target in the camera frame (m)",
+            r: "R̄, row-major",
+            u_e: "u_e = K_e y, held since the last accepted frame",
+            frame_seq: "the last accepted frame's seq, −1 before the first (signed)",
+            frame_capture_ns: "its capture time (ns), 0 before the first",
+            frames_accepted: "frames accepted so far",
+            frames_rejected: "frames rejected so far",
+            sample: SAMPLE,
+        }),
+        sample!(TorqueCommand, services::TORQUE_COMMAND, "controller → plant", "every tick", {
+            seq: "the tick k it answers",
+            publish_ns: PUBLISH,
+            tau: "joint torques (N m), the first n, the rest 0; free camera: body velocity [v; ω]",
+            mode: "ControllerMode code (below)",
+            n: "the joints it is for: must be JointState.n (else refused, safe stop)",
+            sample: SAMPLE,
+        }),
+        sample!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "controller → recorder, observer", "every tick", {
+            seq: "the tick k",
+            publish_ns: PUBLISH,
+            u_c: "u_c = K_c B(p_d) e_c, eq. (30) (m/s, rad/s)",
+            e_c: "e_c on the estimate, eq. (18)",
+            xi: "ξ = q̇ − q̇_r, eq. (36) (rad/s), the first n",
+            qd_r: "q̇_r (rad/s), the first n",
+            qdd_r: "q̈_r (rad/s²), the first n",
+            u_s: "u_s of eq. (44), 12 per joint",
+            theta_hat: "the parameters τ was computed with (θ0 or θ̂), 12 per joint",
+            theta_distance: "‖θ̂ − θ‖ per group: mass, first moment, inertia, armature, viscous",
+            jacobian_condition: "condition number of J_b (1-norm)",
+            latency_ns: "JointState k's publication to this sample (ns)",
+            compute_ns: "the step's compute time (ns)",
+            mode: "ControllerMode code",
+            saturated: "1 if a torque was clipped to its limit",
+            sample: SAMPLE,
+        }),
+        sample!(GroundTruth, services::GROUND_TRUTH, "plant → recorder", "every tick", {
+            seq: "tick k",
+            publish_ns: PUBLISH,
+            p_co: "true target in the camera frame (m)",
+            r_co: "its rotation, row-major",
+            p_wc: "true camera in the world (m)",
+            r_wc: "its rotation, row-major",
+            sample: SAMPLE,
+        }),
+        sample!(RunControl, services::RUN_CONTROL, "executive (or a client) → all", "on demand, history 1", {
+            seq: "command number from 1",
+            publish_ns: PUBLISH,
+            command: "Command code (below)",
+            _reserved: "0",
+            start_ns: "for START: CLOCK_MONOTONIC time of tick 0 (ns)",
+        }),
+        sample!(NodeStatus, services::NODE_STATUS, "all → executive", "at least every 100 ms", {
+            seq: "status number from 1",
+            publish_ns: PUBLISH,
+            role: "Role code (below)",
+            state: "NodeState code (below)",
+            tick: "the last tick processed",
+            misses: "the node's own deadline misses so far",
+            pid: "process id",
+            contract_version: "CONTRACT_VERSION (the executive refuses another)",
+        }),
+        sample!(Recorded, services::RECORDED, "executive → plant", "lockstep, ≤ every tick, history 1", {
+            seq: SEQ,
+            publish_ns: PUBLISH,
+            tick: "the newest joint state the executive has recorded",
+            sample: SAMPLE,
+        }),
+    ]
+}
+
+/// (name, [(code, meaning)]) of every wire code and of JointState's flags.
+pub fn codes() -> Vec<(&'static str, Vec<(u32, &'static str)>)> {
+    vec![
+        (
+            "Command",
+            Command::ALL.iter().map(|c| (c.code(), c.name())).collect(),
+        ),
+        (
+            "Role",
+            Role::ALL.iter().map(|c| (c.code(), c.name())).collect(),
+        ),
+        (
+            "NodeState",
+            NodeState::ALL
+                .iter()
+                .map(|c| (c.code(), c.name()))
+                .collect(),
+        ),
+        (
+            "ControllerMode",
+            ControllerMode::ALL
+                .iter()
+                .map(|c| (c.code(), c.name()))
+                .collect(),
+        ),
+        (
+            "JointState flags (bits)",
+            vec![
+                (flags::SAFE_STOP, "safe stop"),
+                (flags::TORQUE_SATURATED, "torque saturated"),
+                (flags::JOINT_LIMIT, "joint limit"),
+                (flags::TORQUE_REJECTED, "torque rejected"),
+                (flags::TORQUE_MISSED, "torque missed"),
+                (flags::FINAL, "final state"),
+                (flags::INTEGRATION_FAILED, "integration failed"),
+            ],
+        ),
+    ]
+}
+
+/// The contract as Markdown (the README's section).
+pub fn markdown() -> String {
+    let mut m = format!(
+        "Contract version {CONTRACT_VERSION}. Joint arrays hold {JOINTS} joints, θ-sized ones {PARAMETERS}; \
+         C layout, little-endian, no padding (each sample's size is the sum of its fields).\n"
+    );
+    for s in samples() {
+        m += &format!(
+            "\n**`{}`** — `{}`, {} B, {}, {}\n\n| field | type | offset | size | meaning |\n|---|---|---|---|---|\n",
+            s.service, s.type_name, s.size, s.direction, s.rate
+        );
+        for f in &s.fields {
+            m += &format!(
+                "| `{}` | `{}` | {} | {} | {} |\n",
+                f.name, f.ty, f.offset, f.size, f.meaning
+            );
+        }
+    }
+    m += "\n| codes | values |\n|---|---|\n";
+    for (name, values) in codes() {
+        let v: Vec<String> = values.iter().map(|(c, t)| format!("{c} {t}")).collect();
+        m += &format!("| {name} | {} |\n", v.join(", "));
+    }
+    m
+}
+
+/// The contract as JSON.
+pub fn json() -> serde_json::Value {
+    let codes: serde_json::Map<String, serde_json::Value> = codes()
+        .into_iter()
+        .map(|(name, values)| {
+            let v: serde_json::Map<String, serde_json::Value> = values
+                .into_iter()
+                .map(|(c, t)| (t.to_string(), c.into()))
+                .collect();
+            (name.to_string(), v.into())
+        })
+        .collect();
+    serde_json::json!({
+        "contract_version": CONTRACT_VERSION,
+        "joints": JOINTS,
+        "parameters": PARAMETERS,
+        "samples": samples(),
+        "codes": codes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every field is listed, in order, with no gap: the fields tile the sample.
+    #[test]
+    fn the_fields_of_every_sample_tile_it() {
+        for s in samples() {
+            let mut at = 0;
+            for f in &s.fields {
+                assert_eq!(f.offset, at, "{}.{}", s.type_name, f.name);
+                at += f.size;
+            }
+            assert_eq!(at, s.size, "{}", s.type_name);
+        }
+        let js = &samples()[0];
+        assert_eq!((js.size, js.fields[3].ty), (208, "[f64; 7]"));
+    }
+}

@@ -1,0 +1,78 @@
+//! The README's contract section is what `executive contract --format md` prints, and the
+//! JSON form carries the same layouts.
+
+use std::process::Command;
+
+fn contract(format: &str) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_executive"))
+        .args(["contract", "--format", format])
+        .output()
+        .expect("the executive runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn the_readme_contract_section_is_the_generated_one() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+    let begin = "<!-- contract:begin -->\n";
+    let at = readme
+        .find(begin)
+        .expect("the README has the contract section")
+        + begin.len();
+    let end = at + readme[at..].find("<!-- contract:end -->").unwrap();
+    assert!(
+        readme[at..end] == contract("md"),
+        "README.md's contract section differs from `executive contract --format md`: paste its output between the markers"
+    );
+}
+
+#[test]
+fn the_json_form_gives_every_layout_and_code() {
+    let v: serde_json::Value = serde_json::from_str(&contract("json")).unwrap();
+    assert_eq!(v["contract_version"], 4);
+    let samples = v["samples"].as_array().unwrap();
+    let names: Vec<&str> = samples
+        .iter()
+        .map(|s| s["type_name"].as_str().unwrap())
+        .collect();
+    for t in [
+        "JointState",
+        "TorqueCommand",
+        "RunControl",
+        "NodeStatus",
+        "CameraFrame",
+    ] {
+        assert!(
+            names.contains(&format!("vfx::{t}::v4").as_str()),
+            "{names:?}"
+        );
+    }
+    let tc = samples
+        .iter()
+        .find(|s| s["service"] == "vfx/torque_command")
+        .unwrap();
+    assert_eq!(tc["size"], 88);
+    let n = tc["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["name"] == "n")
+        .unwrap();
+    assert_eq!(
+        (n["offset"].as_u64(), n["ty"].as_str()),
+        (Some(76), Some("u32"))
+    );
+    assert_eq!(v["codes"]["Command"]["stop"], 2);
+    let bad = Command::new(env!("CARGO_BIN_EXE_executive"))
+        .args(["contract", "--format", "yaml"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("yaml"));
+}
