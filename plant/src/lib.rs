@@ -187,6 +187,38 @@ mod tests {
     use super::*;
     use model::robot::NJ;
 
+    /// The Panda's limits come from its URDF (joint 4: [−3.0718, −0.0698] rad): a state past
+    /// one is flagged, one inside is not, and a padding joint never is.
+    #[test]
+    fn a_urdf_arms_joint_limits_are_flagged() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
+        let truth = model::robot::UrdfRobot::load(
+            std::path::Path::new(path),
+            "panda_link0",
+            "panda_link8",
+            RigidMotion::identity(),
+        )
+        .unwrap()
+        .model;
+        assert_eq!((truth.q_min[3], truth.q_max[3]), (-3.0718, -0.0698));
+        let cfg = ArmConfig {
+            truth,
+            period_s: 1e-3,
+            substeps: 1,
+            coulomb_friction: false,
+            torque_limit: JointVector::repeat(87.0),
+        };
+        let inside = model::robot::joint_vector([0.0, -0.5, 0.0, -2.0, 0.0, 1.6, 0.7]);
+        let mut a = Arm::new(cfg.clone(), inside);
+        let g = a.model().kinematics(&inside).unwrap().gravity();
+        assert!(!a.step(&g).joint_limit);
+        let mut past = inside;
+        past[3] = -0.05;
+        let mut b = Arm::new(cfg, past);
+        let g = b.model().kinematics(&past).unwrap().gravity();
+        assert!(b.step(&g).joint_limit);
+    }
+
     fn arm(coulomb: bool) -> Arm {
         let mut truth = Model::puma560(RigidMotion::identity());
         truth.dynamics.viscous = [0.0; NJ];
