@@ -168,3 +168,71 @@ print(json.dumps(out))
         assert_eq!(py["codes"][k], serde_json::json!(v), "{k}");
     }
 }
+
+/// `--lockstep-wait-s`: a client that stalls for 2 s at tick 500 is taken for gone by a plant
+/// told to wait 0.3 s (safe stop, the cause named, the run ended at that tick), and not by one
+/// that waits the default 10 s (the run goes to its end).
+#[test]
+fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    for (wait, gives_up) in [(Some("0.3"), true), (None, false)] {
+        let run = RunId::new(&format!("pw{}{}", std::process::id(), u8::from(gives_up))).unwrap();
+        let dir =
+            std::env::temp_dir().join(format!("vfx-test-{}-pywait-{gives_up}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cmd = Command::new(bin("plant"));
+        cmd.arg("--scenario")
+            .arg(root.join("scenarios/puma-eye-in-hand.toml"))
+            .args([
+                "--run-id",
+                run.as_str(),
+                "--mode",
+                "lockstep",
+                "--autostart",
+            ])
+            .args(["--duration", "1"])
+            .arg("--run-dir")
+            .arg(&dir)
+            .stderr(std::process::Stdio::piped());
+        if let Some(w) = wait {
+            cmd.args(["--lockstep-wait-s", w]);
+        }
+        let plant = cmd.spawn().expect("plant starts");
+        let py = Command::new("python3")
+            .arg(root.join("examples/python/pd_controller.py"))
+            .args(["--run-id", run.as_str(), "--timeout-s", "30"])
+            .args(["--pause-at", "500", "--pause-s", "2"])
+            .output()
+            .expect("python3 runs");
+        let out = plant.wait_with_output().expect("plant exits");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap())
+                .unwrap();
+        let stdout = String::from_utf8_lossy(&py.stdout);
+        if gives_up {
+            assert!(
+                stderr.contains("no torque for tick 500 in lockstep"),
+                "{stderr}"
+            );
+            assert_eq!(summary["extra"]["safe_stop"], true, "{summary}");
+        } else {
+            assert!(out.status.success(), "{stderr}");
+            assert!(stdout.contains("final tick 1000"), "{stdout}");
+            assert_eq!(summary["extra"]["safe_stop"], false, "{summary}");
+        }
+    }
+    let bad = Command::new(bin("plant"))
+        .args([
+            "--scenario",
+            "x.toml",
+            "--run-id",
+            "x",
+            "--lockstep-wait-s",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--lockstep-wait-s"));
+}

@@ -9,8 +9,8 @@ use executive::contract::{
 use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
 use executive::monitor::{Path, PathId};
 use executive::node::{
-    Context, Control, Flow, JointStateInput, LOCKSTEP_INPUT_TIMEOUT_NS, Mode as RunMode, Next,
-    NodeError, NodeLoop, OnStop, Summary,
+    Context, Control, Flow, JointStateInput, Mode as RunMode, Next, NodeError, NodeLoop, OnStop,
+    Summary,
 };
 use executive::node_summary::{ControllerFigures, RoleFigures};
 use executive::scenario::FaultKind;
@@ -46,6 +46,8 @@ pub struct ControllerProcess {
     strategy: Strategy,
     rejoin: bool,
     torque_deadline_ns: u64,
+    /// Lockstep: how long an estimate is waited for (`--lockstep-wait-s`).
+    lockstep_wait_ns: u64,
     /// An estimate older than this many ticks is stale: the controller holds.
     stale_ticks: u64,
     est: Option<PoseEstimate>,
@@ -91,6 +93,7 @@ impl NodeLoop for ControllerProcess {
             faults,
             ctrl: ControllerNode::from_scenario(s),
             mode: args.mode,
+            lockstep_wait_ns: args.lockstep_wait_ns(),
             strategy: args.strategy,
             rejoin: args.rejoin,
             torque_deadline_ns,
@@ -166,7 +169,7 @@ impl ControllerProcess {
         let k = js.seq;
         let w0 = clock::now_ns();
         let give_up = match self.mode {
-            RunMode::Lockstep => w0 + LOCKSTEP_INPUT_TIMEOUT_NS,
+            RunMode::Lockstep => w0 + self.lockstep_wait_ns,
             RunMode::Realtime if self.est.is_some_and(|e| e.seq + 1 < k) => w0,
             RunMode::Realtime => js.publish_ns + self.torque_deadline_ns * 4 / 10,
         };

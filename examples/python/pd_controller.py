@@ -57,6 +57,8 @@ def main() -> int:
     ap.add_argument("--offset-deg", type=float, default=5.0, help="goal offset of every joint")
     ap.add_argument("--tolerance-deg", type=float, default=0.5)
     ap.add_argument("--timeout-s", type=float, default=60.0)
+    ap.add_argument("--pause-at", type=int, default=-1, help="stall before answering this tick (tests the plant's lockstep wait)")
+    ap.add_argument("--pause-s", type=float, default=0.0)
     a = ap.parse_args()
 
     iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
@@ -98,6 +100,8 @@ def main() -> int:
                 e = goal[j] - q[j]
                 integral[j] += e * period
                 tau.append(KP[j] * e - KD[j] * qd[j] + KI[j] * integral[j])
+            if seq == a.pause_at:
+                time.sleep(a.pause_s)
             out = pub.loan_uninit()
             cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0, n=n, sample=sent)
             sent += 1

@@ -12,9 +12,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// How long lockstep waits for a tick's input (a torque, an estimate) before it decides
-/// the process that sends it is gone (README, lockstep).
-pub const LOCKSTEP_INPUT_TIMEOUT_NS: u64 = 10_000_000_000;
+/// How long lockstep waits by default for a tick's input (a torque, an estimate) before it
+/// decides the process that sends it is gone (`--lockstep-wait-s`; README, lockstep).
+pub const DEFAULT_LOCKSTEP_WAIT_S: f64 = 10.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Mode {
@@ -30,6 +30,17 @@ impl std::fmt::Display for Mode {
             Mode::Realtime => "realtime",
             Mode::Lockstep => "lockstep",
         })
+    }
+}
+
+fn lockstep_wait(text: &str) -> Result<f64, String> {
+    let s: f64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+    if (0.001..=86_400.0).contains(&s) {
+        Ok(s)
+    } else {
+        Err(format!("{s} s is outside 0.001 to 86400"))
     }
 }
 
@@ -67,6 +78,11 @@ pub struct NodeArgs {
     /// Do not call mlockall.
     #[arg(long)]
     pub no_mlock: bool,
+    /// Lockstep: how long to wait for a tick's input (the plant: a torque; the controller:
+    /// an estimate) before the process that sends it is taken for gone (s, 0.001 to 86400).
+    /// A HIL client that may pause longer (a debugger, a slow first step) needs more.
+    #[arg(long, default_value_t = DEFAULT_LOCKSTEP_WAIT_S, value_parser = lockstep_wait)]
+    pub lockstep_wait_s: f64,
     /// Join a run that is already under way (the executive restarts a dead observer or
     /// controller with it): start from the newest joint state instead of tick 0.
     #[arg(long)]
@@ -84,6 +100,11 @@ impl NodeArgs {
                 .with_duration(d)
                 .map_err(|e| format!("--duration {d}: {e}")),
         }
+    }
+
+    /// `--lockstep-wait-s` in ns.
+    pub fn lockstep_wait_ns(&self) -> u64 {
+        (self.lockstep_wait_s * 1e9).round() as u64
     }
 
     pub fn run(&self) -> Result<RunId, String> {

@@ -11,9 +11,7 @@ use executive::contract::{
 };
 use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
 use executive::monitor::{Path, PathId};
-use executive::node::{
-    Context, Control, Flow, LOCKSTEP_INPUT_TIMEOUT_NS, Mode, NodeError, NodeLoop, Summary,
-};
+use executive::node::{Context, Control, Flow, Mode, NodeError, NodeLoop, Summary};
 use executive::node_summary::{PlantFigures, RoleFigures};
 use model::robot::JointVector;
 
@@ -43,6 +41,8 @@ struct Timing {
     autostart: bool,
     period_ns: u64,
     torque_deadline_ns: u64,
+    /// Lockstep: how long a torque is waited for (`--lockstep-wait-s`).
+    lockstep_wait_ns: u64,
     warmup_ticks: u64,
     /// Ticks the robot is held in the safe stop after a STOP before the run ends.
     hold_ticks: u64,
@@ -114,6 +114,7 @@ impl NodeLoop for PlantProcess {
             autostart: args.autostart,
             period_ns,
             torque_deadline_ns,
+            lockstep_wait_ns: args.lockstep_wait_ns(),
             warmup_ticks: match args.mode {
                 Mode::Realtime => u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
                 Mode::Lockstep => 0,
@@ -376,7 +377,7 @@ impl PlantProcess {
         };
         match self.t.mode {
             Mode::Lockstep => {
-                let give_up = state_ns + LOCKSTEP_INPUT_TIMEOUT_NS;
+                let give_up = state_ns + self.t.lockstep_wait_ns;
                 while a.torque.is_none() {
                     let slice = give_up.min(clock::now_ns() + 100_000_000);
                     if torque.wait_until(self.t.strategy, slice)? == Wait::Ready {
