@@ -312,6 +312,22 @@ fn two_runs_at_once_do_not_interfere() {
 }
 
 #[test]
+fn check_names_a_urdf_arm_its_file_and_its_joints() {
+    let out = Command::new(bin("executive"))
+        .arg("check")
+        .arg(scenario_path("panda-eye-in-hand"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("robot: panda, 7 joints from "), "{text}");
+    assert!(
+        text.contains("robots/panda.urdf (panda_link0 to panda_link8): panda_joint1,"),
+        "{text}"
+    );
+}
+
+#[test]
 fn check_prints_the_plan_and_refuses_a_bad_file() {
     let out = Command::new(bin("executive"))
         .arg("check")

@@ -139,6 +139,22 @@ fn describe(s: &Scenario) -> String {
         "  plant: {:?}, {} periods of {} us ({} s, states at ticks 0..={}), {} RK4 substep(s)\n",
         sp.plant.kind, s.ticks, sp.plant.period_us, sp.duration_s, s.ticks, sp.plant.substeps
     );
+    if let Some(a) = &s.arm {
+        let urdf = sp.plant.urdf.as_ref().map_or(String::new(), |u| {
+            format!(
+                " from {} ({} to {})",
+                u.path.display(),
+                u.base_link,
+                u.tip_link
+            )
+        });
+        t += &format!(
+            "  robot: {}, {} joints{urdf}: {}\n",
+            a.name,
+            a.nominal.dof(),
+            a.joint_names.join(", ")
+        );
+    }
     t += &format!(
         "  camera: {} Hz, latency {} s ({} ticks), noise {} px, {} points\n",
         sp.camera.rate_hz,
