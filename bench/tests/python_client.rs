@@ -9,6 +9,27 @@ use executive::ipc::RunId;
 use std::path::PathBuf;
 use std::process::Command;
 
+/// The plant of puma-eye-in-hand in lockstep, started by hand for a client (`--autostart`).
+fn lockstep_plant(run: &RunId, dir: &std::path::Path, duration_s: &str) -> Command {
+    let mut c = Command::new(bin("plant"));
+    c.arg("--scenario")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/puma-eye-in-hand.toml"
+        ))
+        .args([
+            "--run-id",
+            run.as_str(),
+            "--mode",
+            "lockstep",
+            "--autostart",
+        ])
+        .args(["--duration", duration_s])
+        .arg("--run-dir")
+        .arg(dir);
+    c
+}
+
 #[test]
 fn a_python_pid_controller_drives_the_plant() {
     let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
@@ -24,20 +45,7 @@ fn a_python_pid_controller_drives_the_plant() {
     let run = RunId::new(&format!("py{}", std::process::id())).unwrap();
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-python", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let mut plant = Command::new(bin("plant"))
-        .arg("--scenario")
-        .arg(root.join("scenarios/puma-eye-in-hand.toml"))
-        .args([
-            "--run-id",
-            run.as_str(),
-            "--mode",
-            "lockstep",
-            "--autostart",
-            "--duration",
-            "3",
-        ])
-        .arg("--run-dir")
-        .arg(&dir)
+    let mut plant = lockstep_plant(&run, &dir, "3")
         .spawn()
         .expect("plant starts");
     let py = Command::new("python3")
@@ -180,20 +188,8 @@ fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
         let dir =
             std::env::temp_dir().join(format!("vfx-test-{}-pywait-{gives_up}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut cmd = Command::new(bin("plant"));
-        cmd.arg("--scenario")
-            .arg(root.join("scenarios/puma-eye-in-hand.toml"))
-            .args([
-                "--run-id",
-                run.as_str(),
-                "--mode",
-                "lockstep",
-                "--autostart",
-            ])
-            .args(["--duration", "1"])
-            .arg("--run-dir")
-            .arg(&dir)
-            .stderr(std::process::Stdio::piped());
+        let mut cmd = lockstep_plant(&run, &dir, "1");
+        cmd.stderr(std::process::Stdio::piped());
         if let Some(w) = wait {
             cmd.args(["--lockstep-wait-s", w]);
         }

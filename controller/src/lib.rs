@@ -219,11 +219,14 @@ impl ControllerConfig {
         let e_c = e_c(&input.estimate, &self.goal);
         // Eq. (30): u_c = K_c B(p_d) e_c.
         let u_c = self.k_c.component_mul(&(b * e_c));
-        // A redundant arm: the least-norm J_b⁺ u_c plus the null-space task.
-        let z = (self.null_space.rest - input.q) * self.null_space.gain;
-        let null = (n > 6).then(|| model::robot::JointMatrix::identity() - jinv * jb);
+        // A redundant arm: the least-norm J_b⁺ u_c plus the null-space task N z (computed for
+        // n > 6 only).
+        let null = (n > 6).then(|| {
+            let z = (self.null_space.rest - input.q) * self.null_space.gain;
+            (model::robot::JointMatrix::identity() - jinv * jb, z)
+        });
         let qd_r = match &null {
-            Some(null) => jinv * u_c + null * z,
+            Some((null, z)) => jinv * u_c + null * z,
             None => jinv * u_c,
         };
         // q̈_r = J_b⁻¹ (u̇_c − J̇_b q̇_r), with u̇_c = K_c B(p_d) ė_c from eq. (17).
@@ -242,8 +245,8 @@ impl ControllerConfig {
         };
         let qdd_r = match &null {
             // d/dt (J⁺ u_c + N z), term by term: the derivative the passivity argument needs.
-            Some(null) => {
-                redundant_qdd_r(&jb, &jd, &jinv, null, &u_c, &u_c_dot, &z, &input.qd, self)
+            Some((null, z)) => {
+                redundant_qdd_r(&jb, &jd, &jinv, null, &u_c, &u_c_dot, z, &input.qd, self)
             }
             None => jinv * (u_c_dot - jd * qd_r),
         };

@@ -16,7 +16,7 @@ use crate::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, servic
 use crate::runlog::{Derived, RunLog};
 use crate::scenario::Scenario;
 use crate::supervisor::live::{LiveChannel, LiveServer};
-use model::robot::{JointVector, Model};
+use model::robot::{JointVector, Model, link_names};
 use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -216,15 +216,6 @@ float64 a
 /// Measured features (green) and the estimate's projection (red).
 const MEASURED: [f64; 4] = [0.1, 0.9, 0.2, 1.0];
 const PROJECTED: [f64; 4] = [1.0, 0.2, 0.2, 1.0];
-
-/// The link frames' names, as the robot description names them: `base_link`, then `link1` …
-/// `linkn`, the model's joint frames (for a URDF arm whose axes are not all z these are not
-/// its own link frames, whose names the description does not use).
-fn link_names(n: usize) -> Vec<String> {
-    std::iter::once("base_link".to_string())
-        .chain((1..=n).map(|j| format!("link{j}")))
-        .collect()
-}
 
 /// One transform: the child frame's pose in its parent's.
 struct Tf<'a> {

@@ -34,6 +34,7 @@ pub use kinematics::{DEFAULT_JACOBIAN_CONDITION_LIMIT, Kinematics, jacobian_inve
 pub use puma560::LINK3_PHYSICAL_IYY;
 pub use regressor::Regressor;
 pub use spatial::Inertia;
+pub use urdf::link_names;
 
 use crate::error::{ModelError, check_finite};
 use crate::se3::{RigidMotion, rot_x};

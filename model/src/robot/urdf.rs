@@ -17,6 +17,14 @@ use crate::se3::{RigidMotion, rotation_z_to};
 use nalgebra::{Matrix3, Vector3};
 use std::fmt::Write as _;
 
+/// The link frames' names the written URDF uses: `base_link`, then `link1` … `linkn`, the
+/// model's joint frames (what a viewer's transforms must be named to move the drawing).
+pub fn link_names(n: usize) -> Vec<String> {
+    std::iter::once("base_link".to_string())
+        .chain((1..=n).map(|j| format!("link{j}")))
+        .collect()
+}
+
 /// Radius of the drawn links (m).
 const RADIUS: f64 = 0.035;
 
@@ -43,10 +51,11 @@ impl Model {
         let mut u = String::new();
         let name = escape(name);
         let _ = writeln!(u, "<?xml version=\"1.0\"?>\n<robot name=\"{name}\">");
-        u.push_str("  <link name=\"base_link\"/>\n");
         let n = self.dof();
+        let links = link_names(n);
+        let _ = writeln!(u, "  <link name=\"{}\"/>", links[0]);
         for j in 0..n {
-            let link = format!("link{}", j + 1);
+            let link = &links[j + 1];
             // The next frame's origin in this link's frame: the next joint, or the flange.
             let next = if j + 1 < n {
                 g.placement[j + 1].p
@@ -57,11 +66,7 @@ impl Model {
             self.inertial(&mut u, j);
             visual(&mut u, &next);
             u.push_str("  </link>\n");
-            let parent = if j == 0 {
-                "base_link".to_string()
-            } else {
-                format!("link{j}")
-            };
+            let parent = &links[j];
             let d = &self.dynamics;
             let limited = self.q_min[j].is_finite() && self.q_max[j].is_finite();
             let _ = writeln!(
@@ -87,7 +92,7 @@ impl Model {
             );
         }
         let camera = ("camera", "flange".to_string(), &g.mount);
-        let fixed = [("flange", format!("link{n}"), &g.flange), camera];
+        let fixed = [("flange", links[n].clone(), &g.flange), camera];
         for (link, parent, at) in &fixed[..if with_camera { 2 } else { 1 }] {
             let _ = writeln!(
                 u,
