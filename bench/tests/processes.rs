@@ -412,10 +412,6 @@ fn binaries_with_stand_in_controller(tag: &str) -> PathBuf {
     dir
 }
 
-fn python_examples() -> String {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/python").to_string()
-}
-
 /// A process whose samples have the right layouts and type names but whose status reports
 /// another contract version (the stand-in controller) is refused: the run stops in order
 /// before START (the stand-in gets the STOP and exits by itself), the error names the process
@@ -432,7 +428,6 @@ fn a_process_that_reports_another_contract_version_is_refused() {
         );
         let o = common::ExecutiveRun::new(&scenario_path("puma-eye-in-hand"), "lockstep", tag)
             .executive(&dir.join("executive"))
-            .env("VFX_PYTHON", &python_examples())
             .env("VFX_FAKE_CONTRACT", &version.to_string())
             .duration(0.5)
             .output();
@@ -482,7 +477,6 @@ fn after_a_stop_a_late_joiner_stops_and_a_process_that_ignores_it_is_killed() {
         ])
         .arg("--out")
         .arg(&out)
-        .env("VFX_PYTHON", python_examples())
         .env(
             "VFX_FAKE_CONTRACT",
             executive::contract::CONTRACT_VERSION.to_string(),

@@ -1,9 +1,13 @@
-//! The hardware-in-the-loop contract proven from outside: a Python joint-space PID
-//! controller (examples/python, iceoryx2 0.10 from PyPI, ctypes mirrors of the samples) drives
-//! the real plant process.
+//! The hardware-in-the-loop contract proven from outside: the Python package `vfx`
+//! (`pip install ./python`: iceoryx2 0.10 from PyPI, samples built from the generated
+//! contract) and the examples on it (examples/python) against the real processes. A joint PID
+//! drives the plant (Puma by hand, UR5 from the package, lockstep and realtime), STOP is sent
+//! from Python, and a Python plant plays a recording into the observer and controller.
 
 mod common;
 use common::bin;
+
+use std::path::Path;
 
 use executive::ipc::RunId;
 use std::path::PathBuf;
@@ -30,36 +34,86 @@ fn lockstep_plant(run: &RunId, dir: &std::path::Path, duration_s: &str) -> Comma
     c
 }
 
-#[test]
-fn a_python_pid_controller_drives_the_plant() {
-    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    let probe = Command::new("python3")
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .expect("python3 is installed");
-    assert!(
-        probe.status.success(),
-        "the Python package is missing: pip install iceoryx2==0.10.0 ({})",
-        String::from_utf8_lossy(&probe.stderr)
-    );
-    let run = RunId::new(&format!("py{}", std::process::id())).unwrap();
-    let dir = std::env::temp_dir().join(format!("vfx-test-{}-python", std::process::id()));
+fn root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// `python3` with the package `vfx` installed (`pip install ./python`, as `.ci/run` does) and
+/// current: its contract is the one the executive prints. The examples run with the binaries'
+/// folder in `VFX_BIN_DIR`.
+fn python() -> Command {
+    static CHECKED: std::sync::Once = std::sync::Once::new();
+    CHECKED.call_once(|| {
+        let contract = Command::new(bin("executive"))
+            .args(["contract", "--format", "json"])
+            .output()
+            .expect("the executive runs");
+        let o = Command::new("python3")
+            .args([
+                "-c",
+                "import json, sys, vfx; print(vfx.contract.SPEC == json.loads(sys.stdin.read()))",
+            ])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .and_then(|mut c| {
+                use std::io::Write;
+                c.stdin.take().unwrap().write_all(&contract.stdout)?;
+                c.wait_with_output()
+            })
+            .expect("python3 runs");
+        assert!(
+            o.status.success(),
+            "the Python package is missing: pip install ./python ({})",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(
+            String::from_utf8_lossy(&o.stdout).trim(),
+            "True",
+            "the installed package `vfx` carries another contract than the executive's: pip install ./python"
+        );
+    });
+    let mut c = Command::new("python3");
+    c.env("VFX_BIN_DIR", bin("plant").parent().unwrap());
+    c
+}
+
+/// A figure printed by the example: the number after `key`.
+fn figure(stdout: &str, key: &str) -> f64 {
+    stdout
+        .split(key)
+        .nth(1)
+        .and_then(|t| t.split([' ', ',']).next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no `{key}` in {stdout}"))
+}
+
+fn summary(dir: &Path, role: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{role}.json"))).unwrap())
+        .unwrap()
+}
+
+fn test_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A Puma plant started by hand (`--autostart`); the example joins it by run id
+/// (`vfx.Plant.connect`) and holds every joint 5° from where it started.
+#[test]
+fn a_python_pid_controller_drives_a_hand_started_plant() {
+    let run = RunId::new(&format!("py{}", std::process::id())).unwrap();
+    let dir = test_dir("python");
     let mut plant = lockstep_plant(&run, &dir, "3")
         .spawn()
         .expect("plant starts");
-    let py = Command::new("python3")
-        .arg(root.join("examples/python/pd_controller.py"))
-        .args([
-            "--run-id",
-            run.as_str(),
-            "--offset-deg",
-            "5",
-            "--tolerance-deg",
-            "0.5",
-            "--timeout-s",
-            "60",
-        ])
+    let py = python()
+        .arg(root().join("examples/python/pd_controller.py"))
+        .args(["--run-id", run.as_str(), "--offset-deg", "5"])
+        .args(["--tolerance-deg", "0.5", "--timeout-s", "60"])
         .output()
         .expect("python3 runs");
     let plant_status = plant.wait().expect("plant exits");
@@ -73,19 +127,13 @@ fn a_python_pid_controller_drives_the_plant() {
     assert!(stdout.contains("final tick 3000"), "{stdout}");
     // The README's figure: every joint held to 0.0124° of its target (lockstep: the same
     // every run, printed to 4 decimals).
-    let err_deg: f64 = stdout
-        .split("max joint error ")
-        .nth(1)
-        .and_then(|t| t.split(' ').next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no final error in {stdout}"));
+    let err_deg = figure(&stdout, "max joint error ");
     assert!(err_deg <= 0.0124, "max joint error {err_deg} deg");
     // The plant's own account: every torque came (lockstep), no safe stop.
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
-    assert_eq!(summary["extra"]["safe_stop"], false);
-    assert_eq!(summary["paths"]["torque_round_trip"]["samples"], 3000);
-    assert_eq!(summary["paths"]["torque_round_trip"]["lost"], 0);
+    let s = summary(&dir, "plant");
+    assert_eq!(s["extra"]["safe_stop"], false);
+    assert_eq!(s["paths"]["torque_round_trip"]["samples"], 3000);
+    assert_eq!(s["paths"]["torque_round_trip"]["lost"], 0);
     // `executive clean` removes what the hand-started set left, as the README says.
     let clean = Command::new(bin("executive"))
         .args(["clean", "--run-id", run.as_str()])
@@ -95,56 +143,249 @@ fn a_python_pid_controller_drives_the_plant() {
     common::nothing_of_the_run_left(run.as_str(), "python client");
 }
 
-/// The Python mirrors (`examples/python/vfx_samples.py`, ctypes) have the Rust samples'
-/// size, alignment, type name and every field at the Rust offset.
+/// `vfx.Plant.start` on the UR5 in `mode`: the example's PID (the UR5's gains) against the
+/// plant it started itself; what it printed, and the plant's summary.
+fn ur5_pid(mode: &str, scenario: &Path, tag: &str, extra: &[&str]) -> (String, serde_json::Value) {
+    let dir = test_dir(tag);
+    let run = format!("{tag}{}", std::process::id());
+    let py = python()
+        .arg(root().join("examples/python/pd_controller.py"))
+        .arg("--scenario")
+        .arg(scenario)
+        .args([
+            "--run-id",
+            &run,
+            "--mode",
+            mode,
+            "--duration",
+            "3",
+            "--arm",
+            "ur5",
+        ])
+        .arg("--run-dir")
+        .arg(&dir)
+        .args(extra)
+        .output()
+        .expect("python3 runs");
+    let stdout = String::from_utf8_lossy(&py.stdout).to_string();
+    assert!(
+        py.status.success(),
+        "{tag}: {stdout} {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    assert!(stdout.contains(&format!("run {run},")), "{stdout}");
+    // The handle stopped, reaped and cleaned up after itself.
+    common::nothing_of_the_run_left(&run, tag);
+    (stdout, summary(&dir, "plant"))
+}
+
+/// The package drives the UR5 plant in lockstep: every torque answers its tick, the joints
+/// end within 0.0139° of their targets (the README's figure; lockstep gives it every run).
 #[test]
-fn the_python_mirrors_have_the_rust_layouts() {
+fn the_python_package_drives_the_ur5_plant_in_lockstep() {
+    let scenario = root().join("scenarios/ur5-eye-in-hand.toml");
+    let (stdout, s) = ur5_pid("lockstep", &scenario, "pyl", &[]);
+    assert!(stdout.contains("final tick 3000"), "{stdout}");
+    assert!(stdout.contains("plant exit 0"), "{stdout}");
+    let err_deg = figure(&stdout, "max joint error ");
+    assert!(err_deg <= 0.0139, "max joint error {err_deg} deg");
+    assert_eq!(s["extra"]["safe_stop"], false, "{s}");
+    assert_eq!(s["extra"]["mode"], "lockstep");
+    assert_eq!(s["paths"]["torque_round_trip"]["samples"], 3000);
+    assert_eq!(s["paths"]["torque_round_trip"]["lost"], 0);
+}
+
+/// The package drives the UR5 plant in realtime: the run reaches its end and the PID holds
+/// the joints to the example's tolerance. The scenario is a tolerant copy (a stalled vCPU
+/// must not end the run in the safe stop); the torque round trip and its misses are printed,
+/// not judged (timing is `bench`'s business).
+#[test]
+fn the_python_package_drives_the_ur5_plant_in_realtime() {
+    let dir = test_dir("pyrt-scenario");
+    let scenario = common::tolerant_copy("ur5-eye-in-hand", &dir);
+    let turn = common::one_realtime_run_at_a_time();
+    let (stdout, s) = ur5_pid("realtime", &scenario, "pyr", &[]);
+    drop(turn);
+    assert!(stdout.contains("final tick 3000"), "{stdout}");
+    assert!(stdout.contains("safe stop False"), "{stdout}");
+    assert!(figure(&stdout, "max joint error ") < 0.5, "{stdout}");
+    assert_eq!(s["extra"]["mode"], "realtime");
+    let rt = &s["paths"]["torque_round_trip"];
+    println!(
+        "python client, realtime: torque round trip p50 {} µs, p99 {} µs, max {} µs, {} misses of {} ({})",
+        rt["p50_ns"].as_f64().unwrap_or(0.0) / 1e3,
+        rt["p99_ns"].as_f64().unwrap_or(0.0) / 1e3,
+        rt["max_ns"].as_f64().unwrap_or(0.0) / 1e3,
+        rt["misses"],
+        rt["samples"],
+        stdout.trim()
+    );
+}
+
+/// STOP from Python: the example publishes a RunControl STOP on `vfx/run_control` at tick
+/// 1000 (`Plant.stop`); the plant takes it at its next tick, holds the arm in its safe stop for
+/// the scenario's 250 ms, publishes its final state and exits 0.
+#[test]
+fn a_stop_sent_from_python_ends_the_run() {
+    let scenario = root().join("scenarios/ur5-eye-in-hand.toml");
+    let (stdout, s) = ur5_pid("lockstep", &scenario, "pys", &["--stop-at", "1000"]);
+    let x = &s["extra"];
+    assert_eq!(x["safe_stop_cause"], "stop", "{s}");
+    assert_eq!(x["stopped_early"], true, "{s}");
+    assert_eq!(x["stopped_at_tick"], 1001, "{s}");
+    assert_eq!(x["ticks"], 1251, "{s}");
+    assert!(stdout.contains("final tick 1251"), "{stdout}");
+}
+
+/// The other side: a plant written in Python (`vfx.Controller`, examples/python/replay_plant.py)
+/// plays a lockstep recording of the UR5 (its joint states and camera frames, read with the
+/// MCAP project's reader) into a fresh observer and controller, and their estimates and torques
+/// equal the recorded ones bit for bit; with one gain of K_c changed they differ at tick 0.
+#[test]
+fn a_python_plant_plays_a_recording_into_the_observer_and_controller() {
+    let rec = common::ExecutiveRun::new(
+        &root().join("scenarios/ur5-eye-in-hand.toml"),
+        "lockstep",
+        "pyrec",
+    )
+    .duration(1.0)
+    .output();
+    // Exit 1: one second does not converge (not this test's subject); the run itself went
+    // through.
+    assert_eq!(rec.code, 1, "{}", rec.stderr);
+    assert_eq!(
+        (&rec.report["ticks"], &rec.report["safe_stop"]),
+        (&1001.into(), &false.into()),
+        "{}",
+        rec.stderr
+    );
+    let replay = |scenario: Option<&Path>| {
+        let mut c = python();
+        c.arg(root().join("examples/python/replay_plant.py"))
+            .arg(&rec.dir)
+            .arg("--out")
+            .arg(rec.dir.join("pyreplay"));
+        if let Some(s) = scenario {
+            c.arg("--scenario").arg(s);
+        }
+        c.output().expect("python3 runs")
+    };
+    let same = replay(None);
+    let stdout = String::from_utf8_lossy(&same.stdout);
+    assert!(
+        same.status.success(),
+        "{stdout} {}",
+        String::from_utf8_lossy(&same.stderr)
+    );
+    assert!(
+        stdout.contains("1000 ticks compared, frames published 59 of 59, identical"),
+        "{stdout}"
+    );
+    let text = std::fs::read_to_string(rec.dir.join("scenario.toml")).unwrap();
+    let from = "k_c = [4.0, 4.0, 4.0, 4.0, 4.0, 4.0]";
+    assert!(text.contains(from));
+    let changed = rec.dir.join("changed-k_c.toml");
+    std::fs::write(
+        &changed,
+        text.replace(from, "k_c = [4.0, 4.0, 4.0, 4.0, 4.0, 4.5]"),
+    )
+    .unwrap();
+    let other = replay(Some(&changed));
+    let stdout = String::from_utf8_lossy(&other.stdout);
+    assert_eq!(other.status.code(), Some(1), "{stdout}");
+    assert!(
+        stdout.contains("first difference at tick 0 in tau"),
+        "{stdout}"
+    );
+}
+
+/// The package's samples (ctypes structures built from the generated contract) have the Rust
+/// samples' size, alignment, type name and every field at the offset the run log's schema has
+/// for it (`Logged`, written apart from the contract's generator), and its codes are the Rust
+/// ones.
+#[test]
+fn the_python_packages_samples_have_the_rust_layouts() {
     use executive::contract::{
-        CONTRACT_VERSION, CameraFrame, Command as Cmd, JointState, NodeState, NodeStatus, Role,
-        RunControl, TorqueCommand, flags,
+        CONTRACT_VERSION, CameraFrame, Command as Cmd, ControllerMode, ControllerTelemetry,
+        GroundTruth, JointState, NodeState, NodeStatus, PoseEstimate, Role, RunControl,
+        TorqueCommand, flags,
     };
     use executive::runlog::Logged;
-    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let script = r#"
 import ctypes, json, sys
-sys.path.insert(0, sys.argv[1])
-import vfx_samples as v
+import vfx as v
 out = {}
-for name in ["JointState", "TorqueCommand", "CameraFrame", "RunControl", "NodeStatus"]:
-    c = getattr(v, name)
+for name in ["JointState", "TorqueCommand", "CameraFrame", "PoseEstimate", "ControllerTelemetry", "GroundTruth", "RunControl", "NodeStatus"]:
+    c = v.contract.SAMPLES[name]
     out[name] = {
         "size": ctypes.sizeof(c),
         "align": ctypes.alignment(c),
         "type_name": c.type_name(),
         "offsets": {f[0].lstrip("_"): getattr(c, f[0]).offset for f in c._fields_},
     }
-out["codes"] = {k: getattr(v, k) for k in sys.argv[2:]}
+def code(path):
+    x = v
+    for part in path.split("."):
+        x = getattr(x, part)
+    return int(x)
+out["codes"] = {k: code(k) for k in sys.argv[1:]}
 print(json.dumps(out))
 "#;
     // The codes a client sends and reads, by the Python names.
-    let codes: Vec<(&str, u32)> = vec![
-        ("CONTRACT_VERSION", CONTRACT_VERSION),
-        ("START", Cmd::Start.code()),
-        ("STOP", Cmd::Stop.code()),
-        ("RESUME", Cmd::Resume.code()),
-        ("PLANT", Role::Plant.code()),
-        ("OBSERVER", Role::Observer.code()),
-        ("CONTROLLER", Role::Controller.code()),
-        ("READY", NodeState::Ready.code()),
-        ("RUNNING", NodeState::Running.code()),
-        ("DONE", NodeState::Done.code()),
-        ("FAILED", NodeState::Failed.code()),
-        ("SAFE_STOP", flags::SAFE_STOP),
-        ("TORQUE_SATURATED", flags::TORQUE_SATURATED),
-        ("JOINT_LIMIT", flags::JOINT_LIMIT),
-        ("TORQUE_REJECTED", flags::TORQUE_REJECTED),
-        ("TORQUE_MISSED", flags::TORQUE_MISSED),
-        ("FINAL", flags::FINAL),
-        ("INTEGRATION_FAILED", flags::INTEGRATION_FAILED),
-    ];
-    let o = Command::new("python3")
+    let mut codes: Vec<(String, u32)> = vec![("CONTRACT_VERSION".into(), CONTRACT_VERSION)];
+    let mut add = |of: &str, all: Vec<(&str, u32)>| {
+        for (ident, code) in all {
+            codes.push((format!("{of}.{ident}"), code));
+        }
+    };
+    add(
+        "Command",
+        vec![
+            ("START", Cmd::Start.code()),
+            ("STOP", Cmd::Stop.code()),
+            ("RESUME", Cmd::Resume.code()),
+        ],
+    );
+    add(
+        "Role",
+        vec![
+            ("PLANT", Role::Plant.code()),
+            ("OBSERVER", Role::Observer.code()),
+            ("CONTROLLER", Role::Controller.code()),
+        ],
+    );
+    add(
+        "NodeState",
+        vec![
+            ("READY", NodeState::Ready.code()),
+            ("RUNNING", NodeState::Running.code()),
+            ("DONE", NodeState::Done.code()),
+            ("FAILED", NodeState::Failed.code()),
+        ],
+    );
+    add(
+        "ControllerMode",
+        vec![
+            ("TRACK", ControllerMode::Track.code()),
+            ("SINGULAR_HOLD", ControllerMode::SingularHold.code()),
+            ("INVALID_INPUT", ControllerMode::InvalidInput.code()),
+            ("STALE_HOLD", ControllerMode::StaleHold.code()),
+        ],
+    );
+    add(
+        "Flags",
+        vec![
+            ("SAFE_STOP", flags::SAFE_STOP),
+            ("TORQUE_SATURATED", flags::TORQUE_SATURATED),
+            ("JOINT_LIMIT", flags::JOINT_LIMIT),
+            ("TORQUE_REJECTED", flags::TORQUE_REJECTED),
+            ("TORQUE_MISSED", flags::TORQUE_MISSED),
+            ("FINAL", flags::FINAL),
+            ("INTEGRATION_FAILED", flags::INTEGRATION_FAILED),
+        ],
+    );
+    let o = python()
         .args(["-c", script])
-        .arg(root.join("examples/python"))
         .args(codes.iter().map(|(k, _)| k))
         .output()
         .expect("python3 runs");
@@ -167,13 +408,16 @@ print(json.dumps(out))
         ("JointState", rust::<JointState>()),
         ("TorqueCommand", rust::<TorqueCommand>()),
         ("CameraFrame", rust::<CameraFrame>()),
+        ("PoseEstimate", rust::<PoseEstimate>()),
+        ("ControllerTelemetry", rust::<ControllerTelemetry>()),
+        ("GroundTruth", rust::<GroundTruth>()),
         ("RunControl", rust::<RunControl>()),
         ("NodeStatus", rust::<NodeStatus>()),
     ] {
         assert_eq!(py[name], want, "{name}");
     }
     for (k, v) in codes {
-        assert_eq!(py["codes"][k], serde_json::json!(v), "{k}");
+        assert_eq!(py["codes"][&k], serde_json::json!(v), "{k}");
     }
 }
 
@@ -182,7 +426,6 @@ print(json.dumps(out))
 /// that waits the default 10 s (the run goes to its end).
 #[test]
 fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
-    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     for (wait, gives_up) in [(Some("0.3"), true), (None, false)] {
         let run = RunId::new(&format!("pw{}{}", std::process::id(), u8::from(gives_up))).unwrap();
         let dir =
@@ -194,8 +437,8 @@ fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
             cmd.args(["--lockstep-wait-s", w]);
         }
         let plant = cmd.spawn().expect("plant starts");
-        let py = Command::new("python3")
-            .arg(root.join("examples/python/pd_controller.py"))
+        let py = python()
+            .arg(root().join("examples/python/pd_controller.py"))
             .args(["--run-id", run.as_str(), "--timeout-s", "30"])
             .args(["--pause-at", "500", "--pause-s", "2"])
             .output()

@@ -1,122 +1,99 @@
 #!/usr/bin/env python3
-"""A joint-space PID controller for the plant, written against the topics alone.
+"""A joint-space PID controller for the plant, on the `vfx` package (pip install ./python).
 
-It proves the hardware-in-the-loop contract from outside the Rust code: iceoryx2 0.10 from
-PyPI, ctypes mirrors of the samples, the run's own prefix and root path. It answers every
-JointState with a TorqueCommand of the same sequence number, driving the joints to
-q0 + offset, and exits when the plant publishes its final state.
+It answers every JointState with a TorqueCommand of the same sequence number, driving the
+joints to q0 + offset, and ends with the plant's final state. Either it starts the plant
+itself (--scenario, through vfx.Plant.start) or it joins a plant started by hand with
+`plant --autostart` (--run-id, through vfx.Plant.connect).
 
-    python3 examples/python/pd_controller.py --run-id ID [--offset-deg 5] [--tolerance-deg 0.5]
+    python3 examples/python/pd_controller.py --scenario scenarios/ur5-eye-in-hand.toml \
+        --mode lockstep --duration 3 --run-dir out --bin-dir target/release --arm ur5
+    python3 examples/python/pd_controller.py --run-id ID
 
 Exit code 0 when the final joint error is below the tolerance and the plant never entered its
-safe stop.
+safe stop (or, with --stop-at, when the run ended in the STOP this client sent).
 """
 
 import argparse
-import ctypes
 import math
-import os
 import sys
-import stat
 import time
 
-import iceoryx2 as iox2
+import vfx
 
-import vfx_samples as vfx
-
-KP = [2000.0, 4000.0, 2000.0, 150.0, 150.0, 100.0]  # N m/rad
-KD = [150.0, 250.0, 100.0, 8.0, 8.0, 5.0]  # N m s/rad
-KI = [4000.0, 8000.0, 4000.0, 200.0, 200.0, 100.0]  # N m/(rad s)
-
-
-def base_dir() -> str:
-    """Where this user's runs keep their iceoryx2 root (the executive's RunId::base_dir):
-    $XDG_RUNTIME_DIR/vfx when that directory is a real directory of ours that nobody else may
-    write and the path is at most 24 bytes, otherwise /tmp/vfx_<euid>."""
-    xdg = os.environ.get("XDG_RUNTIME_DIR", "")
-    if xdg.startswith("/") and len(os.path.join(xdg, "vfx")) <= 24:
-        try:
-            st = os.lstat(xdg)
-            if stat.S_ISDIR(st.st_mode) and st.st_uid == os.geteuid() and st.st_mode & 0o022 == 0:
-                return os.path.join(xdg, "vfx")
-        except OSError:
-            pass
-    return f"/tmp/vfx_{os.geteuid()}"
-
-
-def config(run_id: str) -> "iox2.config.Config":
-    c = iox2.config.default()
-    c.global_cfg.prefix = iox2.FileName.new(f"vfx{os.geteuid()}_{run_id}_")
-    c.global_cfg.root_path = iox2.Path.new(f"{base_dir()}/{run_id}/")
-    return c
+# Per-joint PID gains (N m/rad, N m s/rad, N m/(rad s)) for the arms of the scenarios.
+GAINS = {
+    "puma560": dict(
+        kp=[2000.0, 4000.0, 2000.0, 150.0, 150.0, 100.0],
+        kd=[150.0, 250.0, 100.0, 8.0, 8.0, 5.0],
+        ki=[4000.0, 8000.0, 4000.0, 200.0, 200.0, 100.0],
+    ),
+    "ur5": dict(
+        kp=[800.0, 1600.0, 800.0, 60.0, 60.0, 20.0],
+        kd=[40.0, 80.0, 30.0, 2.0, 2.0, 0.5],
+        ki=[1500.0, 3000.0, 1500.0, 100.0, 100.0, 30.0],
+    ),
+}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run-id", required=True, help="the run's identity, as given to the plant")
+    ap.add_argument("--scenario", help="start the plant of this scenario (under --run-id if given)")
+    ap.add_argument("--run-id", help="without --scenario: join the plant of this run, started by hand")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--duration", type=float, help="the plant's duration (s), with --scenario")
+    ap.add_argument("--run-dir", help="where the plant writes its summary, with --scenario")
+    ap.add_argument("--bin-dir", help="the folder of the plant binary (default $VFX_BIN_DIR or PATH)")
+    ap.add_argument("--arm", choices=sorted(GAINS), default="puma560", help="whose gains")
     ap.add_argument("--offset-deg", type=float, default=5.0, help="goal offset of every joint")
     ap.add_argument("--tolerance-deg", type=float, default=0.5)
-    ap.add_argument("--timeout-s", type=float, default=60.0)
+    ap.add_argument("--timeout-s", type=float, default=30.0, help="the longest wait for a state")
     ap.add_argument("--pause-at", type=int, default=-1, help="stall before answering this tick (tests the plant's lockstep wait)")
     ap.add_argument("--pause-s", type=float, default=0.0)
+    ap.add_argument("--stop-at", type=int, default=-1, help="send STOP on vfx/run_control at this tick")
     a = ap.parse_args()
 
-    iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
-    node = iox2.NodeBuilder.new().config(config(a.run_id)).create(iox2.ServiceType.Ipc)
-    js_service = node.service_builder(iox2.ServiceName.new(vfx.JOINT_STATE)).publish_subscribe(vfx.JointState).open_or_create()
-    js_event = node.service_builder(iox2.ServiceName.new(vfx.JOINT_STATE)).event().open_or_create()
-    tc_service = node.service_builder(iox2.ServiceName.new(vfx.TORQUE_COMMAND)).publish_subscribe(vfx.TorqueCommand).open_or_create()
-    tc_event = node.service_builder(iox2.ServiceName.new(vfx.TORQUE_COMMAND)).event().open_or_create()
-    sub = js_service.subscriber_builder().buffer_size(4).create()
-    listener = js_event.listener_builder().create()
-    pub = tc_service.publisher_builder().create()
-    notifier = tc_event.notifier_builder().create()
-
-    goal = None
-    integral = [0.0] * 6
-    last = None
-    safe_stop = False
-    sent = 0
-    deadline = time.monotonic() + a.timeout_s
+    if a.scenario:
+        plant = vfx.Plant.start(a.scenario, run_id=a.run_id, mode=a.mode, duration_s=a.duration, run_dir=a.run_dir, bin_dir=a.bin_dir)
+    elif a.run_id:
+        plant = vfx.Plant.connect(a.run_id, mode=a.mode)
+    else:
+        ap.error("give --scenario (start a plant) or --run-id (join one)")
+    g = GAINS[a.arm]
+    goal, integral, last_seq, safe_stop = None, None, None, False
     period = 1e-3
-    while time.monotonic() < deadline:
-        listener.timed_wait(iox2.Duration.from_millis(100))
-        while True:
-            sample = sub.receive()
-            if sample is None:
-                break
-            js = sample.payload().contents
-            q = list(js.q)
-            qd = list(js.qd)
-            seq = js.seq
-            flags = js.flags
-            n = js.n  # the arm's joints (the gains below are the Puma's six)
-            sample.delete()
+    with plant:
+        for js in plant.states(timeout_s=a.timeout_s):
+            n = js.n
+            q, qd = js.q[:n], js.qd[:n]
             if goal is None:
                 goal = [x + math.radians(a.offset_deg) for x in q]
-            safe_stop |= bool(flags & vfx.SAFE_STOP)
+                integral = [0.0] * n
+            safe_stop |= bool(js.flags & vfx.Flags.SAFE_STOP)
+            # In realtime the states skipped since the last are time the integral missed.
+            dt = period * (1 if last_seq is None else max(js.seq - last_seq, 1))
+            last_seq = js.seq
             tau = []
             for j in range(n):
                 e = goal[j] - q[j]
-                integral[j] += e * period
-                tau.append(KP[j] * e - KD[j] * qd[j] + KI[j] * integral[j])
-            if seq == a.pause_at:
+                integral[j] += e * dt
+                tau.append(g["kp"][j] * e - g["kd"][j] * qd[j] + g["ki"][j] * integral[j])
+            if js.seq == a.pause_at:
                 time.sleep(a.pause_s)
-            out = pub.loan_uninit()
-            cmd = vfx.TorqueCommand(seq=seq, publish_ns=time.monotonic_ns(), mode=0, n=n, sample=sent)
-            sent += 1
-            for j in range(n):
-                cmd.tau[j] = tau[j]
-            out = out.write_payload(cmd)
-            out.send()
-            notifier.notify()
-            last = (seq, q, flags)
-            if flags & vfx.FINAL:
-                err = max(abs(goal[j] - q[j]) for j in range(n))
-                print(f"pd_controller: final tick {seq}, max joint error {math.degrees(err):.4f} deg, safe stop {safe_stop}")
-                return 0 if math.degrees(err) < a.tolerance_deg and not safe_stop else 1
-    print(f"pd_controller: timed out; last state {last}", file=sys.stderr)
-    return 2
+            if js.seq == a.stop_at:
+                plant.stop()
+            if plant.done:
+                break
+            plant.send(js.seq, tau)
+        codes = plant.close()
+    err = max(abs(goal[j] - js.q[j]) for j in range(js.n))
+    print(
+        f"pd_controller: run {plant.run_id}, final tick {js.seq}, max joint error {math.degrees(err):.4f} deg, "
+        f"safe stop {safe_stop}, states skipped {plant.skipped}, plant exit {codes.get('plant')}"
+    )
+    if a.stop_at >= 0:
+        return 0 if js.seq > a.stop_at and codes.get("plant", 0) == 0 else 1
+    return 0 if math.degrees(err) < a.tolerance_deg and not safe_stop else 1
 
 
 if __name__ == "__main__":

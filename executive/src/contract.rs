@@ -290,6 +290,14 @@ macro_rules! wire_enum {
                     $($name::$v => $text,)*
                 }
             }
+
+            /// The variant's name as written in the code (`SingularHold`), for generated
+            /// clients.
+            pub fn ident(self) -> &'static str {
+                match self {
+                    $($name::$v => stringify!($v),)*
+                }
+            }
         }
 
         impl TryFrom<u32> for $name {
@@ -553,7 +561,7 @@ mod tests {
     }
 
     /// The layouts an external client mirrors: a change here must bump CONTRACT_VERSION and
-    /// the type names, and update `examples/python/vfx_samples.py`.
+    /// the type names, and regenerate `python/src/vfx/contract.json`.
     #[test]
     fn layouts_are_fixed() {
         assert_eq!(size_of::<JointState>(), 24 + 3 * JOINTS * 8 + 8 + 8);

@@ -382,6 +382,48 @@ pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
     service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
 }
 
+/// How a topic's two services are created: the same for every party, so that whoever comes
+/// first creates them as the others expect (the contract's JSON lists them per topic).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct ServiceLimits {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// The most samples a subscriber may keep (the recorder's buffer).
+    pub subscriber_max_buffer_size: usize,
+    pub subscriber_max_borrowed_samples: usize,
+    /// 1: a subscriber that joins late receives the newest sample.
+    pub history_size: usize,
+    pub safe_overflow: bool,
+    /// Only event id 0 is ever notified.
+    pub event_id_max_value: usize,
+    pub max_notifiers: usize,
+    pub max_listeners: usize,
+}
+
+/// The limits of topic `name` (its data and its event service).
+pub fn limits(name: &str, max_buffer: usize) -> ServiceLimits {
+    // The status topic has one publisher per process; every other topic one (two while a
+    // restarted process replaces a dead one).
+    let max_publishers = if name == crate::contract::services::NODE_STATUS {
+        8
+    } else {
+        MAX_PUBLISHERS
+    };
+    ServiceLimits {
+        max_publishers,
+        max_subscribers: MAX_SUBSCRIBERS,
+        subscriber_max_buffer_size: max_buffer,
+        subscriber_max_borrowed_samples: 2,
+        history_size: usize::from(crate::contract::services::keeps_newest(name)),
+        safe_overflow: true,
+        // Every wake-up of a listener resets each id's counter (one atomic swap per id):
+        // iceoryx2's default of 256 ids cost about 1 µs a wake-up here, three times a tick.
+        event_id_max_value: 0,
+        max_notifiers: max_publishers + 2,
+        max_listeners: MAX_SUBSCRIBERS + 2,
+    }
+}
+
 fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
@@ -394,34 +436,24 @@ fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     IpcError,
 > {
     let sn = service_name(name)?;
-    // The status topic has one publisher per process; every other topic one (two while a
-    // restarted process replaces a dead one).
-    let max_publishers = if name == crate::contract::services::NODE_STATUS {
-        8
-    } else {
-        MAX_PUBLISHERS
-    };
-    let history = usize::from(crate::contract::services::keeps_newest(name));
+    let l = limits(name, max_buffer);
     let data = node
         .service_builder(&sn)
         .publish_subscribe::<T>()
-        .max_publishers(max_publishers)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(max_buffer)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(history)
-        .enable_safe_overflow(true)
+        .max_publishers(l.max_publishers)
+        .max_subscribers(l.max_subscribers)
+        .subscriber_max_buffer_size(l.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(l.subscriber_max_borrowed_samples)
+        .history_size(l.history_size)
+        .enable_safe_overflow(l.safe_overflow)
         .open_or_create()
         .map_err(|err| IpcError::caused(format!("opening {name}"), err))?;
     let event = node
         .service_builder(&sn)
         .event()
-        // Only event id 0 is ever notified. Every wake-up of a listener resets each id's
-        // counter (one atomic swap per id): iceoryx2's default of 256 ids cost about 1 µs a
-        // wake-up here, three times a tick.
-        .event_id_max_value(0)
-        .max_notifiers(max_publishers + 2)
-        .max_listeners(MAX_SUBSCRIBERS + 2)
+        .event_id_max_value(l.event_id_max_value)
+        .max_notifiers(l.max_notifiers)
+        .max_listeners(l.max_listeners)
         .open_or_create()
         .map_err(|err| IpcError::caused(format!("opening the event service {name}"), err))?;
     Ok((data, event))

@@ -68,11 +68,47 @@ fn the_json_form_gives_every_layout_and_code() {
         (n["offset"].as_u64(), n["ty"].as_str()),
         (Some(76), Some("u32"))
     );
-    assert_eq!(v["codes"]["Command"]["stop"], 2);
+    let stop = v["codes"]["Command"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["ident"] == "STOP")
+        .unwrap();
+    assert_eq!(
+        (&stop["code"], &stop["meaning"]),
+        (&2.into(), &"stop".into())
+    );
+    let hold = &v["codes"]["ControllerMode"][1];
+    assert_eq!(hold["ident"], "SINGULAR_HOLD");
+    assert_eq!(tc["limits"]["max_publishers"], 2);
+    assert_eq!(tc["limits"]["event_id_max_value"], 0);
+    assert_eq!(tc["limits"]["history_size"], 0);
+    let rc = samples
+        .iter()
+        .find(|s| s["service"] == "vfx/run_control")
+        .unwrap();
+    assert_eq!(rc["limits"]["history_size"], 1);
     let bad = Command::new(env!("CARGO_BIN_EXE_executive"))
         .args(["contract", "--format", "yaml"])
         .output()
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("yaml"));
+}
+
+/// The Python package (`python/`) carries the contract it builds its samples from: the
+/// generated JSON, current.
+#[test]
+fn the_python_packages_contract_is_the_generated_one() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../python/src/vfx/contract.json"
+    );
+    let bundled: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let generated: serde_json::Value = serde_json::from_str(&contract("json")).unwrap();
+    assert!(
+        bundled == generated,
+        "{path} differs from `executive contract --format json`: write its output there"
+    );
 }

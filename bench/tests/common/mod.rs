@@ -107,7 +107,8 @@ pub const TOLERANT: [(&str, &str); 2] = [
 /// A copy of a shipped scenario (in `dir`) that tolerates 500 consecutive torque misses and
 /// 5000 in all: on this shared VM one vCPU can stall for 20 ms and more, and with the shipped
 /// `safe_stop_after = 20` that ends a run in the safe stop — correct behaviour, with tests of
-/// its own, but not what a test of something else is about. Every miss is still counted.
+/// its own, but not what a test of something else is about. Every miss is still counted. A
+/// URDF path in it is made absolute.
 #[allow(dead_code)]
 pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
@@ -116,6 +117,9 @@ pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
         .iter()
         .fold(text, |t, (from, to)| t.replace(from, to));
     assert!(text.contains("safe_stop_after = 500"), "{name}");
+    // A URDF path is relative to the scenario's folder: the copy's names the same file.
+    let robots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/");
+    let text = text.replace("\"../robots/", &format!("\"{}", robots.display()));
     std::fs::create_dir_all(dir).unwrap();
     let path = dir.join(format!("{name}-tolerant.toml"));
     std::fs::write(&path, text).unwrap();

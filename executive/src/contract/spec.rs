@@ -28,6 +28,8 @@ pub struct SampleSpec {
     pub direction: &'static str,
     pub rate: &'static str,
     pub fields: Vec<FieldSpec>,
+    /// How the topic's publish-subscribe and event services are created.
+    pub limits: crate::ipc::ServiceLimits,
 }
 
 macro_rules! sample {
@@ -41,6 +43,7 @@ macro_rules! sample {
             align: core::mem::align_of::<$t>(),
             direction: $dir,
             rate: $rate,
+            limits: crate::ipc::limits($service, crate::ipc::RECORDER_BUFFER),
             fields: vec![$(FieldSpec {
                 name: stringify!($f),
                 ty: type_name_of_val(&x.$f),
@@ -154,41 +157,68 @@ pub fn samples() -> Vec<SampleSpec> {
     ]
 }
 
-/// (name, [(code, meaning)]) of every wire code and of JointState's flags.
-pub fn codes() -> Vec<(&'static str, Vec<(u32, &'static str)>)> {
+/// One wire code or flag bit: its identifier in generated clients, its value, its meaning.
+pub struct Code {
+    pub ident: String,
+    pub code: u32,
+    pub meaning: &'static str,
+}
+
+/// `SingularHold` → `SINGULAR_HOLD`.
+fn upper_snake(ident: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in ident.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.extend(c.to_uppercase());
+    }
+    out
+}
+
+macro_rules! codes_of {
+    ($e:ty) => {
+        <$e>::ALL
+            .iter()
+            .map(|c| Code {
+                ident: upper_snake(c.ident()),
+                code: c.code(),
+                meaning: c.name(),
+            })
+            .collect::<Vec<_>>()
+    };
+}
+
+/// (name, codes) of every wire code and of JointState's flags.
+pub fn codes() -> Vec<(&'static str, Vec<Code>)> {
+    let flag = |ident: &str, code: u32, meaning: &'static str| Code {
+        ident: ident.to_string(),
+        code,
+        meaning,
+    };
     vec![
-        (
-            "Command",
-            Command::ALL.iter().map(|c| (c.code(), c.name())).collect(),
-        ),
-        (
-            "Role",
-            Role::ALL.iter().map(|c| (c.code(), c.name())).collect(),
-        ),
-        (
-            "NodeState",
-            NodeState::ALL
-                .iter()
-                .map(|c| (c.code(), c.name()))
-                .collect(),
-        ),
-        (
-            "ControllerMode",
-            ControllerMode::ALL
-                .iter()
-                .map(|c| (c.code(), c.name()))
-                .collect(),
-        ),
+        ("Command", codes_of!(Command)),
+        ("Role", codes_of!(Role)),
+        ("NodeState", codes_of!(NodeState)),
+        ("ControllerMode", codes_of!(ControllerMode)),
         (
             "JointState flags (bits)",
             vec![
-                (flags::SAFE_STOP, "safe stop"),
-                (flags::TORQUE_SATURATED, "torque saturated"),
-                (flags::JOINT_LIMIT, "joint limit"),
-                (flags::TORQUE_REJECTED, "torque rejected"),
-                (flags::TORQUE_MISSED, "torque missed"),
-                (flags::FINAL, "final state"),
-                (flags::INTEGRATION_FAILED, "integration failed"),
+                flag("SAFE_STOP", flags::SAFE_STOP, "safe stop"),
+                flag(
+                    "TORQUE_SATURATED",
+                    flags::TORQUE_SATURATED,
+                    "torque saturated",
+                ),
+                flag("JOINT_LIMIT", flags::JOINT_LIMIT, "joint limit"),
+                flag("TORQUE_REJECTED", flags::TORQUE_REJECTED, "torque rejected"),
+                flag("TORQUE_MISSED", flags::TORQUE_MISSED, "torque missed"),
+                flag("FINAL", flags::FINAL, "final state"),
+                flag(
+                    "INTEGRATION_FAILED",
+                    flags::INTEGRATION_FAILED,
+                    "integration failed",
+                ),
             ],
         ),
     ]
@@ -214,20 +244,26 @@ pub fn markdown() -> String {
     }
     m += "\n| codes | values |\n|---|---|\n";
     for (name, values) in codes() {
-        let v: Vec<String> = values.iter().map(|(c, t)| format!("{c} {t}")).collect();
+        let v: Vec<String> = values
+            .iter()
+            .map(|c| format!("{} {}", c.code, c.meaning))
+            .collect();
         m += &format!("| {name} | {} |\n", v.join(", "));
     }
     m
 }
 
-/// The contract as JSON.
+/// The contract as JSON: what a generated client needs (the Python package `python/` is
+/// built from it).
 pub fn json() -> serde_json::Value {
     let codes: serde_json::Map<String, serde_json::Value> = codes()
         .into_iter()
         .map(|(name, values)| {
-            let v: serde_json::Map<String, serde_json::Value> = values
+            let v: Vec<serde_json::Value> = values
                 .into_iter()
-                .map(|(c, t)| (t.to_string(), c.into()))
+                .map(
+                    |c| serde_json::json!({"ident": c.ident, "code": c.code, "meaning": c.meaning}),
+                )
                 .collect();
             (name.to_string(), v.into())
         })
@@ -236,6 +272,12 @@ pub fn json() -> serde_json::Value {
         "contract_version": CONTRACT_VERSION,
         "joints": JOINTS,
         "parameters": PARAMETERS,
+        "naming": {
+            "prefix": "vfx<euid>_<run id>_",
+            "root_path": "<base>/<run id>/",
+            "base": "$XDG_RUNTIME_DIR/vfx if XDG_RUNTIME_DIR is absolute, a directory (not a symlink) of the effective user that group and others may not write, and <base> is at most 24 bytes; else /tmp/vfx_<euid>",
+            "event_id": 0,
+        },
         "samples": samples(),
         "codes": codes,
     })
