@@ -537,9 +537,12 @@ fn a_split_log_loses_no_sample_across_its_files_and_is_as_large_as_check_says() 
         for latched in ["/robot_description", "/tf_static"] {
             assert_eq!(log["derived"][latched]["count"], 1, "{f}: {latched}");
         }
-        states += log["channels"]["/vfx/joint_state"]["count"]
-            .as_u64()
-            .unwrap();
+        // The last file can be cut just after the final state and hold only the status
+        // and control samples that followed it (seen once on a loaded machine); every
+        // other file holds states.
+        let n = log["channels"]["/vfx/joint_state"]["count"].as_u64();
+        assert!(n.is_some() || i + 1 == files.len(), "{f}: no joint state");
+        states += n.unwrap_or(0);
         let len = std::fs::metadata(&path).unwrap().len();
         if i + 1 < files.len() {
             // Closed once the chunks written pass 4 MiB: over by at most the chunk in the

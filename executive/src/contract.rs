@@ -35,6 +35,10 @@ pub mod flags {
     pub const FINAL: u32 = 1 << 5;
     /// The dynamics could not be evaluated; the state was held.
     pub const INTEGRATION_FAILED: u32 = 1 << 6;
+    /// A camera frame was published at this tick, just before this state. On one host it is
+    /// there when the state is; across a link the two may arrive in either order, so a
+    /// lockstep observer waits for it.
+    pub const FRAME: u32 = 1 << 7;
 }
 
 /// Plant → everyone, every tick: the joint state at t_k.

@@ -424,7 +424,10 @@ pub fn limits(name: &str, max_buffer: usize) -> ServiceLimits {
     }
 }
 
-fn open<T: Debug + ZeroCopySend + Copy + 'static>(
+/// Opens (or creates, with the run's [`limits`]) topic `name`'s publish-subscribe and event
+/// services without a port on either: for a process that must have them made as the run
+/// expects before something else opens them (the link's mirrors).
+pub fn open<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
     max_buffer: usize,

@@ -26,7 +26,13 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Validate a scenario and print what will run.
-    Check { scenario: PathBuf },
+    Check {
+        scenario: PathBuf,
+        /// The placement to check: `observer` on another host (the plant and the
+        /// controller cannot be split)
+        #[arg(long, value_parser = executive::supervisor::placement::parse_remote)]
+        remote: Option<executive::contract::Role>,
+    },
     /// Remove what a run left in iceoryx2's directories (after a crash, or after processes
     /// started by hand, e.g. by scripts/launch.sh). Refuses while a process of the run lives.
     Clean {
@@ -41,6 +47,9 @@ enum Cmd {
         #[arg(long, default_value = "md", value_parser = ["md", "json"])]
         format: String,
     },
+    /// Run one process of a run whose plant and controller are on another host (there:
+    /// `executive run --remote observer`), with this host's end of the Zenoh link.
+    Agent(executive::supervisor::agent::AgentOpts),
     /// Drive an observer and a controller with a recorded run's joint states and camera
     /// frames (lockstep) and compare their estimates and torques with the recorded ones.
     Replay(executive::replay::ReplayOpts),
@@ -51,9 +60,12 @@ fn main() -> ExitCode {
     // The run folder, the run log and iceoryx2's files are owner-only from the start.
     executive::owned::owner_only_umask();
     match cli.command {
-        Cmd::Check { scenario } => match Scenario::load(&scenario) {
+        Cmd::Check { scenario, remote } => match Scenario::load(&scenario) {
             Ok(s) => {
                 say(&describe(&s));
+                if let Some(r) = remote {
+                    say(&executive::supervisor::placement::describe(&s, r));
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -110,6 +122,34 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("executive replay: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Cmd::Agent(opts) => {
+            rt::install_signal_handlers();
+            match executive::supervisor::agent::agent(&opts) {
+                Ok(o) => {
+                    let mut t = format!(
+                        "executive agent: run {}: {} exit {}, link exit {}, {} restarts\n",
+                        opts.run_id,
+                        opts.role.name(),
+                        o.process_exit.map_or("none".into(), |c| c.to_string()),
+                        o.link_exit.map_or("none".into(), |c| c.to_string()),
+                        o.restarts
+                    );
+                    for n in &o.notes {
+                        t += &format!("  {n}\n");
+                    }
+                    eprint!("{t}");
+                    if o.ok() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("executive agent: {e}");
                     ExitCode::from(2)
                 }
             }

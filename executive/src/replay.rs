@@ -133,6 +133,7 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         strategy: Strategy::Event,
         priority: 0,
         cpus: crate::supervisor::run::auto_cpus(Mode::Lockstep),
+        remote: None,
     };
     let mut children = vec![];
     for i in [1, 2] {

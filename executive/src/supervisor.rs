@@ -2,6 +2,7 @@
 //! failure leads to, the process table and how processes are started, the run's locks, the
 //! recorder that turns the topics into the report in bounded memory, and the report itself.
 
+pub mod agent;
 pub mod children;
 pub mod disk;
 pub mod error;
@@ -9,6 +10,7 @@ pub mod launch;
 pub mod live;
 pub mod locks;
 pub mod metrics;
+pub mod placement;
 pub mod policy;
 pub mod recorder;
 pub mod run;

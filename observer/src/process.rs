@@ -2,11 +2,12 @@
 //! from the camera frames that arrived, and publishes the estimate.
 
 use crate::{FrameInput, ObserverNode};
-use executive::clock;
+use executive::clock::{self, Strategy};
 use executive::contract::{
-    self, CameraFrame, ControllerTelemetry, JointState, PoseEstimate, Role, services,
+    self, CameraFrame, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, flags,
+    services,
 };
-use executive::ipc::{IpcError, Publisher, Subscriber};
+use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
 use executive::monitor::{Path, PathId};
 use executive::node::{
     Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
@@ -37,6 +38,12 @@ pub struct ObserverProcess {
     paths: Paths,
     obs: ObserverNode,
     mode: Mode,
+    strategy: Strategy,
+    lockstep_wait_ns: u64,
+    /// Frames announced by the joint states (flag FRAME) and frames taken, since this process
+    /// started.
+    frames_due: u64,
+    frames_taken: u64,
     rejoin: bool,
     /// The observer is fed the commanded u_c of the last tick (else the measured velocity).
     commanded: bool,
@@ -76,6 +83,10 @@ impl NodeLoop for ObserverProcess {
             paths,
             obs: ObserverNode::from_scenario(s),
             mode: args.mode,
+            strategy: args.strategy,
+            lockstep_wait_ns: args.lockstep_wait_ns(),
+            frames_due: 0,
+            frames_taken: 0,
             rejoin: args.rejoin,
             commanded: s.spec.observer.velocity_input
                 == executive::scenario::VelocityInput::Commanded,
@@ -127,6 +138,10 @@ impl NodeLoop for ObserverProcess {
         self.paths
             .input_age
             .record(recv.saturating_sub(js.publish_ns));
+        self.await_frame(control, &js)?;
+        if control.stop {
+            return Ok(Flow::Done);
+        }
         self.step(&js)?;
         self.last_tick = js.seq;
         Ok(Flow::after(&js))
@@ -152,6 +167,34 @@ impl NodeLoop for ObserverProcess {
 }
 
 impl ObserverProcess {
+    /// Lockstep: a state flagged FRAME follows its tick's frame. On one host the frame is
+    /// there first; across a link it may come after the state, so wait for it, up to the
+    /// lockstep wait. A frame that does not come by then is given up (the estimate propagates
+    /// without it, as for a lost frame) and not waited for again.
+    fn await_frame(&mut self, control: &mut Control, js: &JointState) -> Result<(), IpcError> {
+        if self.mode != Mode::Lockstep || js.flags & flags::FRAME == 0 {
+            return Ok(());
+        }
+        self.frames_due += 1;
+        let give_up = clock::now_ns() + self.lockstep_wait_ns;
+        while self.frames_taken < self.frames_due && !self.ports.frame.has_samples()? {
+            let slice = give_up.min(clock::now_ns() + 100_000_000);
+            if self.ports.frame.wait_until(self.strategy, slice)? == Wait::TimedOut {
+                if clock::now_ns() >= give_up {
+                    self.frames_due -= 1;
+                    break;
+                }
+                // Waiting for its input is not being hung.
+                control.heartbeat(NodeState::Running, self.last_tick, self.paths.vision.misses)?;
+                control.poll()?;
+                if control.stop {
+                    break;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Takes the frames that arrived (every frame published up to this tick is already here:
     /// the plant sends it first) and returns how many.
     fn take_frames(&mut self) -> Result<usize, IpcError> {
@@ -168,6 +211,7 @@ impl ObserverProcess {
         for i in 0..n {
             self.feats[i] = self.frames[i].to_features();
         }
+        self.frames_taken += n as u64;
         Ok(n)
     }
 

@@ -28,6 +28,8 @@ pub struct PlantFlags {
     pub torque_rejected: bool,
     /// The dynamics could not be evaluated (state or parameters broke); the state was held.
     pub integration_failed: bool,
+    /// A camera frame is published at this tick (before its joint state).
+    pub frame: bool,
 }
 
 impl PlantFlags {
@@ -46,6 +48,9 @@ impl PlantFlags {
         }
         if self.integration_failed {
             b |= flags::INTEGRATION_FAILED;
+        }
+        if self.frame {
+            b |= flags::FRAME;
         }
         b
     }

@@ -134,7 +134,10 @@ impl PlantNode {
             camera_pose,
             relative_pose: crate::relative_pose(&camera_pose, &self.target_pose),
             applied: self.applied,
-            flags: self.flags,
+            flags: PlantFlags {
+                frame: frame.is_some(),
+                ..self.flags
+            },
         };
         (out, frame)
     }

@@ -219,6 +219,7 @@ pub fn codes() -> Vec<(&'static str, Vec<Code>)> {
                     flags::INTEGRATION_FAILED,
                     "integration failed",
                 ),
+                flag("FRAME", flags::FRAME, "camera frame published before it"),
             ],
         ),
     ]

@@ -16,10 +16,20 @@ pub struct Launch {
     pub strategy: Strategy,
     pub priority: u8,
     pub cpus: Vec<usize>,
+    /// A process that runs on another host: in its slot, this host's link to it (the link's
+    /// binary and arguments), supervised as its stand-in here.
+    pub remote: Option<(usize, PathBuf, Vec<String>)>,
 }
 
 impl Launch {
     pub fn spawn(&self, i: usize, rejoin: bool) -> std::io::Result<Child> {
+        if let Some((r, bin, args)) = &self.remote
+            && *r == i
+        {
+            let mut cmd = Proc::new(bin);
+            cmd.args(args).stdin(Stdio::null());
+            return with_parent_death(cmd).spawn();
+        }
         let mut cmd = Proc::new(&self.binaries[i]);
         cmd.arg("--scenario")
             .arg(&self.scenario)
@@ -42,21 +52,25 @@ impl Launch {
             cmd.arg("--rejoin");
         }
         cmd.stdin(Stdio::null());
-        // Should the executive itself die, each child gets SIGTERM: an orderly stop (the plant
-        // to its safe stop), never a loop running on unsupervised and unrecorded.
-        let parent = std::process::id() as libc::pid_t;
-        // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
-        unsafe {
-            std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                if libc::getppid() != parent {
-                    libc::raise(libc::SIGTERM);
-                }
-                Ok(())
-            });
-        }
-        cmd.spawn()
+        with_parent_death(cmd).spawn()
     }
+}
+
+/// Should the executive itself die, the child gets SIGTERM: an orderly stop (the plant to its
+/// safe stop), never a loop running on unsupervised and unrecorded.
+pub fn with_parent_death(mut cmd: Proc) -> Proc {
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            if libc::getppid() != parent {
+                libc::raise(libc::SIGTERM);
+            }
+            Ok(())
+        });
+    }
+    cmd
 }
 
 /// The SCHED_FIFO priority of process `i` (in the order of [`Role::ALL`]) for a run at

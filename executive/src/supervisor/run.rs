@@ -81,6 +81,27 @@ pub struct RunOpts {
         default_missing_value = "127.0.0.1:8765"
     )]
     pub live: Option<String>,
+    /// Run this process on another host, reached through a Zenoh link: `observer` (the
+    /// plant and the controller always share this host: the torque loop never crosses). The
+    /// other host runs `executive agent --role observer` with the same scenario.
+    #[arg(long, value_parser = super::placement::parse_remote)]
+    pub remote: Option<Role>,
+    /// With --remote: a Zenoh endpoint this host's link listens on, e.g. tcp/0.0.0.0:7447
+    /// (repeatable)
+    #[arg(long)]
+    pub link_listen: Vec<String>,
+    /// With --remote: the other host's link, e.g. tcp/10.0.0.2:7447 (repeatable)
+    #[arg(long)]
+    pub link_connect: Vec<String>,
+}
+
+impl RunOpts {
+    pub fn endpoints(&self) -> super::placement::Endpoints {
+        super::placement::Endpoints {
+            listen: self.link_listen.clone(),
+            connect: self.link_connect.clone(),
+        }
+    }
 }
 
 pub fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
@@ -92,6 +113,7 @@ pub fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
 }
 
 pub fn run(o: &RunOpts) -> Result<bool, RunError> {
+    o.endpoints().check(o.remote)?;
     let mut s =
         Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
     if o.duration.is_some() || !o.faults.is_empty() || o.on_failure.is_some() {
@@ -400,6 +422,14 @@ pub fn run_locked(
         .iter()
         .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
+    let remote = match o.remote {
+        Some(r) => {
+            let (bin, args) =
+                super::placement::link_command(&s, run.as_str(), true, &o.endpoints())?;
+            Some((r.index(), bin, args))
+        }
+        None => None,
+    };
     let (mut log, chans, mut viewer, csv) = open_outputs(o, &s, run, &out)?;
     if let Some(l) = live {
         viewer.attach_live(l, &s)?;
@@ -418,6 +448,7 @@ pub fn run_locked(
         strategy: o.strategy,
         priority: o.priority,
         cpus,
+        remote,
     };
     let mut children = Children { procs: vec![] };
     let result = spawn_all(&launch, &mut children)

@@ -96,6 +96,12 @@ pub fn supervise(
         progress: !o.quiet && unsafe { libc::isatty(2) } == 1,
         last_metrics: 0,
     };
+    if let Some((i, _, _)) = &launch.remote {
+        sup.rec.note(format!(
+            "the {} runs on another host: in its place here, this host's link (vfx-link) is supervised, and its status comes over the link",
+            Role::ALL[*i].name()
+        ));
+    }
     // A run that cannot start is stopped in order: every process waiting for START gets STOP
     // (and exits by itself) rather than being killed when the reaping times out.
     let start_ns = match sup.start() {
@@ -436,8 +442,10 @@ impl Supervision<'_, '_> {
                 continue;
             };
             let i = role.index();
-            // Only the current incarnation counts.
-            if !self.ch.alive(i) || st.pid != self.ch.pid(i) {
+            // Only the current incarnation counts (a process on another host has its pid
+            // there: its link here stands in for it).
+            let remote = self.launch.remote.as_ref().is_some_and(|(r, ..)| *r == i);
+            if !self.ch.alive(i) || (!remote && st.pid != self.ch.pid(i)) {
                 continue;
             }
             if self.silent[i] {

@@ -1,0 +1,288 @@
+//! `executive agent`: the executive of a host that runs one process of a run whose plant and
+//! controller run on another host (`executive run --remote observer`). It starts this host's
+//! link (`vfx-link`) and the process, applies the scenario's restart policy to both, and when
+//! the process is done, or on SIGINT or SIGTERM, stops and reaps them and removes what the run
+//! left on this host. Starting, stopping and the run's end come over the link from the other
+//! host's executive (START, STOP on `vfx/run_control`, the final joint state).
+
+use super::launch::{Launch, sibling, with_parent_death};
+use super::locks::{LockError, RunLocks, remove_leftovers};
+use super::placement::{Endpoints, link_command, parse_remote};
+use super::policy::Role;
+use crate::clock::{self, Strategy};
+use crate::contract::{JointState, services};
+use crate::ipc::RunId;
+use crate::node::{self as rt, Mode};
+use crate::scenario::{OnFailure, Scenario};
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::Duration;
+
+/// `executive agent`'s options.
+#[derive(clap::Args)]
+pub struct AgentOpts {
+    /// The run's scenario (the same file as the other host's)
+    pub scenario: PathBuf,
+    /// The process this host runs: `observer`
+    #[arg(long, value_parser = parse_remote)]
+    pub role: Role,
+    /// The run's identity on this host
+    #[arg(long)]
+    pub run_id: String,
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
+    /// How the process waits for inputs: event, spin or hybrid
+    #[arg(long, default_value = "event", value_parser = Strategy::parse)]
+    pub strategy: Strategy,
+    /// SCHED_FIFO priority of the plant on the other host (the observer here gets one less,
+    /// as there); 0 keeps SCHED_OTHER. Realtime mode only
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
+    pub priority: u8,
+    /// Where the process writes its summary and histograms (default runs/<scenario>-<mode>-<role>)
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A Zenoh endpoint this host's link listens on, e.g. tcp/0.0.0.0:7447 (repeatable)
+    #[arg(long)]
+    pub link_listen: Vec<String>,
+    /// The other host's link, e.g. tcp/10.0.0.1:7447 (repeatable)
+    #[arg(long)]
+    pub link_connect: Vec<String>,
+}
+
+/// How the agent's processes ended.
+pub struct AgentOutcome {
+    pub process_exit: Option<i32>,
+    pub link_exit: Option<i32>,
+    pub restarts: u32,
+    pub notes: Vec<String>,
+}
+
+impl AgentOutcome {
+    pub fn ok(&self) -> bool {
+        self.process_exit == Some(0)
+    }
+}
+
+pub fn agent(o: &AgentOpts) -> Result<AgentOutcome, String> {
+    let s = Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let ends = Endpoints {
+        listen: o.link_listen.clone(),
+        connect: o.link_connect.clone(),
+    };
+    ends.check(Some(o.role))?;
+    let run = RunId::new(&o.run_id).map_err(|e| format!("--run-id: {e}"))?;
+    let mut locks = RunLocks::take(&run).map_err(|e| match e {
+        LockError::Live(why) => format!("--run-id {}: that run is live here: {why}", run.as_str()),
+        LockError::Refused(why) => why,
+    })?;
+    if !run.leftover_files().is_empty() {
+        let n = remove_leftovers(&run);
+        eprintln!(
+            "executive agent: removed {n} files a dead run {} had left",
+            run.as_str()
+        );
+    }
+    let result = run_locked(o, &s, &run, &ends, &mut locks);
+    locks.release();
+    result
+}
+
+fn run_locked(
+    o: &AgentOpts,
+    s: &Scenario,
+    run: &RunId,
+    ends: &Endpoints,
+    locks: &mut RunLocks,
+) -> Result<AgentOutcome, String> {
+    let out = o.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/{}-{}-{}", s.spec.name, o.mode, o.role.name()))
+    });
+    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let scenario = o
+        .scenario
+        .canonicalize()
+        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends)?;
+    let i = o.role.index();
+    let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
+    binaries[i] = sibling(o.role.name())?;
+    let launch = Launch {
+        binaries,
+        scenario,
+        run_id: run.as_str().to_string(),
+        out,
+        mode: o.mode,
+        strategy: o.strategy,
+        priority: o.priority,
+        cpus: vec![],
+        remote: None,
+    };
+    locks.admit_nodes();
+    let spawn_link = || {
+        let mut c = Command::new(&link_bin);
+        c.args(&link_args).stdin(std::process::Stdio::null());
+        with_parent_death(c).spawn()
+    };
+    let mut link = spawn_link().map_err(|e| format!("{}: {e}", link_bin.display()))?;
+    // The link makes the topics as the run makes them; the process opens them after.
+    if let Err(e) = wait_for_topics(run, &mut link) {
+        stop(&mut [&mut link]);
+        run.remove_files();
+        return Err(e);
+    }
+    let mut process = match launch.spawn(i, false) {
+        Ok(c) => c,
+        Err(e) => {
+            stop(&mut [&mut link]);
+            run.remove_files();
+            return Err(format!("{}: {e}", launch.binaries[i].display()));
+        }
+    };
+    eprintln!(
+        "executive agent: run {}: {} (pid {}) and its link (pid {}) started",
+        run.as_str(),
+        o.role.name(),
+        process.id(),
+        link.id()
+    );
+    let sup = &s.spec.supervision;
+    let restartable = sup.on_failure == OnFailure::Restart;
+    let mut out = AgentOutcome {
+        process_exit: None,
+        link_exit: None,
+        restarts: 0,
+        notes: vec![],
+    };
+    loop {
+        if rt::stop_requested() {
+            out.notes.push("stopped by a signal".into());
+            break;
+        }
+        if let Ok(Some(st)) = process.try_wait() {
+            let code = super::children::exit_code(st);
+            if code == 0 {
+                out.process_exit = Some(0);
+                break;
+            }
+            out.notes
+                .push(format!("{} exited with code {code}", o.role.name()));
+            if restartable && out.restarts < sup.max_restarts {
+                out.restarts += 1;
+                process = launch
+                    .spawn(i, true)
+                    .map_err(|e| format!("restarting {}: {e}", o.role.name()))?;
+                out.notes.push(format!(
+                    "restart policy: {} started again (restart {} of {})",
+                    o.role.name(),
+                    out.restarts,
+                    sup.max_restarts
+                ));
+                continue;
+            }
+            out.process_exit = Some(code);
+            break;
+        }
+        if out.link_exit.is_none()
+            && let Ok(Some(st)) = link.try_wait()
+        {
+            let code = super::children::exit_code(st);
+            if code == 0 {
+                // It saw the run's final state: the process finishes by itself.
+                out.link_exit = Some(0);
+                continue;
+            }
+            out.notes.push(format!("the link exited with code {code}"));
+            if restartable && out.restarts < sup.max_restarts {
+                out.restarts += 1;
+                link = spawn_link().map_err(|e| format!("restarting the link: {e}"))?;
+                out.notes.push(format!(
+                    "restart policy: the link started again (restart {} of {})",
+                    out.restarts, sup.max_restarts
+                ));
+                continue;
+            }
+            out.link_exit = Some(code);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The process is done (or given up): the link follows the final state by itself; give
+    // it its grace, then stop whatever still runs.
+    let until = clock::now_ns() + 5_000_000_000;
+    while out.process_exit == Some(0)
+        && link.try_wait().ok().flatten().is_none()
+        && clock::now_ns() < until
+        && !rt::stop_requested()
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    stop(&mut [&mut process, &mut link]);
+    if out.process_exit.is_none() {
+        out.process_exit = process
+            .try_wait()
+            .ok()
+            .flatten()
+            .map(super::children::exit_code);
+    }
+    if out.link_exit.is_none() {
+        out.link_exit = link
+            .try_wait()
+            .ok()
+            .flatten()
+            .map(super::children::exit_code);
+    }
+    if let Ok(node) = crate::ipc::node(run, "agent") {
+        let _ = node.try_cleanup_dead_nodes();
+    }
+    run.remove_files();
+    Ok(out)
+}
+
+/// Waits until the link has made the run's joint-state topic (it makes every topic it
+/// carries before it links); an error if the link exits first or takes 20 s.
+fn wait_for_topics(run: &RunId, link: &mut Child) -> Result<(), String> {
+    use iceoryx2::prelude::*;
+    let node = crate::ipc::node(run, "agent").map_err(|e| e.to_string())?;
+    let name = ServiceName::new(services::JOINT_STATE).map_err(|e| format!("{e:?}"))?;
+    let until = clock::now_ns() + 20_000_000_000;
+    loop {
+        if node
+            .service_builder(&name)
+            .publish_subscribe::<JointState>()
+            .open()
+            .is_ok()
+        {
+            return Ok(());
+        }
+        if let Ok(Some(st)) = link.try_wait() {
+            return Err(format!(
+                "the link exited with code {} before it made the run's topics",
+                super::children::exit_code(st)
+            ));
+        }
+        if clock::now_ns() > until || rt::stop_requested() {
+            return Err("the link did not make the run's topics within 20 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// SIGTERM to every child still running, then up to 5 s for them, then SIGKILL.
+fn stop(children: &mut [&mut Child]) {
+    for c in children.iter_mut() {
+        if c.try_wait().ok().flatten().is_none() {
+            // SAFETY: kill(2) on our own child's pid, not yet reaped.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+    }
+    let until = clock::now_ns() + 5_000_000_000;
+    for c in children.iter_mut() {
+        while c.try_wait().ok().flatten().is_none() && clock::now_ns() < until {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if c.try_wait().ok().flatten().is_none() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}

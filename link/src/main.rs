@@ -1,0 +1,480 @@
+//! `vfx-link`: carries chosen topics of a run between this host's iceoryx2 and another host's,
+//! over Zenoh, with iceoryx2's own link (`iceoryx2-link`, its Zenoh carrier). One runs on each
+//! host, for the same topics; what one host publishes on a topic the other host's subscribers
+//! receive, copied (not zero-copy) through one Zenoh session between the two.
+//!
+//! Before the link starts, this process creates every topic it carries with the run's service
+//! limits (a mirror the link made first would have iceoryx2's defaults, which the run's
+//! processes cannot open). The link's mirrors relay the data and the event services separately,
+//! so a notification can come before its sample: after each propagation this process notifies
+//! every inbound topic whose sample arrived, so no subscriber sleeps on a sample that is there.
+
+use clap::Parser;
+use executive::contract::{
+    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate, Recorded,
+    RunControl, services,
+};
+use executive::ipc::{self as vipc, RunId};
+use iceoryx2::prelude::*;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Carries a run's topics to and from another host over Zenoh.
+#[derive(Parser, Debug)]
+#[command(name = "vfx-link")]
+struct Args {
+    /// The run's identity on this host (each host has its own iceoryx2).
+    #[arg(long)]
+    run_id: String,
+    /// Topics the other host publishes and this one's processes read (joint_state,
+    /// camera_frame, pose_estimate, controller_telemetry, ground_truth, run_control,
+    /// node_status, recorded), comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    inbound: Vec<String>,
+    /// Topics this host publishes for the other, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    outbound: Vec<String>,
+    /// Zenoh endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh endpoints of the other host's link, e.g. `tcp/10.0.0.1:7447` (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A Zenoh configuration file (JSON5) instead of the settings above.
+    #[arg(long)]
+    zenoh_config: Option<std::path::PathBuf>,
+    /// Exit 0 this long (s) after the run's final joint state went through (joint_state
+    /// must be carried); otherwise run until SIGINT or SIGTERM.
+    #[arg(long)]
+    until_final: Option<f64>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("vfx-link: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// A topic the link may carry: its service name and how to make it with the run's limits.
+struct Topic {
+    short: &'static str,
+    service: &'static str,
+    /// Opens the topic's services (kept open while the link runs) and the watch of its
+    /// samples (`watch`: inbound ones, and the joint state for --until-final).
+    open: fn(&Node<ipc::Service>, &'static str, bool, bool) -> Result<Opened, String>,
+}
+
+/// What a topic keeps open: its services and the watch of its samples.
+struct Opened {
+    _services: Box<dyn std::any::Any>,
+    watch: Option<Watch>,
+}
+
+/// What a watch saw since it last looked.
+#[derive(Default)]
+struct Seen {
+    any: bool,
+    final_state: bool,
+}
+
+/// A topic's samples as they arrive: a subscriber that sees what the link (or a local
+/// process) publishes and, inbound, the notifier that wakes the topic's readers once a
+/// sample from the other host is there.
+struct Watch {
+    seen: Box<dyn FnMut() -> Result<Seen, String>>,
+    notifier: Option<iceoryx2::port::notifier::Notifier<ipc::Service>>,
+}
+
+/// Whether a sample is the run's final joint state.
+trait Final {
+    fn is_final(&self) -> bool {
+        false
+    }
+}
+impl Final for JointState {
+    fn is_final(&self) -> bool {
+        self.flags & executive::contract::flags::FINAL != 0
+    }
+}
+impl Final for CameraFrame {}
+impl Final for PoseEstimate {}
+impl Final for ControllerTelemetry {}
+impl Final for GroundTruth {}
+impl Final for RunControl {}
+impl Final for NodeStatus {}
+impl Final for Recorded {}
+
+fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Final + 'static>(
+    node: &Node<ipc::Service>,
+    name: &'static str,
+    inbound: bool,
+    watch_final: bool,
+) -> Result<Opened, String> {
+    let (data, event) =
+        vipc::open::<T>(node, name, vipc::RECORDER_BUFFER).map_err(|e| e.to_string())?;
+    let watch = if inbound || watch_final {
+        // The final state must not be overwritten by a later sample before it is seen.
+        let sub = data
+            .subscriber_builder()
+            .buffer_size(if watch_final { 16 } else { 1 })
+            .create()
+            .map_err(|e| format!("{name}: the link's watch: {e:?}"))?;
+        let notifier = if inbound {
+            Some(
+                event
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| format!("{name}: the link's notifier: {e:?}"))?,
+            )
+        } else {
+            None
+        };
+        Some(Watch {
+            seen: Box::new(move || {
+                let mut seen = Seen::default();
+                while let Some(x) = sub.receive().map_err(|e| format!("{name}: {e:?}"))? {
+                    seen.any = true;
+                    seen.final_state |= x.payload().is_final();
+                }
+                Ok(seen)
+            }),
+            notifier,
+        })
+    } else {
+        None
+    };
+    Ok(Opened {
+        _services: Box::new((data, event)),
+        watch,
+    })
+}
+
+const TOPICS: [Topic; 8] = [
+    Topic {
+        short: "joint_state",
+        service: services::JOINT_STATE,
+        open: open_topic::<JointState>,
+    },
+    Topic {
+        short: "camera_frame",
+        service: services::CAMERA_FRAME,
+        open: open_topic::<CameraFrame>,
+    },
+    Topic {
+        short: "pose_estimate",
+        service: services::POSE_ESTIMATE,
+        open: open_topic::<PoseEstimate>,
+    },
+    Topic {
+        short: "controller_telemetry",
+        service: services::CONTROLLER_TELEMETRY,
+        open: open_topic::<ControllerTelemetry>,
+    },
+    Topic {
+        short: "ground_truth",
+        service: services::GROUND_TRUTH,
+        open: open_topic::<GroundTruth>,
+    },
+    Topic {
+        short: "run_control",
+        service: services::RUN_CONTROL,
+        open: open_topic::<RunControl>,
+    },
+    Topic {
+        short: "node_status",
+        service: services::NODE_STATUS,
+        open: open_topic::<NodeStatus>,
+    },
+    Topic {
+        short: "recorded",
+        service: services::RECORDED,
+        open: open_topic::<Recorded>,
+    },
+];
+
+/// The topic a flag names, or an error naming the flag and the value.
+fn topic(flag: &str, name: &str) -> Result<&'static Topic, String> {
+    let short = name.strip_prefix("vfx/").unwrap_or(name);
+    if short == "torque_command" {
+        return Err(format!(
+            "{flag} torque_command: the torque loop never crosses hosts (the plant and the controller share one)"
+        ));
+    }
+    TOPICS.iter().find(|t| t.short == short).ok_or_else(|| {
+        let known: Vec<&str> = TOPICS.iter().map(|t| t.short).collect();
+        format!(
+            "{flag} {name}: not a topic the link carries ({})",
+            known.join(", ")
+        )
+    })
+}
+
+/// The Zenoh session's configuration: peer mode, our endpoints only, no scouting (two runs'
+/// links on one network must not find each other: the keys carry service names, not runs).
+fn zenoh_config(a: &Args) -> Result<zenoh::Config, String> {
+    if let Some(p) = &a.zenoh_config {
+        return zenoh::Config::from_file(p)
+            .map_err(|e| format!("--zenoh-config {}: {e}", p.display()));
+    }
+    if a.listen.is_empty() && a.connect.is_empty() {
+        return Err("give --listen or --connect (the Zenoh endpoints of the two links)".into());
+    }
+    let mut c = zenoh::Config::default();
+    let list = |v: &[String]| serde_list(v);
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", list(&a.listen)),
+        ("connect/endpoints", list(&a.connect)),
+        ("scouting/multicast/enabled", "false".into()),
+        ("scouting/gossip/enabled", "false".into()),
+        // Every sample goes at once, not held back to batch with the next.
+        ("transport/link/tx/queue/batching/enabled", "false".into()),
+    ] {
+        c.insert_json5(key, &value)
+            .map_err(|e| format!("Zenoh setting {key} = {value}: {e}"))?;
+    }
+    Ok(c)
+}
+
+/// `["a", "b"]`, each endpoint quoted for JSON5.
+fn serde_list(v: &[String]) -> String {
+    let quoted: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
+    format!("[{}]", quoted.join(", "))
+}
+
+/// The run's iceoryx2 configuration, with the defaults a mirror gets no larger than the run's
+/// services: the link opens the ones this process created with these, and opening asks for no
+/// more than a service has.
+fn link_config(run: &RunId) -> Result<iceoryx2::config::Config, String> {
+    let mut c = run.config().map_err(|e| e.to_string())?;
+    let l = vipc::limits(services::JOINT_STATE, vipc::RECORDER_BUFFER);
+    let ps = &mut c.defaults.publish_subscribe;
+    ps.max_publishers = l.max_publishers;
+    ps.max_subscribers = l.max_subscribers;
+    ps.subscriber_max_buffer_size = l.subscriber_max_buffer_size;
+    ps.subscriber_max_borrowed_samples = l.subscriber_max_borrowed_samples;
+    ps.publisher_history_size = 0;
+    ps.enable_safe_overflow = l.safe_overflow;
+    let ev = &mut c.defaults.event;
+    ev.event_id_max_value = l.event_id_max_value;
+    ev.max_notifiers = l.max_notifiers;
+    ev.max_listeners = l.max_listeners;
+    Ok(c)
+}
+
+/// The run-local event the wake-up thread notifies.
+const WAKE: &str = "vfx/link_wake";
+
+/// Waits on the link's own wake-up and notifies [`WAKE`] for each (until the process ends).
+fn pass_on_wakes(
+    remote: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
+    cfg: &iceoryx2::config::Config,
+) {
+    let Ok(node) = NodeBuilder::new()
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+    else {
+        return;
+    };
+    let Some(notifier) = ServiceName::new(WAKE)
+        .ok()
+        .and_then(|n| {
+            node.service_builder(&n)
+                .event()
+                .event_id_max_value(0)
+                .open_or_create()
+                .ok()
+        })
+        .and_then(|s| s.notifier_builder().create().ok())
+    else {
+        return;
+    };
+    while remote.blocking_wait(|_| {}).is_ok() {
+        let _ = notifier.notify();
+    }
+}
+
+fn run(a: &Args) -> Result<(), String> {
+    let run = RunId::new(&a.run_id).map_err(|e| format!("--run-id: {e}"))?;
+    let mut carried: Vec<(&'static Topic, bool)> = vec![];
+    for (flag, list, inbound) in [
+        ("--inbound", &a.inbound, true),
+        ("--outbound", &a.outbound, false),
+    ] {
+        for name in list {
+            let t = topic(flag, name)?;
+            if carried.iter().any(|(c, _)| c.short == t.short) {
+                return Err(format!("{flag} {name}: named twice"));
+            }
+            carried.push((t, inbound));
+        }
+    }
+    if carried.is_empty() {
+        return Err("give the topics to carry: --inbound and --outbound".into());
+    }
+    let zc = zenoh_config(a)?;
+    run.prepare()
+        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
+    // Held while this process lives, as every node process of the run holds it: the run's
+    // files are not cleaned away under it.
+    let _nodes = run
+        .node_lock()
+        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
+    let cfg = link_config(&run)?;
+    // This process's own node: the run's services, made as the run makes them, and the watches.
+    let own = NodeBuilder::new()
+        .name(&NodeName::new("vfx-link").map_err(|e| format!("{e:?}"))?)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("creating the node: {e:?}"))?;
+    if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
+        return Err(
+            "--until-final: joint_state is not carried, so the final state is never seen".into(),
+        );
+    }
+    if let Some(g) = a.until_final
+        && !(0.0..=3600.0).contains(&g)
+    {
+        return Err(format!("--until-final {g}: must be 0 to 3600 s"));
+    }
+    let mut opened = vec![];
+    for (t, inbound) in &carried {
+        let watch_final = a.until_final.is_some() && t.short == "joint_state";
+        opened.push((t.open)(&own, t.service, *inbound, watch_final)?);
+    }
+    // Local wake-ups: a sample published here for the other host.
+    let mut locals = vec![];
+    for (t, inbound) in &carried {
+        if !*inbound {
+            let ev = own
+                .service_builder(&ServiceName::new(t.service).map_err(|e| format!("{e:?}"))?)
+                .event()
+                .open()
+                .map_err(|e| format!("{}: {e:?}", t.service))?;
+            locals.push(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| format!("{}: {e:?}", t.service))?,
+            );
+        }
+    }
+    let names: Vec<&'static str> = carried.iter().map(|(t, _)| t.service).collect();
+    let link_node = NodeBuilder::new()
+        .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("creating the link's node: {e:?}"))?;
+    let carrier = ZenohCarrier::create(zc).map_err(|e| format!("the Zenoh session: {e:?}"))?;
+    let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
+        .with_filter(move |n: &ServiceName| names.contains(&n.as_str()));
+    let remote = link
+        .listener()
+        .map_err(|e| format!("the link's wake-up: {e:?}"))?;
+    // The link's wake-up (an arrival from the other host) is a process-local event, which
+    // this process's wait set, on the run's services, does not see: a thread waits on it and
+    // passes each wake-up on as an event of the run's own (not carried).
+    let wake = own
+        .service_builder(&ServiceName::new(WAKE).map_err(|e| format!("{e:?}"))?)
+        .event()
+        .event_id_max_value(0)
+        .open_or_create()
+        .map_err(|e| format!("{WAKE}: {e:?}"))?;
+    let woken = wake
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("{WAKE}: {e:?}"))?;
+    let thread_cfg = cfg.clone();
+    std::thread::Builder::new()
+        .name("link-wake".into())
+        .spawn(move || pass_on_wakes(remote, &thread_cfg))
+        .map_err(|e| format!("the wake-up thread: {e}"))?;
+    let ws = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("the wait set: {e:?}"))?;
+    let g_remote = ws
+        .attach_notification(&woken)
+        .map_err(|e| format!("{e:?}"))?;
+    let mut g_locals = vec![];
+    for l in &locals {
+        g_locals.push(ws.attach_notification(l).map_err(|e| format!("{e:?}"))?);
+    }
+    let g_discover = ws
+        .attach_interval(Duration::from_millis(100))
+        .map_err(|e| format!("{e:?}"))?;
+    let _ = link.discover();
+    eprintln!(
+        "vfx-link: run {}: {} in, {} out",
+        run.as_str(),
+        carried
+            .iter()
+            .filter(|(_, i)| *i)
+            .map(|(t, _)| t.short)
+            .collect::<Vec<_>>()
+            .join(","),
+        carried
+            .iter()
+            .filter(|(_, i)| !*i)
+            .map(|(t, _)| t.short)
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let mut failure: Option<String> = None;
+    let mut final_at: Option<std::time::Instant> = None;
+    let r = ws.wait_and_process(|id| {
+        if id.has_event_from(&g_remote) {
+            let _ = woken.try_wait(|_| {});
+        }
+        for (l, g) in locals.iter().zip(&g_locals) {
+            if id.has_event_from(g) {
+                let _ = l.try_wait(|_| {});
+            }
+        }
+        if id.has_event_from(&g_discover) {
+            // A failed discovery leaves the link usable; the next one tries again.
+            let _ = link.discover();
+            if let (Some(t), Some(g)) = (final_at, a.until_final)
+                && t.elapsed().as_secs_f64() >= g
+            {
+                return CallbackProgression::Stop;
+            }
+        }
+        let _ = link.propagate();
+        for o in &mut opened {
+            if let Some(w) = &mut o.watch {
+                match (w.seen)() {
+                    Ok(seen) => {
+                        if seen.any
+                            && let Some(n) = &w.notifier
+                        {
+                            let _ = n.notify();
+                        }
+                        if seen.final_state && final_at.is_none() {
+                            final_at = Some(std::time::Instant::now());
+                        }
+                    }
+                    Err(e) => {
+                        failure = Some(e);
+                        return CallbackProgression::Stop;
+                    }
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    r.map(|_| ()).map_err(|e| format!("waiting: {e:?}"))
+}
