@@ -141,7 +141,7 @@ fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
 /// heartbeat never lost, and Theorem 1's bound held. The estimate's age budget
 /// (`deadlines.estimate_us`, 5 ms on one host) must cover the link both ways: 20 ms here.
 /// Whether it converges to the scenario's 2 mm and 0.2° is printed, not asserted: measured,
-/// it ends just outside (the README has the figures; issue 15 stays open on it).
+/// it ends just outside (the README has the figures).
 #[test]
 fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     let name = "puma-eye-in-hand";
