@@ -321,6 +321,16 @@ fn run(a: &Args) -> Result<(), String> {
     if carried.is_empty() {
         return Err("give the topics to carry: --inbound and --outbound".into());
     }
+    if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
+        return Err(
+            "--until-final: joint_state is not carried, so the final state is never seen".into(),
+        );
+    }
+    if let Some(g) = a.until_final
+        && !(0.0..=3600.0).contains(&g)
+    {
+        return Err(format!("--until-final {g}: must be 0 to 3600 s"));
+    }
     let zc = zenoh_config(a)?;
     run.prepare()
         .map_err(|e| format!("run {}: {e}", run.as_str()))?;
@@ -337,16 +347,6 @@ fn run(a: &Args) -> Result<(), String> {
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| format!("creating the node: {e:?}"))?;
-    if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
-        return Err(
-            "--until-final: joint_state is not carried, so the final state is never seen".into(),
-        );
-    }
-    if let Some(g) = a.until_final
-        && !(0.0..=3600.0).contains(&g)
-    {
-        return Err(format!("--until-final {g}: must be 0 to 3600 s"));
-    }
     let mut opened = vec![];
     for (t, inbound) in &carried {
         let watch_final = a.until_final.is_some() && t.short == "joint_state";
