@@ -6,7 +6,6 @@ mod common;
 use common::bin;
 
 use bench::sim;
-use executive::report;
 use executive::scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -18,29 +17,14 @@ fn scenario_path(name: &str) -> PathBuf {
     ))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vfx-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::tmp;
 
 /// The in-process run's trajectory.csv, written by the same report code.
 fn in_process_csv(name: &str, duration: Option<f64>) -> String {
     in_process_csv_of(&scenario_path(name), name, duration)
 }
 
-fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> String {
-    let mut s = Scenario::load(path).unwrap();
-    if let Some(d) = duration {
-        s = s.with_duration(d).unwrap();
-    }
-    let r = sim::run(&s);
-    let (d, sum) = sim::analyse(&s, &r);
-    let dir = tmp(&format!("sim-{name}-{}", duration.unwrap_or(0.0)));
-    report::write(&dir, &s, &sum, &r.rows, &d, &r.frames).unwrap();
-    std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
-}
+use common::in_process_csv_of;
 
 type Outcome = common::Finished;
 

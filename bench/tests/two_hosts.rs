@@ -6,9 +6,6 @@
 mod common;
 use common::bin;
 
-use bench::sim;
-use executive::report;
-use executive::scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -16,12 +13,7 @@ fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vfx-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::tmp;
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -82,25 +74,13 @@ fn robot_host(
         .output()
 }
 
-fn in_process_csv(name: &str, duration: f64) -> String {
-    let s = Scenario::load(&scenario(name))
-        .unwrap()
-        .with_duration(duration)
-        .unwrap();
-    let r = sim::run(&s);
-    let (d, sum) = sim::analyse(&s, &r);
-    let dir = tmp(&format!("sim-{name}-{duration}"));
-    report::write(&dir, &s, &sum, &r.rows, &d, &r.frames).unwrap();
-    std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
-}
-
 /// Lockstep across the link is the in-process run, bit for bit: every joint state and frame
 /// crosses to the observer, every estimate back, in order (a state flagged FRAME waits for
 /// its frame, which the link may deliver after it).
 #[test]
 fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
     let name = "puma-eye-in-hand";
-    let expected = in_process_csv(name, 2.0);
+    let expected = common::in_process_csv_of(&scenario(name), name, Some(2.0));
     let port = free_port();
     let vision = VisionHost::start(&scenario(name), "lockstep", "2hl", port);
     let robot = robot_host(

@@ -395,3 +395,27 @@ impl Started {
         (status, all)
     }
 }
+
+/// A fresh folder of this test process: `<tmp>/vfx-test-<pid>-<name>`.
+#[allow(dead_code)]
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vfx-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The in-process run's trajectory.csv (`bench sim` and the same report code), to compare a
+/// lockstep run of the processes with, bit for bit.
+#[allow(dead_code)]
+pub fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> String {
+    let mut s = executive::scenario::Scenario::load(path).unwrap();
+    if let Some(d) = duration {
+        s = s.with_duration(d).unwrap();
+    }
+    let r = bench::sim::run(&s);
+    let (d, sum) = bench::sim::analyse(&s, &r);
+    let dir = tmp(&format!("sim-{name}-{}", duration.unwrap_or(0.0)));
+    executive::report::write(&dir, &s, &sum, &r.rows, &d, &r.frames).unwrap();
+    std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
+}
