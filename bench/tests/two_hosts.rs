@@ -22,9 +22,10 @@ fn free_port() -> u16 {
         .expect("a free port")
 }
 
-/// The vision host: `executive agent` with the observer, listening on `port`.
+/// The vision host: `executive agent` with the observer, listening on `port` (stopped if
+/// the test fails before it waits for it).
 struct VisionHost {
-    child: Child,
+    child: Option<Child>,
     run_id: String,
     dir: PathBuf,
 }
@@ -44,18 +45,33 @@ impl VisionHost {
             .stderr(Stdio::piped())
             .spawn()
             .expect("the agent starts");
-        Self { child, run_id, dir }
+        Self {
+            child: Some(child),
+            run_id,
+            dir,
+        }
     }
 
     /// Its exit code and what it said.
-    fn wait(self) -> (i32, String, String, PathBuf) {
-        let o = self.child.wait_with_output().unwrap();
+    fn wait(mut self) -> (i32, String, String, PathBuf) {
+        let child = self.child.take().unwrap();
+        let o = common::output_within(child, common::HANG, "executive agent");
         (
             o.status.code().unwrap_or(-1),
             String::from_utf8_lossy(&o.stderr).into_owned(),
-            self.run_id,
-            self.dir,
+            std::mem::take(&mut self.run_id),
+            std::mem::take(&mut self.dir),
         )
+    }
+}
+
+impl Drop for VisionHost {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: kill(2) on our own child, not yet reaped.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            let _ = c.wait();
+        }
     }
 }
 
@@ -121,7 +137,8 @@ fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
 /// heartbeat never lost, and Theorem 1's bound held. The estimate's age budget
 /// (`deadlines.estimate_us`, 5 ms on one host) must cover the link both ways: 20 ms here.
 /// Whether it converges to the scenario's 2 mm and 0.2° is printed, not asserted: measured,
-/// it ends just outside (the README has the figures).
+/// it did on one day and ended just outside on another, with the link's latency on this shared
+/// VM (the README has the figures).
 #[test]
 fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     let name = "puma-eye-in-hand";
@@ -155,6 +172,59 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     );
     robot.nothing_left("robot host");
     common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
+/// A robot host that dies without a word (its executive SIGKILLed mid-run: its link dies
+/// with it, no final state crosses) does not leave the vision host waiting: the vision host's
+/// link hears no beat for `LINK_SILENCE_S` and exits, and the agent stops its observer,
+/// removes what the run left there, and exits 1 saying why.
+#[test]
+fn the_vision_host_ends_its_part_when_the_robot_host_dies_without_a_word() {
+    let _turn = common::one_realtime_run_at_a_time();
+    let name = "puma-eye-in-hand";
+    let dir = tmp("2hk-scenario");
+    let sc = common::tolerant_copy(name, &dir);
+    let text = std::fs::read_to_string(&sc).unwrap();
+    std::fs::write(
+        &sc,
+        text.replace("estimate_us = 5000 ", "estimate_us = 20000 "),
+    )
+    .unwrap();
+    let port = free_port();
+    let vision = VisionHost::start(&sc, "realtime", "2hk", port);
+    let out = tmp("2hk-robot");
+    let robot = common::Started::realtime(
+        &sc,
+        "30",
+        "k2h",
+        &out,
+        &[
+            "--remote",
+            "observer",
+            "--link-connect",
+            &format!("tcp/127.0.0.1:{port}"),
+        ],
+    );
+    let robot_run = format!("k2h{}", std::process::id() % 1_000_000);
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    robot.signal(libc::SIGKILL, false);
+    let killed = std::time::Instant::now();
+    let _ = robot.wait();
+    let (vcode, vsaid, vrun, _) = vision.wait();
+    println!(
+        "the agent ended {:.1} s after the robot host's executive was killed",
+        killed.elapsed().as_secs_f64()
+    );
+    assert_eq!(vcode, 1, "vision host: {vsaid}");
+    assert!(vsaid.contains("went silent"), "{vsaid}");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+    // The robot host's children followed their executive; `executive clean` removes the
+    // files nobody was left to remove.
+    let clean = Command::new(bin("executive"))
+        .args(["clean", "--run-id", &robot_run])
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{clean:?}");
 }
 
 /// `--remote` names only the observer; the link needs its endpoints; the agent too.
@@ -202,4 +272,13 @@ fn a_placement_that_splits_the_torque_loop_is_refused() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("torque_command never crosses"));
+    // A link that cannot listen (the port is taken) fails the agent, however its observer
+    // ended once stopped.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let vision = VisionHost::start(&sc, "lockstep", "2hp", port);
+    let (code, said, run, _) = vision.wait();
+    assert_eq!(code, 1, "{said}");
+    assert!(said.contains("the link exited with code 2"), "{said}");
+    common::nothing_of_the_run_left(&run, "vision host");
 }

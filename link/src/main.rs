@@ -50,15 +50,44 @@ struct Args {
     /// must be carried); otherwise run until SIGINT or SIGTERM.
     #[arg(long)]
     until_final: Option<f64>,
+    /// Exit 3 when the other host's link, once heard, has been silent this long (s): its run
+    /// ended without its final state reaching here, or the network between them is cut.
+    /// Each link beats every 100 ms; without this flag silence is not acted on.
+    #[arg(long)]
+    silence: Option<f64>,
+}
+
+/// How the link ended: its error, and the exit code that says which kind.
+enum Failure {
+    /// A bad flag, a service or Zenoh refused: exit 2.
+    Setup(String),
+    /// The other host's link went silent: exit 3.
+    Silence(String),
+}
+
+impl From<String> for Failure {
+    fn from(e: String) -> Self {
+        Failure::Setup(e)
+    }
+}
+
+impl From<&str> for Failure {
+    fn from(e: &str) -> Self {
+        Failure::Setup(e.into())
+    }
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::Setup(e)) => {
             eprintln!("vfx-link: {e}");
             ExitCode::from(2)
+        }
+        Err(Failure::Silence(e)) => {
+            eprintln!("vfx-link: {e}");
+            ExitCode::from(3)
         }
     }
 }
@@ -270,6 +299,20 @@ fn link_config(run: &RunId) -> Result<iceoryx2::config::Config, String> {
     Ok(c)
 }
 
+/// The link's beat to the other host's: a counter published on [`beat_service`] of the
+/// topics this link sends out, every 100 ms; the other link reads it on the same name (for it,
+/// the topics that come in). Two links of one run carry mirrored topic sets, so they agree on
+/// both names, and the two names differ.
+type Beat = u64;
+
+/// The beat service named after the first of `topics` (in [`TOPICS`]' order).
+fn beat_service(topics: &[&'static Topic]) -> Option<String> {
+    TOPICS
+        .iter()
+        .find(|t| topics.iter().any(|c| c.short == t.short))
+        .map(|t| format!("vfx/link_beat/{}", t.short))
+}
+
 /// The run-local event the wake-up thread notifies.
 const WAKE: &str = "vfx/link_wake";
 
@@ -303,7 +346,7 @@ fn pass_on_wakes(
     }
 }
 
-fn run(a: &Args) -> Result<(), String> {
+fn run(a: &Args) -> Result<(), Failure> {
     let run = RunId::new(&a.run_id).map_err(|e| format!("--run-id: {e}"))?;
     let mut carried: Vec<(&'static Topic, bool)> = vec![];
     for (flag, list, inbound) in [
@@ -313,7 +356,7 @@ fn run(a: &Args) -> Result<(), String> {
         for name in list {
             let t = topic(flag, name)?;
             if carried.iter().any(|(c, _)| c.short == t.short) {
-                return Err(format!("{flag} {name}: named twice"));
+                return Err(format!("{flag} {name}: named twice").into());
             }
             carried.push((t, inbound));
         }
@@ -322,14 +365,36 @@ fn run(a: &Args) -> Result<(), String> {
         return Err("give the topics to carry: --inbound and --outbound".into());
     }
     if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
-        return Err(
+        return Err(Failure::Setup(
             "--until-final: joint_state is not carried, so the final state is never seen".into(),
-        );
+        ));
     }
     if let Some(g) = a.until_final
         && !(0.0..=3600.0).contains(&g)
     {
-        return Err(format!("--until-final {g}: must be 0 to 3600 s"));
+        return Err(format!("--until-final {g}: must be 0 to 3600 s").into());
+    }
+    if let Some(g) = a.silence
+        && !(0.5..=3600.0).contains(&g)
+    {
+        return Err(
+            format!("--silence {g}: must be 0.5 to 3600 s (the links beat every 0.1 s)").into(),
+        );
+    }
+    let side = |inbound: bool| -> Vec<&'static Topic> {
+        carried
+            .iter()
+            .filter(|(_, i)| *i == inbound)
+            .map(|(t, _)| *t)
+            .collect()
+    };
+    // Either set may be empty (a link that only sends or only receives): no beat that way.
+    let beat_out = beat_service(&side(false));
+    let beat_in = beat_service(&side(true));
+    if a.silence.is_some() && beat_in.is_none() {
+        return Err(
+            "--silence: nothing is carried in, so the other host's link is never heard".into(),
+        );
     }
     let zc = zenoh_config(a)?;
     run.prepare()
@@ -368,7 +433,29 @@ fn run(a: &Args) -> Result<(), String> {
             );
         }
     }
-    let names: Vec<&'static str> = carried.iter().map(|(t, _)| t.service).collect();
+    let beat = |name: &str| vipc::open::<Beat>(&own, name, 1).map_err(|e| e.to_string());
+    let beat_pub = match &beat_out {
+        Some(n) => Some(
+            beat(n)?
+                .0
+                .publisher_builder()
+                .create()
+                .map_err(|e| format!("{n}: {e:?}"))?,
+        ),
+        None => None,
+    };
+    let beat_sub = match &beat_in {
+        Some(n) => Some(
+            beat(n)?
+                .0
+                .subscriber_builder()
+                .create()
+                .map_err(|e| format!("{n}: {e:?}"))?,
+        ),
+        None => None,
+    };
+    let mut names: Vec<String> = carried.iter().map(|(t, _)| t.service.to_string()).collect();
+    names.extend(beat_out.iter().chain(&beat_in).cloned());
     let link_node = NodeBuilder::new()
         .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
         .config(&cfg)
@@ -377,7 +464,7 @@ fn run(a: &Args) -> Result<(), String> {
         .map_err(|e| format!("creating the link's node: {e:?}"))?;
     let carrier = ZenohCarrier::create(zc).map_err(|e| format!("the Zenoh session: {e:?}"))?;
     let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
-        .with_filter(move |n: &ServiceName| names.contains(&n.as_str()));
+        .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
     let remote = link
         .listener()
         .map_err(|e| format!("the link's wake-up: {e:?}"))?;
@@ -430,8 +517,9 @@ fn run(a: &Args) -> Result<(), String> {
             .collect::<Vec<_>>()
             .join(",")
     );
-    let mut failure: Option<String> = None;
+    let mut failure: Option<Failure> = None;
     let mut final_at: Option<std::time::Instant> = None;
+    let (mut beats, mut heard): (Beat, Option<std::time::Instant>) = (0, None);
     let r = ws.wait_and_process(|id| {
         if id.has_event_from(&g_remote) {
             let _ = woken.try_wait(|_| {});
@@ -447,6 +535,25 @@ fn run(a: &Args) -> Result<(), String> {
             if let (Some(t), Some(g)) = (final_at, a.until_final)
                 && t.elapsed().as_secs_f64() >= g
             {
+                return CallbackProgression::Stop;
+            }
+            if let Some(p) = &beat_pub {
+                beats += 1;
+                let _ = p.send_copy(beats);
+            }
+            if let Some(s) = &beat_sub {
+                while let Ok(Some(_)) = s.receive() {
+                    heard = Some(std::time::Instant::now());
+                }
+            }
+            if let (Some(t), Some(g)) = (heard, a.silence)
+                && t.elapsed().as_secs_f64() >= g
+            {
+                failure = Some(Failure::Silence(format!(
+                    "run {}: nothing from the other host's link for {g} s (--silence): its run \
+                     ended without its final state reaching here, or the network is cut",
+                    run.as_str()
+                )));
                 return CallbackProgression::Stop;
             }
         }
@@ -465,7 +572,7 @@ fn run(a: &Args) -> Result<(), String> {
                         }
                     }
                     Err(e) => {
-                        failure = Some(e);
+                        failure = Some(Failure::Setup(e));
                         return CallbackProgression::Stop;
                     }
                 }
@@ -476,5 +583,6 @@ fn run(a: &Args) -> Result<(), String> {
     if let Some(e) = failure {
         return Err(e);
     }
-    r.map(|_| ()).map_err(|e| format!("waiting: {e:?}"))
+    r.map(|_| ())
+        .map_err(|e| Failure::Setup(format!("waiting: {e:?}")))
 }

@@ -40,6 +40,14 @@ fn what_the_link_cannot_carry_is_refused_by_name() {
             vec!["--outbound", "pose_estimate", "--until-final", "1"],
             "joint_state is not carried",
         ),
+        (
+            vec!["--inbound", "joint_state", "--silence", "0.1"],
+            "--silence 0.1: must be 0.5 to 3600 s",
+        ),
+        (
+            vec!["--outbound", "joint_state", "--silence", "3"],
+            "--silence: nothing is carried in",
+        ),
     ] {
         let mut all = vec!["--run-id", "flags"];
         all.extend(&args);

@@ -13,6 +13,66 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
+/// How long a test waits for a process it started before it stops it and fails: far
+/// beyond any run of the suite (the longest take under a minute), so reached only by a hang.
+#[allow(dead_code)]
+pub const HANG: std::time::Duration = std::time::Duration::from_secs(240);
+
+/// Waits for `child` (its stdout and stderr piped) like `wait_with_output`, but for at most
+/// `limit`: a process still running then gets SIGTERM (its own orderly stop, 10 s for it),
+/// then SIGKILL, and the test fails naming `what` with what it said.
+#[allow(dead_code)]
+pub fn output_within(
+    mut child: std::process::Child,
+    limit: std::time::Duration,
+    what: &str,
+) -> std::process::Output {
+    use std::io::Read;
+    fn drain<R: Read + Send + 'static>(r: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+        std::thread::spawn(move || {
+            let mut v = vec![];
+            if let Some(mut r) = r {
+                let _ = r.read_to_end(&mut v);
+            }
+            v
+        })
+    }
+    let (out, err) = (drain(child.stdout.take()), drain(child.stderr.take()));
+    let start = std::time::Instant::now();
+    let mut status = None;
+    while status.is_none() && start.elapsed() < limit {
+        status = child.try_wait().expect("waiting for a child");
+        if status.is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+    let hung = status.is_none();
+    if hung {
+        // SAFETY: kill(2) on our own child, not yet reaped.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let grace = std::time::Instant::now();
+        while status.is_none() && grace.elapsed() < std::time::Duration::from_secs(10) {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            status = child.try_wait().expect("waiting for a child");
+        }
+        if status.is_none() {
+            let _ = child.kill();
+        }
+    }
+    let status = child.wait().expect("waiting for a child");
+    let (stdout, stderr) = (out.join().unwrap(), err.join().unwrap());
+    assert!(
+        !hung,
+        "{what}: still running after {limit:?}, stopped. It said:\n{}",
+        String::from_utf8_lossy(&stderr)
+    );
+    std::process::Output {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
 /// Reads a run log with the MCAP project's Python reader and ROS 2 decoder
 /// (scripts/check_mcap.py; `pip install mcap mcap-ros2-support`) and returns what it found.
 #[allow(dead_code)]
@@ -204,7 +264,7 @@ impl ExecutiveRun {
     /// Runs it to the end.
     pub fn output(self) -> Finished {
         let turn = (self.mode == "realtime").then(Turn::take);
-        let out = std::process::Command::new(&self.executive)
+        let child = std::process::Command::new(&self.executive)
             .arg("run")
             .arg(&self.scenario)
             .args(["--mode", &self.mode, "--quiet", "--run-id", &self.run_id])
@@ -212,8 +272,12 @@ impl ExecutiveRun {
             .arg(&self.dir)
             .args(&self.args)
             .envs(self.envs.iter().map(|(k, v)| (k, v)))
-            .output()
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
             .expect("executive starts");
+        let out = output_within(child, HANG, &format!("executive run {}", self.run_id));
         Finished {
             code: out.status.code().unwrap_or(-1),
             report: read_report(&self.dir),

@@ -7,7 +7,7 @@
 
 use super::launch::{Launch, sibling, with_parent_death};
 use super::locks::{LockError, RunLocks, remove_leftovers};
-use super::placement::{Endpoints, link_command, parse_remote};
+use super::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
 use super::policy::Role;
 use crate::clock::{self, Strategy};
 use crate::contract::{JointState, services};
@@ -53,13 +53,16 @@ pub struct AgentOpts {
 pub struct AgentOutcome {
     pub process_exit: Option<i32>,
     pub link_exit: Option<i32>,
+    /// The link failed by itself (not stopped by this agent): the run here did not end as
+    /// the other host ended it, whatever the process's exit code after being stopped.
+    pub link_failed: bool,
     pub restarts: u32,
     pub notes: Vec<String>,
 }
 
 impl AgentOutcome {
     pub fn ok(&self) -> bool {
-        self.process_exit == Some(0)
+        self.process_exit == Some(0) && !self.link_failed
     }
 }
 
@@ -150,6 +153,7 @@ fn run_locked(
     let mut out = AgentOutcome {
         process_exit: None,
         link_exit: None,
+        link_failed: false,
         restarts: 0,
         notes: vec![],
     };
@@ -190,6 +194,18 @@ fn run_locked(
                 // It saw the run's final state: the process finishes by itself.
                 out.link_exit = Some(0);
                 continue;
+            }
+            out.link_failed = true;
+            if code == LINK_SILENT {
+                // The other host is gone (or unreachable): a new link would wait for it
+                // forever; this host's part of the run is over.
+                out.notes.push(format!(
+                    "the other host's link went silent (the link exited with code {code}): \
+                     stopping the {}",
+                    o.role.name()
+                ));
+                out.link_exit = Some(code);
+                break;
             }
             out.notes.push(format!("the link exited with code {code}"));
             if restartable && out.restarts < sup.max_restarts {

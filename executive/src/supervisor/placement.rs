@@ -80,6 +80,13 @@ pub fn describe(s: &Scenario, remote: Role) -> String {
 /// process's DONE still cross).
 pub const LINK_GRACE_S: f64 = 1.0;
 
+/// How long a link waits for the other host's link, once heard, before it exits with
+/// [`LINK_SILENT`] (the links beat every 100 ms).
+pub const LINK_SILENCE_S: f64 = 3.0;
+
+/// `vfx-link`'s exit code when the other host's link went silent.
+pub const LINK_SILENT: i32 = 3;
+
 /// The command line of this host's `vfx-link` for run `run_id`: `robot` is the host of the
 /// plant and the controller, the other the vision host.
 pub fn link_command(
@@ -108,6 +115,8 @@ pub fn link_command(
         short(out),
         "--until-final".into(),
         LINK_GRACE_S.to_string(),
+        "--silence".into(),
+        LINK_SILENCE_S.to_string(),
     ];
     for e in &ends.listen {
         args.extend(["--listen".to_string(), e.clone()]);
