@@ -420,35 +420,43 @@ fn a_killed_observer_is_restarted_rejoins_and_the_loop_converges_again() {
     let w = &r.report["fault_windows"][0];
     assert!(w["hold_ticks_1s_after"].as_u64().unwrap() > 0, "{w}");
     assert_eq!(r.report["safe_stop_entered"], false, "{}", r.stderr);
-    // The restarted observer starts again from the scenario's initial estimate: the
-    // estimation error jumps, then the loop converges again within the run.
-    let e = column(&r, "est_pos_err_m");
-    let t = column(&r, "t");
-    let before = e[t.iter().position(|x| *x >= 2.9).unwrap()];
-    let peak = e
-        .iter()
-        .zip(&t)
-        .filter(|(_, t)| (3.0..4.0).contains(*t))
-        .map(|(e, _)| *e)
-        .fold(0.0, f64::max);
-    assert!(peak > 10.0 * before, "{before} m, then up to {peak} m");
-    // The README's figures: the jump is to about 14 cm (the scenario's initial estimate error
-    // against the pose at 3 s), and it is back under 1 mm within 0.5 s of the peak.
-    assert!((0.10..0.20).contains(&peak), "peak {peak} m");
-    let k_peak = e.iter().position(|x| *x == peak).unwrap();
-    let back = (k_peak..e.len())
-        .find(|&k| e[k] < 1e-3)
-        .map(|k| t[k] - t[k_peak])
-        .unwrap_or(f64::INFINITY);
-    assert!(back <= 0.5, "back under 1 mm {back} s after the peak");
-    assert_eq!(r.report["converged"], true, "{}", r.report["final"]);
-    assert_eq!(r.code, 0, "{}", r.stderr);
-    // Nothing lost on any topic; the estimate's numbering started again with the new
-    // observer, and the killed one is counted up to its last recorded sample.
+    // Nothing lost on any topic (first: a row missing the new observer's estimates would
+    // show here before it shows in the errors below).
     let rec = r.report["recording"].as_object().unwrap();
     for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
         assert_eq!(row["lost"], 0, "{topic}: {row}");
     }
+    // The restarted observer starts again from the scenario's initial estimate at the tick it
+    // rejoined (frames captured before it are refused): the estimation error jumps there,
+    // then the loop converges again within the run. The README's figures: the jump is to
+    // about 14 cm (the scenario's initial estimate error against the pose at 3 s), and it is
+    // back under 1 mm within 0.5 s.
+    let e = column(&r, "est_pos_err_m");
+    let t = column(&r, "t");
+    let k_rejoin: usize = f
+        .iter()
+        .find_map(|x| x.split("observer rejoined at tick ").nth(1))
+        .and_then(|x| x.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no rejoin tick: {f:?}"));
+    assert!(e.len() > k_rejoin + 500 && t[k_rejoin] == k_rejoin as f64 * 0.001);
+    let before = e[t.iter().position(|x| *x >= 2.9).unwrap()];
+    let jump = e[k_rejoin];
+    println!(
+        "rejoined at tick {k_rejoin}: estimation error {before} m before, {jump} m there, {} m the tick before",
+        e[k_rejoin - 1]
+    );
+    assert!(jump > 10.0 * before, "{before} m, then {jump} m");
+    assert!((0.10..0.20).contains(&jump), "{jump} m at the rejoin");
+    let back = (k_rejoin..e.len())
+        .find(|&k| e[k] < 1e-3)
+        .map(|k| t[k] - t[k_rejoin])
+        .unwrap_or(f64::INFINITY);
+    assert!(back <= 0.5, "back under 1 mm {back} s after the rejoin");
+    assert_eq!(r.report["converged"], true, "{}", r.report["final"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    // The estimate's numbering started again with the new observer, and the killed one is
+    // counted up to its last recorded sample.
     assert_eq!(rec["pose_estimate"]["publisher_restarts"], 1);
     assert!(
         rec["pose_estimate"]["note"]
