@@ -3,7 +3,9 @@
 //! our figure and the machine's limit in the same run; `soak` injects a fault every few seconds
 //! into a long realtime run; `all` runs the benchmarks in sequence.
 
-use bench::{chain, compute, hop, jitter, lockstep, loop_bench, memory, sim, soak, stats};
+use bench::{
+    chain, compute, hop, jitter, lockstep, loop_bench, memory, sim, soak, stats, two_hosts,
+};
 use clap::{Args, Parser, Subcommand};
 use executive::clock::Strategy;
 use executive::report;
@@ -38,6 +40,10 @@ enum Command {
     /// Lockstep's speed (simulated / wall time) next to the in-process loop and a minimal
     /// lockstep chain on iceoryx2, in alternating rounds.
     Lockstep(LockstepCmd),
+    /// The observer on another host (behind vfx-link, on this machine a second iceoryx2
+    /// domain) against all on one, in alternating realtime rounds: capture → estimate at the
+    /// robot's host and the torque round trip.
+    Link(LinkCmd),
     #[command(hide = true)]
     ChainPeer(ChainPeerCmd),
     /// A long realtime run with a fault every few seconds, restarts on and the run log
@@ -147,6 +153,19 @@ struct LockstepCmd {
 }
 
 #[derive(Args)]
+struct LinkCmd {
+    #[arg(default_value = "scenarios/puma-eye-in-hand.toml")]
+    scenario: PathBuf,
+    /// Seconds per round.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    #[arg(long, default_value = "runs/bench-link")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
 struct ChainPeerCmd {
     #[arg(long)]
     run_id: String,
@@ -242,6 +261,7 @@ fn main() -> ExitCode {
         Command::Hop(c) => ("hop", c.run()),
         Command::Loop(c) => ("loop", c.run()),
         Command::Lockstep(c) => ("lockstep", c.run()),
+        Command::Link(c) => ("link", c.run()),
         Command::ChainPeer(c) => ("chain-peer", c.run().map(|()| json!(null))),
         Command::Soak(c) => ("soak", c.run()),
         Command::Memory(c) => ("memory", c.run()),
@@ -348,6 +368,17 @@ impl LockstepCmd {
             rounds: self.rounds,
         };
         lockstep::run(&opts, &self.out)
+    }
+}
+
+impl LinkCmd {
+    fn run(self) -> Result<serde_json::Value, String> {
+        let opts = two_hosts::LinkOpts {
+            scenario: &self.scenario,
+            duration_s: self.duration,
+            rounds: self.rounds,
+        };
+        two_hosts::run(&opts, &self.out)
     }
 }
 

@@ -6,6 +6,7 @@
 mod common;
 use common::bin;
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -20,6 +21,18 @@ fn free_port() -> u16 {
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .expect("a free port")
+}
+
+/// A tolerant copy of puma-eye-in-hand (see `common::tolerant_copy`) whose estimate budget
+/// (`deadlines.estimate_us`, 5 ms on one host) covers the link both ways: 20 ms.
+fn across_the_link(tag: &str) -> PathBuf {
+    let dir = tmp(&format!("{tag}-scenario"));
+    let sc = common::tolerant_copy("puma-eye-in-hand", &dir);
+    let text = std::fs::read_to_string(&sc).unwrap();
+    let from = "estimate_us = 5000 ";
+    assert!(text.contains(from));
+    std::fs::write(&sc, text.replace(from, "estimate_us = 20000 ")).unwrap();
+    sc
 }
 
 /// The vision host: `executive agent` with the observer, listening on `port` (stopped if
@@ -136,22 +149,16 @@ fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
 /// other host, runs to its end with every process exiting 0, no safe stop, the observer's
 /// heartbeat never lost, and Theorem 1's bound held. The estimate's age budget
 /// (`deadlines.estimate_us`, 5 ms on one host) must cover the link both ways: 20 ms here.
-/// Whether it converges to the scenario's 2 mm and 0.2° is printed, not asserted: measured,
-/// it did on one day and ended just outside on another, with the link's latency on this shared
-/// VM (the README has the figures).
+/// And it converges to the scenario's 2 mm and 0.2° (on one day it ended just outside, the
+/// controller holding for hundreds of ticks; every run since has converged; the README has
+/// the figures).
 #[test]
 fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
-    let name = "puma-eye-in-hand";
-    let dir = tmp("2hr-scenario");
-    let sc = common::tolerant_copy(name, &dir);
-    let text = std::fs::read_to_string(&sc).unwrap();
-    let from = "estimate_us = 5000 ";
-    assert!(text.contains(from));
-    std::fs::write(&sc, text.replace(from, "estimate_us = 20000 ")).unwrap();
+    let sc = across_the_link("2hr");
     let port = free_port();
     let vision = VisionHost::start(&sc, "realtime", "2hr", port);
     let robot = robot_host(&sc, "realtime", "2hr", port, &[]);
-    let (vcode, vsaid, vrun, _) = vision.wait();
+    let (vcode, vsaid, vrun, vdir) = vision.wait();
     assert_eq!(vcode, 0, "vision host: {vsaid}");
     let r = &robot.report;
     for p in ["plant", "observer", "controller"] {
@@ -162,6 +169,12 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     let faults = r["faults"].to_string();
     assert!(!faults.contains("heartbeat"), "{faults}");
     assert!(!faults.contains("silent"), "{faults}");
+    assert_eq!(r["converged"], true, "{}", r["final"]);
+    // Each link measured the offset between the two hosts' clocks from its beats. Here both
+    // are one clock: the offset found must lie within its own error bound of zero.
+    let (_, vlink) = link_account(r, &vdir);
+    let hops = link_figures(r, &vlink);
+    println!("{hops}");
     println!(
         "two hosts, realtime: converged {} (final {} m, {} rad), controller hold ticks {}, torque round trip {}",
         r["converged"],
@@ -174,40 +187,161 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     common::nothing_of_the_run_left(&vrun, "vision host");
 }
 
-/// A robot host that dies without a word (its executive SIGKILLed mid-run: its link dies
-/// with it, no final state crosses) does not leave the vision host waiting: the vision host's
-/// link hears no beat for `LINK_SILENCE_S` and exits, and the agent stops its observer,
-/// removes what the run left there, and exits 1 saying why.
+/// The two links' accounts: the robot host's (in its report) and the vision host's
+/// (`link.json` in the agent's folder).
+fn link_account(
+    report: &serde_json::Value,
+    vision_dir: &Path,
+) -> (serde_json::Value, serde_json::Value) {
+    let text =
+        std::fs::read_to_string(vision_dir.join("link.json")).expect("the vision host's link.json");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    (report["link"].clone(), v)
+}
+
+/// Checks what both links measured and returns it as a line: on one machine both hosts
+/// share a clock, so each offset must lie within its error bound of zero; every inbound
+/// topic's hop was timed; capture → estimate at the robot host is at least the camera's
+/// modelled latency (17 ms), since a frame is published that long after its capture.
+fn link_figures(report: &serde_json::Value, vision: &serde_json::Value) -> String {
+    let robot = &report["link"];
+    let mut line = String::new();
+    for (host, l, hops) in [
+        (
+            "robot",
+            robot,
+            &["link_pose_estimate", "link_node_status"][..],
+        ),
+        (
+            "vision",
+            vision,
+            &["link_joint_state", "link_camera_frame"][..],
+        ),
+    ] {
+        let c = &l["clock"];
+        let off = c["offset_ns"]
+            .as_i64()
+            .unwrap_or_else(|| panic!("{host}: no offset: {l}"));
+        let bound = c["offset_error_bound_ns"].as_u64().unwrap();
+        assert!(
+            off.unsigned_abs() <= bound,
+            "{host}: offset {off} ns, bound {bound} ns"
+        );
+        assert!(c["exchanges"].as_u64().unwrap() > 10, "{host}: {c}");
+        for h in hops {
+            let p = &l["paths"][*h];
+            assert!(p["samples"].as_u64().unwrap() > 0, "{host}: {h}: {l}");
+            line += &format!(
+                "{host} {h}: p50 {} µs, p99 {} µs ({} samples); ",
+                p["p50_ns"].as_u64().unwrap() / 1000,
+                p["p99_ns"].as_u64().unwrap() / 1000,
+                p["samples"]
+            );
+        }
+        line += &format!("{host} offset {off} ns ± {bound} ns; ");
+    }
+    let ce = &robot["paths"]["capture_to_estimate_here"];
+    assert!(ce["samples"].as_u64().unwrap() > 100, "{ce}");
+    assert!(ce["p50_ns"].as_u64().unwrap() >= 16_900_000, "{ce}");
+    line += &format!(
+        "capture → estimate at the robot host p50 {} µs, p99 {} µs",
+        ce["p50_ns"].as_u64().unwrap() / 1000,
+        ce["p99_ns"].as_u64().unwrap() / 1000
+    );
+    line
+}
+
+/// The link cut for a second mid-run, while the arm is still on its way: the fault
+/// `stall@2:observer:1` stops (SIGSTOP) what stands for the remote observer on the robot host,
+/// its link, for 1 s. No estimate comes: the controller holds (gravity compensation and
+/// damping) as for any stale estimate, the report names the outage (the observer's heartbeat,
+/// which comes over the link, is missed, then back), the loop converges after it, and nothing
+/// of the robot host's own topics is lost from its run log. Estimates the link could not carry
+/// meanwhile are its own, and printed.
+#[test]
+fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it() {
+    let sc = across_the_link("2hc");
+    let port = free_port();
+    let vision = VisionHost::start(&sc, "realtime", "2hc", port);
+    let robot = robot_host(
+        &sc,
+        "realtime",
+        "2hc",
+        port,
+        &["--fault", "stall@2:observer:1"],
+    );
+    let (vcode, vsaid, vrun, _) = vision.wait();
+    assert_eq!(vcode, 0, "vision host: {vsaid}");
+    let r = &robot.report;
+    let faults = r["faults"].to_string();
+    for want in [
+        "injected: observer (on the other host, through this host's link) stopped (SIGSTOP) for 1 s",
+        "observer (on the other host, through this host's link) missed its heartbeats",
+        "observer (on the other host, through this host's link) heartbeat back after",
+        "injected: observer (on the other host, through this host's link) continued",
+    ] {
+        assert!(faults.contains(want), "{want}: {faults}");
+    }
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
+    }
+    let w = &r["fault_windows"][0];
+    let held = w["hold_ticks_1s_after"].as_u64().unwrap();
+    assert!(held > 0, "{w}");
+    assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
+    assert_eq!(r["converged"], true, "{}", r["final"]);
+    assert_eq!(r["uub"]["held"], true, "{}", r["uub"]);
+    // Nothing that reached this host is missing from its run log; what the link could not
+    // carry during the cut is counted apart, as the link's.
+    let rec = r["recording"].as_object().unwrap();
+    for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+    assert!(
+        rec["pose_estimate"]["not_carried"].is_u64(),
+        "{}",
+        rec["pose_estimate"]
+    );
+    println!(
+        "vision host: {}",
+        vsaid.lines().rev().take(3).collect::<Vec<_>>().join(" | ")
+    );
+    println!(
+        "link cut 1 s: controller held {held} ticks in the second after; final {} m, {} rad; pose_estimate {}",
+        r["final"]["position_error_m"], r["final"]["rotation_error_rad"], rec["pose_estimate"]
+    );
+    robot.nothing_left("robot host");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
+/// A robot host that dies without a word (its executive and every process it started
+/// SIGKILLed at once mid-run: no final state crosses, its link is gone) does not leave the
+/// vision host waiting: the vision host's link hears no beat for `LINK_SILENCE_S` and exits,
+/// and the agent stops its observer, removes what the run left there, and exits 1 saying why.
 #[test]
 fn the_vision_host_ends_its_part_when_the_robot_host_dies_without_a_word() {
     let _turn = common::one_realtime_run_at_a_time();
-    let name = "puma-eye-in-hand";
-    let dir = tmp("2hk-scenario");
-    let sc = common::tolerant_copy(name, &dir);
-    let text = std::fs::read_to_string(&sc).unwrap();
-    std::fs::write(
-        &sc,
-        text.replace("estimate_us = 5000 ", "estimate_us = 20000 "),
-    )
-    .unwrap();
+    let sc = across_the_link("2hk");
     let port = free_port();
     let vision = VisionHost::start(&sc, "realtime", "2hk", port);
     let out = tmp("2hk-robot");
-    let robot = common::Started::realtime(
-        &sc,
-        "30",
-        "k2h",
-        &out,
-        &[
-            "--remote",
-            "observer",
-            "--link-connect",
-            &format!("tcp/127.0.0.1:{port}"),
-        ],
-    );
     let robot_run = format!("k2h{}", std::process::id() % 1_000_000);
+    // Its own process group, so that one SIGKILL ends the executive and every process it
+    // started at once: nobody sends a final state or a STOP.
+    let robot = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(&sc)
+            .args(["--mode", "realtime", "--quiet", "--duration", "30"])
+            .args(["--run-id", &robot_run, "--remote", "observer"])
+            .args(["--link-connect", &format!("tcp/127.0.0.1:{port}")])
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .process_group(0),
+    );
     std::thread::sleep(std::time::Duration::from_secs(3));
-    robot.signal(libc::SIGKILL, false);
+    robot.signal(libc::SIGKILL, true);
     let killed = std::time::Instant::now();
     let _ = robot.wait();
     let (vcode, vsaid, vrun, _) = vision.wait();

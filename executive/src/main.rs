@@ -141,6 +141,7 @@ fn main() -> ExitCode {
                     for n in &o.notes {
                         t += &format!("  {n}\n");
                     }
+                    t += &o.link;
                     eprint!("{t}");
                     if o.ok() {
                         ExitCode::SUCCESS

@@ -122,19 +122,73 @@ pub struct NodeSummary {
     pub extra: Figures,
 }
 
+/// Writes `<dir>/<node>.json` (`summary`), and per path its `.hgrm` and its counts
+/// (`.counts.csv`).
+fn write_with_paths<T: Serialize>(
+    dir: &std::path::Path,
+    node: &str,
+    summary: &T,
+    paths: &[&Path],
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for p in paths {
+        std::fs::write(dir.join(format!("{node}.{}.hgrm", p.name)), p.hgrm())?;
+        std::fs::write(
+            dir.join(format!("{node}.{}.counts.csv", p.name)),
+            crate::monitor::counts_csv(p.histogram()),
+        )?;
+    }
+    let text = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
+    std::fs::write(dir.join(format!("{node}.json")), text)
+}
+
+/// The two hosts' clocks as a link measured them from its beats (`vfx-link`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkClock {
+    /// The other host's CLOCK_MONOTONIC minus this one's, from the exchange with the shortest
+    /// round trip of the last 6.4 s (None: no exchange completed).
+    pub offset_ns: Option<i64>,
+    /// Half that round trip: the offset is off by at most this much.
+    pub offset_error_bound_ns: Option<u64>,
+    pub exchanges: u64,
+    pub beats_sent: u64,
+    pub beats_heard: u64,
+}
+
+/// `<run_dir>/link.json`: what a host's link carried and how long it took.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinkSummary {
+    pub inbound: Vec<String>,
+    pub outbound: Vec<String>,
+    /// Per inbound topic `link_<topic>`: published on the other host → here (its stamp moved
+    /// to this host's clock by `clock.offset_ns`); and, where the estimates come in,
+    /// `capture_to_estimate_here`: a frame captured here → the first estimate that used it
+    /// here (this host's clock alone).
+    pub paths: BTreeMap<String, PathSummary>,
+    pub clock: LinkClock,
+    /// Samples whose stamp, moved by the offset, lay after their arrival (the offset's error,
+    /// or a clock step), recorded as 0.
+    pub before_their_stamp: u64,
+}
+
+impl LinkSummary {
+    pub const NODE: &'static str = "link";
+
+    pub fn write(&self, dir: &std::path::Path, paths: &[&Path]) -> std::io::Result<()> {
+        write_with_paths(dir, Self::NODE, self, paths)
+    }
+
+    /// `<dir>/link.json`, if a link wrote one that reads back.
+    pub fn read(dir: &std::path::Path) -> Option<Self> {
+        let text = std::fs::read_to_string(dir.join(format!("{}.json", Self::NODE))).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+}
+
 impl NodeSummary {
     /// Writes `<dir>/<node>.json`, and per path its `.hgrm` and its counts (`.counts.csv`).
     pub fn write(&self, dir: &std::path::Path, paths: &[&Path]) -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        for p in paths {
-            std::fs::write(dir.join(format!("{}.{}.hgrm", self.node, p.name)), p.hgrm())?;
-            std::fs::write(
-                dir.join(format!("{}.{}.counts.csv", self.node, p.name)),
-                crate::monitor::counts_csv(p.histogram()),
-            )?;
-        }
-        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join(format!("{}.json", self.node)), text)
+        write_with_paths(dir, &self.node, self, paths)
     }
 
     /// `<dir>/<node>.json`, if the node wrote one that reads back.

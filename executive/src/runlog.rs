@@ -186,45 +186,59 @@ pub struct TopicCount {
     pub missing: u64,
     /// A number not above the previous one of the same publisher: it started again.
     pub restarts: u64,
-    /// Per publisher ([`Logged::source`]): the last number, and the samples its earlier
-    /// incarnations numbered.
-    streams: Vec<(u32, u64, u64)>,
+    /// Per publisher ([`Logged::source`]): the last number, the samples its earlier
+    /// incarnations numbered, and its share of `missing`.
+    streams: Vec<(u32, u64, u64, u64)>,
 }
 
 impl TopicCount {
     /// Counts sample `n` of publisher `source`.
     pub fn count(&mut self, source: u32, n: u64) {
         self.recorded += 1;
-        match self.streams.iter_mut().find(|(s, _, _)| *s == source) {
+        let gap = match self.streams.iter_mut().find(|(s, ..)| *s == source) {
             None => {
-                self.missing += n;
-                self.streams.push((source, n, 0));
+                self.streams.push((source, n, 0, n));
+                n
             }
-            Some((_, last, before)) => {
-                if n <= *last {
+            Some((_, last, before, missing)) => {
+                let gap = if n <= *last {
                     self.restarts += 1;
                     *before += *last + 1;
-                    self.missing += n;
+                    n
                 } else {
-                    self.missing += n - *last - 1;
-                }
+                    n - *last - 1
+                };
                 *last = n;
+                *missing += gap;
+                gap
             }
-        }
+        };
+        self.missing += gap;
     }
 
     /// Samples the publishers numbered, as far as the log shows: every incarnation up to its
     /// highest recorded number.
     pub fn numbered(&self) -> u64 {
-        self.streams.iter().map(|(_, last, b)| b + last + 1).sum()
+        self.streams
+            .iter()
+            .map(|(_, last, b, _)| b + last + 1)
+            .sum()
     }
 
     /// What the current (last) incarnation of publisher `source` numbered.
     pub fn numbered_by_last(&self, source: u32) -> u64 {
         self.streams
             .iter()
-            .find(|(s, _, _)| *s == source)
-            .map_or(0, |(_, last, _)| last + 1)
+            .find(|(s, ..)| *s == source)
+            .map_or(0, |(_, last, ..)| last + 1)
+    }
+
+    /// The numbers of publisher `source` never recorded (its share of `missing`).
+    pub fn missing_of(&self, source: u32) -> u64 {
+        self.streams
+            .iter()
+            .find(|(s, ..)| *s == source)
+            .map_or(0, |(.., m)| *m)
     }
 }
 

@@ -9,12 +9,18 @@
 //! so a notification can come before its sample: after each propagation this process notifies
 //! every inbound topic whose sample arrived, so no subscriber sleeps on a sample that is there.
 
+mod beat;
+
+use beat::{Beats, LinkBeat};
 use clap::Parser;
+use executive::clock;
 use executive::contract::{
     CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate, Recorded,
     RunControl, services,
 };
 use executive::ipc::{self as vipc, RunId};
+use executive::monitor::Path;
+use executive::node_summary::{LinkClock, LinkSummary, PathSummary};
 use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
@@ -55,6 +61,10 @@ struct Args {
     /// Each link beats every 100 ms; without this flag silence is not acted on.
     #[arg(long)]
     silence: Option<f64>,
+    /// Where to write link.json at the end: the offset between the hosts' clocks, measured
+    /// from the beats, and the histogram of each inbound topic's hop (`link_<topic>`).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
 }
 
 /// How the link ended: its error, and the exit code that says which kind.
@@ -79,6 +89,10 @@ impl From<&str> for Failure {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // What it writes (link.json, histograms, iceoryx2's files) is owner-only from the start.
+    executive::owned::owner_only_umask();
+    // SIGINT and SIGTERM only set a flag: the wait below sees it and the link ends in order.
+    executive::node::install_signal_handlers();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Setup(e)) => {
@@ -114,34 +128,95 @@ struct Seen {
     final_state: bool,
 }
 
+/// How a watch times the samples it sees: the clock offset to the other host (theirs minus
+/// ours) and the paths it records into.
+struct Timing<'a> {
+    now: u64,
+    offset_ns: Option<i64>,
+    paths: &'a mut LinkPaths,
+    /// The watched topic's hop path.
+    hop: Option<usize>,
+}
+
 /// A topic's samples as they arrive: a subscriber that sees what the link (or a local
 /// process) publishes and, inbound, the notifier that wakes the topic's readers once a
 /// sample from the other host is there.
 struct Watch {
-    seen: Box<dyn FnMut() -> Result<Seen, String>>,
+    seen: Box<dyn FnMut(&mut Timing<'_>) -> Result<Seen, String>>,
     notifier: Option<iceoryx2::port::notifier::Notifier<ipc::Service>>,
+    /// Inbound: `link_<topic>`.
+    path: Option<usize>,
 }
 
-/// Whether a sample is the run's final joint state.
-trait Final {
+/// The link's paths: per inbound topic its hop, and capture → estimate here.
+struct LinkPaths {
+    all: Vec<Path>,
+    capture_to_estimate: Option<usize>,
+    last_frame: i64,
+    before_their_stamp: u64,
+}
+
+impl LinkPaths {
+    /// A sample stamped `publish_ns` on the other host, here at `now`, on path `i`.
+    fn hop(&mut self, i: usize, publish_ns: u64, now: u64, offset_ns: Option<i64>) {
+        let Some(off) = offset_ns else {
+            return;
+        };
+        let ns = i128::from(now) - i128::from(publish_ns) + i128::from(off);
+        if ns < 0 {
+            self.before_their_stamp += 1;
+        }
+        self.all[i].record(u64::try_from(ns.max(0)).unwrap_or(u64::MAX));
+    }
+}
+
+/// What the link reads of a sample: its stamp, whether it is the run's final joint state,
+/// and for an estimate the frame it used (its number and capture time, this host's clock
+/// where the frames come from).
+trait Carried {
+    fn publish_ns(&self) -> u64;
     fn is_final(&self) -> bool {
         false
     }
+    fn frame(&self) -> Option<(i64, u64)> {
+        None
+    }
 }
-impl Final for JointState {
+impl Carried for JointState {
+    fn publish_ns(&self) -> u64 {
+        self.publish_ns
+    }
     fn is_final(&self) -> bool {
         self.flags & executive::contract::flags::FINAL != 0
     }
 }
-impl Final for CameraFrame {}
-impl Final for PoseEstimate {}
-impl Final for ControllerTelemetry {}
-impl Final for GroundTruth {}
-impl Final for RunControl {}
-impl Final for NodeStatus {}
-impl Final for Recorded {}
+impl Carried for PoseEstimate {
+    fn publish_ns(&self) -> u64 {
+        self.publish_ns
+    }
+    fn frame(&self) -> Option<(i64, u64)> {
+        (self.frame_seq >= 0).then_some((self.frame_seq, self.frame_capture_ns))
+    }
+}
+macro_rules! carried {
+    ($($t:ty),*) => {
+        $(impl Carried for $t {
+            fn publish_ns(&self) -> u64 {
+                self.publish_ns
+            }
+        })*
+    };
+}
+carried!(
+    CameraFrame,
+    ControllerTelemetry,
+    GroundTruth,
+    RunControl,
+    NodeStatus,
+    Recorded
+);
 
-fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Final + 'static>(
+fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Carried + 'static>(
     node: &Node<ipc::Service>,
     name: &'static str,
     inbound: bool,
@@ -150,10 +225,11 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Final + 'static>(
     let (data, event) =
         vipc::open::<T>(node, name, vipc::RECORDER_BUFFER).map_err(|e| e.to_string())?;
     let watch = if inbound || watch_final {
-        // The final state must not be overwritten by a later sample before it is seen.
+        // Room for what one propagation brings: each sample is timed, and the final state
+        // is not overwritten by a later one before it is seen.
         let sub = data
             .subscriber_builder()
-            .buffer_size(if watch_final { 16 } else { 1 })
+            .buffer_size(16)
             .create()
             .map_err(|e| format!("{name}: the link's watch: {e:?}"))?;
         let notifier = if inbound {
@@ -167,15 +243,19 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Final + 'static>(
             None
         };
         Some(Watch {
-            seen: Box::new(move || {
+            seen: Box::new(move |t: &mut Timing<'_>| {
                 let mut seen = Seen::default();
                 while let Some(x) = sub.receive().map_err(|e| format!("{name}: {e:?}"))? {
                     seen.any = true;
                     seen.final_state |= x.payload().is_final();
+                    if inbound {
+                        t.sample(x.payload());
+                    }
                 }
                 Ok(seen)
             }),
             notifier,
+            path: None,
         })
     } else {
         None
@@ -184,6 +264,28 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Final + 'static>(
         _services: Box::new((data, event)),
         watch,
     })
+}
+
+impl Timing<'_> {
+    /// Times an inbound sample: its hop, and for an estimate that used a new frame, capture →
+    /// estimate here.
+    fn sample<T: Carried>(&mut self, x: &T) {
+        let p = &mut *self.paths;
+        if let Some(i) = self.hop {
+            p.hop(i, x.publish_ns(), self.now, self.offset_ns);
+        }
+        if let (Some(i), Some((seq, capture_ns))) = (p.capture_to_estimate, x.frame())
+            && seq != p.last_frame
+        {
+            p.last_frame = seq;
+            p.all[i].record(self.now.saturating_sub(capture_ns));
+        }
+    }
+}
+
+/// The hop path of a carried topic: `link_<short name>`.
+fn hop_path(service: &str) -> String {
+    format!("link_{}", service.trim_start_matches("vfx/"))
 }
 
 const TOPICS: [Topic; 8] = [
@@ -299,12 +401,10 @@ fn link_config(run: &RunId) -> Result<iceoryx2::config::Config, String> {
     Ok(c)
 }
 
-/// The link's beat to the other host's: a counter published on [`beat_service`] of the
-/// topics this link sends out, every 100 ms; the other link reads it on the same name (for it,
-/// the topics that come in). Two links of one run carry mirrored topic sets, so they agree on
-/// both names, and the two names differ.
-type Beat = u64;
-
+/// The link's beat to the other host's ([`beat`]) goes on [`beat_service`] of the topics this
+/// link sends out, every 100 ms; the other link reads it on the same name (for it, the topics
+/// that come in). Two links of one run carry mirrored topic sets, so they agree on both names,
+/// and the two names differ.
 /// The beat service named after the first of `topics` (in [`TOPICS`]' order).
 fn beat_service(topics: &[&'static Topic]) -> Option<String> {
     TOPICS
@@ -346,57 +446,128 @@ fn pass_on_wakes(
     }
 }
 
-fn run(a: &Args) -> Result<(), Failure> {
-    let run = RunId::new(&a.run_id).map_err(|e| format!("--run-id: {e}"))?;
-    let mut carried: Vec<(&'static Topic, bool)> = vec![];
-    for (flag, list, inbound) in [
-        ("--inbound", &a.inbound, true),
-        ("--outbound", &a.outbound, false),
-    ] {
-        for name in list {
-            let t = topic(flag, name)?;
-            if carried.iter().any(|(c, _)| c.short == t.short) {
-                return Err(format!("{flag} {name}: named twice").into());
+/// What the flags ask for, checked before anything is made.
+struct Plan {
+    run: RunId,
+    /// Each topic carried, and whether it comes in.
+    carried: Vec<(&'static Topic, bool)>,
+    beat_out: Option<String>,
+    beat_in: Option<String>,
+    zenoh: zenoh::Config,
+}
+
+impl Plan {
+    fn of(a: &Args) -> Result<Self, Failure> {
+        let run = RunId::new(&a.run_id).map_err(|e| format!("--run-id: {e}"))?;
+        let mut carried: Vec<(&'static Topic, bool)> = vec![];
+        for (flag, list, inbound) in [
+            ("--inbound", &a.inbound, true),
+            ("--outbound", &a.outbound, false),
+        ] {
+            for name in list {
+                let t = topic(flag, name)?;
+                if carried.iter().any(|(c, _)| c.short == t.short) {
+                    return Err(format!("{flag} {name}: named twice").into());
+                }
+                carried.push((t, inbound));
             }
-            carried.push((t, inbound));
         }
+        if carried.is_empty() {
+            return Err("give the topics to carry: --inbound and --outbound".into());
+        }
+        if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
+            return Err(
+                "--until-final: joint_state is not carried, so the final state is never seen"
+                    .into(),
+            );
+        }
+        if let Some(g) = a.until_final
+            && !(0.0..=3600.0).contains(&g)
+        {
+            return Err(format!("--until-final {g}: must be 0 to 3600 s").into());
+        }
+        if let Some(g) = a.silence
+            && !(0.5..=3600.0).contains(&g)
+        {
+            return Err(format!(
+                "--silence {g}: must be 0.5 to 3600 s (the links beat every 0.1 s)"
+            )
+            .into());
+        }
+        let plan = Self {
+            run,
+            beat_out: beat_service(&Self::side(&carried, false)),
+            beat_in: beat_service(&Self::side(&carried, true)),
+            carried,
+            zenoh: zenoh_config(a)?,
+        };
+        // Either set may be empty (a link that only sends or only receives): no beat that way.
+        if a.silence.is_some() && plan.beat_in.is_none() {
+            return Err(
+                "--silence: nothing is carried in, so the other host's link is never heard".into(),
+            );
+        }
+        Ok(plan)
     }
-    if carried.is_empty() {
-        return Err("give the topics to carry: --inbound and --outbound".into());
-    }
-    if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
-        return Err(Failure::Setup(
-            "--until-final: joint_state is not carried, so the final state is never seen".into(),
-        ));
-    }
-    if let Some(g) = a.until_final
-        && !(0.0..=3600.0).contains(&g)
-    {
-        return Err(format!("--until-final {g}: must be 0 to 3600 s").into());
-    }
-    if let Some(g) = a.silence
-        && !(0.5..=3600.0).contains(&g)
-    {
-        return Err(
-            format!("--silence {g}: must be 0.5 to 3600 s (the links beat every 0.1 s)").into(),
-        );
-    }
-    let side = |inbound: bool| -> Vec<&'static Topic> {
+
+    fn side(carried: &[(&'static Topic, bool)], inbound: bool) -> Vec<&'static Topic> {
         carried
             .iter()
             .filter(|(_, i)| *i == inbound)
             .map(|(t, _)| *t)
             .collect()
-    };
-    // Either set may be empty (a link that only sends or only receives): no beat that way.
-    let beat_out = beat_service(&side(false));
-    let beat_in = beat_service(&side(true));
-    if a.silence.is_some() && beat_in.is_none() {
-        return Err(
-            "--silence: nothing is carried in, so the other host's link is never heard".into(),
-        );
     }
-    let zc = zenoh_config(a)?;
+
+    fn names(&self, inbound: bool) -> Vec<String> {
+        Self::side(&self.carried, inbound)
+            .iter()
+            .map(|t| t.short.to_string())
+            .collect()
+    }
+
+    /// The paths this link times: each inbound topic's hop, and capture → estimate here when
+    /// the estimates come in (the frames are captured on this host then).
+    fn paths(&self, opened: &mut [Opened]) -> LinkPaths {
+        let mut all = vec![];
+        for ((t, inbound), o) in self.carried.iter().zip(opened.iter_mut()) {
+            if let (true, Some(w)) = (*inbound, &mut o.watch) {
+                w.path = Some(all.len());
+                all.push(Path::named(&hop_path(t.service), None));
+            }
+        }
+        let estimates_in = self
+            .carried
+            .iter()
+            .any(|(t, i)| *i && t.service == services::POSE_ESTIMATE);
+        let capture_to_estimate = estimates_in.then(|| {
+            all.push(Path::named("capture_to_estimate_here", None));
+            all.len() - 1
+        });
+        LinkPaths {
+            all,
+            capture_to_estimate,
+            last_frame: -1,
+            before_their_stamp: 0,
+        }
+    }
+}
+
+/// Opens `name`'s beat service, made as the run's topics are.
+fn beat_service_of(
+    own: &Node<ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, LinkBeat, ()>,
+    String,
+> {
+    Ok(vipc::open::<LinkBeat>(own, name, 1)
+        .map_err(|e| e.to_string())?
+        .0)
+}
+
+fn run(a: &Args) -> Result<(), Failure> {
+    let plan = Plan::of(a)?;
+    let run = &plan.run;
     run.prepare()
         .map_err(|e| format!("run {}: {e}", run.as_str()))?;
     // Held while this process lives, as every node process of the run holds it: the run's
@@ -404,65 +575,66 @@ fn run(a: &Args) -> Result<(), Failure> {
     let _nodes = run
         .node_lock()
         .map_err(|e| format!("run {}: {e}", run.as_str()))?;
-    let cfg = link_config(&run)?;
+    let cfg = link_config(run)?;
     // This process's own node: the run's services, made as the run makes them, and the watches.
     let own = NodeBuilder::new()
         .name(&NodeName::new("vfx-link").map_err(|e| format!("{e:?}"))?)
         .config(&cfg)
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("creating the node: {e:?}"))?;
     let mut opened = vec![];
-    for (t, inbound) in &carried {
+    for (t, inbound) in &plan.carried {
         let watch_final = a.until_final.is_some() && t.short == "joint_state";
         opened.push((t.open)(&own, t.service, *inbound, watch_final)?);
     }
     // Local wake-ups: a sample published here for the other host.
     let mut locals = vec![];
-    for (t, inbound) in &carried {
-        if !*inbound {
-            let ev = own
-                .service_builder(&ServiceName::new(t.service).map_err(|e| format!("{e:?}"))?)
-                .event()
-                .open()
-                .map_err(|e| format!("{}: {e:?}", t.service))?;
-            locals.push(
-                ev.listener_builder()
-                    .create()
-                    .map_err(|e| format!("{}: {e:?}", t.service))?,
-            );
-        }
+    for (t, _) in plan.carried.iter().filter(|(_, i)| !*i) {
+        let ev = own
+            .service_builder(&ServiceName::new(t.service).map_err(|e| format!("{e:?}"))?)
+            .event()
+            .open()
+            .map_err(|e| format!("{}: {e:?}", t.service))?;
+        locals.push(
+            ev.listener_builder()
+                .create()
+                .map_err(|e| format!("{}: {e:?}", t.service))?,
+        );
     }
-    let beat = |name: &str| vipc::open::<Beat>(&own, name, 1).map_err(|e| e.to_string());
-    let beat_pub = match &beat_out {
+    let beat_pub = match &plan.beat_out {
         Some(n) => Some(
-            beat(n)?
-                .0
+            beat_service_of(&own, n)?
                 .publisher_builder()
                 .create()
                 .map_err(|e| format!("{n}: {e:?}"))?,
         ),
         None => None,
     };
-    let beat_sub = match &beat_in {
+    let beat_sub = match &plan.beat_in {
         Some(n) => Some(
-            beat(n)?
-                .0
+            beat_service_of(&own, n)?
                 .subscriber_builder()
                 .create()
                 .map_err(|e| format!("{n}: {e:?}"))?,
         ),
         None => None,
     };
-    let mut names: Vec<String> = carried.iter().map(|(t, _)| t.service.to_string()).collect();
-    names.extend(beat_out.iter().chain(&beat_in).cloned());
+    let mut paths = plan.paths(&mut opened);
+    let mut names: Vec<String> = plan
+        .carried
+        .iter()
+        .map(|(t, _)| t.service.to_string())
+        .collect();
+    names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
     let link_node = NodeBuilder::new()
         .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
         .config(&cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("creating the link's node: {e:?}"))?;
-    let carrier = ZenohCarrier::create(zc).map_err(|e| format!("the Zenoh session: {e:?}"))?;
+    let carrier = ZenohCarrier::create(plan.zenoh.clone())
+        .map_err(|e| format!("the Zenoh session: {e:?}"))?;
     let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
         .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
     let remote = link
@@ -487,7 +659,7 @@ fn run(a: &Args) -> Result<(), Failure> {
         .spawn(move || pass_on_wakes(remote, &thread_cfg))
         .map_err(|e| format!("the wake-up thread: {e}"))?;
     let ws = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("the wait set: {e:?}"))?;
     let g_remote = ws
@@ -504,23 +676,14 @@ fn run(a: &Args) -> Result<(), Failure> {
     eprintln!(
         "vfx-link: run {}: {} in, {} out",
         run.as_str(),
-        carried
-            .iter()
-            .filter(|(_, i)| *i)
-            .map(|(t, _)| t.short)
-            .collect::<Vec<_>>()
-            .join(","),
-        carried
-            .iter()
-            .filter(|(_, i)| !*i)
-            .map(|(t, _)| t.short)
-            .collect::<Vec<_>>()
-            .join(",")
+        plan.names(true).join(","),
+        plan.names(false).join(",")
     );
     let mut failure: Option<Failure> = None;
     let mut final_at: Option<std::time::Instant> = None;
-    let (mut beats, mut heard): (Beat, Option<std::time::Instant>) = (0, None);
-    let r = ws.wait_and_process(|id| {
+    let mut beats = Beats::default();
+    let mut heard: Option<std::time::Instant> = None;
+    let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
         if id.has_event_from(&g_remote) {
             let _ = woken.try_wait(|_| {});
         }
@@ -529,7 +692,8 @@ fn run(a: &Args) -> Result<(), Failure> {
                 let _ = l.try_wait(|_| {});
             }
         }
-        if id.has_event_from(&g_discover) {
+        let interval = id.has_event_from(&g_discover);
+        if interval {
             // A failed discovery leaves the link usable; the next one tries again.
             let _ = link.discover();
             if let (Some(t), Some(g)) = (final_at, a.until_final)
@@ -538,29 +702,47 @@ fn run(a: &Args) -> Result<(), Failure> {
                 return CallbackProgression::Stop;
             }
             if let Some(p) = &beat_pub {
-                beats += 1;
-                let _ = p.send_copy(beats);
-            }
-            if let Some(s) = &beat_sub {
-                while let Ok(Some(_)) = s.receive() {
-                    heard = Some(std::time::Instant::now());
-                }
-            }
-            if let (Some(t), Some(g)) = (heard, a.silence)
-                && t.elapsed().as_secs_f64() >= g
-            {
-                failure = Some(Failure::Silence(format!(
-                    "run {}: nothing from the other host's link for {g} s (--silence): its run \
-                     ended without its final state reaching here, or the network is cut",
-                    run.as_str()
-                )));
-                return CallbackProgression::Stop;
+                let _ = p.send_copy(beats.next(clock::now_ns(), final_at.is_some()));
             }
         }
         let _ = link.propagate();
+        // The beats as soon as they come, both ways alike: a beat read late would make the
+        // way here look longer than the way there.
+        if let Some(s) = &beat_sub {
+            while let Ok(Some(b)) = s.receive() {
+                beats.heard(b.payload(), clock::now_ns());
+                heard = Some(std::time::Instant::now());
+                // The other link saw the final state: the run is over, whether or not the
+                // state itself reached here.
+                if b.flags & beat::FINAL != 0 && a.until_final.is_some() && final_at.is_none() {
+                    final_at = heard;
+                }
+            }
+        }
+        // Silence only after what came has been read: a beat that waited behind a stall of
+        // this process is not silence.
+        if interval
+            && let (Some(t), Some(g)) = (heard, a.silence)
+            && t.elapsed().as_secs_f64() >= g
+        {
+            failure = Some(Failure::Silence(format!(
+                "run {}: nothing from the other host's link for {g} s (--silence; {} beats heard \
+                 before): its run ended without its final state reaching here, or the network is cut",
+                run.as_str(),
+                beats.heard
+            )));
+            return CallbackProgression::Stop;
+        }
+        let mut timing = Timing {
+            now: clock::now_ns(),
+            offset_ns: beats.clock.best().map(|e| e.offset_ns),
+            paths: &mut paths,
+            hop: None,
+        };
         for o in &mut opened {
             if let Some(w) = &mut o.watch {
-                match (w.seen)() {
+                timing.hop = w.path;
+                match (w.seen)(&mut timing) {
                     Ok(seen) => {
                         if seen.any
                             && let Some(n) = &w.notifier
@@ -579,10 +761,60 @@ fn run(a: &Args) -> Result<(), Failure> {
             }
         }
         CallbackProgression::Continue
-    });
+    };
+    // Any signal interrupts the wait, a SIGSTOP/SIGCONT pair too (a stalled host, or the
+    // fault `stall` on the observer's slot): only SIGINT and SIGTERM end the link.
+    let r = loop {
+        match ws.wait_and_process(&mut on_event) {
+            Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt)
+                if !executive::node::stop_requested() =>
+            {
+                continue;
+            }
+            other => break other,
+        }
+    };
+    let written = a
+        .out
+        .as_deref()
+        .map(|dir| write_summary(dir, &plan, &paths, &beats));
     if let Some(e) = failure {
         return Err(e);
     }
-    r.map(|_| ())
-        .map_err(|e| Failure::Setup(format!("waiting: {e:?}")))
+    r.map_err(|e| Failure::Setup(format!("waiting: {e:?}")))?;
+    match written {
+        Some(Err(e)) => Err(Failure::Setup(e)),
+        _ => Ok(()),
+    }
+}
+
+/// `<dir>/link.json` and the paths' histograms.
+fn write_summary(
+    dir: &std::path::Path,
+    plan: &Plan,
+    paths: &LinkPaths,
+    beats: &Beats,
+) -> Result<(), String> {
+    let best = beats.clock.best();
+    let summary = LinkSummary {
+        inbound: plan.names(true),
+        outbound: plan.names(false),
+        paths: paths
+            .all
+            .iter()
+            .map(|p| (p.name.clone(), PathSummary::of(p)))
+            .collect(),
+        clock: LinkClock {
+            offset_ns: best.map(|e| e.offset_ns),
+            offset_error_bound_ns: best.map(|e| e.rtt_ns / 2),
+            exchanges: beats.clock.exchanges,
+            beats_sent: beats.sent,
+            beats_heard: beats.heard,
+        },
+        before_their_stamp: paths.before_their_stamp,
+    };
+    let all: Vec<&Path> = paths.all.iter().collect();
+    summary
+        .write(dir, &all)
+        .map_err(|e| format!("--out {}: {e}", dir.display()))
 }

@@ -159,6 +159,9 @@ pub struct SupervisedReport {
     pub nodes: Value,
     pub strategy: String,
     pub leftover_iceoryx2_files: Vec<String>,
+    /// With a process on another host: this host's link's account (`node_summary::LinkSummary`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<Value>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deadlines_note: Option<String>,
     pub deadlines_budget: DeadlineBudget,

@@ -58,6 +58,8 @@ pub struct AgentOutcome {
     pub link_failed: bool,
     pub restarts: u32,
     pub notes: Vec<String>,
+    /// The link's account (report.txt's lines), empty if it wrote none.
+    pub link: String,
 }
 
 impl AgentOutcome {
@@ -105,7 +107,7 @@ fn run_locked(
         .scenario
         .canonicalize()
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends)?;
+    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out)?;
     let i = o.role.index();
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
     binaries[i] = sibling(o.role.name())?;
@@ -156,10 +158,22 @@ fn run_locked(
         link_failed: false,
         restarts: 0,
         notes: vec![],
+        link: String::new(),
     };
+    // When the link saw the run's end (it exited 0) and the process has not.
+    let mut run_over_at: Option<u64> = None;
     loop {
         if rt::stop_requested() {
             out.notes.push("stopped by a signal".into());
+            break;
+        }
+        if run_over_at.is_some_and(|t| clock::now_ns() > t + PROCESS_GRACE_NS) {
+            out.notes.push(format!(
+                "the link saw the run's end, the {} not within {} s (the final state was lost \
+                 on the way): stopped",
+                o.role.name(),
+                PROCESS_GRACE_NS / 1_000_000_000
+            ));
             break;
         }
         if let Ok(Some(st)) = process.try_wait() {
@@ -191,8 +205,10 @@ fn run_locked(
         {
             let code = super::children::exit_code(st);
             if code == 0 {
-                // It saw the run's final state: the process finishes by itself.
+                // It saw the run's end (the final state, or the other link's word of it): the
+                // process finishes by itself, given the final state.
                 out.link_exit = Some(0);
+                run_over_at = Some(clock::now_ns());
                 continue;
             }
             out.link_failed = true;
@@ -251,8 +267,16 @@ fn run_locked(
         let _ = node.try_cleanup_dead_nodes();
     }
     run.remove_files();
+    if let Some(l) = crate::node_summary::LinkSummary::read(&launch.out)
+        .and_then(|l| serde_json::to_value(l).ok())
+    {
+        out.link = super::summary::link_text(&l);
+    }
     Ok(out)
 }
+
+/// How long the process may take to end by itself once the link has seen the run's end.
+const PROCESS_GRACE_NS: u64 = 5_000_000_000;
 
 /// Waits until the link has made the run's joint-state topic (it makes every topic it
 /// carries before it links); an error if the link exits first or takes 20 s.

@@ -88,12 +88,13 @@ pub const LINK_SILENCE_S: f64 = 3.0;
 pub const LINK_SILENT: i32 = 3;
 
 /// The command line of this host's `vfx-link` for run `run_id`: `robot` is the host of the
-/// plant and the controller, the other the vision host.
+/// plant and the controller, the other the vision host; the link writes link.json to `out`.
 pub fn link_command(
     s: &Scenario,
     run_id: &str,
     robot: bool,
     ends: &Endpoints,
+    out: &std::path::Path,
 ) -> Result<(PathBuf, Vec<String>), String> {
     let short = |v: Vec<&'static str>| {
         v.iter()
@@ -101,7 +102,7 @@ pub fn link_command(
             .collect::<Vec<_>>()
             .join(",")
     };
-    let (out, inn) = if robot {
+    let (sent, inn) = if robot {
         (to_vision_host(s), to_robot_host())
     } else {
         (to_robot_host(), to_vision_host(s))
@@ -112,11 +113,13 @@ pub fn link_command(
         "--inbound".into(),
         short(inn),
         "--outbound".into(),
-        short(out),
+        short(sent),
         "--until-final".into(),
         LINK_GRACE_S.to_string(),
         "--silence".into(),
         LINK_SILENCE_S.to_string(),
+        "--out".into(),
+        out.display().to_string(),
     ];
     for e in &ends.listen {
         args.extend(["--listen".to_string(), e.clone()]);

@@ -425,7 +425,7 @@ pub fn run_locked(
     let remote = match o.remote {
         Some(r) => {
             let (bin, args) =
-                super::placement::link_command(&s, run.as_str(), true, &o.endpoints())?;
+                super::placement::link_command(&s, run.as_str(), true, &o.endpoints(), &out)?;
             Some((r.index(), bin, args))
         }
         None => None,

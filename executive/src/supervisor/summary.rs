@@ -33,11 +33,14 @@ pub const PUBLISHERS: [(&str, &[&str]); 8] = [
 /// a process that ended normally also reports its own count, which catches samples lost after
 /// its last recorded one. A killed process reports nothing: what it may have sent after its
 /// last recorded sample cannot be known (the note says so).
+/// `remote`: the process that runs on another host; the gaps in its samples are what the link
+/// did not carry (`not_carried`), not samples this host's run log lost.
 pub fn recording_table(
     topics: &[TopicCount],
     nodes: &[NodeSummary],
     ch: &Children,
     control_sent: u64,
+    remote: Option<Role>,
 ) -> Value {
     let mut t = serde_json::Map::new();
     for (topic, pubs) in PUBLISHERS {
@@ -49,7 +52,13 @@ pub fn recording_table(
         };
         let mut tail = 0u64;
         let mut killed = vec![];
+        let mut not_carried = None;
         for who in pubs {
+            if let Some(r) = remote.filter(|r| r.name() == *who) {
+                let source = if topic == "node_status" { r.code() } else { 0 };
+                not_carried = Some(c.missing_of(source));
+                continue;
+            }
             let (source, own) = if *who == "executive" {
                 (0, Some(control_sent))
             } else {
@@ -75,9 +84,17 @@ pub fn recording_table(
         let mut row = json!({
             "published": c.numbered() + tail,
             "recorded": c.recorded,
-            "lost": c.missing + tail,
+            "lost": c.missing + tail - not_carried.unwrap_or(0),
             "publisher_restarts": c.restarts,
         });
+        if let (Some(n), Some(r)) = (not_carried, remote) {
+            row["not_carried"] = json!(n);
+            row["note"] = json!(format!(
+                "{} on the other host: not_carried counts the gaps in its samples as the link \
+                 brought them (published there, never here); lost counts this host's",
+                r.name()
+            ));
+        }
         if !killed.is_empty() {
             row["note"] = json!(format!(
                 "{} left no count of its own (killed or restarted): counted up to its last recorded sample",
@@ -182,8 +199,9 @@ fn recording_json(
     nodes: &[NodeSummary],
     ch: &Children,
     control_sent: u64,
+    remote: Option<Role>,
 ) -> Value {
-    let mut recording = recording_table(&log.topics, nodes, ch, control_sent);
+    let mut recording = recording_table(&log.topics, nodes, ch, control_sent, remote);
     recording["ticks_without_plant_sample"] = json!(r.missing);
     recording["ticks_before_the_first_answer"] = json!(r.before_first);
     recording["ticks_filled_from_previous"] = json!(r.filled);
@@ -217,6 +235,7 @@ fn report_text(
         text += &format!("({n})\n");
     }
     text += &report::recording_table(&j["recording"]);
+    text += &link_text(&j["link"]);
     text += &report::fault_table(&j["fault_windows"]);
     if !faults.is_empty() {
         text += "faults, observations and reactions, in order:\n";
@@ -250,6 +269,33 @@ fn report_text(
         }
     );
     text
+}
+
+/// The link's lines of report.txt: the clocks' offset and each path it timed (µs).
+pub(super) fn link_text(link: &Value) -> String {
+    let Some(paths) = link["paths"].as_object() else {
+        return String::new();
+    };
+    let us = |v: &Value| v.as_f64().map_or("-".into(), |x| format!("{:.0}", x / 1e3));
+    let c = &link["clock"];
+    let mut t = format!(
+        "link: the other host's clock minus ours {} µs (± {} µs), {} exchanges, {} beats sent, {} heard\n",
+        us(&c["offset_ns"]),
+        us(&c["offset_error_bound_ns"]),
+        c["exchanges"],
+        c["beats_sent"],
+        c["beats_heard"]
+    );
+    for (name, p) in paths {
+        t += &format!(
+            "  {name}: p50 {} µs, p99 {} µs, max {} µs, {} samples\n",
+            us(&p["p50_ns"]),
+            us(&p["p99_ns"]),
+            us(&p["max_ns"]),
+            p["samples"]
+        );
+    }
+    t
 }
 
 /// The plant's own count of torque misses; if the plant left none (killed), the recorded
@@ -351,7 +397,7 @@ pub fn finish(
         theta_hat: r.last_theta_hat(),
     };
     let mut summary = r.acc.summary(s, &facts);
-    let recording = recording_json(r, log, &nodes, ch, control_sent);
+    let recording = recording_json(r, log, &nodes, ch, control_sent, o.remote);
     let restarts = ch.restarts();
     let verdict = Verdict {
         stopped_by_user: rec.stopped_by_user,
@@ -378,6 +424,10 @@ pub fn finish(
         nodes: nodes_json(&nodes),
         strategy: o.strategy.to_string(),
         leftover_iceoryx2_files: leftovers.iter().map(|p| p.display().to_string()).collect(),
+        link: o
+            .remote
+            .and_then(|_| crate::node_summary::LinkSummary::read(out))
+            .and_then(|l| serde_json::to_value(l).ok()),
         deadlines_note: (restarts > 0).then(|| {
             "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)".to_string()
         }),

@@ -435,6 +435,18 @@ impl Supervision<'_, '_> {
         false
     }
 
+    /// Whose process slot `i` is, for the report: a role that runs on another host is
+    /// represented here by this host's link, which is what a signal to the slot reaches and
+    /// what its heartbeat comes through.
+    fn who(&self, i: usize) -> String {
+        let name = Role::ALL[i].name();
+        if self.launch.remote.as_ref().is_some_and(|(r, ..)| *r == i) {
+            format!("{name} (on the other host, through this host's link)")
+        } else {
+            name.to_string()
+        }
+    }
+
     /// Heartbeats: a silent process that is back, a restarted one that reports RUNNING.
     fn statuses(&mut self, now: u64) -> Result<(), SupervisorError> {
         for st in self.p.statuses()? {
@@ -455,7 +467,7 @@ impl Supervision<'_, '_> {
                     == Decision::Resume;
                 self.rec.note(format!(
                     "{} heartbeat back after {} ms{}",
-                    role.name(),
+                    self.who(i),
                     (now - self.last_beat[i]) / 1_000_000,
                     if resume {
                         "; RESUME sent to the plant"
@@ -511,7 +523,7 @@ impl Supervision<'_, '_> {
                     .decide(&Happened::Silent { role }, self.ch.restarts());
                 self.rec.note(format!(
                     "{} missed its heartbeats for {} ms at tick {} (hung?)",
-                    role.name(),
+                    self.who(i),
                     sv.heartbeat_timeout_ms,
                     self.rec.tick()
                 ));
@@ -523,7 +535,7 @@ impl Supervision<'_, '_> {
                 {
                     self.rec.note(format!(
                         "{} silent for {} ms: declared hung, sent SIGKILL",
-                        role.name(),
+                        self.who(role.index()),
                         sv.hung_after_ms
                     ));
                     self.ch.signal(role.index(), libc::SIGKILL);
@@ -551,16 +563,17 @@ impl Supervision<'_, '_> {
                     .injected(tick, format!("not injected: {name} is not running"));
                 continue;
             }
+            let who = self.who(i);
             if f.kind == FaultKind::Kill {
                 self.ch.signal(i, libc::SIGKILL);
                 self.rec
-                    .injected(tick, format!("injected: SIGKILL to {name} at tick {tick}"));
+                    .injected(tick, format!("injected: SIGKILL to {who} at tick {tick}"));
             } else {
                 self.ch.signal(i, libc::SIGSTOP);
                 self.rec.injected(
                     tick,
                     format!(
-                        "injected: {name} stopped (SIGSTOP) for {} s at tick {tick}",
+                        "injected: {who} stopped (SIGSTOP) for {} s at tick {tick}",
                         f.duration_s
                     ),
                 );
@@ -574,10 +587,9 @@ impl Supervision<'_, '_> {
         self.to_continue = later;
         for (_, i) in due {
             self.ch.signal(i, libc::SIGCONT);
-            self.rec.note(format!(
-                "injected: {} continued (SIGCONT)",
-                Role::ALL[i].name()
-            ));
+            let who = self.who(i);
+            self.rec
+                .note(format!("injected: {who} continued (SIGCONT)"));
         }
     }
 
