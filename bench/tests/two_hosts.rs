@@ -45,15 +45,28 @@ struct VisionHost {
 
 impl VisionHost {
     fn start(scenario: &Path, mode: &str, tag: &str, port: u16) -> Self {
+        Self::start_at(scenario, mode, tag, &format!("tcp/127.0.0.1:{port}"), &[])
+    }
+
+    /// Listening on Zenoh endpoint `listen`, the agent run under `within` (`ip netns exec NS`).
+    fn start_at(scenario: &Path, mode: &str, tag: &str, listen: &str, within: &[&str]) -> Self {
         let run_id = format!("v{}{tag}", std::process::id() % 100_000);
         let dir = tmp(&format!("{tag}-vision"));
-        let child = Command::new(bin("executive"))
+        let mut cmd = match within.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(bin("executive"));
+                c
+            }
+            None => Command::new(bin("executive")),
+        };
+        let child = cmd
             .arg("agent")
             .arg(scenario)
             .args(["--role", "observer", "--run-id", &run_id, "--mode", mode])
             .arg("--out")
             .arg(&dir)
-            .args(["--link-listen", &format!("tcp/127.0.0.1:{port}")])
+            .args(["--link-listen", listen])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -108,6 +121,9 @@ fn robot_host(
 /// its frame, which the link may deliver after it).
 #[test]
 fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
+    // Not beside a realtime run: lockstep keeps both CPUs busy, and a starved link drops what
+    // its inbox cannot hold.
+    let _turn = common::one_realtime_run_at_a_time();
     let name = "puma-eye-in-hand";
     let expected = common::in_process_csv_of(&scenario(name), name, Some(2.0));
     let port = free_port();
@@ -182,6 +198,153 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
         r["final"]["rotation_error_rad"],
         r["controller_hold_ticks"],
         r["deadlines"]["torque_round_trip"]
+    );
+    robot.nothing_left("robot host");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
+/// Two network namespaces of this test joined by a veth pair: the robot host's (10.200.0.1)
+/// and the vision host's (10.200.0.2); removed on drop.
+struct Veth {
+    robot: String,
+    vision: String,
+    dev: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr)
+        ))
+    }
+}
+
+impl Veth {
+    fn make(tag: &str) -> Result<Self, String> {
+        let id = std::process::id() % 100_000;
+        let v = Self {
+            robot: format!("vfx{id}{tag}r"),
+            vision: format!("vfx{id}{tag}v"),
+            dev: format!("vx{id}{tag}"),
+        };
+        let peer = format!("{}p", v.dev);
+        ip(&["netns", "add", &v.robot])?;
+        ip(&["netns", "add", &v.vision])?;
+        ip(&["link", "add", &v.dev, "type", "veth", "peer", "name", &peer])?;
+        ip(&["link", "set", &v.dev, "netns", &v.robot])?;
+        ip(&["link", "set", &peer, "netns", &v.vision])?;
+        for (ns, dev, addr) in [
+            (&v.robot, &v.dev, "10.200.0.1/30"),
+            (&v.vision, &peer, "10.200.0.2/30"),
+        ] {
+            ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(v)
+    }
+
+    fn within<'a>(&'a self, ns: &'a str) -> [&'a str; 4] {
+        ["ip", "netns", "exec", ns]
+    }
+
+    /// The robot host's end of the pair up or down: the network between the hosts cut.
+    fn robot_end(&self, up: bool) -> Result<(), String> {
+        let state = if up { "up" } else { "down" };
+        ip(&["-n", &self.robot, "link", "set", &self.dev, state])
+    }
+}
+
+impl Drop for Veth {
+    fn drop(&mut self) {
+        // Removing a namespace removes its end of the pair, and with it the other end.
+        let _ = ip(&["netns", "del", &self.robot]);
+        let _ = ip(&["netns", "del", &self.vision]);
+    }
+}
+
+/// Two network namespaces joined by a veth pair stand in for the two hosts (as root; the
+/// tests above use two iceoryx2 domains in one namespace): puma-eye-in-hand in realtime across
+/// the pair, and 3 s into the run the network between them is cut for 1 s (the robot host's
+/// end of the pair down, then up). TCP carries the link through the cut: the controller holds
+/// while no estimate comes, the report names the outage (the remote observer's heartbeat missed,
+/// then back), the loop converges after it, and the robot host's run log loses nothing.
+#[test]
+fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_converges() {
+    // SAFETY: geteuid(2) has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        println!("skipped: network namespaces need root (the CI runs as root)");
+        return;
+    }
+    let veth = Veth::make("n").expect("two network namespaces and a veth pair (as root)");
+    let sc = across_the_link("2hn");
+    let vision = VisionHost::start_at(
+        &sc,
+        "realtime",
+        "2hn",
+        "tcp/10.200.0.2:7447",
+        &veth.within(&veth.vision),
+    );
+    let run = common::ExecutiveRun::new(&sc, "realtime", "2hn")
+        .within(&veth.within(&veth.robot))
+        .args(&[
+            "--remote",
+            "observer",
+            "--link-connect",
+            "tcp/10.200.0.2:7447",
+        ]);
+    let cut = std::thread::spawn({
+        let (ns, dev) = (veth.robot.clone(), veth.dev.clone());
+        // The run's copy of its scenario is there once it has its turn and starts.
+        let started = run.dir.join("scenario.toml");
+        move || {
+            while !started.exists() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            std::thread::sleep(std::time::Duration::from_secs(3));
+            let down = ip(&["-n", &ns, "link", "set", &dev, "down"]);
+            std::thread::sleep(std::time::Duration::from_secs(1));
+            let up = ip(&["-n", &ns, "link", "set", &dev, "up"]);
+            down.and(up)
+        }
+    });
+    let robot = run.output();
+    cut.join().unwrap().expect("the cut");
+    veth.robot_end(true).unwrap();
+    let (vcode, vsaid, vrun, vdir) = vision.wait();
+    assert_eq!(vcode, 0, "vision host: {vsaid}");
+    let r = &robot.report;
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
+    }
+    let faults = r["faults"].to_string();
+    for want in [
+        "observer (on the other host, through this host's link) missed its heartbeats",
+        "observer (on the other host, through this host's link) heartbeat back after",
+    ] {
+        assert!(faults.contains(want), "{want}: {faults}");
+    }
+    let held = r["controller_hold_ticks"].as_u64().unwrap();
+    assert!(held > 0, "the controller never held: {faults}");
+    assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
+    assert_eq!(r["converged"], true, "{}", r["final"]);
+    let rec = r["recording"].as_object().unwrap();
+    for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+    let (_, vlink) = link_account(r, &vdir);
+    println!("{}", link_figures(r, &vlink));
+    println!(
+        "veth cut 1 s: controller held {held} ticks; final {} m, {} rad; pose_estimate {}; {faults}",
+        r["final"]["position_error_m"], r["final"]["rotation_error_rad"], rec["pose_estimate"]
     );
     robot.nothing_left("robot host");
     common::nothing_of_the_run_left(&vrun, "vision host");

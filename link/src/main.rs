@@ -56,9 +56,10 @@ struct Args {
     /// must be carried); otherwise run until SIGINT or SIGTERM.
     #[arg(long)]
     until_final: Option<f64>,
-    /// Exit 3 when the other host's link, once heard, has been silent this long (s): its run
-    /// ended without its final state reaching here, or the network between them is cut.
-    /// Each link beats every 100 ms; without this flag silence is not acted on.
+    /// Exit 3 when the other host's link, once heard, has been silent this long (s): nothing
+    /// came from it, no beat and no sample; its run ended without its final state reaching
+    /// here, or the network between them is cut. Each link beats every 100 ms; without this
+    /// flag silence is not acted on.
     #[arg(long)]
     silence: Option<f64>,
     /// Where to write link.json at the end: the offset between the hosts' clocks, measured
@@ -368,6 +369,17 @@ fn zenoh_config(a: &Args) -> Result<zenoh::Config, String> {
         ("scouting/gossip/enabled", "false".into()),
         // Every sample goes at once, not held back to batch with the next.
         ("transport/link/tx/queue/batching/enabled", "false".into()),
+        // A sample is never dropped on the way: Zenoh's default for a put is to drop it when
+        // the queue has had no room for 1 ms (a link process the VM did not run for a
+        // millisecond lost lockstep's one sample in flight, about one run in ten); a put now
+        // waits for room, which only this process feels (the run's processes never wait for
+        // the link).
+        (
+            "qos/network",
+            r#"[{ messages: ["put"], overwrite: { congestion_control: "block", express: true } }]"#
+                .into(),
+        ),
+        ("transport/link/tx/queue/size/data", "16".into()),
     ] {
         c.insert_json5(key, &value)
             .map_err(|e| format!("Zenoh setting {key} = {value}: {e}"))?;
@@ -748,6 +760,9 @@ fn run(a: &Args) -> Result<(), Failure> {
                             && let Some(n) = &w.notifier
                         {
                             let _ = n.notify();
+                            // Any arrival is word from the other link: a beat can be among
+                            // what an overfull inbox drops.
+                            heard = Some(std::time::Instant::now());
                         }
                         if seen.final_state && final_at.is_none() {
                             final_at = Some(std::time::Instant::now());

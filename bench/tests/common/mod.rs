@@ -192,6 +192,8 @@ pub fn tolerant_copy(name: &str, dir: &Path) -> PathBuf {
 #[allow(dead_code)]
 pub struct ExecutiveRun {
     executive: PathBuf,
+    /// A command the executive runs under (`ip netns exec NS`), if any.
+    within: Vec<String>,
     envs: Vec<(String, String)>,
     scenario: PathBuf,
     mode: String,
@@ -225,6 +227,7 @@ impl ExecutiveRun {
             .fold(0u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
         Self {
             executive: bin("executive"),
+            within: vec![],
             envs: vec![],
             scenario: scenario.to_path_buf(),
             mode: mode.to_string(),
@@ -246,6 +249,12 @@ impl ExecutiveRun {
         self
     }
 
+    /// Runs the executive under `command` (e.g. `ip netns exec NS`), which execs it.
+    pub fn within(mut self, command: &[&str]) -> Self {
+        self.within = command.iter().map(|a| a.to_string()).collect();
+        self
+    }
+
     /// Sets an environment variable for the executive (and so its processes).
     pub fn env(mut self, key: &str, value: &str) -> Self {
         self.envs.push((key.into(), value.into()));
@@ -264,7 +273,15 @@ impl ExecutiveRun {
     /// Runs it to the end.
     pub fn output(self) -> Finished {
         let turn = (self.mode == "realtime").then(Turn::take);
-        let child = std::process::Command::new(&self.executive)
+        let mut cmd = match self.within.split_first() {
+            Some((first, rest)) => {
+                let mut c = std::process::Command::new(first);
+                c.args(rest).arg(&self.executive);
+                c
+            }
+            None => std::process::Command::new(&self.executive),
+        };
+        let child = cmd
             .arg("run")
             .arg(&self.scenario)
             .args(["--mode", &self.mode, "--quiet", "--run-id", &self.run_id])
