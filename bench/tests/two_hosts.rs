@@ -477,6 +477,83 @@ fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it(
     common::nothing_of_the_run_left(&vrun, "vision host");
 }
 
+/// The restart policy on the vision host: with `on_failure = "restart"`, the observer killed
+/// (SIGKILL) 3 s into a realtime run is started again by its agent, rejoins from the
+/// scenario's initial estimate, and the loop converges again by the end; the robot host's run
+/// log loses nothing and both hosts end cleanly.
+#[test]
+fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_converges() {
+    let sc = across_the_link("2hs");
+    let mut text = std::fs::read_to_string(&sc).unwrap();
+    text.push_str("\n[supervision]\non_failure = \"restart\"\n");
+    std::fs::write(&sc, text).unwrap();
+    let port = free_port();
+    let vision = VisionHost::start(&sc, "realtime", "2hs", port);
+    let run = common::ExecutiveRun::new(&sc, "realtime", "2hs")
+        .args(&["--remote", "observer"])
+        .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")]);
+    let kill = std::thread::spawn({
+        let started = run.dir.join("scenario.toml");
+        let vrun = vision.run_id.clone();
+        move || {
+            while !started.exists() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            std::thread::sleep(std::time::Duration::from_secs(3));
+            // The vision host's observer: its binary, with the vision host's run id.
+            let pid = std::fs::read_dir("/proc")
+                .unwrap()
+                .flatten()
+                .find_map(|e| {
+                    let c = std::fs::read(e.path().join("cmdline")).ok()?;
+                    let args: Vec<&[u8]> = c.split(|b| *b == 0).collect();
+                    let ours = args.first()?.ends_with(b"/observer")
+                        && args.iter().any(|a| *a == vrun.as_bytes());
+                    ours.then(|| e.file_name().to_str()?.parse::<i32>().ok())?
+                })
+                .expect("the vision host's observer is running");
+            // SAFETY: kill(2) on the test's own grandchild, found by its command line.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            pid
+        }
+    });
+    let robot = run.output();
+    let killed = kill.join().unwrap();
+    let (vcode, vsaid, vrun, vdir) = vision.wait();
+    assert_eq!(vcode, 0, "vision host: {vsaid}");
+    // The summary on the vision host is the second incarnation's, which rejoined.
+    let obs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(vdir.join("observer.json")).unwrap())
+            .unwrap();
+    assert_eq!(obs["extra"]["rejoined"], true, "{obs}");
+    assert_ne!(obs["extra"]["pid"], killed, "{obs}");
+    for want in [
+        "observer exited with code -9",
+        "restart policy: observer started again (restart 1 of 3)",
+    ] {
+        assert!(vsaid.contains(want), "{want}: {vsaid}");
+    }
+    let r = &robot.report;
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
+    }
+    assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
+    assert_eq!(r["converged"], true, "{}", r["final"]);
+    let rec = r["recording"].as_object().unwrap();
+    for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+    println!(
+        "observer {killed} killed and restarted on the vision host; final {} m, {} rad; controller hold ticks {}; {}",
+        r["final"]["position_error_m"],
+        r["final"]["rotation_error_rad"],
+        r["controller_hold_ticks"],
+        r["faults"]
+    );
+    robot.nothing_left("robot host");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
 /// A robot host that dies without a word (its executive and every process it started
 /// SIGKILLed at once mid-run: no final state crosses, its link is gone) does not leave the
 /// vision host waiting: the vision host's link hears no beat for `LINK_SILENCE_S` and exits,
