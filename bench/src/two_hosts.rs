@@ -21,7 +21,7 @@ pub struct LinkOpts<'a> {
 }
 
 /// A free localhost TCP port for the vision host's link to listen on.
-fn free_port() -> Result<u16, String> {
+pub fn free_port() -> Result<u16, String> {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())

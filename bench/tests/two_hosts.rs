@@ -17,10 +17,7 @@ fn scenario(name: &str) -> PathBuf {
 use common::tmp;
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+    bench::two_hosts::free_port().expect("a free port")
 }
 
 /// A tolerant copy of puma-eye-in-hand (see `common::tolerant_copy`) whose estimate budget
@@ -52,15 +49,7 @@ impl VisionHost {
     fn start_at(scenario: &Path, mode: &str, tag: &str, listen: &str, within: &[&str]) -> Self {
         let run_id = format!("v{}{tag}", std::process::id() % 100_000);
         let dir = tmp(&format!("{tag}-vision"));
-        let mut cmd = match within.split_first() {
-            Some((first, rest)) => {
-                let mut c = Command::new(first);
-                c.args(rest).arg(bin("executive"));
-                c
-            }
-            None => Command::new(bin("executive")),
-        };
-        let child = cmd
+        let child = common::command_within(within, &bin("executive"))
             .arg("agent")
             .arg(scenario)
             .args(["--role", "observer", "--run-id", &run_id, "--mode", mode])

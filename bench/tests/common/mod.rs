@@ -273,15 +273,8 @@ impl ExecutiveRun {
     /// Runs it to the end.
     pub fn output(self) -> Finished {
         let turn = (self.mode == "realtime").then(Turn::take);
-        let mut cmd = match self.within.split_first() {
-            Some((first, rest)) => {
-                let mut c = std::process::Command::new(first);
-                c.args(rest).arg(&self.executive);
-                c
-            }
-            None => std::process::Command::new(&self.executive),
-        };
-        let child = cmd
+        let within: Vec<&str> = self.within.iter().map(String::as_str).collect();
+        let child = command_within(&within, &self.executive)
             .arg("run")
             .arg(&self.scenario)
             .args(["--mode", &self.mode, "--quiet", "--run-id", &self.run_id])
@@ -303,6 +296,19 @@ impl ExecutiveRun {
             stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
             turn,
         }
+    }
+}
+
+/// `program`, or `within` (e.g. `ip netns exec NS`, which execs it) running it.
+#[allow(dead_code)]
+pub fn command_within(within: &[&str], program: &Path) -> std::process::Command {
+    match within.split_first() {
+        Some((first, rest)) => {
+            let mut c = std::process::Command::new(first);
+            c.args(rest).arg(program);
+            c
+        }
+        None => std::process::Command::new(program),
     }
 }
 
