@@ -8,7 +8,7 @@ use common::bin;
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
@@ -35,7 +35,7 @@ fn across_the_link(tag: &str) -> PathBuf {
 /// The vision host: `executive agent` with the observer, listening on `port` (stopped if
 /// the test fails before it waits for it).
 struct VisionHost {
-    child: Option<Child>,
+    child: Option<common::Drained>,
     run_id: String,
     dir: PathBuf,
 }
@@ -58,10 +58,13 @@ impl VisionHost {
             .args(["--link-listen", listen])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
+            // A group of its own: the agent, its link and its observer end together when
+            // the "host" is killed.
+            .process_group(0)
             .spawn()
             .expect("the agent starts");
         Self {
-            child: Some(child),
+            child: Some(common::Drained::new(child)),
             run_id,
             dir,
         }
@@ -70,7 +73,7 @@ impl VisionHost {
     /// Its exit code and what it said.
     fn wait(mut self) -> (i32, String, String, PathBuf) {
         let child = self.child.take().unwrap();
-        let o = common::output_within(child, common::HANG, "executive agent");
+        let o = child.output_within(common::HANG, "executive agent");
         (
             o.status.code().unwrap_or(-1),
             String::from_utf8_lossy(&o.stderr).into_owned(),
@@ -84,14 +87,17 @@ impl Drop for VisionHost {
     fn drop(&mut self) {
         if let Some(mut c) = self.child.take() {
             // SAFETY: kill(2) on our own child, not yet reaped.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-            let _ = c.wait();
+            unsafe { libc::kill(c.child.id() as i32, libc::SIGTERM) };
+            let _ = c.child.wait();
         }
     }
 }
 
-/// The robot host's run, its observer on the vision host behind the link at `port`.
+/// The robot host's run, its observer on the vision host behind the link at `port`; the
+/// caller holds the turn for the whole test (each "host" of one is a share of the same two
+/// CPUs: a second two-host test beside it would starve its links).
 fn robot_host(
+    turn: &common::Turn,
     scenario: &Path,
     mode: &str,
     tag: &str,
@@ -99,6 +105,7 @@ fn robot_host(
     extra: &[&str],
 ) -> common::Finished {
     common::ExecutiveRun::new(scenario, mode, tag)
+        .in_turn(turn)
         .args(&["--remote", "observer"])
         .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")])
         .args(extra)
@@ -112,12 +119,13 @@ fn robot_host(
 fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
     // Not beside a realtime run: lockstep keeps both CPUs busy, and a starved link drops what
     // its inbox cannot hold.
-    let _turn = common::one_realtime_run_at_a_time();
+    let turn = common::one_realtime_run_at_a_time();
     let name = "puma-eye-in-hand";
     let expected = common::in_process_csv_of(&scenario(name), name, Some(2.0));
     let port = free_port();
     let vision = VisionHost::start(&scenario(name), "lockstep", "2hl", port);
     let robot = robot_host(
+        &turn,
         &scenario(name),
         "lockstep",
         "2hl",
@@ -159,10 +167,11 @@ fn lockstep_across_the_link_is_the_in_process_run_bit_for_bit() {
 /// the figures).
 #[test]
 fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
+    let turn = common::one_realtime_run_at_a_time();
     let sc = across_the_link("2hr");
     let port = free_port();
     let vision = VisionHost::start(&sc, "realtime", "2hr", port);
-    let robot = robot_host(&sc, "realtime", "2hr", port, &[]);
+    let robot = robot_host(&turn, &sc, "realtime", "2hr", port, &[]);
     let (vcode, vsaid, vrun, vdir) = vision.wait();
     assert_eq!(vcode, 0, "vision host: {vsaid}");
     let r = &robot.report;
@@ -273,6 +282,7 @@ fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_con
         println!("skipped: network namespaces need root (the CI runs as root)");
         return;
     }
+    let turn = common::one_realtime_run_at_a_time();
     let veth = Veth::make("n").expect("two network namespaces and a veth pair (as root)");
     let sc = across_the_link("2hn");
     let vision = VisionHost::start_at(
@@ -283,6 +293,7 @@ fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_con
         &veth.within(&veth.vision),
     );
     let run = common::ExecutiveRun::new(&sc, "realtime", "2hn")
+        .in_turn(&turn)
         .within(&veth.within(&veth.robot))
         .args(&[
             "--remote",
@@ -412,10 +423,12 @@ fn link_figures(report: &serde_json::Value, vision: &serde_json::Value) -> Strin
 /// meanwhile are its own, and printed.
 #[test]
 fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it() {
+    let turn = common::one_realtime_run_at_a_time();
     let sc = across_the_link("2hc");
     let port = free_port();
     let vision = VisionHost::start(&sc, "realtime", "2hc", port);
     let robot = robot_host(
+        &turn,
         &sc,
         "realtime",
         "2hc",
@@ -423,9 +436,13 @@ fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it(
         &["--fault", "stall@2:observer:1"],
     );
     let (vcode, vsaid, vrun, _) = vision.wait();
-    assert_eq!(vcode, 0, "vision host: {vsaid}");
     let r = &robot.report;
     let faults = r["faults"].to_string();
+    assert_eq!(
+        vcode, 0,
+        "vision host: {vsaid}\nrobot host: {faults}\n{}",
+        robot.stderr
+    );
     for want in [
         "injected: observer (on the other host, through this host's link) stopped (SIGSTOP) for 1 s",
         "observer (on the other host, through this host's link) missed its heartbeats",
@@ -472,6 +489,7 @@ fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it(
 /// log loses nothing and both hosts end cleanly.
 #[test]
 fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_converges() {
+    let turn = common::one_realtime_run_at_a_time();
     let sc = across_the_link("2hs");
     let mut text = std::fs::read_to_string(&sc).unwrap();
     text.push_str("\n[supervision]\non_failure = \"restart\"\n");
@@ -479,6 +497,7 @@ fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_conve
     let port = free_port();
     let vision = VisionHost::start(&sc, "realtime", "2hs", port);
     let run = common::ExecutiveRun::new(&sc, "realtime", "2hs")
+        .in_turn(&turn)
         .args(&["--remote", "observer"])
         .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")]);
     let kill = std::thread::spawn({
@@ -532,6 +551,18 @@ fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_conve
     for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
         assert_eq!(row["lost"], 0, "{topic}: {row}");
     }
+    // The robot host's report says so too: the new pid in the observer's status is its
+    // restart over there; this host restarted nothing.
+    assert_eq!(r["remote_restarts"], 1, "{}", r["faults"]);
+    assert_eq!(r["restarts"], 0, "{}", r["faults"]);
+    let said = r["faults"].to_string();
+    assert!(
+        said.contains(&format!(
+            "observer started again on the other host by its agent (pid {killed}, now {};",
+            obs["extra"]["pid"]
+        )),
+        "{said}"
+    );
     println!(
         "observer {killed} killed and restarted on the vision host; final {} m, {} rad; controller hold ticks {}; {}",
         r["final"]["position_error_m"],
@@ -590,6 +621,161 @@ fn the_vision_host_ends_its_part_when_the_robot_host_dies_without_a_word() {
     assert!(clean.status.success(), "{clean:?}");
 }
 
+/// A read-only link stopped in order (as the executive stops it after the run) says in a
+/// last beat that the run is over: a monitoring host's link that never got the final state
+/// ends at once (its grace) with exit 0, not after 3 s of silence with exit 3.
+#[test]
+fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_final_state() {
+    use iceoryx2::prelude::*;
+    // Not beside a realtime run: two links starting (Zenoh sessions, discovery) take enough of
+    // the two CPUs to starve that run's links (its estimates then come tens of ms late).
+    let _turn = common::one_realtime_run_at_a_time();
+    let port = free_port();
+    let (robot, mon) = (
+        format!("r{}ro", std::process::id() % 100_000),
+        format!("m{}ro", std::process::id() % 100_000),
+    );
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let link = |args: &[&str]| {
+        common::Drained::new(
+            Command::new(bin("vfx-link"))
+                .args(args)
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("vfx-link starts"),
+        )
+    };
+    let read_only = link(&[
+        "--run-id",
+        &robot,
+        "--read-only",
+        "--outbound",
+        "joint_state",
+        "--listen",
+        &ep,
+    ]);
+    let cfg = executive::ipc::RunId::new(&robot)
+        .unwrap()
+        .config()
+        .unwrap();
+    let beat = ServiceName::new(executive::supervisor::placement::READ_ONLY_BEAT).unwrap();
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while !ipc::Service::does_exist(&beat, &cfg, MessagingPattern::PublishSubscribe)
+        .unwrap_or(false)
+    {
+        assert!(
+            std::time::Instant::now() < until,
+            "the read-only link never listened"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let monitor = link(&[
+        "--run-id",
+        &mon,
+        "--monitor",
+        "--inbound",
+        "joint_state",
+        "--until-final",
+        "0.5",
+        "--silence",
+        "3",
+        "--connect",
+        &ep,
+    ]);
+    // Long enough for the monitor to connect and hear beats (it then times silence).
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    // SAFETY: kill(2) on the test's own child.
+    unsafe { libc::kill(read_only.child.id() as i32, libc::SIGTERM) };
+    let stopped = std::time::Instant::now();
+    let ro = read_only.output_within(common::HANG, "the read-only link");
+    let m = monitor.output_within(common::HANG, "the monitoring link");
+    let after = stopped.elapsed().as_secs_f64();
+    let said = String::from_utf8_lossy(&m.stderr);
+    println!("the monitoring link ended {after:.1} s after the read-only link was stopped");
+    assert_eq!(
+        ro.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ro.stderr)
+    );
+    assert_eq!(m.status.code(), Some(0), "{said}");
+    assert!(after < 2.5, "{after} s: {said}");
+    // The links alone leave their run's files to whoever started them (the executive, the
+    // agent, the watch): here `executive clean`.
+    for (run, tag) in [(&robot, "robot host"), (&mon, "monitoring host")] {
+        let clean = Command::new(bin("executive"))
+            .args(["clean", "--run-id", run])
+            .output()
+            .unwrap();
+        assert!(clean.status.success(), "{clean:?}");
+        common::nothing_of_the_run_left(run, tag);
+    }
+}
+
+/// The vision host dies without a word (the agent, its link and its observer SIGKILLed at
+/// once mid-run): the observer's heartbeat stops coming over the link, and after
+/// `hung_after_ms` (2 s, before the link's own 3 s of silence) the supervisor declares it hung
+/// and kills its stand-in, this host's link, saying that nothing came over the link; the
+/// policy (stop) ends the run in order, the plant in its safe stop, and the robot host's run
+/// log loses nothing.
+#[test]
+fn the_robot_host_notices_when_the_vision_host_dies_without_a_word() {
+    let turn = common::one_realtime_run_at_a_time();
+    let sc = across_the_link("2hv");
+    let port = free_port();
+    let mut vision = VisionHost::start(&sc, "realtime", "2hv", port);
+    let agent = vision.child.as_ref().unwrap().child.id() as i32;
+    let vrun = vision.run_id.clone();
+    let run = common::ExecutiveRun::new(&sc, "realtime", "2hv")
+        .in_turn(&turn)
+        .duration(12.0)
+        .args(&["--remote", "observer"])
+        .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")]);
+    let started = run.dir.join("scenario.toml");
+    let kill = std::thread::spawn(move || {
+        while !started.exists() {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        std::thread::sleep(std::time::Duration::from_secs(3));
+        // SAFETY: kill(2) on the process group the test's own child leads.
+        unsafe { libc::kill(-agent, libc::SIGKILL) };
+    });
+    let robot = run.output();
+    kill.join().unwrap();
+    let _ = vision.child.take().unwrap().child.wait();
+    let r = &robot.report;
+    let faults = r["faults"].to_string();
+    println!("{faults}");
+    for want in [
+        "observer (on the other host, through this host's link) missed its heartbeats for 300 ms",
+        "silent for 2000 ms: declared hung, nothing of it came over the link: SIGKILL sent to this host's link",
+        "observer was killed by signal 9",
+        "restart policy `stop`: orderly stop of the rest",
+    ] {
+        assert!(faults.contains(want), "{want}: {faults}");
+    }
+    for p in ["plant", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
+    }
+    // Stopped in order well before its 12 s: the plant ended in its safe stop.
+    assert_eq!(r["safe_stop"], true, "{}", robot.stderr);
+    let recorded = r["recording"]["joint_state"]["recorded"].as_u64().unwrap();
+    assert!(recorded < 11_000, "{recorded}");
+    let rec = r["recording"].as_object().unwrap();
+    for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
+        assert_eq!(row["lost"], 0, "{topic}: {row}");
+    }
+    assert_ne!(robot.code, 0);
+    robot.nothing_left("robot host");
+    // Nobody was left on the vision host to remove its files: `executive clean` does.
+    let clean = Command::new(bin("executive"))
+        .args(["clean", "--run-id", &vrun])
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{clean:?}");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
 /// `--remote` names only the observer; the link needs its endpoints; the agent too.
 #[test]
 fn a_placement_that_splits_the_torque_loop_is_refused() {
@@ -644,4 +830,261 @@ fn a_placement_that_splits_the_torque_loop_is_refused() {
     assert_eq!(code, 1, "{said}");
     assert!(said.contains("the link exited with code 2"), "{said}");
     common::nothing_of_the_run_left(&run, "vision host");
+    // A read-only link that cannot listen refuses the run before any process starts, naming
+    // the flag; nothing of the run is left.
+    let refused = common::ExecutiveRun::new(&sc, "lockstep", "2hq")
+        .duration(0.1)
+        .args(&["--monitor-listen", &format!("tcp/127.0.0.1:{port}")])
+        .output();
+    assert_eq!(refused.code, 2, "{}", refused.stderr);
+    assert!(
+        refused.stderr.contains("--monitor-listen")
+            && refused
+                .stderr
+                .contains("the link exited with code 2 before it listened"),
+        "{}",
+        refused.stderr
+    );
+    assert!(refused.report.is_null());
+    common::nothing_of_the_run_left(&refused.run_id, "refused run");
+    drop(taken);
+}
+
+/// A monitoring host: `executive watch`, connected to the robot host's read-only link at
+/// `port` (stopped if the test fails before it waits for it).
+struct MonitoringHost {
+    child: Option<common::Drained>,
+    run_id: String,
+    dir: PathBuf,
+}
+
+impl MonitoringHost {
+    fn start(tag: &str, port: u16) -> Self {
+        let run_id = format!("m{}{tag}", std::process::id() % 100_000);
+        let dir = tmp(&format!("{tag}-monitor"));
+        let child = Command::new(bin("executive"))
+            .args(["watch", "--run-id", &run_id])
+            .args(["--link-connect", &format!("tcp/127.0.0.1:{port}")])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("executive watch starts");
+        Self {
+            child: Some(common::Drained::new(child)),
+            run_id,
+            dir,
+        }
+    }
+
+    /// Its exit code and what it said.
+    fn wait(mut self) -> (i32, String) {
+        let child = self.child.take().unwrap();
+        let o = child.output_within(common::HANG, "executive watch");
+        (
+            o.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    }
+}
+
+impl Drop for MonitoringHost {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: kill(2) on our own child, not yet reaped.
+            unsafe { libc::kill(c.child.id() as i32, libc::SIGTERM) };
+            let _ = c.child.wait();
+        }
+    }
+}
+
+/// What a reader on the monitoring host saw, and what it tried.
+struct OnTheMonitoringHost {
+    joint_states: u64,
+    final_seen: bool,
+    stops_sent: u64,
+}
+
+/// A process of the monitoring host's own (this test's thread, in that host's iceoryx2):
+/// reads the copied joint states until the final one, and meanwhile publishes STOP on the
+/// run's control topic and a torque for the plant's next tick every 20 ms, none of which may
+/// reach the robot host.
+fn read_and_try_to_stop(run_id: &str) -> OnTheMonitoringHost {
+    use executive::contract::{
+        Command as RunCommand, JointState, RunControl, TorqueCommand, flags, services,
+    };
+    use iceoryx2::prelude::*;
+    let run = executive::ipc::RunId::new(run_id).unwrap();
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    // Only once `executive watch` is up (its link has made the topics): before, it removes
+    // whatever files of the run it finds as a dead run's, a node of this reader's among them.
+    let cfg = run.config().unwrap();
+    let name = ServiceName::new(services::JOINT_STATE).unwrap();
+    while !ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+        .unwrap_or(false)
+    {
+        assert!(
+            std::time::Instant::now() < until,
+            "no topics on the monitoring host"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let node = executive::ipc::node(&run, "intruder").unwrap();
+    // The monitoring host's link makes the topics; until then there is nothing to open.
+    let (js, mut control, mut torque) = loop {
+        // Room for a second of states: this reader sleeps 20 ms between reads, longer when
+        // the machine is loaded, and what it must see is what came, not its own pace.
+        let js =
+            executive::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 1024);
+        let control = executive::ipc::Publisher::<RunControl>::create(&node, services::RUN_CONTROL);
+        let torque =
+            executive::ipc::Publisher::<TorqueCommand>::create(&node, services::TORQUE_COMMAND);
+        if let (Ok(j), Ok(c), Ok(t)) = (js, control, torque) {
+            break (j, c, t);
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "no topics on the monitoring host"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut seen = OnTheMonitoringHost {
+        joint_states: 0,
+        final_seen: false,
+        stops_sent: 0,
+    };
+    let mut newest = 0;
+    while !seen.final_seen && std::time::Instant::now() < until {
+        while let Ok(Some(j)) = js.receive() {
+            seen.joint_states += 1;
+            seen.final_seen |= j.flags & flags::FINAL != 0;
+            newest = j.seq;
+        }
+        // And a torque for the tick the plant waits for next.
+        let _ = torque.publish(&TorqueCommand {
+            seq: newest + 1,
+            publish_ns: executive::clock::now_ns(),
+            tau: [50.0; executive::contract::JOINTS],
+            n: 6,
+            ..Default::default()
+        });
+        seen.stops_sent += 1;
+        let _ = control.publish(&RunControl {
+            seq: seen.stops_sent,
+            publish_ns: executive::clock::now_ns(),
+            command: RunCommand::Stop.code(),
+            _reserved: 0,
+            start_ns: 0,
+        });
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    seen
+}
+
+/// Read-only copies for a monitoring host: a realtime run with the observer on the vision
+/// host and `--monitor-listen`, and `executive watch` on a third "host" (a third iceoryx2
+/// domain). Every topic arrives there, the estimates too (they come to the robot host over
+/// the other link and go on from there); a reader there sees the joint states up to the final
+/// one; STOPs and torques published there all along never reach the run, which goes to its
+/// end.
+#[test]
+fn a_monitoring_host_gets_read_only_copies_and_cannot_stop_the_run() {
+    let turn = common::one_realtime_run_at_a_time();
+    let sc = across_the_link("2hm");
+    let (vport, mport) = (free_port(), free_port());
+    let vision = VisionHost::start(&sc, "realtime", "2hm", vport);
+    let monitor = MonitoringHost::start("2hm", mport);
+    let (mrun, mdir) = (monitor.run_id.clone(), monitor.dir.clone());
+    let reader_run = mrun.clone();
+    let reader = std::thread::spawn(move || read_and_try_to_stop(&reader_run));
+    let robot = robot_host(
+        &turn,
+        &sc,
+        "realtime",
+        "2hm",
+        vport,
+        &[
+            "--duration",
+            "4",
+            "--monitor-listen",
+            &format!("tcp/127.0.0.1:{mport}"),
+        ],
+    );
+    let seen = reader.join().expect("the monitoring host's reader");
+    let (mcode, msaid) = monitor.wait();
+    let (vcode, vsaid, vrun, _) = vision.wait();
+    let r = &robot.report;
+    println!(
+        "monitoring host: {} joint states read, {} STOPs sent; {msaid}",
+        seen.joint_states, seen.stops_sent
+    );
+    assert_eq!(vcode, 0, "vision host: {vsaid}");
+    assert_eq!(mcode, 0, "monitoring host: {msaid}");
+    assert!(
+        seen.final_seen,
+        "the final state never reached the monitoring host"
+    );
+    assert!(seen.stops_sent > 50, "{}", seen.stops_sent);
+    // Not one STOP came in: the run went to its end, and its run log has the executive's
+    // commands only, each by its own numbering: START, a RESUME for each heartbeat of the
+    // observer's that came back after it was missed (the links share two vCPUs with the run
+    // here), and a STOP when the plant's end came before the others' (the policy's orderly
+    // stop of the rest).
+    assert_eq!(
+        r["recording"]["joint_state"]["recorded"], 4001,
+        "{}",
+        robot.stderr
+    );
+    let faults = r["faults"].to_string();
+    let sent = 1
+        + faults.matches("RESUME sent to the plant").count()
+        + faults.matches("orderly stop").count();
+    let control = &r["recording"]["run_control"];
+    assert_eq!(control["recorded"], sent, "{control}\n{faults}");
+    assert_eq!(control["published"], sent, "{control}");
+    assert_eq!(control["publisher_restarts"], 0, "{control}");
+    // Nor one of the torques published there: the controller's alone were recorded (one with
+    // each telemetry sample).
+    assert_eq!(
+        r["recording"]["torque_command"]["recorded"],
+        r["recording"]["controller_telemetry"]["recorded"],
+        "{}",
+        r["recording"]
+    );
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
+    }
+    let m = &r["monitor_link"];
+    assert_eq!(m["exit"], 0, "{m}");
+    assert_eq!(m["ended_during_run"], false, "{m}");
+    let link = executive::node_summary::LinkSummary::read(&mdir).expect("the watch's link.json");
+    for topic in [
+        "joint_state",
+        "camera_frame",
+        "pose_estimate",
+        "torque_command",
+        "controller_telemetry",
+        "ground_truth",
+    ] {
+        let here = r["recording"][topic]["recorded"].as_u64().unwrap();
+        let there = link.received.get(topic).copied().unwrap_or(0);
+        // What the robot host recorded, but for what the monitoring host's inbox could not
+        // hold (the carrier drops beyond 64 a topic and says so).
+        assert!(
+            there <= here && there * 10 >= here * 9,
+            "{topic}: {there} came of the {here} recorded: {:?}",
+            link.received
+        );
+    }
+    // The STOPs published on the monitoring host are not counted as having come from the run.
+    assert!(
+        link.received["run_control"] <= sent as u64,
+        "{:?}",
+        link.received
+    );
+    assert!(seen.joint_states >= 3600, "{}", seen.joint_states);
+    robot.nothing_left("robot host");
+    common::nothing_of_the_run_left(&vrun, "vision host");
+    common::nothing_of_the_run_left(&mrun, "monitoring host");
 }

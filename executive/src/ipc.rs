@@ -275,10 +275,11 @@ impl RunId {
 }
 
 /// What a run's iceoryx2 segments take in `/dev/shm`, with room to spare: the executive and
-/// the three processes of `puma-eye-in-hand` hold about 27 MB (measured, 2026-12-16, contract
-/// v3: 2048 samples of recorder buffer per topic dominate, the 1488-byte telemetry most); a
-/// restarted process adds its own (the controller's telemetry publisher about 9 MB).
-pub const SHM_BYTES_NEEDED: u64 = 48 << 20;
+/// the three processes of `puma-eye-in-hand` hold about 44 MB (measured, 2026-12-17, contract
+/// v4, 6 subscribers a topic: 2048 samples of recorder buffer per subscriber dominate, the
+/// 1704-byte telemetry most; 29 MB with 4); a restarted process adds its own (the
+/// controller's telemetry publisher about 21 MB).
+pub const SHM_BYTES_NEEDED: u64 = 80 << 20;
 
 /// Refuses to create anything in a `/dev/shm` that cannot hold a run: a segment past the
 /// end of a full tmpfs is a SIGBUS at its first touch, not an error.
@@ -342,8 +343,14 @@ pub fn node(run: &RunId, name: &str) -> Result<Node<ipc::Service>, IpcError> {
 /// Service sizing: subscribers of control topics keep one or two samples (latest value);
 /// the recorder keeps up to this many, enough for its polling period at 1 kHz.
 pub const RECORDER_BUFFER: usize = 2048;
-const MAX_SUBSCRIBERS: usize = 4;
-const MAX_PUBLISHERS: usize = 2;
+/// Per topic: the processes that read it (at most the observer, the controller and the
+/// recorder), a link to another host (its bridge, and its watch of the samples), a read-only
+/// link to monitoring hosts, and one to spare while a restarted process replaces a dead one.
+const MAX_SUBSCRIBERS: usize = 6;
+/// The one process that writes a topic, a link's and a read-only link's bridge (each can
+/// write what comes in), and one to spare (a restart, or a client's STOP beside the
+/// executive's).
+const MAX_PUBLISHERS: usize = 4;
 
 fn service_name(s: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(s).map_err(e("service name"))
@@ -402,8 +409,8 @@ pub struct ServiceLimits {
 
 /// The limits of topic `name` (its data and its event service).
 pub fn limits(name: &str, max_buffer: usize) -> ServiceLimits {
-    // The status topic has one publisher per process; every other topic one (two while a
-    // restarted process replaces a dead one).
+    // The status topic has one publisher per process; every other topic one, beside the
+    // links' bridges (see MAX_PUBLISHERS).
     let max_publishers = if name == crate::contract::services::NODE_STATUS {
         8
     } else {

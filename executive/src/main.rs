@@ -50,6 +50,10 @@ enum Cmd {
     /// Run one process of a run whose plant and controller are on another host (there:
     /// `executive run --remote observer`), with this host's end of the Zenoh link.
     Agent(executive::supervisor::agent::AgentOpts),
+    /// Receive read-only copies of a run on a monitoring host (the robot host runs
+    /// `executive run --monitor-listen`): every topic appears in this host's iceoryx2 under
+    /// the run's id until the run ends; nothing published here reaches the run.
+    Watch(executive::supervisor::watch::WatchOpts),
     /// Drive an observer and a controller with a recorded run's joint states and camera
     /// frames (lockstep) and compare their estimates and torques with the recorded ones.
     Replay(executive::replay::ReplayOpts),
@@ -128,32 +132,37 @@ fn main() -> ExitCode {
         }
         Cmd::Agent(opts) => {
             rt::install_signal_handlers();
-            match executive::supervisor::agent::agent(&opts) {
-                Ok(o) => {
-                    let mut t = format!(
-                        "executive agent: run {}: {} exit {}, link exit {}, {} restarts\n",
-                        opts.run_id,
-                        opts.role.name(),
-                        o.process_exit.map_or("none".into(), |c| c.to_string()),
-                        o.link_exit.map_or("none".into(), |c| c.to_string()),
-                        o.restarts
-                    );
-                    for n in &o.notes {
-                        t += &format!("  {n}\n");
-                    }
-                    t += &o.link;
-                    eprint!("{t}");
-                    if o.ok() {
-                        ExitCode::SUCCESS
-                    } else {
-                        ExitCode::from(1)
-                    }
-                }
-                Err(e) => {
-                    eprintln!("executive agent: {e}");
-                    ExitCode::from(2)
-                }
-            }
+            let outcome = executive::supervisor::agent::agent(&opts).map(|o| {
+                let head = format!(
+                    "executive agent: run {}: {} exit {}, link exit {}, {} restarts\n",
+                    opts.run_id,
+                    opts.role.name(),
+                    o.process_exit.map_or("none".into(), |c| c.to_string()),
+                    o.link_exit.map_or("none".into(), |c| c.to_string()),
+                    o.restarts
+                );
+                let ok = o.ok();
+                (head, o.notes, o.link, ok)
+            });
+            remote_end("executive agent", outcome)
+        }
+        Cmd::Watch(opts) => {
+            rt::install_signal_handlers();
+            let outcome = executive::supervisor::watch::watch(&opts).map(|o| {
+                let head = format!(
+                    "executive watch: run {}: link exit {}\n",
+                    opts.run_id,
+                    o.link_exit.map_or("none".into(), |c| c.to_string())
+                );
+                let per_topic = o
+                    .received
+                    .iter()
+                    .map(|(topic, n)| format!("  {topic}: {n} samples\n"))
+                    .collect::<String>();
+                let ok = o.ok();
+                (head, o.notes, per_topic, ok)
+            });
+            remote_end("executive watch", outcome)
         }
         Cmd::Run(opts) => {
             rt::install_signal_handlers();
@@ -326,4 +335,32 @@ fn describe_faults(s: &Scenario) -> String {
         );
     }
     t
+}
+
+/// How `executive agent` and `executive watch` end: their account (a head line, the notes,
+/// then `tail`) on stderr and exit 0 if all went well, 1 if not; 2 with the error if they
+/// could not start.
+fn remote_end(
+    what: &str,
+    outcome: Result<(String, Vec<String>, String, bool), String>,
+) -> ExitCode {
+    match outcome {
+        Ok((head, notes, tail, ok)) => {
+            let mut t = head;
+            for n in &notes {
+                t += &format!("  {n}\n");
+            }
+            t += &tail;
+            eprint!("{t}");
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("{what}: {e}");
+            ExitCode::from(2)
+        }
+    }
 }

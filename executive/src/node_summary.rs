@@ -165,6 +165,9 @@ pub struct LinkSummary {
     /// `capture_to_estimate_here`: a frame captured here → the first estimate that used it
     /// here (this host's clock alone).
     pub paths: BTreeMap<String, PathSummary>,
+    /// Per inbound topic, the samples that came in.
+    #[serde(default)]
+    pub received: BTreeMap<String, u64>,
     pub clock: LinkClock,
     /// Samples whose stamp, moved by the offset, lay after their arrival (the offset's error,
     /// or a clock step), recorded as 0.

@@ -16,6 +16,7 @@ pub mod recorder;
 pub mod run;
 pub mod summary;
 pub mod supervise;
+pub mod watch;
 
 /// Prints to stdout; a closed stdout (`| head`) is not an error of the run.
 pub fn say(text: &str) {

@@ -80,7 +80,8 @@ fn the_json_form_gives_every_layout_and_code() {
     );
     let hold = &v["codes"]["ControllerMode"][1];
     assert_eq!(hold["ident"], "SINGULAR_HOLD");
-    assert_eq!(tc["limits"]["max_publishers"], 2);
+    assert_eq!(tc["limits"]["max_publishers"], 4);
+    assert_eq!(tc["limits"]["max_subscribers"], 6);
     assert_eq!(tc["limits"]["event_id_max_value"], 0);
     assert_eq!(tc["limits"]["history_size"], 0);
     let rc = samples

@@ -10,18 +10,22 @@
 //! every inbound topic whose sample arrived, so no subscriber sleeps on a sample that is there.
 
 mod beat;
+mod log;
 
 use beat::{Beats, LinkBeat};
 use clap::Parser;
 use executive::clock;
 use executive::contract::{
     CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate, Recorded,
-    RunControl, services,
+    RunControl, TorqueCommand, services,
 };
 use executive::ipc::{self as vipc, RunId};
 use executive::monitor::Path;
 use executive::node_summary::{LinkClock, LinkSummary, PathSummary};
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
+use iceoryx2::service::header::payload_header::PayloadHeader;
+use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
@@ -66,6 +70,19 @@ struct Args {
     /// from the beats, and the histogram of each inbound topic's hop (`link_<topic>`).
     #[arg(long)]
     out: Option<std::path::PathBuf>,
+    /// This link only sends (`--inbound` is refused), and nothing the other host publishes
+    /// comes in through it: its Zenoh session's access control drops every sample that
+    /// arrives. The robot host's end of a monitoring host's copies; it may carry
+    /// torque_command (a copy to watch: nothing comes back through this link). Stopped by
+    /// SIGINT or SIGTERM, it beats once more saying the run is over.
+    #[arg(long, conflicts_with = "monitor")]
+    read_only: bool,
+    /// This link only receives (`--outbound` is refused): the monitoring host's end of a
+    /// `--read-only` link, which may bring torque_command too. It hears that link's beats but
+    /// cannot answer them, so the two clocks are not compared and no hop is timed; what came
+    /// in is counted per topic.
+    #[arg(long)]
+    monitor: bool,
 }
 
 /// How the link ended: its error, and the exit code that says which kind.
@@ -89,12 +106,17 @@ impl From<&str> for Failure {
 }
 
 fn main() -> ExitCode {
+    // Before anything of iceoryx2 logs: repeats of a line within a second are counted, not
+    // printed (a stalled or loaded link's carrier warns once per sample it drops).
+    log::install();
     let args = Args::parse();
     // What it writes (link.json, histograms, iceoryx2's files) is owner-only from the start.
     executive::owned::owner_only_umask();
     // SIGINT and SIGTERM only set a flag: the wait below sees it and the link ends in order.
     executive::node::install_signal_handlers();
-    match run(&args) {
+    let r = run(&args);
+    log::LOG.flush();
+    match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Setup(e)) => {
             eprintln!("vfx-link: {e}");
@@ -113,19 +135,22 @@ struct Topic {
     service: &'static str,
     /// Opens the topic's services (kept open while the link runs) and the watch of its
     /// samples (`watch`: inbound ones, and the joint state for --until-final).
-    open: fn(&Node<ipc::Service>, &'static str, bool, bool) -> Result<Opened, String>,
+    open: fn(&Node<ipc::Service>, &'static str, bool, bool, UniqueNodeId) -> Result<Opened, String>,
 }
 
 /// What a topic keeps open: its services and the watch of its samples.
 struct Opened {
     _services: Box<dyn std::any::Any>,
     watch: Option<Watch>,
+    /// Its data and event services, which the link bridges.
+    hashes: [ServiceHash; 2],
 }
 
 /// What a watch saw since it last looked.
 #[derive(Default)]
 struct Seen {
-    any: bool,
+    /// Samples that came.
+    count: u64,
     final_state: bool,
 }
 
@@ -210,6 +235,7 @@ macro_rules! carried {
 }
 carried!(
     CameraFrame,
+    TorqueCommand,
     ControllerTelemetry,
     GroundTruth,
     RunControl,
@@ -222,15 +248,17 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Carried + 'static>(
     name: &'static str,
     inbound: bool,
     watch_final: bool,
+    bridges: UniqueNodeId,
 ) -> Result<Opened, String> {
     let (data, event) =
         vipc::open::<T>(node, name, vipc::RECORDER_BUFFER).map_err(|e| e.to_string())?;
     let watch = if inbound || watch_final {
-        // Room for what one propagation brings: each sample is timed, and the final state
-        // is not overwritten by a later one before it is seen.
+        // Room for what one propagation brings (the carrier's inbox holds 64 a topic): each
+        // sample is counted and timed, and the final state is not overwritten by a later one
+        // before it is seen.
         let sub = data
             .subscriber_builder()
-            .buffer_size(16)
+            .buffer_size(128)
             .create()
             .map_err(|e| format!("{name}: the link's watch: {e:?}"))?;
         let notifier = if inbound {
@@ -247,9 +275,11 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Carried + 'static>(
             seen: Box::new(move |t: &mut Timing<'_>| {
                 let mut seen = Seen::default();
                 while let Some(x) = sub.receive().map_err(|e| format!("{name}: {e:?}"))? {
-                    seen.any = true;
                     seen.final_state |= x.payload().is_final();
-                    if inbound {
+                    // What came from the other host, not what this host's processes publish
+                    // on the same topic (every process's status, a local reader's own).
+                    if inbound && x.header().node_id() == bridges {
+                        seen.count += 1;
                         t.sample(x.payload());
                     }
                 }
@@ -262,6 +292,7 @@ fn open_topic<T: std::fmt::Debug + ZeroCopySend + Copy + Carried + 'static>(
         None
     };
     Ok(Opened {
+        hashes: [data.service_hash().clone(), event.service_hash().clone()],
         _services: Box::new((data, event)),
         watch,
     })
@@ -289,7 +320,7 @@ fn hop_path(service: &str) -> String {
     format!("link_{}", service.trim_start_matches("vfx/"))
 }
 
-const TOPICS: [Topic; 8] = [
+const TOPICS: [Topic; 9] = [
     Topic {
         short: "joint_state",
         service: services::JOINT_STATE,
@@ -326,18 +357,25 @@ const TOPICS: [Topic; 8] = [
         open: open_topic::<NodeStatus>,
     },
     Topic {
+        short: "torque_command",
+        service: services::TORQUE_COMMAND,
+        open: open_topic::<TorqueCommand>,
+    },
+    Topic {
         short: "recorded",
         service: services::RECORDED,
         open: open_topic::<Recorded>,
     },
 ];
 
-/// The topic a flag names, or an error naming the flag and the value.
-fn topic(flag: &str, name: &str) -> Result<&'static Topic, String> {
+/// The topic a flag names, or an error naming the flag and the value. torque_command only
+/// as a copy for a monitoring host (`copies`: a --read-only or a --monitor link).
+fn topic(flag: &str, name: &str, copies: bool) -> Result<&'static Topic, String> {
     let short = name.strip_prefix("vfx/").unwrap_or(name);
-    if short == "torque_command" {
+    if short == "torque_command" && !copies {
         return Err(format!(
-            "{flag} torque_command: the torque loop never crosses hosts (the plant and the controller share one)"
+            "{flag} torque_command: the torque loop never crosses hosts (the plant and the \
+             controller share one); only a --read-only link sends copies of it, to a --monitor link"
         ));
     }
     TOPICS.iter().find(|t| t.short == short).ok_or_else(|| {
@@ -351,7 +389,37 @@ fn topic(flag: &str, name: &str) -> Result<&'static Topic, String> {
 
 /// The Zenoh session's configuration: peer mode, our endpoints only, no scouting (two runs'
 /// links on one network must not find each other: the keys carry service names, not runs).
+/// A --read-only link's session also drops every sample that comes in (Zenoh's access
+/// control, whatever the configuration file says).
 fn zenoh_config(a: &Args) -> Result<zenoh::Config, String> {
+    let mut c = own_zenoh_config(a)?;
+    if a.read_only {
+        for (key, value) in READ_ONLY {
+            c.insert_json5(key, value)
+                .map_err(|e| format!("--read-only: Zenoh setting {key} = {value}: {e}"))?;
+        }
+    }
+    Ok(c)
+}
+
+/// Zenoh's access control for a --read-only link: everything is allowed but a sample (put or
+/// delete) coming in from any other session, on any key; the other side may still subscribe,
+/// which is how the copies go out.
+const READ_ONLY: [(&str, &str); 5] = [
+    ("access_control/enabled", "true"),
+    ("access_control/default_permission", "\"allow\""),
+    (
+        "access_control/rules",
+        r#"[{ id: "nothing_comes_in", messages: ["put", "delete"], flows: ["ingress"], permission: "deny", key_exprs: ["**"] }]"#,
+    ),
+    ("access_control/subjects", r#"[{ id: "any_session" }]"#),
+    (
+        "access_control/policies",
+        r#"[{ rules: ["nothing_comes_in"], subjects: ["any_session"] }]"#,
+    ),
+];
+
+fn own_zenoh_config(a: &Args) -> Result<zenoh::Config, String> {
     if let Some(p) = &a.zenoh_config {
         return zenoh::Config::from_file(p)
             .map_err(|e| format!("--zenoh-config {}: {e}", p.display()));
@@ -380,6 +448,19 @@ fn zenoh_config(a: &Args) -> Result<zenoh::Config, String> {
                 .into(),
         ),
         ("transport/link/tx/queue/size/data", "16".into()),
+        // A batch of 8 KiB holds any sample (the largest, the telemetry, is 1.7 KB), and the
+        // receiving side keeps 64 of them. With Zenoh's defaults (64 KiB batches, a buffer
+        // of one) every batch that came while the one before was still held (the carrier's
+        // inbox holds what it received until this process takes it) was a fresh 64 KiB,
+        // zeroed: most of what a link cost, in page faults and memset.
+        ("transport/link/tx/batch_size", "8192".into()),
+        ("transport/link/rx/buffer_size", (8192 * 64).to_string()),
+        // A link that connects before the other end listens tries again soon (Zenoh's peers
+        // wait 1 s, then up to 4 s, between tries: a lockstep run can be over by then).
+        (
+            "connect/retry",
+            "{ period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2 }".into(),
+        ),
     ] {
         c.insert_json5(key, &value)
             .map_err(|e| format!("Zenoh setting {key} = {value}: {e}"))?;
@@ -424,6 +505,16 @@ fn beat_service(topics: &[&'static Topic]) -> Option<String> {
         .find(|t| topics.iter().any(|c| c.short == t.short))
         .map(|t| format!("vfx/link_beat/{}", t.short))
 }
+
+// The beat of a --read-only link, which a --monitor link hears (and cannot answer). Apart
+// from the two-way links' beats, which may be on the same host's iceoryx2.
+use executive::supervisor::placement::READ_ONLY_BEAT;
+
+/// Discovery once every carried service is bridged and the other link is heard.
+const DISCOVER_SETTLED: Duration = Duration::from_secs(1);
+/// Not heard for this long (three of its beats), the other link may be cut off: discovery
+/// every 100 ms again.
+const DISCOVER_WHEN_QUIET_FOR: Duration = Duration::from_millis(300);
 
 /// The run-local event the wake-up thread notifies.
 const WAKE: &str = "vfx/link_wake";
@@ -477,7 +568,7 @@ impl Plan {
             ("--outbound", &a.outbound, false),
         ] {
             for name in list {
-                let t = topic(flag, name)?;
+                let t = topic(flag, name, a.read_only || a.monitor)?;
                 if carried.iter().any(|(c, _)| c.short == t.short) {
                     return Err(format!("{flag} {name}: named twice").into());
                 }
@@ -486,6 +577,15 @@ impl Plan {
         }
         if carried.is_empty() {
             return Err("give the topics to carry: --inbound and --outbound".into());
+        }
+        if a.read_only && !a.inbound.is_empty() {
+            return Err("--read-only: nothing comes in through this link; drop --inbound".into());
+        }
+        if a.monitor && !a.outbound.is_empty() {
+            return Err(
+                "--monitor: this link only receives a --read-only link's copies; drop --outbound"
+                    .into(),
+            );
         }
         if a.until_final.is_some() && !carried.iter().any(|(t, _)| t.short == "joint_state") {
             return Err(
@@ -506,10 +606,20 @@ impl Plan {
             )
             .into());
         }
+        let (beat_out, beat_in) = if a.read_only {
+            (Some(READ_ONLY_BEAT.to_string()), None)
+        } else if a.monitor {
+            (None, Some(READ_ONLY_BEAT.to_string()))
+        } else {
+            (
+                beat_service(&Self::side(&carried, false)),
+                beat_service(&Self::side(&carried, true)),
+            )
+        };
         let plan = Self {
             run,
-            beat_out: beat_service(&Self::side(&carried, false)),
-            beat_in: beat_service(&Self::side(&carried, true)),
+            beat_out,
+            beat_in,
             carried,
             zenoh: zenoh_config(a)?,
         };
@@ -595,10 +705,23 @@ fn run(a: &Args) -> Result<(), Failure> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("creating the node: {e:?}"))?;
+    // The node of the link's bridges, which publish here what comes from the other host.
+    let link_node = NodeBuilder::new()
+        .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("creating the link's node: {e:?}"))?;
     let mut opened = vec![];
     for (t, inbound) in &plan.carried {
         let watch_final = a.until_final.is_some() && t.short == "joint_state";
-        opened.push((t.open)(&own, t.service, *inbound, watch_final)?);
+        opened.push((t.open)(
+            &own,
+            t.service,
+            *inbound,
+            watch_final,
+            *link_node.id(),
+        )?);
     }
     // Local wake-ups: a sample published here for the other host.
     let mut locals = vec![];
@@ -614,9 +737,29 @@ fn run(a: &Args) -> Result<(), Failure> {
                 .map_err(|e| format!("{}: {e:?}", t.service))?,
         );
     }
+    let mut paths = plan.paths(&mut opened);
+    let mut names: Vec<String> = plan
+        .carried
+        .iter()
+        .map(|(t, _)| t.service.to_string())
+        .collect();
+    names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
+    let carrier = ZenohCarrier::create(plan.zenoh.clone())
+        .map_err(|e| format!("the Zenoh session: {e:?}"))?;
+    let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
+        .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
+    // The beat's service is made once the Zenoh session is up (its endpoints are listening):
+    // whoever started this link may take it for ready then.
+    let mut bridged: Vec<ServiceHash> = opened.iter().flat_map(|o| o.hashes.clone()).collect();
+    // A beat's service, counted among those the link must bridge.
+    let mut beat = |n: &str| -> Result<_, Failure> {
+        let s = beat_service_of(&own, n)?;
+        bridged.push(s.service_hash().clone());
+        Ok(s)
+    };
     let beat_pub = match &plan.beat_out {
         Some(n) => Some(
-            beat_service_of(&own, n)?
+            beat(n)?
                 .publisher_builder()
                 .create()
                 .map_err(|e| format!("{n}: {e:?}"))?,
@@ -625,30 +768,13 @@ fn run(a: &Args) -> Result<(), Failure> {
     };
     let beat_sub = match &plan.beat_in {
         Some(n) => Some(
-            beat_service_of(&own, n)?
+            beat(n)?
                 .subscriber_builder()
                 .create()
                 .map_err(|e| format!("{n}: {e:?}"))?,
         ),
         None => None,
     };
-    let mut paths = plan.paths(&mut opened);
-    let mut names: Vec<String> = plan
-        .carried
-        .iter()
-        .map(|(t, _)| t.service.to_string())
-        .collect();
-    names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
-    let link_node = NodeBuilder::new()
-        .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
-        .config(&cfg)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("creating the link's node: {e:?}"))?;
-    let carrier = ZenohCarrier::create(plan.zenoh.clone())
-        .map_err(|e| format!("the Zenoh session: {e:?}"))?;
-    let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
-        .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
     let remote = link
         .listener()
         .map_err(|e| format!("the link's wake-up: {e:?}"))?;
@@ -685,6 +811,7 @@ fn run(a: &Args) -> Result<(), Failure> {
         .attach_interval(Duration::from_millis(100))
         .map_err(|e| format!("{e:?}"))?;
     let _ = link.discover();
+    let mut discovered = std::time::Instant::now();
     eprintln!(
         "vfx-link: run {}: {} in, {} out",
         run.as_str(),
@@ -692,10 +819,17 @@ fn run(a: &Args) -> Result<(), Failure> {
         plan.names(false).join(",")
     );
     let mut failure: Option<Failure> = None;
+    // Per carried topic (in the plan's order), the samples that came in.
+    let mut received = vec![0u64; plan.carried.len()];
     let mut final_at: Option<std::time::Instant> = None;
     let mut beats = Beats::default();
     let mut heard: Option<std::time::Instant> = None;
     let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+        // A SIGINT or SIGTERM that came while this callback ran did not interrupt a wait: it
+        // is seen here, at the latest on the next interval (100 ms).
+        if executive::node::stop_requested() {
+            return CallbackProgression::Stop;
+        }
         if id.has_event_from(&g_remote) {
             let _ = woken.try_wait(|_| {});
         }
@@ -706,8 +840,18 @@ fn run(a: &Args) -> Result<(), Failure> {
         }
         let interval = id.has_event_from(&g_discover);
         if interval {
-            // A failed discovery leaves the link usable; the next one tries again.
-            let _ = link.discover();
+            // A discovery lists every service of the run and reads the details of every node
+            // on each (at 10 Hz, half of what this process costs): every 100 ms until each
+            // carried service is bridged and while the other link is not heard (a cut, a
+            // reconnection), once a second otherwise. A failed one leaves the link usable;
+            // the next one tries again.
+            let quiet =
+                beat_sub.is_some() && heard.is_none_or(|t| t.elapsed() >= DISCOVER_WHEN_QUIET_FOR);
+            let settled = bridged.iter().all(|h| link.bridges().contains(h));
+            if !settled || quiet || discovered.elapsed() >= DISCOVER_SETTLED {
+                let _ = link.discover();
+                discovered = std::time::Instant::now();
+            }
             if let (Some(t), Some(g)) = (final_at, a.until_final)
                 && t.elapsed().as_secs_f64() >= g
             {
@@ -751,12 +895,15 @@ fn run(a: &Args) -> Result<(), Failure> {
             paths: &mut paths,
             hop: None,
         };
-        for o in &mut opened {
+        for (o, n_in) in opened.iter_mut().zip(&mut received) {
             if let Some(w) = &mut o.watch {
                 timing.hop = w.path;
                 match (w.seen)(&mut timing) {
                     Ok(seen) => {
-                        if seen.any
+                        if w.notifier.is_some() {
+                            *n_in += seen.count;
+                        }
+                        if seen.count > 0
                             && let Some(n) = &w.notifier
                         {
                             let _ = n.notify();
@@ -789,10 +936,23 @@ fn run(a: &Args) -> Result<(), Failure> {
             other => break other,
         }
     };
+    // A read-only link is stopped when the run is over (the executive stops it after the
+    // run): it says so in a last beat, so that a monitoring host whose copy of the final state
+    // was lost on the way ends its part all the same. Given time to go out before the
+    // session closes.
+    if a.read_only && failure.is_none() && executive::node::stop_requested() {
+        if let Some(p) = &beat_pub {
+            let _ = p.send_copy(beats.next(clock::now_ns(), true));
+        }
+        for _ in 0..3 {
+            let _ = link.propagate();
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
     let written = a
         .out
         .as_deref()
-        .map(|dir| write_summary(dir, &plan, &paths, &beats));
+        .map(|dir| write_summary(dir, &plan, &paths, &beats, &received));
     if let Some(e) = failure {
         return Err(e);
     }
@@ -809,11 +969,19 @@ fn write_summary(
     plan: &Plan,
     paths: &LinkPaths,
     beats: &Beats,
+    received: &[u64],
 ) -> Result<(), String> {
     let best = beats.clock.best();
     let summary = LinkSummary {
         inbound: plan.names(true),
         outbound: plan.names(false),
+        received: plan
+            .carried
+            .iter()
+            .zip(received)
+            .filter(|((_, inbound), _)| *inbound)
+            .map(|((t, _), n)| (t.short.to_string(), *n))
+            .collect(),
         paths: paths
             .all
             .iter()

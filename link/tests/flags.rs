@@ -48,6 +48,18 @@ fn what_the_link_cannot_carry_is_refused_by_name() {
             vec!["--outbound", "joint_state", "--silence", "3"],
             "--silence: nothing is carried in",
         ),
+        (
+            vec!["--read-only", "--inbound", "joint_state"],
+            "--read-only: nothing comes in through this link",
+        ),
+        (
+            vec!["--monitor", "--outbound", "joint_state"],
+            "--monitor: this link only receives",
+        ),
+        (
+            vec!["--monitor", "--read-only", "--inbound", "joint_state"],
+            "cannot be used with",
+        ),
     ] {
         let mut all = vec!["--run-id", "flags"];
         all.extend(&args);

@@ -23,53 +23,80 @@ pub const HANG: std::time::Duration = std::time::Duration::from_secs(240);
 /// then SIGKILL, and the test fails naming `what` with what it said.
 #[allow(dead_code)]
 pub fn output_within(
-    mut child: std::process::Child,
+    child: std::process::Child,
     limit: std::time::Duration,
     what: &str,
 ) -> std::process::Output {
-    use std::io::Read;
-    fn drain<R: Read + Send + 'static>(r: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
-        std::thread::spawn(move || {
-            let mut v = vec![];
-            if let Some(mut r) = r {
-                let _ = r.read_to_end(&mut v);
-            }
-            v
-        })
-    }
-    let (out, err) = (drain(child.stdout.take()), drain(child.stderr.take()));
-    let start = std::time::Instant::now();
-    let mut status = None;
-    while status.is_none() && start.elapsed() < limit {
-        status = child.try_wait().expect("waiting for a child");
-        if status.is_none() {
-            std::thread::sleep(std::time::Duration::from_millis(20));
+    Drained::new(child).output_within(limit, what)
+}
+
+/// A child whose piped stdout and stderr are read from the start, so that it never blocks
+/// writing to a full pipe (a process that logs while the test waits for something else
+/// would stop in the middle of its write, and what it does stop with it).
+#[allow(dead_code)]
+pub struct Drained {
+    pub child: std::process::Child,
+    out: std::thread::JoinHandle<Vec<u8>>,
+    err: std::thread::JoinHandle<Vec<u8>>,
+}
+
+#[allow(dead_code)]
+impl Drained {
+    pub fn new(mut child: std::process::Child) -> Self {
+        use std::io::Read;
+        fn drain<R: Read + Send + 'static>(r: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+            std::thread::spawn(move || {
+                let mut v = vec![];
+                if let Some(mut r) = r {
+                    let _ = r.read_to_end(&mut v);
+                }
+                v
+            })
         }
+        let (out, err) = (drain(child.stdout.take()), drain(child.stderr.take()));
+        Self { child, out, err }
     }
-    let hung = status.is_none();
-    if hung {
-        // SAFETY: kill(2) on our own child, not yet reaped.
-        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-        let grace = std::time::Instant::now();
-        while status.is_none() && grace.elapsed() < std::time::Duration::from_secs(10) {
-            std::thread::sleep(std::time::Duration::from_millis(20));
+
+    /// As [`output_within`].
+    pub fn output_within(self, limit: std::time::Duration, what: &str) -> std::process::Output {
+        let Self {
+            mut child,
+            out,
+            err,
+        } = self;
+        let start = std::time::Instant::now();
+        let mut status = None;
+        while status.is_none() && start.elapsed() < limit {
             status = child.try_wait().expect("waiting for a child");
+            if status.is_none() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
         }
-        if status.is_none() {
-            let _ = child.kill();
+        let hung = status.is_none();
+        if hung {
+            // SAFETY: kill(2) on our own child, not yet reaped.
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            let grace = std::time::Instant::now();
+            while status.is_none() && grace.elapsed() < std::time::Duration::from_secs(10) {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                status = child.try_wait().expect("waiting for a child");
+            }
+            if status.is_none() {
+                let _ = child.kill();
+            }
         }
-    }
-    let status = child.wait().expect("waiting for a child");
-    let (stdout, stderr) = (out.join().unwrap(), err.join().unwrap());
-    assert!(
-        !hung,
-        "{what}: still running after {limit:?}, stopped. It said:\n{}",
-        String::from_utf8_lossy(&stderr)
-    );
-    std::process::Output {
-        status,
-        stdout,
-        stderr,
+        let status = child.wait().expect("waiting for a child");
+        let (stdout, stderr) = (out.join().unwrap(), err.join().unwrap());
+        assert!(
+            !hung,
+            "{what}: still running after {limit:?}, stopped. It said:\n{}",
+            String::from_utf8_lossy(&stderr)
+        );
+        std::process::Output {
+            status,
+            stdout,
+            stderr,
+        }
     }
 }
 
@@ -200,6 +227,7 @@ pub struct ExecutiveRun {
     args: Vec<String>,
     pub dir: PathBuf,
     pub run_id: String,
+    turn_held: bool,
 }
 
 /// A finished `executive run`.
@@ -234,7 +262,15 @@ impl ExecutiveRun {
             args: vec![],
             dir,
             run_id: format!("t{}_{hash:x}", std::process::id() % 100_000),
+            turn_held: false,
         }
+    }
+
+    /// The caller holds the realtime turn ([`one_realtime_run_at_a_time`]) for more than this
+    /// run (the other hosts' processes of a two-host test): the run does not take it again.
+    pub fn in_turn(mut self, _held: &Turn) -> Self {
+        self.turn_held = true;
+        self
     }
 
     /// Writes to `dir` instead of the tag's folder.
@@ -272,7 +308,7 @@ impl ExecutiveRun {
 
     /// Runs it to the end.
     pub fn output(self) -> Finished {
-        let turn = (self.mode == "realtime").then(Turn::take);
+        let turn = (self.mode == "realtime" && !self.turn_held).then(Turn::take);
         let within: Vec<&str> = self.within.iter().map(String::as_str).collect();
         let child = command_within(&within, &self.executive)
             .arg("run")

@@ -162,6 +162,14 @@ pub struct SupervisedReport {
     /// With a process on another host: this host's link's account (`node_summary::LinkSummary`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<Value>,
+    /// With `--monitor-listen`: the read-only link to monitoring hosts (its endpoints, exit,
+    /// whether it ended during the run, and its account).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub monitor_link: Option<Value>,
+    /// With a process on another host: how often its agent started it again there (seen
+    /// here by the new pid in its status; `restarts` counts this host's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remote_restarts: Option<u64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deadlines_note: Option<String>,
     pub deadlines_budget: DeadlineBudget,

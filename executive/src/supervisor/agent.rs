@@ -6,11 +6,11 @@
 //! host's executive (START, STOP on `vfx/run_control`, the final joint state).
 
 use super::launch::{Launch, sibling, with_parent_death};
-use super::locks::{LockError, RunLocks, remove_leftovers};
+use super::locks::{RunLocks, take_clean};
 use super::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
 use super::policy::Role;
 use crate::clock::{self, Strategy};
-use crate::contract::{JointState, services};
+use crate::contract::services;
 use crate::ipc::RunId;
 use crate::node::{self as rt, Mode};
 use crate::scenario::{OnFailure, Scenario};
@@ -76,17 +76,9 @@ pub fn agent(o: &AgentOpts) -> Result<AgentOutcome, String> {
     };
     ends.check(Some(o.role))?;
     let run = RunId::new(&o.run_id).map_err(|e| format!("--run-id: {e}"))?;
-    let mut locks = RunLocks::take(&run).map_err(|e| match e {
-        LockError::Live(why) => format!("--run-id {}: that run is live here: {why}", run.as_str()),
-        LockError::Refused(why) => why,
+    let mut locks = take_clean(&run, "executive agent", |why| {
+        format!("--run-id {}: that run is live here: {why}", run.as_str())
     })?;
-    if !run.leftover_files().is_empty() {
-        let n = remove_leftovers(&run);
-        eprintln!(
-            "executive agent: removed {n} files a dead run {} had left",
-            run.as_str()
-        );
-    }
     let result = run_locked(o, &s, &run, &ends, &mut locks);
     locks.release();
     result
@@ -280,35 +272,46 @@ const PROCESS_GRACE_NS: u64 = 5_000_000_000;
 
 /// Waits until the link has made the run's joint-state topic (it makes every topic it
 /// carries before it links); an error if the link exits first or takes 20 s.
-fn wait_for_topics(run: &RunId, link: &mut Child) -> Result<(), String> {
+pub(super) fn wait_for_topics(run: &RunId, link: &mut Child) -> Result<(), String> {
+    wait_until_made(run, link, services::JOINT_STATE, "made the run's topics")
+}
+
+/// Waits until `child` has made the run's publish-subscribe service `service` (`done` says
+/// what that means, for the errors): an error if it exits first or takes 20 s.
+pub(super) fn wait_until_made(
+    run: &RunId,
+    child: &mut Child,
+    service: &str,
+    done: &str,
+) -> Result<(), String> {
     use iceoryx2::prelude::*;
-    let node = crate::ipc::node(run, "agent").map_err(|e| e.to_string())?;
-    let name = ServiceName::new(services::JOINT_STATE).map_err(|e| format!("{e:?}"))?;
+    let cfg = run.config().map_err(|e| e.to_string())?;
+    let name = ServiceName::new(service).map_err(|e| format!("{e:?}"))?;
     let until = clock::now_ns() + 20_000_000_000;
     loop {
-        if node
-            .service_builder(&name)
-            .publish_subscribe::<JointState>()
-            .open()
-            .is_ok()
+        if ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+            .unwrap_or(false)
         {
             return Ok(());
         }
-        if let Ok(Some(st)) = link.try_wait() {
+        if let Ok(Some(st)) = child.try_wait() {
             return Err(format!(
-                "the link exited with code {} before it made the run's topics",
+                "the link exited with code {} before it {done}",
                 super::children::exit_code(st)
             ));
         }
-        if clock::now_ns() > until || rt::stop_requested() {
-            return Err("the link did not make the run's topics within 20 s".into());
+        if rt::stop_requested() {
+            return Err(format!("stopped by a signal before the link {done}"));
+        }
+        if clock::now_ns() > until {
+            return Err(format!("the link has not {done} within 20 s"));
         }
         std::thread::sleep(Duration::from_millis(10));
     }
 }
 
 /// SIGTERM to every child still running, then up to 5 s for them, then SIGKILL.
-fn stop(children: &mut [&mut Child]) {
+pub(super) fn stop(children: &mut [&mut Child]) {
     for c in children.iter_mut() {
         if c.try_wait().ok().flatten().is_none() {
             // SAFETY: kill(2) on our own child's pid, not yet reaped.

@@ -22,6 +22,11 @@ pub struct Launch {
 }
 
 impl Launch {
+    /// Whether process slot `i` stands for a process on another host (its link is in it).
+    pub fn is_remote(&self, i: usize) -> bool {
+        self.remote.as_ref().is_some_and(|(r, ..)| *r == i)
+    }
+
     pub fn spawn(&self, i: usize, rejoin: bool) -> std::io::Result<Child> {
         if let Some((r, bin, args)) = &self.remote
             && *r == i

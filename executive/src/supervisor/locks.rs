@@ -14,6 +14,27 @@ pub fn clean(id: &str) -> Result<usize, String> {
     Ok(n)
 }
 
+/// Takes run `run`'s locks for `who` (the command, for its messages), and removes what a
+/// dead run of that id left; `live` words the refusal of a live run from its reason.
+pub fn take_clean(
+    run: &RunId,
+    who: &str,
+    live: impl FnOnce(String) -> String,
+) -> Result<RunLocks, String> {
+    let locks = RunLocks::take(run).map_err(|e| match e {
+        LockError::Live(why) => live(why),
+        LockError::Refused(why) => why,
+    })?;
+    if !run.leftover_files().is_empty() {
+        let n = remove_leftovers(run);
+        eprintln!(
+            "{who}: removed {n} files a dead run {} had left",
+            run.as_str()
+        );
+    }
+    Ok(locks)
+}
+
 /// Removes what a dead run left; the caller holds the run's locks.
 pub fn remove_leftovers(run: &RunId) -> usize {
     let found = run.leftover_files().len();

@@ -64,6 +64,27 @@ pub fn to_robot_host() -> Vec<&'static str> {
     vec![services::POSE_ESTIMATE, services::NODE_STATUS]
 }
 
+/// What a monitoring host gets copies of: every topic of the run but the executive's
+/// back-pressure to the plant (`recorded`), torque_command included. They go out through a
+/// read-only link: nothing the monitoring host publishes comes back.
+pub fn to_monitoring_host() -> Vec<&'static str> {
+    vec![
+        services::JOINT_STATE,
+        services::CAMERA_FRAME,
+        services::POSE_ESTIMATE,
+        services::TORQUE_COMMAND,
+        services::CONTROLLER_TELEMETRY,
+        services::GROUND_TRUTH,
+        services::RUN_CONTROL,
+        services::NODE_STATUS,
+    ]
+}
+
+/// The beat a read-only link publishes (`vfx-link --read-only`) and a monitoring host's link
+/// hears; made once the read-only link's Zenoh session is up, so its existence says the
+/// link is listening.
+pub const READ_ONLY_BEAT: &str = "vfx/link_beat/read_only";
+
 /// What `executive check --remote` prints: who runs where and what crosses.
 pub fn describe(s: &Scenario, remote: Role) -> String {
     let names = |v: Vec<&'static str>| v.join(", ");
@@ -96,12 +117,6 @@ pub fn link_command(
     ends: &Endpoints,
     out: &std::path::Path,
 ) -> Result<(PathBuf, Vec<String>), String> {
-    let short = |v: Vec<&'static str>| {
-        v.iter()
-            .map(|n| n.trim_start_matches("vfx/"))
-            .collect::<Vec<_>>()
-            .join(",")
-    };
     let (sent, inn) = if robot {
         (to_vision_host(s), to_robot_host())
     } else {
@@ -111,9 +126,9 @@ pub fn link_command(
         "--run-id".to_string(),
         run_id.to_string(),
         "--inbound".into(),
-        short(inn),
+        short(&inn),
         "--outbound".into(),
-        short(sent),
+        short(&sent),
         "--until-final".into(),
         LINK_GRACE_S.to_string(),
         "--silence".into(),
@@ -121,12 +136,69 @@ pub fn link_command(
         "--out".into(),
         out.display().to_string(),
     ];
-    for e in &ends.listen {
-        args.extend(["--listen".to_string(), e.clone()]);
+    endpoints(&mut args, "--listen", &ends.listen);
+    endpoints(&mut args, "--connect", &ends.connect);
+    Ok((sibling("vfx-link")?, args))
+}
+
+/// `flag e` for each Zenoh endpoint, as vfx-link takes them.
+fn endpoints(args: &mut Vec<String>, flag: &str, list: &[String]) {
+    for e in list {
+        args.extend([flag.to_string(), e.clone()]);
     }
-    for e in &ends.connect {
-        args.extend(["--connect".to_string(), e.clone()]);
-    }
+}
+
+/// `a,b,c` of the topics' short names, as vfx-link takes them.
+fn short(v: &[&'static str]) -> String {
+    v.iter()
+        .map(|n| n.trim_start_matches("vfx/"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// The command line of the robot host's read-only link to monitoring hosts: it listens on
+/// `listen`, sends [`to_monitoring_host`] and takes nothing in; link.json goes to `out`.
+/// It runs until the executive stops it after the run.
+pub fn read_only_link_command(
+    run_id: &str,
+    listen: &[String],
+    out: &std::path::Path,
+) -> Result<(PathBuf, Vec<String>), String> {
+    let mut args = vec![
+        "--run-id".to_string(),
+        run_id.to_string(),
+        "--read-only".into(),
+        "--outbound".into(),
+        short(&to_monitoring_host()),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    endpoints(&mut args, "--listen", listen);
+    Ok((sibling("vfx-link")?, args))
+}
+
+/// The command line of a monitoring host's link (`executive watch`): it connects to the robot
+/// host's read-only link at `connect`, takes [`to_monitoring_host`] in, ends [`LINK_GRACE_S`]
+/// after the run's final state and exits [`LINK_SILENT`] when the robot host goes silent.
+pub fn monitor_link_command(
+    run_id: &str,
+    connect: &[String],
+    out: &std::path::Path,
+) -> Result<(PathBuf, Vec<String>), String> {
+    let mut args = vec![
+        "--run-id".to_string(),
+        run_id.to_string(),
+        "--monitor".into(),
+        "--inbound".into(),
+        short(&to_monitoring_host()),
+        "--until-final".into(),
+        LINK_GRACE_S.to_string(),
+        "--silence".into(),
+        LINK_SILENCE_S.to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    endpoints(&mut args, "--connect", connect);
     Ok((sibling("vfx-link")?, args))
 }
 

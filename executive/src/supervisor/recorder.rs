@@ -17,8 +17,13 @@ use nalgebra::Vector6;
 use serde_json::{Value, json};
 
 /// Ticks held for the join: a tick is completed once every topic has it, or once the plant
-/// is this far past it (the observer or controller skipped it), or at the end.
-const JOIN_LAG: u64 = 1000;
+/// is this far past it (the observer or controller skipped it), or at the end. More than the
+/// plant may run ahead of the recording in lockstep ([`contract::RECORDER_SLACK`]): the
+/// recorder reads the ground truth before the states, and while it reads, the plant goes on,
+/// so a state can be read up to that far ahead of the ground truth of its tick. With a lag of
+/// 1000, below the slack of 1024, a lockstep run whose recorder was stalled closed 13 ticks
+/// before their ground truth was read (once in 22 runs of the stalled-recorder test).
+const JOIN_LAG: u64 = 2 * contract::RECORDER_SLACK;
 /// Slots of the join ring and of the fault facts (more than the lag plus one recorder buffer).
 const RING: usize = 8192;
 /// Events kept for the report; past it they are counted.
@@ -647,7 +652,8 @@ mod tests {
     fn a_tick_is_held_until_its_answers_come_or_the_plant_is_far_past_it() {
         let s = scenario(5.0);
         let mut r = Recorder::new(&s, Mode::Lockstep, None);
-        for k in 0..=1200 {
+        let last = JOIN_LAG + 200;
+        for k in 0..=last {
             plant(&mut r, &s, k, 0);
             observer(&mut r, &s, k, 0);
             if k < 10 {
@@ -655,16 +661,53 @@ mod tests {
             }
         }
         r.settle(&s);
-        // The controller stopped at tick 9: ticks up to 1200 − JOIN_LAG are completed (filled),
+        // The controller stopped at tick 9: ticks up to last − JOIN_LAG are completed (filled),
         // the rest wait for an answer that may still come.
-        assert_eq!(r.acc.rows(), 1200 - JOIN_LAG + 1);
-        for k in 10..=1200 {
+        assert_eq!(r.acc.rows(), last - JOIN_LAG + 1);
+        for k in 10..=last {
             controller(&mut r, &s, k, 0);
         }
         r.settle(&s);
-        assert_eq!(r.acc.rows(), 1201);
+        assert_eq!(r.acc.rows(), last + 1);
         // Answers for a completed tick are late.
-        assert_eq!(r.late, 2 * (1200 - JOIN_LAG + 1 - 10));
+        assert_eq!(r.late, 2 * (last - JOIN_LAG + 1 - 10));
+    }
+
+    #[test]
+    fn states_read_a_whole_recorder_slack_ahead_of_their_ground_truth_close_no_tick() {
+        // A lockstep plant RECORDER_SLACK ticks ahead of what was read: the ground truths read,
+        // then the states, answers and torques, which by then reach further (the plant went
+        // on while the recorder read); the ground truths of those ticks come with the next
+        // read. None of those ticks is closed without its ground truth.
+        let s = scenario(5.0);
+        let mut r = Recorder::new(&s, Mode::Lockstep, None);
+        let ahead = contract::RECORDER_SLACK + 24;
+        for k in 0..=ahead {
+            r.joint_state(
+                &s,
+                &JointState {
+                    seq: k,
+                    ..Default::default()
+                },
+            );
+            observer(&mut r, &s, k, 0);
+            controller(&mut r, &s, k, 0);
+        }
+        r.settle(&s);
+        for k in 0..=ahead {
+            r.ground_truth(
+                &s,
+                &GroundTruth {
+                    seq: k,
+                    p_co: [0.0, 0.0, 0.5],
+                    r_co: R_IDENTITY,
+                    ..Default::default()
+                },
+            );
+        }
+        r.settle(&s);
+        assert_eq!(r.missing, 0);
+        assert_eq!(r.late, 0);
     }
 
     #[test]

@@ -6,7 +6,7 @@ use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::error::SupervisorError;
 use super::launch::{Launch, sibling};
 use super::live::LiveServer;
-use super::locks::{LockError, RunLocks, remove_leftovers};
+use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
 use super::policy::Role;
 use super::recorder::Recorder;
@@ -93,6 +93,11 @@ pub struct RunOpts {
     /// With --remote: the other host's link, e.g. tcp/10.0.0.2:7447 (repeatable)
     #[arg(long)]
     pub link_connect: Vec<String>,
+    /// A Zenoh endpoint where monitoring hosts (`executive watch` there) connect for
+    /// read-only copies of every topic, e.g. tcp/0.0.0.0:7448 (repeatable): nothing they
+    /// publish comes in
+    #[arg(long)]
+    pub monitor_listen: Vec<String>,
 }
 
 impl RunOpts {
@@ -148,20 +153,12 @@ pub fn run(o: &RunOpts) -> Result<bool, RunError> {
         None => RunId::fresh(),
     };
     // One run per identity: a second one on the same topics would corrupt both.
-    let mut locks = RunLocks::take(&run).map_err(|e| match e {
-        LockError::Live(why) => format!(
+    let mut locks = take_clean(&run, "executive", |why| {
+        format!(
             "--run-id {}: that run is live: {why}; give another id, or none",
             run.as_str()
-        ),
-        LockError::Refused(why) => why,
+        )
     })?;
-    if !run.leftover_files().is_empty() {
-        let n = remove_leftovers(&run);
-        eprintln!(
-            "executive: removed {n} files a dead run {} had left",
-            run.as_str()
-        );
-    }
     let result = run_locked(o, s, &run, &mut locks);
     locks.release();
     result
@@ -430,6 +427,21 @@ pub fn run_locked(
         }
         None => None,
     };
+    // Listening before the processes start: a monitoring host sees the run from its start.
+    // Before the run log is opened: a read-only link that cannot listen refuses the run
+    // with nothing written.
+    let read_only = if o.monitor_listen.is_empty() {
+        None
+    } else {
+        locks.admit_nodes();
+        match super::watch::ReadOnlyLink::start(run, &o.monitor_listen, &out.join("monitor_link")) {
+            Ok(l) => Some(l),
+            Err(e) => {
+                run.remove_files();
+                return Err(e.into());
+            }
+        }
+    };
     let (mut log, chans, mut viewer, csv) = open_outputs(o, &s, run, &out)?;
     if let Some(l) = live {
         viewer.attach_live(l, &s)?;
@@ -465,6 +477,7 @@ pub fn run_locked(
             )
         });
     children.reap(Duration::from_secs(5));
+    let monitor = read_only.map(super::watch::ReadOnlyLink::finish);
     let control_sent = own.control.sent;
     let _ = node.try_cleanup_dead_nodes();
     drop(own);
@@ -474,6 +487,12 @@ pub fn run_locked(
     // The log is closed (summary and footer) whatever happened to the run.
     let end = log.finish();
     let mut rec = result?;
+    if let Some(m) = &monitor
+        && m["ended_during_run"] == true
+    {
+        rec.note(m["note"].as_str().unwrap_or_default().to_string());
+    }
+    rec.monitor = monitor;
     let csv_error = rec.r.finish(&s);
     if rec.write_error.is_none() {
         rec.write_error = end.error.clone().or_else(|| {
@@ -581,6 +600,11 @@ pub struct Recording {
     pub write_error: Option<String>,
     /// Wall-clock time from tick 0 to the final state (or the last state recorded).
     pub wall_s: f64,
+    /// The read-only link to monitoring hosts (`--monitor-listen`), as the report shows it.
+    pub monitor: Option<serde_json::Value>,
+    /// The process on another host: how often its agent started it again (seen by the new
+    /// pid in its status).
+    pub remote_restarts: u64,
 }
 
 impl Recording {

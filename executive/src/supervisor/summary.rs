@@ -428,6 +428,8 @@ pub fn finish(
             .remote
             .and_then(|_| crate::node_summary::LinkSummary::read(out))
             .and_then(|l| serde_json::to_value(l).ok()),
+        monitor_link: rec.monitor.clone(),
+        remote_restarts: o.remote.map(|_| rec.remote_restarts),
         deadlines_note: (restarts > 0).then(|| {
             "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)".to_string()
         }),

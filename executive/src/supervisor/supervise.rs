@@ -43,6 +43,9 @@ struct Supervision<'a, 'p> {
     silent: [bool; 3],
     /// A restarted process, until it reports RUNNING: when it was started.
     rejoining: [Option<u64>; 3],
+    /// The process on another host: the pid its newest status gave (a new one is a restart
+    /// there, by its agent's policy).
+    remote_pid: Option<u32>,
     last_flush: u64,
     /// When the status topic was last read: a longer gap is the executive's own stall.
     last_status_read: u64,
@@ -77,6 +80,8 @@ pub fn supervise(
             stopped_by_user: false,
             write_error: None,
             wall_s: 0.0,
+            monitor: None,
+            remote_restarts: 0,
         },
         policy: Policy::new(&s.spec.supervision),
         stop_sent: false,
@@ -87,6 +92,7 @@ pub fn supervise(
         last_beat: [now; 3],
         silent: [false; 3],
         rejoining: [None; 3],
+        remote_pid: None,
         last_flush: now,
         last_status_read: now,
         told_recorded: 0,
@@ -440,7 +446,7 @@ impl Supervision<'_, '_> {
     /// what its heartbeat comes through.
     fn who(&self, i: usize) -> String {
         let name = Role::ALL[i].name();
-        if self.launch.remote.as_ref().is_some_and(|(r, ..)| *r == i) {
+        if self.launch.is_remote(i) {
             format!("{name} (on the other host, through this host's link)")
         } else {
             name.to_string()
@@ -456,9 +462,12 @@ impl Supervision<'_, '_> {
             let i = role.index();
             // Only the current incarnation counts (a process on another host has its pid
             // there: its link here stands in for it).
-            let remote = self.launch.remote.as_ref().is_some_and(|(r, ..)| *r == i);
+            let remote = self.launch.is_remote(i);
             if !self.ch.alive(i) || (!remote && st.pid != self.ch.pid(i)) {
                 continue;
+            }
+            if remote {
+                self.remote_incarnation(i, &st);
             }
             if self.silent[i] {
                 let resume = self
@@ -506,6 +515,22 @@ impl Supervision<'_, '_> {
         Ok(())
     }
 
+    /// A status of the process on another host: a pid other than the one before is that
+    /// process started again there (its agent applies the restart policy); noted, counted.
+    fn remote_incarnation(&mut self, i: usize, st: &contract::NodeStatus) {
+        if let Some(before) = self.remote_pid.filter(|p| *p != st.pid) {
+            self.rec.remote_restarts += 1;
+            self.rec.note(format!(
+                "{} started again on the other host by its agent (pid {before}, now {}; \
+                 restart {} there)",
+                Role::ALL[i].name(),
+                st.pid,
+                self.rec.remote_restarts
+            ));
+        }
+        self.remote_pid = Some(st.pid);
+    }
+
     /// A process that is alive but silent is reported, and past `hung_after_ms` killed: then
     /// it is a dead process like any other.
     fn silences(&mut self, now: u64) {
@@ -533,10 +558,17 @@ impl Supervision<'_, '_> {
                     .policy
                     .decide(&Happened::Hung { role }, self.ch.restarts())
                 {
+                    let remote = self.launch.is_remote(role.index());
                     self.rec.note(format!(
-                        "{} silent for {} ms: declared hung, sent SIGKILL",
+                        "{} silent for {} ms: declared hung, {}",
                         self.who(role.index()),
-                        sv.hung_after_ms
+                        sv.hung_after_ms,
+                        if remote {
+                            "nothing of it came over the link: SIGKILL sent to this host's link (the other \
+                             host, or the network to it, is gone or stalled)"
+                        } else {
+                            "sent SIGKILL"
+                        }
                     ));
                     self.ch.signal(role.index(), libc::SIGKILL);
                     self.ch.signal(role.index(), libc::SIGCONT);
@@ -635,6 +667,13 @@ impl Supervision<'_, '_> {
             // did (its handler has run by the time waitpid returns), so looking again here
             // makes the exit the stop's, never a failure to restart.
             self.user_stop()?;
+            if code == 0 && self.final_at.is_none() {
+                // A process that saw the final state may exit before the recorder here has
+                // read it (behind on a loaded machine): what is there is read first, or a
+                // normal end would be taken for a failure (a restart, an orderly stop).
+                drain_all(&mut self.p, &mut self.rec, self.s)?;
+                self.check_final();
+            }
             if code == 0 && self.final_at.is_some() {
                 continue;
             }
@@ -645,8 +684,17 @@ impl Supervision<'_, '_> {
             } else {
                 format!("exited with code {code}")
             };
+            let remote = self.launch.is_remote(i);
             self.rec
                 .note(format!("{name} {how} at tick {}", self.rec.tick()));
+            if remote && code == super::placement::LINK_SILENT {
+                self.rec.note(format!(
+                    "{}: this host's link heard nothing from the other host for {} s (no beat, \
+                     no sample): that host, or the network to it, is gone",
+                    self.who(i),
+                    super::placement::LINK_SILENCE_S
+                ));
+            }
             self.to_continue.retain(|(_, j)| *j != i);
             self.rejoining[i] = None;
             // What the dead node held in iceoryx2 (its ports, its node entry) is released
