@@ -157,6 +157,8 @@ pub struct Control {
     control: Subscriber<RunControl>,
     status: Publisher<NodeStatus>,
     last_status_ns: u64,
+    /// The tick of the last heartbeat that read the clock.
+    beat_tick: u64,
     seq: u64,
     pub stop: bool,
     /// A RESUME arrived (cleared by whoever acts on it).
@@ -173,6 +175,7 @@ impl Control {
             control: Subscriber::create(node, contract::services::RUN_CONTROL, 4)?,
             status: Publisher::create(node, contract::services::NODE_STATUS)?,
             last_status_ns: 0,
+            beat_tick: 0,
             seq: 0,
             stop: false,
             resume: false,
@@ -198,6 +201,14 @@ impl Control {
     /// Publishes the status if the last one is older than 100 ms (a heartbeat; not on every
     /// tick, so the hot path stays lean).
     pub fn heartbeat(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
+        // Running, the clock is read every 16 ticks: a lockstep tick is tens of microseconds,
+        // and a clock read on each was a share of it (a realtime heartbeat is then up to 16 ms
+        // late). Waiting (the same tick again), on every call.
+        let moved = tick.wrapping_sub(self.beat_tick);
+        if (1..16).contains(&moved) {
+            return Ok(());
+        }
+        self.beat_tick = tick;
         if clock::now_ns().saturating_sub(self.last_status_ns) > 100_000_000 {
             self.status(st, tick, misses)?;
         }
