@@ -111,7 +111,7 @@ pub fn peer(
             while let Some(k) = next_state(&js, strategy)? {
                 let until = clock::now_ns() + SILENCE_NS;
                 if est
-                    .wait_for(strategy, until, |e| (e.seq >= k).then_some(()))?
+                    .wait_for(strategy, until, false, |e| (e.seq >= k).then_some(()))?
                     .is_none()
                 {
                     return Err(format!("no estimate for tick {k} for 10 s"));
@@ -131,7 +131,7 @@ pub fn peer(
 /// answers (as in the process set).
 fn next_state(js: &raw::In<JointState>, strategy: Strategy) -> Result<Option<u64>, String> {
     let until = clock::now_ns() + SILENCE_NS;
-    match js.wait_for(strategy, until, |s| Some((s.seq, s.flags)))? {
+    match js.wait_for(strategy, until, false, |s| Some((s.seq, s.flags)))? {
         None => Err("no joint state for 10 s: the plant is gone".into()),
         Some((_, f)) if f & flags::FINAL != 0 => Ok(None),
         Some((k, _)) => Ok(Some(k)),
@@ -187,7 +187,8 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
             Mode::Realtime => t0 + o.deadline_ns,
             Mode::Lockstep => t0 + SILENCE_NS,
         };
-        let got = tau.wait_for(o.strategy, until, |t| (t.seq == k).then_some(()))?;
+        let precise = o.mode == Mode::Realtime;
+        let got = tau.wait_for(o.strategy, until, precise, |t| (t.seq == k).then_some(()))?;
         let rt = clock::now_ns() - t0;
         let measured = k >= o.warmup_ticks;
         match got {

@@ -126,9 +126,9 @@ impl<T: Blob> End<T> for RawEnd<T> {
         self.tx.send(*v)
     }
     fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
-        let got = self
-            .rx
-            .wait_for(self.strategy, until_ns, |s| (s.seq() == seq).then_some(()))?;
+        let got = self.rx.wait_for(self.strategy, until_ns, false, |s| {
+            (s.seq() == seq).then_some(())
+        })?;
         Ok(got.is_some())
     }
 }

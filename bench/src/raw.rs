@@ -8,6 +8,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
+use std::time::Duration;
 
 /// Samples a subscriber keeps.
 const BUFFER: usize = 4;
@@ -110,12 +111,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     /// Waits until `until_ns` for a sample that `pick` takes (it looks at each in shared
     /// memory; the ones it passes over are dropped): receive, and in between spin or wait on
-    /// the listener as the strategy says. The block is ppoll on the listener's descriptor
-    /// with a high-resolution timeout, then the wake-up consumed, as `executive::ipc` waits.
+    /// the listener as the strategy says. `precise`: the block is ppoll with a
+    /// high-resolution timeout (a deadline, as the plant's torque wait); otherwise the
+    /// listener's own timed wait (as the observer's and the controller's).
     pub fn wait_for<R>(
         &self,
         strategy: Strategy,
         until_ns: u64,
+        precise: bool,
         pick: impl Fn(&T) -> Option<R>,
     ) -> Result<Option<R>, String> {
         let spin_until = match strategy {
@@ -135,8 +138,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
             }
             if now < spin_until {
                 std::hint::spin_loop();
-            } else {
+            } else if precise {
                 self.block_until(until_ns - now)?;
+            } else {
+                let left = Duration::from_nanos((until_ns - now).max(1000));
+                let _ = self.listener.timed_wait(|_| {}, left);
             }
         }
     }

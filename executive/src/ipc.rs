@@ -595,13 +595,22 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     /// strategy: `Event` blocks on the listener, `Spin` polls, `Hybrid` polls for
     /// `spin_ns` then blocks. Events coalesce, so after a wake-up the caller drains.
     ///
-    /// The block is ppoll over the listener's descriptor, whose timeout is a high-resolution
-    /// timer (the wait ends at `until_ns` to within the wake-up latency), then the wake-up is
-    /// consumed without blocking. Two system calls a wake-up: iceoryx2's own timed wait takes
-    /// seven (it switches its socket to blocking and back, two `fcntl` each time, sets
-    /// SO_RCVTIMEO, receives, then drains with another receive), and the kernel rounds its
-    /// timeout up to scheduler ticks (a 500 µs wait measured up to 12 ms here).
+    /// The block is the listener's socket wait (SO_RCVTIMEO), whose timeout the kernel
+    /// rounds up to scheduler ticks: when nothing comes, it can end milliseconds late (a
+    /// 500 µs wait measured up to 12 ms here). Wake-ups by data are immediate. For a deadline
+    /// that must hold to the microsecond, use [`Subscriber::wait_until_precise`].
     pub fn wait_until(&self, strategy: Strategy, until_ns: u64) -> Result<Wait, IpcError> {
+        self.wait(strategy, until_ns, false)
+    }
+
+    /// [`Subscriber::wait_until`], but the block is ppoll over the listener's descriptor,
+    /// whose timeout is a high-resolution timer: the wait ends at `until_ns` to within the
+    /// wake-up latency. Used by the plant for the torque deadline, alone on its CPU.
+    pub fn wait_until_precise(&self, strategy: Strategy, until_ns: u64) -> Result<Wait, IpcError> {
+        self.wait(strategy, until_ns, true)
+    }
+
+    fn wait(&self, strategy: Strategy, until_ns: u64, precise: bool) -> Result<Wait, IpcError> {
         let spin_until = match strategy {
             Strategy::Event => 0,
             Strategy::Spin => until_ns,
@@ -635,17 +644,37 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             if now >= until_ns {
                 return Ok(Wait::TimedOut);
             }
-            let readable = match poll_readable(fd, until_ns - now) {
-                Ok(r) => r,
-                // A signal (the stop request) interrupts the wait; the caller checks.
-                Err(err) if err.raw_os_error() == Some(libc::EINTR) => {
+            let left = until_ns - now;
+            if precise {
+                let readable = match poll_readable(fd, left) {
+                    Ok(r) => r,
+                    // A signal (the stop request) interrupts the wait; the caller checks.
+                    Err(err) if err.raw_os_error() == Some(libc::EINTR) => {
+                        return Ok(Wait::TimedOut);
+                    }
+                    Err(err) => return Err(IpcError::because("ppoll on the listener", err)),
+                };
+                if readable {
+                    // Consume the wake-up, or ppoll would return at once again.
+                    let _ = self.listener.try_wait(|_| {});
+                }
+                continue;
+            }
+            if left < 1_000 {
+                // SO_RCVTIMEO of zero would block forever; finish by polling.
+                std::hint::spin_loop();
+                continue;
+            }
+            match self
+                .listener
+                .timed_wait(|_| {}, std::time::Duration::from_nanos(left))
+            {
+                // A signal (the stop request) interrupts the wait; the caller checks for it.
+                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
                     return Ok(Wait::TimedOut);
                 }
-                Err(err) => return Err(IpcError::because("ppoll on the listener", err)),
-            };
-            if readable {
-                // Consume the wake-up, or ppoll would return at once again.
-                let _ = self.listener.try_wait(|_| {});
+                Err(err) => return Err(IpcError::caused("timed_wait", err)),
+                Ok(_) => {}
             }
         }
     }

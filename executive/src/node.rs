@@ -151,38 +151,12 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::Relaxed)
 }
 
-/// Which calls of [`Control::heartbeat`] read the clock. Running (each call a tick further),
-/// every 16th tick: a lockstep tick is tens of microseconds, and a clock read on each was a
-/// share of it (a realtime heartbeat is then up to 16 ms late). Waiting (the same tick as the
-/// call before, in 100 ms slices), every call.
-#[derive(Debug, Default)]
-struct BeatGate {
-    last_tick: Option<u64>,
-    ticks_unread: u32,
-}
-
-impl BeatGate {
-    fn reads_clock(&mut self, tick: u64) -> bool {
-        // The first call of all reads it too (a node's first status says it is ready).
-        let waiting = self.last_tick.is_none_or(|t| t == tick);
-        self.last_tick = Some(tick);
-        if !waiting && self.ticks_unread < 15 {
-            self.ticks_unread += 1;
-            return false;
-        }
-        self.ticks_unread = 0;
-        true
-    }
-}
-
 /// The run-control side of a node: START/STOP from the executive, status to it.
 pub struct Control {
     role: Role,
     control: Subscriber<RunControl>,
     status: Publisher<NodeStatus>,
     last_status_ns: u64,
-    /// Which heartbeats read the clock.
-    beat_gate: BeatGate,
     seq: u64,
     pub stop: bool,
     /// A RESUME arrived (cleared by whoever acts on it).
@@ -199,7 +173,6 @@ impl Control {
             control: Subscriber::create(node, contract::services::RUN_CONTROL, 4)?,
             status: Publisher::create(node, contract::services::NODE_STATUS)?,
             last_status_ns: 0,
-            beat_gate: BeatGate::default(),
             seq: 0,
             stop: false,
             resume: false,
@@ -225,9 +198,6 @@ impl Control {
     /// Publishes the status if the last one is older than 100 ms (a heartbeat; not on every
     /// tick, so the hot path stays lean).
     pub fn heartbeat(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
-        if !self.beat_gate.reads_clock(tick) {
-            return Ok(());
-        }
         if clock::now_ns().saturating_sub(self.last_status_ns) > 100_000_000 {
             self.status(st, tick, misses)?;
         }
@@ -614,27 +584,5 @@ pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
             eprintln!("{who}: {e}");
             std::process::ExitCode::from(2)
         }
-    }
-}
-
-#[cfg(test)]
-mod beat_tests {
-    use super::BeatGate;
-
-    #[test]
-    fn running_reads_the_clock_every_16th_tick_and_waiting_on_every_call() {
-        let mut g = BeatGate::default();
-        let read: Vec<u64> = (0..48).filter(|&k| g.reads_clock(k)).collect();
-        assert_eq!(read, vec![0, 16, 32]);
-        // Waiting at tick 50 after a few ticks: every call of the wait reads it (a node that
-        // waits must beat, whatever tick it last read the clock at).
-        for k in 48..51 {
-            g.reads_clock(k);
-        }
-        assert!((0..5).all(|_| g.reads_clock(50)));
-        // A jump (a restart's rejoin) is a tick like any other.
-        let mut g = BeatGate::default();
-        assert!(g.reads_clock(0));
-        assert!(!g.reads_clock(900));
     }
 }

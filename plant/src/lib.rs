@@ -14,7 +14,7 @@ pub use free_camera::FreeCamera;
 pub use node::{PlantNode, PlantOutput};
 
 use model::ModelError;
-use model::robot::{JointVector, Kinematics, KinematicsData, Model};
+use model::robot::{JointVector, Model};
 use model::se3::RigidMotion;
 
 /// Flags a step raises; none is a panic.
@@ -79,9 +79,6 @@ pub struct Arm {
     cfg: ArmConfig,
     state: ArmState,
     last_tau: JointVector,
-    /// The kinematics at `state.q`, computed once per tick: the camera pose published at the
-    /// tick and the first stage of the step from it read the same transforms.
-    kin: Option<KinematicsData>,
 }
 
 impl Arm {
@@ -93,32 +90,6 @@ impl Arm {
                 qd: JointVector::zeros(),
             },
             last_tau: JointVector::zeros(),
-            kin: None,
-        }
-        .with_kinematics()
-    }
-
-    /// With the kinematics of the current state kept (none if `q` is not finite: then every
-    /// use computes them again and says why).
-    fn with_kinematics(mut self) -> Self {
-        self.keep_kinematics();
-        self
-    }
-
-    fn keep_kinematics(&mut self) {
-        self.kin = self
-            .cfg
-            .truth
-            .kinematics(&self.state.q)
-            .ok()
-            .map(|k| k.detach());
-    }
-
-    /// The kinematics at `q`: the kept ones if `q` is the current state's, bit for bit.
-    fn kinematics_at(&self, q: &JointVector) -> Result<Kinematics<'_>, ModelError> {
-        match &self.kin {
-            Some(k) if same_bits(k.q(), q) => Ok(self.cfg.truth.reattach(k)),
-            _ => self.cfg.truth.kinematics(q),
         }
     }
 
@@ -137,7 +108,7 @@ impl Arm {
 
     /// The camera pose in the world, g_wc, at the current state.
     pub fn camera_pose(&self) -> Result<RigidMotion, ModelError> {
-        Ok(*self.kinematics_at(&self.state.q)?.camera())
+        Ok(*self.cfg.truth.kinematics(&self.state.q)?.camera())
     }
 
     fn accel(
@@ -146,7 +117,7 @@ impl Arm {
         qd: &JointVector,
         tau: &JointVector,
     ) -> Result<JointVector, ModelError> {
-        let kin = self.kinematics_at(q)?;
+        let kin = self.cfg.truth.kinematics(q)?;
         let net = if self.cfg.coulomb_friction {
             tau - self.cfg.truth.coulomb_friction(qd)
         } else {
@@ -186,7 +157,6 @@ impl Arm {
                 }
             }
         }
-        self.keep_kinematics();
         flags.joint_limit = self
             .cfg
             .truth
@@ -384,11 +354,4 @@ mod tests {
             assert!(a.state().qd[j] < b.state().qd[j], "joint {j}");
         }
     }
-}
-
-/// Equal to the bit (not `==`: 0.0 and −0.0 are equal numbers but not the same input).
-fn same_bits(a: &JointVector, b: &JointVector) -> bool {
-    a.iter()
-        .zip(b.iter())
-        .all(|(x, y)| x.to_bits() == y.to_bits())
 }

@@ -332,11 +332,6 @@ impl PlantProcess {
         let Some(sub) = &self.ports.recorded else {
             return Ok(());
         };
-        if k <= self.recorded + RECORDER_SLACK / 2 {
-            // Well within the slack of the recording last seen: not looked at again until
-            // half of it is used (a poll of the topic every tick was a share of lockstep's).
-            return Ok(());
-        }
         if let Some(r) = sub.latest()? {
             self.recorded = self.recorded.max(r.tick);
         }
@@ -407,7 +402,7 @@ impl PlantProcess {
             }
             Mode::Realtime => {
                 let deadline = state_ns + self.t.torque_deadline_ns;
-                while torque.wait_until(self.t.strategy, deadline)? == Wait::Ready {
+                while torque.wait_until_precise(self.t.strategy, deadline)? == Wait::Ready {
                     let recv = clock::now_ns();
                     while let Some(t) = torque.receive()? {
                         // Seen after the deadline (the plant itself woke late) is a miss like

@@ -20,53 +20,7 @@ pub struct Kinematics<'m> {
     camera: RigidMotion,
 }
 
-/// A configuration's [`Kinematics`] without its borrow of the model, to keep from one call to
-/// the next (the plant's state at a tick: its camera pose, then the first stage of the step
-/// from it). [`Model::reattach`] gives it back, bit for bit what [`Model::kinematics`] gave.
-#[derive(Clone, Copy, Debug)]
-pub struct KinematicsData {
-    q: JointVector,
-    parent: [RigidMotion; NJ],
-    world: [RigidMotion; NJ],
-    flange: RigidMotion,
-    camera: RigidMotion,
-}
-
-impl KinematicsData {
-    /// The configuration it was computed at.
-    pub fn q(&self) -> &JointVector {
-        &self.q
-    }
-}
-
-impl Model {
-    /// `data`'s kinematics, read by this model's algorithms: the model must be the one that
-    /// computed it (its geometry made the transforms; its dynamics are what the algorithms
-    /// read next).
-    pub fn reattach(&self, data: &KinematicsData) -> Kinematics<'_> {
-        Kinematics {
-            model: self,
-            q: data.q,
-            parent: data.parent,
-            world: data.world,
-            flange: data.flange,
-            camera: data.camera,
-        }
-    }
-}
-
 impl<'m> Kinematics<'m> {
-    /// The transforms without the model, to keep (see [`KinematicsData`]).
-    pub fn detach(&self) -> KinematicsData {
-        KinematicsData {
-            q: self.q,
-            parent: self.parent,
-            world: self.world,
-            flange: self.flange,
-            camera: self.camera,
-        }
-    }
-
     pub(crate) fn new(model: &'m Model, q: &JointVector) -> Result<Self, ModelError> {
         check_finite("q", q.iter())?;
         let g = &model.geometry;

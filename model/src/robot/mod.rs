@@ -30,9 +30,7 @@ mod spatial;
 mod urdf;
 
 pub use from_urdf::{UrdfError, UrdfRobot};
-pub use kinematics::{
-    DEFAULT_JACOBIAN_CONDITION_LIMIT, Kinematics, KinematicsData, jacobian_inverse,
-};
+pub use kinematics::{DEFAULT_JACOBIAN_CONDITION_LIMIT, Kinematics, jacobian_inverse};
 pub use puma560::LINK3_PHYSICAL_IYY;
 pub use regressor::Regressor;
 pub use spatial::Inertia;
