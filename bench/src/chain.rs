@@ -108,13 +108,29 @@ pub fn peer(
         Role::Controller => {
             let est = raw::input::<PoseEstimate>(&node, EST, SUBSCRIBERS)?;
             let mut tau = raw::out::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
-            while let Some(k) = next_state(&js, strategy)? {
+            // The tick of the newest estimate taken.
+            let mut newest: Option<u64> = None;
+            loop {
+                if mode == Mode::Lockstep && !js.has_sample()? {
+                    // As the process set's controller in lockstep: the estimate of tick k
+                    // comes after state k, so it sleeps until the estimate alone and finds
+                    // the state there, one wake-up a tick; after 100 ms (the final state,
+                    // which no estimate answers) the state's own wait takes over.
+                    let until = clock::now_ns() + 100_000_000;
+                    if let Some(s) = est.wait_for(strategy, until, false, |e| Some(e.seq))? {
+                        newest = Some(s);
+                    }
+                }
+                let Some(k) = next_state(&js, strategy)? else {
+                    break;
+                };
                 let until = clock::now_ns() + SILENCE_NS;
-                if est
-                    .wait_for(strategy, until, false, |e| (e.seq >= k).then_some(()))?
-                    .is_none()
-                {
-                    return Err(format!("no estimate for tick {k} for 10 s"));
+                if newest.is_none_or(|s| s < k) {
+                    newest =
+                        est.wait_for(strategy, until, false, |e| (e.seq >= k).then_some(e.seq))?;
+                    if newest.is_none() {
+                        return Err(format!("no estimate for tick {k} for 10 s"));
+                    }
                 }
                 tau.send(TorqueCommand {
                     seq: k,

@@ -42,8 +42,18 @@ impl Speed {
     }
 }
 
-/// One lockstep `executive run`: its simulated and wall seconds (from its report).
-fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String> {
+/// What one lockstep `executive run` reported: simulated and wall seconds, and the seconds
+/// its plant, observer and controller spent in their steps (each step's mean × its count).
+struct OursRound {
+    sim_s: f64,
+    wall_s: f64,
+    steps_s: f64,
+}
+
+/// The steps whose time is the compute of a lockstep tick.
+const STEPS: [&str; 3] = ["plant_step", "observer_step", "controller_step"];
+
+fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String> {
     let d = o.duration_s.to_string();
     let args = [
         "--mode",
@@ -57,7 +67,19 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<(f64, f64), String
     let wall = report["wall_time_s"]
         .as_f64()
         .ok_or("the lockstep run's report has no wall_time_s")?;
-    Ok((report["duration_s"].as_f64().unwrap_or(o.duration_s), wall))
+    let mut steps_s = 0.0;
+    for step in STEPS {
+        let d = &report["deadlines"][step];
+        match (d["mean_ns"].as_f64(), d["samples"].as_f64()) {
+            (Some(mean), Some(n)) => steps_s += mean * n * 1e-9,
+            _ => return Err(format!("the lockstep run's report has no deadlines.{step}")),
+        }
+    }
+    Ok(OursRound {
+        sim_s: report["duration_s"].as_f64().unwrap_or(o.duration_s),
+        wall_s: wall,
+        steps_s,
+    })
 }
 
 pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
@@ -81,12 +103,16 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         priority: 0,
     };
     let (mut ours, mut raw, mut inproc) = (Speed::default(), Speed::default(), Speed::default());
+    // The raw chain's wall time plus the time our three processes spent in their steps in
+    // the same rounds: what a tick would cost with the hops and the compute and nothing else.
+    let mut raw_plus_steps = Speed::default();
     let mut answered = 0;
     for i in 0..o.rounds {
-        let (sim_s, wall_s) = ours_round(o, &out.join("lockstep_run"))?;
-        ours.add(sim_s, wall_s);
+        let r = ours_round(o, &out.join("lockstep_run"))?;
+        ours.add(r.sim_s, r.wall_s);
         let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
         raw.add(s.ticks as f64 * s.period_s, c.wall_s);
+        raw_plus_steps.add(s.ticks as f64 * s.period_s, c.wall_s + r.steps_s);
         answered += c.round_trip.len();
         let t0 = Instant::now();
         let r = sim::run(&s);
@@ -99,8 +125,10 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
          | loop | × real time | µs per tick |\n|---|---|---|\n\
          | in-process (bench sim) | {:.1} | {:.1} |\n\
          | raw lockstep chain | {:.1} | {:.1} |\n\
+         | raw chain + our steps (their means) | {:.1} | {:.1} |\n\
          | executive run --mode lockstep | {:.1} | {:.1} |\n\
-         ours against the raw chain: {:.2}× its wall time per tick\n",
+         ours against the raw chain: {:.2}× its wall time per tick; \
+         against the raw chain + our steps: {:.2}×\n",
         o.rounds,
         o.duration_s,
         o.scenario.display(),
@@ -109,9 +137,12 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         per_tick(inproc.ratio()),
         raw.ratio(),
         per_tick(raw.ratio()),
+        raw_plus_steps.ratio(),
+        per_tick(raw_plus_steps.ratio()),
         ours.ratio(),
         per_tick(ours.ratio()),
         raw.ratio() / ours.ratio(),
+        raw_plus_steps.ratio() / ours.ratio(),
     );
     let summary = json!({
         "benchmark": "lockstep",
@@ -125,6 +156,8 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         "ticks_per_round": s.ticks,
         "ours": ours.json(),
         "ours_wall_over_raw_chain": raw.ratio() / ours.ratio(),
+        "raw_chain_plus_steps": raw_plus_steps.json(),
+        "ours_wall_over_raw_chain_plus_steps": raw_plus_steps.ratio() / ours.ratio(),
     });
     crate::stats::write_json(&out.join("lockstep.json"), &summary).map_err(|e| e.to_string())?;
     print!("{t}");

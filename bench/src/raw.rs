@@ -109,6 +109,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
+    /// A sample is there to take now.
+    pub fn has_sample(&self) -> Result<bool, String> {
+        self.rx
+            .has_samples()
+            .map_err(|e| format!("has_samples: {e:?}"))
+    }
+
     /// Waits until `until_ns` for a sample that `pick` takes (it looks at each in shared
     /// memory; the ones it passes over are dropped): receive, and in between spin or wait on
     /// the listener as the strategy says. `precise`: the block is ppoll with a

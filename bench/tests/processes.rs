@@ -58,6 +58,9 @@ fn lockstep_equals_in_process(name: &str) {
         );
         for p in ["plant", "observer", "controller"] {
             assert_eq!(o.report["processes"][p]["exit"], 0, "{p}");
+            // Lockstep's policy (a woken process does not preempt the one handing on).
+            let rt = &o.report["nodes"][p]["realtime"];
+            assert_eq!(rt["batch"], true, "{p}: {rt}");
         }
         nothing_left(&o);
     }
@@ -774,7 +777,7 @@ fn bench_lockstep_runs_ours_the_raw_chain_and_the_in_process_loop_over_the_same_
     // one that is not), and each loop ran the same simulated time.
     assert_eq!(s["ticks_per_round"], 500);
     assert_eq!(s["raw_chain_ticks_answered"], 1000);
-    for k in ["in_process", "raw_chain", "ours"] {
+    for k in ["in_process", "raw_chain", "raw_chain_plus_steps", "ours"] {
         assert!(
             (s[k]["sim_s"].as_f64().unwrap() - 1.0).abs() < 1e-9,
             "{k}: {}",
@@ -782,7 +785,18 @@ fn bench_lockstep_runs_ours_the_raw_chain_and_the_in_process_loop_over_the_same_
         );
         assert!(s[k]["wall_s"].as_f64().unwrap() > 0.0, "{k}: {}", s[k]);
     }
+    // The chain + steps row adds the time our processes spent in their steps to the chain's.
+    let wall = |k: &str| s[k]["wall_s"].as_f64().unwrap();
+    assert!(
+        wall("raw_chain_plus_steps") > wall("raw_chain"),
+        "{}",
+        s["raw_chain_plus_steps"]
+    );
     assert!(text.contains("| raw lockstep chain |"), "{text}");
+    assert!(
+        text.contains("| raw chain + our steps (their means) |"),
+        "{text}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

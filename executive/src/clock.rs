@@ -89,6 +89,8 @@ pub struct RtRequest {
 pub struct RtReport {
     pub fifo: bool,
     pub pinned: bool,
+    /// SCHED_BATCH (lockstep's set-up, [`batch`]).
+    pub batch: bool,
     pub memory_locked: bool,
     pub timer_slack_ns: Option<u64>,
     /// /dev/cpu_dma_latency held at 0 µs (as cyclictest does): the CPUs stay out of deep
@@ -172,6 +174,25 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
         }
     }
     rep
+}
+
+/// Puts the calling thread under SCHED_BATCH, lockstep's policy: the three processes share
+/// one CPU and hand it on in turn (plant → observer → controller → plant), and under
+/// SCHED_OTHER each notification made the woken process preempt the notifying one before it
+/// had finished its tick, which then ran its rest after another switch: about four context
+/// switches a tick instead of three (`perf sched` over 5000 ticks). A SCHED_BATCH process
+/// does not preempt on wake-up; it runs when the one before it sleeps. Needs no privilege.
+pub fn batch() -> Result<(), String> {
+    let p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread; `p` is a valid sched_param for SCHED_BATCH.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_BATCH, &p) } == 0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "SCHED_BATCH: {}; lockstep runs under the default policy",
+            std::io::Error::last_os_error()
+        ))
+    }
 }
 
 /// Pins the calling thread (and the threads it starts afterwards) to `cpu`, whatever CPUs it
@@ -296,6 +317,25 @@ mod tests {
             Ok(Strategy::Hybrid { .. })
         ));
         assert!(Strategy::parse("poll").unwrap_err().contains("`poll`"));
+    }
+
+    #[test]
+    fn lockstep_policy_is_sched_batch_for_the_calling_thread_only() {
+        // A thread of its own: the policy is per thread, and the test harness's must stay.
+        let policies = std::thread::spawn(|| {
+            batch().unwrap();
+            // SAFETY: sched_getscheduler(0) reads the calling thread's policy.
+            let mine = unsafe { libc::sched_getscheduler(0) };
+            let inherited = std::thread::spawn(|| unsafe { libc::sched_getscheduler(0) })
+                .join()
+                .unwrap();
+            (mine, inherited)
+        })
+        .join()
+        .unwrap();
+        assert_eq!(policies, (libc::SCHED_BATCH, libc::SCHED_BATCH));
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::sched_getscheduler(0) }, libc::SCHED_OTHER);
     }
 
     #[test]

@@ -407,6 +407,7 @@ pub fn drive<N: NodeLoop>(args: &NodeArgs) -> Result<std::process::ExitCode, Nod
             realtime: RealtimeFigures {
                 fifo: rt.fifo,
                 pinned: rt.pinned,
+                batch: rt.batch,
                 memory_locked: rt.memory_locked,
                 warnings: rt.warnings.clone(),
             },
@@ -443,9 +444,9 @@ pub enum Next {
 }
 
 /// How a node process (or the raw chain standing in for one) sets itself up: realtime gets
-/// the whole real-time set-up; lockstep runs as fast as it can, unprivileged, and is only
-/// pinned where `cpu` says (the process set shares one CPU there, see `executive run
-/// --cpus`).
+/// the whole real-time set-up; lockstep runs as fast as it can, unprivileged, under
+/// SCHED_BATCH ([`clock::batch`]), and is only pinned where `cpu` says (the process set shares
+/// one CPU there, see `executive run --cpus`).
 pub fn set_up(mode: Mode, req: &RtRequest) -> RtReport {
     if mode == Mode::Realtime {
         return clock::setup_realtime(req);
@@ -456,6 +457,10 @@ pub fn set_up(mode: Mode, req: &RtRequest) -> RtReport {
             Ok(()) => rep.pinned = true,
             Err(e) => rep.warnings.push(e),
         }
+    }
+    match clock::batch() {
+        Ok(()) => rep.batch = true,
+        Err(e) => rep.warnings.push(e),
     }
     rep
 }

@@ -43,6 +43,9 @@ impl PathSummary {
 pub struct RealtimeFigures {
     pub fifo: bool,
     pub pinned: bool,
+    /// Lockstep: SCHED_BATCH (a woken process does not preempt the running one).
+    #[serde(default)]
+    pub batch: bool,
     pub memory_locked: bool,
     pub warnings: Vec<String>,
 }
