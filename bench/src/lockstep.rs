@@ -6,6 +6,7 @@
 use crate::chain::{self, ChainOpts};
 use crate::sim;
 use executive::clock::Strategy;
+use executive::monitor::PathId;
 use executive::node::Mode;
 use executive::scenario::Scenario;
 use serde_json::{Value, json};
@@ -51,7 +52,11 @@ struct OursRound {
 }
 
 /// The steps whose time is the compute of a lockstep tick.
-const STEPS: [&str; 3] = ["plant_step", "observer_step", "controller_step"];
+const STEPS: [PathId; 3] = [
+    PathId::PlantStep,
+    PathId::ObserverStep,
+    PathId::ControllerStep,
+];
 
 fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String> {
     let d = o.duration_s.to_string();
@@ -69,10 +74,15 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String>
         .ok_or("the lockstep run's report has no wall_time_s")?;
     let mut steps_s = 0.0;
     for step in STEPS {
-        let d = &report["deadlines"][step];
+        let d = &report["deadlines"][step.name()];
         match (d["mean_ns"].as_f64(), d["samples"].as_f64()) {
             (Some(mean), Some(n)) => steps_s += mean * n * 1e-9,
-            _ => return Err(format!("the lockstep run's report has no deadlines.{step}")),
+            _ => {
+                return Err(format!(
+                    "the lockstep run's report has no deadlines.{}",
+                    step.name()
+                ));
+            }
         }
     }
     Ok(OursRound {

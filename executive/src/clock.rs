@@ -180,7 +180,7 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
 /// one CPU and hand it on in turn (plant → observer → controller → plant), and under
 /// SCHED_OTHER each notification made the woken process preempt the notifying one before it
 /// had finished its tick, which then ran its rest after another switch: about four context
-/// switches a tick instead of three (`perf sched` over 5000 ticks). A SCHED_BATCH process
+/// switches a tick instead of three (`perf record -e sched:sched_switch` over 5000 ticks). A SCHED_BATCH process
 /// does not preempt on wake-up; it runs when the one before it sleeps. Needs no privilege.
 pub fn batch() -> Result<(), String> {
     let p = libc::sched_param { sched_priority: 0 };
@@ -326,6 +326,7 @@ mod tests {
             batch().unwrap();
             // SAFETY: sched_getscheduler(0) reads the calling thread's policy.
             let mine = unsafe { libc::sched_getscheduler(0) };
+            // SAFETY: as above, in a thread this one started.
             let inherited = std::thread::spawn(|| unsafe { libc::sched_getscheduler(0) })
                 .join()
                 .unwrap();
