@@ -294,16 +294,30 @@ fn late_torques_lead_to_the_safe_stop_after_the_budget_of_consecutive_misses() {
         "{}",
         r.stderr
     );
-    // ... and it is the fault's doing: the safe stop comes at the 30th late torque, inside the
-    // injected window, not somewhere a stall put it.
-    let tick: u64 = r
-        .stderr
-        .split("consecutive torque misses at tick ")
-        .nth(1)
-        .and_then(|t| t.split(':').next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("{}", r.stderr));
-    assert!((529..540).contains(&tick), "safe stop at tick {tick}");
+    // ... and it is the fault's doing: the safe stop comes inside the injected window, at the
+    // 30th miss of a run the window is part of. A stall can only have begun the run earlier
+    // (a miss at tick 499 on a busy VM: then the stop is at 528); it cannot move the stop
+    // outside the window or change the budget.
+    let tick_after = |prefix: &str, end: char| -> u64 {
+        r.stderr
+            .split(prefix)
+            .nth(1)
+            .and_then(|t| t.split(end).next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("no `{prefix}` in: {}", r.stderr))
+    };
+    let tick = tick_after("consecutive torque misses at tick ", ' ');
+    let first = tick_after("(the first at tick ", ')');
+    assert_eq!(
+        tick + 1 - first,
+        30,
+        "the run of misses: ticks {first}..={tick}"
+    );
+    assert!(
+        first <= 500,
+        "the run began at tick {first}, after the window's first"
+    );
+    assert!((500..540).contains(&tick), "safe stop at tick {tick}");
     assert_eq!(r.code, 1);
     no_nan_in_state(&r);
 }

@@ -464,9 +464,13 @@ impl PlantProcess {
                     rt_path.record_lost();
                 }
                 if self.safety.on_miss(!warming_up) {
+                    // Every tick past the warm-up is a torque or a miss, so the run of misses
+                    // began `consecutive - 1` ticks ago (a stall may have begun it before an
+                    // injected fault did).
+                    let run = self.safety.consecutive_misses();
                     eprintln!(
-                        "plant: {} consecutive torque misses at tick {k}: safe stop",
-                        self.safety.consecutive_misses()
+                        "plant: {run} consecutive torque misses at tick {k} (the first at tick {}): safe stop",
+                        (k + 1).saturating_sub(run)
                     );
                 }
                 if self.t.mode == Mode::Lockstep && !control.stop {
