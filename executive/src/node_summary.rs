@@ -175,6 +175,11 @@ pub struct LinkSummary {
     /// Samples whose stamp, moved by the offset, lay after their arrival (the offset's error,
     /// or a clock step), recorded as 0.
     pub before_their_stamp: u64,
+    /// Waits of the link's wake-up thread (vfx-link's `pass_on_wakes`) that ran their 5 ms
+    /// out and found arrivals waiting: wake-ups the carrier's event lost, and any that came
+    /// just as the wait ran out. Each cost its arrivals up to 5 ms.
+    #[serde(default)]
+    pub wakes_found_on_recheck: u64,
 }
 
 impl LinkSummary {

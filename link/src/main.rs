@@ -519,10 +519,23 @@ const DISCOVER_WHEN_QUIET_FOR: Duration = Duration::from_millis(300);
 /// The run-local event the wake-up thread notifies.
 const WAKE: &str = "vfx/link_wake";
 
+/// How long the wake-up thread waits before it looks for arrivals whose wake-up was lost.
+const WAKE_RECHECK: Duration = Duration::from_millis(5);
+
 /// Waits on the link's own wake-up and notifies [`WAKE`] for each (until the process ends).
+///
+/// The wait is timed: the process-local event the carrier signals can lose a wake-up for
+/// good (seen here as a link that dropped two arrivals in three for seconds, its wake-up
+/// thread asleep in `recv` while arrivals kept coming): a notifier that was preempted after
+/// writing its byte but before marking the event notified, while this thread read the byte
+/// and went back to wait, leaves the event marked notified with nothing to read, and every
+/// later notifier then skips the write. A wait that times out clears the mark; if
+/// activations were waiting behind it they are passed on, and the wait is counted in `found`
+/// (with any whose wake-up came just as it ran out).
 fn pass_on_wakes(
     remote: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
     cfg: &iceoryx2::config::Config,
+    found: &std::sync::atomic::AtomicU64,
 ) {
     let Ok(node) = NodeBuilder::new()
         .config(cfg)
@@ -544,8 +557,28 @@ fn pass_on_wakes(
     else {
         return;
     };
-    while remote.blocking_wait(|_| {}).is_ok() {
-        let _ = notifier.notify();
+    loop {
+        let since = std::time::Instant::now();
+        match remote.timed_wait(|_| {}, WAKE_RECHECK) {
+            Ok(0) => {}
+            Ok(_) => {
+                // Activations found as the wait ran out: their wake-up was lost (or came late).
+                if since.elapsed() >= WAKE_RECHECK {
+                    found.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+                let _ = notifier.notify();
+            }
+            // A signal: a SIGSTOP/SIGCONT pair (a stalled host, the fault `stall` on the slot
+            // this link stands in) interrupts the wait. The link goes on, and so do its
+            // wake-ups: without them it would notice arrivals only on its 100 ms interval.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {}
+            Err(e) => {
+                eprintln!(
+                    "vfx-link: the wake-up thread ended ({e:?}): arrivals are noticed on the 100 ms interval only"
+                );
+                return;
+            }
+        }
     }
 }
 
@@ -792,9 +825,11 @@ fn run(a: &Args) -> Result<(), Failure> {
         .create()
         .map_err(|e| format!("{WAKE}: {e:?}"))?;
     let thread_cfg = cfg.clone();
+    let found_on_recheck = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let counted = found_on_recheck.clone();
     std::thread::Builder::new()
         .name("link-wake".into())
-        .spawn(move || pass_on_wakes(remote, &thread_cfg))
+        .spawn(move || pass_on_wakes(remote, &thread_cfg, &counted))
         .map_err(|e| format!("the wake-up thread: {e}"))?;
     let ws = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -949,10 +984,10 @@ fn run(a: &Args) -> Result<(), Failure> {
             std::thread::sleep(Duration::from_millis(50));
         }
     }
-    let written = a
-        .out
-        .as_deref()
-        .map(|dir| write_summary(dir, &plan, &paths, &beats, &received));
+    let written = a.out.as_deref().map(|dir| {
+        let found = found_on_recheck.load(std::sync::atomic::Ordering::Relaxed);
+        write_summary(dir, &plan, &paths, &beats, &received, found)
+    });
     if let Some(e) = failure {
         return Err(e);
     }
@@ -970,6 +1005,7 @@ fn write_summary(
     paths: &LinkPaths,
     beats: &Beats,
     received: &[u64],
+    wakes_found_on_recheck: u64,
 ) -> Result<(), String> {
     let best = beats.clock.best();
     let summary = LinkSummary {
@@ -995,6 +1031,7 @@ fn write_summary(
             beats_heard: beats.heard,
         },
         before_their_stamp: paths.before_their_stamp,
+        wakes_found_on_recheck,
     };
     let all: Vec<&Path> = paths.all.iter().collect();
     summary

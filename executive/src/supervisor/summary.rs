@@ -286,6 +286,11 @@ pub(super) fn link_text(link: &Value) -> String {
         c["beats_sent"],
         c["beats_heard"]
     );
+    if let Some(n) = link["wakes_found_on_recheck"].as_u64().filter(|n| *n > 0) {
+        t += &format!(
+            "  arrivals found by the link's 5 ms recheck (their wake-up lost or late): {n} times\n"
+        );
+    }
     for (name, p) in paths {
         t += &format!(
             "  {name}: p50 {} µs, p99 {} µs, max {} µs, {} samples\n",
