@@ -179,11 +179,11 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
         assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
     }
     assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
-    assert_eq!(r["uub"]["held"], true, "{}", r["uub"]);
+    assert_eq!(r["uub"]["held"], true, "{}", unconverged(r, &vsaid));
     let faults = r["faults"].to_string();
     assert!(!faults.contains("heartbeat"), "{faults}");
     assert!(!faults.contains("silent"), "{faults}");
-    assert_eq!(r["converged"], true, "{}", r["final"]);
+    assert_eq!(r["converged"], true, "{}", unconverged(r, &vsaid));
     // Each link measured the offset between the two hosts' clocks from its beats. Here both
     // are one clock: the offset found must lie within its own error bound of zero.
     let (_, vlink) = link_account(r, &vdir);
@@ -199,6 +199,22 @@ fn realtime_across_the_link_runs_to_its_end_within_theorem_1() {
     );
     robot.nothing_left("robot host");
     common::nothing_of_the_run_left(&vrun, "vision host");
+}
+
+/// What a run that did not converge (or left Theorem 1's bound) across the link leaves to
+/// read: the final error, the bound, the controller's holds, the deadlines (a VM stall shows
+/// as the plant's own wake-up misses), the faults, the links' accounts of both hosts.
+fn unconverged(r: &serde_json::Value, vision_said: &str) -> String {
+    format!(
+        "final {}; uub {}; controller hold ticks {}; deadlines {}; faults {}; robot host's link {}; vision host: {}",
+        r["final"],
+        r["uub"],
+        r["controller_hold_ticks"],
+        r["deadlines"],
+        r["faults"],
+        r["link"],
+        vision_said
+    )
 }
 
 /// Two network namespaces of this test joined by a veth pair: the robot host's (10.200.0.1)
@@ -335,7 +351,7 @@ fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_con
     let held = r["controller_hold_ticks"].as_u64().unwrap();
     assert!(held > 0, "the controller never held: {faults}");
     assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
-    assert_eq!(r["converged"], true, "{}", r["final"]);
+    assert_eq!(r["converged"], true, "{}", unconverged(r, &vsaid));
     let rec = r["recording"].as_object().unwrap();
     for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
         assert_eq!(row["lost"], 0, "{topic}: {row}");
@@ -458,7 +474,7 @@ fn a_link_cut_for_a_second_holds_the_controller_and_the_loop_converges_after_it(
     let held = w["hold_ticks_1s_after"].as_u64().unwrap();
     assert!(held > 0, "{w}");
     assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
-    assert_eq!(r["converged"], true, "{}", r["final"]);
+    assert_eq!(r["converged"], true, "{}", unconverged(r, &vsaid));
     assert_eq!(r["uub"]["held"], true, "{}", r["uub"]);
     // Nothing that reached this host is missing from its run log; what the link could not
     // carry during the cut is counted apart, as the link's.
@@ -546,7 +562,7 @@ fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_conve
         assert_eq!(r["processes"][p]["exit"], 0, "{p}: {}", robot.stderr);
     }
     assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
-    assert_eq!(r["converged"], true, "{}", r["final"]);
+    assert_eq!(r["converged"], true, "{}", unconverged(r, &vsaid));
     let rec = r["recording"].as_object().unwrap();
     for (topic, row) in rec.iter().filter(|(_, v)| v.is_object()) {
         assert_eq!(row["lost"], 0, "{topic}: {row}");
