@@ -498,4 +498,35 @@ mod tests {
             assert_eq!(v.why(), vec![why]);
         }
     }
+
+    #[test]
+    fn the_link_text_names_the_waits_that_found_arrivals_on_the_recheck_only_when_there_were_some()
+    {
+        let link = |found: u64| {
+            serde_json::json!({
+                "paths": { "link_pose_estimate": { "p50_ns": 300000, "p99_ns": 2000000, "max_ns": 3000000, "samples": 10 } },
+                "clock": { "offset_ns": 0, "offset_error_bound_ns": 1000, "exchanges": 1, "beats_sent": 2, "beats_heard": 2 },
+                "wakes_found_on_recheck": found
+            })
+        };
+        let line =
+            "arrivals found by the link's 5 ms recheck (their wake-up lost or late): 7 times";
+        assert!(
+            link_text(&link(7)).contains(line),
+            "{}",
+            link_text(&link(7))
+        );
+        assert!(
+            !link_text(&link(0)).contains("recheck"),
+            "{}",
+            link_text(&link(0))
+        );
+        // A link.json written before the count existed reads as none.
+        let mut old = link(0);
+        old.as_object_mut()
+            .unwrap()
+            .remove("wakes_found_on_recheck");
+        assert!(!link_text(&old).contains("recheck"));
+        assert!(link_text(&old).contains("link_pose_estimate: p50 300 µs"));
+    }
 }
