@@ -720,43 +720,21 @@ fn beat_service_of(
         .0)
 }
 
-fn run(a: &Args) -> Result<(), Failure> {
-    let plan = Plan::of(a)?;
-    let run = &plan.run;
-    run.prepare()
-        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
-    // Held while this process lives, as every node process of the run holds it: the run's
-    // files are not cleaned away under it.
-    let _nodes = run
-        .node_lock()
-        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
-    let cfg = link_config(run)?;
-    // This process's own node: the run's services, made as the run makes them, and the watches.
-    let own = NodeBuilder::new()
-        .name(&NodeName::new("vfx-link").map_err(|e| format!("{e:?}"))?)
-        .config(&cfg)
+/// A node of this process, named `name`, in the run's configuration.
+fn node_named(name: &str, cfg: &iceoryx2::config::Config) -> Result<Node<ipc::Service>, Failure> {
+    Ok(NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(|e| format!("{e:?}"))?)
+        .config(cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| format!("creating the node: {e:?}"))?;
-    // The node of the link's bridges, which publish here what comes from the other host.
-    let link_node = NodeBuilder::new()
-        .name(&NodeName::new("vfx-link-bridges").map_err(|e| format!("{e:?}"))?)
-        .config(&cfg)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("creating the link's node: {e:?}"))?;
-    let mut opened = vec![];
-    for (t, inbound) in &plan.carried {
-        let watch_final = a.until_final.is_some() && t.short == "joint_state";
-        opened.push((t.open)(
-            &own,
-            t.service,
-            *inbound,
-            watch_final,
-            *link_node.id(),
-        )?);
-    }
-    // Local wake-ups: a sample published here for the other host.
+        .map_err(|e| format!("creating the node {name}: {e:?}"))?)
+}
+
+/// Local wake-ups: a listener on the event of each topic this host publishes for the other.
+fn local_wake_ups(
+    own: &Node<ipc::Service>,
+    plan: &Plan,
+) -> Result<Vec<iceoryx2::port::listener::Listener<ipc::Service>>, Failure> {
     let mut locals = vec![];
     for (t, _) in plan.carried.iter().filter(|(_, i)| !*i) {
         let ev = own
@@ -770,6 +748,72 @@ fn run(a: &Args) -> Result<(), Failure> {
                 .map_err(|e| format!("{}: {e:?}", t.service))?,
         );
     }
+    Ok(locals)
+}
+
+/// The link's wake-up (an arrival from the other host) is a process-local event, which this
+/// process's wait set, on the run's services, does not see: a thread ([`pass_on_wakes`]) waits
+/// on it and passes each wake-up on as [`WAKE`], an event of the run's own (not carried).
+/// Returns the listener on [`WAKE`] and the thread's count of waits that found arrivals on
+/// the recheck.
+fn start_passing_on_wakes(
+    own: &Node<ipc::Service>,
+    remote: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
+    cfg: &iceoryx2::config::Config,
+) -> Result<
+    (
+        iceoryx2::port::listener::Listener<ipc::Service>,
+        std::sync::Arc<std::sync::atomic::AtomicU64>,
+    ),
+    Failure,
+> {
+    let wake = own
+        .service_builder(&ServiceName::new(WAKE).map_err(|e| format!("{e:?}"))?)
+        .event()
+        .event_id_max_value(0)
+        .open_or_create()
+        .map_err(|e| format!("{WAKE}: {e:?}"))?;
+    let woken = wake
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("{WAKE}: {e:?}"))?;
+    let thread_cfg = cfg.clone();
+    let found = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let counted = found.clone();
+    std::thread::Builder::new()
+        .name("link-wake".into())
+        .spawn(move || pass_on_wakes(remote, &thread_cfg, &counted))
+        .map_err(|e| format!("the wake-up thread: {e}"))?;
+    Ok((woken, found))
+}
+
+fn run(a: &Args) -> Result<(), Failure> {
+    let plan = Plan::of(a)?;
+    let run = &plan.run;
+    run.prepare()
+        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
+    // Held while this process lives, as every node process of the run holds it: the run's
+    // files are not cleaned away under it.
+    let _nodes = run
+        .node_lock()
+        .map_err(|e| format!("run {}: {e}", run.as_str()))?;
+    let cfg = link_config(run)?;
+    // This process's own node: the run's services, made as the run makes them, and the watches.
+    let own = node_named("vfx-link", &cfg)?;
+    // The node of the link's bridges, which publish here what comes from the other host.
+    let link_node = node_named("vfx-link-bridges", &cfg)?;
+    let mut opened = vec![];
+    for (t, inbound) in &plan.carried {
+        let watch_final = a.until_final.is_some() && t.short == "joint_state";
+        opened.push((t.open)(
+            &own,
+            t.service,
+            *inbound,
+            watch_final,
+            *link_node.id(),
+        )?);
+    }
+    let locals = local_wake_ups(&own, &plan)?;
     let mut paths = plan.paths(&mut opened);
     let mut names: Vec<String> = plan
         .carried
@@ -811,26 +855,7 @@ fn run(a: &Args) -> Result<(), Failure> {
     let remote = link
         .listener()
         .map_err(|e| format!("the link's wake-up: {e:?}"))?;
-    // The link's wake-up (an arrival from the other host) is a process-local event, which
-    // this process's wait set, on the run's services, does not see: a thread waits on it and
-    // passes each wake-up on as an event of the run's own (not carried).
-    let wake = own
-        .service_builder(&ServiceName::new(WAKE).map_err(|e| format!("{e:?}"))?)
-        .event()
-        .event_id_max_value(0)
-        .open_or_create()
-        .map_err(|e| format!("{WAKE}: {e:?}"))?;
-    let woken = wake
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("{WAKE}: {e:?}"))?;
-    let thread_cfg = cfg.clone();
-    let found_on_recheck = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let counted = found_on_recheck.clone();
-    std::thread::Builder::new()
-        .name("link-wake".into())
-        .spawn(move || pass_on_wakes(remote, &thread_cfg, &counted))
-        .map_err(|e| format!("the wake-up thread: {e}"))?;
+    let (woken, found_on_recheck) = start_passing_on_wakes(&own, remote, &cfg)?;
     let ws = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
