@@ -34,6 +34,7 @@ pub fn run(s: &Scenario) -> SimRun {
     // but a non-finite one is held off the robot just the same.
     let mut safety = SafeStop::new(
         u64::from(s.spec.deadlines.safe_stop_after),
+        s.vision_ticks().safe_stop_after,
         s.arm
             .as_ref()
             .map_or(model::robot::JointVector::zeros(), |a| a.hold_damping),
@@ -52,6 +53,7 @@ pub fn run(s: &Scenario) -> SimRun {
             qd: out.qd,
             estimate: est.pose,
             u_e: est.u_e,
+            vision: est.vision,
         });
         if let Some(f) = frame {
             frames.push(FrameRecord {
@@ -72,7 +74,16 @@ pub fn run(s: &Scenario) -> SimRun {
             u_e: est.u_e,
             xi: tel.xi,
             mode: tel.mode as u8,
-            flags: out.flags.bits(),
+            // As the plant process publishes it: SAFE_STOP while the safe stop holds.
+            flags: out.flags.bits()
+                | if safety.engaged() {
+                    executive::contract::flags::SAFE_STOP
+                } else {
+                    0
+                },
+            vision: est.vision.code() as u8,
+            age_ticks: est.age_ticks,
+            reinitialisations: est.reinitialisations as u32,
             w_theta: report::parameters::storage_term(s, tel.theta_hat.as_slice()),
         });
         last_u_c = tel.u_c;
@@ -80,6 +91,7 @@ pub fn run(s: &Scenario) -> SimRun {
         if k < s.ticks {
             let command = executive::contract::TorqueCommand {
                 tau: cmd.into(),
+                mode: tel.mode.code(),
                 n: ctrl.dof() as u32,
                 ..Default::default()
             };
@@ -178,6 +190,7 @@ pub fn mid_run(s: &Scenario, ticks: u64) -> MidRun {
             qd: out.qd,
             estimate: est.pose,
             u_e: est.u_e,
+            vision: est.vision,
         };
         let (cmd, tel) = controller.on_tick(&input);
         u_c = tel.u_c;

@@ -192,12 +192,29 @@ fn dropped_frames_leave_the_estimate_running_on_the_motion_model() {
     assert_eq!(r.report["camera"]["rejected"], 0);
     assert_eq!(r.report["processes"]["controller"]["exit"], 0);
     no_nan_in_state(&r);
-    // No frame, no correction: u_e is held over the whole drop...
+    // No frame, no correction: u_e is held for 1/K_e after the last frame (it has applied
+    // the error that frame measured), then zero until frames come back...
+    let t = column(&r, "t");
+    let ue = column(&r, "u_e1");
     let gaps = held_spans(&r, "u_e1");
+    let hold = 1.0 / 10.0; // puma-eye-in-hand's K_e
+    let held = gaps
+        .iter()
+        .find(|(t0, _)| (0.49..0.52).contains(t0))
+        .unwrap_or_else(|| panic!("{gaps:?}"));
     assert!(
-        gaps.iter()
-            .any(|(t0, d)| (0.49..0.53).contains(t0) && *d > 0.28),
-        "{gaps:?}"
+        (held.0 + held.1 - (0.5 + hold)).abs() < 0.025,
+        "{held:?} {gaps:?}"
+    );
+    let zero: Vec<f64> = t
+        .iter()
+        .zip(&ue)
+        .filter(|(t, _)| (0.5 + hold + 0.02..0.8).contains(*t))
+        .map(|(_, u)| *u)
+        .collect();
+    assert!(
+        !zero.is_empty() && zero.iter().all(|u| *u == 0.0),
+        "{zero:?}"
     );
     // ... while the estimate runs on the motion model: the true relative pose moves by more
     // than a centimetre over the drop, the estimate stays within a few millimetres of it (a

@@ -308,7 +308,7 @@ fn the_python_packages_samples_have_the_rust_layouts() {
     use executive::contract::{
         CONTRACT_VERSION, CameraFrame, Command as Cmd, ControllerMode, ControllerTelemetry,
         GroundTruth, JointState, NodeState, NodeStatus, PoseEstimate, Role, RunControl,
-        TorqueCommand, flags,
+        TorqueCommand, VisionState, flags,
     };
     use executive::runlog::Logged;
     let script = r#"
@@ -370,6 +370,16 @@ print(json.dumps(out))
             ("SINGULAR_HOLD", ControllerMode::SingularHold.code()),
             ("INVALID_INPUT", ControllerMode::InvalidInput.code()),
             ("STALE_HOLD", ControllerMode::StaleHold.code()),
+            ("VISION_HOLD", ControllerMode::VisionHold.code()),
+            ("LIMIT_HOLD", ControllerMode::LimitHold.code()),
+        ],
+    );
+    add(
+        "VisionState",
+        vec![
+            ("TRACKING", VisionState::Tracking.code()),
+            ("LOST", VisionState::Lost.code()),
+            ("SETTLING", VisionState::Settling.code()),
         ],
     );
     add(

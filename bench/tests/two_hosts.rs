@@ -350,6 +350,10 @@ fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_con
     }
     let held = r["controller_hold_ticks"].as_u64().unwrap();
     assert!(held > 0, "the controller never held: {faults}");
+    // The arm never reaches a joint limit, whatever the cut did to the estimate.
+    let limits = &r["vision"]["joint_limits"];
+    assert_eq!(limits["joint_limit_ticks"], 0, "{limits}");
+    println!("veth cut 1 s: vision {}", r["vision"]);
     assert_eq!(r["safe_stop"], false, "{}", robot.stderr);
     assert_eq!(r["converged"], true, "{}", unconverged(r, &vsaid));
     let rec = r["recording"].as_object().unwrap();

@@ -34,6 +34,10 @@ pub struct ControllerConfig {
     pub period_s: f64,
     /// A redundant arm's (n > 6) null-space task: q̇_r gets `N k_n (q_rest − q)`.
     pub null_space: NullSpace,
+    /// A joint closer than this (rad) to a limit of the nominal model is not driven further.
+    pub joint_limit_margin: f64,
+    /// λ (1/s) of the posture hold: q̇_r = −λ (q − q_hold).
+    pub posture_gain: f64,
 }
 
 /// The null-space term of a redundant arm's reference velocity: damping of the self-motion
@@ -53,11 +57,14 @@ pub struct ControllerInput {
     pub estimate: RigidMotion,
     /// The observer's u_e (held since its last frame).
     pub u_e: Vector6<f64>,
+    /// Whether the estimate rests on frames; anything but tracking holds the posture.
+    pub vision: VisionState,
 }
 
 /// Which law made the torque: the contract's code ([`executive::contract::ControllerMode`]);
 /// `StaleHold` is the node's, when no fresh estimate came.
 pub use executive::contract::ControllerMode as Mode;
+pub use executive::contract::VisionState;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerOutput {
@@ -176,6 +183,71 @@ impl ControllerConfig {
             }
         }
         (out, hit)
+    }
+
+    /// The posture hold: the robust law (38), (44) about a fixed joint posture, with the
+    /// reference velocity `q̇_r = −λ (q − q_hold)`, `q̈_r = −λ q̇` in place of the visual one:
+    /// `τ = Y θ − K_ξ ξ + Y u_s`, `ξ = q̇ − q̇_r`. With W = ½ξᵀMξ, Ẇ = −ξᵀK_ξξ + (Yᵀξ)ᵀ(θ̃ + u_s),
+    /// the same ultimate bound in ξ as Theorem 1's, so q settles near q_hold whatever the
+    /// parameter error within ρ. (Gravity compensation plus damping, the stale-estimate hold,
+    /// would let the arm sink at the rate of the gravity error over the damping: about
+    /// 0.3 rad/s on the Puma's shoulder with the 20 % mass error of puma-eye-in-hand.)
+    pub fn posture_hold(
+        &self,
+        input: &ControllerInput,
+        theta: &Theta,
+        q_hold: &JointVector,
+        mode: Mode,
+    ) -> ControllerOutput {
+        let (q, qd) = (&input.q, &input.qd);
+        if !q.iter().chain(qd.iter()).all(|x| x.is_finite()) {
+            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
+        }
+        let Ok(kin) = self.nominal.kinematics(q) else {
+            return ControllerOutput::hold(JointVector::zeros(), Mode::InvalidInput, f64::NAN);
+        };
+        let n = self.nominal.dof();
+        let mask = |v: JointVector| JointVector::from_fn(|j, _| if j < n { v[j] } else { 0.0 });
+        let qd_r = mask((q_hold - q) * self.posture_gain);
+        let qdd_r = mask(-qd * self.posture_gain);
+        let xi = qd - qd_r;
+        let Ok(y) = kin.regressor(qd, &qd_r, &qdd_r) else {
+            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
+        };
+        let y_t_xi: Theta = y.transpose() * xi;
+        let u_s = if self.robust {
+            u_s(&y_t_xi, &self.rho, &self.epsilon)
+        } else {
+            Theta::zeros()
+        };
+        let tau = y * theta - self.k_xi.component_mul(&xi) + y * u_s;
+        if !tau.iter().all(|x| x.is_finite()) {
+            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
+        }
+        let (tau, saturated) = self.saturate(&tau);
+        ControllerOutput {
+            tau,
+            mode,
+            saturated,
+            u_c: Vector6::zeros(),
+            e_c: Vector6::zeros(),
+            xi,
+            qd_r,
+            qdd_r,
+            y_t_xi,
+            u_s,
+            theta_hat: *theta,
+            jacobian_condition: f64::NAN,
+        }
+    }
+
+    /// The first joint that is within the margin of a limit and that `qd_r` drives toward it.
+    pub fn joint_driven_into_limit(&self, q: &JointVector, qd_r: &JointVector) -> Option<usize> {
+        let m = self.joint_limit_margin;
+        (0..self.nominal.dof()).find(|&j| {
+            (q[j] >= self.nominal.q_max[j] - m && qd_r[j] > 0.0)
+                || (q[j] <= self.nominal.q_min[j] + m && qd_r[j] < 0.0)
+        })
     }
 
     /// One control step on the nominal parameters θ0. Never returns a non-finite torque.
@@ -321,6 +393,8 @@ mod tests {
                 gain: 0.0,
                 rest: JointVector::zeros(),
             },
+            joint_limit_margin: 5f64.to_radians(),
+            posture_gain: 5.0,
         }
     }
 
@@ -420,6 +494,7 @@ mod tests {
         let mut node = ControllerNode::Arm {
             law,
             theta_hat: theta0,
+            q_hold: None,
         };
         let est = RigidMotion::translation(Vector3::new(0.02, -0.01, 0.45));
         let mut input = ControllerInput {
@@ -427,6 +502,7 @@ mod tests {
             qd: JointVector::repeat(0.1),
             estimate: est,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         let (_, out) = node.on_tick(&input);
         assert_eq!(out.mode, Mode::Track);
@@ -470,6 +546,7 @@ mod tests {
             qd: JointVector::zeros(),
             estimate: est,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         let out = c.step(&input);
         assert_eq!(out.mode, Mode::Track);
@@ -497,6 +574,7 @@ mod tests {
             qd: JointVector::zeros(),
             estimate: est,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         let out = c.step(&input);
         // ω = K_c (p̂_d · 0 + e_R) about +z: turning back the short way.
@@ -513,6 +591,7 @@ mod tests {
             qd: JointVector::zeros(),
             estimate: c.goal,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         let out = c.step(&input);
         let g = c.nominal.kinematics(&qn_down()).unwrap().gravity();
@@ -561,6 +640,7 @@ mod tests {
             qd,
             estimate: c.goal,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         });
         assert_eq!(out.mode, Mode::SingularHold);
         let g = c.nominal.kinematics(&q).unwrap().gravity();
@@ -570,6 +650,7 @@ mod tests {
             qd,
             estimate: c.goal,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         bad.u_e[2] = f64::NAN;
         let out = c.step(&bad);
@@ -586,6 +667,7 @@ mod tests {
             qd: JointVector::zeros(),
             estimate: c.goal,
             u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
         };
         let unclipped = config().step(&input);
         assert!(!unclipped.saturated);
@@ -647,6 +729,8 @@ pub enum ControllerNode {
     Arm {
         law: ControllerConfig,
         theta_hat: Theta,
+        /// The posture held since a vision or joint-limit hold began.
+        q_hold: Option<JointVector>,
     },
     /// The free camera: u_c = K_c B(p_d) e_c is the command.
     Free {
@@ -661,6 +745,7 @@ impl ControllerNode {
         match &s.arm {
             Some(arm) => ControllerNode::Arm {
                 theta_hat: arm.nominal.dynamics.theta(),
+                q_hold: None,
                 law: ControllerConfig {
                     nominal: arm.nominal,
                     goal: s.goal,
@@ -679,6 +764,8 @@ impl ControllerNode {
                         gain: arm.null_space_gain,
                         rest: arm.rest_q,
                     },
+                    joint_limit_margin: s.spec.controller.joint_limit_margin_deg.to_radians(),
+                    posture_gain: s.spec.controller.posture_hold_gain,
                 },
             },
             None => ControllerNode::Free { goal: s.goal, k_c },
@@ -691,8 +778,25 @@ impl ControllerNode {
     /// the law's).
     pub fn on_tick(&mut self, input: &ControllerInput) -> (JointVector, ControllerOutput) {
         match self {
-            ControllerNode::Arm { law, theta_hat } => {
-                let mut out = law.step_with(input, theta_hat);
+            ControllerNode::Arm {
+                law,
+                theta_hat,
+                q_hold,
+            } => {
+                let mut out = if input.vision == VisionState::Tracking {
+                    law.step_with(input, theta_hat)
+                } else {
+                    let q = *q_hold.get_or_insert(input.q);
+                    law.posture_hold(input, theta_hat, &q, Mode::VisionHold)
+                };
+                if out.mode == Mode::Track {
+                    if law.joint_driven_into_limit(&input.q, &out.qd_r).is_some() {
+                        let q = *q_hold.get_or_insert(input.q);
+                        out = law.posture_hold(input, theta_hat, &q, Mode::LimitHold);
+                    } else {
+                        *q_hold = None;
+                    }
+                }
                 out.theta_hat = *theta_hat;
                 if let Some(a) = &law.adaptation
                     && out.mode == Mode::Track
@@ -702,6 +806,11 @@ impl ControllerNode {
                 (out.tau, out)
             }
             ControllerNode::Free { goal, k_c } => {
+                if input.vision != VisionState::Tracking {
+                    let out =
+                        ControllerOutput::hold(JointVector::zeros(), Mode::VisionHold, f64::NAN);
+                    return (JointVector::zeros(), out);
+                }
                 let e = e_c(&input.estimate, goal);
                 let u_c = k_c.component_mul(&(b_matrix(&goal.p) * e));
                 let u_c = if u_c.iter().all(|x| x.is_finite()) {

@@ -1,7 +1,7 @@
 //! The controller process: on each joint state and the estimate for the same tick, computes
 //! the robust torque and publishes its telemetry, then the torque.
 
-use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode};
+use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode, VisionState};
 use executive::clock::{self, Strategy};
 use executive::contract::{
     self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, services,
@@ -220,6 +220,8 @@ impl ControllerProcess {
                     qd,
                     estimate: contract::motion(&e.p, &e.r),
                     u_e: Vector6::from_column_slice(&e.u_e),
+                    // A code this build does not know (another observer's) counts as lost.
+                    vision: VisionState::try_from(e.vision).unwrap_or(VisionState::Lost),
                 };
                 let (cmd, out) = self.ctrl.on_tick(&input);
                 (cmd, Some(out), out.mode)

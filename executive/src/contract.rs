@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub mod spec;
 
 /// Bumped whenever a layout changes; part of every type name.
-pub const CONTRACT_VERSION: u32 = 4;
+pub const CONTRACT_VERSION: u32 = 5;
 
 /// The length of every joint array: the largest arm ([`model::robot::NJ`]); a run's arm of
 /// `n` joints fills the first `n` entries and leaves the rest zero.
@@ -44,7 +44,7 @@ pub mod flags {
 /// Plant → everyone, every tick: the joint state at t_k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::JointState::v4")]
+#[type_name("vfx::JointState::v5")]
 pub struct JointState {
     /// The tick k.
     pub seq: u64,
@@ -70,7 +70,7 @@ pub struct JointState {
 /// Plant → observer, at the camera's rate: one frame's image features.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::CameraFrame::v4")]
+#[type_name("vfx::CameraFrame::v5")]
 pub struct CameraFrame {
     /// Capture counter; gaps are lost frames.
     pub seq: u64,
@@ -109,7 +109,7 @@ impl Default for CameraFrame {
 /// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::PoseEstimate::v4")]
+#[type_name("vfx::PoseEstimate::v5")]
 pub struct PoseEstimate {
     /// The tick k this estimate is for.
     pub seq: u64,
@@ -126,6 +126,13 @@ pub struct PoseEstimate {
     /// Frames accepted and rejected so far.
     pub frames_accepted: u64,
     pub frames_rejected: u64,
+    /// The estimate's age: time since the capture of the last accepted frame (ns; since tick
+    /// 0 before the first), counted in ticks of the plant's clock.
+    pub vision_age_ns: u64,
+    /// A [`VisionState`] code.
+    pub vision: u32,
+    /// How often the estimate was re-initialised from a frame (a pose from its points).
+    pub reinitialisations: u32,
     /// This publisher's sample number, from 0 (a restarted publisher starts again): gaps are
     /// samples lost on the way. Set by `ipc::Publisher`.
     pub sample: u64,
@@ -134,7 +141,7 @@ pub struct PoseEstimate {
 /// Controller → plant, every tick: the command that answers JointState `seq`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::TorqueCommand::v4")]
+#[type_name("vfx::TorqueCommand::v5")]
 pub struct TorqueCommand {
     /// The tick k this answers.
     pub seq: u64,
@@ -154,7 +161,7 @@ pub struct TorqueCommand {
 /// Controller → recorder, every tick: the robust law's internals.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::ControllerTelemetry::v4")]
+#[type_name("vfx::ControllerTelemetry::v5")]
 pub struct ControllerTelemetry {
     pub seq: u64,
     pub publish_ns: u64,
@@ -208,7 +215,7 @@ impl Default for ControllerTelemetry {
 /// Plant → recorder only, every tick: what no other process can measure.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::GroundTruth::v4")]
+#[type_name("vfx::GroundTruth::v5")]
 pub struct GroundTruth {
     pub seq: u64,
     pub publish_ns: u64,
@@ -225,7 +232,7 @@ pub struct GroundTruth {
 /// Executive → nodes: start and stop.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::RunControl::v4")]
+#[type_name("vfx::RunControl::v5")]
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
@@ -242,7 +249,7 @@ pub struct RunControl {
 /// buffers. Not in the run log (it is the recorder's own account).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::Recorded::v4")]
+#[type_name("vfx::Recorded::v5")]
 pub struct Recorded {
     pub seq: u64,
     pub publish_ns: u64,
@@ -382,13 +389,34 @@ wire_enum! {
         InvalidInput = 2, "hold (invalid input)";
         /// The estimate is older than the estimate deadline: the same hold.
         StaleHold = 3, "hold (stale estimate)";
+        /// The observer reports vision lost or settling: the robust law holds the joint
+        /// posture the arm had when the hold began. Kept up for `vision.safe_stop_after_s`,
+        /// it puts the plant in its safe stop.
+        VisionHold = 4, "hold (vision lost)";
+        /// A joint is within `controller.joint_limit_margin_deg` of its limit and the law
+        /// would drive it further: the posture is held.
+        LimitHold = 5, "hold (joint limit)";
+    }
+}
+
+wire_enum! {
+    /// `PoseEstimate.vision`: whether the estimate rests on frames.
+    VisionState, "vision state" {
+        /// Frames are being accepted: the estimate is corrected by eq. (23).
+        Tracking = 0, "tracking";
+        /// No frame accepted for `vision.lost_after_s`: the estimate is predicted from the
+        /// joint states alone (u_e = 0).
+        Lost = 1, "lost";
+        /// Frames are accepted again after a loss or a re-initialisation, fewer than
+        /// `vision.settle_frames` in a row so far.
+        Settling = 2, "settling";
     }
 }
 
 /// Nodes → executive, a few times a second: liveness and progress.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::NodeStatus::v4")]
+#[type_name("vfx::NodeStatus::v5")]
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
@@ -557,11 +585,13 @@ mod tests {
         assert_eq!(Command::Stop.code(), 2);
         assert_eq!(NodeState::Done.code(), 3);
         assert_eq!(ControllerMode::StaleHold.code(), 3);
+        assert_eq!(ControllerMode::VisionHold.code(), 4);
+        assert_eq!(VisionState::Lost.code(), 1);
         let e = Role::try_from(0).unwrap_err();
         assert_eq!(e.to_string(), "unknown role code 0");
         assert!(NodeState::try_from(5).is_err());
         assert!(Command::try_from(0).is_err());
-        assert!(ControllerMode::try_from(4).is_err());
+        assert!(ControllerMode::try_from(6).is_err());
     }
 
     /// The layouts an external client mirrors: a change here must bump CONTRACT_VERSION and
@@ -570,7 +600,7 @@ mod tests {
     fn layouts_are_fixed() {
         assert_eq!(size_of::<JointState>(), 24 + 3 * JOINTS * 8 + 8 + 8);
         assert_eq!(size_of::<CameraFrame>(), 40 + 16 + 256 + 8);
-        assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32 + 8);
+        assert_eq!(size_of::<PoseEstimate>(), 16 + 18 * 8 + 32 + 16 + 8);
         assert_eq!(size_of::<TorqueCommand>(), 16 + JOINTS * 8 + 8 + 8);
         assert_eq!(
             (size_of::<JointState>(), size_of::<TorqueCommand>()),
@@ -586,7 +616,7 @@ mod tests {
         }
         assert_eq!(
             unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "vfx::JointState::v4"
+            "vfx::JointState::v5"
         );
     }
 }

@@ -326,6 +326,11 @@ fn describe_faults(s: &Scenario) -> String {
             FaultKind::LateTorque => format!("{} torques late (realtime only)", f.ticks),
             FaultKind::NanFrame => "one frame of NaN features".into(),
             FaultKind::NanTorque => "one NaN torque".into(),
+            FaultKind::MoveTarget => format!(
+                "the target moved {} m along its x axis and turned {} deg about its z axis",
+                f.shift(),
+                f.turn()
+            ),
         };
         t += &format!(
             "  fault: {} at {} s (tick {}): {what}\n",

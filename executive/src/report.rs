@@ -15,6 +15,7 @@ use std::path::Path;
 mod accumulator;
 pub mod parameters;
 pub mod schema;
+pub mod vision;
 pub use accumulator::{Accumulator, Decimated, PLOT_POINTS, Plotted};
 
 /// One tick of a run as recorded.
@@ -37,6 +38,11 @@ pub struct Row {
     /// Controller mode (0 track, 1 singular hold, 2 invalid input) and plant flag bits.
     pub mode: u8,
     pub flags: u32,
+    /// The observer's [`crate::contract::VisionState`] code and the estimate's age (ticks
+    /// since the capture of its last accepted frame), and its re-initialisations so far.
+    pub vision: u8,
+    pub age_ticks: u64,
+    pub reinitialisations: u32,
     /// ½θ̃ᵀΓ⁻¹θ̃ for the θ̂ the controller used (`parameters::storage_term`; 0 without
     /// adaptation): W's parameter term.
     pub w_theta: f64,
@@ -239,6 +245,7 @@ pub fn text(summary: &Summary) -> String {
     if let Some(p) = &summary.report.parameters {
         s += &parameter_lines(p);
     }
+    s += &vision::lines(&summary.report.vision);
     if !j["passivity"].is_null() {
         let p = &j["passivity"];
         s += &format!(

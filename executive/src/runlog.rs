@@ -93,7 +93,8 @@ logged!(CameraFrame, services::CAMERA_FRAME, "vfx_msgs/msg/CameraFrame", {
 logged!(PoseEstimate, services::POSE_ESTIMATE, "vfx_msgs/msg/PoseEstimate", {
     seq: "uint64", publish_ns: "uint64", p: "float64[3]", r: "float64[9]", u_e: "float64[6]",
     frame_seq: "int64", frame_capture_ns: "uint64", frames_accepted: "uint64",
-    frames_rejected: "uint64", sample: "uint64",
+    frames_rejected: "uint64", vision_age_ns: "uint64", vision: "uint32",
+    reinitialisations: "uint32", sample: "uint64",
 });
 logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
     seq: "uint64", publish_ns: "uint64", tau: "float64[7]", mode: "uint32", n: "uint32",

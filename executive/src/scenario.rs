@@ -226,7 +226,8 @@ pub struct ObserverSpec {
     /// and subtract the correction applied since (see the README).
     #[serde(default = "yes")]
     pub latency_compensation: bool,
-    /// Frames whose residual RMS after eq. (23) exceeds this (pixels) are rejected as outliers.
+    /// Frames whose residual RMS after eq. (23) exceeds this (pixels) are rejected as outliers:
+    /// the residual of the linearised fit, or of the frame against the pose the fit gives.
     #[serde(default = "default_max_residual")]
     pub max_residual_px: f64,
 }
@@ -333,6 +334,21 @@ pub struct ControllerSpec {
     pub null_space_gain: Option<f64>,
     #[serde(default)]
     pub rest_q_deg: Option<Vec<f64>>,
+    /// A joint closer than this to its limit (deg) is not driven further: the controller
+    /// holds the posture instead (0: no margin, the limit itself).
+    #[serde(default = "default_limit_margin")]
+    pub joint_limit_margin_deg: f64,
+    /// λ (1/s) of the posture hold (vision lost, joint limit): the robust law with the
+    /// reference velocity q̇_r = −λ (q − q_hold) in place of the visual one.
+    #[serde(default = "default_posture_gain")]
+    pub posture_hold_gain: f64,
+}
+
+fn default_limit_margin() -> f64 {
+    5.0
+}
+fn default_posture_gain() -> f64 {
+    5.0
 }
 
 fn default_jacobian_condition() -> f64 {
@@ -461,6 +477,70 @@ fn default_supervision() -> SupervisionSpec {
     }
 }
 
+/// `[vision]`: when the estimate counts as lost, what follows, and how it comes back.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionSpec {
+    /// No frame accepted for this long (s): the observer reports VISION_LOST and the
+    /// controller holds the arm's posture.
+    pub lost_after_s: f64,
+    /// The controller's vision hold kept up this long (s) puts the plant in its safe stop.
+    pub safe_stop_after_s: f64,
+    /// After a loss or a re-initialisation: frames accepted in a row before the estimate
+    /// counts as settled and the controller tracks again.
+    pub settle_frames: u32,
+    /// Frames in a row that fail the residual gate (`observer.max_residual_px`) before the
+    /// estimate is re-initialised from the frame itself (a pose from its points).
+    pub reinit_after: u32,
+    /// u_e = K_e y acts this long (s) after the frame that set it, then drops to zero;
+    /// absent, 1 / max K_e: the time at which the held correction has applied the whole
+    /// error the frame measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub correction_hold_s: Option<f64>,
+}
+
+impl Default for VisionSpec {
+    fn default() -> Self {
+        Self {
+            lost_after_s: 0.2,
+            safe_stop_after_s: 6.0,
+            settle_frames: 5,
+            reinit_after: 3,
+            correction_hold_s: None,
+        }
+    }
+}
+
+/// [`VisionSpec`] in plant ticks, as the observer, controller and plant count it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VisionTicks {
+    pub correction_hold: u64,
+    pub lost_after: u64,
+    pub safe_stop_after: u64,
+    pub settle_frames: u32,
+    pub reinit_after: u32,
+}
+
+impl VisionSpec {
+    /// `[vision]`.
+    fn validate(&self) -> Result<(), ScenarioError> {
+        positive("vision.lost_after_s", self.lost_after_s)?;
+        positive("vision.safe_stop_after_s", self.safe_stop_after_s)?;
+        if let Some(h) = self.correction_hold_s {
+            positive("vision.correction_hold_s", h)?;
+        }
+        for (key, n) in [
+            ("vision.settle_frames", self.settle_frames),
+            ("vision.reinit_after", self.reinit_after),
+        ] {
+            if n == 0 {
+                return Err(err(key, "must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What counts as converged (the report's pass/fail).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -496,6 +576,9 @@ pub struct ScenarioSpec {
     pub convergence: ConvergenceSpec,
     #[serde(default = "default_supervision")]
     pub supervision: SupervisionSpec,
+    /// What happens when the camera loses its target.
+    #[serde(default)]
+    pub vision: VisionSpec,
     /// Faults to inject during the run (also from `executive run --fault`).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
@@ -545,6 +628,11 @@ pub enum FaultKind {
     Kill,
     /// The executive stops `process` (SIGSTOP) for `duration_s`, then continues it (SIGCONT).
     Stall,
+    /// The target is moved by `shift_m` along its own x axis and turned by `turn_deg` about
+    /// its z axis (someone bumps it): frames from then on see it there, and the goal is
+    /// relative to it. Put inside a `drop-frames` loss,
+    /// the first frames back are far from the prediction.
+    MoveTarget,
 }
 
 impl FaultKind {
@@ -558,6 +646,7 @@ impl FaultKind {
             FaultKind::LateTorque => "late-torque",
             FaultKind::Kill => "kill",
             FaultKind::Stall => "stall",
+            FaultKind::MoveTarget => "move-target",
         }
     }
 }
@@ -575,6 +664,12 @@ pub struct FaultSpec {
     /// For outliers: the shift (px), 40 if not given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub magnitude_px: Option<f64>,
+    /// For move-target: how far (m, along the target's x axis), 0.05 if not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shift_m: Option<f64>,
+    /// For move-target: the turn about the target's z axis (deg), 0 if not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn_deg: Option<f64>,
     /// For kill and stall: plant, observer or controller.
     #[serde(default)]
     pub process: Option<String>,
@@ -584,14 +679,18 @@ fn default_outlier_px() -> f64 {
     40.0
 }
 
+fn default_target_shift_m() -> f64 {
+    0.05
+}
+
 impl FaultSpec {
     /// Parses the command line's `KIND@SECONDS[:ARG]`: ARG is the process for kill and stall
     /// (`stall@2:observer:0.5` adds the duration), the duration for drop-frames and outliers,
-    /// the tick count for late-torque.
+    /// the tick count for late-torque, the shift (m) for move-target.
     pub fn parse(s: &str) -> Result<Self, String> {
         let bad = |why: &str| {
             format!(
-                "--fault `{s}`: {why} (KIND@SECONDS[:ARG], e.g. kill@2:controller, stall@2:observer:0.5, drop-frames@1:0.3, late-torque@2:30, nan-torque@3)"
+                "--fault `{s}`: {why} (KIND@SECONDS[:ARG], e.g. kill@2:controller, stall@2:observer:0.5, drop-frames@1:0.3, late-torque@2:30, nan-torque@3, move-target@3:0.05:30)"
             )
         };
         let (kind, rest) = s.split_once('@').ok_or_else(|| bad("no @"))?;
@@ -610,6 +709,8 @@ impl FaultSpec {
             duration_s: 0.0,
             ticks: 0,
             magnitude_px: None,
+            shift_m: None,
+            turn_deg: None,
             process: None,
         };
         let arg = parts.next();
@@ -636,10 +737,19 @@ impl FaultSpec {
                     .parse()
                     .map_err(|_| bad("the tick count is not a number"))?;
             }
+            FaultKind::MoveTarget => {
+                f.shift_m = arg
+                    .map(|a| a.parse().map_err(|_| bad("the shift is not a number")))
+                    .transpose()?;
+                f.turn_deg = parts
+                    .next()
+                    .map(|a| a.parse().map_err(|_| bad("the turn is not a number")))
+                    .transpose()?;
+            }
             FaultKind::NanFrame | FaultKind::NanTorque => {}
         }
         let takes = match kind {
-            FaultKind::Stall => 2,
+            FaultKind::Stall | FaultKind::MoveTarget => 2,
             FaultKind::NanFrame | FaultKind::NanTorque => 0,
             _ => 1,
         };
@@ -654,6 +764,16 @@ impl FaultSpec {
     /// The outliers' shift (px).
     pub fn magnitude(&self) -> f64 {
         self.magnitude_px.unwrap_or_else(default_outlier_px)
+    }
+
+    /// move-target's shift (m).
+    pub fn shift(&self) -> f64 {
+        self.shift_m.unwrap_or_else(default_target_shift_m)
+    }
+
+    /// move-target's turn (deg).
+    pub fn turn(&self) -> f64 {
+        self.turn_deg.unwrap_or(0.0)
     }
 
     /// The tick the fault starts at.
@@ -849,6 +969,29 @@ impl Scenario {
         positive("convergence.rotation_deg", spec.convergence.rotation_deg)?;
         spec.deadlines.validate(p.period_us)?;
         spec.supervision.validate()?;
+        spec.vision.validate()?;
+        // A loss must be longer than the wait for a frame: a frame period plus the latency.
+        let frame_wait = 1.0 / c.rate_hz + c.latency_s;
+        if spec.vision.lost_after_s <= frame_wait {
+            return Err(err(
+                "vision.lost_after_s",
+                format!(
+                    "{} s is not longer than a frame period plus the latency ({frame_wait:.4} s): every frame would come after a loss",
+                    spec.vision.lost_after_s
+                ),
+            ));
+        }
+        let m = spec.controller.joint_limit_margin_deg;
+        if !(m.is_finite() && (0.0..90.0).contains(&m)) {
+            return Err(err(
+                "controller.joint_limit_margin_deg",
+                format!("must be in [0, 90), got {m}"),
+            ));
+        }
+        positive(
+            "controller.posture_hold_gain",
+            spec.controller.posture_hold_gain,
+        )?;
         Ok(Scenario {
             intrinsics,
             target,
@@ -876,6 +1019,25 @@ impl Scenario {
     /// K_e as a vector (its diagonal).
     pub fn k_e(&self) -> Vector6<f64> {
         Vector6::from_column_slice(&self.spec.observer.k_e)
+    }
+
+    /// `[vision]` in plant ticks; the correction hold's default is 1 / max K_e.
+    pub fn vision_ticks(&self) -> VisionTicks {
+        let v = &self.spec.vision;
+        let ticks = |s: f64| (s / self.period_s).round().max(1.0) as u64;
+        let k_max = self
+            .spec
+            .observer
+            .k_e
+            .iter()
+            .fold(0.0_f64, |a, k| a.max(*k));
+        VisionTicks {
+            correction_hold: ticks(v.correction_hold_s.unwrap_or(1.0 / k_max)),
+            lost_after: ticks(v.lost_after_s),
+            safe_stop_after: ticks(v.safe_stop_after_s),
+            settle_frames: v.settle_frames,
+            reinit_after: v.reinit_after,
+        }
     }
 
     /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
@@ -1102,6 +1264,23 @@ impl FaultSpec {
             Some(m) if f.kind == FaultKind::Outliers => positive(&key("magnitude_px"), m)?,
             Some(_) => return Err(err(key("magnitude_px"), "only for outliers")),
             None => {}
+        }
+        for (name, value, bound, unit) in [
+            ("shift_m", f.shift_m, 1.0, "m"),
+            ("turn_deg", f.turn_deg, 180.0, "deg"),
+        ] {
+            match value {
+                Some(x) if f.kind == FaultKind::MoveTarget => {
+                    if !(x.is_finite() && x.abs() <= bound) {
+                        return Err(err(
+                            key(name),
+                            format!("must be within +-{bound} {unit}, got {x}"),
+                        ));
+                    }
+                }
+                Some(_) => return Err(err(key(name), "only for move-target")),
+                None => {}
+            }
         }
         match f.kind {
             FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {

@@ -616,6 +616,9 @@ fn faults_from_the_command_line_and_the_file() {
         ("reboot@1", "unknown kind"),
         ("kill@x:plant", "the time is not a number"),
         ("late-torque@1:many", "the tick count is not a number"),
+        ("move-target@1:far", "the shift is not a number"),
+        ("move-target@1:0.05:left", "the turn is not a number"),
+        ("move-target@1:0.05:30:1", "`1` is one argument too many"),
     ] {
         let e = FaultSpec::parse(arg).unwrap_err();
         assert!(e.contains(text) && e.contains("--fault"), "{arg}: {e}");
@@ -634,6 +637,12 @@ fn faults_from_the_command_line_and_the_file() {
         ("kill@2:robot", "faults[0].process", "got `robot`"),
         ("kill@11:plant", "faults[0].at_s", "within the run"),
         ("late-torque@1:0", "faults[0].ticks", "at least 1"),
+        ("move-target@2:1.5", "faults[0].shift_m", "within +-1 m"),
+        (
+            "move-target@2:0:200",
+            "faults[0].turn_deg",
+            "within +-180 deg",
+        ),
     ] {
         let e = with(FaultSpec::parse(arg).unwrap()).unwrap_err();
         assert_eq!(e.key, key, "{arg}: {e}");
@@ -652,7 +661,75 @@ fn faults_from_the_command_line_and_the_file() {
     let mut f = FaultSpec::parse("outliers@2:0.1").unwrap();
     f.magnitude_px = Some(-1.0);
     assert_eq!(with(f).unwrap_err().key, "faults[0].magnitude_px");
+    let mut f = FaultSpec::parse("outliers@2:0.1").unwrap();
+    f.shift_m = Some(0.1);
+    assert_eq!(with(f).unwrap_err().key, "faults[0].shift_m");
+    let mut f = FaultSpec::parse("drop-frames@2:0.1").unwrap();
+    f.turn_deg = Some(10.0);
+    assert_eq!(with(f).unwrap_err().key, "faults[0].turn_deg");
     assert!(with(FaultSpec::parse("stall@2:observer:0.5").unwrap()).is_ok());
+    let f = FaultSpec::parse("move-target@2:0.03:150").unwrap();
+    assert_eq!((f.shift(), f.turn()), (0.03, 150.0));
+    assert!(with(f).is_ok());
+}
+
+#[test]
+fn vision_values() {
+    puma(
+        "vision.lost_after_s",
+        Some("0"),
+        "vision.lost_after_s",
+        "positive",
+    );
+    // Shorter than a frame period plus the latency: every frame would come after the loss.
+    puma(
+        "vision.lost_after_s",
+        Some("0.02"),
+        "vision.lost_after_s",
+        "not longer than a frame period",
+    );
+    puma(
+        "vision.safe_stop_after_s",
+        Some("-1"),
+        "vision.safe_stop_after_s",
+        "positive",
+    );
+    puma(
+        "vision.settle_frames",
+        Some("0"),
+        "vision.settle_frames",
+        "at least 1",
+    );
+    puma(
+        "vision.reinit_after",
+        Some("0"),
+        "vision.reinit_after",
+        "at least 1",
+    );
+    puma(
+        "vision.correction_hold_s",
+        Some("0"),
+        "vision.correction_hold_s",
+        "positive",
+    );
+    puma(
+        "vision.lost",
+        Some("1"),
+        "vision.lost",
+        "unknown field `lost`",
+    );
+    puma(
+        "controller.joint_limit_margin_deg",
+        Some("90"),
+        "controller.joint_limit_margin_deg",
+        "[0, 90)",
+    );
+    puma(
+        "controller.posture_hold_gain",
+        Some("0"),
+        "controller.posture_hold_gain",
+        "positive",
+    );
 }
 
 /// The README's validation rules that had no test of their own.

@@ -272,6 +272,41 @@ pub struct Measurement {
     pub residual_rms_px: f64,
 }
 
+/// The estimate `g` corrected by a measurement's `y` in full: (p̄ + y_p, R̄ exp(ŷ_ω)), the pose
+/// eq. (23)'s linearisation says the frame shows.
+pub fn corrected(g: &RigidMotion, y: &Vector6<f64>) -> RigidMotion {
+    RigidMotion::new(
+        g.p + Vector3::new(y[0], y[1], y[2]),
+        g.r * crate::se3::exp_so3(&Vector3::new(y[3], y[4], y[5])),
+    )
+}
+
+/// RMS over the valid points of `measured` of their distance to the target's points projected
+/// at `g` (pixels); infinite if `g` puts one of them behind the camera or none is valid.
+pub fn reprojection_rms_px(
+    intr: &Intrinsics,
+    g: &RigidMotion,
+    target: &Target,
+    measured: &Features,
+) -> f64 {
+    let (mut ss, mut used) = (0.0, 0usize);
+    for i in 0..target.n.min(measured.n) {
+        if !measured.is_valid(i) {
+            continue;
+        }
+        let pc = g.act(&target.points[i]);
+        if pc.z < MIN_DEPTH {
+            return f64::INFINITY;
+        }
+        ss += (intr.pixel(&pc) - measured.f[i]).norm_squared();
+        used += 1;
+    }
+    if used == 0 {
+        return f64::INFINITY;
+    }
+    (ss / used as f64).sqrt()
+}
+
 /// `y = J†(f − f̄)`, eq. (23), from the valid points of `measured` that the estimate puts in
 /// front of the camera. Refuses, with the reason, fewer than [`MIN_POINTS`] usable points or a
 /// J whose condition number exceeds `condition_limit` (rank below 6 gives ∞).

@@ -26,6 +26,9 @@ pub enum ModelError {
     /// The image Jacobian of eq. (22) has rank below 6 or is badly conditioned, so the
     /// pseudo-inverse of eq. (23) would amplify noise without bound.
     IllConditionedImageJacobian { condition: f64, limit: f64 },
+    /// No pose could be computed from the frame's points in closed form (a non-planar target
+    /// of fewer than 6 points, or points that no pose in front of the camera explains).
+    NoClosedFormPose { points: usize },
 }
 
 impl fmt::Display for ModelError {
@@ -72,6 +75,10 @@ impl fmt::Display for ModelError {
             ModelError::IllConditionedImageJacobian { condition, limit } => write!(
                 f,
                 "image Jacobian is rank-deficient or badly conditioned: condition number {condition:.3e} exceeds {limit:.1e}"
+            ),
+            ModelError::NoClosedFormPose { points } => write!(
+                f,
+                "no pose from the frame's {points} points: a planar target needs 4, a non-planar one 6, all in front of the camera"
             ),
         }
     }

@@ -7,6 +7,7 @@
 
 pub mod camera;
 pub mod error;
+pub mod pnp;
 pub mod robot;
 pub mod se3;
 

@@ -2,9 +2,23 @@
 //! `y = J†(f − f̄)` (eq. 23) and `u_e = K_e y` (eq. 30), held between frames. Step functions
 //! with no clock, no I/O and no allocation per tick; `process` runs them as the `observer`
 //! process of the loop.
+//!
+//! When frames stop, the estimate is predicted from the joint states alone. u_e = K_e y is
+//! held for at most `correction_hold_ticks` after the frame that set it, then drops to zero:
+//! y of eq. (23) is the error the frame measured, and eq. (17) with u_e held applies
+//! K_e y t of correction after a time t, all of y at t = 1/K_e; held any longer, it corrects
+//! an error nobody measured and the estimate drifts at the rate of the frozen u_e. With
+//! u_e = 0, eq. (17) is the relative-motion model (13) itself, driven by the measured camera
+//! velocity: the estimation error is carried along, not grown. After `lost_after_ticks`
+//! without an accepted frame the estimate is [`VisionState::Lost`]; frames accepted again
+//! bring it through [`VisionState::Settling`] (`settle_frames` in a row) back to tracking.
+//! Frames that fail the residual gate `reinit_after` times in a row, when the estimate is
+//! too far off for eq. (23)'s linearisation, re-initialise it from the frame itself
+//! ([`model::pnp`]), provided the pose found explains the frame within the same gate.
 
 pub mod process;
 
+pub use executive::contract::VisionState;
 use executive::scenario::VelocityInput;
 use model::ModelError;
 use model::camera::{self, Features, Intrinsics, Measurement, Target};
@@ -26,6 +40,9 @@ pub struct ObserverConfig {
     /// A frame whose residual after eq. (23) has an RMS above this (pixels) is an outlier and
     /// is rejected.
     pub max_residual_px: f64,
+    /// `[vision]` in ticks: how long u_e acts after its frame, when the estimate is lost, the
+    /// frames that settle it, the gate failures in a row that re-initialise it.
+    pub vision: executive::scenario::VisionTicks,
 }
 
 /// A camera frame as the observer receives it.
@@ -43,9 +60,13 @@ pub enum Rejection {
     Measurement(ModelError),
     /// Captured before the oldest estimate the observer still remembers, or in the future.
     OutOfHistory { capture_tick: u64, now: u64 },
-    /// The features do not fit any pose near the estimate: the residual RMS is far above the
-    /// noise level.
+    /// The features do not fit any pose near the estimate: the residual RMS of eq. (23)'s
+    /// linearised fit, or of the frame against the pose that fit gives, is far above the noise
+    /// level.
     Residual { rms_px: f64, limit_px: f64 },
+    /// Captured before the last accepted frame (frames out of order after a link cut): the
+    /// newer frame's correction already stands.
+    Stale { capture_tick: u64, newest: u64 },
 }
 
 /// What the observer publishes each tick.
@@ -58,6 +79,12 @@ pub struct Estimate {
     pub u_e: Vector6<f64>,
     /// The last accepted frame's sequence number, if any.
     pub frame_seq: Option<u64>,
+    /// Ticks since the capture of the last accepted frame (since the observer's first tick
+    /// before any).
+    pub age_ticks: u64,
+    pub vision: VisionState,
+    /// Re-initialisations from a frame so far.
+    pub reinitialisations: u64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -78,8 +105,17 @@ pub struct Observer {
     ue_integral: Vector6<f64>,
     history: Vec<Past>,
     frame_seq: Option<u64>,
+    /// The tick u_e was last set at (by an accepted frame).
+    u_e_since: u64,
+    /// The capture tick of the last accepted frame.
+    last_capture: Option<u64>,
+    vision: VisionState,
+    /// Frames accepted in a row while settling; frames failing the gate in a row.
+    settled_in_row: u32,
+    gate_failures_in_row: u32,
     pub frames_accepted: u64,
     pub frames_rejected: u64,
+    pub reinitialisations: u64,
     pub last_measurement: Option<Measurement>,
     /// The largest residual RMS of any frame so far (pixels).
     pub max_residual_seen: f64,
@@ -103,8 +139,14 @@ impl Observer {
             ue_integral: Vector6::zeros(),
             history,
             frame_seq: None,
+            u_e_since: 0,
+            last_capture: None,
+            vision: VisionState::Tracking,
+            settled_in_row: 0,
+            gate_failures_in_row: 0,
             frames_accepted: 0,
             frames_rejected: 0,
+            reinitialisations: 0,
             last_measurement: None,
             max_residual_seen: 0.0,
         }
@@ -116,6 +158,8 @@ impl Observer {
     pub fn restart_at(&mut self, tick: u64) {
         self.tick = tick;
         self.first_tick = tick;
+        self.u_e_since = tick;
+        self.last_capture = None;
         let n = self.history.len();
         self.history[(tick as usize) % n] = Past {
             pose: self.pose,
@@ -133,6 +177,22 @@ impl Observer {
             pose: self.pose,
             u_e: self.u_e,
             frame_seq: self.frame_seq,
+            age_ticks: self.age_ticks(),
+            vision: self.vision,
+            reinitialisations: self.reinitialisations,
+        }
+    }
+
+    /// Ticks since the capture of the last accepted frame.
+    pub fn age_ticks(&self) -> u64 {
+        self.tick - self.last_capture.unwrap_or(self.first_tick).min(self.tick)
+    }
+
+    /// The vision state as of now: lost once the estimate is older than `lost_after`.
+    fn update_vision(&mut self) {
+        if self.age_ticks() > self.cfg.vision.lost_after {
+            self.vision = VisionState::Lost;
+            self.settled_in_row = 0;
         }
     }
 
@@ -141,6 +201,10 @@ impl Observer {
     /// constants of `ṗ̄ = −ω̂_c p̄ + (u_ep − v_c)`. A non-finite u_c is taken as zero.
     pub fn propagate(&mut self, u_c: &Vector6<f64>) {
         let h = self.cfg.period_s;
+        if self.tick - self.u_e_since.min(self.tick) >= self.cfg.vision.correction_hold {
+            // The held correction has applied all the error its frame measured.
+            self.u_e = Vector6::zeros();
+        }
         let u_c = if u_c.iter().all(|x| x.is_finite()) {
             *u_c
         } else {
@@ -162,6 +226,7 @@ impl Observer {
             pose: self.pose,
             ue_integral: self.ue_integral,
         };
+        self.update_vision();
     }
 
     /// Eq. (23) on a frame, and the new u_e = K_e y. A rejected frame leaves u_e as it was.
@@ -170,13 +235,48 @@ impl Observer {
     /// and the correction applied since (∫u_e) is subtracted, so a late frame neither compares
     /// features with an estimate that has moved on, nor asks again for a correction already made.
     pub fn correct(&mut self, frame: &FrameInput<'_>) -> Result<Measurement, Rejection> {
+        let r = self.try_correct(frame);
+        match &r {
+            Ok(_) => {
+                self.gate_failures_in_row = 0;
+                self.settled_in_row = self.settled_in_row.saturating_add(1);
+                if self.vision == VisionState::Lost {
+                    self.vision = VisionState::Settling;
+                }
+                if self.vision == VisionState::Settling
+                    && self.settled_in_row >= self.cfg.vision.settle_frames
+                {
+                    self.vision = VisionState::Tracking;
+                }
+            }
+            Err(e) => {
+                self.frames_rejected += 1;
+                self.settled_in_row = 0;
+                if matches!(e, Rejection::Residual { .. }) {
+                    self.gate_failures_in_row += 1;
+                    if self.gate_failures_in_row >= self.cfg.vision.reinit_after {
+                        self.reinitialise(frame);
+                    }
+                }
+            }
+        }
+        self.update_vision();
+        r
+    }
+
+    /// Eq. (23) on a frame and the new u_e; counts nothing but an acceptance.
+    fn try_correct(&mut self, frame: &FrameInput<'_>) -> Result<Measurement, Rejection> {
+        if let Some(newest) = self.last_capture
+            && frame.capture_tick < newest
+        {
+            return Err(Rejection::Stale {
+                capture_tick: frame.capture_tick,
+                newest,
+            });
+        }
         let n = self.history.len() as u64;
         let (pose, applied) = if self.cfg.latency_compensation {
-            if frame.capture_tick > self.tick
-                || self.tick - frame.capture_tick >= n
-                || frame.capture_tick < self.first_tick
-            {
-                self.frames_rejected += 1;
+            if !self.remembers(frame.capture_tick) {
                 return Err(Rejection::OutOfHistory {
                     capture_tick: frame.capture_tick,
                     now: self.tick,
@@ -194,28 +294,79 @@ impl Observer {
             frame.features,
             self.cfg.condition_limit,
         ) {
-            Ok(m) if m.residual_rms_px > self.cfg.max_residual_px => {
-                self.frames_rejected += 1;
-                self.max_residual_seen = self.max_residual_seen.max(m.residual_rms_px);
-                Err(Rejection::Residual {
-                    rms_px: m.residual_rms_px,
-                    limit_px: self.cfg.max_residual_px,
-                })
-            }
             Ok(m) => {
-                self.max_residual_seen = self.max_residual_seen.max(m.residual_rms_px);
+                // The linearised fit's residual, and the frame against the pose the fit says
+                // it shows: a frame far from the estimate can fit eq. (23)'s linear model
+                // well and still point at a pose that does not reproduce it.
+                let far = camera::reprojection_rms_px(
+                    &self.cfg.intrinsics,
+                    &camera::corrected(&pose, &m.y),
+                    &self.cfg.target,
+                    frame.features,
+                );
+                let rms_px = m.residual_rms_px.max(far);
+                self.max_residual_seen = self.max_residual_seen.max(rms_px);
+                if !(rms_px <= self.cfg.max_residual_px) {
+                    return Err(Rejection::Residual {
+                        rms_px,
+                        limit_px: self.cfg.max_residual_px,
+                    });
+                }
                 let y = m.y - applied;
                 self.u_e = self.cfg.k_e.component_mul(&y);
+                self.u_e_since = self.tick;
                 self.frame_seq = Some(frame.seq);
+                self.last_capture = Some(frame.capture_tick);
                 self.frames_accepted += 1;
                 self.last_measurement = Some(m);
                 Ok(m)
             }
-            Err(e) => {
-                self.frames_rejected += 1;
-                Err(Rejection::Measurement(e))
-            }
+            Err(e) => Err(Rejection::Measurement(e)),
         }
+    }
+
+    /// Whether the history still holds the estimate of `tick`.
+    fn remembers(&self, tick: u64) -> bool {
+        let n = self.history.len() as u64;
+        tick <= self.tick && self.tick - tick < n && tick >= self.first_tick
+    }
+
+    /// The estimate re-initialised from `frame`: the pose its points give at its capture tick
+    /// ([`model::pnp`]), carried to now by the motion the estimate has made since (g ← Δ g_f
+    /// with Δ = ḡ(now) ḡ(capture)⁻¹, the camera's own motion while u_e is zero), and the
+    /// history from the capture tick on rewritten the same way, so that later frames compare
+    /// with it. Refused (nothing changes) when the pose does not explain the frame within the
+    /// residual gate, or the capture tick is out of history. Then the estimate settles again.
+    fn reinitialise(&mut self, frame: &FrameInput<'_>) {
+        if !self.remembers(frame.capture_tick) {
+            return;
+        }
+        let Ok(found) =
+            model::pnp::pose_from_points(&self.cfg.intrinsics, &self.cfg.target, frame.features)
+        else {
+            return;
+        };
+        if found.residual_rms_px > self.cfg.max_residual_px {
+            return;
+        }
+        let n = self.history.len() as u64;
+        let at_capture = self.history[(frame.capture_tick % n) as usize].pose;
+        let back = at_capture.inverse();
+        for k in frame.capture_tick..=self.tick {
+            let slot = &mut self.history[(k % n) as usize];
+            slot.pose = slot.pose.compose(&back).compose(&found.pose);
+            // No correction counts as applied since: the new estimate owes nothing to it.
+            slot.ue_integral = self.ue_integral;
+        }
+        self.pose = self.history[(self.tick % n) as usize].pose;
+        self.u_e = Vector6::zeros();
+        self.u_e_since = self.tick;
+        self.last_capture = Some(frame.capture_tick);
+        self.frame_seq = Some(frame.seq);
+        self.gate_failures_in_row = 0;
+        self.settled_in_row = 0;
+        self.vision = VisionState::Settling;
+        self.reinitialisations += 1;
     }
 }
 
@@ -257,6 +408,13 @@ mod tests {
             latency_compensation: true,
             history_ticks: 64,
             max_residual_px: 10.0,
+            vision: executive::scenario::VisionTicks {
+                correction_hold: 50,
+                lost_after: 200,
+                safe_stop_after: 6000,
+                settle_frames: 3,
+                reinit_after: 3,
+            },
         }
     }
 
@@ -386,6 +544,131 @@ mod tests {
         );
     }
 
+    /// A frame as the camera delivers it: captured at `capture`, published `latency` later.
+    struct Sent {
+        seq: u64,
+        capture: u64,
+        features: Features,
+    }
+
+    /// A camera moving at a held body velocity over a static target, a 60 Hz camera with one
+    /// frame of latency and 0.5 px of noise; the link to the observer is cut for 3 s. After the cut the
+    /// observer gets the backlog of that second in a burst: every joint state (the velocity
+    /// of each tick) and the frames of the cut, late, once in their order and once in reverse,
+    /// with each state repeated (a stale duplicate). Against the true pose, integrated apart,
+    /// the estimate must stay within the residual gate at every tick and be back within a
+    /// millimetre once frames flow again. With u_e held through the cut (the old observer) it
+    /// drifts past the gate and every frame after is rejected.
+    #[test]
+    fn a_backlog_after_a_cut_keeps_the_estimate_within_the_gate() {
+        for reversed in [false, true] {
+            let mut c = cfg();
+            c.k_e = Vector6::repeat(10.0);
+            c.history_ticks = 17 + 17 + 2;
+            c.vision.correction_hold = 100;
+            let gate = c.max_residual_px;
+            let (intr, target) = (c.intrinsics, c.target);
+            let u = Vector6::new(0.01, -0.01, 0.005, 0.02, -0.02, 0.2);
+            let truth0 = RigidMotion::new(Vector3::new(0.01, -0.02, 0.5), rot_z(0.1));
+            let start = RigidMotion::new(
+                truth0.p + Vector3::new(0.004, -0.003, 0.005),
+                truth0.r * rot_x(0.01),
+            );
+            let mut o = Observer::new(c, start);
+            let (cut_from, cut_to, end) = (300u64, 3300u64, 4300u64);
+            let mut truth = vec![truth0];
+            for k in 0..end {
+                let g = true_motion(&truth[k as usize], &u, 1e-3);
+                truth.push(g);
+            }
+            // 0.5 px of noise (a sum of uniforms from a fixed LCG).
+            let mut state = 12345u64;
+            let mut noise = move || {
+                let mut x = 0.0;
+                for _ in 0..12 {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    x += (state >> 11) as f64 / (1u64 << 53) as f64;
+                }
+                0.5 * (x - 6.0)
+            };
+            let frames: Vec<Sent> = (0..)
+                .map(|n: u64| (n * 1000).div_ceil(60))
+                .take_while(|&cap| cap + 17 <= end)
+                .enumerate()
+                .map(|(n, capture)| {
+                    let mut features = camera::project(&intr, &truth[capture as usize], &target);
+                    for p in features.f[..features.n].iter_mut() {
+                        *p += nalgebra::Vector2::new(noise(), noise());
+                    }
+                    Sent {
+                        seq: n as u64,
+                        capture,
+                        features,
+                    }
+                })
+                .collect();
+            let within_gate = |o: &Observer, k: u64| {
+                let f = camera::project(&intr, &truth[k as usize], &target);
+                let rms = camera::reprojection_rms_px(&intr, &o.estimate().pose, &target, &f);
+                assert!(
+                    rms <= gate,
+                    "reversed {reversed}: tick {k}: the estimate is {rms:.1} px off the truth (gate {gate} px)"
+                );
+            };
+            let step = |o: &mut Observer, k: u64, sent: &[&Sent]| {
+                while o.estimate().tick < k {
+                    o.propagate(&u);
+                }
+                for f in sent {
+                    let _ = o.correct(&FrameInput {
+                        seq: f.seq,
+                        capture_tick: f.capture,
+                        features: &f.features,
+                    });
+                }
+            };
+            let published_at = |k: u64| frames.iter().filter(move |f| f.capture + 17 == k);
+            for k in 0..cut_from {
+                let sent: Vec<&Sent> = published_at(k).collect();
+                step(&mut o, k, &sent);
+                if k >= 200 {
+                    within_gate(&o, k);
+                }
+            }
+            // The backlog: the cut's states one after another, each twice; the cut's frames
+            // with its last state.
+            let mut late: Vec<&Sent> = frames
+                .iter()
+                .filter(|f| (cut_from..cut_to).contains(&(f.capture + 17)))
+                .collect();
+            if reversed {
+                late.reverse();
+            }
+            for k in cut_from..cut_to {
+                let sent: &[&Sent] = if k + 1 == cut_to { &late } else { &[] };
+                step(&mut o, k, sent);
+                step(&mut o, k - 1, &[]);
+                within_gate(&o, k);
+            }
+            assert_ne!(
+                o.estimate().vision,
+                VisionState::Tracking,
+                "reversed {reversed}"
+            );
+            for k in cut_to..end {
+                let sent: Vec<&Sent> = published_at(k).collect();
+                step(&mut o, k, &sent);
+                within_gate(&o, k);
+            }
+            let e = &o.estimate();
+            assert_eq!(e.vision, VisionState::Tracking, "reversed {reversed}");
+            let off = (e.pose.p - truth[(end - 1) as usize].p).norm();
+            assert!(off < 1e-3, "reversed {reversed}: {off} m off at the end");
+        }
+    }
+
     #[test]
     fn a_restarted_observer_uses_only_frames_from_its_own_ticks() {
         let c = cfg();
@@ -448,6 +731,7 @@ impl ObserverNode {
             latency_compensation: o.latency_compensation,
             history_ticks: s.latency_ticks() as usize + frame_ticks + 2,
             max_residual_px: o.max_residual_px,
+            vision: s.vision_ticks(),
         };
         Self {
             observer: Observer::new(cfg, s.initial_estimate),

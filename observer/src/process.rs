@@ -40,6 +40,7 @@ pub struct ObserverProcess {
     mode: Mode,
     strategy: Strategy,
     lockstep_wait_ns: u64,
+    period_ns: u64,
     /// Frames announced by the joint states (flag FRAME) and frames taken, since this process
     /// started.
     frames_due: u64,
@@ -85,6 +86,7 @@ impl NodeLoop for ObserverProcess {
             mode: args.mode,
             strategy: args.strategy,
             lockstep_wait_ns: args.lockstep_wait_ns(),
+            period_ns: (s.period_s * 1e9).round() as u64,
             frames_due: 0,
             frames_taken: 0,
             rejoin: args.rejoin,
@@ -263,6 +265,9 @@ impl ObserverProcess {
             frame_capture_ns: self.frame_capture_ns,
             frames_accepted: self.obs.observer.frames_accepted,
             frames_rejected: self.obs.observer.frames_rejected,
+            vision_age_ns: est.age_ticks * self.period_ns,
+            vision: est.vision.code(),
+            reinitialisations: est.reinitialisations as u32,
             sample: 0,
         })?;
         if let Some(c) = last_accepted_capture {

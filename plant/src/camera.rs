@@ -81,6 +81,11 @@ impl Camera {
         &self.cfg
     }
 
+    /// The target is at `g_wo` from the next capture on (a `move-target` fault).
+    pub fn move_target(&mut self, g_wo: RigidMotion) {
+        self.cfg.target_pose = g_wo;
+    }
+
     /// Faults to apply from now on (set before the run; the list is read, never grown, per tick).
     pub fn set_faults(&mut self, faults: Vec<CameraFault>) {
         self.fired = vec![false; faults.len()];

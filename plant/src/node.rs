@@ -36,6 +36,8 @@ pub struct PlantNode {
     pub body: Body,
     pub camera: Camera,
     target_pose: RigidMotion,
+    /// The `move-target` faults still to come, by tick, each with the target's pose after it.
+    target_moves: Vec<(u64, RigidMotion)>,
     period_s: f64,
     tick: u64,
     applied: JointVector,
@@ -92,10 +94,37 @@ impl PlantNode {
             )),
             None => Body::Free(FreeCamera::new(s.initial_camera)),
         };
+        // Each move shifts the target along its own x axis and turns it about its z axis from
+        // where the moves before it
+        // left it; the list is in the order they happen, the next one last.
+        let mut moves: Vec<&executive::scenario::FaultSpec> = s
+            .spec
+            .faults
+            .iter()
+            .filter(|f| f.kind == FaultKind::MoveTarget)
+            .collect();
+        moves.sort_by_key(|f| f.tick(h));
+        let mut pose = s.target_pose;
+        let mut target_moves: Vec<(u64, RigidMotion)> = moves
+            .iter()
+            .map(|f| {
+                let turn = nalgebra::Rotation3::from_axis_angle(
+                    &nalgebra::Vector3::z_axis(),
+                    f.turn().to_radians(),
+                );
+                pose = pose.compose(&RigidMotion::new(
+                    nalgebra::Vector3::new(f.shift(), 0.0, 0.0),
+                    turn.into_inner(),
+                ));
+                (f.tick(h), pose)
+            })
+            .collect();
+        target_moves.reverse();
         Self {
             body,
             camera,
             target_pose: s.target_pose,
+            target_moves,
             period_s: s.period_s,
             tick: 0,
             applied: JointVector::zeros(),
@@ -117,6 +146,13 @@ impl PlantNode {
 
     /// The state at the current tick, and the camera frame published at it, if any.
     pub fn output(&mut self) -> (PlantOutput, Option<Frame>) {
+        while let Some(&(at, pose)) = self.target_moves.last()
+            && at <= self.tick
+        {
+            self.target_pose = pose;
+            self.camera.move_target(pose);
+            self.target_moves.pop();
+        }
         let (q, qd, camera_pose) = match &self.body {
             Body::Arm(a) => {
                 // The state is finite by construction (the arm never integrates a NaN), so

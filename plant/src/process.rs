@@ -133,6 +133,7 @@ impl NodeLoop for PlantProcess {
             plant: PlantNode::from_scenario(s),
             safety: SafeStop::new(
                 u64::from(s.spec.deadlines.safe_stop_after),
+                s.vision_ticks().safe_stop_after,
                 s.arm
                     .as_ref()
                     .map_or(JointVector::zeros(), |a| a.hold_damping),
@@ -448,6 +449,13 @@ impl PlantProcess {
                 match self.safety.on_torque(&t, n) {
                     Answer::Apply(tau) => self.tau = tau,
                     Answer::Hold => {}
+                    Answer::Engaged(Cause::VisionLost) => {
+                        let held = self.safety.vision_holds();
+                        eprintln!(
+                            "plant: the controller held for vision lost on {held} ticks in a row at tick {k} (since tick {}): safe stop",
+                            (k + 1).saturating_sub(held)
+                        );
+                    }
                     Answer::Engaged(cause) => {
                         // A refused torque is never integrated: safe stop at once.
                         eprintln!(

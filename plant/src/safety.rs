@@ -4,7 +4,7 @@
 //! in-process run (`bench sim`) both drive it.
 
 use crate::node::{Body, PlantNode};
-use executive::contract::TorqueCommand;
+use executive::contract::{ControllerMode, TorqueCommand};
 use model::robot::JointVector;
 
 /// Why the plant entered its safe stop.
@@ -20,6 +20,9 @@ pub enum Cause {
     TorqueMisses,
     /// Lockstep waited for a torque that never came (the controller is gone).
     NoTorqueInLockstep,
+    /// The controller held for vision lost (`ControllerMode::VisionHold`) on
+    /// `vision.safe_stop_after_s` worth of consecutive ticks.
+    VisionLost,
 }
 
 impl Cause {
@@ -31,6 +34,7 @@ impl Cause {
             Cause::WrongJointCount => "torque for another number of joints",
             Cause::TorqueMisses => "torque misses",
             Cause::NoTorqueInLockstep => "no torque in lockstep",
+            Cause::VisionLost => "vision lost",
         }
     }
 }
@@ -59,11 +63,15 @@ pub struct SafeStop {
     pub entries: u64,
     pub resumes: u64,
     hold_damping: JointVector,
+    /// Consecutive vision-hold torques that engage it, and those counted so far.
+    vision_after: u64,
+    vision_holds: u64,
 }
 
 impl SafeStop {
-    /// Engages after `after` consecutive misses; holds with damping `hold_damping` (N m s/rad).
-    pub fn new(after: u64, hold_damping: JointVector) -> Self {
+    /// Engages after `after` consecutive misses, or `vision_after` consecutive torques made
+    /// by the controller's vision hold; holds with damping `hold_damping` (N m s/rad).
+    pub fn new(after: u64, vision_after: u64, hold_damping: JointVector) -> Self {
         Self {
             after,
             consecutive: 0,
@@ -72,7 +80,14 @@ impl SafeStop {
             entries: 0,
             resumes: 0,
             hold_damping,
+            vision_after,
+            vision_holds: 0,
         }
+    }
+
+    /// The consecutive vision-hold torques counted so far.
+    pub fn vision_holds(&self) -> u64 {
+        self.vision_holds
     }
 
     pub fn engaged(&self) -> bool {
@@ -104,10 +119,17 @@ impl SafeStop {
     /// six velocities): one for another `n`, or not finite in its first `n`, is refused.
     pub fn on_torque(&mut self, t: &TorqueCommand, n: usize) -> Answer {
         self.consecutive = 0;
+        if t.mode == ControllerMode::VisionHold.code() {
+            self.vision_holds += 1;
+        } else {
+            self.vision_holds = 0;
+        }
         let refused = if t.n as usize != n {
             Some(Cause::WrongJointCount)
         } else if !t.tau[..n].iter().all(|x| x.is_finite()) {
             Some(Cause::NonFiniteTorque)
+        } else if self.vision_holds >= self.vision_after {
+            Some(Cause::VisionLost)
         } else {
             None
         };
@@ -141,6 +163,7 @@ impl SafeStop {
         }
         self.engaged = false;
         self.consecutive = 0;
+        self.vision_holds = 0;
         self.resumes += 1;
         true
     }
@@ -174,7 +197,7 @@ mod tests {
     use super::*;
 
     fn machine() -> SafeStop {
-        SafeStop::new(3, JointVector::repeat(2.0))
+        SafeStop::new(3, 4, JointVector::repeat(2.0))
     }
 
     /// A command of `n` joints, each `x`.
@@ -246,6 +269,30 @@ mod tests {
         let mut s = machine();
         assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
         t.tau[6] = f64::NAN;
+        assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
+    }
+
+    /// The controller's vision hold engages it after the set number of consecutive ticks;
+    /// any other mode in between starts the count again.
+    #[test]
+    fn a_vision_hold_kept_up_engages_it() {
+        let mut s = machine();
+        let mut t = torque(6, 1.0);
+        t.mode = ControllerMode::VisionHold.code();
+        for _ in 0..3 {
+            assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
+        }
+        let mut track = t;
+        track.mode = ControllerMode::Track.code();
+        assert_eq!(s.on_torque(&track, 6), Answer::Apply(ones(6)));
+        for _ in 0..3 {
+            assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
+        }
+        assert_eq!(s.vision_holds(), 3);
+        assert_eq!(s.on_torque(&t, 6), Answer::Engaged(Cause::VisionLost));
+        assert!(s.ended_failed());
+        assert_eq!(s.on_torque(&track, 6), Answer::Hold);
+        assert!(s.resume(false));
         assert_eq!(s.on_torque(&t, 6), Answer::Apply(ones(6)));
     }
 

@@ -94,6 +94,9 @@ pub fn samples() -> Vec<SampleSpec> {
             frame_capture_ns: "its capture time (ns), 0 before the first",
             frames_accepted: "frames accepted so far",
             frames_rejected: "frames rejected so far",
+            vision_age_ns: "the estimate's age: since the capture of the last accepted frame (ns, in plant ticks; since tick 0 before the first)",
+            vision: "VisionState code (below)",
+            reinitialisations: "re-initialisations of the estimate from a frame so far",
             sample: SAMPLE,
         }),
         sample!(TorqueCommand, services::TORQUE_COMMAND, "controller → plant", "every tick", {
@@ -201,6 +204,7 @@ pub fn codes() -> Vec<(&'static str, Vec<Code>)> {
         ("Role", codes_of!(Role)),
         ("NodeState", codes_of!(NodeState)),
         ("ControllerMode", codes_of!(ControllerMode)),
+        ("VisionState", codes_of!(VisionState)),
         (
             "JointState flags (bits)",
             vec![

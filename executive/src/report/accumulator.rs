@@ -7,6 +7,7 @@ use super::schema::{
     CameraCounts, ConvergenceTargets, ErrorStat, FinalErrors, PassivityCheck, RunReport, Ultimate,
     UubCheck,
 };
+use super::vision::VisionAccount;
 use super::{Derived, FrameRecord, Row, RunFacts, Summary, ULTIMATE_WINDOW, derive, uub_radius};
 use crate::scenario::Scenario;
 use serde_json::Value;
@@ -119,6 +120,8 @@ pub struct Accumulator {
     window_n: u64,
     passivity: Option<Passivity>,
     holds: u64,
+    vision: VisionAccount,
+    last_tick: Option<u64>,
     frames: u64,
     pub plot: Decimated<Plotted>,
     pub frame_plot: Decimated<FrameRecord>,
@@ -141,6 +144,8 @@ impl Accumulator {
             window_n: 0,
             passivity: s.arm.is_none().then(Passivity::default),
             holds: 0,
+            vision: VisionAccount::default(),
+            last_tick: None,
             frames: 0,
             plot: Decimated::new(PLOT_POINTS),
             frame_plot: Decimated::new(PLOT_POINTS),
@@ -193,6 +198,8 @@ impl Accumulator {
         if u32::from(row.mode) != crate::contract::ControllerMode::Track.code() {
             self.holds += 1;
         }
+        self.vision.push(row, d, s.period_s);
+        self.last_tick = Some(row.tick);
         if self.first.is_none() {
             self.first = Some(*d);
         }
@@ -336,6 +343,7 @@ impl Accumulator {
             passivity,
             parameters,
             controller_hold_ticks: self.holds,
+            vision: self.vision.report(h, self.last_tick),
             deadlines: facts.deadlines.clone(),
             safe_stop: facts.safe_stop,
             faults: facts.faults.clone(),

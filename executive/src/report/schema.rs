@@ -125,6 +125,9 @@ pub struct RunReport {
     /// The Puma only.
     pub parameters: Option<ParameterCheck>,
     pub controller_hold_ticks: u64,
+    /// Losses of vision, re-initialisations and joint limits (absent in reports from before).
+    #[serde(default)]
+    pub vision: VisionReport,
     /// Per deadline path (`node_summary::PathSummary`).
     pub deadlines: Value,
     pub safe_stop: bool,
@@ -175,4 +178,54 @@ pub struct SupervisedReport {
     pub deadlines_budget: DeadlineBudget,
     pub passed: bool,
     pub output_error: Option<String>,
+}
+
+/// One loss of vision or re-initialisation of the estimate (times from the start of the run).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VisionEpisode {
+    /// "loss" (no frame accepted for `vision.lost_after_s`) or "re-initialisation" (the
+    /// estimate was set from a frame's points while frames kept coming).
+    pub kind: String,
+    /// The capture time of the last frame accepted before it.
+    pub last_frame_s: f64,
+    /// When the observer declared vision lost.
+    pub lost_s: Option<f64>,
+    /// When a frame was accepted again.
+    pub back_s: Option<f64>,
+    /// When the estimate had settled (`vision.settle_frames` accepted in a row) and the
+    /// controller tracked again; none if the run ended first.
+    pub settled_s: Option<f64>,
+    /// From the last frame to the first frame back (to the run's end if none came back).
+    pub length_s: Option<f64>,
+    /// Time the controller held its posture for vision lost or settling.
+    pub vision_hold_s: f64,
+    pub reinitialised: bool,
+    /// When the plant entered its safe stop during it.
+    pub safe_stop_s: Option<f64>,
+    /// The true pose error on the tick before it began, and the largest during it.
+    pub position_error_at_start_m: f64,
+    pub max_position_error_m: f64,
+}
+
+/// Joint-limit events: the controller's holds at the margin and ticks the plant flagged a
+/// joint outside its limits.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointLimitAccount {
+    pub limit_holds: u64,
+    pub limit_hold_ticks: u64,
+    pub first_limit_hold_s: Option<f64>,
+    pub joint_limit_ticks: u64,
+    pub first_joint_limit_s: Option<f64>,
+}
+
+/// Vision losses, re-initialisations and joint limits over a run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct VisionReport {
+    pub losses: u64,
+    pub reinitialisations: u32,
+    pub vision_hold_ticks: u64,
+    /// In order, at most `report::vision::MAX_EPISODES`.
+    pub episodes: Vec<VisionEpisode>,
+    pub episodes_not_listed: u64,
+    pub joint_limits: JointLimitAccount,
 }

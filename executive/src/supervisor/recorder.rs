@@ -389,7 +389,10 @@ impl Recorder {
             u_e: Vector6::from_column_slice(&e.u_e),
             xi: JointVector::from_column_slice(&t.xi),
             mode: t.mode as u8,
-            flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED | flags::SAFE_STOP),
+            flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED),
+            vision: e.vision as u8,
+            age_ticks: e.vision_age_ns / ((s.period_s * 1e9).round() as u64).max(1),
+            reinitialisations: e.reinitialisations,
             w_theta: crate::report::parameters::storage_term(s, &t.theta_hat),
         };
         let d = self.acc.push(s, &row);

@@ -57,7 +57,7 @@ pub struct RunOpts {
     #[arg(long)]
     pub quiet: bool,
     /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
-    /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3.
+    /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3, move-target@3:0.05:30.
     /// Repeatable; added to the scenario's [[faults]].
     #[arg(long = "fault", value_parser = crate::scenario::FaultSpec::parse)]
     pub faults: Vec<crate::scenario::FaultSpec>,

@@ -23,12 +23,13 @@ from .contract import (
     Role,
     RunControl,
     TorqueCommand,
+    VisionState,
 )
 from .handles import Controller, Plant, joint_state
 from .ports import Gone
 
 __all__ = [
     "CONTRACT_VERSION", "JOINTS", "CameraFrame", "Command", "ControllerMode", "Flags", "JointState",
-    "NodeState", "NodeStatus", "PoseEstimate", "Role", "RunControl", "TorqueCommand", "Controller",
+    "NodeState", "NodeStatus", "PoseEstimate", "Role", "RunControl", "TorqueCommand", "VisionState", "Controller",
     "Plant", "Gone", "joint_state", "contract", "naming",
 ]

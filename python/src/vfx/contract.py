@@ -132,5 +132,7 @@ NodeState = enum.IntEnum("NodeState", [(c["ident"], c["code"]) for c in _codes("
 NodeState.__doc__ = "NodeStatus.state"
 ControllerMode = enum.IntEnum("ControllerMode", [(c["ident"], c["code"]) for c in _codes("ControllerMode")])
 ControllerMode.__doc__ = "TorqueCommand.mode and ControllerTelemetry.mode"
+VisionState = enum.IntEnum("VisionState", [(c["ident"], c["code"]) for c in _codes("VisionState")])
+VisionState.__doc__ = "PoseEstimate.vision"
 Flags = enum.IntFlag("Flags", [(c["ident"], c["code"]) for c in _codes("JointState flags (bits)")])
 Flags.__doc__ = "JointState.flags"
