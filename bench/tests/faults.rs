@@ -237,6 +237,42 @@ fn dropped_frames_leave_the_estimate_running_on_the_motion_model() {
     );
 }
 
+/// Through the real processes: frames lost from 1 s to the end of a 10 s run. The observer
+/// declares vision lost, the controller holds the posture, and the plant safe-stops when the
+/// hold has lasted `vision.safe_stop_after_s`; the plant says why, the run fails, and the
+/// report names the loss with the stop. No joint reaches a limit.
+#[test]
+fn a_loss_longer_than_the_stop_time_ends_in_the_vision_safe_stop() {
+    let r = run("lockstep", 10.0, &["drop-frames@1:9"], "vloss");
+    assert_ne!(r.code, 0, "the run fails: {}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("the controller held for vision lost on 6000 ticks in a row"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(r.report["safe_stop"], true);
+    let v = &r.report["vision"];
+    assert_eq!(v["losses"], 1, "{v}");
+    let e = &v["episodes"][0];
+    let lost = e["lost_s"].as_f64().unwrap();
+    let stop = e["safe_stop_s"].as_f64().unwrap();
+    // 0.2 s without a frame, then 6 s of hold (the defaults).
+    assert!(
+        (lost - e["last_frame_s"].as_f64().unwrap() - 0.2).abs() < 0.003,
+        "{e}"
+    );
+    assert!((stop - lost - 6.0).abs() < 0.003, "{e}");
+    assert_eq!(e["back_s"], serde_json::Value::Null, "{e}");
+    assert_eq!(v["joint_limits"]["joint_limit_ticks"], 0, "{v}");
+    let txt = std::fs::read_to_string(r.dir.join("report.txt")).unwrap();
+    assert!(
+        txt.contains("vision: 1 loss(es)") && txt.contains(", safe stop at "),
+        "{txt}"
+    );
+    no_nan_in_state(&r);
+}
+
 #[test]
 fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
     let r = run(

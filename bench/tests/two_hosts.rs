@@ -436,8 +436,8 @@ fn link_figures(report: &serde_json::Value, vision: &serde_json::Value) -> Strin
 
 /// The link cut for a second mid-run, while the arm is still on its way: the fault
 /// `stall@2:observer:1` stops (SIGSTOP) what stands for the remote observer on the robot host,
-/// its link, for 1 s. No estimate comes: the controller holds (gravity compensation and
-/// damping) as for any stale estimate, the report names the outage (the observer's heartbeat,
+/// its link, for 1 s. No estimate comes: the controller holds the arm's posture as for any
+/// stale estimate, the report names the outage (the observer's heartbeat,
 /// which comes over the link, is missed, then back), the loop converges after it, and nothing
 /// of the robot host's own topics is lost from its run log. Estimates the link could not carry
 /// meanwhile are its own, and printed.

@@ -189,9 +189,9 @@ impl ControllerConfig {
     /// reference velocity `q̇_r = −λ (q − q_hold)`, `q̈_r = −λ q̇` in place of the visual one:
     /// `τ = Y θ − K_ξ ξ + Y u_s`, `ξ = q̇ − q̇_r`. With W = ½ξᵀMξ, Ẇ = −ξᵀK_ξξ + (Yᵀξ)ᵀ(θ̃ + u_s),
     /// the same ultimate bound in ξ as Theorem 1's, so q settles near q_hold whatever the
-    /// parameter error within ρ. (Gravity compensation plus damping, the stale-estimate hold,
-    /// would let the arm sink at the rate of the gravity error over the damping: about
-    /// 0.3 rad/s on the Puma's shoulder with the 20 % mass error of puma-eye-in-hand.)
+    /// parameter error within ρ. (Gravity compensation plus damping would let the arm sink at
+    /// the rate of the gravity error over the damping: about 0.3 rad/s on the Puma's shoulder
+    /// with the 20 % mass error of puma-eye-in-hand.)
     pub fn posture_hold(
         &self,
         input: &ControllerInput,
@@ -480,6 +480,76 @@ mod tests {
         s[2] = -100.0;
         adapt(&a, &mut t, &s, 1e-3);
         assert_eq!(t[2], -1.0 + 0.2);
+    }
+
+    /// A joint the law drives toward a limit less than the margin away is held at its
+    /// posture (LIMIT_HOLD); with the limit on the other side the law tracks; vision lost
+    /// holds the posture it had when the loss began, and the hold pulls the arm back to it.
+    #[test]
+    fn a_joint_at_the_margin_of_its_limit_is_held_and_a_lost_vision_holds_the_posture() {
+        let est = RigidMotion::new(Vector3::new(0.03, -0.02, 0.5), rot_z(0.2));
+        let input = ControllerInput {
+            q: qn_down(),
+            qd: JointVector::zeros(),
+            estimate: est,
+            u_e: Vector6::zeros(),
+            vision: VisionState::Tracking,
+        };
+        let free = config().step(&input);
+        assert_eq!(free.mode, Mode::Track);
+        let j = (0..6)
+            .max_by(|&a, &b| free.qd_r[a].abs().total_cmp(&free.qd_r[b].abs()))
+            .unwrap();
+        let margin = config().joint_limit_margin;
+        for toward in [true, false] {
+            let mut law = config();
+            // The limit half a margin away from q_j, on the side the law drives it to (or the
+            // other side).
+            let up = (free.qd_r[j] > 0.0) == toward;
+            if up {
+                law.nominal.q_max[j] = input.q[j] + 0.5 * margin;
+            } else {
+                law.nominal.q_min[j] = input.q[j] - 0.5 * margin;
+            }
+            let theta0 = law.nominal.dynamics.theta();
+            let mut node = ControllerNode::Arm {
+                law,
+                theta_hat: theta0,
+                q_hold: None,
+            };
+            let (tau, out) = node.on_tick(&input);
+            if toward {
+                assert_eq!(out.mode, Mode::LimitHold, "joint {j}");
+                assert_eq!(out.qd_r, JointVector::zeros(), "held where it is");
+                assert_ne!(tau, free.tau);
+            } else {
+                assert_eq!(out.mode, Mode::Track, "joint {j}");
+                assert_eq!(tau, free.tau);
+            }
+        }
+        // Vision lost: the posture at the first lost tick is held; moved off it, the hold's
+        // reference velocity points back.
+        let mut node = ControllerNode::Arm {
+            law: config(),
+            theta_hat: config().nominal.dynamics.theta(),
+            q_hold: None,
+        };
+        let mut lost = input;
+        lost.vision = VisionState::Lost;
+        let (_, out) = node.on_tick(&lost);
+        assert_eq!(out.mode, Mode::VisionHold);
+        lost.q[1] += 0.01;
+        let (_, out) = node.on_tick(&lost);
+        assert_eq!(out.mode, Mode::VisionHold);
+        assert!(
+            (out.qd_r[1] + 0.01 * config().posture_gain).abs() < 1e-12,
+            "{}",
+            out.qd_r
+        );
+        // Tracking again: the law's own command.
+        lost.vision = VisionState::Tracking;
+        let (_, out) = node.on_tick(&lost);
+        assert_eq!(out.mode, Mode::Track);
     }
 
     #[test]
@@ -823,6 +893,35 @@ impl ControllerNode {
                 out.e_c = e;
                 (free_command(&u_c), out)
             }
+        }
+    }
+
+    /// No fresh estimate: the arm holds the posture it had when the hold began (the posture
+    /// hold, mode `StaleHold`), as for vision lost; the free camera stops (no telemetry).
+    pub fn stale_hold(
+        &mut self,
+        q: &JointVector,
+        qd: &JointVector,
+    ) -> (JointVector, Option<ControllerOutput>) {
+        match self {
+            ControllerNode::Arm {
+                law,
+                theta_hat,
+                q_hold,
+            } => {
+                let input = ControllerInput {
+                    q: *q,
+                    qd: *qd,
+                    estimate: RigidMotion::identity(),
+                    u_e: Vector6::zeros(),
+                    vision: VisionState::Lost,
+                };
+                let held = *q_hold.get_or_insert(*q);
+                let mut out = law.posture_hold(&input, theta_hat, &held, Mode::StaleHold);
+                out.theta_hat = *theta_hat;
+                (out.tau, Some(out))
+            }
+            ControllerNode::Free { .. } => (JointVector::zeros(), None),
         }
     }
 

@@ -226,14 +226,13 @@ impl ControllerProcess {
                 let (cmd, out) = self.ctrl.on_tick(&input);
                 (cmd, Some(out), out.mode)
             }
-            None => {
-                self.holds += 1;
-                let cmd = match &self.ctrl {
-                    ControllerNode::Arm { law, .. } => law.hold_torque(&q, &qd),
-                    ControllerNode::Free { .. } => JointVector::zeros(),
-                };
-                (cmd, None, Mode::StaleHold)
-            }
+            None => match self.ctrl.stale_hold(&q, &qd) {
+                (cmd, Some(out)) => (cmd, Some(out), Mode::StaleHold),
+                (cmd, None) => {
+                    self.holds += 1;
+                    (cmd, None, Mode::StaleHold)
+                }
+            },
         };
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);

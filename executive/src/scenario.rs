@@ -365,8 +365,8 @@ pub struct DeadlineSpec {
     /// Camera capture → PoseEstimate published.
     #[serde(default = "default_vision_deadline")]
     pub vision_us: u32,
-    /// The controller holds (gravity compensation and damping) when its newest estimate is
-    /// older than this.
+    /// The controller holds the arm's posture (as for vision lost) when its newest estimate
+    /// is older than this.
     #[serde(default = "default_estimate_deadline")]
     pub estimate_us: u32,
     /// Realtime warm-up: for this long after START the deadlines are measured into their own
