@@ -51,3 +51,36 @@ fn the_vision_page_states_the_defaults_of_the_code() {
         (1.0 / k / s.period_s).round() as u64
     );
 }
+
+/// The page's two-host figures are those of the result file it names.
+#[test]
+fn the_vision_pages_link_cut_figures_are_the_result_files() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let page = std::fs::read_to_string(format!("{root}/docs/vision-loss.md")).unwrap();
+    let text = std::fs::read_to_string(format!("{root}/docs/link-cut-rounds.json")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let growth = r["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|run| run["episodes"].as_array().cloned().unwrap_or_default())
+        .map(|e| {
+            e["max_position_error_m"].as_f64().unwrap()
+                - e["position_error_at_start_m"].as_f64().unwrap()
+        })
+        .fold(0.0f64, f64::max);
+    let limits = match r["at_a_joint_limit"].as_u64().unwrap() {
+        0 => "none".to_string(),
+        n => n.to_string(),
+    };
+    let said = format!(
+        "{} of {} passed, {limits} at a joint limit, and the pose error grew by\nat most {:.2} mm over a loss.",
+        r["passed"],
+        r["rounds"],
+        growth * 1e3
+    );
+    assert!(
+        page.contains(&said),
+        "docs/vision-loss.md should say: {said}"
+    );
+}
