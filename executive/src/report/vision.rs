@@ -224,3 +224,125 @@ pub fn lines(v: &VisionReport) -> String {
     );
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::robot::JointVector;
+    use model::se3::RigidMotion;
+    use nalgebra::Vector6;
+
+    const H: f64 = 1e-3;
+
+    fn row(tick: u64, vision: VisionState, mode: ControllerMode, age: u64, reinit: u32) -> Row {
+        Row {
+            tick,
+            q: JointVector::zeros(),
+            qd: JointVector::zeros(),
+            command: JointVector::zeros(),
+            truth: RigidMotion::identity(),
+            estimate: RigidMotion::identity(),
+            u_c: Vector6::zeros(),
+            u_e: Vector6::zeros(),
+            xi: JointVector::zeros(),
+            mode: mode.code() as u8,
+            flags: 0,
+            vision: vision.code() as u8,
+            age_ticks: age,
+            reinitialisations: reinit,
+            w_theta: 0.0,
+        }
+    }
+
+    fn derived(position_error: f64) -> Derived {
+        Derived {
+            e_c: Vector6::zeros(),
+            e_e: Vector6::zeros(),
+            norm_x: 0.0,
+            v: 0.0,
+            w: 0.0,
+            u_nu: 0.0,
+            position_error,
+            rotation_error: 0.0,
+            estimation_position_error: 0.0,
+            estimation_rotation_error: 0.0,
+        }
+    }
+
+    /// Ticks 0–99 tracking (last frame captured at 90), lost 100–299 (held), settling 300–349,
+    /// tracking from 350; the pose error 1 mm before, up to 3 mm during.
+    /// `reinit`: the re-initialisation count before the loss and from its settling on.
+    fn one_loss(acc: &mut VisionAccount, offset: u64, reinit: (u32, u32)) {
+        use ControllerMode::{Track, VisionHold};
+        use VisionState::{Lost, Settling, Tracking};
+        for k in 0..400 {
+            let t = offset + k;
+            let (v, m, e) = match k {
+                0..100 => (Tracking, Track, 1e-3),
+                100..300 => (Lost, VisionHold, 1e-3 + 1e-5 * (k - 100) as f64),
+                300..350 => (Settling, VisionHold, 3e-3),
+                _ => (Tracking, Track, 2e-3),
+            };
+            let age = if k < 300 { k.saturating_sub(90) } else { 0 };
+            let n = if k < 300 { reinit.0 } else { reinit.1 };
+            acc.push(&row(t, v, m, age, n), &derived(e), H);
+        }
+    }
+
+    #[test]
+    fn a_loss_is_listed_with_its_times_hold_and_errors() {
+        let mut acc = VisionAccount::default();
+        one_loss(&mut acc, 0, (0, 0));
+        let r = acc.report(H, Some(399));
+        assert_eq!((r.losses, r.reinitialisations, r.vision_hold_ticks), (1, 0, 250));
+        let e = &r.episodes[..];
+        assert_eq!(e.len(), 1, "{r:?}");
+        let e = &e[0];
+        assert_eq!(e.kind, "loss");
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(close(e.last_frame_s, 0.090), "{e:?}");
+        assert!(close(e.lost_s.unwrap(), 0.100), "{e:?}");
+        assert!(close(e.back_s.unwrap(), 0.300), "{e:?}");
+        assert!(close(e.settled_s.unwrap(), 0.350), "{e:?}");
+        assert!(close(e.length_s.unwrap(), 0.210), "{e:?}");
+        assert!(close(e.vision_hold_s, 0.250), "{e:?}");
+        assert!(close(e.position_error_at_start_m, 1e-3), "{e:?}");
+        assert!(close(e.max_position_error_m, 3e-3), "{e:?}");
+        assert!(!e.reinitialised && e.safe_stop_s.is_none());
+        let text = lines(&r);
+        assert!(text.contains("lost 0.100 s, frames back 0.300 s, settled 0.350 s"), "{text}");
+    }
+
+    #[test]
+    fn an_open_loss_runs_to_the_end_and_the_list_is_bounded() {
+        let mut acc = VisionAccount::default();
+        for i in 0..(MAX_EPISODES as u64 + 3) {
+            let n = i as u32;
+            one_loss(&mut acc, i * 400, if i == 0 { (0, 0) } else { (n, n + 1) });
+        }
+        // A last loss the run ends in, re-initialised on the way.
+        let t0 = (MAX_EPISODES as u64 + 3) * 400;
+        acc.push(
+            &row(t0, VisionState::Lost, ControllerMode::VisionHold, 250, 100),
+            &derived(1e-3),
+            H,
+        );
+        let r = acc.report(H, Some(t0 + 50));
+        assert_eq!(r.episodes.len(), MAX_EPISODES);
+        assert_eq!(r.episodes_not_listed, 4);
+        assert_eq!(r.losses, MAX_EPISODES as u64 + 4);
+        // Each listed loss after the first was re-initialised (the counter rose).
+        assert!(r.episodes[1].reinitialised && !r.episodes[0].reinitialised);
+        // The open one alone: its length runs to the last tick.
+        let mut alone = VisionAccount::default();
+        alone.push(
+            &row(1000, VisionState::Lost, ControllerMode::VisionHold, 210, 0),
+            &derived(1e-3),
+            H,
+        );
+        let r = alone.report(H, Some(1500));
+        let e = &r.episodes[0];
+        assert_eq!((e.back_s, e.settled_s), (None, None));
+        assert!((e.length_s.unwrap() - 0.710).abs() < 1e-12, "{e:?}");
+    }
+}
