@@ -305,6 +305,14 @@ fn uub_lines(j: &Value) -> String {
     if j["parameters"]["within_rho"] == false {
         s += "           (its assumption |theta - theta0| <= rho does not hold: see parameters)\n";
     }
+    if let Some(n) = u["nonfinite_ticks"].as_u64().filter(|n| *n > 0) {
+        s += &format!(
+            "           not held: |x| is not finite on {n} ticks, the first at {} s (the run diverged)\n",
+            u["first_nonfinite_s"]
+                .as_f64()
+                .map_or("?".into(), |t| format!("{t:.3}"))
+        );
+    }
     s += &format!(
         "           {}; {} not decreasing on {} of {} ticks outside the ball\n",
         u["settle_time_s"]

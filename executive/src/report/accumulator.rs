@@ -120,6 +120,9 @@ pub struct Accumulator {
     window_n: u64,
     passivity: Option<Passivity>,
     holds: u64,
+    /// Rows whose ‖x‖ is not finite (a diverged run), and the first of them.
+    nonfinite: u64,
+    first_nonfinite: Option<u64>,
     vision: VisionAccount,
     last_tick: Option<u64>,
     frames: u64,
@@ -144,6 +147,8 @@ impl Accumulator {
             window_n: 0,
             passivity: s.arm.is_none().then(Passivity::default),
             holds: 0,
+            nonfinite: 0,
+            first_nonfinite: None,
             vision: VisionAccount::default(),
             last_tick: None,
             frames: 0,
@@ -162,6 +167,10 @@ impl Accumulator {
     /// [`Accumulator::push`] with the derived quantities already computed.
     pub fn push_derived(&mut self, s: &Scenario, row: &Row, d: &Derived) {
         let i = self.n;
+        if !d.norm_x.is_finite() {
+            self.nonfinite += 1;
+            self.first_nonfinite.get_or_insert(row.tick);
+        }
         if let Some((omega, _)) = self.omega {
             if let Some((_, p)) = &self.prev
                 && p.norm_x > omega
@@ -287,7 +296,11 @@ impl Accumulator {
                 norm_x_max_after_settle: tail_max,
                 window: window.clone(),
                 settle_time_s: settle.map(|i| i as f64 * h),
-                held: tail_max <= omega,
+                // A run whose state went non-finite is not inside any ball (NaN compares
+                // false, and a max over NaN would keep the finite part).
+                held: self.nonfinite == 0 && tail_max <= omega,
+                nonfinite_ticks: self.nonfinite,
+                first_nonfinite_s: self.first_nonfinite.map(|t| t as f64 * h),
                 ratio_to_omega: tail_max / omega,
                 ticks_outside_ball: self.outside,
                 w_not_decreasing_outside_ball: self.w_up_outside,
@@ -365,6 +378,53 @@ impl Accumulator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run whose state went NaN at the end never has Theorem 1 held: before, the window's
+    /// max skipped the NaN rows and reported the finite part inside the ball.
+    #[test]
+    fn a_diverged_run_does_not_hold_theorem_1() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/puma-eye-in-hand.toml"
+        );
+        let s = Scenario::load(std::path::Path::new(path))
+            .unwrap()
+            .with_duration(0.1)
+            .unwrap();
+        let at_goal = |tick: u64, xi: f64| Row {
+            tick,
+            q: s.arm.as_ref().unwrap().q0,
+            qd: model::robot::JointVector::zeros(),
+            command: model::robot::JointVector::zeros(),
+            truth: s.goal,
+            estimate: s.goal,
+            u_c: nalgebra::Vector6::zeros(),
+            u_e: nalgebra::Vector6::zeros(),
+            xi: model::robot::JointVector::repeat(xi),
+            mode: 0,
+            flags: 0,
+            vision: 0,
+            age_ticks: 0,
+            reinitialisations: 0,
+            w_theta: 0.0,
+        };
+        for diverged in [false, true] {
+            let mut acc = Accumulator::new(&s);
+            for k in 0..=s.ticks {
+                let xi = if diverged && k >= 90 { f64::NAN } else { 0.0 };
+                acc.push(&s, &at_goal(k, xi));
+            }
+            let sum = acc.summary(&s, &RunFacts::default());
+            let u = sum.report.uub.as_ref().unwrap();
+            assert_eq!(u.held, !diverged, "{u:?}");
+            assert_eq!(u.nonfinite_ticks, if diverged { 11 } else { 0 });
+            assert_eq!(
+                super::super::text(&sum)
+                    .contains("is not finite on 11 ticks, the first at 0.090 s"),
+                diverged
+            );
+        }
+    }
 
     #[test]
     fn decimation_keeps_every_stride_th_item_and_at_most_the_cap() {

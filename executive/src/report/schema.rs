@@ -58,7 +58,13 @@ pub struct UubCheck {
     pub window: String,
     /// When ‖x‖ last left the ball (none: it never settled inside).
     pub settle_time_s: Option<f64>,
+    /// ‖x‖ ≤ ω over the window, and finite on every tick of the run.
     pub held: bool,
+    /// Ticks whose ‖x‖ is not finite (the run diverged), and when the first came.
+    #[serde(default)]
+    pub nonfinite_ticks: u64,
+    #[serde(default)]
+    pub first_nonfinite_s: Option<f64>,
     pub ratio_to_omega: f64,
     pub ticks_outside_ball: u64,
     pub w_not_decreasing_outside_ball: u64,

@@ -294,7 +294,10 @@ mod tests {
         let mut acc = VisionAccount::default();
         one_loss(&mut acc, 0, (0, 0));
         let r = acc.report(H, Some(399));
-        assert_eq!((r.losses, r.reinitialisations, r.vision_hold_ticks), (1, 0, 250));
+        assert_eq!(
+            (r.losses, r.reinitialisations, r.vision_hold_ticks),
+            (1, 0, 250)
+        );
         let e = &r.episodes[..];
         assert_eq!(e.len(), 1, "{r:?}");
         let e = &e[0];
@@ -310,7 +313,10 @@ mod tests {
         assert!(close(e.max_position_error_m, 3e-3), "{e:?}");
         assert!(!e.reinitialised && e.safe_stop_s.is_none());
         let text = lines(&r);
-        assert!(text.contains("lost 0.100 s, frames back 0.300 s, settled 0.350 s"), "{text}");
+        assert!(
+            text.contains("lost 0.100 s, frames back 0.300 s, settled 0.350 s"),
+            "{text}"
+        );
     }
 
     #[test]
