@@ -88,9 +88,10 @@ fn main() -> ExitCode {
             }
         },
         Cmd::Contract { format } => {
+            // `say`: a closed stdout (`| head`) ends the output, not in a panic.
             match format.as_str() {
-                "json" => println!("{:#}", executive::contract::spec::json()),
-                _ => print!("{}", executive::contract::spec::markdown()),
+                "json" => say(&format!("{:#}\n", executive::contract::spec::json())),
+                _ => say(&executive::contract::spec::markdown()),
             }
             ExitCode::SUCCESS
         }

@@ -113,3 +113,30 @@ fn the_python_packages_contract_is_the_generated_one() {
         "{path} differs from `executive contract --format json`: write its output there"
     );
 }
+
+/// `executive contract | head`: a reader that has gone ends the output quietly, exit 0, with
+/// no panic. The pipe's read end is closed before the executive starts, so every write fails.
+#[test]
+fn a_closed_stdout_ends_the_contract_quietly() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let mut fds = [0; 2];
+    // SAFETY: pipe(2) writes two descriptors into the array it is given.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    // SAFETY: both are fresh descriptors owned by nobody else.
+    let (read, write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    drop(read);
+    for format in ["md", "json"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_executive"))
+            .args(["contract", "--format", format])
+            .stdout(write.try_clone().unwrap())
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success() && err.is_empty(),
+            "{format}: {:?} {err}",
+            out.status
+        );
+    }
+}
