@@ -189,26 +189,66 @@ pub struct Lock {
     path: PathBuf,
 }
 
+/// What a flock on an opened lock file came to.
+enum Taken {
+    Held(Lock),
+    /// Another process holds it.
+    Busy,
+    /// Locked, but its name now leads to another file (removed by its holder meanwhile).
+    Unnamed,
+}
+
+/// How often [`Lock::try_take`] takes a lock whose name was removed meanwhile before it gives up.
+const LOCK_TRIES: usize = 8;
+
+/// Whether `path` still names the file `file` has open (same device and inode).
+fn still_named(file: &File, path: &Path) -> Result<bool, OwnedError> {
+    let held = file.metadata().map_err(io(path))?;
+    match std::fs::symlink_metadata(path) {
+        Ok(now) => Ok(now.dev() == held.dev() && now.ino() == held.ino()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(io(path)(e)),
+    }
+}
+
 impl Lock {
     /// Takes the lock on `path` (created 0600 if missing) without waiting: `Ok(None)` when
     /// another process holds it (any other process for `exclusive`, an exclusive holder for
     /// shared).
     pub fn try_take(path: &Path, exclusive: bool) -> Result<Option<Lock>, OwnedError> {
-        let file = open_own_file(path, true)?;
         let op = if exclusive {
             libc::LOCK_EX
         } else {
             libc::LOCK_SH
         };
+        // A holder's `remove` unlinks the name before it lets go: a file opened before that
+        // can be locked after it, on a name a newer lock file now has. So the lock counts only
+        // if the name still leads to the file locked; else once more on the new file.
+        for _ in 0..LOCK_TRIES {
+            match Self::take_open(open_own_file(path, true)?, path, op)? {
+                Taken::Held(lock) => return Ok(Some(lock)),
+                Taken::Busy => return Ok(None),
+                Taken::Unnamed => {}
+            }
+        }
+        // Taken and removed again every time: others are busy with it.
+        Ok(None)
+    }
+
+    /// flock(`op`) on `file`, opened from `path`.
+    fn take_open(file: File, path: &Path, op: libc::c_int) -> Result<Taken, OwnedError> {
         // SAFETY: flock on a descriptor this value owns.
         if unsafe { libc::flock(file.as_raw_fd(), op | libc::LOCK_NB) } != 0 {
             let e = std::io::Error::last_os_error();
             if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
-                return Ok(None);
+                return Ok(Taken::Busy);
             }
             return Err(io(path)(e));
         }
-        Ok(Some(Lock {
+        if !still_named(&file, path)? {
+            return Ok(Taken::Unnamed);
+        }
+        Ok(Taken::Held(Lock {
             file,
             path: path.to_path_buf(),
         }))
@@ -292,6 +332,33 @@ mod tests {
         restrict_file(&target).unwrap();
         assert_eq!(std::fs::metadata(&target).unwrap().mode() & 0o777, 0o600);
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// A lock file opened before its holder removed it is not the lock any more: a lock
+    /// taken on it would sit beside the one on the new file of that name.
+    #[test]
+    fn a_lock_file_removed_under_an_opener_does_not_count() {
+        let d = scratch("lock_race");
+        let p = d.join("x.lock");
+        let a = Lock::try_take(&p, true).unwrap().expect("free");
+        let early = open_own_file(&p, false).unwrap();
+        assert!(still_named(&early, &p).unwrap());
+        assert!(matches!(
+            Lock::take_open(open_own_file(&p, false).unwrap(), &p, libc::LOCK_EX).unwrap(),
+            Taken::Busy
+        ));
+        a.remove();
+        // The name's next taker gets a new file.
+        let b = Lock::try_take(&p, true).unwrap().expect("a new lock file");
+        assert!(still_named(&b.file, &p).unwrap());
+        // The holder let go: the early opener's flock succeeds, on a file whose name is
+        // another's now: not the lock.
+        assert!(matches!(
+            Lock::take_open(early, &p, libc::LOCK_EX).unwrap(),
+            Taken::Unnamed
+        ));
+        assert!(Lock::try_take(&p, true).unwrap().is_none(), "b holds it");
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
