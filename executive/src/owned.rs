@@ -140,6 +140,25 @@ pub fn owner_only_dir(path: &Path) -> Result<(), OwnedError> {
     Ok(())
 }
 
+/// An output folder (`--out`): its missing parents made, then [`owner_only_dir`]. One that
+/// exists is used only if it is ours, not a symlink and writable by nobody else (anything in
+/// a folder others could write to may be theirs: a symlink to follow, a FIFO to block on).
+pub fn output_dir(path: &Path) -> Result<(), OwnedError> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io(parent))?;
+    }
+    owner_only_dir(path)
+}
+
+/// Writes `bytes` to `path` as a file of ours: created 0600 or truncated, never through a
+/// symlink, never blocking on a FIFO ([`open_own_file`]).
+pub fn write_own_file(path: &Path, bytes: &[u8]) -> Result<(), OwnedError> {
+    use std::io::Write;
+    let mut f = open_own_file(path, true)?;
+    f.set_len(0).map_err(io(path))?;
+    f.write_all(bytes).map_err(io(path))
+}
+
 /// Opens a regular file of ours without following a symlink (`O_NOFOLLOW`), checking the
 /// owner on the descriptor (so a file swapped in between cannot be the one checked).
 pub fn open_own_file(path: &Path, create: bool) -> Result<File, OwnedError> {
@@ -332,6 +351,66 @@ mod tests {
         restrict_file(&target).unwrap();
         assert_eq!(std::fs::metadata(&target).unwrap().mode() & 0o777, 0o600);
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// An output folder is made 0700 with its parents; one that is a symlink, not a folder,
+    /// writable by others or another user's is refused by name; a file of the run is never
+    /// written through a symlink or blocked on as a FIFO.
+    #[test]
+    fn an_output_folder_is_ours_or_refused_and_its_files_are_ours() {
+        let d = scratch("out");
+        let fresh = d.join("runs").join("a");
+        output_dir(&fresh).unwrap();
+        let mode = std::fs::symlink_metadata(&fresh).unwrap().mode() & 0o777;
+        assert_eq!(mode, 0o700);
+        output_dir(&fresh).unwrap();
+        let open = d.join("open");
+        std::fs::create_dir(&open).unwrap();
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+        assert!(matches!(
+            output_dir(&open),
+            Err(OwnedError::Writable { .. })
+        ));
+        let link = d.join("link");
+        std::os::unix::fs::symlink(&fresh, &link).unwrap();
+        assert!(matches!(output_dir(&link), Err(OwnedError::Symlink(_))));
+        let file = d.join("file");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(matches!(
+            output_dir(&file),
+            Err(OwnedError::NotADirectory(_))
+        ));
+        // Another user's (the CI runs as root, which can give it away).
+        let theirs = d.join("theirs");
+        std::fs::create_dir(&theirs).unwrap();
+        std::os::unix::fs::chown(&theirs, Some(65534), Some(65534)).expect("chown (as root)");
+        let e = output_dir(&theirs).unwrap_err();
+        assert!(matches!(e, OwnedError::Owner { owner: 65534, .. }), "{e}");
+        assert!(e.to_string().contains("belongs to uid 65534"), "{e}");
+        // Files: written and rewritten; a symlink or a FIFO in their place refused at once.
+        let f = fresh.join("scenario.toml");
+        write_own_file(&f, b"long text").unwrap();
+        write_own_file(&f, b"short").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"short");
+        assert_eq!(std::fs::symlink_metadata(&f).unwrap().mode() & 0o777, 0o600);
+        let target = d.join("target");
+        std::fs::write(&target, b"theirs").unwrap();
+        let l = fresh.join("report.json");
+        std::os::unix::fs::symlink(&target, &l).unwrap();
+        assert!(matches!(
+            write_own_file(&l, b"x"),
+            Err(OwnedError::Symlink(_))
+        ));
+        assert_eq!(std::fs::read(&target).unwrap(), b"theirs");
+        let fifo = fresh.join("fifo");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo with a valid C string.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        assert!(matches!(
+            write_own_file(&fifo, b"x"),
+            Err(OwnedError::NotAFile(_))
+        ));
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     /// A lock file opened before its holder removed it is not the lock any more: a lock

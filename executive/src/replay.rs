@@ -93,9 +93,9 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         return Err(format!("{}: no run.mcap", o.run_dir.display()));
     }
     let out = o.out.clone().unwrap_or_else(|| o.run_dir.join("replay"));
-    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let copy = out.join("scenario.toml");
-    std::fs::write(&copy, s.to_toml()).map_err(|e| format!("{}: {e}", copy.display()))?;
+    crate::owned::write_own_file(&copy, s.to_toml().as_bytes()).map_err(|e| e.to_string())?;
     let run = RunId::fresh();
     let mut locks = RunLocks::take(&run).map_err(|e| match e {
         crate::supervisor::locks::LockError::Live(why)

@@ -94,7 +94,7 @@ fn run_locked(
     let out = o.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}-{}", s.spec.name, o.mode, o.role.name()))
     });
-    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let scenario = o
         .scenario
         .canonicalize()

@@ -216,7 +216,7 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, o.mode)));
-    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let out = out
         .canonicalize()
         .map_err(|e| format!("--out {}: {e}", out.display()))?;
@@ -236,8 +236,8 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
     }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
-    std::fs::write(&scenario_path, s.to_toml())
-        .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    crate::owned::write_own_file(&scenario_path, s.to_toml().as_bytes())
+        .map_err(|e| e.to_string())?;
     // A summary left by an earlier run in this folder must not pass for this run's.
     for name in Role::ALL.map(Role::name) {
         let _ = std::fs::remove_file(out.join(format!("{name}.json")));

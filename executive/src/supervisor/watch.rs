@@ -128,7 +128,7 @@ pub fn watch(o: &WatchOpts) -> Result<WatchOutcome, String> {
     let mut locks = take_clean(&run, "executive watch", |why| {
         format!("--run-id {}: that run is live here: {why}", run.as_str())
     })?;
-    std::fs::create_dir_all(&o.out).map_err(|e| format!("--out {}: {e}", o.out.display()))?;
+    crate::owned::output_dir(&o.out).map_err(|e| format!("--out {}: {e}", o.out.display()))?;
     let result = watch_locked(o, &run, &mut locks);
     run.remove_files();
     locks.release();
