@@ -33,9 +33,27 @@ impl std::error::Error for ScenarioError {}
 
 fn err(key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     ScenarioError {
-        key: key.into(),
-        message: message.into(),
+        key: bounded(key.into(), MAX_KEY_ECHO),
+        message: bounded(message.into(), MAX_MESSAGE_ECHO),
     }
+}
+
+/// The most of a key, of a message and of a line of the file an error repeats (bytes): a
+/// file of one 10 MB line, or of nested arrays 100 000 deep, gets an error of a few lines.
+const MAX_KEY_ECHO: usize = 200;
+const MAX_MESSAGE_ECHO: usize = 600;
+const MAX_LINE_ECHO: usize = 80;
+
+/// `s` cut to at most `max` bytes (on a character boundary), saying how much was left out.
+fn bounded(s: String, max: usize) -> String {
+    if s.len() <= max {
+        return s;
+    }
+    let mut end = max;
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} more bytes)", &s[..end], s.len() - end)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -915,7 +933,10 @@ impl Scenario {
         let located = |e: &toml::de::Error| {
             let at = e.span().map(|sp| {
                 let line = text[..sp.start.min(text.len())].matches('\n').count() + 1;
-                let src = text.lines().nth(line - 1).unwrap_or("").trim();
+                let src = bounded(
+                    text.lines().nth(line - 1).unwrap_or("").trim().to_string(),
+                    MAX_LINE_ECHO,
+                );
                 format!("line {line} (`{src}`): ")
             });
             format!("{}{}", at.unwrap_or_default(), e.message().trim_end())

@@ -150,6 +150,32 @@ fn adaptation_values() {
     );
 }
 
+/// An error repeats at most a few hundred bytes of what it was given: a 1 MB value on one
+/// line and arrays nested 100 000 deep both get a short message that still names the key.
+#[test]
+fn an_error_does_not_echo_a_huge_input() {
+    let text = std::fs::read_to_string(format!(
+        "{}/../scenarios/puma-eye-in-hand.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let long = text.replace("fx = 800.0", &format!("fx = \"{}\"", "x".repeat(1 << 20)));
+    let e = Scenario::from_toml(&long).unwrap_err();
+    assert_eq!(e.key, "camera.fx", "{}", &e.to_string()[..200]);
+    assert!(e.to_string().len() < 1000, "{} bytes", e.to_string().len());
+    assert!(e.to_string().contains("more bytes)"), "{e}");
+    let deep = text.replace(
+        "duration_s = 10.0",
+        &format!(
+            "duration_s = {}{}",
+            "[".repeat(100_000),
+            "]".repeat(100_000)
+        ),
+    );
+    let e = Scenario::from_toml(&deep).unwrap_err();
+    assert!(e.to_string().len() < 1000, "{} bytes", e.to_string().len());
+}
+
 #[test]
 fn unknown_keys_are_errors() {
     // toml's own message names the field and where it is; the error's key is its path.
