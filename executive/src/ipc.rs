@@ -78,6 +78,9 @@ fn e<E: std::error::Error + Send + Sync + 'static>(what: &str) -> impl FnOnce(E)
     move |err| IpcError::caused(what, err)
 }
 
+/// How often a node tries for its share of the nodes lock (1 ms apart) before it gives up.
+const NODE_LOCK_TRIES: usize = 20;
+
 /// The identity of a run: its own iceoryx2 prefix and root path, so that runs (and tests)
 /// on one machine never see each other's services.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -178,6 +181,14 @@ impl RunId {
     /// A node process's share of the nodes lock, for as long as it lives.
     pub fn node_lock(&self) -> Result<owned::Lock, owned::OwnedError> {
         owned::owner_only_dir(&Self::base_dir())?;
+        // A node of the run that leaves holds it exclusively for a moment, to remove the file
+        // if it was the last: a few tries, 1 ms apart, before taking it for `executive clean`.
+        for _ in 0..NODE_LOCK_TRIES - 1 {
+            if let Some(l) = owned::Lock::try_take(&self.nodes_lock_path(), false)? {
+                return Ok(l);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
         owned::Lock::try_take(&self.nodes_lock_path(), false)?.ok_or_else(|| {
             owned::OwnedError::Io {
                 path: self.nodes_lock_path(),

@@ -583,11 +583,20 @@ pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
             return std::process::ExitCode::from(2);
         }
     };
-    match drive::<N>(&cli.args) {
+    let code = match drive::<N>(&cli.args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("{who}: {e}");
             std::process::ExitCode::from(2)
         }
+    };
+    // The last process of the run to leave takes its lock file with it: no other node holds
+    // a share and no executive holds it (a refused start leaves nothing behind).
+    drop(_live);
+    if let Ok(run) = cli.args.run()
+        && let Ok(Some(last)) = run.nodes_lock_exclusive()
+    {
+        last.remove();
     }
+    code
 }

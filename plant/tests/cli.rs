@@ -25,10 +25,14 @@ fn a_bad_run_id_and_a_missing_file_are_named() {
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("plant: --run-id") && e.contains("Bad Id"), "{e}");
+    let id = format!("cli{}", std::process::id());
     let out = plant()
-        .args(["--scenario", "/nonexistent.toml", "--run-id", "x"])
+        .args(["--scenario", "/nonexistent.toml", "--run-id", &id])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--scenario /nonexistent.toml"));
+    // The refused start leaves no lock of the run behind.
+    let lock = executive::ipc::RunId::new(&id).unwrap().nodes_lock_path();
+    assert!(!lock.exists(), "{} left behind", lock.display());
 }
