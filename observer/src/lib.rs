@@ -669,6 +669,39 @@ mod tests {
         }
     }
 
+    /// Frames out of order (after a link cut): one captured before the last accepted frame is
+    /// refused as stale and changes nothing; the next newer one is taken.
+    #[test]
+    fn a_frame_older_than_the_last_accepted_one_is_refused() {
+        let c = cfg();
+        let truth = RigidMotion::translation(Vector3::new(0.0, 0.0, 0.5));
+        let f = camera::project(&c.intrinsics, &truth, &c.target);
+        let est = RigidMotion::translation(Vector3::new(0.002, 0.0, 0.5));
+        let mut o = Observer::new(c, est);
+        for _ in 0..30 {
+            o.propagate(&Vector6::zeros());
+        }
+        let frame = |seq, capture_tick| FrameInput {
+            seq,
+            capture_tick,
+            features: &f,
+        };
+        o.correct(&frame(2, 20)).unwrap();
+        let before = o.estimate();
+        let e = o.correct(&frame(1, 10)).unwrap_err();
+        assert_eq!(
+            e,
+            Rejection::Stale {
+                capture_tick: 10,
+                newest: 20
+            }
+        );
+        assert_eq!(o.estimate(), before);
+        assert_eq!((o.frames_accepted, o.frames_rejected), (1, 1));
+        o.correct(&frame(3, 25)).unwrap();
+        assert_eq!(o.estimate().frame_seq, Some(3));
+    }
+
     #[test]
     fn a_restarted_observer_uses_only_frames_from_its_own_ticks() {
         let c = cfg();
