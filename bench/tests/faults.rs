@@ -265,6 +265,14 @@ fn a_loss_longer_than_the_stop_time_ends_in_the_vision_safe_stop() {
     assert!((stop - lost - 6.0).abs() < 0.003, "{e}");
     assert_eq!(e["back_s"], serde_json::Value::Null, "{e}");
     assert_eq!(v["joint_limits"]["joint_limit_ticks"], 0, "{v}");
+    // The run log, read by the MCAP project's own reader: the last estimate says lost, its
+    // age the whole loss.
+    let last = &r.log["channels"]["/vfx/pose_estimate"]["last"];
+    assert_eq!(last["vision"], 1, "{last}");
+    assert!(
+        last["vision_age_ns"].as_u64().unwrap() > 8_900_000_000,
+        "{last}"
+    );
     let txt = std::fs::read_to_string(r.dir.join("report.txt")).unwrap();
     assert!(
         txt.contains("vision: 1 loss(es)") && txt.contains(", safe stop at "),

@@ -194,12 +194,11 @@ impl ControllerConfig {
     /// with the 20 % mass error of puma-eye-in-hand.)
     pub fn posture_hold(
         &self,
-        input: &ControllerInput,
+        (q, qd): (&JointVector, &JointVector),
         theta: &Theta,
         q_hold: &JointVector,
         mode: Mode,
     ) -> ControllerOutput {
-        let (q, qd) = (&input.q, &input.qd);
         if !q.iter().chain(qd.iter()).all(|x| x.is_finite()) {
             return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
         }
@@ -210,35 +209,14 @@ impl ControllerConfig {
         let mask = |v: JointVector| JointVector::from_fn(|j, _| if j < n { v[j] } else { 0.0 });
         let qd_r = mask((q_hold - q) * self.posture_gain);
         let qdd_r = mask(-qd * self.posture_gain);
-        let xi = qd - qd_r;
-        let Ok(y) = kin.regressor(qd, &qd_r, &qdd_r) else {
-            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
-        };
-        let y_t_xi: Theta = y.transpose() * xi;
-        let u_s = if self.robust {
-            u_s(&y_t_xi, &self.rho, &self.epsilon)
-        } else {
-            Theta::zeros()
-        };
-        let tau = y * theta - self.k_xi.component_mul(&xi) + y * u_s;
-        if !tau.iter().all(|x| x.is_finite()) {
-            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
-        }
-        let (tau, saturated) = self.saturate(&tau);
-        ControllerOutput {
-            tau,
-            mode,
-            saturated,
-            u_c: Vector6::zeros(),
-            e_c: Vector6::zeros(),
-            xi,
-            qd_r,
-            qdd_r,
-            y_t_xi,
-            u_s,
-            theta_hat: *theta,
-            jacobian_condition: f64::NAN,
-        }
+        self.robust_torque(
+            &kin,
+            (q, qd),
+            (qd_r, qdd_r),
+            &JointVector::zeros(),
+            theta,
+            (mode, f64::NAN),
+        )
     }
 
     /// The first joint that is within the margin of a limit and that `qd_r` drives toward it.
@@ -322,13 +300,39 @@ impl ControllerConfig {
             }
             None => jinv * (u_c_dot - jd * qd_r),
         };
-        let xi = input.qd - qd_r; // eq. (36)
-        let Ok(y) = kin.regressor(&input.qd, &qd_r, &qdd_r) else {
-            return ControllerOutput::hold(
-                self.hold_torque(&input.q, &input.qd),
-                Mode::InvalidInput,
-                condition,
-            );
+        // Eq. (44) with the sign that makes the cross terms of Ẇ cancel (see the README):
+        // u_ξ = +J_bᵀ B(p_d) e_c − K_ξ ξ + Y u_s.
+        let feedback = jb.transpose() * b * e_c;
+        let mut out = self.robust_torque(
+            &kin,
+            (&input.q, &input.qd),
+            (qd_r, qdd_r),
+            &feedback,
+            theta,
+            (Mode::Track, condition),
+        );
+        if out.mode == Mode::Track {
+            (out.u_c, out.e_c) = (u_c, e_c);
+        }
+        out
+    }
+
+    /// The robust law's torque for the reference (q̇_r, q̈_r): ξ = q̇ − q̇_r (eq. 36),
+    /// `τ = Y θ + u_ξ` with `u_ξ = feedback − K_ξ ξ + Y u_s` (eqs. 38, 44), saturated; the hold
+    /// of [`Mode::InvalidInput`] if the regressor or the torque is not finite. `mode` and the
+    /// Jacobian's condition go into the output; u_c and e_c are left zero.
+    fn robust_torque(
+        &self,
+        kin: &model::robot::Kinematics,
+        (q, qd): (&JointVector, &JointVector),
+        (qd_r, qdd_r): (JointVector, JointVector),
+        feedback: &JointVector,
+        theta: &Theta,
+        (mode, condition): (Mode, f64),
+    ) -> ControllerOutput {
+        let xi = qd - qd_r;
+        let Ok(y) = kin.regressor(qd, &qd_r, &qdd_r) else {
+            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, condition);
         };
         let y_t_xi: Theta = y.transpose() * xi;
         let u_s = if self.robust {
@@ -336,25 +340,18 @@ impl ControllerConfig {
         } else {
             Theta::zeros()
         };
-        // Eq. (44) with the sign that makes the cross terms of Ẇ cancel (see the README):
-        // u_ξ = +J_bᵀ B(p_d) e_c − K_ξ ξ + Y u_s.
-        let bt = jb.transpose() * b;
-        let u_xi = bt * e_c - self.k_xi.component_mul(&xi) + y * u_s;
+        let u_xi = feedback - self.k_xi.component_mul(&xi) + y * u_s;
         let tau = y * theta + u_xi;
         if !tau.iter().all(|x| x.is_finite()) {
-            return ControllerOutput::hold(
-                self.hold_torque(&input.q, &input.qd),
-                Mode::InvalidInput,
-                condition,
-            );
+            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, condition);
         }
         let (tau, saturated) = self.saturate(&tau);
         ControllerOutput {
             tau,
-            mode: Mode::Track,
+            mode,
             saturated,
-            u_c,
-            e_c,
+            u_c: Vector6::zeros(),
+            e_c: Vector6::zeros(),
             xi,
             qd_r,
             qdd_r,
@@ -809,6 +806,19 @@ pub enum ControllerNode {
     },
 }
 
+/// The posture hold about the posture held since the hold began (this tick's, if it begins
+/// now).
+fn hold_posture(
+    law: &ControllerConfig,
+    theta_hat: &Theta,
+    q_hold: &mut Option<JointVector>,
+    state: (&JointVector, &JointVector),
+    mode: Mode,
+) -> ControllerOutput {
+    let held = *q_hold.get_or_insert(*state.0);
+    law.posture_hold(state, theta_hat, &held, mode)
+}
+
 impl ControllerNode {
     pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
         let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
@@ -853,16 +863,15 @@ impl ControllerNode {
                 theta_hat,
                 q_hold,
             } => {
+                let state = (&input.q, &input.qd);
                 let mut out = if input.vision == VisionState::Tracking {
                     law.step_with(input, theta_hat)
                 } else {
-                    let q = *q_hold.get_or_insert(input.q);
-                    law.posture_hold(input, theta_hat, &q, Mode::VisionHold)
+                    hold_posture(law, theta_hat, q_hold, state, Mode::VisionHold)
                 };
                 if out.mode == Mode::Track {
                     if law.joint_driven_into_limit(&input.q, &out.qd_r).is_some() {
-                        let q = *q_hold.get_or_insert(input.q);
-                        out = law.posture_hold(input, theta_hat, &q, Mode::LimitHold);
+                        out = hold_posture(law, theta_hat, q_hold, state, Mode::LimitHold);
                     } else {
                         *q_hold = None;
                     }
@@ -909,15 +918,7 @@ impl ControllerNode {
                 theta_hat,
                 q_hold,
             } => {
-                let input = ControllerInput {
-                    q: *q,
-                    qd: *qd,
-                    estimate: RigidMotion::identity(),
-                    u_e: Vector6::zeros(),
-                    vision: VisionState::Lost,
-                };
-                let held = *q_hold.get_or_insert(*q);
-                let mut out = law.posture_hold(&input, theta_hat, &held, Mode::StaleHold);
+                let mut out = hold_posture(law, theta_hat, q_hold, (q, qd), Mode::StaleHold);
                 out.theta_hat = *theta_hat;
                 (out.tau, Some(out))
             }

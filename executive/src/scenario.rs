@@ -648,8 +648,8 @@ pub enum FaultKind {
     Stall,
     /// The target is moved by `shift_m` along its own x axis and turned by `turn_deg` about
     /// its z axis (someone bumps it): frames from then on see it there, and the goal is
-    /// relative to it. Put inside a `drop-frames` loss,
-    /// the first frames back are far from the prediction.
+    /// relative to it. Put inside a `drop-frames` loss, the first frames back are far from
+    /// the prediction.
     MoveTarget,
 }
 
@@ -1046,14 +1046,8 @@ impl Scenario {
     pub fn vision_ticks(&self) -> VisionTicks {
         let v = &self.spec.vision;
         let ticks = |s: f64| (s / self.period_s).round().max(1.0) as u64;
-        let k_max = self
-            .spec
-            .observer
-            .k_e
-            .iter()
-            .fold(0.0_f64, |a, k| a.max(*k));
         VisionTicks {
-            correction_hold: ticks(v.correction_hold_s.unwrap_or(1.0 / k_max)),
+            correction_hold: ticks(v.correction_hold_s.unwrap_or(1.0 / self.k_e().max())),
             lost_after: ticks(v.lost_after_s),
             safe_stop_after: ticks(v.safe_stop_after_s),
             settle_frames: v.settle_frames,

@@ -552,8 +552,8 @@ mod tests {
     }
 
     /// A camera moving at a held body velocity over a static target, a 60 Hz camera with one
-    /// frame of latency and 0.5 px of noise; the link to the observer is cut for 3 s. After the cut the
-    /// observer gets the backlog of that second in a burst: every joint state (the velocity
+    /// frame of latency and 0.5 px of noise; the link to the observer is cut for 3 s. After
+    /// the cut the observer gets the backlog of those 3 s in a burst: every joint state (the velocity
     /// of each tick) and the frames of the cut, late, once in their order and once in reverse,
     /// with each state repeated (a stale duplicate). Against the true pose, integrated apart,
     /// the estimate must stay within the residual gate at every tick and be back within a

@@ -95,8 +95,8 @@ impl PlantNode {
             None => Body::Free(FreeCamera::new(s.initial_camera)),
         };
         // Each move shifts the target along its own x axis and turns it about its z axis from
-        // where the moves before it
-        // left it; the list is in the order they happen, the next one last.
+        // where the moves before it left it; the list is in the order they happen, the next
+        // one last.
         let mut moves: Vec<&executive::scenario::FaultSpec> = s
             .spec
             .faults

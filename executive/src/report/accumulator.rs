@@ -124,7 +124,6 @@ pub struct Accumulator {
     nonfinite: u64,
     first_nonfinite: Option<u64>,
     vision: VisionAccount,
-    last_tick: Option<u64>,
     frames: u64,
     pub plot: Decimated<Plotted>,
     pub frame_plot: Decimated<FrameRecord>,
@@ -150,7 +149,6 @@ impl Accumulator {
             nonfinite: 0,
             first_nonfinite: None,
             vision: VisionAccount::default(),
-            last_tick: None,
             frames: 0,
             plot: Decimated::new(PLOT_POINTS),
             frame_plot: Decimated::new(PLOT_POINTS),
@@ -208,7 +206,6 @@ impl Accumulator {
             self.holds += 1;
         }
         self.vision.push(row, d, s.period_s);
-        self.last_tick = Some(row.tick);
         if self.first.is_none() {
             self.first = Some(*d);
         }
@@ -356,7 +353,9 @@ impl Accumulator {
             passivity,
             parameters,
             controller_hold_ticks: self.holds,
-            vision: self.vision.report(h, self.last_tick),
+            vision: self
+                .vision
+                .report(h, self.prev.as_ref().map(|(r, _)| r.tick)),
             deadlines: facts.deadlines.clone(),
             safe_stop: facts.safe_stop,
             faults: facts.faults.clone(),

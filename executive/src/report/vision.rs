@@ -319,6 +319,34 @@ mod tests {
         );
     }
 
+    /// Joint-limit holds are counted as holds (each run of LIMIT_HOLD one) and in ticks, and
+    /// the plant's JOINT_LIMIT flag in ticks, each with its first time.
+    #[test]
+    fn joint_limit_holds_and_ticks_at_a_limit_are_counted() {
+        use ControllerMode::{LimitHold, Track};
+        let mut acc = VisionAccount::default();
+        for k in 0..100u64 {
+            let m = if (10..20).contains(&k) || (50..55).contains(&k) {
+                LimitHold
+            } else {
+                Track
+            };
+            let mut r = row(k, VisionState::Tracking, m, 0, 0);
+            if (30..33).contains(&k) {
+                r.flags = flags::JOINT_LIMIT;
+            }
+            acc.push(&r, &derived(1e-3), H);
+        }
+        let j = acc.report(H, Some(99)).joint_limits;
+        assert_eq!(
+            (j.limit_holds, j.limit_hold_ticks, j.joint_limit_ticks),
+            (2, 15, 3)
+        );
+        assert!((j.first_limit_hold_s.unwrap() - 0.010).abs() < 1e-12);
+        assert!((j.first_joint_limit_s.unwrap() - 0.030).abs() < 1e-12);
+        assert!(lines(&acc.report(H, Some(99))).contains("2 hold(s) at the margin (15 ticks, first at 0.010 s), 3 ticks at a limit, first at 0.030 s"));
+    }
+
     #[test]
     fn an_open_loss_runs_to_the_end_and_the_list_is_bounded() {
         let mut acc = VisionAccount::default();
