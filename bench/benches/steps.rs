@@ -2,8 +2,8 @@
 //! `cargo bench -p bench --bench steps`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use executive::scenario::Scenario;
 use observer::FrameInput;
+use runtime::scenario::Scenario;
 use std::hint::black_box;
 
 fn scenario() -> Scenario {

@@ -9,13 +9,13 @@
 //! torque came, and the run's wall time is the chain's lockstep speed.
 
 use crate::{raw, stats};
-use executive::clock::{self, Strategy};
-use executive::contract::{JointState, PoseEstimate, TorqueCommand, flags};
-use executive::ipc::RunId;
-use executive::node::Mode;
 use hdrhistogram::Histogram;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use runtime::clock::{self, Strategy};
+use runtime::contract::{JointState, PoseEstimate, TorqueCommand, flags};
+use runtime::driver::Mode;
+use runtime::ipc::RunId;
 use std::process::Command;
 use std::time::Duration;
 
@@ -92,7 +92,7 @@ pub fn peer(
     for w in raw::set_up(mode, cpu, priority) {
         eprintln!("bench chain {}: warning: {w}", role.name());
     }
-    let node = executive::ipc::node(run, role.name()).map_err(|e| e.to_string())?;
+    let node = runtime::ipc::node(run, role.name()).map_err(|e| e.to_string())?;
     let js = raw::input::<JointState>(&node, JS, SUBSCRIBERS)?;
     match role {
         Role::Observer => {
@@ -156,7 +156,7 @@ fn next_state(js: &raw::In<JointState>, strategy: Strategy) -> Result<Option<u64
 
 /// The plant's side: waits for both peers, then publishes the ticks and times the answers.
 fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
-    let node = executive::ipc::node(run, "plant").map_err(|e| e.to_string())?;
+    let node = runtime::ipc::node(run, "plant").map_err(|e| e.to_string())?;
     let mut js = raw::out::<JointState>(&node, JS, SUBSCRIBERS)?;
     let tau = raw::input::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
     let js_service = raw::pubsub::<JointState>(&node, JS, SUBSCRIBERS)?;

@@ -3,11 +3,11 @@
 
 use crate::alloc_count::allocations;
 use crate::stats::{self, Percentiles};
-use executive::clock;
-use executive::scenario::Scenario;
 use hdrhistogram::Histogram;
 use model::camera;
 use observer::FrameInput;
+use runtime::clock;
+use runtime::scenario::Scenario;
 use serde_json::{Value, json};
 use std::hint::black_box;
 use std::path::Path;

@@ -5,18 +5,18 @@
 
 use crate::raw;
 use crate::stats::{self, Comparison, Percentiles};
-use executive::clock::{self, Strategy};
-use executive::ipc::{Publisher, RunId, Subscriber, Wait};
-use executive::node::Mode;
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
+use runtime::clock::{self, Strategy};
+use runtime::driver::Mode;
+use runtime::ipc::{Publisher, RunId, Subscriber, Wait};
 use serde_json::{Value, json};
 use std::fmt::Debug;
 use std::path::Path;
 use std::process::Command;
 
 /// A fixed-size payload: a sequence number, then padding to the size.
-pub trait Blob: Debug + Copy + ZeroCopySend + executive::contract::Stamped + 'static {
+pub trait Blob: Debug + Copy + ZeroCopySend + runtime::contract::Stamped + 'static {
     fn with_seq(seq: u64) -> Self;
     fn seq(&self) -> u64;
 }
@@ -42,7 +42,7 @@ macro_rules! blob {
             }
         }
         // The blob numbers itself (`seq`); nothing to stamp.
-        impl executive::contract::Stamped for $name {
+        impl runtime::contract::Stamped for $name {
             fn stamp(&mut self, _: u64) {}
         }
     };
@@ -66,7 +66,7 @@ pub fn payload_size(bytes: usize) -> Result<usize, String> {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Impl {
-    /// executive::ipc: Publisher::publish (loan, write, send, notify), Subscriber::wait_until.
+    /// runtime::ipc: Publisher::publish (loan, write, send, notify), Subscriber::wait_until.
     Ours,
     /// iceoryx2 directly.
     Raw,
@@ -140,7 +140,7 @@ fn ours_end<T: Blob>(
     rx: &str,
     strategy: Strategy,
 ) -> Result<(Node<ipc::Service>, OursEnd<T>), String> {
-    let node = executive::ipc::node(run, me).map_err(|e| e.to_string())?;
+    let node = runtime::ipc::node(run, me).map_err(|e| e.to_string())?;
     let tx = Publisher::<T>::create_sized(&node, tx, BUFFER).map_err(|e| e.to_string())?;
     let rx = Subscriber::<T>::create_sized(&node, rx, BUFFER, BUFFER).map_err(|e| e.to_string())?;
     Ok((node, OursEnd { tx, rx, strategy }))
@@ -153,7 +153,7 @@ fn raw_end<T: Blob>(
     rx: &str,
     strategy: Strategy,
 ) -> Result<(Node<ipc::Service>, RawEnd<T>), String> {
-    let node = executive::ipc::node(run, me).map_err(|e| e.to_string())?;
+    let node = runtime::ipc::node(run, me).map_err(|e| e.to_string())?;
     let end = RawEnd {
         tx: raw::out(&node, tx, 1)?,
         rx: raw::input(&node, rx, 1)?,
@@ -320,7 +320,7 @@ pub fn run(o: &HopOpts, out: &Path) -> Result<Value, String> {
         out.join(format!("{tag}.svg")),
         stats::percentile_svg(
             &format!("One-way hop, {} strategy, {} B", o.strategy, o.payload),
-            &[("ours (executive::ipc)", &ours), ("raw iceoryx2", &raw)],
+            &[("ours (runtime::ipc)", &ours), ("raw iceoryx2", &raw)],
         ),
     )
     .map_err(|e| e.to_string())?;

@@ -4,8 +4,8 @@
 //! falls on both alike.
 
 use crate::stats::{self, Comparison, Percentiles};
-use executive::clock::{self, PeriodicClock, RtRequest};
 use hdrhistogram::Histogram;
+use runtime::clock::{self, PeriodicClock, RtRequest};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;

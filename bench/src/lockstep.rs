@@ -5,10 +5,10 @@
 
 use crate::chain::{self, ChainOpts};
 use crate::sim;
-use executive::clock::Strategy;
-use executive::monitor::PathId;
-use executive::node::Mode;
-use executive::scenario::Scenario;
+use runtime::clock::Strategy;
+use runtime::driver::Mode;
+use runtime::monitor::PathId;
+use runtime::scenario::Scenario;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;

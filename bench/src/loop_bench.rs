@@ -6,11 +6,11 @@
 
 use crate::chain::{self, ChainOpts};
 use crate::stats::{self, Comparison, Percentiles};
-use executive::clock::Strategy;
-use executive::monitor::PathId;
-use executive::node::Mode;
-use executive::scenario::Scenario;
 use hdrhistogram::Histogram;
+use runtime::clock::Strategy;
+use runtime::driver::Mode;
+use runtime::monitor::PathId;
+use runtime::scenario::Scenario;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -91,7 +91,7 @@ fn add_counts(
 ) -> Result<(), String> {
     let file = run_dir.join(format!("{node}.{}.counts.csv", path.name()));
     let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    executive::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
+    runtime::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
 }
 
 /// Percentile by percentile, the chain's round trip plus the two steps: the loop's limit

@@ -7,9 +7,9 @@ use bench::{
     chain, compute, hop, jitter, lockstep, loop_bench, memory, sim, soak, stats, two_hosts,
 };
 use clap::{Args, Parser, Subcommand};
-use executive::clock::Strategy;
 use executive::report;
-use executive::scenario::Scenario;
+use runtime::clock::Strategy;
+use runtime::scenario::Scenario;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -172,7 +172,7 @@ struct ChainPeerCmd {
     #[arg(long)]
     role: String,
     #[arg(long, value_enum)]
-    mode: executive::node::Mode,
+    mode: runtime::driver::Mode,
     #[arg(long, value_parser = Strategy::parse)]
     strategy: Strategy,
     #[arg(long)]
@@ -333,7 +333,7 @@ impl HopPeerCmd {
         } else {
             hop::Impl::Ours
         };
-        let run = executive::ipc::RunId::new(&self.run_id)?;
+        let run = runtime::ipc::RunId::new(&self.run_id)?;
         hop::peer(
             &run,
             imp,
@@ -384,7 +384,7 @@ impl LinkCmd {
 
 impl ChainPeerCmd {
     fn run(self) -> Result<(), String> {
-        let run = executive::ipc::RunId::new(&self.run_id)?;
+        let run = runtime::ipc::RunId::new(&self.run_id)?;
         chain::peer(
             &run,
             chain::Role::parse(&self.role)?,

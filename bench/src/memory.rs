@@ -91,13 +91,13 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
     let exe = std::env::current_exe()
         .map_err(|e| e.to_string())?
         .with_file_name("executive");
-    let s = executive::scenario::Scenario::load(o.scenario)
+    let s = runtime::scenario::Scenario::load(o.scenario)
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
     let mut spec = s.spec.clone();
     spec.duration_s = o.duration_s;
     spec.output.log_file_mb = o.log_file_mb;
     spec.output.log_keep_files = o.log_keep_files;
-    let s = executive::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let s = runtime::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
     let scenario = out.join("memory-scenario.toml");
     std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
     let run_dir = out.join("memory_run");

@@ -2,11 +2,11 @@
 //! benchmarks measure ours against (`hop`'s ping-pong, `chain`'s loop): a publisher with its
 //! notifier, a subscriber with its listener, and the set-up a node process of each mode gets.
 
-use executive::clock::{self, RtRequest, Strategy};
-use executive::node::Mode;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use runtime::clock::{self, RtRequest, Strategy};
+use runtime::driver::Mode;
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -53,7 +53,7 @@ fn event(
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
     node.service_builder(&name(s)?)
         .event()
-        // As the process set's event services (executive::ipc::open).
+        // As the process set's event services (runtime::ipc::open).
         .event_id_max_value(0)
         .open_or_create()
         .map_err(|e| format!("{s} (event): {e:?}"))
@@ -159,7 +159,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     fn block_until(&self, left_ns: u64) -> Result<(), String> {
         // SAFETY: the descriptor belongs to the listener, which outlives this call.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
-        match executive::ipc::poll_readable(fd, left_ns) {
+        match runtime::ipc::poll_readable(fd, left_ns) {
             Ok(true) => {
                 let _ = self.listener.try_wait(|_| {});
             }
@@ -171,9 +171,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     }
 }
 
-/// Set up as a node process of the mode ([`executive::node::set_up`]); its warnings.
+/// Set up as a node process of the mode ([`runtime::driver::set_up`]); its warnings.
 pub fn set_up(mode: Mode, cpu: Option<usize>, priority: u8) -> Vec<String> {
-    executive::node::set_up(
+    runtime::driver::set_up(
         mode,
         &RtRequest {
             priority: (priority > 0).then_some(priority),

@@ -3,10 +3,10 @@
 
 use controller::{ControllerInput, ControllerNode};
 use executive::report::{self, Derived, FrameRecord, Row, RunFacts, Summary};
-use executive::scenario::Scenario;
 use observer::{FrameInput, ObserverNode};
 use plant::PlantNode;
 use plant::safety::{Answer, SafeStop};
+use runtime::scenario::Scenario;
 use std::time::Instant;
 
 /// A finished in-process run.
@@ -77,7 +77,7 @@ pub fn run(s: &Scenario) -> SimRun {
             // As the plant process publishes it: SAFE_STOP while the safe stop holds.
             flags: out.flags.bits()
                 | if safety.engaged() {
-                    executive::contract::flags::SAFE_STOP
+                    runtime::contract::flags::SAFE_STOP
                 } else {
                     0
                 },
@@ -89,7 +89,7 @@ pub fn run(s: &Scenario) -> SimRun {
         last_u_c = tel.u_c;
         telemetry.push(tel);
         if k < s.ticks {
-            let command = executive::contract::TorqueCommand {
+            let command = runtime::contract::TorqueCommand {
                 tau: cmd.into(),
                 mode: tel.mode.code(),
                 n: ctrl.dof() as u32,

@@ -4,7 +4,7 @@
 //! the second before and after; per topic, samples published, recorded and lost.
 
 use crate::{jitter, stats};
-use executive::monitor::PathId;
+use runtime::monitor::PathId;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -63,11 +63,11 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
     // A restart for every kill of the plan: the soak is about the reactions over the whole
     // run (the bound on restarts has its own test).
     let kills = faults.iter().filter(|f| f.starts_with("kill@")).count() as u32;
-    let s = executive::scenario::Scenario::load(o.scenario)
+    let s = runtime::scenario::Scenario::load(o.scenario)
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
     let mut spec = s.spec.clone();
     spec.supervision.max_restarts = spec.supervision.max_restarts.max(kills);
-    let s = executive::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let s = runtime::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
     let scenario = out.join("soak-scenario.toml");
     std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
     let run_dir = out.join("soak_run");
@@ -258,7 +258,7 @@ mod tests {
             assert!(p.iter().any(|f| f.starts_with(k)), "{k}");
         }
         for f in &p {
-            executive::scenario::FaultSpec::parse(f).unwrap();
+            runtime::scenario::FaultSpec::parse(f).unwrap();
         }
     }
 }

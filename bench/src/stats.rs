@@ -150,7 +150,7 @@ pub fn percentile_points(h: &Histogram<u64>) -> Vec<(f64, f64)> {
 
 /// The same points from an `.hgrm` text (values already in µs).
 pub fn percentile_points_hgrm(text: &str) -> Vec<(f64, f64)> {
-    executive::monitor::parse_hgrm(text)
+    runtime::monitor::parse_hgrm(text)
         .into_iter()
         .filter(|r| r.1 < 1.0)
         .map(|(v, p, _)| ((1.0 / (1.0 - p)).log10(), v))
@@ -205,7 +205,7 @@ pub fn percentile_svg_points(title: &str, lines: &[(&str, Vec<(f64, f64)>)]) -> 
 pub fn write_hgrm(dir: &Path, name: &str, h: &Histogram<u64>) -> std::io::Result<()> {
     std::fs::write(
         dir.join(format!("{name}.hgrm")),
-        executive::monitor::hgrm(h, 1000.0),
+        runtime::monitor::hgrm(h, 1000.0),
     )
 }
 

@@ -87,7 +87,7 @@ fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, Strin
 fn add(h: &mut Histogram<u64>, dir: &Path, node: &str, path: &str) -> Result<(), String> {
     let file = dir.join(format!("{node}.{path}.counts.csv"));
     let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    executive::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
+    runtime::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
 }
 
 /// One placement's measurements, merged over its rounds.

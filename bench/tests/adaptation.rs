@@ -6,8 +6,8 @@ mod lyapunov;
 
 use bench::sim::{self, SimRun};
 use executive::report::{Derived, Summary};
-use executive::scenario::Scenario;
 use model::robot::Theta;
+use runtime::scenario::Scenario;
 
 fn shipped(name: &str) -> String {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));

@@ -6,7 +6,7 @@ mod lyapunov;
 
 use bench::sim::{self, SimRun};
 use executive::report::{Derived, Summary};
-use executive::scenario::Scenario;
+use runtime::scenario::Scenario;
 
 fn scenario(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));

@@ -5,7 +5,7 @@
 mod common;
 use common::{ExecutiveRun, bin};
 
-use executive::ipc::RunId;
+use runtime::ipc::RunId;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -323,7 +323,7 @@ fn a_nan_torque_puts_the_plant_in_its_safe_stop_and_fails_the_run() {
             )
         })
         .collect();
-    use executive::contract::flags::{SAFE_STOP, TORQUE_REJECTED};
+    use runtime::contract::flags::{SAFE_STOP, TORQUE_REJECTED};
     let first_stop = flags.iter().find(|(_, f)| f & SAFE_STOP != 0).map(|s| s.0);
     assert_eq!(first_stop, Some(501), "the first state in the safe stop");
     let rejected: Vec<u64> = flags
@@ -776,7 +776,7 @@ fn another_unix_user_cannot_join_a_run_or_publish_on_its_torque_topic() {
         }
     }
     assert!(checked > 5, "{checked} segments of the run found");
-    if executive::owned::euid() == 0 {
+    if runtime::owned::euid() == 0 {
         // The run's segments cannot even be opened by another user.
         let ours = std::fs::read_dir("/dev/shm")
             .unwrap()

@@ -6,7 +6,7 @@ mod common;
 use common::bin;
 
 use bench::sim;
-use executive::scenario::Scenario;
+use runtime::scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -106,7 +106,7 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
     let json: Vec<f64> = theta_hat.iter().copied().collect();
     assert_eq!(last["theta_hat"], serde_json::json!(json), "tick {k}");
     let truth = s.arm.as_ref().unwrap().truth.dynamics.theta();
-    let d = executive::report::parameters::distances(theta_hat.as_slice(), &truth);
+    let d = model::robot::distances(theta_hat.as_slice(), &truth);
     assert_eq!(last["theta_distance"], serde_json::json!(d), "tick {k}");
     assert!(d[0] > 0.0, "{d:?}");
 }
@@ -162,7 +162,7 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
     }
     // Every path of every process has its .hgrm, and it holds exactly the samples the
     // report counts.
-    use executive::monitor::PathId;
+    use runtime::monitor::PathId;
     for path in PathId::ALL {
         let node = match path {
             PathId::TorqueRoundTrip
@@ -179,7 +179,7 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
         let hgrm = format!("{node}.{}.hgrm", path.name());
         let text =
             std::fs::read_to_string(o.dir.join(&hgrm)).unwrap_or_else(|e| panic!("{hgrm}: {e}"));
-        let rows = executive::monitor::parse_hgrm(&text);
+        let rows = runtime::monitor::parse_hgrm(&text);
         let samples = r["deadlines"][path.name()]["samples"].as_u64().unwrap();
         assert!(samples > 0, "{hgrm}: no samples");
         assert_eq!(rows.last().map(|x| x.2), Some(samples), "{hgrm}");
@@ -407,7 +407,7 @@ fn binaries_with_stand_in_controller(tag: &str) -> PathBuf {
 #[test]
 fn a_process_that_reports_another_contract_version_is_refused() {
     let dir = binaries_with_stand_in_controller("other-contract");
-    let ours = executive::contract::CONTRACT_VERSION;
+    let ours = runtime::contract::CONTRACT_VERSION;
     for (version, tag) in [(ours - 1, "contract-other"), (ours, "contract-ours")] {
         let refusal = format!(
             "controller speaks contract v{}, this executive v{ours}",
@@ -466,7 +466,7 @@ fn after_a_stop_a_late_joiner_stops_and_a_process_that_ignores_it_is_killed() {
         .arg(&out)
         .env(
             "VFX_FAKE_CONTRACT",
-            executive::contract::CONTRACT_VERSION.to_string(),
+            runtime::contract::CONTRACT_VERSION.to_string(),
         )
         .env("VFX_FAKE_STUBBORN", "1")
         .stderr(std::process::Stdio::piped())
@@ -806,13 +806,13 @@ fn files_a_dead_run_left_under_its_id_are_removed_before_the_run() {
     // file in its root. A new run with the id removes them first, says so, and runs.
     let run = common::ExecutiveRun::new(&scenario_path("paper-ideal"), "lockstep", "dead-run")
         .duration(0.5);
-    let euid = executive::owned::euid();
+    let euid = runtime::owned::euid();
     let shm = PathBuf::from(format!(
         "/dev/shm/vfx{euid}_{}_left_by_a_dead_run",
         run.run_id
     ));
     std::fs::write(&shm, b"x").unwrap();
-    let base = executive::ipc::RunId::base_dir();
+    let base = runtime::ipc::RunId::base_dir();
     let root = base.join(&run.run_id);
     std::fs::create_dir_all(&root).unwrap();
     let in_root = root.join("left_by_a_dead_run");

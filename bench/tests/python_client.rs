@@ -9,7 +9,7 @@ use common::bin;
 
 use std::path::Path;
 
-use executive::ipc::RunId;
+use runtime::ipc::RunId;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -305,12 +305,12 @@ fn a_python_plant_plays_a_recording_into_the_observer_and_controller() {
 /// ones.
 #[test]
 fn the_python_packages_samples_have_the_rust_layouts() {
-    use executive::contract::{
+    use executive::runlog::Logged;
+    use runtime::contract::{
         CONTRACT_VERSION, CameraFrame, Command as Cmd, ControllerMode, ControllerTelemetry,
         GroundTruth, JointState, NodeState, NodeStatus, PoseEstimate, Role, RunControl,
         TorqueCommand, VisionState, flags,
     };
-    use executive::runlog::Logged;
     let script = r#"
 import ctypes, json, sys
 import vfx as v

@@ -449,7 +449,7 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
         .unwrap();
     assert!(clean.status.success(), "{clean:?}");
     assert!(
-        executive::ipc::RunId::new(&run_id)
+        runtime::ipc::RunId::new(&run_id)
             .unwrap()
             .leftover_files()
             .is_empty()

@@ -6,7 +6,7 @@
 mod common;
 
 use common::bin;
-use executive::ipc::RunId;
+use runtime::ipc::RunId;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -15,7 +15,7 @@ const NOBODY: u32 = 65534;
 
 fn require_root() {
     assert_eq!(
-        executive::owned::euid(),
+        runtime::owned::euid(),
         0,
         "these tests act as another user and mount file systems: run them as root (CI does)"
     );
@@ -625,7 +625,7 @@ fn a_run_started_with_umask_000_makes_only_owner_only_files() {
             .stdout(Stdio::null()),
     );
     let files = common::files_of_run(&id);
-    let euid = executive::owned::euid();
+    let euid = runtime::owned::euid();
     let mut checked = 0;
     for p in &files {
         let Ok(m) = std::fs::symlink_metadata(p) else {

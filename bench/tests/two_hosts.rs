@@ -674,11 +674,8 @@ fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_f
         "--listen",
         &ep,
     ]);
-    let cfg = executive::ipc::RunId::new(&robot)
-        .unwrap()
-        .config()
-        .unwrap();
-    let beat = ServiceName::new(executive::supervisor::placement::READ_ONLY_BEAT).unwrap();
+    let cfg = runtime::ipc::RunId::new(&robot).unwrap().config().unwrap();
+    let beat = ServiceName::new(runtime::placement::READ_ONLY_BEAT).unwrap();
     let until = std::time::Instant::now() + std::time::Duration::from_secs(20);
     while !ipc::Service::does_exist(&beat, &cfg, MessagingPattern::PublishSubscribe)
         .unwrap_or(false)
@@ -931,11 +928,11 @@ struct OnTheMonitoringHost {
 /// run's control topic and a torque for the plant's next tick every 20 ms, none of which may
 /// reach the robot host.
 fn read_and_try_to_stop(run_id: &str) -> OnTheMonitoringHost {
-    use executive::contract::{
+    use iceoryx2::prelude::*;
+    use runtime::contract::{
         Command as RunCommand, JointState, RunControl, TorqueCommand, flags, services,
     };
-    use iceoryx2::prelude::*;
-    let run = executive::ipc::RunId::new(run_id).unwrap();
+    let run = runtime::ipc::RunId::new(run_id).unwrap();
     let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
     // Only once `executive watch` is up (its link has made the topics): before, it removes
     // whatever files of the run it finds as a dead run's, a node of this reader's among them.
@@ -950,16 +947,15 @@ fn read_and_try_to_stop(run_id: &str) -> OnTheMonitoringHost {
         );
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let node = executive::ipc::node(&run, "intruder").unwrap();
+    let node = runtime::ipc::node(&run, "intruder").unwrap();
     // The monitoring host's link makes the topics; until then there is nothing to open.
     let (js, mut control, mut torque) = loop {
         // Room for a second of states: this reader sleeps 20 ms between reads, longer when
         // the machine is loaded, and what it must see is what came, not its own pace.
-        let js =
-            executive::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 1024);
-        let control = executive::ipc::Publisher::<RunControl>::create(&node, services::RUN_CONTROL);
+        let js = runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 1024);
+        let control = runtime::ipc::Publisher::<RunControl>::create(&node, services::RUN_CONTROL);
         let torque =
-            executive::ipc::Publisher::<TorqueCommand>::create(&node, services::TORQUE_COMMAND);
+            runtime::ipc::Publisher::<TorqueCommand>::create(&node, services::TORQUE_COMMAND);
         if let (Ok(j), Ok(c), Ok(t)) = (js, control, torque) {
             break (j, c, t);
         }
@@ -984,15 +980,15 @@ fn read_and_try_to_stop(run_id: &str) -> OnTheMonitoringHost {
         // And a torque for the tick the plant waits for next.
         let _ = torque.publish(&TorqueCommand {
             seq: newest + 1,
-            publish_ns: executive::clock::now_ns(),
-            tau: [50.0; executive::contract::JOINTS],
+            publish_ns: runtime::clock::now_ns(),
+            tau: [50.0; runtime::contract::JOINTS],
             n: 6,
             ..Default::default()
         });
         seen.stops_sent += 1;
         let _ = control.publish(&RunControl {
             seq: seen.stops_sent,
-            publish_ns: executive::clock::now_ns(),
+            publish_ns: runtime::clock::now_ns(),
             command: RunCommand::Stop.code(),
             _reserved: 0,
             start_ns: 0,
@@ -1078,7 +1074,7 @@ fn a_monitoring_host_gets_read_only_copies_and_cannot_stop_the_run() {
     let m = &r["monitor_link"];
     assert_eq!(m["exit"], 0, "{m}");
     assert_eq!(m["ended_during_run"], false, "{m}");
-    let link = executive::node_summary::LinkSummary::read(&mdir).expect("the watch's link.json");
+    let link = runtime::summary::LinkSummary::read(&mdir).expect("the watch's link.json");
     for topic in [
         "joint_state",
         "camera_frame",

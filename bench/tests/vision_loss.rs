@@ -6,9 +6,9 @@
 //! frame; a burst of outliers is not taken for one.
 
 use bench::sim;
-use executive::contract::{VisionState, flags};
 use executive::report::{Derived, Row, Summary};
-use executive::scenario::{FaultSpec, Scenario};
+use runtime::contract::{VisionState, flags};
+use runtime::scenario::{FaultSpec, Scenario};
 
 fn scenario(name: &str, duration_s: f64, faults: &[&str]) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));

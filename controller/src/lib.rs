@@ -7,10 +7,10 @@
 
 pub mod process;
 
-use executive::scenario::{Adaptation, VelocityInput};
 use model::robot::{JointVector, Model, Theta, jacobian_inverse};
 use model::se3::{RigidMotion, b_matrix, e_r, hat, sk, vee};
 use nalgebra::{Matrix3, Vector3, Vector6};
+use runtime::scenario::{Adaptation, VelocityInput};
 
 #[derive(Clone, Debug)]
 pub struct ControllerConfig {
@@ -61,10 +61,10 @@ pub struct ControllerInput {
     pub vision: VisionState,
 }
 
-/// Which law made the torque: the contract's code ([`executive::contract::ControllerMode`]);
+/// Which law made the torque: the contract's code ([`runtime::contract::ControllerMode`]);
 /// `StaleHold` is the node's, when no fresh estimate came.
-pub use executive::contract::ControllerMode as Mode;
-pub use executive::contract::VisionState;
+pub use runtime::contract::ControllerMode as Mode;
+pub use runtime::contract::VisionState;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerOutput {
@@ -820,7 +820,7 @@ fn hold_posture(
 }
 
 impl ControllerNode {
-    pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
+    pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
         let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
         match &s.arm {
             Some(arm) => ControllerNode::Arm {

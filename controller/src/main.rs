@@ -3,7 +3,7 @@
 //! the executive's node driver).
 
 fn main() -> std::process::ExitCode {
-    executive::node::main::<controller::process::ControllerProcess>(
+    runtime::driver::main::<controller::process::ControllerProcess>(
         "Passivity-based visual feedback with the saturation-type robust torque law",
     )
 }

@@ -2,20 +2,20 @@
 //! the robust torque and publishes its telemetry, then the torque.
 
 use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode, VisionState};
-use executive::clock::{self, Strategy};
-use executive::contract::{
+use model::robot::JointVector;
+use nalgebra::Vector6;
+use runtime::clock::{self, Strategy};
+use runtime::contract::{
     self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, services,
 };
-use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
-use executive::monitor::{Path, PathId};
-use executive::node::{
+use runtime::driver::{
     Context, Control, Flow, JointStateInput, Mode as RunMode, Next, NodeError, NodeLoop, OnStop,
     Summary,
 };
-use executive::node_summary::{ControllerFigures, RoleFigures};
-use executive::scenario::FaultKind;
-use model::robot::JointVector;
-use nalgebra::Vector6;
+use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
+use runtime::monitor::{Path, PathId};
+use runtime::scenario::FaultKind;
+use runtime::summary::{ControllerFigures, RoleFigures};
 
 struct Ports {
     js: JointStateInput,
@@ -316,7 +316,7 @@ fn telemetry(
         tel.theta_hat.copy_from_slice(t.as_slice());
     }
     if let Some(truth) = truth {
-        tel.theta_distance = executive::report::parameters::distances(&tel.theta_hat, truth);
+        tel.theta_distance = model::robot::distances(&tel.theta_hat, truth);
     }
     if let Some(o) = out {
         tel.u_c = o.u_c.into();

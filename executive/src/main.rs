@@ -3,13 +3,13 @@
 //! topic, stops them in order and writes the run report.
 
 use clap::{Parser, Subcommand};
-use executive::node as rt;
 use executive::report;
-use executive::scenario::{FaultKind, RhoSpec, Scenario};
 use executive::supervisor::disk::{DiskUse, mb};
 use executive::supervisor::locks::clean;
 use executive::supervisor::run::{RunError, RunOpts, run};
 use executive::supervisor::say;
+use runtime::driver as rt;
+use runtime::scenario::{FaultKind, RhoSpec, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -30,8 +30,8 @@ enum Cmd {
         scenario: PathBuf,
         /// The placement to check: `observer` on another host (the plant and the
         /// controller cannot be split)
-        #[arg(long, value_parser = executive::supervisor::placement::parse_remote)]
-        remote: Option<executive::contract::Role>,
+        #[arg(long, value_parser = runtime::placement::parse_remote)]
+        remote: Option<runtime::contract::Role>,
     },
     /// Remove what a run left in iceoryx2's directories (after a crash, or after processes
     /// started by hand, e.g. by scripts/launch.sh). Refuses while a process of the run lives.
@@ -62,13 +62,13 @@ enum Cmd {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // The run folder, the run log and iceoryx2's files are owner-only from the start.
-    executive::owned::owner_only_umask();
+    runtime::owned::owner_only_umask();
     match cli.command {
         Cmd::Check { scenario, remote } => match Scenario::load(&scenario) {
             Ok(s) => {
                 say(&describe(&s));
                 if let Some(r) = remote {
-                    say(&executive::supervisor::placement::describe(&s, r));
+                    say(&runtime::placement::describe(&s, r));
                 }
                 ExitCode::SUCCESS
             }
@@ -90,8 +90,8 @@ fn main() -> ExitCode {
         Cmd::Contract { format } => {
             // `say`: a closed stdout (`| head`) ends the output, not in a panic.
             match format.as_str() {
-                "json" => say(&format!("{:#}\n", executive::contract::spec::json())),
-                _ => say(&executive::contract::spec::markdown()),
+                "json" => say(&format!("{:#}\n", runtime::contract::spec::json())),
+                _ => say(&runtime::contract::spec::markdown()),
             }
             ExitCode::SUCCESS
         }

@@ -12,17 +12,18 @@
 //! build and scenario; a realtime one does not (its observer and controller took the newest
 //! state, not every state, and their timing shaped what they saw).
 
-use crate::clock::{self, Strategy};
-use crate::contract::{
+use crate::runlog::{CDR_HEADER, Logged};
+use crate::supervisor::launch::Launch;
+use crate::supervisor::locks::RunLocks;
+use runtime::clock::{self, Strategy};
+use runtime::contract::{
     CameraFrame, Command, JointState, NodeState, NodeStatus, PoseEstimate, RunControl,
     TorqueCommand, flags, services,
 };
-use crate::ipc::{Publisher, RunId, Subscriber};
-use crate::node::Mode;
-use crate::runlog::{CDR_HEADER, Logged};
-use crate::scenario::Scenario;
-use crate::supervisor::launch::{Launch, sibling};
-use crate::supervisor::locks::RunLocks;
+use runtime::driver::Mode;
+use runtime::ipc::{Publisher, RunId, Subscriber};
+use runtime::placement::sibling;
+use runtime::scenario::Scenario;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -78,7 +79,7 @@ struct Ports {
 /// How long the replayer waits for a process's answer before it gives the process up.
 const ANSWER_TIMEOUT_NS: u64 = 10_000_000_000;
 /// How far behind the log's newest state the replay drives (see [`drive`]).
-const WINDOW: u64 = 2 * crate::contract::RECORDER_SLACK;
+const WINDOW: u64 = 2 * runtime::contract::RECORDER_SLACK;
 
 /// Replays the run in `o.run_dir`; see the module's documentation.
 pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
@@ -93,9 +94,9 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         return Err(format!("{}: no run.mcap", o.run_dir.display()));
     }
     let out = o.out.clone().unwrap_or_else(|| o.run_dir.join("replay"));
-    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let copy = out.join("scenario.toml");
-    crate::owned::write_own_file(&copy, s.to_toml().as_bytes()).map_err(|e| e.to_string())?;
+    runtime::owned::write_own_file(&copy, s.to_toml().as_bytes()).map_err(|e| e.to_string())?;
     let run = RunId::fresh();
     let mut locks = RunLocks::take(&run).map_err(|e| match e {
         crate::supervisor::locks::LockError::Live(why)
@@ -103,16 +104,24 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
             format!("replay: {why}")
         }
     })?;
-    let node = crate::ipc::node(&run, "executive").map_err(|e| e.to_string())?;
+    let node = runtime::ipc::node(&run, "executive").map_err(|e| e.to_string())?;
     let mut p = Ports {
         js: Publisher::create(&node, services::JOINT_STATE).map_err(|e| e.to_string())?,
         cf: Publisher::create(&node, services::CAMERA_FRAME).map_err(|e| e.to_string())?,
         control: Publisher::create(&node, services::RUN_CONTROL).map_err(|e| e.to_string())?,
-        pe: Subscriber::create(&node, services::POSE_ESTIMATE, crate::ipc::RECORDER_BUFFER)
-            .map_err(|e| e.to_string())?,
-        tc: Subscriber::create(&node, services::TORQUE_COMMAND, crate::ipc::RECORDER_BUFFER)
-            .map_err(|e| e.to_string())?,
-        status: Subscriber::create(&node, services::NODE_STATUS, crate::ipc::RECORDER_BUFFER)
+        pe: Subscriber::create(
+            &node,
+            services::POSE_ESTIMATE,
+            runtime::ipc::RECORDER_BUFFER,
+        )
+        .map_err(|e| e.to_string())?,
+        tc: Subscriber::create(
+            &node,
+            services::TORQUE_COMMAND,
+            runtime::ipc::RECORDER_BUFFER,
+        )
+        .map_err(|e| e.to_string())?,
+        status: Subscriber::create(&node, services::NODE_STATUS, runtime::ipc::RECORDER_BUFFER)
             .map_err(|e| e.to_string())?,
     };
     locks.admit_nodes();
@@ -201,7 +210,7 @@ fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), String> {
 
 /// Waits until observer and controller are ready, starts them, and drives every tick.
 fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, String> {
-    let e = |x: crate::ipc::IpcError| x.to_string();
+    let e = |x: runtime::ipc::IpcError| x.to_string();
     let mut ready = [false; 2];
     let until = clock::now_ns() + 20_000_000_000;
     while !ready.iter().all(|r| *r) {
@@ -308,7 +317,7 @@ fn tick(
     frames: &mut BTreeMap<u64, Vec<CameraFrame>>,
     out: &mut Outcome,
 ) -> Result<bool, String> {
-    let e = |x: crate::ipc::IpcError| x.to_string();
+    let e = |x: runtime::ipc::IpcError| x.to_string();
     let Some(js) = slot.js else {
         return Err(format!("tick {k}: no joint state recorded"));
     };

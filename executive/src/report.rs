@@ -2,12 +2,12 @@
 //! controller telemetry) to `report.json`, `report.txt`, the trajectory CSV and SVG plots.
 //! Theorem 1 is checked here: x = [ξ; e] from ground truth against the ball of radius ω.
 
-use crate::scenario::Scenario;
 use crate::svg::{Plot, Series};
 use model::camera::{Features, MAX_POINTS};
 use model::robot::JointVector;
 use model::se3::{RigidMotion, b_matrix, e_r, log_so3, phi};
 use nalgebra::{Matrix6, Vector6};
+use runtime::scenario::Scenario;
 use serde_json::Value;
 use std::io::Write;
 use std::path::Path;
@@ -38,7 +38,7 @@ pub struct Row {
     /// Controller mode (0 track, 1 singular hold, 2 invalid input) and plant flag bits.
     pub mode: u8,
     pub flags: u32,
-    /// The observer's [`crate::contract::VisionState`] code and the estimate's age (ticks
+    /// The observer's [`runtime::contract::VisionState`] code and the estimate's age (ticks
     /// since the capture of its last accepted frame), and its re-initialisations so far.
     pub vision: u8,
     pub age_ticks: u64,

@@ -11,11 +11,11 @@
 //! second, and [`RunLog::finish`] writes the summary and footer (on the end of a run, on Ctrl-C
 //! and after any node was killed).
 
-use crate::contract::{
+use core::mem::{offset_of, size_of};
+use runtime::contract::{
     CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
     RunControl, TorqueCommand, services,
 };
-use core::mem::{offset_of, size_of};
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -343,7 +343,7 @@ fn realtime_minus_monotonic() -> i128 {
     // SAFETY: clock_gettime writes a timespec.
     unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
     let real = ts.tv_sec as i128 * 1_000_000_000 + ts.tv_nsec as i128;
-    real - crate::clock::now_ns() as i128
+    real - runtime::clock::now_ns() as i128
 }
 
 /// One file of the log: its writer, the bytes written to it, and its channel ids.
@@ -391,7 +391,7 @@ fn open_file(
         })
         .map_err(at)?;
     for (name, media_type, text) in attachments {
-        let t = (crate::clock::now_ns() as i128 + offset_ns).max(0) as u64;
+        let t = (runtime::clock::now_ns() as i128 + offset_ns).max(0) as u64;
         writer
             .attach(&mcap::Attachment {
                 log_time: t,
@@ -494,7 +494,7 @@ impl RunLog {
         self.files.push_back(next);
         // Each file stands alone: it begins with the latched messages again.
         let latched = std::mem::take(&mut self.latched);
-        let now = crate::clock::now_ns();
+        let now = runtime::clock::now_ns();
         for (ch, payload) in &latched {
             self.write_derived(*ch, 0, now, now, payload);
         }
@@ -579,7 +579,7 @@ impl RunLog {
     /// Writes `payload` now and again at the start of every later file (a message a viewer
     /// needs whichever file it opens: the robot description, the static transforms).
     pub fn latch(&mut self, ch: Derived, payload: Vec<u8>) {
-        let now = crate::clock::now_ns();
+        let now = runtime::clock::now_ns();
         self.write_derived(ch, 0, now, now, &payload);
         self.latched.push((ch, payload));
     }

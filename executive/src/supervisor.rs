@@ -10,7 +10,6 @@ pub mod launch;
 pub mod live;
 pub mod locks;
 pub mod metrics;
-pub mod placement;
 pub mod policy;
 pub mod recorder;
 pub mod run;

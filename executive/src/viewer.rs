@@ -12,13 +12,13 @@
 //! (`/camera/annotations`: the measured features, and the target projected through the newest
 //! estimate) to draw on it, all stamped with the capture time.
 
-use crate::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, services};
 use crate::runlog::{Derived, RunLog};
-use crate::scenario::Scenario;
 use crate::supervisor::live::{LiveChannel, LiveServer};
 use model::robot::{JointVector, Model, link_names};
 use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use runtime::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, services};
+use runtime::scenario::Scenario;
 
 /// A CDR (XCDR1, this machine's byte order) message under construction: the encapsulation
 /// header, then every value at its natural alignment counted from after the header.
@@ -593,10 +593,10 @@ impl ViewerChannels {
             cdr.clear();
             cdr.string(&m.urdf(&s.spec.name, &joint_names));
             b.log.latch(robot.log, cdr.bytes().to_vec());
-            let now = b.log.wall(crate::clock::now_ns());
+            let now = b.log.wall(runtime::clock::now_ns());
             latched.push((robot.live, now, cdr.bytes().to_vec()));
         }
-        let now = b.log.wall(crate::clock::now_ns());
+        let now = b.log.wall(runtime::clock::now_ns());
         transforms(&mut cdr, now, &static_transforms(s, arm.as_ref(), &links));
         b.log.latch(tf_static.log, cdr.bytes().to_vec());
         latched.push((tf_static.live, now, cdr.bytes().to_vec()));

@@ -14,14 +14,6 @@ mod log;
 
 use beat::{Beats, LinkBeat};
 use clap::Parser;
-use executive::clock;
-use executive::contract::{
-    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate, Recorded,
-    RunControl, TorqueCommand, services,
-};
-use executive::ipc::{self as vipc, RunId};
-use executive::monitor::Path;
-use executive::node_summary::{LinkClock, LinkSummary, PathSummary};
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
 use iceoryx2::service::header::payload_header::PayloadHeader;
@@ -29,6 +21,14 @@ use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
+use runtime::clock;
+use runtime::contract::{
+    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate, Recorded,
+    RunControl, TorqueCommand, services,
+};
+use runtime::ipc::{self as vipc, RunId};
+use runtime::monitor::Path;
+use runtime::summary::{LinkClock, LinkSummary, PathSummary};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -111,9 +111,9 @@ fn main() -> ExitCode {
     log::install();
     let args = Args::parse();
     // What it writes (link.json, histograms, iceoryx2's files) is owner-only from the start.
-    executive::owned::owner_only_umask();
+    runtime::owned::owner_only_umask();
     // SIGINT and SIGTERM only set a flag: the wait below sees it and the link ends in order.
-    executive::node::install_signal_handlers();
+    runtime::driver::install_signal_handlers();
     let r = run(&args);
     log::LOG.flush();
     match r {
@@ -213,7 +213,7 @@ impl Carried for JointState {
         self.publish_ns
     }
     fn is_final(&self) -> bool {
-        self.flags & executive::contract::flags::FINAL != 0
+        self.flags & runtime::contract::flags::FINAL != 0
     }
 }
 impl Carried for PoseEstimate {
@@ -508,7 +508,7 @@ fn beat_service(topics: &[&'static Topic]) -> Option<String> {
 
 // The beat of a --read-only link, which a --monitor link hears (and cannot answer). Apart
 // from the two-way links' beats, which may be on the same host's iceoryx2.
-use executive::supervisor::placement::READ_ONLY_BEAT;
+use runtime::placement::READ_ONLY_BEAT;
 
 /// Discovery once every carried service is bridged and the other link is heard.
 const DISCOVER_SETTLED: Duration = Duration::from_secs(1);
@@ -887,7 +887,7 @@ fn run(a: &Args) -> Result<(), Failure> {
     let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
         // A SIGINT or SIGTERM that came while this callback ran did not interrupt a wait: it
         // is seen here, at the latest on the next interval (100 ms).
-        if executive::node::stop_requested() {
+        if runtime::driver::stop_requested() {
             return CallbackProgression::Stop;
         }
         if id.has_event_from(&g_remote) {
@@ -989,7 +989,7 @@ fn run(a: &Args) -> Result<(), Failure> {
     let r = loop {
         match ws.wait_and_process(&mut on_event) {
             Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt)
-                if !executive::node::stop_requested() =>
+                if !runtime::driver::stop_requested() =>
             {
                 continue;
             }
@@ -1000,7 +1000,7 @@ fn run(a: &Args) -> Result<(), Failure> {
     // run): it says so in a last beat, so that a monitoring host whose copy of the final state
     // was lost on the way ends its part all the same. Given time to go out before the
     // session closes.
-    if a.read_only && failure.is_none() && executive::node::stop_requested() {
+    if a.read_only && failure.is_none() && runtime::driver::stop_requested() {
         if let Some(p) = &beat_pub {
             let _ = p.send_copy(beats.next(clock::now_ns(), true));
         }

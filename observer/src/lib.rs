@@ -18,12 +18,12 @@
 
 pub mod process;
 
-pub use executive::contract::VisionState;
-use executive::scenario::VelocityInput;
 use model::ModelError;
 use model::camera::{self, Features, Intrinsics, Measurement, Target};
 use model::se3::{RigidMotion, exp_so3, so3_left_jacobian};
 use nalgebra::{Vector3, Vector6};
+pub use runtime::contract::VisionState;
+use runtime::scenario::VelocityInput;
 
 #[derive(Clone, Debug)]
 pub struct ObserverConfig {
@@ -42,7 +42,7 @@ pub struct ObserverConfig {
     pub max_residual_px: f64,
     /// `[vision]` in ticks: how long u_e acts after its frame, when the estimate is lost, the
     /// frames that settle it, the gate failures in a row that re-initialise it.
-    pub vision: executive::scenario::VisionTicks,
+    pub vision: runtime::scenario::VisionTicks,
 }
 
 /// A camera frame as the observer receives it.
@@ -408,7 +408,7 @@ mod tests {
             latency_compensation: true,
             history_ticks: 64,
             max_residual_px: 10.0,
-            vision: executive::scenario::VisionTicks {
+            vision: runtime::scenario::VisionTicks {
                 correction_hold: 50,
                 lost_after: 200,
                 safe_stop_after: 6000,
@@ -751,7 +751,7 @@ pub struct ObserverNode {
 }
 
 impl ObserverNode {
-    pub fn from_scenario(s: &executive::scenario::Scenario) -> Self {
+    pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
         let o = &s.spec.observer;
         let frame_ticks = (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize;
         let cfg = ObserverConfig {

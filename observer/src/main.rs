@@ -2,7 +2,7 @@
 //! ([`observer::process::ObserverProcess`] run by the executive's node driver).
 
 fn main() -> std::process::ExitCode {
-    executive::node::main::<observer::process::ObserverProcess>(
+    runtime::driver::main::<observer::process::ObserverProcess>(
         "The nonlinear visual motion observer, eqs. (17) and (23)",
     )
 }

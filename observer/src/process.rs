@@ -2,20 +2,20 @@
 //! from the camera frames that arrived, and publishes the estimate.
 
 use crate::{FrameInput, ObserverNode};
-use executive::clock::{self, Strategy};
-use executive::contract::{
-    self, CameraFrame, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, flags,
-    services,
-};
-use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
-use executive::monitor::{Path, PathId};
-use executive::node::{
-    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
-};
-use executive::node_summary::{ObserverFigures, RoleFigures};
 use model::camera::Features;
 use model::robot::JointVector;
 use nalgebra::Vector6;
+use runtime::clock::{self, Strategy};
+use runtime::contract::{
+    self, CameraFrame, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, flags,
+    services,
+};
+use runtime::driver::{
+    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
+};
+use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
+use runtime::monitor::{Path, PathId};
+use runtime::summary::{ObserverFigures, RoleFigures};
 
 /// Frames that can arrive in one tick (more is a backlog after a stall).
 const MAX_FRAMES_PER_TICK: usize = 8;
@@ -91,7 +91,7 @@ impl NodeLoop for ObserverProcess {
             frames_taken: 0,
             rejoin: args.rejoin,
             commanded: s.spec.observer.velocity_input
-                == executive::scenario::VelocityInput::Commanded,
+                == runtime::scenario::VelocityInput::Commanded,
             frames: [CameraFrame::default(); MAX_FRAMES_PER_TICK],
             feats: [Features {
                 n: 0,

@@ -33,9 +33,9 @@ pub struct PlantFlags {
 }
 
 impl PlantFlags {
-    /// As `JointState.flags` bits ([`executive::contract::flags`]).
+    /// As `JointState.flags` bits ([`runtime::contract::flags`]).
     pub fn bits(&self) -> u32 {
-        use executive::contract::flags;
+        use runtime::contract::flags;
         let mut b = 0;
         if self.torque_saturated {
             b |= flags::TORQUE_SATURATED;

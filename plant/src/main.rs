@@ -2,7 +2,7 @@
 //! ([`plant::process::PlantProcess`] run by the executive's node driver).
 
 fn main() -> std::process::ExitCode {
-    executive::node::main::<plant::process::PlantProcess>(
+    runtime::driver::main::<plant::process::PlantProcess>(
         "The robot and its eye-in-hand camera (hardware-in-the-loop stand-in)",
     )
 }

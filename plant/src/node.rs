@@ -3,10 +3,10 @@
 
 use crate::camera::CameraFault;
 use crate::{Arm, ArmConfig, Camera, CameraConfig, Frame, FreeCamera, PlantFlags};
-use executive::scenario::{FaultKind, Scenario};
 use model::robot::JointVector;
 use model::se3::RigidMotion;
 use nalgebra::Vector6;
+use runtime::scenario::{FaultKind, Scenario};
 
 #[derive(Clone, Debug)]
 pub enum Body {
@@ -97,7 +97,7 @@ impl PlantNode {
         // Each move shifts the target along its own x axis and turns it about its z axis from
         // where the moves before it left it; the list is in the order they happen, the next
         // one last.
-        let mut moves: Vec<&executive::scenario::FaultSpec> = s
+        let mut moves: Vec<&runtime::scenario::FaultSpec> = s
             .spec
             .faults
             .iter()

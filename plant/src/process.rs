@@ -4,16 +4,16 @@
 
 use crate::PlantNode;
 use crate::safety::{Answer, Cause, SafeStop};
-use executive::clock::{self, PeriodicClock, Strategy};
-use executive::contract::{
+use model::robot::JointVector;
+use runtime::clock::{self, PeriodicClock, Strategy};
+use runtime::contract::{
     self, CameraFrame, GroundTruth, JointState, NodeState, RECORDER_SLACK, Recorded, Role,
     TorqueCommand, flags, services,
 };
-use executive::ipc::{IpcError, Publisher, Subscriber, Wait};
-use executive::monitor::{Path, PathId};
-use executive::node::{Context, Control, Flow, Mode, NodeError, NodeLoop, Summary};
-use executive::node_summary::{PlantFigures, RoleFigures};
-use model::robot::JointVector;
+use runtime::driver::{Context, Control, Flow, Mode, NodeError, NodeLoop, Summary};
+use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
+use runtime::monitor::{Path, PathId};
+use runtime::summary::{PlantFigures, RoleFigures};
 
 /// The plant's ports.
 struct Ports {

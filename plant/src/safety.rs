@@ -4,8 +4,8 @@
 //! in-process run (`bench sim`) both drive it.
 
 use crate::node::{Body, PlantNode};
-use executive::contract::{ControllerMode, TorqueCommand};
 use model::robot::JointVector;
+use runtime::contract::{ControllerMode, TorqueCommand};
 
 /// Why the plant entered its safe stop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -33,6 +33,6 @@ fn a_bad_run_id_and_a_missing_file_are_named() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--scenario /nonexistent.toml"));
     // The refused start leaves no lock of the run behind.
-    let lock = executive::ipc::RunId::new(&id).unwrap().nodes_lock_path();
+    let lock = runtime::ipc::RunId::new(&id).unwrap().nodes_lock_path();
     assert!(!lock.exists(), "{} left behind", lock.display());
 }

@@ -364,7 +364,7 @@ pub fn read_report(dir: &Path) -> serde_json::Value {
 /// inside its root `<base>/<id>/`.
 #[allow(dead_code)]
 pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
-    let euid = executive::owned::euid();
+    let euid = runtime::owned::euid();
     let prefix = format!("vfx{euid}_{run_id}_");
     let mut found: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
         .map(|d| {
@@ -405,7 +405,7 @@ pub fn files_of_run(run_id: &str) -> Vec<PathBuf> {
 pub fn nothing_of_the_run_left(run_id: &str, tag: &str) {
     let files = files_of_run(run_id);
     assert!(files.is_empty(), "{tag}: files of the run left: {files:?}");
-    let run = executive::ipc::RunId::new(run_id).unwrap();
+    let run = runtime::ipc::RunId::new(run_id).unwrap();
     assert!(
         run.leftover_files().is_empty(),
         "{tag}: files left {:?}",
@@ -532,7 +532,7 @@ pub fn tmp(name: &str) -> PathBuf {
 /// lockstep run of the processes with, bit for bit.
 #[allow(dead_code)]
 pub fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> String {
-    let mut s = executive::scenario::Scenario::load(path).unwrap();
+    let mut s = runtime::scenario::Scenario::load(path).unwrap();
     if let Some(d) = duration {
         s = s.with_duration(d).unwrap();
     }

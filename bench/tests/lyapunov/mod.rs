@@ -1,10 +1,10 @@
 //! The terms of Ẇ that the closed-loop tests check along a run: xᵀQx of eq. (47) and the
 //! viscous friction's dissipation ξᵀF_vξ (shared by `closed_loop` and `adaptation`).
 
-use executive::scenario::Scenario;
 use model::robot::JointVector;
 use model::se3::b_matrix;
 use nalgebra::{Matrix6, Vector6};
+use runtime::scenario::Scenario;
 
 pub struct Dissipation {
     k_xi: JointVector,

@@ -9,7 +9,7 @@ use super::schema::{
 };
 use super::vision::VisionAccount;
 use super::{Derived, FrameRecord, Row, RunFacts, Summary, ULTIMATE_WINDOW, derive, uub_radius};
-use crate::scenario::Scenario;
+use runtime::scenario::Scenario;
 use serde_json::Value;
 
 /// The most samples a plot keeps: past it, every other one is dropped and the stride doubles.
@@ -202,7 +202,7 @@ impl Accumulator {
             self.norm_x_window_max = self.norm_x_window_max.max(d.norm_x);
             self.window_n += 1;
         }
-        if u32::from(row.mode) != crate::contract::ControllerMode::Track.code() {
+        if u32::from(row.mode) != runtime::contract::ControllerMode::Track.code() {
             self.holds += 1;
         }
         self.vision.push(row, d, s.period_s);

@@ -3,8 +3,8 @@
 //! whether θ lies in the projection box and how far θ̂ ended from θ, per parameter group.
 
 use super::schema::{GroupBound, ParameterCheck};
-use crate::scenario::{Arm, Scenario};
-use model::robot::{NP, PARAM_GROUPS, PARAMS_PER_JOINT, Theta, param_group};
+use model::robot::{NP, PARAM_GROUPS, PARAMS_PER_JOINT, Theta, distances, param_group};
+use runtime::scenario::{Arm, Scenario};
 
 /// The names of a joint's 12 parameters, in θ's layout.
 pub const NAMES: [&str; PARAMS_PER_JOINT] = [
@@ -42,16 +42,6 @@ fn component(i: usize) -> String {
         i / PARAMS_PER_JOINT + 1,
         NAMES[i % PARAMS_PER_JOINT]
     )
-}
-
-/// ‖θ̂_g − θ_g‖ for each group g of `PARAM_GROUPS`, in that order; one pass, no allocation
-/// (the controller fills its telemetry with it every tick).
-pub fn distances(theta_hat: &[f64], theta: &Theta) -> [f64; PARAM_GROUPS.len()] {
-    let mut d = [0.0; PARAM_GROUPS.len()];
-    for (i, (a, b)) in theta_hat.iter().zip(theta.iter()).enumerate() {
-        d[param_group(i)] += (a - b).powi(2);
-    }
-    d.map(f64::sqrt)
 }
 
 /// ½ θ̃ᵀ Γ⁻¹ θ̃ over the components that adapt (Γ_i > 0), θ̃ = θ̂ − θ: the parameter term of

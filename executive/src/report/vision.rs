@@ -5,7 +5,7 @@
 
 use super::schema::{JointLimitAccount, VisionEpisode, VisionReport};
 use super::{Derived, Row};
-use crate::contract::{ControllerMode, VisionState, flags};
+use runtime::contract::{ControllerMode, VisionState, flags};
 
 /// The most episodes listed; past it they are counted only.
 pub const MAX_EPISODES: usize = 64;

@@ -5,15 +5,16 @@
 //! left on this host. Starting, stopping and the run's end come over the link from the other
 //! host's executive (START, STOP on `vfx/run_control`, the final joint state).
 
-use super::launch::{Launch, sibling, with_parent_death};
+use super::launch::{Launch, with_parent_death};
 use super::locks::{RunLocks, take_clean};
-use super::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
 use super::policy::Role;
-use crate::clock::{self, Strategy};
-use crate::contract::services;
-use crate::ipc::RunId;
-use crate::node::{self as rt, Mode};
-use crate::scenario::{OnFailure, Scenario};
+use runtime::clock::{self, Strategy};
+use runtime::contract::services;
+use runtime::driver::{self as rt, Mode};
+use runtime::ipc::RunId;
+use runtime::placement::sibling;
+use runtime::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
+use runtime::scenario::{OnFailure, Scenario};
 use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::Duration;
@@ -94,7 +95,7 @@ fn run_locked(
     let out = o.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}-{}", s.spec.name, o.mode, o.role.name()))
     });
-    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let scenario = o
         .scenario
         .canonicalize()
@@ -255,12 +256,12 @@ fn run_locked(
             .flatten()
             .map(super::children::exit_code);
     }
-    if let Ok(node) = crate::ipc::node(run, "agent") {
+    if let Ok(node) = runtime::ipc::node(run, "agent") {
         let _ = node.try_cleanup_dead_nodes();
     }
     run.remove_files();
-    if let Some(l) = crate::node_summary::LinkSummary::read(&launch.out)
-        .and_then(|l| serde_json::to_value(l).ok())
+    if let Some(l) =
+        runtime::summary::LinkSummary::read(&launch.out).and_then(|l| serde_json::to_value(l).ok())
     {
         out.link = super::summary::link_text(&l);
     }

@@ -1,6 +1,6 @@
 //! The process table: each process of the set, its current incarnation and the ones before.
 
-use crate::clock;
+use runtime::clock;
 use std::process::Child;
 use std::time::Duration;
 

@@ -1,7 +1,7 @@
 //! What a run writes to its output folder, estimated before it starts.
 
 use crate::report::{self};
-use crate::scenario::Scenario;
+use runtime::scenario::Scenario;
 
 pub fn mb(bytes: u64) -> String {
     format!("{:.1} MB", bytes as f64 / 1e6)

@@ -2,7 +2,7 @@
 //! with iceoryx2's error kept as the source of a port's failure.
 
 use super::policy::Role;
-use crate::ipc::IpcError;
+use runtime::ipc::IpcError;
 
 #[derive(Debug)]
 pub enum SupervisorError {

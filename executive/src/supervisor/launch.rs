@@ -1,8 +1,8 @@
 //! How each process of the run is started (again, for a restart).
 
 use super::policy::Role;
-use crate::clock::Strategy;
-use crate::node::Mode;
+use runtime::clock::Strategy;
+use runtime::driver::Mode;
 use std::path::PathBuf;
 use std::process::{Child, Command as Proc, Stdio};
 
@@ -84,18 +84,4 @@ pub fn with_parent_death(mut cmd: Proc) -> Proc {
 pub fn priority_of(i: usize, priority: u8) -> u8 {
     let below = i.min(Role::ALL.len() - 1) as u8;
     priority.saturating_sub(below).max(1)
-}
-
-pub fn sibling(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe()
-        .map_err(|e| format!("cannot find the executive's own path: {e}"))?;
-    let p = exe.with_file_name(name);
-    if p.exists() {
-        Ok(p)
-    } else {
-        Err(format!(
-            "{} not found next to the executive; build the workspace (cargo build --release)",
-            p.display()
-        ))
-    }
 }

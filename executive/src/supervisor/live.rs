@@ -159,7 +159,7 @@ fn server_info(name: &str, channels: &[LiveChannel], meta: &[(String, String)]) 
         "name": name,
         "capabilities": [],
         "metadata": metadata,
-        "sessionId": format!("{}", crate::clock::now_ns()),
+        "sessionId": format!("{}", runtime::clock::now_ns()),
     })
     .to_string()
 }

@@ -1,7 +1,7 @@
 //! A run's id and its locks: who may run, or clean up after, a run id.
 
-use crate::ipc::RunId;
-use crate::owned::{Lock, OwnedError};
+use runtime::ipc::RunId;
+use runtime::owned::{Lock, OwnedError};
 
 pub fn clean(id: &str) -> Result<usize, String> {
     let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
@@ -40,7 +40,7 @@ pub fn remove_leftovers(run: &RunId) -> usize {
     let found = run.leftover_files().len();
     if found > 0 {
         // Let iceoryx2 release what dead nodes held, then remove the rest.
-        if let Ok(node) = crate::ipc::node(run, "cleaner") {
+        if let Ok(node) = runtime::ipc::node(run, "cleaner") {
             let _ = node.try_cleanup_dead_nodes();
         }
     }

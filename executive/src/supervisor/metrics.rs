@@ -4,7 +4,7 @@
 //! a time, so a slow or absent scraper costs the loop nothing (it never waits for the
 //! thread: it swaps the text under a lock the thread holds only to clone it).
 
-use crate::monitor::Path;
+use runtime::monitor::Path;
 use std::fmt::Write as _;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -344,7 +344,7 @@ fn escape(v: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::monitor::PathId;
+    use runtime::monitor::PathId;
 
     fn snapshot<'a>(paths: Vec<&'a Path>) -> Snapshot<'a> {
         Snapshot {

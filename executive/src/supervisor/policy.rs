@@ -2,9 +2,9 @@
 //! stop, a failed write) to a typed [`Decision`]. It touches no process; the supervision
 //! loop carries the decision out, and the tests below drive it against a fake process table.
 
-use crate::scenario::{OnFailure, SupervisionSpec};
+use runtime::scenario::{OnFailure, SupervisionSpec};
 
-pub use crate::contract::Role;
+pub use runtime::contract::Role;
 
 /// What the supervisor saw.
 #[derive(Clone, Debug, PartialEq)]

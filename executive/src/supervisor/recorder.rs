@@ -4,16 +4,16 @@
 //! for the last few seconds only. The run log has every sample; this has what the report
 //! needs.
 
-use crate::contract::{
+use crate::report::{Accumulator, FrameRecord, Row, Trajectory};
+use model::robot::JointVector;
+use nalgebra::Vector6;
+use runtime::contract::{
     self, CameraFrame, ControllerMode, ControllerTelemetry, GroundTruth, JointState, PoseEstimate,
     TorqueCommand, flags,
 };
-use crate::monitor::{Path, PathId};
-use crate::node::Mode;
-use crate::report::{Accumulator, FrameRecord, Row, Trajectory};
-use crate::scenario::Scenario;
-use model::robot::JointVector;
-use nalgebra::Vector6;
+use runtime::driver::Mode;
+use runtime::monitor::{Path, PathId};
+use runtime::scenario::Scenario;
 use serde_json::{Value, json};
 
 /// Ticks held for the join: a tick is completed once every topic has it, or once the plant

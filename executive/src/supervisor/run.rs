@@ -4,7 +4,7 @@
 use super::children::{Children, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::error::SupervisorError;
-use super::launch::{Launch, sibling};
+use super::launch::Launch;
 use super::live::LiveServer;
 use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
@@ -12,18 +12,19 @@ use super::policy::Role;
 use super::recorder::Recorder;
 use super::summary::finish;
 use super::supervise::supervise;
-use crate::clock::{self, Strategy};
-use crate::contract::{
+use crate::report::{self};
+use crate::runlog::{Channel, Logged, RunLog};
+use crate::viewer::ViewerChannels;
+use clap::Args;
+use runtime::clock::{self, Strategy};
+use runtime::contract::{
     CameraFrame, Command, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
     RunControl, TorqueCommand, flags, services,
 };
-use crate::ipc::{IpcError, Publisher, RunId, Subscriber};
-use crate::node::Mode;
-use crate::report::{self};
-use crate::runlog::{Channel, Logged, RunLog};
-use crate::scenario::{OnFailure, Scenario};
-use crate::viewer::ViewerChannels;
-use clap::Args;
+use runtime::driver::Mode;
+use runtime::ipc::{IpcError, Publisher, RunId, Subscriber};
+use runtime::placement::sibling;
+use runtime::scenario::{OnFailure, Scenario};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -59,8 +60,8 @@ pub struct RunOpts {
     /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
     /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3, move-target@3:0.05:30.
     /// Repeatable; added to the scenario's [[faults]].
-    #[arg(long = "fault", value_parser = crate::scenario::FaultSpec::parse)]
-    pub faults: Vec<crate::scenario::FaultSpec>,
+    #[arg(long = "fault", value_parser = runtime::scenario::FaultSpec::parse)]
+    pub faults: Vec<runtime::scenario::FaultSpec>,
     /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
     /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
     /// at most supervision.max_restarts times).
@@ -84,7 +85,7 @@ pub struct RunOpts {
     /// Run this process on another host, reached through a Zenoh link: `observer` (the
     /// plant and the controller always share this host: the torque loop never crosses). The
     /// other host runs `executive agent --role observer` with the same scenario.
-    #[arg(long, value_parser = super::placement::parse_remote)]
+    #[arg(long, value_parser = runtime::placement::parse_remote)]
     pub remote: Option<Role>,
     /// With --remote: a Zenoh endpoint this host's link listens on, e.g. tcp/0.0.0.0:7447
     /// (repeatable)
@@ -101,8 +102,8 @@ pub struct RunOpts {
 }
 
 impl RunOpts {
-    pub fn endpoints(&self) -> super::placement::Endpoints {
-        super::placement::Endpoints {
+    pub fn endpoints(&self) -> runtime::placement::Endpoints {
+        runtime::placement::Endpoints {
             listen: self.link_listen.clone(),
             connect: self.link_connect.clone(),
         }
@@ -170,7 +171,7 @@ pub fn run(o: &RunOpts) -> Result<bool, RunError> {
 /// CPU each hop is a context switch, where a wake-up on another CPU costs several times that
 /// on a virtual machine, see `bench lockstep`); the executive records on the others.
 pub fn auto_cpus(mode: Mode) -> Vec<usize> {
-    let allowed = crate::clock::allowed_cpus();
+    let allowed = runtime::clock::allowed_cpus();
     match (allowed.first(), allowed.last()) {
         (Some(&first), Some(&last)) if first != last => match mode {
             Mode::Lockstep => vec![last; 3],
@@ -192,7 +193,7 @@ fn cpus(o: &RunOpts) -> Result<Vec<usize>, String> {
                     .trim()
                     .parse::<usize>()
                     .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))?;
-                if crate::clock::cpu_exists(n) {
+                if runtime::clock::cpu_exists(n) {
                     Ok(n)
                 } else {
                     Err(format!("--cpus: CPU {n} does not exist here"))
@@ -216,13 +217,13 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, o.mode)));
-    crate::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let out = out
         .canonicalize()
         .map_err(|e| format!("--out {}: {e}", out.display()))?;
     // Refuse a run its output cannot hold, rather than stop it when the disk is full.
     let du = DiskUse::of(s);
-    let free = crate::owned::free_bytes(&out).map_err(|e| format!("--out: {e}"))?;
+    let free = runtime::owned::free_bytes(&out).map_err(|e| format!("--out: {e}"))?;
     if free < du.needed() {
         return Err(format!(
             "--out {}: its file system has {} free; this run writes about {} (run log {}, trajectory.csv {}, report {}): shorten the run, keep fewer log files (output.log_keep_files) or fewer trajectory rows (output.trajectory_max_rows)",
@@ -236,7 +237,7 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
     }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
-    crate::owned::write_own_file(&scenario_path, s.to_toml().as_bytes())
+    runtime::owned::write_own_file(&scenario_path, s.to_toml().as_bytes())
         .map_err(|e| e.to_string())?;
     // A summary left by an earlier run in this folder must not pass for this run's.
     for name in Role::ALL.map(Role::name) {
@@ -307,14 +308,14 @@ pub struct OwnPorts {
     pub status: Subscriber<NodeStatus>,
     pub control: Publisher<RunControl>,
     /// The newest tick recorded, for a lockstep plant not to run ahead of the recording.
-    pub recorded: Publisher<crate::contract::Recorded>,
+    pub recorded: Publisher<runtime::contract::Recorded>,
 }
 
 impl OwnPorts {
     fn create(
         node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     ) -> Result<Self, IpcError> {
-        let buf = crate::ipc::RECORDER_BUFFER;
+        let buf = runtime::ipc::RECORDER_BUFFER;
         Ok(Self {
             js: Subscriber::create(node, services::JOINT_STATE, buf)?,
             cf: Subscriber::create(node, services::CAMERA_FRAME, buf)?,
@@ -388,7 +389,7 @@ pub fn run_locked(
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
-    crate::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
+    runtime::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
     let cpus = cpus(o)?;
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
     // unpinned: kept off the plant's CPU it shares CPU 0 with the observer and controller,
@@ -396,7 +397,7 @@ pub fn run_locked(
     if o.mode == Mode::Lockstep
         && let Some(&c) = cpus.first()
         && cpus.iter().all(|&x| x == c)
-        && let Err(e) = crate::clock::keep_off(c)
+        && let Err(e) = runtime::clock::keep_off(c)
     {
         eprintln!("executive: warning: {e}; the executive may share the plant's CPU");
     }
@@ -422,7 +423,7 @@ pub fn run_locked(
     let remote = match o.remote {
         Some(r) => {
             let (bin, args) =
-                super::placement::link_command(&s, run.as_str(), true, &o.endpoints(), &out)?;
+                runtime::placement::link_command(&s, run.as_str(), true, &o.endpoints(), &out)?;
             Some((r.index(), bin, args))
         }
         None => None,
@@ -447,7 +448,7 @@ pub fn run_locked(
         viewer.attach_live(l, &s)?;
     }
     // Recorder and control ports exist before any child starts.
-    let node = crate::ipc::node(run, "executive")
+    let node = runtime::ipc::node(run, "executive")
         .map_err(|e| format!("executive: run {}: {e}", run.as_str()))?;
     let mut own = OwnPorts::create(&node)?;
     locks.admit_nodes();

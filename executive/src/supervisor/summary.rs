@@ -5,14 +5,14 @@ use super::children::Children;
 use super::policy::Role;
 use super::run::{Recording, RunOpts};
 use super::say;
-use crate::contract::flags;
-use crate::monitor::PathId;
-use crate::node::Mode;
-use crate::node_summary::NodeSummary;
 use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
-use crate::scenario::Scenario;
+use runtime::contract::flags;
+use runtime::driver::Mode;
+use runtime::monitor::PathId;
+use runtime::scenario::Scenario;
+use runtime::summary::NodeSummary;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -431,7 +431,7 @@ pub fn finish(
         leftover_iceoryx2_files: leftovers.iter().map(|p| p.display().to_string()).collect(),
         link: o
             .remote
-            .and_then(|_| crate::node_summary::LinkSummary::read(out))
+            .and_then(|_| runtime::summary::LinkSummary::read(out))
             .and_then(|l| serde_json::to_value(l).ok()),
         monitor_link: rec.monitor.clone(),
         remote_restarts: o.remote.map(|_| rec.remote_restarts),

@@ -9,11 +9,11 @@ use super::metrics;
 use super::policy::{Decision, Happened, Policy, Role};
 use super::recorder::Recorder;
 use super::run::{Ports, Recording, RunOpts, drain_all};
-use crate::clock;
-use crate::contract::{self, Command, NodeState, flags};
-use crate::node::{self as rt, Mode};
 use crate::report;
-use crate::scenario::{FaultKind, FaultSpec, Scenario};
+use runtime::clock;
+use runtime::contract::{self, Command, NodeState, flags};
+use runtime::driver::{self as rt, Mode};
+use runtime::scenario::{FaultKind, FaultSpec, Scenario};
 use std::io::Write;
 use std::time::Duration;
 
@@ -687,12 +687,12 @@ impl Supervision<'_, '_> {
             let remote = self.launch.is_remote(i);
             self.rec
                 .note(format!("{name} {how} at tick {}", self.rec.tick()));
-            if remote && code == super::placement::LINK_SILENT {
+            if remote && code == runtime::placement::LINK_SILENT {
                 self.rec.note(format!(
                     "{}: this host's link heard nothing from the other host for {} s (no beat, \
                      no sample): that host, or the network to it, is gone",
                     self.who(i),
-                    super::placement::LINK_SILENCE_S
+                    runtime::placement::LINK_SILENCE_S
                 ));
             }
             self.to_continue.retain(|(_, j)| *j != i);

@@ -8,12 +8,12 @@
 use super::agent::{stop, wait_for_topics, wait_until_made};
 use super::launch::with_parent_death;
 use super::locks::{RunLocks, take_clean};
-use super::placement::{
+use runtime::driver as rt;
+use runtime::ipc::RunId;
+use runtime::placement::{
     LINK_GRACE_S, LINK_SILENT, READ_ONLY_BEAT, monitor_link_command, read_only_link_command,
 };
-use crate::ipc::RunId;
-use crate::node as rt;
-use crate::node_summary::LinkSummary;
+use runtime::summary::LinkSummary;
 use serde_json::{Value, json};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -128,7 +128,7 @@ pub fn watch(o: &WatchOpts) -> Result<WatchOutcome, String> {
     let mut locks = take_clean(&run, "executive watch", |why| {
         format!("--run-id {}: that run is live here: {why}", run.as_str())
     })?;
-    crate::owned::output_dir(&o.out).map_err(|e| format!("--out {}: {e}", o.out.display()))?;
+    runtime::owned::output_dir(&o.out).map_err(|e| format!("--out {}: {e}", o.out.display()))?;
     let result = watch_locked(o, &run, &mut locks);
     run.remove_files();
     locks.release();
@@ -181,7 +181,7 @@ fn watch_locked(o: &WatchOpts, run: &RunId, locks: &mut RunLocks) -> Result<Watc
         }
         std::thread::sleep(Duration::from_millis(10));
     };
-    if let Ok(node) = crate::ipc::node(run, "watch") {
+    if let Ok(node) = runtime::ipc::node(run, "watch") {
         let _ = node.try_cleanup_dead_nodes();
     }
     let received = LinkSummary::read(&o.out)

@@ -1,6 +1,6 @@
 """Where a run's iceoryx2 files live, and where the process binaries are.
 
-The rules are the executive's (`RunId` in executive/src/ipc.rs; `naming` in contract.json):
+The rules are the executive's (`RunId` in runtime/src/ipc.rs; `naming` in contract.json):
 every run has its own iceoryx2 prefix `vfx<euid>_<run id>_` and root path `<base>/<run id>/`.
 """
 

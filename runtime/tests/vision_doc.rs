@@ -1,7 +1,7 @@
 //! docs/vision-loss.md's table of keys states the defaults the code has: each row's number is
 //! the value a scenario without the key gets.
 
-use executive::scenario::Scenario;
+use runtime::scenario::Scenario;
 
 #[test]
 fn the_vision_page_states_the_defaults_of_the_code() {

@@ -2,8 +2,8 @@
 //! in every key. It must return Ok or a named error, never panic: 9 000 inputs, all of which
 //! reach the parser.
 
-use executive::scenario::Scenario;
 use proptest::prelude::*;
+use runtime::scenario::Scenario;
 
 fn shipped() -> Vec<String> {
     ["paper-ideal", "puma-eye-in-hand", "free-camera"]

@@ -1,7 +1,7 @@
 //! One test per validation rule: a shipped scenario with one value broken must be refused
 //! with a message that names the key.
 
-use executive::scenario::{Scenario, ScenarioError};
+use runtime::scenario::{Scenario, ScenarioError};
 use toml::{Table, Value};
 
 fn base(name: &str) -> Table {
@@ -587,7 +587,7 @@ fn supervision() {
     let s = load(&t).unwrap();
     assert_eq!(
         s.spec.supervision.on_failure,
-        executive::scenario::OnFailure::Restart
+        runtime::scenario::OnFailure::Restart
     );
     assert_eq!(s.spec.supervision.max_restarts, 3);
 }
@@ -632,7 +632,7 @@ fn a_missing_file_names_the_path() {
 
 #[test]
 fn faults_from_the_command_line_and_the_file() {
-    use executive::scenario::FaultSpec;
+    use runtime::scenario::FaultSpec;
     for (arg, text) in [
         ("kill@2", "which process?"),
         ("kill@2:observer:3", "`3` is one argument too many"),

@@ -2,11 +2,24 @@
 //! through a Zenoh link (`vfx-link`, one on each host). The plant and the controller always
 //! share a host: the torque loop never crosses.
 
-use super::launch::sibling;
-use super::policy::Role;
-use crate::contract::services;
+use crate::contract::{Role, services};
 use crate::scenario::{Scenario, VelocityInput};
 use std::path::PathBuf;
+
+/// The path of the binary `name` next to the running one (the workspace builds them side by side).
+pub fn sibling(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe()
+        .map_err(|e| format!("cannot find the executive's own path: {e}"))?;
+    let p = exe.with_file_name(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not found next to the executive; build the workspace (cargo build --release)",
+            p.display()
+        ))
+    }
+}
 
 /// `--remote`: the role that runs on another host; only the observer may.
 pub fn parse_remote(s: &str) -> Result<Role, String> {
