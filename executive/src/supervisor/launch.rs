@@ -1,10 +1,15 @@
 //! How each process of the run is started (again, for a restart).
 
 use super::policy::Role;
+use runtime::clock;
 use runtime::clock::Strategy;
+use runtime::contract::services;
+use runtime::driver as rt;
 use runtime::driver::Mode;
+use runtime::ipc::RunId;
 use std::path::PathBuf;
 use std::process::{Child, Command as Proc, Stdio};
+use std::time::Duration;
 
 /// How to start each process of the run (again, for a restart).
 pub struct Launch {
@@ -84,4 +89,64 @@ pub fn with_parent_death(mut cmd: Proc) -> Proc {
 pub fn priority_of(i: usize, priority: u8) -> u8 {
     let below = i.min(Role::ALL.len() - 1) as u8;
     priority.saturating_sub(below).max(1)
+}
+
+/// Waits until the link has made the run's joint-state topic (it makes every topic it
+/// carries before it links); an error if the link exits first or takes 20 s.
+pub(super) fn wait_for_topics(run: &RunId, link: &mut Child) -> Result<(), String> {
+    wait_until_made(run, link, services::JOINT_STATE, "made the run's topics")
+}
+
+/// Waits until `child` has made the run's publish-subscribe service `service` (`done` says
+/// what that means, for the errors): an error if it exits first or takes 20 s.
+pub(super) fn wait_until_made(
+    run: &RunId,
+    child: &mut Child,
+    service: &str,
+    done: &str,
+) -> Result<(), String> {
+    use iceoryx2::prelude::*;
+    let cfg = run.config().map_err(|e| e.to_string())?;
+    let name = ServiceName::new(service).map_err(|e| format!("{e:?}"))?;
+    let until = clock::now_ns() + 20_000_000_000;
+    loop {
+        if ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+            .unwrap_or(false)
+        {
+            return Ok(());
+        }
+        if let Ok(Some(st)) = child.try_wait() {
+            return Err(format!(
+                "the link exited with code {} before it {done}",
+                super::children::exit_code(st)
+            ));
+        }
+        if rt::stop_requested() {
+            return Err(format!("stopped by a signal before the link {done}"));
+        }
+        if clock::now_ns() > until {
+            return Err(format!("the link has not {done} within 20 s"));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// SIGTERM to every child still running, then up to 5 s for them, then SIGKILL.
+pub(super) fn stop(children: &mut [&mut Child]) {
+    for c in children.iter_mut() {
+        if c.try_wait().ok().flatten().is_none() {
+            // SAFETY: kill(2) on our own child's pid, not yet reaped.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+    }
+    let until = clock::now_ns() + 5_000_000_000;
+    for c in children.iter_mut() {
+        while c.try_wait().ok().flatten().is_none() && clock::now_ns() < until {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if c.try_wait().ok().flatten().is_none() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
 }

@@ -8,115 +8,24 @@ use super::launch::Launch;
 use super::live::LiveServer;
 use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
+use super::options::RunOpts;
 use super::policy::Role;
-use super::recorder::Recorder;
+use super::ports::{Chans, OwnPorts};
 use super::summary::finish;
 use super::supervise::supervise;
 use crate::report::{self};
-use crate::runlog::{Channel, Logged, RunLog};
+use crate::runlog::RunLog;
 use crate::viewer::ViewerChannels;
-use clap::Args;
-use runtime::clock::{self, Strategy};
 use runtime::contract::{
-    CameraFrame, Command, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
-    RunControl, TorqueCommand, flags, services,
+    CameraFrame, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
+    RunControl, TorqueCommand, flags,
 };
 use runtime::driver::Mode;
-use runtime::ipc::{IpcError, Publisher, RunId, Subscriber};
+use runtime::ipc::{IpcError, RunId};
 use runtime::placement::sibling;
-use runtime::scenario::{OnFailure, Scenario};
+use runtime::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Args)]
-pub struct RunOpts {
-    pub scenario: PathBuf,
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    pub mode: Mode,
-    /// Override the scenario's duration (s).
-    #[arg(long)]
-    pub duration: Option<f64>,
-    /// Output folder (default: runs/<scenario>-<mode>).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// How the processes wait for inputs: event, spin or hybrid.
-    #[arg(long, default_value = "event", value_parser = Strategy::parse)]
-    pub strategy: Strategy,
-    /// SCHED_FIFO priority of the plant (observer and controller get one and two less);
-    /// 0 keeps SCHED_OTHER. Realtime mode only.
-    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
-    pub priority: u8,
-    /// CPUs for plant,observer,controller, e.g. `1,0,0`; `auto` (the default): in realtime
-    /// the plant alone on the last CPU, the others on CPU 0; in lockstep all three on the
-    /// last CPU and the executive off it; `none`: no pinning.
-    #[arg(long, default_value = "auto")]
-    pub cpus: String,
-    /// The run's iceoryx2 identity (default: a fresh one).
-    #[arg(long)]
-    pub run_id: Option<String>,
-    /// Do not print the progress line.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
-    /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3, move-target@3:0.05:30.
-    /// Repeatable; added to the scenario's [[faults]].
-    #[arg(long = "fault", value_parser = runtime::scenario::FaultSpec::parse)]
-    pub faults: Vec<runtime::scenario::FaultSpec>,
-    /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
-    /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
-    /// at most supervision.max_restarts times).
-    #[arg(long, value_parser = parse_on_failure)]
-    pub on_failure: Option<OnFailure>,
-    /// Serve the run's figures in Prometheus' text format at http://ADDR/metrics while it
-    /// runs (ADDR is HOST:PORT; port 0 takes a free one, printed at the start)
-    #[arg(long, value_name = "ADDR")]
-    pub metrics: Option<String>,
-    /// Serve the run log's standard channels live over the Foxglove WebSocket protocol:
-    /// `--live` at ws://127.0.0.1:8765, `--live=HOST:PORT` elsewhere (port 0 takes a free
-    /// one); per-tick channels at 50 Hz, the camera's at its rate
-    #[arg(
-        long,
-        value_name = "ADDR",
-        num_args = 0..=1,
-        require_equals = true,
-        default_missing_value = "127.0.0.1:8765"
-    )]
-    pub live: Option<String>,
-    /// Run this process on another host, reached through a Zenoh link: `observer` (the
-    /// plant and the controller always share this host: the torque loop never crosses). The
-    /// other host runs `executive agent --role observer` with the same scenario.
-    #[arg(long, value_parser = runtime::placement::parse_remote)]
-    pub remote: Option<Role>,
-    /// With --remote: a Zenoh endpoint this host's link listens on, e.g. tcp/0.0.0.0:7447
-    /// (repeatable)
-    #[arg(long)]
-    pub link_listen: Vec<String>,
-    /// With --remote: the other host's link, e.g. tcp/10.0.0.2:7447 (repeatable)
-    #[arg(long)]
-    pub link_connect: Vec<String>,
-    /// A Zenoh endpoint where monitoring hosts (`executive watch` there) connect for
-    /// read-only copies of every topic, e.g. tcp/0.0.0.0:7448 (repeatable): nothing they
-    /// publish comes in
-    #[arg(long)]
-    pub monitor_listen: Vec<String>,
-}
-
-impl RunOpts {
-    pub fn endpoints(&self) -> runtime::placement::Endpoints {
-        runtime::placement::Endpoints {
-            listen: self.link_listen.clone(),
-            connect: self.link_connect.clone(),
-        }
-    }
-}
-
-pub fn parse_on_failure(s: &str) -> Result<OnFailure, String> {
-    match s {
-        "stop" => Ok(OnFailure::Stop),
-        "restart" => Ok(OnFailure::Restart),
-        _ => Err(format!("`{s}`: must be stop or restart")),
-    }
-}
 
 pub fn run(o: &RunOpts) -> Result<bool, RunError> {
     o.endpoints().check(o.remote)?;
@@ -295,55 +204,6 @@ fn open_outputs(
     };
     let viewer = ViewerChannels::create(&mut log, s)?;
     Ok((log, chans, viewer, csv))
-}
-
-/// The executive's own ports: a recorder subscriber per topic and the control publisher.
-pub struct OwnPorts {
-    pub js: Subscriber<JointState>,
-    pub cf: Subscriber<CameraFrame>,
-    pub pe: Subscriber<PoseEstimate>,
-    pub tc: Subscriber<TorqueCommand>,
-    pub tel: Subscriber<ControllerTelemetry>,
-    pub gt: Subscriber<GroundTruth>,
-    pub status: Subscriber<NodeStatus>,
-    pub control: Publisher<RunControl>,
-    /// The newest tick recorded, for a lockstep plant not to run ahead of the recording.
-    pub recorded: Publisher<runtime::contract::Recorded>,
-}
-
-impl OwnPorts {
-    fn create(
-        node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
-    ) -> Result<Self, IpcError> {
-        let buf = runtime::ipc::RECORDER_BUFFER;
-        Ok(Self {
-            js: Subscriber::create(node, services::JOINT_STATE, buf)?,
-            cf: Subscriber::create(node, services::CAMERA_FRAME, buf)?,
-            pe: Subscriber::create(node, services::POSE_ESTIMATE, buf)?,
-            tc: Subscriber::create(node, services::TORQUE_COMMAND, buf)?,
-            tel: Subscriber::create(node, services::CONTROLLER_TELEMETRY, buf)?,
-            gt: Subscriber::create(node, services::GROUND_TRUTH, buf)?,
-            status: Subscriber::create(node, services::NODE_STATUS, 64)?,
-            control: Publisher::create(node, services::RUN_CONTROL)?,
-            recorded: Publisher::create(node, services::RECORDED)?,
-        })
-    }
-
-    fn ports<'a>(
-        &'a mut self,
-        log: &'a mut RunLog,
-        ch: Chans,
-        viewer: ViewerChannels,
-        metrics: Option<&'a MetricsServer>,
-    ) -> Ports<'a> {
-        Ports {
-            own: self,
-            log,
-            ch,
-            viewer,
-            metrics,
-        }
-    }
 }
 
 /// Starts the three processes; on a failure, the ones started get SIGTERM.
@@ -542,121 +402,4 @@ impl From<IpcError> for RunError {
     fn from(e: IpcError) -> Self {
         Self::Failed(SupervisorError::Ipc(e))
     }
-}
-
-/// The run log's channels.
-#[derive(Clone, Copy)]
-pub struct Chans {
-    pub js: Channel,
-    pub cf: Channel,
-    pub pe: Channel,
-    pub tc: Channel,
-    pub tel: Channel,
-    pub gt: Channel,
-    pub control: Channel,
-    pub status: Channel,
-}
-
-/// What the supervision loop works with: the executive's ports, the run log, its channels
-/// (the recorded topics' and those derived for viewers), the metrics endpoint.
-pub struct Ports<'a> {
-    pub own: &'a mut OwnPorts,
-    pub log: &'a mut RunLog,
-    pub ch: Chans,
-    pub viewer: ViewerChannels,
-    pub metrics: Option<&'a MetricsServer>,
-}
-
-impl Ports<'_> {
-    /// Publishes a run-control command and logs it.
-    pub fn send(&mut self, command: Command, start_ns: u64) -> Result<(), IpcError> {
-        let c = RunControl {
-            seq: self.own.control.sent + 1,
-            publish_ns: clock::now_ns(),
-            command: command.code(),
-            _reserved: 0,
-            start_ns,
-        };
-        self.own.control.publish(&c)?;
-        self.log.write(self.ch.control, &c, c.publish_ns);
-        Ok(())
-    }
-
-    /// The status samples waiting, logged.
-    pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, IpcError> {
-        let mut v = vec![];
-        while let Some(st) = self.own.status.receive()? {
-            self.log.write(self.ch.status, &st, clock::now_ns());
-            v.push(st);
-        }
-        Ok(v)
-    }
-}
-
-/// What the supervision loop keeps: the recorder (bounded) and how the run ended.
-pub struct Recording {
-    pub r: Recorder,
-    pub stopped_by_user: bool,
-    /// The first output write that failed (the run was stopped for it).
-    pub write_error: Option<String>,
-    /// Wall-clock time from tick 0 to the final state (or the last state recorded).
-    pub wall_s: f64,
-    /// The read-only link to monitoring hosts (`--monitor-listen`), as the report shows it.
-    pub monitor: Option<serde_json::Value>,
-    /// The process on another host: how often its agent started it again (seen by the new
-    /// pid in its status).
-    pub remote_restarts: u64,
-}
-
-impl Recording {
-    pub fn tick(&self) -> u64 {
-        self.r.tick()
-    }
-
-    pub fn note(&mut self, text: String) {
-        self.r.note(text);
-    }
-
-    pub fn injected(&mut self, tick: u64, text: String) {
-        self.r.injected(tick, text);
-    }
-}
-
-pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logged>(
-    sub: &Subscriber<T>,
-    log: &mut RunLog,
-    ch: Channel,
-    mut on: impl FnMut(&T, &mut RunLog, u64),
-) -> Result<(), IpcError> {
-    while let Some(x) = sub.receive()? {
-        let recv = clock::now_ns();
-        log.write(ch, &x, recv);
-        on(&x, log, recv);
-    }
-    Ok(())
-}
-
-/// Everything waiting on the recorded topics, ground truth first (the plant publishes it
-/// before the state of the same tick); then the ticks every topic has reached become rows.
-pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
-    let c = p.ch;
-    let r = &mut rec.r;
-    let v = &mut p.viewer;
-    drain(&p.own.gt, p.log, c.gt, |x, log, recv| {
-        r.ground_truth(s, x);
-        v.ground_truth(log, x, recv, r.last_pe.as_ref());
-    })?;
-    drain(&p.own.cf, p.log, c.cf, |x, log, recv| {
-        r.camera_frame(x);
-        v.camera_frame(log, x, recv, r.last_pe.as_ref());
-    })?;
-    drain(&p.own.js, p.log, c.js, |x, log, recv| {
-        r.joint_state(s, x);
-        v.joint_state(log, x, recv, r.last_pe.as_ref());
-    })?;
-    drain(&p.own.pe, p.log, c.pe, |x, _, _| r.pose_estimate(s, x))?;
-    drain(&p.own.tel, p.log, c.tel, |x, _, _| r.telemetry(s, x))?;
-    drain(&p.own.tc, p.log, c.tc, |x, _, _| r.torque(s, x))?;
-    r.settle(s);
-    Ok(())
 }

@@ -2,8 +2,9 @@
 //! report.txt.
 
 use super::children::Children;
+use super::options::RunOpts;
 use super::policy::Role;
-use super::run::{Recording, RunOpts};
+use super::ports::Recording;
 use super::say;
 use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};

@@ -5,8 +5,8 @@
 //! under the run id it is given, for any reader there (e.g. the Python `vfx` package's
 //! subscribers). Nothing a monitoring host publishes reaches the robot's processes.
 
-use super::agent::{stop, wait_for_topics, wait_until_made};
 use super::launch::with_parent_death;
+use super::launch::{stop, wait_for_topics, wait_until_made};
 use super::locks::{RunLocks, take_clean};
 use runtime::driver as rt;
 use runtime::ipc::RunId;

@@ -1,0 +1,180 @@
+//! What the supervision loop works with: the executive's own ports on the run's topics, the
+//! run log's channels, and what it keeps of the run while it goes (the recorder).
+
+use super::metrics::MetricsServer;
+use super::recorder::Recorder;
+use crate::runlog::{Channel, Logged, RunLog};
+use crate::viewer::ViewerChannels;
+use runtime::clock;
+use runtime::contract::{
+    CameraFrame, Command, ControllerTelemetry, GroundTruth, JointState, NodeStatus, PoseEstimate,
+    RunControl, TorqueCommand, services,
+};
+use runtime::ipc::{IpcError, Publisher, Subscriber};
+use runtime::scenario::Scenario;
+
+/// The executive's own ports: a recorder subscriber per topic and the control publisher.
+pub struct OwnPorts {
+    pub js: Subscriber<JointState>,
+    pub cf: Subscriber<CameraFrame>,
+    pub pe: Subscriber<PoseEstimate>,
+    pub tc: Subscriber<TorqueCommand>,
+    pub tel: Subscriber<ControllerTelemetry>,
+    pub gt: Subscriber<GroundTruth>,
+    pub status: Subscriber<NodeStatus>,
+    pub control: Publisher<RunControl>,
+    /// The newest tick recorded, for a lockstep plant not to run ahead of the recording.
+    pub recorded: Publisher<runtime::contract::Recorded>,
+}
+
+impl OwnPorts {
+    pub(super) fn create(
+        node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    ) -> Result<Self, IpcError> {
+        let buf = runtime::ipc::RECORDER_BUFFER;
+        Ok(Self {
+            js: Subscriber::create(node, services::JOINT_STATE, buf)?,
+            cf: Subscriber::create(node, services::CAMERA_FRAME, buf)?,
+            pe: Subscriber::create(node, services::POSE_ESTIMATE, buf)?,
+            tc: Subscriber::create(node, services::TORQUE_COMMAND, buf)?,
+            tel: Subscriber::create(node, services::CONTROLLER_TELEMETRY, buf)?,
+            gt: Subscriber::create(node, services::GROUND_TRUTH, buf)?,
+            status: Subscriber::create(node, services::NODE_STATUS, 64)?,
+            control: Publisher::create(node, services::RUN_CONTROL)?,
+            recorded: Publisher::create(node, services::RECORDED)?,
+        })
+    }
+
+    pub(super) fn ports<'a>(
+        &'a mut self,
+        log: &'a mut RunLog,
+        ch: Chans,
+        viewer: ViewerChannels,
+        metrics: Option<&'a MetricsServer>,
+    ) -> Ports<'a> {
+        Ports {
+            own: self,
+            log,
+            ch,
+            viewer,
+            metrics,
+        }
+    }
+}
+
+/// The run log's channels.
+#[derive(Clone, Copy)]
+pub struct Chans {
+    pub js: Channel,
+    pub cf: Channel,
+    pub pe: Channel,
+    pub tc: Channel,
+    pub tel: Channel,
+    pub gt: Channel,
+    pub control: Channel,
+    pub status: Channel,
+}
+
+/// What the supervision loop works with: the executive's ports, the run log, its channels
+/// (the recorded topics' and those derived for viewers), the metrics endpoint.
+pub struct Ports<'a> {
+    pub own: &'a mut OwnPorts,
+    pub log: &'a mut RunLog,
+    pub ch: Chans,
+    pub viewer: ViewerChannels,
+    pub metrics: Option<&'a MetricsServer>,
+}
+
+impl Ports<'_> {
+    /// Publishes a run-control command and logs it.
+    pub fn send(&mut self, command: Command, start_ns: u64) -> Result<(), IpcError> {
+        let c = RunControl {
+            seq: self.own.control.sent + 1,
+            publish_ns: clock::now_ns(),
+            command: command.code(),
+            _reserved: 0,
+            start_ns,
+        };
+        self.own.control.publish(&c)?;
+        self.log.write(self.ch.control, &c, c.publish_ns);
+        Ok(())
+    }
+
+    /// The status samples waiting, logged.
+    pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, IpcError> {
+        let mut v = vec![];
+        while let Some(st) = self.own.status.receive()? {
+            self.log.write(self.ch.status, &st, clock::now_ns());
+            v.push(st);
+        }
+        Ok(v)
+    }
+}
+
+/// What the supervision loop keeps: the recorder (bounded) and how the run ended.
+pub struct Recording {
+    pub r: Recorder,
+    pub stopped_by_user: bool,
+    /// The first output write that failed (the run was stopped for it).
+    pub write_error: Option<String>,
+    /// Wall-clock time from tick 0 to the final state (or the last state recorded).
+    pub wall_s: f64,
+    /// The read-only link to monitoring hosts (`--monitor-listen`), as the report shows it.
+    pub monitor: Option<serde_json::Value>,
+    /// The process on another host: how often its agent started it again (seen by the new
+    /// pid in its status).
+    pub remote_restarts: u64,
+}
+
+impl Recording {
+    pub fn tick(&self) -> u64 {
+        self.r.tick()
+    }
+
+    pub fn note(&mut self, text: String) {
+        self.r.note(text);
+    }
+
+    pub fn injected(&mut self, tick: u64, text: String) {
+        self.r.injected(tick, text);
+    }
+}
+
+pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logged>(
+    sub: &Subscriber<T>,
+    log: &mut RunLog,
+    ch: Channel,
+    mut on: impl FnMut(&T, &mut RunLog, u64),
+) -> Result<(), IpcError> {
+    while let Some(x) = sub.receive()? {
+        let recv = clock::now_ns();
+        log.write(ch, &x, recv);
+        on(&x, log, recv);
+    }
+    Ok(())
+}
+
+/// Everything waiting on the recorded topics, ground truth first (the plant publishes it
+/// before the state of the same tick); then the ticks every topic has reached become rows.
+pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
+    let c = p.ch;
+    let r = &mut rec.r;
+    let v = &mut p.viewer;
+    drain(&p.own.gt, p.log, c.gt, |x, log, recv| {
+        r.ground_truth(s, x);
+        v.ground_truth(log, x, recv, r.last_pe.as_ref());
+    })?;
+    drain(&p.own.cf, p.log, c.cf, |x, log, recv| {
+        r.camera_frame(x);
+        v.camera_frame(log, x, recv, r.last_pe.as_ref());
+    })?;
+    drain(&p.own.js, p.log, c.js, |x, log, recv| {
+        r.joint_state(s, x);
+        v.joint_state(log, x, recv, r.last_pe.as_ref());
+    })?;
+    drain(&p.own.pe, p.log, c.pe, |x, _, _| r.pose_estimate(s, x))?;
+    drain(&p.own.tel, p.log, c.tel, |x, _, _| r.telemetry(s, x))?;
+    drain(&p.own.tc, p.log, c.tc, |x, _, _| r.torque(s, x))?;
+    r.settle(s);
+    Ok(())
+}
