@@ -2,6 +2,7 @@
 //! process set (here or through the link), supervises it, stops it and writes the run's outputs:
 //! the run log, the live view, metrics, the report and its plots, and replays a run log.
 
+pub mod check;
 pub mod png;
 pub mod replay;
 pub mod report;

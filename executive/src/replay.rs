@@ -58,6 +58,31 @@ pub struct Outcome {
     pub unrecorded: u64,
 }
 
+/// The replay's account as `executive replay` prints it: the ticks compared, and the first
+/// divergence with the largest difference of each field, or that all came out bit for bit.
+pub fn describe(run_dir: &Path, o: &Outcome) -> String {
+    let c = &o.comparison;
+    let mut t = format!(
+        "replay of {}: {} ticks compared, {} without a recorded answer\n",
+        run_dir.display(),
+        c.ticks,
+        o.unrecorded
+    );
+    match &c.first {
+        None => t += "identical: every estimate and torque, bit for bit\n",
+        Some(d) => {
+            t += &format!(
+                "first divergence at tick {}: {} recorded {} replayed {}\n",
+                d.tick, d.field, d.recorded, d.replayed
+            );
+            for (f, x) in &c.largest {
+                t += &format!("  largest difference of {f}: {x:e}\n");
+            }
+        }
+    }
+    t
+}
+
 /// One tick of the recording: its state, and the estimate and torque that answered it.
 #[derive(Default)]
 struct Slot {

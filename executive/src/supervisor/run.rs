@@ -10,7 +10,7 @@ use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
 use super::options::RunOpts;
 use super::policy::Role;
-use super::ports::{Chans, OwnPorts};
+use super::ports::{Chans, OwnPorts, Recording};
 use super::summary::finish;
 use super::supervise::supervise;
 use crate::report::{self};
@@ -263,17 +263,7 @@ pub fn run_locked(
     }
     // Before anything is made (a bad or taken address leaves nothing behind), and after
     // keep_off: their threads stay off the lockstep CPU too.
-    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
-    if let Some(m) = &metrics {
-        eprintln!("executive: metrics on http://{}/metrics", m.addr());
-    }
-    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
-    if let Some(l) = &live {
-        eprintln!(
-            "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
-            l.addr()
-        );
-    }
+    let (metrics, live) = servers(o)?;
     let out = prepare_out(o, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.
     let binaries: Vec<PathBuf> = Role::ALL
@@ -291,18 +281,7 @@ pub fn run_locked(
     // Listening before the processes start: a monitoring host sees the run from its start.
     // Before the run log is opened: a read-only link that cannot listen refuses the run
     // with nothing written.
-    let read_only = if o.monitor_listen.is_empty() {
-        None
-    } else {
-        locks.admit_nodes();
-        match super::watch::ReadOnlyLink::start(run, &o.monitor_listen, &out.join("monitor_link")) {
-            Ok(l) => Some(l),
-            Err(e) => {
-                run.remove_files();
-                return Err(e.into());
-            }
-        }
-    };
+    let read_only = read_only_link(o, run, locks, &out)?;
     let (mut log, chans, mut viewer, csv) = open_outputs(o, &s, run, &out)?;
     if let Some(l) = live {
         viewer.attach_live(l, &s)?;
@@ -343,6 +322,69 @@ pub fn run_locked(
     let _ = node.try_cleanup_dead_nodes();
     drop(own);
     drop(node);
+    conclude(
+        o,
+        &s,
+        run,
+        &out,
+        result,
+        monitor,
+        log,
+        &children,
+        control_sent,
+    )
+}
+
+/// The metrics endpoint and the live view, bound (or refused) before anything is made.
+fn servers(o: &RunOpts) -> Result<(Option<MetricsServer>, Option<LiveServer>), RunError> {
+    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
+    if let Some(m) = &metrics {
+        eprintln!("executive: metrics on http://{}/metrics", m.addr());
+    }
+    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
+            l.addr()
+        );
+    }
+    Ok((metrics, live))
+}
+
+/// The read-only link to monitoring hosts (`--monitor-listen`), listening; none without.
+fn read_only_link(
+    o: &RunOpts,
+    run: &RunId,
+    locks: &mut RunLocks,
+    out: &std::path::Path,
+) -> Result<Option<super::watch::ReadOnlyLink>, RunError> {
+    if o.monitor_listen.is_empty() {
+        return Ok(None);
+    }
+    locks.admit_nodes();
+    match super::watch::ReadOnlyLink::start(run, &o.monitor_listen, &out.join("monitor_link")) {
+        Ok(l) => Ok(Some(l)),
+        Err(e) => {
+            run.remove_files();
+            Err(e.into())
+        }
+    }
+}
+
+/// After the processes are reaped: the run's files removed, the log closed, the recording
+/// finished and the report written; a failed write is the run's error.
+#[allow(clippy::too_many_arguments)]
+fn conclude(
+    o: &RunOpts,
+    s: &Scenario,
+    run: &RunId,
+    out: &std::path::Path,
+    result: Result<Recording, SupervisorError>,
+    monitor: Option<serde_json::Value>,
+    log: RunLog,
+    children: &Children,
+    control_sent: u64,
+) -> Result<bool, RunError> {
     run.remove_files();
     let leftovers = run.leftover_files();
     // The log is closed (summary and footer) whatever happened to the run.
@@ -354,7 +396,7 @@ pub fn run_locked(
         rec.note(m["note"].as_str().unwrap_or_default().to_string());
     }
     rec.monitor = monitor;
-    let csv_error = rec.r.finish(&s);
+    let csv_error = rec.r.finish(s);
     if rec.write_error.is_none() {
         rec.write_error = end.error.clone().or_else(|| {
             csv_error.map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(&e)))
@@ -362,7 +404,7 @@ pub fn run_locked(
     }
     let write_error = rec.write_error.clone();
     let last = rec.r.last_js;
-    let reported = finish(o, &s, &out, rec, &children, &leftovers, &end, control_sent);
+    let reported = finish(o, s, out, rec, children, &leftovers, &end, control_sent);
     if let Some(e) = write_error {
         let report = match &reported {
             Ok(_) => "report written".to_string(),
