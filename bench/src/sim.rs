@@ -102,8 +102,31 @@ pub fn run(s: &Scenario) -> SimRun {
             plant.advance(&tau);
         }
     }
-    let wall = start.elapsed().as_secs_f64();
-    let facts = RunFacts {
+    let facts = facts(
+        start.elapsed().as_secs_f64(),
+        &obs,
+        &plant,
+        &safety,
+        ctrl.theta_hat().and(telemetry.last().map(|t| t.theta_hat)),
+    );
+    SimRun {
+        rows,
+        frames,
+        telemetry,
+        facts,
+        max_residual_px: obs.observer.max_residual_seen,
+    }
+}
+
+/// What the in-process run knows besides its rows: the vision counts, the safe stop, θ̂.
+fn facts(
+    wall_time_s: f64,
+    obs: &ObserverNode,
+    plant: &PlantNode,
+    safety: &SafeStop,
+    theta_hat: Option<model::robot::Theta>,
+) -> RunFacts {
+    RunFacts {
         mode: "in-process".into(),
         frames_accepted: obs.observer.frames_accepted,
         frames_rejected: obs.observer.frames_rejected,
@@ -112,15 +135,8 @@ pub fn run(s: &Scenario) -> SimRun {
         safe_stop: safety.engaged(),
         faults: vec![],
         processes: serde_json::json!({ "bench-sim": { "exit": 0 } }),
-        wall_time_s: wall,
-        theta_hat: ctrl.theta_hat().and(telemetry.last().map(|t| t.theta_hat)),
-    };
-    SimRun {
-        rows,
-        frames,
-        telemetry,
-        facts,
-        max_residual_px: obs.observer.max_residual_seen,
+        wall_time_s,
+        theta_hat,
     }
 }
 

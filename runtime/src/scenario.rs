@@ -1550,44 +1550,8 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
         "puma560"
     };
     let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
-    let q_deg = p
-        .initial_q_deg
-        .as_ref()
-        .ok_or_else(|| required("plant.initial_q_deg"))?;
-    let q0 = per_joint("plant.initial_q_deg", q_deg, n)?.map(f64::to_radians);
-    for j in 0..n {
-        if q0[j] < nominal.q_min[j] || q0[j] > nominal.q_max[j] {
-            return Err(err(
-                format!("plant.initial_q_deg[{j}]"),
-                format!(
-                    "{} is outside the joint's limits [{}, {}]",
-                    q_deg[j],
-                    nominal.q_min[j].to_degrees().round(),
-                    nominal.q_max[j].to_degrees().round()
-                ),
-            ));
-        }
-    }
-    if p.truth.physical_link3 && p.kind != PlantKind::Puma560 {
-        return Err(err(
-            "plant.truth.physical_link3",
-            "only for kind = \"puma560\"",
-        ));
-    }
-    let ones = vec![1.0; n];
-    let mass_scale = per_joint(
-        "plant.truth.mass_scale",
-        p.truth.mass_scale.as_ref().unwrap_or(&ones),
-        n,
-    )?;
-    let pert = Perturbation {
-        mass_scale: std::array::from_fn(|j| if j < n { mass_scale[j] } else { 1.0 }),
-        payload_kg: p.truth.payload_kg,
-        physical_link3: p.truth.physical_link3,
-    };
-    let truth = nominal
-        .perturbed(&pert)
-        .map_err(|e| err("plant.truth", e.to_string()))?;
+    let q0 = initial_posture(p, &nominal, kind)?;
+    let truth = true_robot(p, &nominal)?;
     let torque_limit = match (&p.torque_limit_nm, &effort) {
         (Some(t), _) | (None, Some(t)) => per_joint("plant.torque_limit_nm", t, n)?,
         (None, None) => {
@@ -1605,37 +1569,8 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
     for j in 0..n {
         non_negative(&format!("controller.hold_damping[{j}]"), hold_damping[j])?;
     }
-    let k_xi = cs
-        .k_xi
-        .as_ref()
-        .ok_or_else(|| required("controller.k_xi"))?;
-    let k_xi = per_joint("controller.k_xi", k_xi, n)?;
-    let robust = cs.robust.ok_or_else(|| required("controller.robust"))?;
-    let epsilon = cs.epsilon.ok_or_else(|| required("controller.epsilon"))?;
-    let rho_spec = cs.rho.ok_or_else(|| required("controller.rho"))?;
-    for i in 0..n {
-        positive(&format!("controller.k_xi[{i}]"), k_xi[i])?;
-    }
-    positive("controller.epsilon", epsilon)?;
-    if !(cs.jacobian_condition_limit.is_finite() && cs.jacobian_condition_limit > 1.0) {
-        return Err(err(
-            "controller.jacobian_condition_limit",
-            format!(
-                "must be finite and > 1, got {}",
-                cs.jacobian_condition_limit
-            ),
-        ));
-    }
-    let jb = nominal
-        .kinematics(&q0)
-        .map_err(|e| err("plant.initial_q_deg", e.to_string()))?
-        .body_jacobian();
-    if let Err(e) = jacobian_inverse(&jb, n, cs.jacobian_condition_limit) {
-        return Err(err(
-            "plant.initial_q_deg",
-            format!("starts at a singular configuration: {e}"),
-        ));
-    }
+    let (k_xi, robust, epsilon, rho_spec) = robust_law(cs, n, kind)?;
+    starts_regular(cs, &nominal, &q0)?;
     let rho = rho_bound(
         "controller.rho",
         rho_spec,
@@ -1670,6 +1605,112 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
         robust,
         adaptation,
     })
+}
+
+/// `plant.initial_q_deg`: one per joint, within the joint's limits; in radians.
+fn initial_posture(
+    p: &PlantSpec,
+    nominal: &Model,
+    kind: &str,
+) -> Result<JointVector, ScenarioError> {
+    let n = nominal.dof();
+    let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
+    let q_deg = p
+        .initial_q_deg
+        .as_ref()
+        .ok_or_else(|| required("plant.initial_q_deg"))?;
+    let q0 = per_joint("plant.initial_q_deg", q_deg, n)?.map(f64::to_radians);
+    for j in 0..n {
+        if q0[j] < nominal.q_min[j] || q0[j] > nominal.q_max[j] {
+            return Err(err(
+                format!("plant.initial_q_deg[{j}]"),
+                format!(
+                    "{} is outside the joint's limits [{}, {}]",
+                    q_deg[j],
+                    nominal.q_min[j].to_degrees().round(),
+                    nominal.q_max[j].to_degrees().round()
+                ),
+            ));
+        }
+    }
+    Ok(q0)
+}
+
+/// `[plant.truth]`: the nominal arm perturbed (mass scales, payload, the physical link 3).
+fn true_robot(p: &PlantSpec, nominal: &Model) -> Result<Model, ScenarioError> {
+    let n = nominal.dof();
+    if p.truth.physical_link3 && p.kind != PlantKind::Puma560 {
+        return Err(err(
+            "plant.truth.physical_link3",
+            "only for kind = \"puma560\"",
+        ));
+    }
+    let ones = vec![1.0; n];
+    let mass_scale = per_joint(
+        "plant.truth.mass_scale",
+        p.truth.mass_scale.as_ref().unwrap_or(&ones),
+        n,
+    )?;
+    let pert = Perturbation {
+        mass_scale: std::array::from_fn(|j| if j < n { mass_scale[j] } else { 1.0 }),
+        payload_kg: p.truth.payload_kg,
+        physical_link3: p.truth.physical_link3,
+    };
+    nominal
+        .perturbed(&pert)
+        .map_err(|e| err("plant.truth", e.to_string()))
+}
+
+/// `controller.k_xi` (positive, one per joint), `robust`, `epsilon` (positive) and `rho`.
+fn robust_law(
+    cs: &ControllerSpec,
+    n: usize,
+    kind: &str,
+) -> Result<(JointVector, bool, f64, RhoSpec), ScenarioError> {
+    let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
+    let k_xi = cs
+        .k_xi
+        .as_ref()
+        .ok_or_else(|| required("controller.k_xi"))?;
+    let k_xi = per_joint("controller.k_xi", k_xi, n)?;
+    let robust = cs.robust.ok_or_else(|| required("controller.robust"))?;
+    let epsilon = cs.epsilon.ok_or_else(|| required("controller.epsilon"))?;
+    let rho_spec = cs.rho.ok_or_else(|| required("controller.rho"))?;
+    for i in 0..n {
+        positive(&format!("controller.k_xi[{i}]"), k_xi[i])?;
+    }
+    positive("controller.epsilon", epsilon)?;
+    Ok((k_xi, robust, epsilon, rho_spec))
+}
+
+/// `controller.jacobian_condition_limit` (finite, > 1), and the body Jacobian at the initial
+/// posture within it.
+fn starts_regular(
+    cs: &ControllerSpec,
+    nominal: &Model,
+    q0: &JointVector,
+) -> Result<(), ScenarioError> {
+    let n = nominal.dof();
+    if !(cs.jacobian_condition_limit.is_finite() && cs.jacobian_condition_limit > 1.0) {
+        return Err(err(
+            "controller.jacobian_condition_limit",
+            format!(
+                "must be finite and > 1, got {}",
+                cs.jacobian_condition_limit
+            ),
+        ));
+    }
+    let jb = nominal
+        .kinematics(q0)
+        .map_err(|e| err("plant.initial_q_deg", e.to_string()))?
+        .body_jacobian();
+    if let Err(e) = jacobian_inverse(&jb, n, cs.jacobian_condition_limit) {
+        return Err(err(
+            "plant.initial_q_deg",
+            format!("starts at a singular configuration: {e}"),
+        ));
+    }
+    Ok(())
 }
 
 /// `controller.null_space_gain` and `controller.rest_q_deg`: for an arm of more than 6

@@ -271,16 +271,11 @@ impl Accumulator {
     }
 
     /// The summary of what was pushed, with the facts the rows do not hold.
-    pub fn summary(&self, s: &Scenario, facts: &RunFacts) -> Summary {
-        let h = s.period_s;
-        let n = self.n;
-        let last = self.last().copied();
-        let converged = last.is_some_and(|d| {
-            d.position_error <= s.spec.convergence.position_m
-                && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
-        });
-        let (stats, tail_max, window) = self.window();
-        let uub = self.omega.filter(|_| n > 0).map(|(omega, lam)| {
+    /// Theorem 1's check: the state's norm over the window against ω, the settling time, W
+    /// outside the ball; none without ω (a free camera) or rows.
+    fn uub(&self, s: &Scenario, tail_max: f64, window: String) -> Option<UubCheck> {
+        let (h, n) = (s.period_s, self.n);
+        self.omega.filter(|_| n > 0).map(|(omega, lam)| {
             let settle = match self.last_outside {
                 None => Some(0),
                 Some(i) if i + 1 < n => Some(i + 1),
@@ -291,7 +286,7 @@ impl Accumulator {
                 lambda_min_q: lam,
                 sum_eps_rho: s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
                 norm_x_max_after_settle: tail_max,
-                window: window.clone(),
+                window,
                 settle_time_s: settle.map(|i| i as f64 * h),
                 // A run whose state went non-finite is not inside any ball (NaN compares
                 // false, and a max over NaN would keep the finite part).
@@ -303,7 +298,19 @@ impl Accumulator {
                 w_not_decreasing_outside_ball: self.w_up_outside,
                 norm_x_initial: self.first.map(|d| d.norm_x),
             }
+        })
+    }
+
+    pub fn summary(&self, s: &Scenario, facts: &RunFacts) -> Summary {
+        let h = s.period_s;
+        let n = self.n;
+        let last = self.last().copied();
+        let converged = last.is_some_and(|d| {
+            d.position_error <= s.spec.convergence.position_m
+                && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
         });
+        let (stats, tail_max, window) = self.window();
+        let uub = self.uub(s, tail_max, window.clone());
         let uub_held = uub.as_ref().map(|u| u.held);
         let passivity = match (&self.passivity, &self.first, &last) {
             (Some(p), Some(first), Some(last)) if n > 1 => Some(PassivityCheck {

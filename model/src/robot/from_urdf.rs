@@ -221,26 +221,24 @@ struct Link {
     inertia: Inertia,
 }
 
-impl Model {
-    /// The arm from `base` to `tip` in the URDF document `text`, the camera at `mount` on the
-    /// tip link's frame (the flange).
-    pub fn from_urdf(
-        text: &str,
-        base: &str,
-        tip: &str,
-        mount: RigidMotion,
-    ) -> Result<UrdfRobot, UrdfError> {
-        let doc = roxmltree::Document::parse(text).map_err(UrdfError::Xml)?;
-        let root = doc.root_element();
-        if root.tag_name().name() != "robot" {
-            return Err(UrdfError::NotARobot {
-                root: root.tag_name().name().to_string(),
-            });
-        }
-        let line = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
+/// A URDF's links and joints, checked to form a tree: names unique, every joint's links
+/// known, one parent per link, no cycle.
+struct Tree<'a> {
+    links: HashMap<&'a str, Link>,
+    /// In document order: a body's inertia is summed in this order, the same in every
+    /// process (a HashMap's order is not), so that every process builds the same bits.
+    link_order: Vec<&'a str>,
+    joints: Vec<Joint<'a>>,
+    /// The joint above each link that has one.
+    parent_of: HashMap<&'a str, usize>,
+}
+
+impl<'a> Tree<'a> {
+    fn read(
+        root: roxmltree::Node<'a, '_>,
+        line: impl Fn(roxmltree::Node) -> u32,
+    ) -> Result<Self, UrdfError> {
         let mut links: HashMap<&str, Link> = HashMap::new();
-        // In document order: a body's inertia is summed in this order, the same in every
-        // process (a HashMap's order is not), so that every process builds the same bits.
         let mut link_order: Vec<&str> = Vec::new();
         let mut joints: Vec<Joint> = Vec::new();
         for node in root.children().filter(|n| n.is_element()) {
@@ -298,6 +296,17 @@ impl Model {
                 });
             }
         }
+        Ok(Self {
+            links,
+            link_order,
+            joints,
+            parent_of,
+        })
+    }
+
+    /// The joints from `base` down to `tip`, each revolute, continuous or fixed.
+    fn chain(&self, base: &str, tip: &str) -> Result<Vec<usize>, UrdfError> {
+        let (links, joints, parent_of) = (&self.links, &self.joints, &self.parent_of);
         for (name, role) in [(base, "base"), (tip, "tip")] {
             if !links.contains_key(name) {
                 return Err(UrdfError::UnknownLink {
@@ -329,15 +338,13 @@ impl Model {
                 });
             }
         }
-        let moving: Vec<usize> = path
-            .iter()
-            .copied()
-            .filter(|&j| joints[j].kind != Kind::Fixed)
-            .collect();
-        let n = moving.len();
-        if n == 0 || n > NJ {
-            return Err(UrdfError::JointCount { joints: n, max: NJ });
-        }
+        Ok(path)
+    }
+
+    /// The inertia of each body, in its frame: body k is the link joint `moving[k]` moves
+    /// and everything rigidly below it.
+    fn body_inertias(&self, base: &str, moving: &[usize]) -> [Inertia; NJ] {
+        let (links, joints, parent_of) = (&self.links, &self.joints, &self.parent_of);
         // Body k is the link joint k moves and everything rigidly below it.
         let body_frame: HashMap<&str, usize> = moving
             .iter()
@@ -345,7 +352,7 @@ impl Model {
             .map(|(k, &j)| (joints[j].child, k))
             .collect();
         let mut inertia = [Inertia::zero(); NJ];
-        for name in &link_order {
+        for name in &self.link_order {
             let link = &links[name];
             // Up from the link to its body's frame, through joints held at zero.
             let mut pose = RigidMotion::identity();
@@ -366,6 +373,51 @@ impl Model {
                 inertia[k] = inertia[k].add(&link.inertia.to_parent(&pose));
             }
         }
+        inertia
+    }
+
+    /// The pose of `link` in the root, through whatever joints are above it, held at zero.
+    fn pose_in_root(&self, link: &str) -> RigidMotion {
+        let mut pose = RigidMotion::identity();
+        let mut at = link;
+        while let Some(&j) = self.parent_of.get(at) {
+            pose = self.joints[j].origin.compose(&pose);
+            at = self.joints[j].parent;
+        }
+        pose
+    }
+}
+
+impl Model {
+    /// The arm from `base` to `tip` in the URDF document `text`, the camera at `mount` on the
+    /// tip link's frame (the flange).
+    pub fn from_urdf(
+        text: &str,
+        base: &str,
+        tip: &str,
+        mount: RigidMotion,
+    ) -> Result<UrdfRobot, UrdfError> {
+        let doc = roxmltree::Document::parse(text).map_err(UrdfError::Xml)?;
+        let root = doc.root_element();
+        if root.tag_name().name() != "robot" {
+            return Err(UrdfError::NotARobot {
+                root: root.tag_name().name().to_string(),
+            });
+        }
+        let line = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
+        let tree = Tree::read(root, line)?;
+        let path = tree.chain(base, tip)?;
+        let joints = &tree.joints;
+        let moving: Vec<usize> = path
+            .iter()
+            .copied()
+            .filter(|&j| joints[j].kind != Kind::Fixed)
+            .collect();
+        let n = moving.len();
+        if n == 0 || n > NJ {
+            return Err(UrdfError::JointCount { joints: n, max: NJ });
+        }
+        let inertia = tree.body_inertias(base, &moving);
         let mut geometry = Geometry {
             n,
             placement: [RigidMotion::identity(); NJ],
@@ -414,13 +466,7 @@ impl Model {
             k += 1;
         }
         geometry.flange = turn_back.compose(&from);
-        // The base's pose in the root, through whatever joints are above it, held at zero.
-        let mut base_in_root = RigidMotion::identity();
-        let mut at = base;
-        while let Some(&j) = parent_of.get(at) {
-            base_in_root = joints[j].origin.compose(&base_in_root);
-            at = joints[j].parent;
-        }
+        let base_in_root = tree.pose_in_root(base);
         geometry.gravity = base_in_root.r.transpose() * Vector3::new(0.0, 0.0, -9.81);
         Ok(UrdfRobot {
             name: root.attribute("name").unwrap_or("").to_string(),
