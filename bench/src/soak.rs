@@ -258,7 +258,7 @@ mod tests {
             assert!(p.iter().any(|f| f.starts_with(k)), "{k}");
         }
         for f in &p {
-            runtime::scenario::FaultSpec::parse(f).unwrap();
+            runtime::faults::FaultSpec::parse(f).unwrap();
         }
     }
 }

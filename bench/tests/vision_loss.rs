@@ -8,7 +8,8 @@
 use bench::sim;
 use executive::report::{Derived, Row, Summary};
 use runtime::contract::{VisionState, flags};
-use runtime::scenario::{FaultSpec, Scenario};
+use runtime::faults::FaultSpec;
+use runtime::scenario::Scenario;
 
 fn scenario(name: &str, duration_s: f64, faults: &[&str]) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
@@ -154,4 +155,54 @@ fn a_burst_of_outliers_holds_the_arm_and_never_re_initialises() {
     assert_eq!(j.losses, 1, "{j:?}");
     assert!(r.summary.converged, "{}", r.summary.json["final"]);
     assert_eq!(j.joint_limits.joint_limit_ticks, 0);
+}
+
+#[test]
+fn a_frozen_camera_is_a_vision_loss_not_fresh_vision() {
+    // For 1 s from 2 s the camera sends its last frame again and again (same capture time and
+    // features, new sequence numbers). The observer takes none of them: vision is lost 0.2 s
+    // after the last real frame, the arm holds, and the first new capture brings it back.
+    let s = scenario("puma-eye-in-hand", 6.0, &["freeze-frame@2:1"]);
+    let r = run(&s);
+    let j = &r.summary.report.vision;
+    assert_eq!((j.losses, j.reinitialisations), (1, 0), "{j:?}");
+    let e = &j.episodes[0];
+    let (frame, latency) = (
+        1.0 / s.spec.camera.rate_hz,
+        s.latency_ticks() as f64 * s.period_s,
+    );
+    // The last frame taken was captured in the frame period before 2 s (the episode gives
+    // its capture time); the first one back was captured at or after 3 s.
+    assert!(
+        e.last_frame_s < 2.0 && e.last_frame_s > 2.0 - frame - 1e-9,
+        "{e:?}"
+    );
+    let lost = e.lost_s.unwrap();
+    assert!(
+        (lost - (e.last_frame_s + s.spec.vision.lost_after_s)).abs() < 2.0 * s.period_s,
+        "{e:?}"
+    );
+    let back = e.back_s.unwrap();
+    assert!(
+        back >= 3.0 + latency && back < 3.0 + latency + frame + 1e-9,
+        "{e:?}"
+    );
+    // While frozen, no row is TRACKING after the loss began, and the controller holds.
+    let h = s.period_s;
+    let frozen = &r.rows[(lost / h) as usize + 1..(back / h) as usize];
+    assert!(
+        frozen
+            .iter()
+            .all(|row| row.vision != VisionState::Tracking.code() as u8)
+    );
+    // Every frozen frame (one per frame period of the second) was refused, the first one too
+    // (the later ones are also past the observer's history).
+    let frozen_frames = (1.0 * s.spec.camera.rate_hz) as u64;
+    let refused = r.summary.report.camera.rejected;
+    assert!(
+        refused >= frozen_frames,
+        "{refused} refused, {frozen_frames} frozen"
+    );
+    assert_eq!(j.joint_limits.joint_limit_ticks, 0);
+    assert!(r.summary.converged, "{}", r.summary.json["final"]);
 }

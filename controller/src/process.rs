@@ -12,9 +12,9 @@ use runtime::driver::{
     Context, Control, Flow, JointStateInput, Mode as RunMode, Next, NodeError, NodeLoop, OnStop,
     Summary,
 };
+use runtime::faults::FaultKind;
 use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
 use runtime::monitor::{Path, PathId};
-use runtime::scenario::FaultKind;
 use runtime::summary::{ControllerFigures, RoleFigures};
 
 struct Ports {

@@ -3,7 +3,7 @@
 
 use crate::report;
 use crate::supervisor::disk::{DiskUse, mb};
-use runtime::scenario::{FaultKind, RhoSpec, Scenario};
+use runtime::scenario::{RhoSpec, Scenario};
 
 /// The scenario as `executive check` prints it.
 pub fn describe(s: &Scenario) -> String {
@@ -136,26 +136,7 @@ fn describe_faults(s: &Scenario) -> String {
         t += "  faults: none\n";
     }
     for f in &sp.faults {
-        let what = match f.kind {
-            FaultKind::Kill => format!("SIGKILL to {}", f.process.as_deref().unwrap_or("?")),
-            FaultKind::Stall => format!(
-                "{} stopped for {} s",
-                f.process.as_deref().unwrap_or("?"),
-                f.duration_s
-            ),
-            FaultKind::DropFrames => format!("frames lost for {} s", f.duration_s),
-            FaultKind::Outliers => {
-                format!("features {} px off for {} s", f.magnitude(), f.duration_s)
-            }
-            FaultKind::LateTorque => format!("{} torques late (realtime only)", f.ticks),
-            FaultKind::NanFrame => "one frame of NaN features".into(),
-            FaultKind::NanTorque => "one NaN torque".into(),
-            FaultKind::MoveTarget => format!(
-                "the target moved {} m along its x axis and turned {} deg about its z axis",
-                f.shift(),
-                f.turn()
-            ),
-        };
+        let what = f.describe();
         t += &format!(
             "  fault: {} at {} s (tick {}): {what}\n",
             f.kind.name(),

@@ -64,8 +64,8 @@ pub enum Rejection {
     /// linearised fit, or of the frame against the pose that fit gives, is far above the noise
     /// level.
     Residual { rms_px: f64, limit_px: f64 },
-    /// Captured before the last accepted frame (frames out of order after a link cut): the
-    /// newer frame's correction already stands.
+    /// Not captured after the last accepted frame: out of order after a link cut (the newer
+    /// frame's correction already stands), or the same capture sent again (a frozen camera).
     Stale { capture_tick: u64, newest: u64 },
 }
 
@@ -266,8 +266,11 @@ impl Observer {
 
     /// Eq. (23) on a frame and the new u_e; counts nothing but an acceptance.
     fn try_correct(&mut self, frame: &FrameInput<'_>) -> Result<Measurement, Rejection> {
+        // Not captured after the last frame taken: out of order (a link cut), or the same
+        // capture again (a frozen camera); either way it says nothing new, and taking it
+        // would make vision look fresh.
         if let Some(newest) = self.last_capture
-            && frame.capture_tick < newest
+            && frame.capture_tick <= newest
         {
             return Err(Rejection::Stale {
                 capture_tick: frame.capture_tick,
@@ -698,6 +701,16 @@ mod tests {
         );
         assert_eq!(o.estimate(), before);
         assert_eq!((o.frames_accepted, o.frames_rejected), (1, 1));
+        // The same capture again (a frozen camera), under a new sequence number: refused too.
+        assert_eq!(
+            o.correct(&frame(4, 20)).unwrap_err(),
+            Rejection::Stale {
+                capture_tick: 20,
+                newest: 20
+            }
+        );
+        assert_eq!(o.estimate(), before);
+        assert_eq!((o.frames_accepted, o.frames_rejected), (1, 2));
         o.correct(&frame(3, 25)).unwrap();
         assert_eq!(o.estimate().frame_seq, Some(3));
     }

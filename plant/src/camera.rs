@@ -4,6 +4,7 @@
 use crate::rng::Rng;
 use model::camera::{self, Features, Intrinsics, Target, Visibility};
 use model::se3::RigidMotion;
+use runtime::faults::{CameraFault, FrameEffect};
 use std::collections::VecDeque;
 
 #[derive(Clone, Debug)]
@@ -34,23 +35,12 @@ pub struct Frame {
     pub features: Features,
 }
 
-/// A fault injected into the camera (from the scenario's `[[faults]]`), by capture tick.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum CameraFault {
-    /// Every frame captured in [from, to) is lost.
-    Drop { from: u64, to: u64 },
-    /// The first frame captured at or after `at` has NaN features.
-    Nan { at: u64 },
-    /// Frames captured in [from, to) have each feature shifted by ±`px` (alternating).
-    Outliers { from: u64, to: u64, px: f64 },
-}
-
 #[derive(Clone, Debug)]
 pub struct Camera {
     cfg: CameraConfig,
     faults: Vec<CameraFault>,
-    /// Per fault: a NaN frame already given (each `Nan` fault spoils one frame).
-    fired: Vec<bool>,
+    /// The last frame sent: what a `freeze-frame` fault sends again.
+    last_sent: Option<(u64, Features)>,
     /// Frames lost to an injected fault (not to the dropout probability).
     pub frames_lost_to_faults: u64,
     rng: Rng,
@@ -68,7 +58,7 @@ impl Camera {
             rng: Rng::new(cfg.seed),
             cfg,
             faults: Vec::new(),
-            fired: Vec::new(),
+            last_sent: None,
             frames_lost_to_faults: 0,
             next_capture: 0,
             pending: VecDeque::with_capacity(cap),
@@ -88,30 +78,23 @@ impl Camera {
 
     /// Faults to apply from now on (set before the run; the list is read, never grown, per tick).
     pub fn set_faults(&mut self, faults: Vec<CameraFault>) {
-        self.fired = vec![false; faults.len()];
         self.faults = faults;
     }
 
-    /// Applies the injected faults to a frame captured at tick k; false: the frame is lost.
-    fn inject(&mut self, k: u64, f: &mut Features) -> bool {
-        let mut keep = true;
-        for (fault, fired) in self.faults.iter().zip(self.fired.iter_mut()) {
-            match *fault {
-                CameraFault::Drop { from, to } if (from..to).contains(&k) => keep = false,
-                CameraFault::Nan { at } if k >= at && !*fired => {
-                    *fired = true;
-                    for p in f.f[..f.n].iter_mut() {
-                        *p = nalgebra::Vector2::new(f64::NAN, f64::NAN);
-                    }
-                }
-                CameraFault::Outliers { from, to, px } if (from..to).contains(&k) => {
-                    for (i, p) in f.f[..f.n].iter_mut().enumerate() {
-                        let s = if i % 2 == 0 { px } else { -px };
-                        *p += nalgebra::Vector2::new(s, s);
-                    }
-                }
-                _ => {}
+    /// Applies the injected faults to a frame captured at tick k (changed in place, or put back
+    /// to the last frame sent with its capture tick); false: the frame is lost.
+    fn inject(&mut self, k: &mut u64, f: &mut Features) -> bool {
+        let (mut keep, mut repeat) = (true, false);
+        let at = *k;
+        for fault in self.faults.iter_mut() {
+            match fault.on_capture(at, f) {
+                FrameEffect::Keep => {}
+                FrameEffect::Lose => keep = false,
+                FrameEffect::Repeat => repeat = true,
             }
+        }
+        if repeat && let Some((tick, last)) = self.last_sent {
+            (*k, *f) = (tick, last);
         }
         keep
     }
@@ -132,7 +115,8 @@ impl Camera {
             self.frames_captured += 1;
             let g_co = crate::relative_pose(g_wc, &self.cfg.target_pose);
             let mut features = self.sense(&g_co);
-            let keep = self.inject(k, &mut features);
+            let mut capture_tick = k;
+            let keep = self.inject(&mut capture_tick, &mut features);
             // Draw the frame's dropout after its pixels so the noise sequence does not depend
             // on the dropout setting.
             if self.cfg.frame_dropout > 0.0 && self.rng.uniform() < self.cfg.frame_dropout {
@@ -141,9 +125,10 @@ impl Camera {
                 self.frames_lost_to_faults += 1;
             } else if self.pending.len() < self.pending.capacity() {
                 let publish_tick = k + self.cfg.latency_ticks;
+                self.last_sent = Some((capture_tick, features));
                 self.pending.push_back(Frame {
                     seq,
-                    capture_tick: k,
+                    capture_tick,
                     publish_tick,
                     features,
                 });
@@ -257,6 +242,33 @@ mod tests {
                 .iter()
                 .all(|p| p.x.fract() == 0.0 && p.y.fract() == 0.0)
         );
+    }
+
+    /// `freeze-frame@0.1:0.05` at 100 Hz: the frames captured in [100, 150) are the last one
+    /// before (captured at 90) again, features and capture tick, under new sequence numbers.
+    #[test]
+    fn a_frozen_camera_sends_its_last_frame_again() {
+        let mut c = cfg(100.0, 0);
+        c.noise_px = 0.5;
+        let mut cam = Camera::new(c);
+        let fault = runtime::faults::FaultSpec::parse("freeze-frame@0.1:0.05").unwrap();
+        cam.set_faults(CameraFault::of(&[fault], 1e-3));
+        let frames: Vec<Frame> = (0..200)
+            .filter_map(|k| cam.tick(k, &RigidMotion::identity()))
+            .collect();
+        assert_eq!(frames.len(), 20);
+        let last_real = frames[9].clone();
+        assert_eq!(last_real.capture_tick, 90);
+        for f in &frames[10..15] {
+            assert_eq!((f.capture_tick, f.features.f), (90, last_real.features.f));
+        }
+        assert_eq!(
+            frames.iter().map(|f| f.seq).collect::<Vec<_>>(),
+            (0..20).collect::<Vec<_>>()
+        );
+        // After it: new captures, with new noise.
+        assert_eq!(frames[15].capture_tick, 150);
+        assert_ne!(frames[15].features.f, last_real.features.f);
     }
 
     #[test]

@@ -1,12 +1,12 @@
 //! The plant as one node of the loop: what the `plant` binary wraps, and what the in-process
 //! run calls, so both compute the same thing in the same order.
 
-use crate::camera::CameraFault;
 use crate::{Arm, ArmConfig, Camera, CameraConfig, Frame, FreeCamera, PlantFlags};
 use model::robot::JointVector;
 use model::se3::RigidMotion;
 use nalgebra::Vector6;
-use runtime::scenario::{FaultKind, Scenario};
+use runtime::faults::{CameraFault, FaultKind};
+use runtime::scenario::Scenario;
 
 #[derive(Clone, Debug)]
 pub enum Body {
@@ -62,25 +62,7 @@ impl PlantNode {
         });
         let mut camera = camera;
         let h = s.period_s;
-        camera.set_faults(
-            s.spec
-                .faults
-                .iter()
-                .filter_map(|f| match f.kind {
-                    FaultKind::DropFrames => Some(CameraFault::Drop {
-                        from: f.tick(h),
-                        to: f.end_tick(h),
-                    }),
-                    FaultKind::NanFrame => Some(CameraFault::Nan { at: f.tick(h) }),
-                    FaultKind::Outliers => Some(CameraFault::Outliers {
-                        from: f.tick(h),
-                        to: f.end_tick(h),
-                        px: f.magnitude(),
-                    }),
-                    _ => None,
-                })
-                .collect(),
-        );
+        camera.set_faults(CameraFault::of(&s.spec.faults, h));
         let body = match &s.arm {
             Some(arm) => Body::Arm(Arm::new(
                 ArmConfig {
@@ -97,7 +79,7 @@ impl PlantNode {
         // Each move shifts the target along its own x axis and turns it about its z axis from
         // where the moves before it left it; the list is in the order they happen, the next
         // one last.
-        let mut moves: Vec<&runtime::scenario::FaultSpec> = s
+        let mut moves: Vec<&runtime::faults::FaultSpec> = s
             .spec
             .faults
             .iter()

@@ -6,6 +6,7 @@
 pub mod clock;
 pub mod contract;
 pub mod driver;
+pub mod faults;
 pub mod ipc;
 pub mod monitor;
 pub mod owned;

@@ -2,6 +2,7 @@
 //! checked, and a bad file gets one message that names the key. A [`Scenario`] only exists
 //! validated.
 
+use crate::faults::FaultSpec;
 use model::camera::{self, Intrinsics, Target};
 use model::robot::{
     DEFAULT_JACOBIAN_CONDITION_LIMIT, JointVector, Model, NJ, Perturbation, Theta, jacobian_inverse,
@@ -31,7 +32,7 @@ impl fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
-fn err(key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+pub(crate) fn err(key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     ScenarioError {
         key: bounded(key.into(), MAX_KEY_ECHO),
         message: bounded(message.into(), MAX_MESSAGE_ECHO),
@@ -628,183 +629,6 @@ impl Default for OutputSpec {
     }
 }
 
-/// What a fault does.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum FaultKind {
-    /// The camera loses every frame for `duration_s`.
-    DropFrames,
-    /// The next frame carries NaN features.
-    NanFrame,
-    /// Frames for `duration_s` have every feature shifted by `magnitude_px`, alternating in sign.
-    Outliers,
-    /// The controller publishes a NaN torque once.
-    NanTorque,
-    /// The controller publishes its torque after the deadline for `ticks` ticks (realtime).
-    LateTorque,
-    /// The executive sends SIGKILL to `process`.
-    Kill,
-    /// The executive stops `process` (SIGSTOP) for `duration_s`, then continues it (SIGCONT).
-    Stall,
-    /// The target is moved by `shift_m` along its own x axis and turned by `turn_deg` about
-    /// its z axis (someone bumps it): frames from then on see it there, and the goal is
-    /// relative to it. Put inside a `drop-frames` loss, the first frames back are far from
-    /// the prediction.
-    MoveTarget,
-}
-
-impl FaultKind {
-    /// The kind as written in a scenario and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            FaultKind::DropFrames => "drop-frames",
-            FaultKind::NanFrame => "nan-frame",
-            FaultKind::Outliers => "outliers",
-            FaultKind::NanTorque => "nan-torque",
-            FaultKind::LateTorque => "late-torque",
-            FaultKind::Kill => "kill",
-            FaultKind::Stall => "stall",
-            FaultKind::MoveTarget => "move-target",
-        }
-    }
-}
-
-/// One fault: what, when (simulated time from the start) and its parameters.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct FaultSpec {
-    pub kind: FaultKind,
-    pub at_s: f64,
-    #[serde(default)]
-    pub duration_s: f64,
-    #[serde(default)]
-    pub ticks: u32,
-    /// For outliers: the shift (px), 40 if not given.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub magnitude_px: Option<f64>,
-    /// For move-target: how far (m, along the target's x axis), 0.05 if not given.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub shift_m: Option<f64>,
-    /// For move-target: the turn about the target's z axis (deg), 0 if not given.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub turn_deg: Option<f64>,
-    /// For kill and stall: plant, observer or controller.
-    #[serde(default)]
-    pub process: Option<String>,
-}
-
-fn default_outlier_px() -> f64 {
-    40.0
-}
-
-fn default_target_shift_m() -> f64 {
-    0.05
-}
-
-impl FaultSpec {
-    /// Parses the command line's `KIND@SECONDS[:ARG]`: ARG is the process for kill and stall
-    /// (`stall@2:observer:0.5` adds the duration), the duration for drop-frames and outliers,
-    /// the tick count for late-torque, the shift (m) for move-target.
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let bad = |why: &str| {
-            format!(
-                "--fault `{s}`: {why} (KIND@SECONDS[:ARG], e.g. kill@2:controller, stall@2:observer:0.5, drop-frames@1:0.3, late-torque@2:30, nan-torque@3, move-target@3:0.05:30)"
-            )
-        };
-        let (kind, rest) = s.split_once('@').ok_or_else(|| bad("no @"))?;
-        let kind: FaultKind = toml::Value::String(kind.to_string())
-            .try_into()
-            .map_err(|_| bad("unknown kind"))?;
-        let mut parts = rest.split(':');
-        let at_s: f64 = parts
-            .next()
-            .unwrap_or("")
-            .parse()
-            .map_err(|_| bad("the time is not a number"))?;
-        let mut f = FaultSpec {
-            kind,
-            at_s,
-            duration_s: 0.0,
-            ticks: 0,
-            magnitude_px: None,
-            shift_m: None,
-            turn_deg: None,
-            process: None,
-        };
-        let arg = parts.next();
-        match kind {
-            FaultKind::Kill | FaultKind::Stall => {
-                f.process = Some(arg.ok_or_else(|| bad("which process?"))?.to_string());
-                if kind == FaultKind::Stall {
-                    f.duration_s = parts
-                        .next()
-                        .unwrap_or("0.5")
-                        .parse()
-                        .map_err(|_| bad("the duration is not a number"))?;
-                }
-            }
-            FaultKind::DropFrames | FaultKind::Outliers => {
-                f.duration_s = arg
-                    .unwrap_or("0.2")
-                    .parse()
-                    .map_err(|_| bad("the duration is not a number"))?;
-            }
-            FaultKind::LateTorque => {
-                f.ticks = arg
-                    .unwrap_or("10")
-                    .parse()
-                    .map_err(|_| bad("the tick count is not a number"))?;
-            }
-            FaultKind::MoveTarget => {
-                f.shift_m = arg
-                    .map(|a| a.parse().map_err(|_| bad("the shift is not a number")))
-                    .transpose()?;
-                f.turn_deg = parts
-                    .next()
-                    .map(|a| a.parse().map_err(|_| bad("the turn is not a number")))
-                    .transpose()?;
-            }
-            FaultKind::NanFrame | FaultKind::NanTorque => {}
-        }
-        let takes = match kind {
-            FaultKind::Stall | FaultKind::MoveTarget => 2,
-            FaultKind::NanFrame | FaultKind::NanTorque => 0,
-            _ => 1,
-        };
-        if let Some(extra) = s.split(':').nth(1 + takes) {
-            return Err(bad(&format!(
-                "`{extra}` is one argument too many for this kind"
-            )));
-        }
-        Ok(f)
-    }
-
-    /// The outliers' shift (px).
-    pub fn magnitude(&self) -> f64 {
-        self.magnitude_px.unwrap_or_else(default_outlier_px)
-    }
-
-    /// move-target's shift (m).
-    pub fn shift(&self) -> f64 {
-        self.shift_m.unwrap_or_else(default_target_shift_m)
-    }
-
-    /// move-target's turn (deg).
-    pub fn turn(&self) -> f64 {
-        self.turn_deg.unwrap_or(0.0)
-    }
-
-    /// The tick the fault starts at.
-    pub fn tick(&self, period_s: f64) -> u64 {
-        (self.at_s / period_s).round() as u64
-    }
-
-    /// The tick it ends at (exclusive).
-    pub fn end_tick(&self, period_s: f64) -> u64 {
-        self.tick(period_s) + (self.duration_s / period_s).round() as u64
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // The validated scenario.
 
@@ -1257,89 +1081,6 @@ impl InitialEstimate {
             ));
         }
         Ok(initial_estimate)
-    }
-}
-
-impl FaultSpec {
-    /// `faults[i]`, within a run of `duration_s`.
-    fn validate(&self, i: usize, duration_s: f64) -> Result<(), ScenarioError> {
-        let f = self;
-        let key = |k: &str| format!("faults[{i}].{k}");
-        if !(f.at_s.is_finite() && f.at_s >= 0.0 && f.at_s <= duration_s) {
-            return Err(err(
-                key("at_s"),
-                format!(
-                    "must be within the run, 0..={} s, got {}",
-                    duration_s, f.at_s
-                ),
-            ));
-        }
-        non_negative(&key("duration_s"), f.duration_s)?;
-        match f.magnitude_px {
-            Some(m) if f.kind == FaultKind::Outliers => positive(&key("magnitude_px"), m)?,
-            Some(_) => return Err(err(key("magnitude_px"), "only for outliers")),
-            None => {}
-        }
-        for (name, value, bound, unit) in [
-            ("shift_m", f.shift_m, 1.0, "m"),
-            ("turn_deg", f.turn_deg, 180.0, "deg"),
-        ] {
-            match value {
-                Some(x) if f.kind == FaultKind::MoveTarget => {
-                    if !(x.is_finite() && x.abs() <= bound) {
-                        return Err(err(
-                            key(name),
-                            format!("must be within +-{bound} {unit}, got {x}"),
-                        ));
-                    }
-                }
-                Some(_) => return Err(err(key(name), "only for move-target")),
-                None => {}
-            }
-        }
-        match f.kind {
-            FaultKind::Kill | FaultKind::Stall => match f.process.as_deref() {
-                Some("plant" | "observer" | "controller") => {}
-                other => {
-                    return Err(err(
-                        key("process"),
-                        match other {
-                            Some(x) => {
-                                format!("must be plant, observer or controller, got `{x}`")
-                            }
-                            None => "must be given: plant, observer or controller".into(),
-                        },
-                    ));
-                }
-            },
-            _ if f.process.is_some() => {
-                return Err(err(key("process"), "only for kill and stall"));
-            }
-            _ => {}
-        }
-        if f.kind == FaultKind::LateTorque && f.ticks == 0 {
-            return Err(err(key("ticks"), "must be at least 1 for late-torque"));
-        }
-        if f.kind != FaultKind::LateTorque && f.ticks != 0 {
-            return Err(err(key("ticks"), "only for late-torque"));
-        }
-        let timed = matches!(
-            f.kind,
-            FaultKind::DropFrames | FaultKind::Outliers | FaultKind::Stall
-        );
-        if timed && !(f.duration_s > 0.0) {
-            return Err(err(
-                key("duration_s"),
-                format!("must be positive for {}", f.kind.name()),
-            ));
-        }
-        if !timed && f.duration_s != 0.0 {
-            return Err(err(
-                key("duration_s"),
-                "only for drop-frames, outliers and stall",
-            ));
-        }
-        Ok(())
     }
 }
 
@@ -1840,7 +1581,7 @@ fn rho_bound(
     })
 }
 
-fn positive(key: &str, v: f64) -> Result<(), ScenarioError> {
+pub(crate) fn positive(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -1848,7 +1589,7 @@ fn positive(key: &str, v: f64) -> Result<(), ScenarioError> {
     }
 }
 
-fn non_negative(key: &str, v: f64) -> Result<(), ScenarioError> {
+pub(crate) fn non_negative(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {

@@ -632,7 +632,7 @@ fn a_missing_file_names_the_path() {
 
 #[test]
 fn faults_from_the_command_line_and_the_file() {
-    use runtime::scenario::FaultSpec;
+    use runtime::faults::FaultSpec;
     for (arg, text) in [
         ("kill@2", "which process?"),
         ("kill@2:observer:3", "`3` is one argument too many"),

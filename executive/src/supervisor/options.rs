@@ -36,11 +36,8 @@ pub struct RunOpts {
     /// Do not print the progress line.
     #[arg(long)]
     pub quiet: bool,
-    /// Inject a fault, KIND@SECONDS[:ARG]: kill@2:controller, stall@2:observer:0.5,
-    /// drop-frames@1:0.3, nan-frame@1, outliers@1:0.2, late-torque@2:30, nan-torque@3, move-target@3:0.05:30.
-    /// Repeatable; added to the scenario's [[faults]].
-    #[arg(long = "fault", value_parser = runtime::scenario::FaultSpec::parse)]
-    pub faults: Vec<runtime::scenario::FaultSpec>,
+    #[arg(long = "fault", value_parser = runtime::faults::FaultSpec::parse, help = runtime::faults::help())]
+    pub faults: Vec<runtime::faults::FaultSpec>,
     /// Override the scenario's supervision.on_failure: `stop` (orderly stop of the rest,
     /// the robot in its safe stop) or `restart` (start a dead observer or controller again,
     /// at most supervision.max_restarts times).

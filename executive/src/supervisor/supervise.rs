@@ -14,7 +14,8 @@ use crate::report;
 use runtime::clock;
 use runtime::contract::{self, Command, NodeState, flags};
 use runtime::driver::{self as rt, Mode};
-use runtime::scenario::{FaultKind, FaultSpec, Scenario};
+use runtime::faults::{Acts, FaultKind, FaultSpec};
+use runtime::scenario::Scenario;
 use std::io::Write;
 use std::time::Duration;
 
@@ -230,7 +231,7 @@ impl Supervision<'_, '_> {
     fn schedule_faults(&mut self) {
         let (s, h) = (self.s, self.s.period_s);
         for f in &s.spec.faults {
-            if matches!(f.kind, FaultKind::Kill | FaultKind::Stall) {
+            if f.kind.acts() == Acts::Supervisor {
                 self.pending.push((f.tick(h), f.clone()));
                 continue;
             }
@@ -250,11 +251,7 @@ impl Supervision<'_, '_> {
                     "injected: {} at {} s (in the {} process)",
                     f.kind.name(),
                     f.at_s,
-                    if matches!(f.kind, FaultKind::NanTorque | FaultKind::LateTorque) {
-                        "controller"
-                    } else {
-                        "plant's camera"
-                    }
+                    f.kind.acts().place()
                 ),
             );
         }
