@@ -7,15 +7,15 @@
 
 use super::launch::{Launch, stop, wait_for_topics, with_parent_death};
 use super::locks::{RunLocks, take_clean};
-use super::policy::Role;
+use super::policy::{Decision, Happened, Policy, Role};
 use runtime::clock::{self, Strategy};
 use runtime::driver::{self as rt, Mode};
 use runtime::ipc::RunId;
 use runtime::placement::sibling;
 use runtime::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
-use runtime::scenario::{OnFailure, Scenario};
+use runtime::scenario::Scenario;
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Child, Command};
 use std::time::Duration;
 
 /// `executive agent`'s options.
@@ -127,7 +127,7 @@ fn run_locked(
         run.remove_files();
         return Err(e);
     }
-    let mut process = match launch.spawn(i, false) {
+    let process = match launch.spawn(i, false) {
         Ok(c) => c,
         Err(e) => {
             stop(&mut [&mut link]);
@@ -142,94 +142,19 @@ fn run_locked(
         process.id(),
         link.id()
     );
-    let sup = &s.spec.supervision;
-    let restartable = sup.on_failure == OnFailure::Restart;
-    let mut out = AgentOutcome {
-        process_exit: None,
-        link_exit: None,
-        link_failed: false,
-        restarts: 0,
-        notes: vec![],
-        link: String::new(),
+    let mut children = AgentChildren {
+        role: o.role,
+        launch: &launch,
+        spawn_link: &spawn_link,
+        process,
+        link,
     };
-    // When the link saw the run's end (it exited 0) and the process has not.
-    let mut run_over_at: Option<u64> = None;
-    loop {
-        if rt::stop_requested() {
-            out.notes.push("stopped by a signal".into());
-            break;
-        }
-        if run_over_at.is_some_and(|t| clock::now_ns() > t + PROCESS_GRACE_NS) {
-            out.notes.push(format!(
-                "the link saw the run's end, the {} not within {} s (the final state was lost \
-                 on the way): stopped",
-                o.role.name(),
-                PROCESS_GRACE_NS / 1_000_000_000
-            ));
-            break;
-        }
-        if let Ok(Some(st)) = process.try_wait() {
-            let code = super::children::exit_code(st);
-            if code == 0 {
-                out.process_exit = Some(0);
-                break;
-            }
-            out.notes
-                .push(format!("{} exited with code {code}", o.role.name()));
-            if restartable && out.restarts < sup.max_restarts {
-                out.restarts += 1;
-                process = launch
-                    .spawn(i, true)
-                    .map_err(|e| format!("restarting {}: {e}", o.role.name()))?;
-                out.notes.push(format!(
-                    "restart policy: {} started again (restart {} of {})",
-                    o.role.name(),
-                    out.restarts,
-                    sup.max_restarts
-                ));
-                continue;
-            }
-            out.process_exit = Some(code);
-            break;
-        }
-        if out.link_exit.is_none()
-            && let Ok(Some(st)) = link.try_wait()
-        {
-            let code = super::children::exit_code(st);
-            if code == 0 {
-                // It saw the run's end (the final state, or the other link's word of it): the
-                // process finishes by itself, given the final state.
-                out.link_exit = Some(0);
-                run_over_at = Some(clock::now_ns());
-                continue;
-            }
-            out.link_failed = true;
-            if code == LINK_SILENT {
-                // The other host is gone (or unreachable): a new link would wait for it
-                // forever; this host's part of the run is over.
-                out.notes.push(format!(
-                    "the other host's link went silent (the link exited with code {code}): \
-                     stopping the {}",
-                    o.role.name()
-                ));
-                out.link_exit = Some(code);
-                break;
-            }
-            out.notes.push(format!("the link exited with code {code}"));
-            if restartable && out.restarts < sup.max_restarts {
-                out.restarts += 1;
-                link = spawn_link().map_err(|e| format!("restarting the link: {e}"))?;
-                out.notes.push(format!(
-                    "restart policy: the link started again (restart {} of {})",
-                    out.restarts, sup.max_restarts
-                ));
-                continue;
-            }
-            out.link_exit = Some(code);
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let mut out = supervise(s, &mut children)?;
+    let AgentChildren {
+        mut process,
+        mut link,
+        ..
+    } = children;
     // The process is done (or given up): the link follows the final state by itself; give
     // it its grace, then stop whatever still runs.
     let until = clock::now_ns() + 5_000_000_000;
@@ -241,20 +166,9 @@ fn run_locked(
         std::thread::sleep(Duration::from_millis(10));
     }
     stop(&mut [&mut process, &mut link]);
-    if out.process_exit.is_none() {
-        out.process_exit = process
-            .try_wait()
-            .ok()
-            .flatten()
-            .map(super::children::exit_code);
-    }
-    if out.link_exit.is_none() {
-        out.link_exit = link
-            .try_wait()
-            .ok()
-            .flatten()
-            .map(super::children::exit_code);
-    }
+    let exit_of = |c: &mut Child| c.try_wait().ok().flatten().map(super::children::exit_code);
+    out.process_exit = out.process_exit.or_else(|| exit_of(&mut process));
+    out.link_exit = out.link_exit.or_else(|| exit_of(&mut link));
     if let Ok(node) = runtime::ipc::node(run, "agent") {
         let _ = node.try_cleanup_dead_nodes();
     }
@@ -265,6 +179,116 @@ fn run_locked(
         out.link = super::summary::link_text(&l);
     }
     Ok(out)
+}
+
+/// The agent's two children: the process of its role and this host's link.
+struct AgentChildren<'a> {
+    role: Role,
+    launch: &'a Launch,
+    spawn_link: &'a dyn Fn() -> std::io::Result<Child>,
+    process: Child,
+    link: Child,
+}
+
+/// Watches the process and the link until the process is done, the run is over, or the
+/// policy stops it; a failed child is started again when the policy decides so (the link
+/// stands in for the role's connection to the other host: its failure is the role's).
+fn supervise(s: &Scenario, c: &mut AgentChildren<'_>) -> Result<AgentOutcome, String> {
+    let name = c.role.name();
+    let mut policy = Policy::new(&s.spec.supervision);
+    let mut out = AgentOutcome {
+        process_exit: None,
+        link_exit: None,
+        link_failed: false,
+        restarts: 0,
+        notes: vec![],
+        link: String::new(),
+    };
+    // When the link saw the run's end (it exited 0) and the process has not.
+    let mut run_over_at: Option<u64> = None;
+    let max = s.spec.supervision.max_restarts;
+    loop {
+        if rt::stop_requested() {
+            policy.decide(&Happened::UserStop, out.restarts);
+            out.notes.push("stopped by a signal".into());
+            return Ok(out);
+        }
+        if run_over_at.is_some_and(|t| clock::now_ns() > t + PROCESS_GRACE_NS) {
+            out.notes.push(format!(
+                "the link saw the run's end, the {name} not within {} s (the final state was lost \
+                 on the way): stopped",
+                PROCESS_GRACE_NS / 1_000_000_000
+            ));
+            return Ok(out);
+        }
+        if let Ok(Some(st)) = c.process.try_wait() {
+            let code = super::children::exit_code(st);
+            if code == 0 {
+                out.process_exit = Some(0);
+                return Ok(out);
+            }
+            out.notes.push(format!("{name} exited with code {code}"));
+            match policy.decide(&Happened::Exited { role: c.role, code }, out.restarts) {
+                Decision::Restart(_) => {
+                    out.restarts += 1;
+                    c.process = c
+                        .launch
+                        .spawn(c.role.index(), true)
+                        .map_err(|e| format!("restarting {name}: {e}"))?;
+                    out.notes.push(format!(
+                        "restart policy: {name} started again (restart {} of {max})",
+                        out.restarts
+                    ));
+                    continue;
+                }
+                _ => {
+                    out.process_exit = Some(code);
+                    return Ok(out);
+                }
+            }
+        }
+        if out.link_exit.is_none()
+            && let Ok(Some(st)) = c.link.try_wait()
+        {
+            let code = super::children::exit_code(st);
+            if code == 0 {
+                // It saw the run's end (the final state, or the other link's word of it): the
+                // process finishes by itself, given the final state.
+                policy.decide(&Happened::Final, out.restarts);
+                out.link_exit = Some(0);
+                run_over_at = Some(clock::now_ns());
+                continue;
+            }
+            out.link_failed = true;
+            if code == LINK_SILENT {
+                // The other host is gone (or unreachable): a new link would wait for it
+                // forever; this host's part of the run is over.
+                out.notes.push(format!(
+                    "the other host's link went silent (the link exited with code {code}): \
+                     stopping the {name}"
+                ));
+                out.link_exit = Some(code);
+                return Ok(out);
+            }
+            out.notes.push(format!("the link exited with code {code}"));
+            match policy.decide(&Happened::Exited { role: c.role, code }, out.restarts) {
+                Decision::Restart(_) => {
+                    out.restarts += 1;
+                    c.link = (c.spawn_link)().map_err(|e| format!("restarting the link: {e}"))?;
+                    out.notes.push(format!(
+                        "restart policy: the link started again (restart {} of {max})",
+                        out.restarts
+                    ));
+                    continue;
+                }
+                _ => {
+                    out.link_exit = Some(code);
+                    return Ok(out);
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// How long the process may take to end by itself once the link has seen the run's end.
