@@ -802,64 +802,16 @@ fn run(a: &Args) -> Result<(), Failure> {
     let own = node_named("vfx-link", &cfg)?;
     // The node of the link's bridges, which publish here what comes from the other host.
     let link_node = node_named("vfx-link-bridges", &cfg)?;
-    let mut opened = vec![];
-    for (t, inbound) in &plan.carried {
-        let watch_final = a.until_final.is_some() && t.short == "joint_state";
-        opened.push((t.open)(
-            &own,
-            t.service,
-            *inbound,
-            watch_final,
-            *link_node.id(),
-        )?);
-    }
+    let mut opened = open_carried(a, &plan, &own, *link_node.id())?;
     let locals = local_wake_ups(&own, &plan)?;
     let mut paths = plan.paths(&mut opened);
-    let mut names: Vec<String> = plan
-        .carried
-        .iter()
-        .map(|(t, _)| t.service.to_string())
-        .collect();
-    names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
-    let carrier = ZenohCarrier::create(plan.zenoh.clone())
-        .map_err(|e| format!("the Zenoh session: {e:?}"))?;
-    let mut link = Link::new(link_node, Tunnel::new(carrier, &cfg))
-        .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
-    // The beat's service is made once the Zenoh session is up (its endpoints are listening):
-    // whoever started this link may take it for ready then.
-    let mut bridged: Vec<ServiceHash> = opened.iter().flat_map(|o| o.hashes.clone()).collect();
-    // A beat's service, counted among those the link must bridge.
-    let mut beat = |n: &str| -> Result<_, Failure> {
-        let s = beat_service_of(&own, n)?;
-        bridged.push(s.service_hash().clone());
-        Ok(s)
-    };
-    let beat_pub = match &plan.beat_out {
-        Some(n) => Some(
-            beat(n)?
-                .publisher_builder()
-                .create()
-                .map_err(|e| format!("{n}: {e:?}"))?,
-        ),
-        None => None,
-    };
-    let beat_sub = match &plan.beat_in {
-        Some(n) => Some(
-            beat(n)?
-                .subscriber_builder()
-                .create()
-                .map_err(|e| format!("{n}: {e:?}"))?,
-        ),
-        None => None,
-    };
-    let remote = link
+    let mut c = connect(&plan, &cfg, &own, link_node, &opened)?;
+    let remote = c
+        .link
         .listener()
         .map_err(|e| format!("the link's wake-up: {e:?}"))?;
     let (woken, found_on_recheck) = start_passing_on_wakes(&own, remote, &cfg)?;
-    let ws = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("the wait set: {e:?}"))?;
+    let ws = wait_set()?;
     let g_remote = ws
         .attach_notification(&woken)
         .map_err(|e| format!("{e:?}"))?;
@@ -870,20 +822,22 @@ fn run(a: &Args) -> Result<(), Failure> {
     let g_discover = ws
         .attach_interval(Duration::from_millis(100))
         .map_err(|e| format!("{e:?}"))?;
-    let _ = link.discover();
-    let mut discovered = std::time::Instant::now();
+    let _ = c.link.discover();
+    let discovered = std::time::Instant::now();
     eprintln!(
         "vfx-link: run {}: {} in, {} out",
         run.as_str(),
         plan.names(true).join(","),
         plan.names(false).join(",")
     );
-    let mut failure: Option<Failure> = None;
-    // Per carried topic (in the plan's order), the samples that came in.
-    let mut received = vec![0u64; plan.carried.len()];
-    let mut final_at: Option<std::time::Instant> = None;
-    let mut beats = Beats::default();
-    let mut heard: Option<std::time::Instant> = None;
+    let mut st = Pump {
+        failure: None,
+        received: vec![0u64; plan.carried.len()],
+        final_at: None,
+        beats: Beats::default(),
+        heard: None,
+        discovered,
+    };
     let mut on_event = |id: WaitSetAttachmentId<ipc::Service>| {
         // A SIGINT or SIGTERM that came while this callback ran did not interrupt a wait: it
         // is seen here, at the latest on the next interval (100 ms).
@@ -899,90 +853,7 @@ fn run(a: &Args) -> Result<(), Failure> {
             }
         }
         let interval = id.has_event_from(&g_discover);
-        if interval {
-            // A discovery lists every service of the run and reads the details of every node
-            // on each (at 10 Hz, half of what this process costs): every 100 ms until each
-            // carried service is bridged and while the other link is not heard (a cut, a
-            // reconnection), once a second otherwise. A failed one leaves the link usable;
-            // the next one tries again.
-            let quiet =
-                beat_sub.is_some() && heard.is_none_or(|t| t.elapsed() >= DISCOVER_WHEN_QUIET_FOR);
-            let settled = bridged.iter().all(|h| link.bridges().contains(h));
-            if !settled || quiet || discovered.elapsed() >= DISCOVER_SETTLED {
-                let _ = link.discover();
-                discovered = std::time::Instant::now();
-            }
-            if let (Some(t), Some(g)) = (final_at, a.until_final)
-                && t.elapsed().as_secs_f64() >= g
-            {
-                return CallbackProgression::Stop;
-            }
-            if let Some(p) = &beat_pub {
-                let _ = p.send_copy(beats.next(clock::now_ns(), final_at.is_some()));
-            }
-        }
-        let _ = link.propagate();
-        // The beats as soon as they come, both ways alike: a beat read late would make the
-        // way here look longer than the way there.
-        if let Some(s) = &beat_sub {
-            while let Ok(Some(b)) = s.receive() {
-                beats.heard(b.payload(), clock::now_ns());
-                heard = Some(std::time::Instant::now());
-                // The other link saw the final state: the run is over, whether or not the
-                // state itself reached here.
-                if b.flags & beat::FINAL != 0 && a.until_final.is_some() && final_at.is_none() {
-                    final_at = heard;
-                }
-            }
-        }
-        // Silence only after what came has been read: a beat that waited behind a stall of
-        // this process is not silence.
-        if interval
-            && let (Some(t), Some(g)) = (heard, a.silence)
-            && t.elapsed().as_secs_f64() >= g
-        {
-            failure = Some(Failure::Silence(format!(
-                "run {}: nothing from the other host's link for {g} s (--silence; {} beats heard \
-                 before): its run ended without its final state reaching here, or the network is cut",
-                run.as_str(),
-                beats.heard
-            )));
-            return CallbackProgression::Stop;
-        }
-        let mut timing = Timing {
-            now: clock::now_ns(),
-            offset_ns: beats.clock.best().map(|e| e.offset_ns),
-            paths: &mut paths,
-            hop: None,
-        };
-        for (o, n_in) in opened.iter_mut().zip(&mut received) {
-            if let Some(w) = &mut o.watch {
-                timing.hop = w.path;
-                match (w.seen)(&mut timing) {
-                    Ok(seen) => {
-                        if w.notifier.is_some() {
-                            *n_in += seen.count;
-                        }
-                        if seen.count > 0
-                            && let Some(n) = &w.notifier
-                        {
-                            let _ = n.notify();
-                            // Any arrival is word from the other link: a beat can be among
-                            // what an overfull inbox drops.
-                            heard = Some(std::time::Instant::now());
-                        }
-                        if seen.final_state && final_at.is_none() {
-                            final_at = Some(std::time::Instant::now());
-                        }
-                    }
-                    Err(e) => {
-                        failure = Some(Failure::Setup(e));
-                        return CallbackProgression::Stop;
-                    }
-                }
-            }
-        }
-        CallbackProgression::Continue
+        st.after_wake(interval, a, run, &mut c, &mut opened, &mut paths)
     };
     // Any signal interrupts the wait, a SIGSTOP/SIGCONT pair too (a stalled host, or the
     // fault `stall` on the observer's slot): only SIGINT and SIGTERM end the link.
@@ -996,30 +867,315 @@ fn run(a: &Args) -> Result<(), Failure> {
             other => break other,
         }
     };
+    let waited = r.map(|_| ()).map_err(|e| format!("waiting: {e:?}"));
+    let found = found_on_recheck.load(std::sync::atomic::Ordering::Relaxed);
+    end(a, st, &mut c, &plan, &paths, found, waited)
+}
+
+/// The end of the link: the read-only link's last beat, its summary, and how it ended.
+fn end(
+    a: &Args,
+    st: Pump,
+    c: &mut Connected,
+    plan: &Plan,
+    paths: &LinkPaths,
+    found: u64,
+    waited: Result<(), String>,
+) -> Result<(), Failure> {
     // A read-only link is stopped when the run is over (the executive stops it after the
     // run): it says so in a last beat, so that a monitoring host whose copy of the final state
-    // was lost on the way ends its part all the same. Given time to go out before the
-    // session closes.
+    // was lost on the way ends its part all the same.
+    let Pump {
+        failure,
+        received,
+        mut beats,
+        ..
+    } = st;
     if a.read_only && failure.is_none() && runtime::driver::stop_requested() {
-        if let Some(p) = &beat_pub {
-            let _ = p.send_copy(beats.next(clock::now_ns(), true));
-        }
-        for _ in 0..3 {
-            let _ = link.propagate();
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        let mut propagate = || {
+            let _ = c.link.propagate();
+        };
+        last_beat(&mut propagate, c.beat_pub.as_ref(), &mut beats);
     }
-    let written = a.out.as_deref().map(|dir| {
-        let found = found_on_recheck.load(std::sync::atomic::Ordering::Relaxed);
-        write_summary(dir, &plan, &paths, &beats, &received, found)
-    });
+    let written = a
+        .out
+        .as_deref()
+        .map(|dir| write_summary(dir, plan, paths, &beats, &received, found));
     if let Some(e) = failure {
         return Err(e);
     }
-    r.map_err(|e| Failure::Setup(format!("waiting: {e:?}")))?;
+    waited.map_err(Failure::Setup)?;
     match written {
         Some(Err(e)) => Err(Failure::Setup(e)),
         _ => Ok(()),
+    }
+}
+
+/// This host's end of the link, its session up, and the beats' ports.
+struct Connected {
+    link: Link<ipc::Service, Tunnel<ZenohCarrier>>,
+    /// The services the link must bridge (the carried topics' and the beats').
+    bridged: Vec<ServiceHash>,
+    beat_pub: Option<BeatPublisher>,
+    beat_sub: Option<BeatSubscriber>,
+}
+
+/// The Zenoh session, the link over it (bridging only the run's carried topics and beats),
+/// and the beats' services, made once the session is up (its endpoints are listening):
+/// whoever started this link may take it for ready then.
+fn connect(
+    plan: &Plan,
+    cfg: &iceoryx2::config::Config,
+    own: &Node<ipc::Service>,
+    link_node: Node<ipc::Service>,
+    opened: &[Opened],
+) -> Result<Connected, Failure> {
+    let mut names: Vec<String> = plan
+        .carried
+        .iter()
+        .map(|(t, _)| t.service.to_string())
+        .collect();
+    names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
+    let carrier = ZenohCarrier::create(plan.zenoh.clone())
+        .map_err(|e| format!("the Zenoh session: {e:?}"))?;
+    let link = Link::new(link_node, Tunnel::new(carrier, cfg))
+        .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
+    let mut bridged: Vec<ServiceHash> = opened.iter().flat_map(|o| o.hashes.clone()).collect();
+    // A beat's service, counted among those the link must bridge.
+    let mut beat = |n: &str| -> Result<_, Failure> {
+        let s = beat_service_of(own, n)?;
+        bridged.push(s.service_hash().clone());
+        Ok(s)
+    };
+    let beat_pub = plan
+        .beat_out
+        .as_deref()
+        .map(|n| {
+            beat(n)?
+                .publisher_builder()
+                .create()
+                .map_err(|e| Failure::from(format!("{n}: {e:?}")))
+        })
+        .transpose()?;
+    let beat_sub = plan
+        .beat_in
+        .as_deref()
+        .map(|n| {
+            beat(n)?
+                .subscriber_builder()
+                .create()
+                .map_err(|e| Failure::from(format!("{n}: {e:?}")))
+        })
+        .transpose()?;
+    Ok(Connected {
+        link,
+        bridged,
+        beat_pub,
+        beat_sub,
+    })
+}
+
+/// What the link's event loop keeps between events.
+struct Pump {
+    failure: Option<Failure>,
+    /// Per carried topic (in the plan's order), the samples that came in.
+    received: Vec<u64>,
+    /// When the final state (or the other link's word of it) was seen.
+    final_at: Option<std::time::Instant>,
+    beats: Beats,
+    /// When the other link was last heard from (a beat or a sample).
+    heard: Option<std::time::Instant>,
+    /// When the services were last discovered.
+    discovered: std::time::Instant,
+}
+
+type BeatPublisher = iceoryx2::port::publisher::Publisher<ipc::Service, LinkBeat, ()>;
+type BeatSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, LinkBeat, ()>;
+
+impl Pump {
+    /// Every 100 ms: a discovery when `busy` (a carried service not bridged yet, or the
+    /// other link not heard) or once a second, this link's beat, and the end `--until-final`
+    /// gives after the final state. True: the link is done.
+    fn interval(
+        &mut self,
+        a: &Args,
+        busy: bool,
+        discover: &mut dyn FnMut(),
+        beat_pub: Option<&BeatPublisher>,
+    ) -> bool {
+        // A discovery lists every service of the run and reads the details of every node on
+        // each (at 10 Hz, half of what this process costs); a failed one leaves the link
+        // usable, the next one tries again.
+        if busy || self.discovered.elapsed() >= DISCOVER_SETTLED {
+            discover();
+            self.discovered = std::time::Instant::now();
+        }
+        if let (Some(t), Some(g)) = (self.final_at, a.until_final)
+            && t.elapsed().as_secs_f64() >= g
+        {
+            return true;
+        }
+        if let Some(p) = beat_pub {
+            let _ = p.send_copy(self.beats.next(clock::now_ns(), self.final_at.is_some()));
+        }
+        false
+    }
+
+    /// The other link's beats, as soon as they come (both ways alike: a beat read late would
+    /// make the way here look longer than the way there).
+    fn read_beats(&mut self, a: &Args, sub: &BeatSubscriber) {
+        while let Ok(Some(b)) = sub.receive() {
+            self.beats.heard(b.payload(), clock::now_ns());
+            self.heard = Some(std::time::Instant::now());
+            // The other link saw the final state: the run is over, whether or not the state
+            // itself reached here.
+            if b.flags & beat::FINAL != 0 && a.until_final.is_some() && self.final_at.is_none() {
+                self.final_at = self.heard;
+            }
+        }
+    }
+
+    /// After a wake-up (`interval`: the 100 ms tick's): discovery and the beat, the link's
+    /// propagation, the beats, silence, and the samples that came.
+    fn after_wake(
+        &mut self,
+        interval: bool,
+        a: &Args,
+        run: &RunId,
+        c: &mut Connected,
+        opened: &mut [Opened],
+        paths: &mut LinkPaths,
+    ) -> CallbackProgression {
+        if interval {
+            let quiet = c.beat_sub.is_some()
+                && self
+                    .heard
+                    .is_none_or(|t| t.elapsed() >= DISCOVER_WHEN_QUIET_FOR);
+            let settled = c.bridged.iter().all(|h| c.link.bridges().contains(h));
+            if self.interval(
+                a,
+                !settled || quiet,
+                &mut || {
+                    let _ = c.link.discover();
+                },
+                c.beat_pub.as_ref(),
+            ) {
+                return CallbackProgression::Stop;
+            }
+        }
+        let _ = c.link.propagate();
+        if let Some(sub) = &c.beat_sub {
+            self.read_beats(a, sub);
+        }
+        // Silence only after what came has been read: a beat that waited behind a stall of
+        // this process is not silence.
+        if interval && self.silent(a, run) {
+            return CallbackProgression::Stop;
+        }
+        let mut timing = Timing {
+            now: clock::now_ns(),
+            offset_ns: self.beats.clock.best().map(|e| e.offset_ns),
+            paths,
+            hop: None,
+        };
+        match take_arrivals(opened, &mut self.received, &mut timing) {
+            Ok(a) => {
+                // Any arrival is word from the other link: a beat can be among what an
+                // overfull inbox drops.
+                self.heard = a.any.then(std::time::Instant::now).or(self.heard);
+                if a.final_state && self.final_at.is_none() {
+                    self.final_at = Some(std::time::Instant::now());
+                }
+                CallbackProgression::Continue
+            }
+            Err(e) => {
+                self.failure = Some(Failure::Setup(e));
+                CallbackProgression::Stop
+            }
+        }
+    }
+
+    /// `--silence` seconds without a word from the other link: the failure, and true.
+    fn silent(&mut self, a: &Args, run: &RunId) -> bool {
+        let (Some(t), Some(g)) = (self.heard, a.silence) else {
+            return false;
+        };
+        if t.elapsed().as_secs_f64() < g {
+            return false;
+        }
+        self.failure = Some(Failure::Silence(format!(
+            "run {}: nothing from the other host's link for {g} s (--silence; {} beats heard \
+             before): its run ended without its final state reaching here, or the network is cut",
+            run.as_str(),
+            self.beats.heard
+        )));
+        true
+    }
+}
+
+/// The carried topics' services, made as the run makes them, with their watches.
+fn open_carried(
+    a: &Args,
+    plan: &Plan,
+    own: &Node<ipc::Service>,
+    bridges: UniqueNodeId,
+) -> Result<Vec<Opened>, Failure> {
+    let mut opened = vec![];
+    for (t, inbound) in &plan.carried {
+        let watch_final = a.until_final.is_some() && t.short == "joint_state";
+        opened.push((t.open)(own, t.service, *inbound, watch_final, bridges)?);
+    }
+    Ok(opened)
+}
+
+fn wait_set() -> Result<WaitSet<ipc::Service>, Failure> {
+    Ok(WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("the wait set: {e:?}"))?)
+}
+
+/// What the watches saw in one look.
+struct Arrivals {
+    /// Something came from the other host.
+    any: bool,
+    final_state: bool,
+}
+
+/// Every watch's new samples: counted per topic, passed on to local listeners.
+fn take_arrivals(
+    opened: &mut [Opened],
+    received: &mut [u64],
+    timing: &mut Timing<'_>,
+) -> Result<Arrivals, String> {
+    let mut a = Arrivals {
+        any: false,
+        final_state: false,
+    };
+    for (o, n_in) in opened.iter_mut().zip(received) {
+        let Some(w) = &mut o.watch else { continue };
+        timing.hop = w.path;
+        let seen = (w.seen)(timing)?;
+        if let Some(n) = &w.notifier {
+            *n_in += seen.count;
+            if seen.count > 0 {
+                let _ = n.notify();
+                a.any = true;
+            }
+        }
+        a.final_state |= seen.final_state;
+    }
+    Ok(a)
+}
+
+/// A last beat flagged final, given time to go out before the session closes.
+fn last_beat(propagate: &mut dyn FnMut(), beat_pub: Option<&BeatPublisher>, beats: &mut Beats) {
+    if let Some(p) = beat_pub {
+        let _ = p.send_copy(beats.next(clock::now_ns(), true));
+    }
+    for _ in 0..3 {
+        propagate();
+        std::thread::sleep(Duration::from_millis(50));
     }
 }
 
