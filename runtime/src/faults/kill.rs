@@ -2,7 +2,7 @@
 //! controller); the supervision policy decides what follows.
 
 use super::{Acts, Arg, FaultSpec, Kind, Param};
-use crate::scenario::{ScenarioError, err};
+use crate::scenario::error::{ScenarioError, err};
 
 pub(super) const KIND: Kind = Kind {
     name: "kill",

@@ -2,7 +2,7 @@
 //! (default 10; realtime only: lockstep has no deadline to miss). The controller process acts.
 
 use super::{Acts, Arg, Kind, Param};
-use crate::scenario::err;
+use crate::scenario::error::err;
 
 pub(super) const KIND: Kind = Kind {
     name: "late-torque",

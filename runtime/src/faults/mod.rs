@@ -17,7 +17,7 @@ mod nan_torque;
 mod outliers;
 mod stall;
 
-use crate::scenario::{ScenarioError, err, non_negative};
+use crate::scenario::error::{ScenarioError, err, non_negative};
 use model::camera::Features;
 use serde::{Deserialize, Serialize};
 

@@ -4,7 +4,7 @@
 //! frames back are far from the prediction. The plant moves the target.
 
 use super::{Acts, Arg, Kind, Param};
-use crate::scenario::err;
+use crate::scenario::error::err;
 
 /// The shift when `shift_m` is not given (m).
 pub(super) const DEFAULT_SHIFT_M: f64 = 0.05;

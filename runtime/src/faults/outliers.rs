@@ -2,7 +2,7 @@
 //! `magnitude_px` (default 40), alternating in sign.
 
 use super::{Acts, Arg, CameraFault, FrameEffect, Kind, Param, lasting};
-use crate::scenario::positive;
+use crate::scenario::error::positive;
 use model::camera::Features;
 
 /// The shift when `magnitude_px` is not given (px).
