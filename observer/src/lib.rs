@@ -766,7 +766,7 @@ pub struct ObserverNode {
 impl ObserverNode {
     pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
         let o = &s.spec.observer;
-        let frame_ticks = (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize;
+        let frame_ticks = s.max_ticks_between_frames() as usize;
         let cfg = ObserverConfig {
             intrinsics: s.intrinsics,
             target: s.target,

@@ -5,6 +5,7 @@ use crate::rng::Rng;
 use model::camera::{self, Features, Intrinsics, Target, Visibility};
 use model::se3::RigidMotion;
 use runtime::faults::{CameraFault, FrameEffect};
+use runtime::scenario::ticks_per_frame;
 use std::collections::VecDeque;
 
 #[derive(Clone, Debug)]
@@ -52,7 +53,7 @@ pub struct Camera {
 
 impl Camera {
     pub fn new(cfg: CameraConfig) -> Self {
-        let ticks_per_frame = (1.0 / (cfg.rate_hz * cfg.period_s)).max(1.0);
+        let ticks_per_frame = ticks_per_frame(cfg.rate_hz, cfg.period_s).max(1.0);
         let cap = (cfg.latency_ticks as f64 / ticks_per_frame).ceil() as usize + 2;
         Self {
             rng: Rng::new(cfg.seed),
@@ -101,7 +102,7 @@ impl Camera {
 
     /// The tick of capture n: the first tick at or after n / rate.
     fn capture_tick(&self, n: u64) -> u64 {
-        (n as f64 / (self.cfg.rate_hz * self.cfg.period_s) - 1e-9)
+        (n as f64 * ticks_per_frame(self.cfg.rate_hz, self.cfg.period_s) - 1e-9)
             .ceil()
             .max(0.0) as u64
     }

@@ -123,9 +123,7 @@ impl NodeLoop for PlantProcess {
             stop_hold_ms: s.spec.supervision.stop_hold_ms,
             ticks: s.ticks,
         };
-        let ring = s.latency_ticks() as usize
-            + (1.0 / (s.spec.camera.rate_hz * s.period_s)).ceil() as usize
-            + 2;
+        let ring = (s.latency_ticks() + s.max_ticks_between_frames()) as usize + 2;
         Ok(Self {
             ports,
             paths,

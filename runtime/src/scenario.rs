@@ -12,6 +12,12 @@ use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The camera's frame period in plant ticks of `period_s` (fractional: captures are at the
+/// first tick at or after each multiple of it). With `period_s = 1` it is the period in seconds.
+pub fn ticks_per_frame(rate_hz: f64, period_s: f64) -> f64 {
+    1.0 / (rate_hz * period_s)
+}
+
 pub(crate) mod error;
 pub use error::ScenarioError;
 pub(crate) use error::{MAX_LINE_ECHO, bounded, err, non_negative, positive};
@@ -775,7 +781,7 @@ impl Scenario {
         spec.supervision.validate()?;
         spec.vision.validate()?;
         // A loss must be longer than the wait for a frame: a frame period plus the latency.
-        let frame_wait = 1.0 / c.rate_hz + c.latency_s;
+        let frame_wait = ticks_per_frame(c.rate_hz, 1.0) + c.latency_s;
         if spec.vision.lost_after_s <= frame_wait {
             return Err(err(
                 "vision.lost_after_s",
@@ -836,6 +842,21 @@ impl Scenario {
             settle_frames: v.settle_frames,
             reinit_after: v.reinit_after,
         }
+    }
+
+    /// The camera's frame period (s).
+    pub fn frame_period_s(&self) -> f64 {
+        ticks_per_frame(self.spec.camera.rate_hz, 1.0)
+    }
+
+    /// The camera's frame period in plant ticks ([`ticks_per_frame`]).
+    pub fn ticks_per_frame(&self) -> f64 {
+        ticks_per_frame(self.spec.camera.rate_hz, self.period_s)
+    }
+
+    /// The most plant ticks between two captures (a frame period, rounded up).
+    pub fn max_ticks_between_frames(&self) -> u64 {
+        self.ticks_per_frame().ceil() as u64
     }
 
     /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
