@@ -333,7 +333,7 @@ impl HopPeerCmd {
         } else {
             hop::Impl::Ours
         };
-        let run = runtime::ipc::RunId::new(&self.run_id)?;
+        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| e.to_string())?;
         hop::peer(
             &run,
             imp,
@@ -384,7 +384,7 @@ impl LinkCmd {
 
 impl ChainPeerCmd {
     fn run(self) -> Result<(), String> {
-        let run = runtime::ipc::RunId::new(&self.run_id)?;
+        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| e.to_string())?;
         chain::peer(
             &run,
             chain::Role::parse(&self.role)?,
@@ -545,7 +545,7 @@ fn measure_all(
     for strategy in ["event", "hybrid", "spin"] {
         for payload in [64, 16384] {
             println!("== hop {strategy} {payload} B");
-            let st = Strategy::parse(strategy)?;
+            let st = Strategy::parse(strategy).map_err(|e| e.to_string())?;
             let cpus = hop_cpus();
             hops.push(hop::run(
                 &hop::HopOpts {

@@ -157,8 +157,8 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     let launch = Launch {
         binaries: vec![
             PathBuf::new(),
-            bin(&o.observer, "observer")?,
-            bin(&o.controller, "controller")?,
+            bin(&o.observer, "observer").map_err(|e| e.to_string())?,
+            bin(&o.controller, "controller").map_err(|e| e.to_string())?,
         ],
         scenario: copy,
         run_id: run.as_str().to_string(),

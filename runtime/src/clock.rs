@@ -52,15 +52,65 @@ pub enum Strategy {
 }
 
 impl Strategy {
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, UnknownStrategy> {
         match s {
             "event" => Ok(Strategy::Event),
             "spin" => Ok(Strategy::Spin),
             "hybrid" => Ok(Strategy::Hybrid { spin_ns: 50_000 }),
-            other => Err(format!(
-                "`{other}` is not a strategy: use event, spin or hybrid"
-            )),
+            other => Err(UnknownStrategy(other.chars().take(80).collect())),
         }
+    }
+}
+
+/// A strategy that is not event, spin or hybrid.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct UnknownStrategy(pub String);
+
+impl fmt::Display for UnknownStrategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "`{}` is not a strategy: use event, spin or hybrid", self.0)
+    }
+}
+
+impl std::error::Error for UnknownStrategy {}
+
+/// Why a scheduling or CPU request was not carried out.
+#[derive(Debug)]
+pub enum CpuError {
+    /// The CPU is not one of this machine's.
+    NoSuchCpu(usize),
+    /// Pinning to the CPU was refused.
+    Pin(usize),
+    /// A system call failed: which, and the OS error.
+    Call {
+        call: &'static str,
+        source: std::io::Error,
+    },
+}
+
+impl fmt::Display for CpuError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CpuError::NoSuchCpu(c) => write!(f, "CPU {c} does not exist here"),
+            CpuError::Pin(c) => write!(f, "could not pin to CPU {c}"),
+            CpuError::Call { call, source } => write!(f, "{call}: {source}"),
+        }
+    }
+}
+
+impl std::error::Error for CpuError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            CpuError::Call { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+fn last_os_error(call: &'static str) -> CpuError {
+    CpuError::Call {
+        call,
+        source: std::io::Error::last_os_error(),
     }
 }
 
@@ -101,14 +151,12 @@ pub struct RtReport {
 
 /// Keeps /dev/cpu_dma_latency at 0 for the life of the process (the kernel drops the request
 /// when the file is closed, so the file is deliberately kept open).
-fn hold_cpu_dma_latency_zero() -> Result<(), String> {
+fn hold_cpu_dma_latency_zero() -> std::io::Result<()> {
     use std::io::Write;
     let mut f = std::fs::OpenOptions::new()
         .write(true)
-        .open("/dev/cpu_dma_latency")
-        .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
-    f.write_all(&0i32.to_ne_bytes())
-        .map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+        .open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
     std::mem::forget(f);
     Ok(())
 }
@@ -132,7 +180,7 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
             Ok(()) => rep.dma_latency_zero = true,
             Err(e) => rep
                 .warnings
-                .push(format!("{e}: idle states may add wake-up latency")),
+                .push(format!("/dev/cpu_dma_latency: {e}: idle states may add wake-up latency")),
         }
     }
     if req.lock_memory {
@@ -149,7 +197,7 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
     if let Some(cpu) = req.cpu {
         match pin(cpu) {
             Ok(()) => rep.pinned = true,
-            Err(e) => rep.warnings.push(e),
+            Err(e) => rep.warnings.push(format!("{e}; not pinned")),
         }
     }
     if let Some(p) = req.priority {
@@ -182,30 +230,27 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
 /// had finished its tick, which then ran its rest after another switch: about four context
 /// switches a tick instead of three (`perf record -e sched:sched_switch` over 5000 ticks). A SCHED_BATCH process
 /// does not preempt on wake-up; it runs when the one before it sleeps. Needs no privilege.
-pub fn batch() -> Result<(), String> {
+pub fn batch() -> Result<(), CpuError> {
     let p = libc::sched_param { sched_priority: 0 };
     // SAFETY: pid 0 is the calling thread; `p` is a valid sched_param for SCHED_BATCH.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_BATCH, &p) } == 0 {
         Ok(())
     } else {
-        Err(format!(
-            "SCHED_BATCH: {}; lockstep runs under the default policy",
-            std::io::Error::last_os_error()
-        ))
+        Err(last_os_error("SCHED_BATCH"))
     }
 }
 
 /// Pins the calling thread (and the threads it starts afterwards) to `cpu`, whatever CPUs it
 /// was allowed before (a process started by one kept off `cpu` inherits that mask).
-pub fn pin(cpu: usize) -> Result<(), String> {
+pub fn pin(cpu: usize) -> Result<(), CpuError> {
     if !cpu_exists(cpu) {
-        return Err(format!("CPU {cpu} does not exist here; not pinned"));
+        return Err(CpuError::NoSuchCpu(cpu));
     }
     // The CPU by number, not from core_affinity's list of the CPUs allowed now.
     if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
         Ok(())
     } else {
-        Err(format!("could not pin to CPU {cpu}"))
+        Err(CpuError::Pin(cpu))
     }
 }
 
@@ -233,9 +278,9 @@ pub fn allowed_cpus() -> Vec<usize> {
 
 /// Keeps the calling thread (and the threads it starts afterwards) off `cpu`: on every other
 /// CPU it may run on now. Nothing changes when that would leave no CPU.
-pub fn keep_off(cpu: usize) -> Result<(), String> {
+pub fn keep_off(cpu: usize) -> Result<(), CpuError> {
     if !cpu_exists(cpu) {
-        return Err(format!("CPU {cpu} does not exist here"));
+        return Err(CpuError::NoSuchCpu(cpu));
     }
     // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls get its true size; cpu is
     // below CPU_SETSIZE.
@@ -243,20 +288,14 @@ pub fn keep_off(cpu: usize) -> Result<(), String> {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         let size = std::mem::size_of::<libc::cpu_set_t>();
         if libc::sched_getaffinity(0, size, &mut set) != 0 {
-            return Err(format!(
-                "sched_getaffinity: {}",
-                std::io::Error::last_os_error()
-            ));
+            return Err(last_os_error("sched_getaffinity"));
         }
         if !libc::CPU_ISSET(cpu, &set) || libc::CPU_COUNT(&set) < 2 {
             return Ok(());
         }
         libc::CPU_CLR(cpu, &mut set);
         if libc::sched_setaffinity(0, size, &set) != 0 {
-            return Err(format!(
-                "keeping off CPU {cpu}: {}",
-                std::io::Error::last_os_error()
-            ));
+            return Err(last_os_error("sched_setaffinity (keeping off a CPU)"));
         }
     }
     Ok(())
@@ -316,7 +355,10 @@ mod tests {
             Strategy::parse("hybrid"),
             Ok(Strategy::Hybrid { .. })
         ));
-        assert!(Strategy::parse("poll").unwrap_err().contains("`poll`"));
+        assert!(Strategy::parse("poll")
+            .unwrap_err()
+            .to_string()
+            .contains("`poll`"));
     }
 
     #[test]

@@ -33,14 +33,71 @@ impl std::fmt::Display for Mode {
     }
 }
 
-fn lockstep_wait(text: &str) -> Result<f64, String> {
+fn lockstep_wait(text: &str) -> Result<f64, BadWait> {
     let s: f64 = text
         .parse()
-        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+        .map_err(|_| BadWait::NotANumber(text.chars().take(80).collect()))?;
     if (0.001..=86_400.0).contains(&s) {
         Ok(s)
     } else {
-        Err(format!("{s} s is outside 0.001 to 86400"))
+        Err(BadWait::OutOfRange(s))
+    }
+}
+
+/// A `--lockstep-wait-s` that is not a number of seconds from 0.001 to 86400.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BadWait {
+    NotANumber(String),
+    OutOfRange(f64),
+}
+
+impl std::fmt::Display for BadWait {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BadWait::NotANumber(t) => write!(f, "`{t}` is not a number of seconds"),
+            BadWait::OutOfRange(s) => write!(f, "{s} s is outside 0.001 to 86400"),
+        }
+    }
+}
+
+impl std::error::Error for BadWait {}
+
+/// Why a process could not take its command line's scenario or run id.
+#[derive(Debug)]
+pub enum ArgsError {
+    /// `--scenario` could not be loaded.
+    Scenario {
+        path: PathBuf,
+        source: crate::scenario::ScenarioError,
+    },
+    /// `--duration` is refused for this scenario.
+    Duration {
+        seconds: f64,
+        source: crate::scenario::ScenarioError,
+    },
+    RunId(crate::ipc::BadRunId),
+}
+
+impl std::fmt::Display for ArgsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ArgsError::Scenario { path, source } => {
+                write!(f, "--scenario {}: {source}", path.display())
+            }
+            ArgsError::Duration { seconds, source } => write!(f, "--duration {seconds}: {source}"),
+            ArgsError::RunId(e) => write!(f, "--run-id: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ArgsError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ArgsError::Scenario { source, .. } | ArgsError::Duration { source, .. } => {
+                Some(source)
+            }
+            ArgsError::RunId(e) => Some(e),
+        }
     }
 }
 
@@ -91,14 +148,16 @@ pub struct NodeArgs {
 
 impl NodeArgs {
     /// The scenario, with the duration override applied.
-    pub fn load_scenario(&self) -> Result<Scenario, String> {
-        let s = Scenario::load(&self.scenario)
-            .map_err(|e| format!("--scenario {}: {e}", self.scenario.display()))?;
+    pub fn load_scenario(&self) -> Result<Scenario, ArgsError> {
+        let s = Scenario::load(&self.scenario).map_err(|source| ArgsError::Scenario {
+            path: self.scenario.clone(),
+            source,
+        })?;
         match self.duration {
             None => Ok(s),
-            Some(d) => s
-                .with_duration(d)
-                .map_err(|e| format!("--duration {d}: {e}")),
+            Some(seconds) => s
+                .with_duration(seconds)
+                .map_err(|source| ArgsError::Duration { seconds, source }),
         }
     }
 
@@ -107,8 +166,8 @@ impl NodeArgs {
         (self.lockstep_wait_s * 1e9).round() as u64
     }
 
-    pub fn run(&self) -> Result<RunId, String> {
-        RunId::new(&self.run_id).map_err(|e| format!("--run-id: {e}"))
+    pub fn run(&self) -> Result<RunId, ArgsError> {
+        RunId::new(&self.run_id).map_err(ArgsError::RunId)
     }
 
     /// The process's set-up for its mode ([`set_up`]), each warning printed.
@@ -240,8 +299,8 @@ impl Control {
 /// Why a node process stopped with an error.
 #[derive(Debug)]
 pub enum NodeError {
-    /// A command-line value was refused (the message names the flag).
-    Args(String),
+    /// A command-line value was refused (the error names the flag).
+    Args(ArgsError),
     /// Creating this process's iceoryx2 node for the run failed.
     Node { run: String, source: IpcError },
     /// A port of the run failed.
@@ -256,7 +315,7 @@ pub enum NodeError {
 impl std::fmt::Display for NodeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            NodeError::Args(m) => f.write_str(m),
+            NodeError::Args(e) => e.fmt(f),
             NodeError::Node { run, source } => write!(f, "run {run}: {source}"),
             NodeError::Ipc(e) => e.fmt(f),
             NodeError::Summary { dir, source } => {
@@ -269,7 +328,7 @@ impl std::fmt::Display for NodeError {
 impl std::error::Error for NodeError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            NodeError::Args(_) => None,
+            NodeError::Args(e) => Some(e),
             NodeError::Node { source, .. } | NodeError::Ipc(source) => Some(source),
             NodeError::Summary { source, .. } => Some(source),
         }
@@ -455,12 +514,14 @@ pub fn set_up(mode: Mode, req: &RtRequest) -> RtReport {
     if let Some(cpu) = req.cpu {
         match clock::pin(cpu) {
             Ok(()) => rep.pinned = true,
-            Err(e) => rep.warnings.push(e),
+            Err(e) => rep.warnings.push(format!("{e}; not pinned")),
         }
     }
     match clock::batch() {
         Ok(()) => rep.batch = true,
-        Err(e) => rep.warnings.push(e),
+        Err(e) => rep
+            .warnings
+            .push(format!("{e}; lockstep runs under the default policy")),
     }
     rep
 }
@@ -573,10 +634,13 @@ pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
     crate::owned::owner_only_umask();
     // While this process lives, the run is live: `executive clean` and a second executive
     // with this id see the lock, whoever started the process.
-    let _live = match cli.args.run().and_then(|run| {
-        run.node_lock()
-            .map_err(|e| format!("run {}: {e}", run.as_str()))
-    }) {
+    let live = match cli.args.run() {
+        Ok(run) => run
+            .node_lock()
+            .map_err(|e| format!("run {}: {e}", run.as_str())),
+        Err(e) => Err(e.to_string()),
+    };
+    let _live = match live {
         Ok(l) => l,
         Err(e) => {
             eprintln!("{who}: {e}");

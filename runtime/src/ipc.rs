@@ -86,19 +86,33 @@ const NODE_LOCK_TRIES: usize = 20;
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RunId(String);
 
+/// A run id that is not 1 to 24 characters of `[a-z0-9_]` (its first 80 characters).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BadRunId(pub String);
+
+impl std::fmt::Display for BadRunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "run id `{}` must be 1 to 24 characters of a-z, 0-9 and _",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for BadRunId {}
+
 impl RunId {
     /// 1 to 24 characters of `[a-z0-9_]` (the names end up in Unix socket paths, which are
     /// limited to 108 bytes).
-    pub fn new(s: &str) -> Result<Self, String> {
+    pub fn new(s: &str) -> Result<Self, BadRunId> {
         if s.is_empty()
             || s.len() > 24
             || !s
                 .bytes()
                 .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
         {
-            return Err(format!(
-                "run id `{s}` must be 1 to 24 characters of a-z, 0-9 and _"
-            ));
+            return Err(BadRunId(s.chars().take(80).collect()));
         }
         Ok(Self(s.to_string()))
     }

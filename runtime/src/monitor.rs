@@ -210,14 +210,32 @@ pub fn counts_csv(h: &Histogram<u64>) -> String {
     s
 }
 
+/// A line of a counts text that is not `value_ns,count` (its first 80 characters).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BadCountsLine {
+    pub line: usize,
+    pub text: String,
+}
+
+impl std::fmt::Display for BadCountsLine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "line {}: `{}` is not value_ns,count", self.line, self.text)
+    }
+}
+
+impl std::error::Error for BadCountsLine {}
+
 /// Adds the counts of a [`counts_csv`] text to `h`; an unreadable line is an error naming it.
-pub fn add_counts_csv(h: &mut Histogram<u64>, text: &str) -> Result<(), String> {
+pub fn add_counts_csv(h: &mut Histogram<u64>, text: &str) -> Result<(), BadCountsLine> {
     for (i, line) in text.lines().enumerate().skip(1) {
         let parsed = line.split_once(',').and_then(|(v, c)| {
             Some((v.trim().parse::<u64>().ok()?, c.trim().parse::<u64>().ok()?))
         });
         let Some((v, c)) = parsed else {
-            return Err(format!("line {}: `{line}` is not value_ns,count", i + 1));
+            return Err(BadCountsLine {
+                line: i + 1,
+                text: line.chars().take(80).collect(),
+            });
         };
         h.saturating_record_n(v, c);
     }
@@ -290,6 +308,7 @@ mod tests {
         assert!(
             add_counts_csv(&mut back, "value_ns,count\n12;3\n")
                 .unwrap_err()
+                .to_string()
                 .contains("line 2")
         );
     }

@@ -7,31 +7,79 @@ use crate::scenario::{Scenario, VelocityInput};
 use std::path::PathBuf;
 
 /// The path of the binary `name` next to the running one (the workspace builds them side by side).
-pub fn sibling(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe()
-        .map_err(|e| format!("cannot find the executive's own path: {e}"))?;
+pub fn sibling(name: &str) -> Result<PathBuf, PlacementError> {
+    let exe = std::env::current_exe().map_err(PlacementError::OwnPath)?;
     let p = exe.with_file_name(name);
     if p.exists() {
         Ok(p)
     } else {
-        Err(format!(
-            "{} not found next to the executive; build the workspace (cargo build --release)",
-            p.display()
-        ))
+        Err(PlacementError::NoBinary(p))
+    }
+}
+
+/// Why a placement, or the binaries it needs, is refused.
+#[derive(Debug)]
+pub enum PlacementError {
+    /// The running binary's own path is unknown.
+    OwnPath(std::io::Error),
+    /// A binary of the set is not next to the running one.
+    NoBinary(PathBuf),
+    /// `--remote` names the plant or the controller.
+    SplitsTheTorqueLoop(String),
+    /// `--remote` names no process.
+    NotAProcess(String),
+    /// `--remote` without an endpoint of the link.
+    NoEndpoint(Role),
+    /// An endpoint without `--remote`.
+    EndpointWithoutRemote,
+}
+
+impl std::fmt::Display for PlacementError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlacementError::OwnPath(e) => write!(f, "cannot find the executive's own path: {e}"),
+            PlacementError::NoBinary(p) => write!(
+                f,
+                "{} not found next to the executive; build the workspace (cargo build --release)",
+                p.display()
+            ),
+            PlacementError::SplitsTheTorqueLoop(s) => write!(
+                f,
+                "`{s}`: the plant and the controller share a host (torque_command never crosses a \
+                 link); only the observer can run on another host"
+            ),
+            PlacementError::NotAProcess(s) => write!(
+                f,
+                "`{s}`: not a process (only `observer` can run on another host)"
+            ),
+            PlacementError::NoEndpoint(r) => write!(
+                f,
+                "--remote {}: give --link-listen or --link-connect (where the other host's link is)",
+                r.name()
+            ),
+            PlacementError::EndpointWithoutRemote => {
+                write!(f, "--link-listen and --link-connect need --remote")
+            }
+        }
+    }
+}
+
+impl std::error::Error for PlacementError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            PlacementError::OwnPath(e) => Some(e),
+            _ => None,
+        }
     }
 }
 
 /// `--remote`: the role that runs on another host; only the observer may.
-pub fn parse_remote(s: &str) -> Result<Role, String> {
+pub fn parse_remote(s: &str) -> Result<Role, PlacementError> {
+    let echo = || s.chars().take(80).collect::<String>();
     match Role::from_name(s) {
         Some(Role::Observer) => Ok(Role::Observer),
-        Some(_) => Err(format!(
-            "`{s}`: the plant and the controller share a host (torque_command never crosses a \
-             link); only the observer can run on another host"
-        )),
-        None => Err(format!(
-            "`{s}`: not a process (only `observer` can run on another host)"
-        )),
+        Some(_) => Err(PlacementError::SplitsTheTorqueLoop(echo())),
+        None => Err(PlacementError::NotAProcess(echo())),
     }
 }
 
@@ -44,14 +92,11 @@ pub struct Endpoints {
 
 impl Endpoints {
     /// Refuses endpoints without a role to carry, and a role without endpoints.
-    pub fn check(&self, remote: Option<Role>) -> Result<(), String> {
+    pub fn check(&self, remote: Option<Role>) -> Result<(), PlacementError> {
         let given = !self.listen.is_empty() || !self.connect.is_empty();
         match (remote, given) {
-            (Some(r), false) => Err(format!(
-                "--remote {}: give --link-listen or --link-connect (where the other host's link is)",
-                r.name()
-            )),
-            (None, true) => Err("--link-listen and --link-connect need --remote".into()),
+            (Some(r), false) => Err(PlacementError::NoEndpoint(r)),
+            (None, true) => Err(PlacementError::EndpointWithoutRemote),
             _ => Ok(()),
         }
     }
@@ -129,7 +174,7 @@ pub fn link_command(
     robot: bool,
     ends: &Endpoints,
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), String> {
+) -> Result<(PathBuf, Vec<String>), PlacementError> {
     let (sent, inn) = if robot {
         (to_vision_host(s), to_robot_host())
     } else {
@@ -176,7 +221,7 @@ pub fn read_only_link_command(
     run_id: &str,
     listen: &[String],
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), String> {
+) -> Result<(PathBuf, Vec<String>), PlacementError> {
     let mut args = vec![
         "--run-id".to_string(),
         run_id.to_string(),
@@ -197,7 +242,7 @@ pub fn monitor_link_command(
     run_id: &str,
     connect: &[String],
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), String> {
+) -> Result<(PathBuf, Vec<String>), PlacementError> {
     let mut args = vec![
         "--run-id".to_string(),
         run_id.to_string(),
@@ -221,20 +266,23 @@ mod tests {
 
     #[test]
     fn only_the_observer_may_run_elsewhere() {
-        assert_eq!(parse_remote("observer"), Ok(Role::Observer));
+        assert!(matches!(parse_remote("observer"), Ok(Role::Observer)));
         for r in ["plant", "controller"] {
             let e = parse_remote(r).unwrap_err();
-            assert!(e.contains("torque_command never crosses"), "{e}");
+            assert!(matches!(e, PlacementError::SplitsTheTorqueLoop(_)), "{e}");
+            assert!(e.to_string().contains("torque_command never crosses"), "{e}");
         }
         assert!(
             parse_remote("camera")
                 .unwrap_err()
+                .to_string()
                 .contains("not a process")
         );
         let none = Endpoints::default();
         assert!(
             none.check(Some(Role::Observer))
                 .unwrap_err()
+                .to_string()
                 .contains("--link-listen")
         );
         assert!(none.check(None).is_ok());

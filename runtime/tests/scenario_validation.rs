@@ -646,7 +646,7 @@ fn faults_from_the_command_line_and_the_file() {
         ("move-target@1:0.05:left", "the turn is not a number"),
         ("move-target@1:0.05:30:1", "`1` is one argument too many"),
     ] {
-        let e = FaultSpec::parse(arg).unwrap_err();
+        let e = FaultSpec::parse(arg).unwrap_err().to_string();
         assert!(e.contains(text) && e.contains("--fault"), "{arg}: {e}");
     }
     let with = |f: FaultSpec| {

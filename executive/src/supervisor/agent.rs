@@ -74,7 +74,7 @@ pub fn agent(o: &AgentOpts) -> Result<AgentOutcome, String> {
         listen: o.link_listen.clone(),
         connect: o.link_connect.clone(),
     };
-    ends.check(Some(o.role))?;
+    ends.check(Some(o.role)).map_err(|e| e.to_string())?;
     let run = RunId::new(&o.run_id).map_err(|e| format!("--run-id: {e}"))?;
     let mut locks = take_clean(&run, "executive agent", |why| {
         format!("--run-id {}: that run is live here: {why}", run.as_str())
@@ -99,10 +99,10 @@ fn run_locked(
         .scenario
         .canonicalize()
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out)?;
+    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out).map_err(|e| e.to_string())?;
     let i = o.role.index();
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
-    binaries[i] = sibling(o.role.name())?;
+    binaries[i] = sibling(o.role.name()).map_err(|e| e.to_string())?;
     let launch = Launch {
         binaries,
         scenario,

@@ -22,6 +22,8 @@ pub enum SupervisorError {
     },
     /// Setting the run up failed; the message names the flag, file or key.
     Setup(String),
+    /// The placement, or a binary it needs, is refused.
+    Placement(runtime::placement::PlacementError),
 }
 
 impl std::fmt::Display for SupervisorError {
@@ -45,6 +47,7 @@ impl std::fmt::Display for SupervisorError {
                 role.map_or("a process of unknown role", Role::name)
             ),
             SupervisorError::Setup(m) => f.write_str(m),
+            SupervisorError::Placement(e) => e.fmt(f),
         }
     }
 }
@@ -53,6 +56,7 @@ impl std::error::Error for SupervisorError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             SupervisorError::Ipc(e) => Some(e),
+            SupervisorError::Placement(e) => Some(e),
             _ => None,
         }
     }
@@ -61,6 +65,12 @@ impl std::error::Error for SupervisorError {
 impl From<IpcError> for SupervisorError {
     fn from(e: IpcError) -> Self {
         SupervisorError::Ipc(e)
+    }
+}
+
+impl From<runtime::placement::PlacementError> for SupervisorError {
+    fn from(e: runtime::placement::PlacementError) -> Self {
+        SupervisorError::Placement(e)
     }
 }
 

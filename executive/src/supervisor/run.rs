@@ -440,6 +440,12 @@ impl From<SupervisorError> for RunError {
     }
 }
 
+impl From<runtime::placement::PlacementError> for RunError {
+    fn from(e: runtime::placement::PlacementError) -> Self {
+        Self::Failed(SupervisorError::Placement(e))
+    }
+}
+
 impl From<IpcError> for RunError {
     fn from(e: IpcError) -> Self {
         Self::Failed(SupervisorError::Ipc(e))

@@ -32,7 +32,7 @@ impl ReadOnlyLink {
     /// an error naming the flag if it exits first (a taken port) or takes too long.
     pub fn start(run: &RunId, listen: &[String], out: &Path) -> Result<Self, String> {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let (bin, args) = read_only_link_command(run.as_str(), listen, out)?;
+        let (bin, args) = read_only_link_command(run.as_str(), listen, out).map_err(|e| e.to_string())?;
         let mut c = Command::new(&bin);
         // A group of its own: a Ctrl-C at the terminal stops the run, which then stops this
         // link in order, not the link at once (the watch would miss the run's end).
@@ -136,7 +136,7 @@ pub fn watch(o: &WatchOpts) -> Result<WatchOutcome, String> {
 }
 
 fn watch_locked(o: &WatchOpts, run: &RunId, locks: &mut RunLocks) -> Result<WatchOutcome, String> {
-    let (bin, args) = monitor_link_command(run.as_str(), &o.link_connect, &o.out)?;
+    let (bin, args) = monitor_link_command(run.as_str(), &o.link_connect, &o.out).map_err(|e| e.to_string())?;
     locks.admit_nodes();
     let mut c = Command::new(&bin);
     c.args(&args).stdin(std::process::Stdio::null());

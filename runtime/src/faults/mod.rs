@@ -158,17 +158,17 @@ impl Param {
     }
 
     /// Sets it in `f` from the command line's text.
-    fn set(self, f: &mut FaultSpec, text: &str) -> Result<(), String> {
+    fn set(self, f: &mut FaultSpec, text: &str) -> Result<(), Problem> {
         let number = || {
             text.parse::<f64>()
-                .map_err(|_| format!("{} is not a number", self.what()))
+                .map_err(|_| Problem::NotANumber(self.what()))
         };
         match self {
             Param::Duration => f.duration_s = number()?,
             Param::Ticks => {
                 f.ticks = text
                     .parse()
-                    .map_err(|_| format!("{} is not a number", self.what()))?
+                    .map_err(|_| Problem::NotANumber(self.what()))?
             }
             Param::Magnitude => f.magnitude_px = Some(number()?),
             Param::Shift => f.shift_m = Some(number()?),
@@ -231,6 +231,48 @@ pub struct FaultSpec {
     pub process: Option<String>,
 }
 
+/// A `--fault` the command line cannot take: the argument (its first 200 characters) and
+/// what is wrong with it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BadFault {
+    pub arg: String,
+    pub problem: Problem,
+}
+
+/// What is wrong with a `--fault`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Problem {
+    NoAt,
+    UnknownKind,
+    /// The time, or the named parameter, is not a number.
+    NotANumber(&'static str),
+    /// A required argument is missing: the question it answers.
+    Missing(&'static str),
+    /// An argument more than the kind takes.
+    TooMany(String),
+}
+
+impl std::fmt::Display for BadFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let why = match &self.problem {
+            Problem::NoAt => "no @".to_string(),
+            Problem::UnknownKind => "unknown kind".to_string(),
+            Problem::NotANumber(what) => format!("{what} is not a number"),
+            Problem::Missing(question) => question.to_string(),
+            Problem::TooMany(extra) => format!("`{extra}` is one argument too many for this kind"),
+        };
+        let examples: Vec<&str> = FaultKind::ALL.iter().map(|k| k.kind().example).collect();
+        write!(
+            f,
+            "--fault `{}`: {why} (KIND@SECONDS[:ARG], e.g. {})",
+            self.arg,
+            examples.join(", ")
+        )
+    }
+}
+
+impl std::error::Error for BadFault {}
+
 /// The command line's form with an example of every kind.
 pub fn help() -> String {
     let examples: Vec<&str> = FaultKind::ALL.iter().map(|k| k.kind().example).collect();
@@ -243,25 +285,22 @@ pub fn help() -> String {
 impl FaultSpec {
     /// Parses the command line's `KIND@SECONDS[:ARG...]` (each kind's file gives its
     /// arguments: [`help`] lists an example of each).
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let examples: Vec<&str> = FaultKind::ALL.iter().map(|k| k.kind().example).collect();
-        let bad = |why: &str| {
-            format!(
-                "--fault `{s}`: {why} (KIND@SECONDS[:ARG], e.g. {})",
-                examples.join(", ")
-            )
+    pub fn parse(s: &str) -> Result<Self, BadFault> {
+        let bad = |problem: Problem| BadFault {
+            arg: s.chars().take(200).collect(),
+            problem,
         };
-        let (kind, rest) = s.split_once('@').ok_or_else(|| bad("no @"))?;
+        let (kind, rest) = s.split_once('@').ok_or_else(|| bad(Problem::NoAt))?;
         let kind = FaultKind::ALL
             .into_iter()
             .find(|k| k.name() == kind)
-            .ok_or_else(|| bad("unknown kind"))?;
+            .ok_or_else(|| bad(Problem::UnknownKind))?;
         let mut parts = rest.split(':');
         let at_s: f64 = parts
             .next()
             .unwrap_or("")
             .parse()
-            .map_err(|_| bad("the time is not a number"))?;
+            .map_err(|_| bad(Problem::NotANumber("the time")))?;
         let mut f = FaultSpec {
             kind,
             at_s,
@@ -275,17 +314,13 @@ impl FaultSpec {
         let args = kind.kind().args;
         for a in args {
             match (parts.next(), a.default, a.required) {
-                (Some(text), _, _) | (None, Some(text), _) => {
-                    a.param.set(&mut f, text).map_err(|e| bad(&e))?
-                }
-                (None, None, Some(question)) => return Err(bad(question)),
+                (Some(text), _, _) | (None, Some(text), _) => a.param.set(&mut f, text).map_err(bad)?,
+                (None, None, Some(question)) => return Err(bad(Problem::Missing(question))),
                 (None, None, None) => {}
             }
         }
         if let Some(extra) = parts.next() {
-            return Err(bad(&format!(
-                "`{extra}` is one argument too many for this kind"
-            )));
+            return Err(bad(Problem::TooMany(extra.chars().take(80).collect())));
         }
         Ok(f)
     }
