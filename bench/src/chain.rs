@@ -42,6 +42,14 @@ impl Role {
         }
     }
 
+    /// The process of the run it stands for.
+    pub fn in_run(self) -> runtime::contract::Role {
+        match self {
+            Role::Observer => runtime::contract::Role::Observer,
+            Role::Controller => runtime::contract::Role::Controller,
+        }
+    }
+
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "observer" => Ok(Role::Observer),
@@ -245,7 +253,7 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
             .args(["--mode", &o.mode.to_string()])
             .args(["--strategy", &o.strategy.to_string()]);
         if realtime {
-            let p = executive::supervisor::launch::priority_of(i + 1, o.priority);
+            let p = executive::supervisor::launch::priority_of(role.in_run(), o.priority);
             cmd.args(["--priority", &p.to_string()]);
         }
         if let Some(c) = o.cpus.get(i + 1) {

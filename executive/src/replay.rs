@@ -13,8 +13,12 @@
 //! state, not every state, and their timing shaped what they saw).
 
 use crate::runlog::{CDR_HEADER, Logged};
+use crate::supervisor::error::SupervisorError;
 use crate::supervisor::launch::Launch;
 use crate::supervisor::locks::RunLocks;
+use crate::supervisor::policy::Role;
+use crate::supervisor::process_loop::{ProcessLoop, Rules, StopBy, Wire};
+use crate::supervisor::table::{Ending, Member, Place, Processes, Table};
 use runtime::clock::{self, Strategy};
 use runtime::contract::{
     CameraFrame, Command, JointState, NodeState, NodeStatus, PoseEstimate, RunControl,
@@ -167,18 +171,27 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         strategy: Strategy::Event,
         priority: 0,
         cpus: crate::supervisor::run::auto_cpus(Mode::Lockstep),
-        remote: None,
     };
-    let mut children = vec![];
-    for i in [1, 2] {
-        children.push(
-            launch
-                .spawn(i, false)
-                .map_err(|e| format!("{}: {e}", launch.binaries[i].display()))?,
-        );
+    let mut table = Processes::default();
+    let mut result = start_both(&launch, &mut table).and_then(|()| drive(&mut p, &s, &files));
+    // The replay's end: STOP, the supervision loop until both exited, and whatever still
+    // runs then is stopped.
+    let mut process_loop = ProcessLoop::new(
+        &s.spec.supervision,
+        Rules {
+            heartbeats: None,
+            stop_by: StopBy::Command,
+            stop_grace: STOP_GRACE,
+            final_grace: STOP_GRACE,
+        },
+        table.len(),
+        clock::now_ns(),
+    );
+    let ended = process_loop.finish(&mut table, &mut ReplayWire { p: &mut p }, clock::now_ns);
+    table.end(Ending::Told, STOP_GRACE);
+    if let (Ok(_), Err(e)) = (&result, ended) {
+        result = Err(e.to_string());
     }
-    let result = drive(&mut p, &s, &files);
-    stop(&mut p, &mut children);
     drop(p);
     let _ = node.try_cleanup_dead_nodes();
     drop(node);
@@ -204,19 +217,57 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     Ok(o2)
 }
 
-/// Sends STOP and reaps the two processes, killing one that has not exited after 5 s.
-fn stop(p: &mut Ports, children: &mut [std::process::Child]) {
-    let _ = send(p, Command::Stop, 0);
-    for c in children {
-        let t0 = clock::now_ns();
-        while c.try_wait().ok().flatten().is_none() {
-            if clock::now_ns() - t0 > 5_000_000_000 {
-                let _ = c.kill();
-                let _ = c.wait();
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(10));
-        }
+/// How long the replayed processes have to exit after the STOP.
+const STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Starts the observer and the controller (the replayer is the plant).
+fn start_both(launch: &Launch, table: &mut Processes) -> Result<(), String> {
+    for role in [Role::Observer, Role::Controller] {
+        let member = Member {
+            role,
+            place: Place::Local,
+            name: role.name(),
+        };
+        table
+            .start(member, launch.start(role))
+            .map_err(|e| format!("{}: {e}", launch.binaries[role.index()].display()))?;
+    }
+    Ok(())
+}
+
+/// What the loop says at a replay's end: STOP on the replay's own control topic; what it
+/// notes (a process that did not end cleanly) goes to stderr.
+struct ReplayWire<'a> {
+    p: &'a mut Ports,
+}
+
+impl Wire for ReplayWire<'_> {
+    fn statuses(&mut self) -> Result<Vec<NodeStatus>, SupervisorError> {
+        Ok(vec![])
+    }
+
+    fn send(&mut self, command: Command) -> Result<(), SupervisorError> {
+        send(self.p, command, 0).map_err(SupervisorError::Setup)
+    }
+
+    fn tick(&self) -> Option<u64> {
+        None
+    }
+
+    fn final_seen(&mut self, _: bool) -> Result<bool, SupervisorError> {
+        Ok(true)
+    }
+
+    fn note(&mut self, text: String) {
+        eprintln!("executive replay: {text}");
+    }
+
+    fn injected(&mut self, _: u64, text: String) {
+        eprintln!("executive replay: {text}");
+    }
+
+    fn stop_requested(&self) -> bool {
+        runtime::driver::stop_requested()
     }
 }
 

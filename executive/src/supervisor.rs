@@ -3,7 +3,6 @@
 //! recorder that turns the topics into the report in bounded memory, and the report itself.
 
 pub mod agent;
-pub mod children;
 pub mod disk;
 pub mod error;
 pub mod launch;
@@ -13,10 +12,12 @@ pub mod metrics;
 pub mod options;
 pub mod policy;
 pub mod ports;
+pub mod process_loop;
 pub mod recorder;
 pub mod run;
 pub mod summary;
 pub mod supervise;
+pub mod table;
 pub mod watch;
 
 /// Prints to stdout; a closed stdout (`| head`) is not an error of the run.

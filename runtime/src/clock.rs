@@ -68,7 +68,11 @@ pub struct UnknownStrategy(pub String);
 
 impl fmt::Display for UnknownStrategy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "`{}` is not a strategy: use event, spin or hybrid", self.0)
+        write!(
+            f,
+            "`{}` is not a strategy: use event, spin or hybrid",
+            self.0
+        )
     }
 }
 
@@ -178,9 +182,9 @@ pub fn setup_realtime(req: &RtRequest) -> RtReport {
     if req.priority.is_some() {
         match hold_cpu_dma_latency_zero() {
             Ok(()) => rep.dma_latency_zero = true,
-            Err(e) => rep
-                .warnings
-                .push(format!("/dev/cpu_dma_latency: {e}: idle states may add wake-up latency")),
+            Err(e) => rep.warnings.push(format!(
+                "/dev/cpu_dma_latency: {e}: idle states may add wake-up latency"
+            )),
         }
     }
     if req.lock_memory {
@@ -355,10 +359,12 @@ mod tests {
             Strategy::parse("hybrid"),
             Ok(Strategy::Hybrid { .. })
         ));
-        assert!(Strategy::parse("poll")
-            .unwrap_err()
-            .to_string()
-            .contains("`poll`"));
+        assert!(
+            Strategy::parse("poll")
+                .unwrap_err()
+                .to_string()
+                .contains("`poll`")
+        );
     }
 
     #[test]

@@ -93,9 +93,7 @@ impl std::fmt::Display for ArgsError {
 impl std::error::Error for ArgsError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            ArgsError::Scenario { source, .. } | ArgsError::Duration { source, .. } => {
-                Some(source)
-            }
+            ArgsError::Scenario { source, .. } | ArgsError::Duration { source, .. } => Some(source),
             ArgsError::RunId(e) => Some(e),
         }
     }

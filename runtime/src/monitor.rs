@@ -219,7 +219,11 @@ pub struct BadCountsLine {
 
 impl std::fmt::Display for BadCountsLine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "line {}: `{}` is not value_ns,count", self.line, self.text)
+        write!(
+            f,
+            "line {}: `{}` is not value_ns,count",
+            self.line, self.text
+        )
     }
 }
 

@@ -270,7 +270,10 @@ mod tests {
         for r in ["plant", "controller"] {
             let e = parse_remote(r).unwrap_err();
             assert!(matches!(e, PlacementError::SplitsTheTorqueLoop(_)), "{e}");
-            assert!(e.to_string().contains("torque_command never crosses"), "{e}");
+            assert!(
+                e.to_string().contains("torque_command never crosses"),
+                "{e}"
+            );
         }
         assert!(
             parse_remote("camera")

@@ -439,6 +439,13 @@ pub struct SupervisionSpec {
     pub stop_hold_ms: u32,
 }
 
+impl Default for SupervisionSpec {
+    /// A scenario's `[supervision]` when the file has none.
+    fn default() -> Self {
+        default_supervision()
+    }
+}
+
 fn default_max_restarts() -> u32 {
     3
 }

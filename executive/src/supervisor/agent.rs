@@ -5,17 +5,18 @@
 //! left on this host. Starting, stopping and the run's end come over the link from the other
 //! host's executive (START, STOP on `vfx/run_control`, the final joint state).
 
-use super::launch::{Launch, stop, wait_for_topics, with_parent_death};
+use super::launch::{Launch, link_start, wait_for_topics};
 use super::locks::{RunLocks, take_clean};
-use super::policy::{Decision, Happened, Policy, Role};
+use super::policy::Role;
+use super::process_loop::{ProcessLoop, QuietWire, Rules};
+use super::table::{Ending, Member, Place, Processes, SlotId, Table};
 use runtime::clock::{self, Strategy};
-use runtime::driver::{self as rt, Mode};
+use runtime::driver::Mode;
 use runtime::ipc::RunId;
 use runtime::placement::sibling;
-use runtime::placement::{Endpoints, LINK_SILENT, link_command, parse_remote};
+use runtime::placement::{Endpoints, link_command, parse_remote};
 use runtime::scenario::Scenario;
 use std::path::PathBuf;
-use std::process::{Child, Command};
 use std::time::Duration;
 
 /// `executive agent`'s options.
@@ -99,10 +100,10 @@ fn run_locked(
         .scenario
         .canonicalize()
         .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out).map_err(|e| e.to_string())?;
-    let i = o.role.index();
+    let (link_bin, link_args) =
+        link_command(s, run.as_str(), false, ends, &out).map_err(|e| e.to_string())?;
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
-    binaries[i] = sibling(o.role.name()).map_err(|e| e.to_string())?;
+    binaries[o.role.index()] = sibling(o.role.name()).map_err(|e| e.to_string())?;
     let launch = Launch {
         binaries,
         scenario,
@@ -112,67 +113,28 @@ fn run_locked(
         strategy: o.strategy,
         priority: o.priority,
         cpus: vec![],
-        remote: None,
     };
     locks.admit_nodes();
-    let spawn_link = || {
-        let mut c = Command::new(&link_bin);
-        c.args(&link_args).stdin(std::process::Stdio::null());
-        with_parent_death(c).spawn()
-    };
-    let mut link = spawn_link().map_err(|e| format!("{}: {e}", link_bin.display()))?;
-    // The link makes the topics as the run makes them; the process opens them after.
-    if let Err(e) = wait_for_topics(run, &mut link) {
-        stop(&mut [&mut link]);
-        run.remove_files();
-        return Err(e);
-    }
-    let process = match launch.spawn(i, false) {
-        Ok(c) => c,
-        Err(e) => {
-            stop(&mut [&mut link]);
-            run.remove_files();
-            return Err(format!("{}: {e}", launch.binaries[i].display()));
-        }
-    };
-    eprintln!(
-        "executive agent: run {}: {} (pid {}) and its link (pid {}) started",
-        run.as_str(),
-        o.role.name(),
-        process.id(),
-        link.id()
+    let mut table = Processes::default();
+    let result = start_and_supervise(
+        o.role,
+        s,
+        run,
+        &launch,
+        link_start(link_bin, link_args),
+        &mut table,
     );
-    let mut children = AgentChildren {
-        role: o.role,
-        launch: &launch,
-        spawn_link: &spawn_link,
-        process,
-        link,
-    };
-    let mut out = supervise(s, &mut children)?;
-    let AgentChildren {
-        mut process,
-        mut link,
-        ..
-    } = children;
-    // The process is done (or given up): the link follows the final state by itself; give
-    // it its grace, then stop whatever still runs.
-    let until = clock::now_ns() + 5_000_000_000;
-    while out.process_exit == Some(0)
-        && link.try_wait().ok().flatten().is_none()
-        && clock::now_ns() < until
-        && !rt::stop_requested()
-    {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    stop(&mut [&mut process, &mut link]);
-    let exit_of = |c: &mut Child| c.try_wait().ok().flatten().map(super::children::exit_code);
-    out.process_exit = out.process_exit.or_else(|| exit_of(&mut process));
-    out.link_exit = out.link_exit.or_else(|| exit_of(&mut link));
+    // The process is done (or given up), and the link too, or they get SIGTERM now.
+    table.end(Ending::Terminate, Duration::from_secs(5));
     if let Ok(node) = runtime::ipc::node(run, "agent") {
         let _ = node.try_cleanup_dead_nodes();
     }
     run.remove_files();
+    let mut out = result?;
+    let (process, link) = (SlotId(PROCESS), SlotId(LINK));
+    out.process_exit = table.code(process);
+    out.link_exit = table.code(link);
+    out.restarts = table.restarts();
     if let Some(l) =
         runtime::summary::LinkSummary::read(&launch.out).and_then(|l| serde_json::to_value(l).ok())
     {
@@ -181,115 +143,58 @@ fn run_locked(
     Ok(out)
 }
 
-/// The agent's two children: the process of its role and this host's link.
-struct AgentChildren<'a> {
-    role: Role,
-    launch: &'a Launch,
-    spawn_link: &'a dyn Fn() -> std::io::Result<Child>,
-    process: Child,
-    link: Child,
-}
+/// The agent's table: this host's link, then the process of its role.
+const LINK: usize = 0;
+const PROCESS: usize = 1;
 
-/// Watches the process and the link until the process is done, the run is over, or the
-/// policy stops it; a failed child is started again when the policy decides so (the link
-/// stands in for the role's connection to the other host: its failure is the role's).
-fn supervise(s: &Scenario, c: &mut AgentChildren<'_>) -> Result<AgentOutcome, String> {
-    let name = c.role.name();
-    let mut policy = Policy::new(&s.spec.supervision);
-    let mut out = AgentOutcome {
-        process_exit: None,
-        link_exit: None,
-        link_failed: false,
-        restarts: 0,
+/// Starts the link, waits until it has made the run's topics, starts the process, and runs
+/// the supervision loop over the two until the run is over here. The link stands in for the
+/// role's connection to the other host: its failure is the role's, its clean exit the run's
+/// end come through it; a clean exit of the process is its end of the run (it saw the final
+/// state or a STOP).
+fn start_and_supervise(
+    role: Role,
+    s: &Scenario,
+    run: &RunId,
+    launch: &Launch,
+    link: super::table::Start,
+    table: &mut Processes,
+) -> Result<AgentOutcome, String> {
+    let name = role.name();
+    let link_bin = link.program.display().to_string();
+    let member = |place, name| Member { role, place, name };
+    table
+        .start(member(Place::Link, "the link"), link)
+        .map_err(|e| format!("{link_bin}: {e}"))?;
+    // The link makes the topics as the run makes them; the process opens them after.
+    wait_for_topics(run, table, SlotId(LINK))?;
+    table
+        .start(member(Place::Local, name), launch.start(role))
+        .map_err(|e| format!("{}: {e}", launch.binaries[role.index()].display()))?;
+    eprintln!(
+        "executive agent: run {}: {name} (pid {}) and its link (pid {}) started",
+        run.as_str(),
+        table.pid(SlotId(PROCESS)),
+        table.pid(SlotId(LINK)),
+    );
+    let sv = &s.spec.supervision;
+    let mut process_loop = ProcessLoop::new(sv, Rules::of_link(), table.len(), clock::now_ns());
+    let mut wire = QuietWire {
         notes: vec![],
-        link: String::new(),
+        exit_is_final: true,
     };
-    // When the link saw the run's end (it exited 0) and the process has not.
-    let mut run_over_at: Option<u64> = None;
-    let max = s.spec.supervision.max_restarts;
-    loop {
-        if rt::stop_requested() {
-            policy.decide(&Happened::UserStop, out.restarts);
-            out.notes.push("stopped by a signal".into());
-            return Ok(out);
-        }
-        if run_over_at.is_some_and(|t| clock::now_ns() > t + PROCESS_GRACE_NS) {
-            out.notes.push(format!(
-                "the link saw the run's end, the {name} not within {} s (the final state was lost \
-                 on the way): stopped",
-                PROCESS_GRACE_NS / 1_000_000_000
-            ));
-            return Ok(out);
-        }
-        if let Ok(Some(st)) = c.process.try_wait() {
-            let code = super::children::exit_code(st);
-            if code == 0 {
-                out.process_exit = Some(0);
-                return Ok(out);
-            }
-            out.notes.push(format!("{name} exited with code {code}"));
-            match policy.decide(&Happened::Exited { role: c.role, code }, out.restarts) {
-                Decision::Restart(_) => {
-                    out.restarts += 1;
-                    c.process = c
-                        .launch
-                        .spawn(c.role.index(), true)
-                        .map_err(|e| format!("restarting {name}: {e}"))?;
-                    out.notes.push(format!(
-                        "restart policy: {name} started again (restart {} of {max})",
-                        out.restarts
-                    ));
-                    continue;
-                }
-                _ => {
-                    out.process_exit = Some(code);
-                    return Ok(out);
-                }
-            }
-        }
-        if out.link_exit.is_none()
-            && let Ok(Some(st)) = c.link.try_wait()
-        {
-            let code = super::children::exit_code(st);
-            if code == 0 {
-                // It saw the run's end (the final state, or the other link's word of it): the
-                // process finishes by itself, given the final state.
-                policy.decide(&Happened::Final, out.restarts);
-                out.link_exit = Some(0);
-                run_over_at = Some(clock::now_ns());
-                continue;
-            }
-            out.link_failed = true;
-            if code == LINK_SILENT {
-                // The other host is gone (or unreachable): a new link would wait for it
-                // forever; this host's part of the run is over.
-                out.notes.push(format!(
-                    "the other host's link went silent (the link exited with code {code}): \
-                     stopping the {name}"
-                ));
-                out.link_exit = Some(code);
-                return Ok(out);
-            }
-            out.notes.push(format!("the link exited with code {code}"));
-            match policy.decide(&Happened::Exited { role: c.role, code }, out.restarts) {
-                Decision::Restart(_) => {
-                    out.restarts += 1;
-                    c.link = (c.spawn_link)().map_err(|e| format!("restarting the link: {e}"))?;
-                    out.notes.push(format!(
-                        "restart policy: the link started again (restart {} of {max})",
-                        out.restarts
-                    ));
-                    continue;
-                }
-                _ => {
-                    out.link_exit = Some(code);
-                    return Ok(out);
-                }
-            }
-        }
+    while !process_loop
+        .cycle(table, &mut wire, clock::now_ns())
+        .map_err(|e| e.to_string())?
+    {
         std::thread::sleep(Duration::from_millis(10));
     }
+    Ok(AgentOutcome {
+        process_exit: None,
+        link_exit: None,
+        link_failed: process_loop.failures(SlotId(LINK)) > 0,
+        restarts: 0,
+        notes: wire.notes,
+        link: String::new(),
+    })
 }
-
-/// How long the process may take to end by itself once the link has seen the run's end.
-const PROCESS_GRACE_NS: u64 = 5_000_000_000;

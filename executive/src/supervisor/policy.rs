@@ -21,6 +21,9 @@ pub enum Happened {
     Rejoined { role: Role },
     /// Starting a process again failed.
     RestartFailed { role: Role },
+    /// The link that carries the role's part of the run heard nothing from the other host
+    /// for its silence limit: that host, or the network to it, is gone.
+    PeerGone { role: Role },
     /// SIGINT or SIGTERM to the executive.
     UserStop,
     /// An output file could not be written.
@@ -74,6 +77,11 @@ impl Policy {
         self.user_stopped
     }
 
+    /// The restarts a run may make, all processes together.
+    pub fn max_restarts(&self) -> u32 {
+        self.max_restarts
+    }
+
     fn stop(&mut self, why: String) -> Decision {
         if self.ending {
             return Decision::Nothing {
@@ -113,6 +121,8 @@ impl Policy {
             Happened::RestartFailed { role } => {
                 self.stop(format!("restarting {} failed", role.name()))
             }
+            // A new link would wait for the other host forever: this host's part is over.
+            Happened::PeerGone { .. } => self.stop("the other host is gone".into()),
             Happened::Silent { .. } => Decision::Nothing {
                 why: "silent: reported; hung_after_ms decides".into(),
             },
@@ -145,10 +155,10 @@ impl Policy {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn spec(on_failure: OnFailure, max_restarts: u32) -> SupervisionSpec {
+    pub(crate) fn spec(on_failure: OnFailure, max_restarts: u32) -> SupervisionSpec {
         SupervisionSpec {
             on_failure,
             max_restarts,

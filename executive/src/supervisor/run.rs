@@ -1,10 +1,9 @@
 //! `executive run`: set up the run's identity, recorder and processes, supervise them until
 //! the end, and hand what was recorded to the report.
 
-use super::children::{Children, Slot};
 use super::disk::{DiskUse, REPORT_BYTES, mb};
 use super::error::SupervisorError;
-use super::launch::Launch;
+use super::launch::{Launch, link_start};
 use super::live::LiveServer;
 use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
@@ -13,6 +12,7 @@ use super::policy::Role;
 use super::ports::{Chans, OwnPorts, Recording};
 use super::summary::finish;
 use super::supervise::supervise;
+use super::table::{Ending, Member, Place, Processes, Start, Table};
 use crate::report::{self};
 use crate::runlog::RunLog;
 use crate::viewer::ViewerChannels;
@@ -206,21 +206,30 @@ fn open_outputs(
     Ok((log, chans, viewer, csv))
 }
 
-/// Starts the three processes; on a failure, the ones started get SIGTERM.
-fn spawn_all(launch: &Launch, children: &mut Children) -> Result<(), String> {
-    for (i, name) in Role::ALL.map(Role::name).into_iter().enumerate() {
-        match launch.spawn(i, false) {
-            Ok(child) => children.procs.push(Slot {
-                name,
-                child,
-                code: None,
-                reported: false,
-                history: vec![],
-            }),
-            Err(e) => {
-                children.signal_all(libc::SIGTERM);
-                return Err(format!("starting {name}: {e}"));
-            }
+/// Starts the three processes (in the slot of one on another host, this host's link to it);
+/// on a failure, the ones started get SIGTERM.
+fn start_all(
+    launch: &Launch,
+    remote: Option<(Role, Start)>,
+    table: &mut Processes,
+) -> Result<(), SupervisorError> {
+    let mut remote = remote;
+    for role in Role::ALL {
+        let (place, start) = match remote.take_if(|(r, _)| *r == role) {
+            Some((_, link)) => (Place::Remote, link),
+            None => (Place::Local, launch.start(role)),
+        };
+        let member = Member {
+            role,
+            place,
+            name: role.name(),
+        };
+        if let Err(e) = table.start(member, start) {
+            table.signal_all(libc::SIGTERM);
+            return Err(SupervisorError::Setup(format!(
+                "starting {}: {e}",
+                role.name()
+            )));
         }
     }
     Ok(())
@@ -274,7 +283,7 @@ pub fn run_locked(
         Some(r) => {
             let (bin, args) =
                 runtime::placement::link_command(&s, run.as_str(), true, &o.endpoints(), &out)?;
-            Some((r.index(), bin, args))
+            Some((r, link_start(bin, args)))
         }
         None => None,
     };
@@ -300,23 +309,20 @@ pub fn run_locked(
         strategy: o.strategy,
         priority: o.priority,
         cpus,
-        remote,
     };
-    let mut children = Children { procs: vec![] };
-    let result = spawn_all(&launch, &mut children)
-        .map_err(SupervisorError::Setup)
-        .and_then(|()| {
-            supervise(
-                o,
-                &s,
-                &node,
-                &launch,
-                &mut children,
-                own.ports(&mut log, chans, viewer, metrics.as_ref()),
-                csv,
-            )
-        });
-    children.reap(Duration::from_secs(5));
+    let mut children = Processes::default();
+    let result = start_all(&launch, remote, &mut children).and_then(|()| {
+        supervise(
+            o,
+            &s,
+            &node,
+            &launch,
+            &mut children,
+            own.ports(&mut log, chans, viewer, metrics.as_ref()),
+            csv,
+        )
+    });
+    children.end(Ending::Told, Duration::from_secs(5));
     let monitor = read_only.map(super::watch::ReadOnlyLink::finish);
     let control_sent = own.control.sent;
     let _ = node.try_cleanup_dead_nodes();
@@ -382,7 +388,7 @@ fn conclude(
     result: Result<Recording, SupervisorError>,
     monitor: Option<serde_json::Value>,
     log: RunLog,
-    children: &Children,
+    children: &Processes,
     control_sent: u64,
 ) -> Result<bool, RunError> {
     run.remove_files();

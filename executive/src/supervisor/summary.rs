@@ -1,11 +1,11 @@
 //! The run report: what was recorded and what the processes said, as report.json and
 //! report.txt.
 
-use super::children::Children;
 use super::options::RunOpts;
 use super::policy::Role;
 use super::ports::Recording;
 use super::say;
+use super::table::{Processes, Table};
 use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
@@ -39,7 +39,7 @@ pub const PUBLISHERS: [(&str, &[&str]); 8] = [
 pub fn recording_table(
     topics: &[TopicCount],
     nodes: &[NodeSummary],
-    ch: &Children,
+    ch: &Processes,
     control_sent: u64,
     remote: Option<Role>,
 ) -> Value {
@@ -63,13 +63,13 @@ pub fn recording_table(
             let (source, own) = if *who == "executive" {
                 (0, Some(control_sent))
             } else {
-                let Some(slot) = ch.procs.iter().find(|p| p.name == *who) else {
+                let Some(slot) = ch.slots.iter().find(|p| p.member.name == *who) else {
                     continue;
                 };
                 // Its own count, from the summary of the current incarnation.
                 let own = nodes
                     .iter()
-                    .find(|n| n.node == *who && n.extra.pid == slot.child.id())
+                    .find(|n| n.node == *who && n.extra.pid == slot.pid())
                     .and_then(|n| n.extra.published.get(topic).copied());
                 // An incarnation that wrote no summary (killed, or failed) gave no count.
                 if !slot.history.is_empty() || own.is_none() {
@@ -137,21 +137,21 @@ fn nodes_json(nodes: &[NodeSummary]) -> Value {
 }
 
 /// Every incarnation of every process, and each one's last exit.
-fn processes(ch: &Children) -> (Value, Vec<(&'static str, Option<i32>)>) {
+fn processes(ch: &Processes) -> (Value, Vec<(&'static str, Option<i32>)>) {
     let mut processes = serde_json::Map::new();
     let mut exits = vec![];
-    for p in &ch.procs {
+    for p in &ch.slots {
         let mut inc: Vec<Value> = p
             .history
             .iter()
             .map(|(pid, c)| json!({ "pid": pid, "exit": c }))
             .collect();
-        inc.push(json!({ "pid": p.child.id(), "exit": p.code }));
+        inc.push(json!({ "pid": p.pid(), "exit": p.code }));
         processes.insert(
-            p.name.to_string(),
+            p.member.name.to_string(),
             json!({ "exit": p.code, "restarts": p.history.len(), "incarnations": inc }),
         );
-        exits.push((p.name, p.code));
+        exits.push((p.member.name, p.code));
     }
     (Value::Object(processes), exits)
 }
@@ -198,7 +198,7 @@ fn recording_json(
     r: &super::recorder::Recorder,
     log: &crate::runlog::LogEnd,
     nodes: &[NodeSummary],
-    ch: &Children,
+    ch: &Processes,
     control_sent: u64,
     remote: Option<Role>,
 ) -> Value {
@@ -369,7 +369,7 @@ pub fn finish(
     s: &Scenario,
     out: &Path,
     rec: Recording,
-    ch: &Children,
+    ch: &Processes,
     leftovers: &[PathBuf],
     log: &crate::runlog::LogEnd,
     control_sent: u64,

@@ -5,24 +5,25 @@
 //! under the run id it is given, for any reader there (e.g. the Python `vfx` package's
 //! subscribers). Nothing a monitoring host publishes reaches the robot's processes.
 
-use super::launch::with_parent_death;
-use super::launch::{stop, wait_for_topics, wait_until_made};
+use super::launch::{link_start, wait_for_topics, wait_until_made};
 use super::locks::{RunLocks, take_clean};
-use runtime::driver as rt;
+use super::policy::Role;
+use super::process_loop::{ProcessLoop, QuietWire, Rules};
+use super::table::{Ending, Member, Place, Processes, SlotId, Table};
+use runtime::clock;
 use runtime::ipc::RunId;
 use runtime::placement::{
-    LINK_GRACE_S, LINK_SILENT, READ_ONLY_BEAT, monitor_link_command, read_only_link_command,
+    LINK_GRACE_S, READ_ONLY_BEAT, monitor_link_command, read_only_link_command,
 };
+use runtime::scenario::{OnFailure, SupervisionSpec};
 use runtime::summary::LinkSummary;
 use serde_json::{Value, json};
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
 use std::time::Duration;
 
 /// The robot host's read-only link, while the run lasts.
 pub struct ReadOnlyLink {
-    child: Child,
+    table: Processes,
     listen: Vec<String>,
     out: PathBuf,
 }
@@ -32,24 +33,25 @@ impl ReadOnlyLink {
     /// an error naming the flag if it exits first (a taken port) or takes too long.
     pub fn start(run: &RunId, listen: &[String], out: &Path) -> Result<Self, String> {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let (bin, args) = read_only_link_command(run.as_str(), listen, out).map_err(|e| e.to_string())?;
-        let mut c = Command::new(&bin);
+        let (bin, args) =
+            read_only_link_command(run.as_str(), listen, out).map_err(|e| e.to_string())?;
         // A group of its own: a Ctrl-C at the terminal stops the run, which then stops this
         // link in order, not the link at once (the watch would miss the run's end).
-        c.args(&args)
-            .stdin(std::process::Stdio::null())
-            .process_group(0);
-        let mut child = with_parent_death(c)
-            .spawn()
-            .map_err(|e| format!("--monitor-listen: {}: {e}", bin.display()))?;
+        let mut start = link_start(bin, args);
+        start.own_group = true;
+        let program = start.program.display().to_string();
+        let mut table = Processes::default();
+        let slot = table
+            .start(monitor_link(), start)
+            .map_err(|e| format!("--monitor-listen: {program}: {e}"))?;
         // Its beat's service is made once its session is listening.
-        let ready = wait_until_made(run, &mut child, READ_ONLY_BEAT, "listened");
+        let ready = wait_until_made(run, &mut table, slot, READ_ONLY_BEAT, "listened");
         if let Err(e) = ready {
-            stop(&mut [&mut child]);
+            table.end(Ending::Terminate, STOP_GRACE);
             return Err(format!("--monitor-listen {}: {e}", listen.join(",")));
         }
         Ok(Self {
-            child,
+            table,
             listen: listen.to_vec(),
             out: out.to_path_buf(),
         })
@@ -58,22 +60,13 @@ impl ReadOnlyLink {
     /// After the run: the last samples' grace, then SIGTERM; what the report says of it. A
     /// link that ended during the run is noted, and the run went on without its copies.
     pub fn finish(mut self) -> Value {
-        let during = self
-            .child
-            .try_wait()
-            .ok()
-            .flatten()
-            .map(super::children::exit_code);
+        let slot = SlotId(0);
+        let during = self.table.code(slot);
         if during.is_none() {
             std::thread::sleep(Duration::from_secs_f64(LINK_GRACE_S));
-            stop(&mut [&mut self.child]);
+            self.table.end(Ending::Terminate, STOP_GRACE);
         }
-        let exit = self
-            .child
-            .try_wait()
-            .ok()
-            .flatten()
-            .map(super::children::exit_code);
+        let exit = self.table.code(slot);
         let note = match during {
             Some(c) => format!(
                 "the read-only link to monitoring hosts exited with code {c} during the run; \
@@ -136,61 +129,76 @@ pub fn watch(o: &WatchOpts) -> Result<WatchOutcome, String> {
 }
 
 fn watch_locked(o: &WatchOpts, run: &RunId, locks: &mut RunLocks) -> Result<WatchOutcome, String> {
-    let (bin, args) = monitor_link_command(run.as_str(), &o.link_connect, &o.out).map_err(|e| e.to_string())?;
+    let (bin, args) =
+        monitor_link_command(run.as_str(), &o.link_connect, &o.out).map_err(|e| e.to_string())?;
     locks.admit_nodes();
-    let mut c = Command::new(&bin);
-    c.args(&args).stdin(std::process::Stdio::null());
-    let mut link = with_parent_death(c)
-        .spawn()
-        .map_err(|e| format!("{}: {e}", bin.display()))?;
-    if let Err(e) = wait_for_topics(run, &mut link) {
-        stop(&mut [&mut link]);
-        return Err(e);
+    let mut table = Processes::default();
+    let result = watch_link(o, run, &mut table, link_start(bin, args));
+    table.end(Ending::Terminate, STOP_GRACE);
+    if let Ok(node) = runtime::ipc::node(run, "watch") {
+        let _ = node.try_cleanup_dead_nodes();
     }
+    let (notes, stopped) = result?;
+    let received = LinkSummary::read(&o.out)
+        .map(|l| l.received.into_iter().collect())
+        .unwrap_or_default();
+    Ok(WatchOutcome {
+        link_exit: table.code(SlotId(0)),
+        stopped,
+        notes,
+        received,
+    })
+}
+
+/// The monitoring link's slot: it stands for the robot host's whole run, which is never
+/// started again from here.
+fn monitor_link() -> Member {
+    Member {
+        role: Role::Plant,
+        place: Place::Link,
+        name: "the link",
+    }
+}
+
+/// How long a link has to end after SIGTERM.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// Starts the monitoring link and runs the supervision loop over it until the run's end came
+/// through it, it failed, or a signal stopped the watch: the notes, and whether a signal did.
+fn watch_link(
+    o: &WatchOpts,
+    run: &RunId,
+    table: &mut Processes,
+    start: super::table::Start,
+) -> Result<(Vec<String>, bool), String> {
+    let program = start.program.display().to_string();
+    let slot = table
+        .start(monitor_link(), start)
+        .map_err(|e| format!("{program}: {e}"))?;
+    wait_for_topics(run, table, slot)?;
     eprintln!(
         "executive watch: run {}: waiting for copies from {} (link pid {}); they appear in \
          this host's iceoryx2 under the run's id",
         run.as_str(),
         o.link_connect.join(","),
-        link.id()
+        table.pid(slot)
     );
-    let mut notes = vec![];
-    let mut stopped = false;
-    let link_exit = loop {
-        if rt::stop_requested() {
-            stopped = true;
-            notes.push("stopped by a signal".into());
-            stop(&mut [&mut link]);
-            break link
-                .try_wait()
-                .ok()
-                .flatten()
-                .map(super::children::exit_code);
-        }
-        if let Ok(Some(st)) = link.try_wait() {
-            let code = super::children::exit_code(st);
-            if code == LINK_SILENT {
-                notes.push(format!(
-                    "the robot host went silent before the run's final state came (the link \
-                     exited with code {code})"
-                ));
-            } else if code != 0 {
-                notes.push(format!("the link exited with code {code}"));
-            }
-            break Some(code);
-        }
-        std::thread::sleep(Duration::from_millis(10));
+    // Nothing here is restarted: a watch follows one run, and ends with it.
+    let spec = SupervisionSpec {
+        on_failure: OnFailure::Stop,
+        max_restarts: 0,
+        ..SupervisionSpec::default()
     };
-    if let Ok(node) = runtime::ipc::node(run, "watch") {
-        let _ = node.try_cleanup_dead_nodes();
+    let mut process_loop = ProcessLoop::new(&spec, Rules::of_link(), table.len(), clock::now_ns());
+    let mut wire = QuietWire {
+        notes: vec![],
+        exit_is_final: false,
+    };
+    while !process_loop
+        .cycle(table, &mut wire, clock::now_ns())
+        .map_err(|e| e.to_string())?
+    {
+        std::thread::sleep(Duration::from_millis(10));
     }
-    let received = LinkSummary::read(&o.out)
-        .map(|l| l.received.into_iter().collect())
-        .unwrap_or_default();
-    Ok(WatchOutcome {
-        link_exit,
-        stopped,
-        notes,
-        received,
-    })
+    Ok((wire.notes, process_loop.user_stopped()))
 }

@@ -165,11 +165,7 @@ impl Param {
         };
         match self {
             Param::Duration => f.duration_s = number()?,
-            Param::Ticks => {
-                f.ticks = text
-                    .parse()
-                    .map_err(|_| Problem::NotANumber(self.what()))?
-            }
+            Param::Ticks => f.ticks = text.parse().map_err(|_| Problem::NotANumber(self.what()))?,
             Param::Magnitude => f.magnitude_px = Some(number()?),
             Param::Shift => f.shift_m = Some(number()?),
             Param::Turn => f.turn_deg = Some(number()?),
@@ -314,7 +310,9 @@ impl FaultSpec {
         let args = kind.kind().args;
         for a in args {
             match (parts.next(), a.default, a.required) {
-                (Some(text), _, _) | (None, Some(text), _) => a.param.set(&mut f, text).map_err(bad)?,
+                (Some(text), _, _) | (None, Some(text), _) => {
+                    a.param.set(&mut f, text).map_err(bad)?
+                }
                 (None, None, Some(question)) => return Err(bad(Problem::Missing(question))),
                 (None, None, None) => {}
             }
