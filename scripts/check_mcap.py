@@ -100,6 +100,12 @@ def main(path, with_states=False):
                     channel.topic, {"schema": schema.name, "count": 0}
                 )
                 d["count"] += 1
+                # The last message's numeric fields (as /controller/theta_distance's).
+                d["last"] = {
+                    n: plain(getattr(decoded, n))
+                    for n in decoded.__slots__
+                    if isinstance(getattr(decoded, n), (int, float))
+                }
                 continue
             c = out["channels"].setdefault(
                 channel.topic,

@@ -8,6 +8,7 @@
 //! published → torque k received); in lockstep it publishes the next state as soon as the
 //! torque came, and the run's wall time is the chain's lockstep speed.
 
+use crate::error::{BenchError, Waited};
 use crate::{raw, stats};
 use hdrhistogram::Histogram;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -15,7 +16,7 @@ use iceoryx2::prelude::*;
 use runtime::clock::{self, Strategy};
 use runtime::contract::{JointState, PoseEstimate, TorqueCommand, flags};
 use runtime::driver::Mode;
-use runtime::ipc::RunId;
+use runtime::ipc::{IpcError, RunId};
 use std::process::Command;
 use std::time::Duration;
 
@@ -26,6 +27,8 @@ const TAU: &str = "chain/torque_command";
 const SUBSCRIBERS: usize = 2;
 /// A peer that sees no state for this long takes the plant for gone.
 const SILENCE_NS: u64 = 10_000_000_000;
+/// How long the plant waits for the observer and the controller to connect.
+const CONNECT_NS: u64 = 20_000_000_000;
 
 /// One of the two processes the plant thread talks to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,11 +53,15 @@ impl Role {
         }
     }
 
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, BenchError> {
         match s {
             "observer" => Ok(Role::Observer),
             "controller" => Ok(Role::Controller),
-            _ => Err(format!("--role: `{s}` is not observer or controller")),
+            _ => Err(BenchError::Flag {
+                flag: "--role",
+                given: s.to_string(),
+                why: "must be observer or controller".into(),
+            }),
         }
     }
 }
@@ -96,16 +103,16 @@ pub fn peer(
     strategy: Strategy,
     cpu: Option<usize>,
     priority: u8,
-) -> Result<(), String> {
+) -> Result<(), BenchError> {
     for w in raw::set_up(mode, cpu, priority) {
         eprintln!("bench chain {}: warning: {w}", role.name());
     }
-    let node = runtime::ipc::node(run, role.name()).map_err(|e| e.to_string())?;
-    let js = raw::input::<JointState>(&node, JS, SUBSCRIBERS)?;
+    let node = runtime::ipc::node(run, role.name())?;
+    let joint_state = raw::input::<JointState>(&node, JS, SUBSCRIBERS)?;
     match role {
         Role::Observer => {
             let mut est = raw::out::<PoseEstimate>(&node, EST, SUBSCRIBERS)?;
-            while let Some(k) = next_state(&js, strategy)? {
+            while let Some(k) = next_state(&joint_state, strategy)? {
                 est.send(PoseEstimate {
                     seq: k,
                     publish_ns: clock::now_ns(),
@@ -119,7 +126,7 @@ pub fn peer(
             // The tick of the newest estimate taken.
             let mut newest: Option<u64> = None;
             loop {
-                if mode == Mode::Lockstep && !js.has_sample()? {
+                if mode == Mode::Lockstep && !joint_state.has_sample()? {
                     // As the process set's controller in lockstep: the estimate of tick k
                     // comes after state k, so it sleeps until the estimate alone and finds
                     // the state there, one wake-up a tick; after 100 ms (the final state,
@@ -129,7 +136,7 @@ pub fn peer(
                         newest = Some(s);
                     }
                 }
-                let Some(k) = next_state(&js, strategy)? else {
+                let Some(k) = next_state(&joint_state, strategy)? else {
                     break;
                 };
                 let until = clock::now_ns() + SILENCE_NS;
@@ -137,7 +144,10 @@ pub fn peer(
                     newest =
                         est.wait_for(strategy, until, false, |e| (e.seq >= k).then_some(e.seq))?;
                     if newest.is_none() {
-                        return Err(format!("no estimate for tick {k} for 10 s"));
+                        return Err(BenchError::Silent {
+                            waited_for: Waited::Estimate(k),
+                            within_s: SILENCE_NS / 1_000_000_000,
+                        });
                     }
                 }
                 tau.send(TorqueCommand {
@@ -153,35 +163,49 @@ pub fn peer(
 
 /// A peer's next state to answer, its tick; None at the plant's final state, which nobody
 /// answers (as in the process set).
-fn next_state(js: &raw::In<JointState>, strategy: Strategy) -> Result<Option<u64>, String> {
+fn next_state(
+    joint_state: &raw::In<JointState>,
+    strategy: Strategy,
+) -> Result<Option<u64>, BenchError> {
     let until = clock::now_ns() + SILENCE_NS;
-    match js.wait_for(strategy, until, false, |s| Some((s.seq, s.flags)))? {
-        None => Err("no joint state for 10 s: the plant is gone".into()),
+    match joint_state.wait_for(strategy, until, false, |s| Some((s.seq, s.flags)))? {
+        None => Err(BenchError::Silent {
+            waited_for: Waited::JointState,
+            within_s: SILENCE_NS / 1_000_000_000,
+        }),
         Some((_, f)) if f & flags::FINAL != 0 => Ok(None),
         Some((k, _)) => Ok(Some(k)),
     }
 }
 
 /// The plant's side: waits for both peers, then publishes the ticks and times the answers.
-fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
-    let node = runtime::ipc::node(run, "plant").map_err(|e| e.to_string())?;
-    let mut js = raw::out::<JointState>(&node, JS, SUBSCRIBERS)?;
+fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
+    let node = runtime::ipc::node(run, "plant")?;
+    let mut joint_state = raw::out::<JointState>(&node, JS, SUBSCRIBERS)?;
     let tau = raw::input::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
     let js_service = raw::pubsub::<JointState>(&node, JS, SUBSCRIBERS)?;
     let tau_service = raw::pubsub::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
-    let ready_by = clock::now_ns() + 20_000_000_000;
+    let ready_by = clock::now_ns() + CONNECT_NS;
     while js_service.dynamic_config().number_of_subscribers() < 2
         || tau_service.dynamic_config().number_of_publishers() < 1
     {
         if clock::now_ns() > ready_by {
-            return Err("the chain's observer and controller did not connect within 20 s".into());
+            return Err(BenchError::Silent {
+                waited_for: Waited::Connection,
+                within_s: CONNECT_NS / 1_000_000_000,
+            });
         }
         std::thread::sleep(Duration::from_millis(5));
     }
     // Let every port see every other, as the executive does before START.
     std::thread::sleep(Duration::from_millis(50));
-    js.tx.update_connections().map_err(|e| format!("{e:?}"))?;
-    tau.rx.update_connections().map_err(|e| format!("{e:?}"))?;
+    joint_state
+        .tx
+        .update_connections()
+        .map_err(|e| IpcError::caused(JS, e))?;
+    tau.rx
+        .update_connections()
+        .map_err(|e| IpcError::caused(TAU, e))?;
     let mut h = stats::histogram();
     let mut misses = 0;
     let n = o.warmup_ticks + o.ticks;
@@ -196,7 +220,7 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
             clk.wait(k);
         }
         let t0 = clock::now_ns();
-        js.send(JointState {
+        joint_state.send(JointState {
             seq: k,
             publish_ns: t0,
             t_ns: k * o.period_ns,
@@ -217,9 +241,10 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
         let measured = k >= o.warmup_ticks;
         match got {
             None if o.mode == Mode::Lockstep => {
-                return Err(format!(
-                    "no torque for tick {k} within 10 s: a peer is gone"
-                ));
+                return Err(BenchError::Silent {
+                    waited_for: Waited::Torque(k),
+                    within_s: SILENCE_NS / 1_000_000_000,
+                });
             }
             None => misses += u64::from(measured),
             Some(_) if measured => {
@@ -241,9 +266,9 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, String> {
 /// One chain run: the observer and controller as child processes (this binary,
 /// `chain-peer`), the plant in a thread of this process, each set up as `executive run` sets
 /// up its process.
-pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
+pub fn measure(o: &ChainOpts) -> Result<ChainRun, BenchError> {
     let run = RunId::fresh();
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(BenchError::Own)?;
     let realtime = o.mode == Mode::Realtime && o.priority > 0;
     let mut children = vec![];
     for (i, role) in [Role::Observer, Role::Controller].into_iter().enumerate() {
@@ -253,7 +278,7 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
             .args(["--mode", &o.mode.to_string()])
             .args(["--strategy", &o.strategy.to_string()]);
         if realtime {
-            let p = executive::supervisor::launch::priority_of(role.in_run(), o.priority);
+            let p = runtime::placement::priority_of(role.in_run(), o.priority);
             cmd.args(["--priority", &p.to_string()]);
         }
         if let Some(c) = o.cpus.get(i + 1) {
@@ -266,7 +291,7 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
                     let _ = c.kill();
                     let _ = c.wait();
                 }
-                return Err(format!("starting a chain peer: {e}"));
+                return Err(BenchError::start(format!("the chain's {}", role.name()))(e));
             }
         }
     }
@@ -278,7 +303,7 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
             plant(&run, o)
         })
         .join()
-        .unwrap_or_else(|_| Err("the chain's plant thread panicked".into()))
+        .unwrap_or_else(|_| Err(BenchError::Panicked("the chain's plant thread")))
     });
     let mut failed = vec![];
     for mut c in children {
@@ -294,7 +319,11 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, String> {
     run.remove_files();
     let r = result?;
     if !failed.is_empty() {
-        return Err(format!("a chain peer failed: {}", failed.join(", ")));
+        return Err(BenchError::Ended {
+            what: "a chain peer".into(),
+            status: failed.join(", "),
+            said: String::new(),
+        });
     }
     Ok(r)
 }
@@ -306,8 +335,16 @@ mod tests {
     #[test]
     fn roles_parse_and_bad_names_are_refused() {
         for r in [Role::Observer, Role::Controller] {
-            assert_eq!(Role::parse(r.name()), Ok(r));
+            assert_eq!(Role::parse(r.name()).unwrap(), r);
         }
-        assert!(Role::parse("plant").unwrap_err().contains("--role"));
+        let e = Role::parse("plant").unwrap_err();
+        assert!(
+            matches!(e, BenchError::Flag { flag: "--role", ref given, .. } if given == "plant"),
+            "{e}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "--role plant: must be observer or controller"
+        );
     }
 }

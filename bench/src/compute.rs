@@ -2,6 +2,7 @@
 //! kernels, as percentiles from a tight in-process loop, with the allocations counted.
 
 use crate::alloc_count::allocations;
+use crate::error::BenchError;
 use crate::stats::{self, Percentiles};
 use hdrhistogram::Histogram;
 use model::camera;
@@ -132,8 +133,8 @@ fn unreachable_kin() -> ! {
     panic!("the simulated state is finite by construction")
 }
 
-pub fn run(s: &Scenario, n: usize, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(s: &Scenario, n: usize, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     let costs = measure(s, n);
     let mut rows = serde_json::Map::new();
     let mut t = String::from(
@@ -156,18 +157,17 @@ pub fn run(s: &Scenario, n: usize, out: &Path) -> Result<Value, String> {
             c.allocations
         );
         let file = c.name.replace([' ', ':', '(', ')', '+', '.'], "_");
-        stats::write_hgrm(out, &format!("compute_{file}"), &c.hist).map_err(|e| e.to_string())?;
+        stats::write_hgrm(out, &format!("compute_{file}"), &c.hist)?;
     }
     let lines: Vec<(&str, &Histogram<u64>)> =
         costs.iter().take(5).map(|c| (c.name, &c.hist)).collect();
-    std::fs::write(
-        out.join("compute.svg"),
+    crate::error::write(
+        &out.join("compute.svg"),
         stats::percentile_svg("Per-step compute time", &lines),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let summary =
         json!({ "benchmark": "compute", "scenario": s.spec.name, "iterations": n, "steps": rows });
-    stats::write_json(&out.join("compute.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("compute.json"), &summary)?;
     print!("{t}");
     Ok(summary)
 }

@@ -3,6 +3,7 @@
 //! iceoryx2's API with the same strategy, payload and pinning. One-way = round trip / 2, as
 //! iceoryx2's own benchmark counts it, but as a histogram instead of a mean.
 
+use crate::error::{BenchError, Waited};
 use crate::raw;
 use crate::stats::{self, Comparison, Percentiles};
 use hdrhistogram::Histogram;
@@ -55,13 +56,16 @@ blob!(Blob16k, 16384, "vfx::bench::Blob16k::v1");
 /// The payload sizes measured; a request is rounded up to the next one.
 pub const SIZES: [usize; 3] = [64, 1024, 16384];
 
-pub fn payload_size(bytes: usize) -> Result<usize, String> {
-    SIZES.iter().copied().find(|&s| s >= bytes).ok_or_else(|| {
-        format!(
-            "--payload {bytes}: at most {} bytes",
-            SIZES[SIZES.len() - 1]
-        )
-    })
+pub fn payload_size(bytes: usize) -> Result<usize, BenchError> {
+    SIZES
+        .iter()
+        .copied()
+        .find(|&s| s >= bytes)
+        .ok_or_else(|| BenchError::Flag {
+            flag: "--payload",
+            given: bytes.to_string(),
+            why: format!("must be at most {} bytes", SIZES[SIZES.len() - 1]),
+        })
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,9 +81,9 @@ const WARMUP: u64 = 1000;
 
 /// Both ends of one implementation: send a value, wait for one.
 trait End<T: Blob> {
-    fn send(&mut self, v: &T) -> Result<(), String>;
+    fn send(&mut self, v: &T) -> Result<(), BenchError>;
     /// Waits for the sample with `seq` (older ones are dropped) until `until_ns`.
-    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String>;
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, BenchError>;
 }
 
 struct OursEnd<T: Blob> {
@@ -89,26 +93,17 @@ struct OursEnd<T: Blob> {
 }
 
 impl<T: Blob> End<T> for OursEnd<T> {
-    fn send(&mut self, v: &T) -> Result<(), String> {
-        self.tx.publish(v).map_err(|e| e.to_string())
+    fn send(&mut self, v: &T) -> Result<(), BenchError> {
+        Ok(self.tx.publish(v)?)
     }
-    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, BenchError> {
         loop {
-            while let Some(got) = self
-                .rx
-                .receive_with(|s| s.seq())
-                .map_err(|e| e.to_string())?
-            {
+            while let Some(got) = self.rx.receive_with(|s| s.seq())? {
                 if got == seq {
                     return Ok(true);
                 }
             }
-            if self
-                .rx
-                .wait_until(self.strategy, until_ns)
-                .map_err(|e| e.to_string())?
-                == Wait::TimedOut
-            {
+            if self.rx.wait_until(self.strategy, until_ns)? == Wait::TimedOut {
                 return Ok(false);
             }
         }
@@ -122,10 +117,10 @@ struct RawEnd<T: Blob> {
 }
 
 impl<T: Blob> End<T> for RawEnd<T> {
-    fn send(&mut self, v: &T) -> Result<(), String> {
+    fn send(&mut self, v: &T) -> Result<(), BenchError> {
         self.tx.send(*v)
     }
-    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, String> {
+    fn recv(&mut self, seq: u64, until_ns: u64) -> Result<bool, BenchError> {
         let got = self.rx.wait_for(self.strategy, until_ns, false, |s| {
             (s.seq() == seq).then_some(())
         })?;
@@ -139,10 +134,10 @@ fn ours_end<T: Blob>(
     tx: &str,
     rx: &str,
     strategy: Strategy,
-) -> Result<(Node<ipc::Service>, OursEnd<T>), String> {
-    let node = runtime::ipc::node(run, me).map_err(|e| e.to_string())?;
-    let tx = Publisher::<T>::create_sized(&node, tx, BUFFER).map_err(|e| e.to_string())?;
-    let rx = Subscriber::<T>::create_sized(&node, rx, BUFFER, BUFFER).map_err(|e| e.to_string())?;
+) -> Result<(Node<ipc::Service>, OursEnd<T>), BenchError> {
+    let node = runtime::ipc::node(run, me)?;
+    let tx = Publisher::<T>::create_sized(&node, tx, BUFFER)?;
+    let rx = Subscriber::<T>::create_sized(&node, rx, BUFFER, BUFFER)?;
     Ok((node, OursEnd { tx, rx, strategy }))
 }
 
@@ -152,8 +147,8 @@ fn raw_end<T: Blob>(
     tx: &str,
     rx: &str,
     strategy: Strategy,
-) -> Result<(Node<ipc::Service>, RawEnd<T>), String> {
-    let node = runtime::ipc::node(run, me).map_err(|e| e.to_string())?;
+) -> Result<(Node<ipc::Service>, RawEnd<T>), BenchError> {
+    let node = runtime::ipc::node(run, me)?;
     let end = RawEnd {
         tx: raw::out(&node, tx, 1)?,
         rx: raw::input(&node, rx, 1)?,
@@ -178,7 +173,7 @@ pub fn peer(
     n: u64,
     cpu: Option<usize>,
     priority: u8,
-) -> Result<(), String> {
+) -> Result<(), BenchError> {
     for w in raw::set_up(Mode::Realtime, cpu, priority) {
         eprintln!("bench hop peer: warning: {w}");
     }
@@ -189,7 +184,7 @@ pub fn peer(
     }
 }
 
-fn peer_t<T: Blob>(run: &RunId, imp: Impl, strategy: Strategy, n: u64) -> Result<(), String> {
+fn peer_t<T: Blob>(run: &RunId, imp: Impl, strategy: Strategy, n: u64) -> Result<(), BenchError> {
     let (ping, pong) = services(imp);
     let (_node, mut end): (_, Box<dyn End<T>>) = match imp {
         Impl::Ours => {
@@ -204,7 +199,10 @@ fn peer_t<T: Blob>(run: &RunId, imp: Impl, strategy: Strategy, n: u64) -> Result
     // Warm-up pings repeat until answered; then one pong per ping.
     for seq in 0..WARMUP + n {
         if !end.recv(seq, clock::now_ns() + 20_000_000_000)? {
-            return Err(format!("no ping {seq} within 20 s"));
+            return Err(BenchError::Silent {
+                waited_for: Waited::Ping(seq),
+                within_s: 20,
+            });
         }
         end.send(&T::with_seq(seq))?;
     }
@@ -217,7 +215,7 @@ fn ping<T: Blob>(
     imp: Impl,
     strategy: Strategy,
     n: u64,
-) -> Result<Histogram<u64>, String> {
+) -> Result<Histogram<u64>, BenchError> {
     let (ping, pong) = services(imp);
     let (_node, mut end): (_, Box<dyn End<T>>) = match imp {
         Impl::Ours => {
@@ -243,7 +241,10 @@ fn ping<T: Blob>(
                 break;
             }
             if seq > WARMUP || clock::now_ns() - start > 20_000_000_000 {
-                return Err(format!("no pong {seq}: the peer is gone"));
+                return Err(BenchError::Silent {
+                    waited_for: Waited::Pong(seq),
+                    within_s: 0,
+                });
             }
         }
     }
@@ -259,9 +260,9 @@ pub struct HopOpts {
 }
 
 /// Runs one implementation: spawns the peer (this binary, `hop-peer`), pings it.
-pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, String> {
+pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, BenchError> {
     let run = RunId::fresh();
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(BenchError::Own)?;
     let mut cmd = Command::new(exe);
     cmd.arg("hop-peer")
         .args([
@@ -282,7 +283,7 @@ pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, String> {
     if let Some(c) = o.cpus.1 {
         cmd.args(["--cpu", &c.to_string()]);
     }
-    let mut child = cmd.spawn().map_err(|e| format!("starting the peer: {e}"))?;
+    let mut child = cmd.spawn().map_err(BenchError::start("the peer"))?;
     let result = std::thread::scope(|sc| {
         sc.spawn(|| {
             for w in raw::set_up(Mode::Realtime, o.cpus.0, o.priority) {
@@ -295,35 +296,38 @@ pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, String> {
             }
         })
         .join()
-        .unwrap_or_else(|_| Err("the ping thread panicked".into()))
+        .unwrap_or_else(|_| Err(BenchError::Panicked("the ping thread")))
     });
     if result.is_err() {
         let _ = child.kill();
     }
-    let status = child.wait().map_err(|e| e.to_string())?;
+    let status = child.wait().map_err(BenchError::start("the peer"))?;
     run.remove_files();
     let h = result?;
     if !status.success() {
-        return Err(format!("the peer exited with {status}"));
+        return Err(BenchError::Ended {
+            what: "the peer".into(),
+            status: status.to_string(),
+            said: String::new(),
+        });
     }
     Ok(h)
 }
 
-pub fn run(o: &HopOpts, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(o: &HopOpts, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     let ours = measure(o, Impl::Ours)?;
     let raw = measure(o, Impl::Raw)?;
     let tag = format!("hop_{}_{}", o.strategy, o.payload);
-    stats::write_hgrm(out, &format!("{tag}_ours"), &ours).map_err(|e| e.to_string())?;
-    stats::write_hgrm(out, &format!("{tag}_raw"), &raw).map_err(|e| e.to_string())?;
-    std::fs::write(
-        out.join(format!("{tag}.svg")),
+    stats::write_hgrm(out, &format!("{tag}_ours"), &ours)?;
+    stats::write_hgrm(out, &format!("{tag}_raw"), &raw)?;
+    crate::error::write(
+        &out.join(format!("{tag}.svg")),
         stats::percentile_svg(
             &format!("One-way hop, {} strategy, {} B", o.strategy, o.payload),
             &[("ours (runtime::ipc)", &ours), ("raw iceoryx2", &raw)],
         ),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let cmp = Comparison {
         name: format!("hop {} {} B", o.strategy, o.payload),
         ours: Percentiles::of(&ours),
@@ -339,7 +343,7 @@ pub fn run(o: &HopOpts, out: &Path) -> Result<Value, String> {
         "priority": o.priority,
         "one_way": cmp.json(),
     });
-    stats::write_json(&out.join(format!("{tag}.json")), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join(format!("{tag}.json")), &summary)?;
     print!("{}", stats::table(&[cmp]));
     Ok(summary)
 }
@@ -350,11 +354,21 @@ mod tests {
 
     #[test]
     fn payload_sizes_round_up() {
-        assert_eq!(payload_size(1), Ok(64));
-        assert_eq!(payload_size(64), Ok(64));
-        assert_eq!(payload_size(65), Ok(1024));
-        assert_eq!(payload_size(16384), Ok(16384));
-        assert!(payload_size(16385).unwrap_err().contains("--payload"));
+        assert_eq!(payload_size(1).unwrap(), 64);
+        assert_eq!(payload_size(64).unwrap(), 64);
+        assert_eq!(payload_size(65).unwrap(), 1024);
+        assert_eq!(payload_size(16384).unwrap(), 16384);
+        let e = payload_size(16385).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                BenchError::Flag {
+                    flag: "--payload",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert_eq!(std::mem::size_of::<Blob1k>(), 1024);
         assert_eq!(std::mem::size_of::<Blob16k>(), 16384);
     }

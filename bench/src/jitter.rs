@@ -3,6 +3,7 @@
 //! the other — in alternating one-second rounds, so that the drifting noise of a shared VM
 //! falls on both alike.
 
+use crate::error::{BenchError, Cyclictest};
 use crate::stats::{self, Comparison, Percentiles};
 use hdrhistogram::Histogram;
 use runtime::clock::{self, PeriodicClock, RtRequest};
@@ -62,25 +63,31 @@ pub fn ours(o: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
 }
 
 /// cyclictest's histogram (µs buckets) as a histogram in ns, or why it could not run.
-pub fn cyclictest(o: &JitterOpts) -> Result<Histogram<u64>, String> {
+pub fn cyclictest(o: &JitterOpts) -> Result<Histogram<u64>, BenchError> {
     let out = Command::new("cyclictest")
         .args(["-m", "-q", "-h", "20000"])
-        .args(["-p", &o.priority.to_string(), "-i", &o.interval_us.to_string(), "-a", &o.cpu.to_string()])
+        .args([
+            "-p",
+            &o.priority.to_string(),
+            "-i",
+            &o.interval_us.to_string(),
+            "-a",
+            &o.cpu.to_string(),
+        ])
         .args(["-D", &format!("{}", o.duration_s.ceil().max(1.0) as u64)])
         .output()
-        .map_err(|e| format!("cyclictest not found ({e}); install it with `apt-get install rt-tests`, then run again"))?;
+        .map_err(|e| BenchError::Cyclictest(Cyclictest::NotFound(e)))?;
     if !out.status.success() {
-        return Err(format!(
-            "cyclictest failed: {}",
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
+        return Err(BenchError::Cyclictest(Cyclictest::Failed {
+            said: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        }));
     }
     parse_cyclictest(&String::from_utf8_lossy(&out.stdout))
 }
 
 /// Parses `cyclictest -h` output: `NNNNNN CCCCCC` bucket lines (µs, count), the overflow
 /// count and `# Max Latencies`.
-pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, String> {
+pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, BenchError> {
     let mut h = stats::histogram();
     let mut max_us = 0u64;
     let mut overflows = 0u64;
@@ -113,7 +120,7 @@ pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, String> {
         h.saturating_record_n(max_us * 1000, overflows);
     }
     if h.is_empty() {
-        return Err("cyclictest printed no histogram".into());
+        return Err(BenchError::Cyclictest(Cyclictest::NoHistogram));
     }
     Ok(h)
 }
@@ -124,7 +131,7 @@ fn interleaved(
 ) -> (
     Histogram<u64>,
     u64,
-    Result<Histogram<u64>, String>,
+    Result<Histogram<u64>, BenchError>,
     Vec<String>,
 ) {
     let rounds = o.duration_s.ceil().max(1.0) as usize;
@@ -163,17 +170,17 @@ fn interleaved(
     (h, skipped, limit, warnings)
 }
 
-pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     let (h, skipped, limit, warnings) = interleaved(o);
     for w in &warnings {
         eprintln!("bench jitter: warning: {w}");
     }
-    stats::write_hgrm(out, "jitter_ours", &h).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, "jitter_ours", &h)?;
     let mut hists: Vec<(&str, &Histogram<u64>)> = vec![("ours (executive clock)", &h)];
     let (limit_json, table) = match &limit {
         Ok(c) => {
-            stats::write_hgrm(out, "jitter_cyclictest", c).map_err(|e| e.to_string())?;
+            stats::write_hgrm(out, "jitter_cyclictest", c)?;
             hists.push(("cyclictest", c));
             let cmp = Comparison {
                 name: "wake-up latency".into(),
@@ -186,16 +193,15 @@ pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
         Err(e) => {
             eprintln!("bench jitter: {e}; ours alone:");
             (
-                json!({ "ours": Percentiles::of(&h).json(), "limit": null, "limit_error": e }),
+                json!({ "ours": Percentiles::of(&h).json(), "limit": null, "limit_error": e.to_string() }),
                 format!("ours: {:?}\n", Percentiles::of(&h)),
             )
         }
     };
-    std::fs::write(
-        out.join("jitter.svg"),
+    crate::error::write(
+        &out.join("jitter.svg"),
         stats::percentile_svg("Cyclic wake-up latency", &hists),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let summary = json!({
         "benchmark": "jitter",
         "interval_us": o.interval_us,
@@ -207,7 +213,7 @@ pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, String> {
         "overruns_skipped": skipped,
         "wakeup": limit_json,
     });
-    stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("summary.json"), &summary)?;
     print!("{table}");
     Ok(summary)
 }
@@ -224,6 +230,9 @@ mod tests {
         let p = Percentiles::of(&h);
         assert!((p.p50 as i64 - 20_000).abs() < 20);
         assert!((p.max as i64 - 5_161_000).abs() < 5_000);
-        assert!(parse_cyclictest("# nothing\n").is_err());
+        assert!(matches!(
+            parse_cyclictest("# nothing\n"),
+            Err(BenchError::Cyclictest(Cyclictest::NoHistogram))
+        ));
     }
 }

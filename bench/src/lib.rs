@@ -6,6 +6,7 @@
 pub mod alloc_count;
 pub mod chain;
 pub mod compute;
+pub mod error;
 pub mod hop;
 pub mod jitter;
 pub mod lockstep;

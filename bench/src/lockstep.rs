@@ -4,6 +4,7 @@
 //! alternating rounds.
 
 use crate::chain::{self, ChainOpts};
+use crate::error::BenchError;
 use crate::sim;
 use runtime::clock::Strategy;
 use runtime::driver::Mode;
@@ -58,7 +59,7 @@ const STEPS: [PathId; 3] = [
     PathId::ControllerStep,
 ];
 
-fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String> {
+fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, BenchError> {
     let d = o.duration_s.to_string();
     let args = [
         "--mode",
@@ -71,17 +72,18 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String>
     let report = crate::loop_bench::executive_run(o.scenario, &args, run_dir)?;
     let wall = report["wall_time_s"]
         .as_f64()
-        .ok_or("the lockstep run's report has no wall_time_s")?;
+        .ok_or_else(|| BenchError::NoFigure {
+            what: "wall_time_s in the lockstep run's report".into(),
+        })?;
     let mut steps_s = 0.0;
     for step in STEPS {
         let d = &report["deadlines"][step.name()];
         match (d["mean_ns"].as_f64(), d["samples"].as_f64()) {
             (Some(mean), Some(n)) => steps_s += mean * n * 1e-9,
             _ => {
-                return Err(format!(
-                    "the lockstep run's report has no deadlines.{}",
-                    step.name()
-                ));
+                return Err(BenchError::NoFigure {
+                    what: format!("deadlines.{} in the lockstep run's report", step.name()),
+                });
             }
         }
     }
@@ -92,13 +94,13 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, String>
     })
 }
 
-pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     crate::loop_bench::check_rounds(o.duration_s, o.rounds)?;
     let s = Scenario::load(o.scenario)
         .and_then(|s| s.with_duration(o.duration_s))
-        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let strategy = Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?;
+        .map_err(BenchError::scenario(o.scenario))?;
+    let strategy = Strategy::parse(&o.strategy)?;
     let period_ns = (s.period_s * 1e9).round() as u64;
     let copts = ChainOpts {
         mode: Mode::Lockstep,
@@ -109,7 +111,7 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         deadline_ns: 0,
         // As `executive run --mode lockstep --cpus auto`: the three on the last CPU,
         // SCHED_OTHER.
-        cpus: executive::supervisor::run::auto_cpus(Mode::Lockstep),
+        cpus: runtime::cpus::auto(Mode::Lockstep),
         priority: 0,
     };
     let (mut ours, mut raw, mut inproc) = (Speed::default(), Speed::default(), Speed::default());
@@ -120,7 +122,7 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
     for i in 0..o.rounds {
         let r = ours_round(o, &out.join("lockstep_run"))?;
         ours.add(r.sim_s, r.wall_s);
-        let c = chain::measure(&copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
+        let c = chain::measure(&copts).map_err(BenchError::round("chain", i))?;
         raw.add(s.ticks as f64 * s.period_s, c.wall_s);
         raw_plus_steps.add(s.ticks as f64 * s.period_s, c.wall_s + r.steps_s);
         answered += c.round_trip.len();
@@ -169,7 +171,7 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, String> {
         "raw_chain_plus_steps": raw_plus_steps.json(),
         "ours_wall_over_raw_chain_plus_steps": raw_plus_steps.ratio() / ours.ratio(),
     });
-    crate::stats::write_json(&out.join("lockstep.json"), &summary).map_err(|e| e.to_string())?;
+    crate::stats::write_json(&out.join("lockstep.json"), &summary)?;
     print!("{t}");
     Ok(summary)
 }

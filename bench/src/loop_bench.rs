@@ -5,6 +5,7 @@
 //! path's percentiles and misses, and the share of the period each stage takes.
 
 use crate::chain::{self, ChainOpts};
+use crate::error::BenchError;
 use crate::stats::{self, Comparison, Percentiles};
 use hdrhistogram::Histogram;
 use runtime::clock::Strategy;
@@ -27,9 +28,9 @@ pub struct LoopOpts<'a> {
 /// One `executive run SCENARIO ARGS --quiet --out RUN_DIR`; its report. A run that failed its
 /// checks (exit 1: not converged in a short round, say) still measured its paths; any other
 /// exit is an error.
-pub fn executive_run(scenario: &Path, args: &[&str], run_dir: &Path) -> Result<Value, String> {
+pub fn executive_run(scenario: &Path, args: &[&str], run_dir: &Path) -> Result<Value, BenchError> {
     let exe = std::env::current_exe()
-        .map_err(|e| e.to_string())?
+        .map_err(BenchError::Own)?
         .with_file_name("executive");
     let _ = std::fs::remove_dir_all(run_dir);
     let status = Command::new(&exe)
@@ -41,33 +42,46 @@ pub fn executive_run(scenario: &Path, args: &[&str], run_dir: &Path) -> Result<V
         .arg(run_dir)
         .stdout(std::process::Stdio::null())
         .status()
-        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+        .map_err(BenchError::start(format!(
+            "{} (build the workspace)",
+            exe.display()
+        )))?;
     if !matches!(status.code(), Some(0 | 1)) {
-        return Err(format!(
-            "executive run {} {}: {status}",
-            scenario.display(),
-            args.join(" ")
-        ));
+        return Err(BenchError::Ended {
+            what: format!("executive run {} {}", scenario.display(), args.join(" ")),
+            status: status.to_string(),
+            said: String::new(),
+        });
     }
     std::fs::read_to_string(run_dir.join("report.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("the run wrote no report ({status})"))
+        .ok_or_else(|| BenchError::NoFigure {
+            what: format!("report.json from the run ({status})"),
+        })
 }
 
 /// `--duration` and `--rounds` of an alternating benchmark, checked.
-pub fn check_rounds(duration_s: f64, rounds: usize) -> Result<(), String> {
+pub fn check_rounds(duration_s: f64, rounds: usize) -> Result<(), BenchError> {
     if !(duration_s > 0.0) {
-        return Err(format!("--duration: must be positive, got {duration_s}"));
+        return Err(BenchError::Flag {
+            flag: "--duration",
+            given: duration_s.to_string(),
+            why: "must be positive".into(),
+        });
     }
     if rounds == 0 {
-        return Err("--rounds: at least 1".into());
+        return Err(BenchError::Flag {
+            flag: "--rounds",
+            given: rounds.to_string(),
+            why: "must be at least 1".into(),
+        });
     }
     Ok(())
 }
 
 /// One realtime round of ours.
-fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, String> {
+fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, BenchError> {
     let (d, p) = (duration_s.to_string(), o.priority.to_string());
     let args = [
         "--mode",
@@ -88,10 +102,9 @@ fn add_counts(
     run_dir: &Path,
     node: &str,
     path: PathId,
-) -> Result<(), String> {
+) -> Result<(), BenchError> {
     let file = run_dir.join(format!("{node}.{}.counts.csv", path.name()));
-    let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    runtime::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
+    stats::add_counts_file(h, &file)
 }
 
 /// Percentile by percentile, the chain's round trip plus the two steps: the loop's limit
@@ -121,17 +134,17 @@ struct Rounds {
 
 /// The chain set up as `executive run` sets up the process set in realtime, with as many
 /// measured ticks as a round of ours has after its warm-up.
-fn chain_opts(o: &LoopOpts<'_>, s: &Scenario, round_s: f64) -> Result<ChainOpts, String> {
+fn chain_opts(o: &LoopOpts<'_>, s: &Scenario, round_s: f64) -> Result<ChainOpts, BenchError> {
     let period_ns = (s.period_s * 1e9).round() as u64;
     let warmup_ticks = u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns;
     Ok(ChainOpts {
         mode: Mode::Realtime,
-        strategy: Strategy::parse(&o.strategy).map_err(|e| format!("--strategy: {e}"))?,
+        strategy: Strategy::parse(&o.strategy)?,
         ticks: ((round_s / s.period_s).round() as u64).saturating_sub(warmup_ticks),
         warmup_ticks,
         period_ns,
         deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
-        cpus: executive::supervisor::run::auto_cpus(Mode::Realtime),
+        cpus: runtime::cpus::auto(Mode::Realtime),
         priority: o.priority,
     })
 }
@@ -142,7 +155,7 @@ fn measure_rounds(
     copts: &ChainOpts,
     round_s: f64,
     run_dir: &Path,
-) -> Result<Rounds, String> {
+) -> Result<Rounds, BenchError> {
     let mut r = Rounds {
         ours: stats::histogram(),
         raw: stats::histogram(),
@@ -165,8 +178,8 @@ fn measure_rounds(
         r.ours_misses += r.report["deadlines"][PathId::TorqueRoundTrip.name()]["misses"]
             .as_u64()
             .unwrap_or(0);
-        let c = chain::measure(copts).map_err(|e| format!("chain round {}: {e}", i + 1))?;
-        r.raw.add(&c.round_trip).map_err(|e| e.to_string())?;
+        let c = chain::measure(copts).map_err(BenchError::round("chain", i))?;
+        r.raw.add(&c.round_trip)?;
         r.raw_misses += c.misses;
     }
     Ok(r)
@@ -178,7 +191,7 @@ fn machine_wakeup(
     copts: &ChainOpts,
     duration_s: f64,
     priority: u8,
-) -> (Option<Result<Histogram<u64>, String>>, String) {
+) -> (Option<Result<Histogram<u64>, BenchError>>, String) {
     let cyc = copts.cpus.first().map(|&cpu| {
         crate::jitter::cyclictest(&crate::jitter::JitterOpts {
             interval_us: copts.period_ns / 1000,
@@ -230,7 +243,7 @@ fn stage_shares(d: &Value, period_ns: f64) -> (Value, String) {
 }
 
 /// loop.svg: both round trips over every round, the last round's other paths.
-fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), String> {
+fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), BenchError> {
     let mut lines = vec![];
     for (node, path) in [
         ("plant", PathId::PlantWakeupLateness),
@@ -251,17 +264,16 @@ fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), String> {
         "raw chain round trip, all rounds",
         stats::percentile_points(&r.raw),
     ));
-    std::fs::write(
-        out.join("loop.svg"),
+    crate::error::write(
+        &out.join("loop.svg"),
         stats::percentile_svg_points("The process set at 1 kHz", &lines),
     )
-    .map_err(|e| e.to_string())
 }
 
-pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
+pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     check_rounds(o.duration_s, o.rounds)?;
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
-    let s = Scenario::load(o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    crate::error::out_dir(out)?;
+    let s = Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
     let round_s = o.duration_s / o.rounds as f64;
     let copts = chain_opts(o, &s, round_s)?;
     let run_dir = out.join("loop_run");
@@ -298,8 +310,8 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         stats::table(&cmps),
         executive::report::deadline_table(d),
     );
-    stats::write_hgrm(out, "round_trip_ours", &r.ours).map_err(|e| e.to_string())?;
-    stats::write_hgrm(out, "round_trip_raw_chain", &r.raw).map_err(|e| e.to_string())?;
+    stats::write_hgrm(out, "round_trip_ours", &r.ours)?;
+    stats::write_hgrm(out, "round_trip_raw_chain", &r.raw)?;
     let report = &r.report;
     let summary = json!({
         "benchmark": "loop",
@@ -310,7 +322,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         "misses": { "ours": r.ours_misses, "raw_chain": r.raw_misses },
         "cyclictest": match &cyc {
             Some(Ok(h)) => Percentiles::of(h).json(),
-            Some(Err(e)) => json!({ "error": e }),
+            Some(Err(e)) => json!({ "error": e.to_string() }),
             None => Value::Null,
         },
         "scenario": report["scenario"],
@@ -322,7 +334,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, String> {
         "stages": stages,
         "realtime": report["nodes"]["plant"]["realtime"],
     });
-    stats::write_json(&out.join("loop.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("loop.json"), &summary)?;
     print!("{t}");
     Ok(summary)
 }

@@ -3,6 +3,7 @@
 //! our figure and the machine's limit in the same run; `soak` injects a fault every few seconds
 //! into a long realtime run; `all` runs the benchmarks in sequence.
 
+use bench::error::BenchError;
 use bench::{
     chain, compute, hop, jitter, lockstep, loop_bench, memory, sim, soak, stats, two_hosts,
 };
@@ -241,13 +242,13 @@ struct AllCmd {
     iterations: usize,
 }
 
-fn fail(what: &str, e: String) -> ExitCode {
+fn fail(what: &str, e: BenchError) -> ExitCode {
     eprintln!("bench {what}: {e}");
     ExitCode::from(2)
 }
 
-fn load(path: &PathBuf) -> Result<Scenario, String> {
-    Scenario::load(path).map_err(|e| format!("{}: {e}", path.display()))
+fn load(path: &PathBuf) -> Result<Scenario, BenchError> {
+    Scenario::load(path).map_err(BenchError::scenario(path))
 }
 
 fn main() -> ExitCode {
@@ -289,9 +290,20 @@ impl SimCmd {
 }
 
 impl JitterCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
-        if self.interval_us == 0 || !(self.duration > 0.0) {
-            return Err("--interval-us and --duration must be positive".into());
+    fn run(self) -> Result<serde_json::Value, BenchError> {
+        if self.interval_us == 0 {
+            return Err(BenchError::Flag {
+                flag: "--interval-us",
+                given: self.interval_us.to_string(),
+                why: "must be positive".into(),
+            });
+        }
+        if !(self.duration > 0.0) {
+            return Err(BenchError::Flag {
+                flag: "--duration",
+                given: self.duration.to_string(),
+                why: "must be positive".into(),
+            });
         }
         let opts = jitter::JitterOpts {
             interval_us: self.interval_us,
@@ -314,7 +326,7 @@ fn hop_cpus() -> (Option<usize>, Option<usize>) {
 }
 
 impl HopCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = hop::HopOpts {
             strategy: self.strategy,
             payload: hop::payload_size(self.payload)?,
@@ -327,13 +339,17 @@ impl HopCmd {
 }
 
 impl HopPeerCmd {
-    fn run(self) -> Result<(), String> {
+    fn run(self) -> Result<(), BenchError> {
         let imp = if self.r#impl == "raw" {
             hop::Impl::Raw
         } else {
             hop::Impl::Ours
         };
-        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| e.to_string())?;
+        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| BenchError::Flag {
+            flag: "--run-id",
+            given: self.run_id.clone(),
+            why: e.to_string(),
+        })?;
         hop::peer(
             &run,
             imp,
@@ -347,7 +363,7 @@ impl HopPeerCmd {
 }
 
 impl LoopCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = loop_bench::LoopOpts {
             scenario: &self.scenario,
             duration_s: self.duration,
@@ -360,7 +376,7 @@ impl LoopCmd {
 }
 
 impl LockstepCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = lockstep::LockstepOpts {
             scenario: &self.scenario,
             duration_s: self.duration,
@@ -372,7 +388,7 @@ impl LockstepCmd {
 }
 
 impl LinkCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = two_hosts::LinkOpts {
             scenario: &self.scenario,
             duration_s: self.duration,
@@ -383,8 +399,12 @@ impl LinkCmd {
 }
 
 impl ChainPeerCmd {
-    fn run(self) -> Result<(), String> {
-        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| e.to_string())?;
+    fn run(self) -> Result<(), BenchError> {
+        let run = runtime::ipc::RunId::new(&self.run_id).map_err(|e| BenchError::Flag {
+            flag: "--run-id",
+            given: self.run_id.clone(),
+            why: e.to_string(),
+        })?;
         chain::peer(
             &run,
             chain::Role::parse(&self.role)?,
@@ -397,7 +417,7 @@ impl ChainPeerCmd {
 }
 
 impl SoakCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = soak::SoakOpts {
             scenario: &self.scenario,
             duration_s: self.duration,
@@ -409,7 +429,7 @@ impl SoakCmd {
 }
 
 impl MemoryCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         let opts = memory::MemoryOpts {
             scenario: &self.scenario,
             duration_s: self.duration,
@@ -422,13 +442,13 @@ impl MemoryCmd {
 }
 
 impl ComputeCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         compute::run(&load(&self.scenario)?, self.iterations, &self.out)
     }
 }
 
 impl AllCmd {
-    fn run(self) -> Result<serde_json::Value, String> {
+    fn run(self) -> Result<serde_json::Value, BenchError> {
         all(
             &self.out,
             self.duration,
@@ -444,10 +464,14 @@ fn run_sim(
     out: &PathBuf,
     duration: Option<f64>,
     no_compare: bool,
-) -> Result<bool, String> {
-    let mut s = Scenario::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
+) -> Result<bool, BenchError> {
+    let mut s = load(path)?;
     if let Some(d) = duration {
-        s = s.with_duration(d).map_err(|e| format!("--duration: {e}"))?;
+        s = s.with_duration(d).map_err(|e| BenchError::Flag {
+            flag: "--duration",
+            given: d.to_string(),
+            why: e.to_string(),
+        })?;
     }
     let run = sim::run(&s);
     let (derived, mut summary) = sim::analyse(&s, &run);
@@ -472,7 +496,7 @@ fn run_sim(
         }
     }
     report::write(out, &s, &summary, &run.rows, &derived, &run.frames)
-        .map_err(|e| format!("writing {}: {e}", out.display()))?;
+        .map_err(BenchError::file(out))?;
     print!("{}", report::text(&summary));
     println!("report written to {}", out.display());
     Ok(summary.converged)
@@ -498,12 +522,12 @@ fn all(
     scenario: &PathBuf,
     hop_samples: u64,
     iterations: usize,
-) -> Result<serde_json::Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+) -> Result<serde_json::Value, BenchError> {
+    bench::error::out_dir(out)?;
     let runs = measure_all(out, duration, scenario, hop_samples, iterations)?;
     let targets = targets(&runs);
     let md = all_markdown(&runs, &targets, duration, iterations);
-    std::fs::write(out.join("summary.md"), &md).map_err(|e| e.to_string())?;
+    bench::error::write(&out.join("summary.md"), &md)?;
     let AllRuns {
         jit, hops, lp, cmp, ..
     } = runs;
@@ -515,7 +539,7 @@ fn all(
         "compute": cmp,
         "targets": targets.iter().map(|(n, m, v)| json!({ "target": n, "met": m, "measured": v })).collect::<Vec<_>>(),
     });
-    stats::write_json(&out.join("summary.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("summary.json"), &summary)?;
     println!("\n{md}");
     Ok(summary)
 }
@@ -527,7 +551,7 @@ fn measure_all(
     scenario: &PathBuf,
     hop_samples: u64,
     iterations: usize,
-) -> Result<AllRuns, String> {
+) -> Result<AllRuns, BenchError> {
     let s = load(scenario)?;
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let rt_cpu = ncpu.saturating_sub(1);
@@ -545,7 +569,7 @@ fn measure_all(
     for strategy in ["event", "hybrid", "spin"] {
         for payload in [64, 16384] {
             println!("== hop {strategy} {payload} B");
-            let st = Strategy::parse(strategy).map_err(|e| e.to_string())?;
+            let st = Strategy::parse(strategy)?;
             let cpus = hop_cpus();
             hops.push(hop::run(
                 &hop::HopOpts {

@@ -2,6 +2,7 @@
 //! few seconds from /proc, and the run's files against the limits the scenario set. The
 //! executive keeps nothing per tick, so after the first minute its RSS should stay flat.
 
+use crate::error::BenchError;
 use crate::stats;
 use executive::svg::{Plot, Series};
 use serde_json::{Value, json};
@@ -47,10 +48,13 @@ fn sample(
     run_dir: &Path,
     started: std::time::Instant,
     every_s: f64,
-) -> Result<(Vec<Sample>, std::process::ExitStatus), String> {
+) -> Result<(Vec<Sample>, std::process::ExitStatus), BenchError> {
     let mut samples = vec![];
     loop {
-        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
+        if let Some(st) = child
+            .try_wait()
+            .map_err(BenchError::start("the executive"))?
+        {
             return Ok((samples, st));
         }
         let t = started.elapsed().as_secs_f64();
@@ -86,20 +90,20 @@ fn plot(samples: &[Sample], ratio: f64, rss_60: Option<u64>) -> String {
     }])
 }
 
-pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     let exe = std::env::current_exe()
-        .map_err(|e| e.to_string())?
+        .map_err(BenchError::Own)?
         .with_file_name("executive");
-    let s = runtime::scenario::Scenario::load(o.scenario)
-        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let s =
+        runtime::scenario::Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
     let mut spec = s.spec.clone();
     spec.duration_s = o.duration_s;
     spec.output.log_file_mb = o.log_file_mb;
     spec.output.log_keep_files = o.log_keep_files;
-    let s = runtime::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let s = runtime::scenario::Scenario::validate(spec).map_err(BenchError::Overrides)?;
     let scenario = out.join("memory-scenario.toml");
-    std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
+    crate::error::write(&scenario, s.to_toml())?;
     let run_dir = out.join("memory_run");
     let _ = std::fs::remove_dir_all(&run_dir);
     println!(
@@ -115,7 +119,10 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
         .arg(&run_dir)
         .stdout(std::process::Stdio::null())
         .spawn()
-        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+        .map_err(BenchError::start(format!(
+            "{} (build the workspace)",
+            exe.display()
+        )))?;
     let (samples, status) = sample(&mut child, &run_dir, started, o.sample_s)?;
     let max_dir = samples.iter().map(|(_, _, d)| *d).max().unwrap_or(0);
     let wall = started.elapsed().as_secs_f64();
@@ -137,12 +144,12 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
     let limit = u64::from(o.log_keep_files) * (u64::from(o.log_file_mb) << 20);
     let csv_bytes = std::fs::metadata(run_dir.join("trajectory.csv")).map_or(0, |m| m.len());
     let svg = plot(&samples, ratio, rss_60);
-    std::fs::write(out.join("rss.svg"), svg).map_err(|e| e.to_string())?;
+    crate::error::write(&out.join("rss.svg"), svg)?;
     let mut csv = String::from("wall_s,sim_s,rss_bytes,run_dir_bytes\n");
     for (t, r, d) in &samples {
         csv += &format!("{t:.1},{:.1},{r},{d}\n", t * ratio);
     }
-    std::fs::write(out.join("rss.csv"), csv).map_err(|e| e.to_string())?;
+    crate::error::write(&out.join("rss.csv"), csv)?;
     let summary = json!({
         "scenario": s.spec.name,
         "duration_s": o.duration_s,
@@ -159,7 +166,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, String> {
         "recording": report["recording"],
         "passed": report["passed"],
     });
-    stats::write_json(&out.join("memory.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("memory.json"), &summary)?;
     println!(
         "memory: RSS at 60 s {:.1} MB, max {:.1} MB, growth after 60 s {:.2} MB (limit 20 MB); run folder at most {:.0} MB (log limit {:.0} MB + trajectory.csv {:.0} MB); {} samples over {:.0} s wall",
         rss_60.unwrap_or(0) as f64 / 1e6,

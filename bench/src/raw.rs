@@ -2,11 +2,13 @@
 //! benchmarks measure ours against (`hop`'s ping-pong, `chain`'s loop): a publisher with its
 //! notifier, a subscriber with its listener, and the set-up a node process of each mode gets.
 
+use crate::error::BenchError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use runtime::clock::{self, RtRequest, Strategy};
 use runtime::driver::Mode;
+use runtime::ipc::IpcError;
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -25,8 +27,8 @@ pub struct In<T: Debug + ZeroCopySend + Copy + 'static> {
     listener: Listener<ipc::Service>,
 }
 
-fn name(s: &str) -> Result<ServiceName, String> {
-    ServiceName::new(s).map_err(|e| format!("{s}: {e:?}"))
+fn name(s: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(s).map_err(|e| IpcError::caused(s, e))
 }
 
 /// The publish-subscribe service `s` with one publisher and at most `subscribers`.
@@ -36,7 +38,7 @@ pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
     subscribers: usize,
 ) -> Result<
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    String,
+    IpcError,
 > {
     node.service_builder(&name(s)?)
         .publish_subscribe::<T>()
@@ -44,19 +46,19 @@ pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
         .max_subscribers(subscribers)
         .subscriber_max_buffer_size(BUFFER)
         .open_or_create()
-        .map_err(|e| format!("{s}: {e:?}"))
+        .map_err(|e| IpcError::caused(s, e))
 }
 
 fn event(
     node: &Node<ipc::Service>,
     s: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
     node.service_builder(&name(s)?)
         .event()
         // As the process set's event services (runtime::ipc::open).
         .event_id_max_value(0)
         .open_or_create()
-        .map_err(|e| format!("{s} (event): {e:?}"))
+        .map_err(|e| IpcError::caused(format!("{s} (event)"), e))
 }
 
 /// A publisher on `s` and the notifier of its event service.
@@ -64,16 +66,16 @@ pub fn out<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     s: &str,
     subscribers: usize,
-) -> Result<Out<T>, String> {
+) -> Result<Out<T>, BenchError> {
     Ok(Out {
         tx: pubsub::<T>(node, s, subscribers)?
             .publisher_builder()
             .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
+            .map_err(|e| IpcError::caused(s, e))?,
         notifier: event(node, s)?
             .notifier_builder()
             .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
+            .map_err(|e| IpcError::caused(s, e))?,
     })
 }
 
@@ -82,27 +84,30 @@ pub fn input<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     s: &str,
     subscribers: usize,
-) -> Result<In<T>, String> {
+) -> Result<In<T>, BenchError> {
     Ok(In {
         rx: pubsub::<T>(node, s, subscribers)?
             .subscriber_builder()
             .buffer_size(BUFFER)
             .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
+            .map_err(|e| IpcError::caused(s, e))?,
         listener: event(node, s)?
             .listener_builder()
             .create()
-            .map_err(|e| format!("{s}: {e:?}"))?,
+            .map_err(|e| IpcError::caused(s, e))?,
     })
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
     /// Loan, write, send, notify.
-    pub fn send(&mut self, v: T) -> Result<(), String> {
-        let s = self.tx.loan_uninit().map_err(|e| format!("loan: {e:?}"))?;
+    pub fn send(&mut self, v: T) -> Result<(), BenchError> {
+        let s = self
+            .tx
+            .loan_uninit()
+            .map_err(|e| IpcError::caused("loan", e))?;
         s.write_payload(v)
             .send()
-            .map_err(|e| format!("send: {e:?}"))?;
+            .map_err(|e| IpcError::caused("send", e))?;
         let _ = self.notifier.notify();
         Ok(())
     }
@@ -110,10 +115,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Out<T> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
     /// A sample is there to take now.
-    pub fn has_sample(&self) -> Result<bool, String> {
-        self.rx
+    pub fn has_sample(&self) -> Result<bool, BenchError> {
+        Ok(self
+            .rx
             .has_samples()
-            .map_err(|e| format!("has_samples: {e:?}"))
+            .map_err(|e| IpcError::caused("has_samples", e))?)
     }
 
     /// Waits until `until_ns` for a sample that `pick` takes (it looks at each in shared
@@ -127,14 +133,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
         until_ns: u64,
         precise: bool,
         pick: impl Fn(&T) -> Option<R>,
-    ) -> Result<Option<R>, String> {
+    ) -> Result<Option<R>, BenchError> {
         let spin_until = match strategy {
             Strategy::Event => 0,
             Strategy::Spin => u64::MAX,
             Strategy::Hybrid { spin_ns } => clock::now_ns() + spin_ns,
         };
         loop {
-            while let Some(s) = self.rx.receive().map_err(|e| format!("receive: {e:?}"))? {
+            while let Some(s) = self
+                .rx
+                .receive()
+                .map_err(|e| IpcError::caused("receive", e))?
+            {
                 if let Some(r) = pick(&s) {
                     return Ok(Some(r));
                 }
@@ -156,7 +166,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
 
     /// Blocks on the listener's descriptor (ppoll, a high-resolution timeout, as the plant's
     /// torque wait) for at most `left_ns`, then consumes the wake-up.
-    fn block_until(&self, left_ns: u64) -> Result<(), String> {
+    fn block_until(&self, left_ns: u64) -> Result<(), BenchError> {
         // SAFETY: the descriptor belongs to the listener, which outlives this call.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
         match runtime::ipc::poll_readable(fd, left_ns) {
@@ -165,7 +175,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
             }
             Ok(false) => {}
             Err(e) if e.raw_os_error() == Some(libc::EINTR) => {}
-            Err(e) => return Err(format!("ppoll on the listener: {e}")),
+            Err(e) => return Err(IpcError::caused("ppoll on the listener", e).into()),
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! the same time. Writes `soak.md`: per fault, what reacted and the torque deadline misses in
 //! the second before and after; per topic, samples published, recorded and lost.
 
+use crate::error::BenchError;
 use crate::{jitter, stats};
 use runtime::monitor::PathId;
 use serde_json::{Value, json};
@@ -46,16 +47,24 @@ pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
     out
 }
 
-pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
-    if !(o.every_s >= 1.0) || !(o.duration_s >= 2.0 * o.every_s) {
-        return Err(format!(
-            "--every must be at least 1 s and --duration at least twice it (got {} s, {} s)",
-            o.every_s, o.duration_s
-        ));
+pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    if !(o.every_s >= 1.0) {
+        return Err(BenchError::Flag {
+            flag: "--every",
+            given: o.every_s.to_string(),
+            why: "must be at least 1 s".into(),
+        });
     }
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    if !(o.duration_s >= 2.0 * o.every_s) {
+        return Err(BenchError::Flag {
+            flag: "--duration",
+            given: o.duration_s.to_string(),
+            why: format!("must be at least twice --every ({} s)", o.every_s),
+        });
+    }
+    crate::error::out_dir(out)?;
     let exe = std::env::current_exe()
-        .map_err(|e| e.to_string())?
+        .map_err(BenchError::Own)?
         .with_file_name("executive");
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let plant_cpu = ncpu.saturating_sub(1);
@@ -63,13 +72,13 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
     // A restart for every kill of the plan: the soak is about the reactions over the whole
     // run (the bound on restarts has its own test).
     let kills = faults.iter().filter(|f| f.starts_with("kill@")).count() as u32;
-    let s = runtime::scenario::Scenario::load(o.scenario)
-        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
+    let s =
+        runtime::scenario::Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
     let mut spec = s.spec.clone();
     spec.supervision.max_restarts = spec.supervision.max_restarts.max(kills);
-    let s = runtime::scenario::Scenario::validate(spec).map_err(|e| e.to_string())?;
+    let s = runtime::scenario::Scenario::validate(spec).map_err(BenchError::Overrides)?;
     let scenario = out.join("soak-scenario.toml");
-    std::fs::write(&scenario, s.to_toml()).map_err(|e| e.to_string())?;
+    crate::error::write(&scenario, s.to_toml())?;
     let run_dir = out.join("soak_run");
     let mut cmd = Command::new(&exe);
     cmd.arg("run")
@@ -88,9 +97,10 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
         o.duration_s,
         faults.len()
     );
-    let mut child = cmd
-        .spawn()
-        .map_err(|e| format!("starting {}: {e} (build the workspace)", exe.display()))?;
+    let mut child = cmd.spawn().map_err(BenchError::start(format!(
+        "{} (build the workspace)",
+        exe.display()
+    )))?;
     // The machine's limit over the same time, on the plant's CPU at the plant's priority.
     let cyc = jitter::cyclictest(&jitter::JitterOpts {
         interval_us: 1000,
@@ -98,17 +108,19 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
         priority: o.priority,
         cpu: plant_cpu,
     });
-    let status = child.wait().map_err(|e| e.to_string())?;
+    let status = child.wait().map_err(BenchError::start("the soak run"))?;
     let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| format!("the run wrote no report (exit {status})"))?;
+        .ok_or_else(|| BenchError::NoFigure {
+            what: format!("report.json from the soak run (exit {status})"),
+        })?;
     let cyc = match &cyc {
         Ok(h) => stats::Percentiles::of(h).json(),
-        Err(e) => json!({ "error": e }),
+        Err(e) => json!({ "error": e.to_string() }),
     };
     let md = markdown(&report, &cyc, o);
-    std::fs::write(out.join("soak.md"), &md).map_err(|e| e.to_string())?;
+    crate::error::write(&out.join("soak.md"), &md)?;
     print!("{md}");
     let summary = json!({
         "duration_s": o.duration_s,
@@ -117,7 +129,7 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, String> {
         "cyclictest": cyc,
         "report": run_dir.join("report.json").display().to_string(),
     });
-    stats::write_json(&out.join("soak.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("soak.json"), &summary)?;
     println!("soak written to {}", out.display());
     Ok(summary)
 }

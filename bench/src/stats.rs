@@ -2,6 +2,7 @@
 //! the machine's limit with the ratio, the latency plot in HdrHistogram's percentile view, and
 //! the files of `--out`.
 
+use crate::error::BenchError;
 use executive::svg::{Plot, Series};
 use hdrhistogram::Histogram;
 use serde_json::{Value, json};
@@ -202,17 +203,27 @@ pub fn percentile_svg_points(title: &str, lines: &[(&str, Vec<(f64, f64)>)]) -> 
 }
 
 /// Writes a histogram as `.hgrm` (µs).
-pub fn write_hgrm(dir: &Path, name: &str, h: &Histogram<u64>) -> std::io::Result<()> {
-    std::fs::write(
-        dir.join(format!("{name}.hgrm")),
+pub fn write_hgrm(dir: &Path, name: &str, h: &Histogram<u64>) -> Result<(), BenchError> {
+    crate::error::write(
+        &dir.join(format!("{name}.hgrm")),
         runtime::monitor::hgrm(h, 1000.0),
     )
 }
 
-pub fn write_json(path: &Path, v: &Value) -> std::io::Result<()> {
-    let mut s = serde_json::to_string_pretty(v).map_err(std::io::Error::other)?;
+/// Adds the path counts a process wrote (`<node>.<path>.counts.csv`) in `file` to `h`.
+pub fn add_counts_file(h: &mut Histogram<u64>, file: &Path) -> Result<(), BenchError> {
+    let text = std::fs::read_to_string(file).map_err(BenchError::file(file))?;
+    runtime::monitor::add_counts_csv(h, &text).map_err(|source| BenchError::Counts {
+        path: file.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes `v` as pretty JSON.
+pub fn write_json(path: &Path, v: &Value) -> Result<(), BenchError> {
+    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
     s.push('\n');
-    std::fs::write(path, s)
+    crate::error::write(path, s)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! robot host's link's `capture_to_estimate_here`, on arrival), and the torque round trip,
 //! which stays on the robot's host either way.
 
+use crate::error::BenchError;
 use crate::stats::{self, Percentiles};
 use hdrhistogram::Histogram;
 use serde_json::{Value, json};
@@ -21,23 +22,23 @@ pub struct LinkOpts<'a> {
 }
 
 /// A free localhost TCP port for the vision host's link to listen on.
-pub fn free_port() -> Result<u16, String> {
+pub fn free_port() -> Result<u16, BenchError> {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
-        .map_err(|e| format!("a free localhost port: {e}"))
+        .map_err(BenchError::start("a listener on a free localhost port"))
 }
 
 /// A binary next to this one.
-fn sibling(name: &str) -> Result<std::path::PathBuf, String> {
+fn sibling(name: &str) -> Result<std::path::PathBuf, BenchError> {
     Ok(std::env::current_exe()
-        .map_err(|e| e.to_string())?
+        .map_err(BenchError::Own)?
         .with_file_name(name))
 }
 
 /// One round across the link: the agent with the observer (listening), then the robot
 /// host's run (connecting); the robot host's report.
-fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, String> {
+fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, BenchError> {
     let port = free_port()?;
     let vision_dir = dir.join("vision");
     let _ = std::fs::remove_dir_all(dir);
@@ -55,7 +56,7 @@ fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, Strin
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| format!("starting executive agent: {e}"))?;
+        .map_err(BenchError::start("executive agent"))?;
     let d = o.duration_s.to_string();
     let connect = format!("tcp/127.0.0.1:{port}");
     let args = [
@@ -71,23 +72,21 @@ fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, Strin
     let report = crate::loop_bench::executive_run(o.scenario, &args, dir);
     let said = agent
         .wait_with_output()
-        .map_err(|e| format!("waiting for the agent: {e}"))?;
+        .map_err(BenchError::start("executive agent (waiting for it)"))?;
     if !said.status.success() {
-        return Err(format!(
-            "round {}: the vision host's agent: {}: {}",
-            i + 1,
-            said.status,
-            String::from_utf8_lossy(&said.stderr)
-        ));
+        return Err(BenchError::round("two-host", i)(BenchError::Ended {
+            what: "the vision host's agent".into(),
+            status: said.status.to_string(),
+            said: String::from_utf8_lossy(&said.stderr).into_owned(),
+        }));
     }
     report
 }
 
 /// Adds `<dir>/<node>.<path>.counts.csv` to `h`.
-fn add(h: &mut Histogram<u64>, dir: &Path, node: &str, path: &str) -> Result<(), String> {
+fn add(h: &mut Histogram<u64>, dir: &Path, node: &str, path: &str) -> Result<(), BenchError> {
     let file = dir.join(format!("{node}.{path}.counts.csv"));
-    let text = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    runtime::monitor::add_counts_csv(h, &text).map_err(|e| format!("{}: {e}", file.display()))
+    crate::stats::add_counts_file(h, &file)
 }
 
 /// One placement's measurements, merged over its rounds.
@@ -110,7 +109,12 @@ impl Side {
         }
     }
 
-    fn add(&mut self, report: &Value, dir: &Path, estimate: (&str, &str)) -> Result<(), String> {
+    fn add(
+        &mut self,
+        report: &Value,
+        dir: &Path,
+        estimate: (&str, &str),
+    ) -> Result<(), BenchError> {
         add(&mut self.capture_to_estimate, dir, estimate.0, estimate.1)?;
         add(&mut self.round_trip, dir, "plant", "torque_round_trip")?;
         self.hold_ticks += report["controller_hold_ticks"].as_u64().unwrap_or(0);
@@ -122,8 +126,8 @@ impl Side {
     }
 }
 
-pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    crate::error::out_dir(out)?;
     crate::loop_bench::check_rounds(o.duration_s, o.rounds)?;
     let (mut one, mut two) = (Side::new(), Side::new());
     let mut last_link = Value::Null;
@@ -205,7 +209,7 @@ pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, String> {
             "last_round_link": last_link,
         },
     });
-    stats::write_json(&out.join("link.json"), &summary).map_err(|e| e.to_string())?;
+    stats::write_json(&out.join("link.json"), &summary)?;
     print!("{t}");
     Ok(summary)
 }

@@ -97,8 +97,8 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
         o.stderr
     );
     assert_eq!(o.report["parameters"]["adaptation"], true);
-    // The run log has θ̂ and its distance to θ in every telemetry sample: the last one's are
-    // the in-process run's at that tick.
+    // The run log has θ̂ in every telemetry sample, and the recorder's distance of it to θ
+    // on /controller/theta_distance: the last ones are the in-process run's at that tick.
     let log = common::check_mcap(&o.dir.join("run.mcap"));
     let last = &log["channels"]["/vfx/controller_telemetry"]["last"];
     let k = last["seq"].as_u64().unwrap() as usize;
@@ -107,7 +107,13 @@ fn lockstep_puma_heavy_payload_with_adaptation_is_the_in_process_run_bit_for_bit
     assert_eq!(last["theta_hat"], serde_json::json!(json), "tick {k}");
     let truth = s.arm.as_ref().unwrap().truth.dynamics.theta();
     let d = model::robot::distances(theta_hat.as_slice(), &truth);
-    assert_eq!(last["theta_distance"], serde_json::json!(d), "tick {k}");
+    let derived = &log["derived"]["/controller/theta_distance"]["last"];
+    assert_eq!(derived["seq"], k, "{derived}");
+    let named: Vec<f64> = model::robot::PARAM_GROUPS
+        .iter()
+        .map(|g| derived[g].as_f64().unwrap_or(f64::NAN))
+        .collect();
+    assert_eq!(named, d, "tick {k}: {derived}");
     assert!(d[0] > 0.0, "{d:?}");
 }
 

@@ -556,7 +556,7 @@ fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_conve
     assert_eq!(obs["extra"]["rejoined"], true, "{obs}");
     assert_ne!(obs["extra"]["pid"], killed, "{obs}");
     for want in [
-        "observer exited with code -9",
+        "observer was killed by signal 9",
         "restart policy: observer started again (restart 1 of 3)",
     ] {
         assert!(vsaid.contains(want), "{want}: {vsaid}");

@@ -63,13 +63,13 @@ pub struct ControllerInput {
 
 /// Which law made the torque: the contract's code ([`runtime::contract::ControllerMode`]);
 /// `StaleHold` is the node's, when no fresh estimate came.
-pub use runtime::contract::ControllerMode as Mode;
+pub use runtime::contract::ControllerMode;
 pub use runtime::contract::VisionState;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerOutput {
     pub tau: JointVector,
-    pub mode: Mode,
+    pub mode: ControllerMode,
     /// Some torque was clipped to its limit.
     pub saturated: bool,
     pub u_c: Vector6<f64>,
@@ -87,7 +87,7 @@ pub struct ControllerOutput {
 }
 
 impl ControllerOutput {
-    fn hold(tau: JointVector, mode: Mode, condition: f64) -> Self {
+    fn hold(tau: JointVector, mode: ControllerMode, condition: f64) -> Self {
         Self {
             tau,
             mode,
@@ -197,13 +197,21 @@ impl ControllerConfig {
         (q, qd): (&JointVector, &JointVector),
         theta: &Theta,
         q_hold: &JointVector,
-        mode: Mode,
+        mode: ControllerMode,
     ) -> ControllerOutput {
         if !q.iter().chain(qd.iter()).all(|x| x.is_finite()) {
-            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, f64::NAN);
+            return ControllerOutput::hold(
+                self.hold_torque(q, qd),
+                ControllerMode::InvalidInput,
+                f64::NAN,
+            );
         }
         let Ok(kin) = self.nominal.kinematics(q) else {
-            return ControllerOutput::hold(JointVector::zeros(), Mode::InvalidInput, f64::NAN);
+            return ControllerOutput::hold(
+                JointVector::zeros(),
+                ControllerMode::InvalidInput,
+                f64::NAN,
+            );
         };
         let n = self.nominal.dof();
         let mask = |v: JointVector| JointVector::from_fn(|j, _| if j < n { v[j] } else { 0.0 });
@@ -242,12 +250,16 @@ impl ControllerConfig {
         if !finite {
             return ControllerOutput::hold(
                 self.hold_torque(&input.q, &input.qd),
-                Mode::InvalidInput,
+                ControllerMode::InvalidInput,
                 f64::NAN,
             );
         }
         let Ok(kin) = self.nominal.kinematics(&input.q) else {
-            return ControllerOutput::hold(JointVector::zeros(), Mode::InvalidInput, f64::NAN);
+            return ControllerOutput::hold(
+                JointVector::zeros(),
+                ControllerMode::InvalidInput,
+                f64::NAN,
+            );
         };
         let jb = kin.body_jacobian();
         let n = self.nominal.dof();
@@ -260,7 +272,7 @@ impl ControllerConfig {
                 };
                 return ControllerOutput::hold(
                     self.hold_torque(&input.q, &input.qd),
-                    Mode::SingularHold,
+                    ControllerMode::SingularHold,
                     c,
                 );
             }
@@ -289,7 +301,7 @@ impl ControllerConfig {
         let Ok(jd) = kin.body_jacobian_dot(&jb, &input.qd) else {
             return ControllerOutput::hold(
                 self.hold_torque(&input.q, &input.qd),
-                Mode::InvalidInput,
+                ControllerMode::InvalidInput,
                 condition,
             );
         };
@@ -309,9 +321,9 @@ impl ControllerConfig {
             (qd_r, qdd_r),
             &feedback,
             theta,
-            (Mode::Track, condition),
+            (ControllerMode::Track, condition),
         );
-        if out.mode == Mode::Track {
+        if out.mode == ControllerMode::Track {
             (out.u_c, out.e_c) = (u_c, e_c);
         }
         out
@@ -319,7 +331,7 @@ impl ControllerConfig {
 
     /// The robust law's torque for the reference (q̇_r, q̈_r): ξ = q̇ − q̇_r (eq. 36),
     /// `τ = Y θ + u_ξ` with `u_ξ = feedback − K_ξ ξ + Y u_s` (eqs. 38, 44), saturated; the hold
-    /// of [`Mode::InvalidInput`] if the regressor or the torque is not finite. `mode` and the
+    /// of [`ControllerMode::InvalidInput`] if the regressor or the torque is not finite. `mode` and the
     /// Jacobian's condition go into the output; u_c and e_c are left zero.
     fn robust_torque(
         &self,
@@ -328,11 +340,15 @@ impl ControllerConfig {
         (qd_r, qdd_r): (JointVector, JointVector),
         feedback: &JointVector,
         theta: &Theta,
-        (mode, condition): (Mode, f64),
+        (mode, condition): (ControllerMode, f64),
     ) -> ControllerOutput {
         let xi = qd - qd_r;
         let Ok(y) = kin.regressor(qd, &qd_r, &qdd_r) else {
-            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, condition);
+            return ControllerOutput::hold(
+                self.hold_torque(q, qd),
+                ControllerMode::InvalidInput,
+                condition,
+            );
         };
         let y_t_xi: Theta = y.transpose() * xi;
         let u_s = if self.robust {
@@ -343,7 +359,11 @@ impl ControllerConfig {
         let u_xi = feedback - self.k_xi.component_mul(&xi) + y * u_s;
         let tau = y * theta + u_xi;
         if !tau.iter().all(|x| x.is_finite()) {
-            return ControllerOutput::hold(self.hold_torque(q, qd), Mode::InvalidInput, condition);
+            return ControllerOutput::hold(
+                self.hold_torque(q, qd),
+                ControllerMode::InvalidInput,
+                condition,
+            );
         }
         let (tau, saturated) = self.saturate(&tau);
         ControllerOutput {
@@ -493,7 +513,7 @@ mod tests {
             vision: VisionState::Tracking,
         };
         let free = config().step(&input);
-        assert_eq!(free.mode, Mode::Track);
+        assert_eq!(free.mode, ControllerMode::Track);
         let j = (0..6)
             .max_by(|&a, &b| free.qd_r[a].abs().total_cmp(&free.qd_r[b].abs()))
             .unwrap();
@@ -516,11 +536,11 @@ mod tests {
             };
             let (tau, out) = node.on_tick(&input);
             if toward {
-                assert_eq!(out.mode, Mode::LimitHold, "joint {j}");
+                assert_eq!(out.mode, ControllerMode::LimitHold, "joint {j}");
                 assert_eq!(out.qd_r, JointVector::zeros(), "held where it is");
                 assert_ne!(tau, free.tau);
             } else {
-                assert_eq!(out.mode, Mode::Track, "joint {j}");
+                assert_eq!(out.mode, ControllerMode::Track, "joint {j}");
                 assert_eq!(tau, free.tau);
             }
         }
@@ -534,10 +554,10 @@ mod tests {
         let mut lost = input;
         lost.vision = VisionState::Lost;
         let (_, out) = node.on_tick(&lost);
-        assert_eq!(out.mode, Mode::VisionHold);
+        assert_eq!(out.mode, ControllerMode::VisionHold);
         lost.q[1] += 0.01;
         let (_, out) = node.on_tick(&lost);
-        assert_eq!(out.mode, Mode::VisionHold);
+        assert_eq!(out.mode, ControllerMode::VisionHold);
         assert!(
             (out.qd_r[1] + 0.01 * config().posture_gain).abs() < 1e-12,
             "{}",
@@ -546,7 +566,7 @@ mod tests {
         // Tracking again: the law's own command.
         lost.vision = VisionState::Tracking;
         let (_, out) = node.on_tick(&lost);
-        assert_eq!(out.mode, Mode::Track);
+        assert_eq!(out.mode, ControllerMode::Track);
     }
 
     #[test]
@@ -572,13 +592,13 @@ mod tests {
             vision: VisionState::Tracking,
         };
         let (_, out) = node.on_tick(&input);
-        assert_eq!(out.mode, Mode::Track);
+        assert_eq!(out.mode, ControllerMode::Track);
         assert_eq!(out.theta_hat, theta0, "the torque used θ̂ as it was");
         let moved = *node.theta_hat().unwrap();
         assert_eq!(moved, theta0 - out.y_t_xi * 1e-3, "θ̂ ← θ̂ − h Γ Yᵀξ");
         input.qd[0] = f64::NAN;
         let (_, out) = node.on_tick(&input);
-        assert_eq!(out.mode, Mode::InvalidInput);
+        assert_eq!(out.mode, ControllerMode::InvalidInput);
         assert_eq!(*node.theta_hat().unwrap(), moved);
     }
 
@@ -616,7 +636,7 @@ mod tests {
             vision: VisionState::Tracking,
         };
         let out = c.step(&input);
-        assert_eq!(out.mode, Mode::Track);
+        assert_eq!(out.mode, ControllerMode::Track);
         // u_c = K_c B(p_d) e_c: v = 1.5 e_p, ω = 1.5 p̂_d e_p.
         let v = Vector3::new(0.03, -0.015, 0.075);
         let w = c.goal.p.cross(&Vector3::new(0.02, -0.01, 0.05)) * 1.5;
@@ -709,7 +729,7 @@ mod tests {
             u_e: Vector6::zeros(),
             vision: VisionState::Tracking,
         });
-        assert_eq!(out.mode, Mode::SingularHold);
+        assert_eq!(out.mode, ControllerMode::SingularHold);
         let g = c.nominal.kinematics(&q).unwrap().gravity();
         assert!((out.tau - (g - qd * 5.0)).norm() < 1e-12);
         let mut bad = ControllerInput {
@@ -721,7 +741,7 @@ mod tests {
         };
         bad.u_e[2] = f64::NAN;
         let out = c.step(&bad);
-        assert_eq!(out.mode, Mode::InvalidInput);
+        assert_eq!(out.mode, ControllerMode::InvalidInput);
         assert!(out.tau.iter().all(|x| x.is_finite()));
     }
 
@@ -813,7 +833,7 @@ fn hold_posture(
     theta_hat: &Theta,
     q_hold: &mut Option<JointVector>,
     state: (&JointVector, &JointVector),
-    mode: Mode,
+    mode: ControllerMode,
 ) -> ControllerOutput {
     let held = *q_hold.get_or_insert(*state.0);
     law.posture_hold(state, theta_hat, &held, mode)
@@ -867,18 +887,19 @@ impl ControllerNode {
                 let mut out = if input.vision == VisionState::Tracking {
                     law.step_with(input, theta_hat)
                 } else {
-                    hold_posture(law, theta_hat, q_hold, state, Mode::VisionHold)
+                    hold_posture(law, theta_hat, q_hold, state, ControllerMode::VisionHold)
                 };
-                if out.mode == Mode::Track {
+                if out.mode == ControllerMode::Track {
                     if law.joint_driven_into_limit(&input.q, &out.qd_r).is_some() {
-                        out = hold_posture(law, theta_hat, q_hold, state, Mode::LimitHold);
+                        out =
+                            hold_posture(law, theta_hat, q_hold, state, ControllerMode::LimitHold);
                     } else {
                         *q_hold = None;
                     }
                 }
                 out.theta_hat = *theta_hat;
                 if let Some(a) = &law.adaptation
-                    && out.mode == Mode::Track
+                    && out.mode == ControllerMode::Track
                 {
                     adapt(a, theta_hat, &out.y_t_xi, law.period_s);
                 }
@@ -886,8 +907,11 @@ impl ControllerNode {
             }
             ControllerNode::Free { goal, k_c } => {
                 if input.vision != VisionState::Tracking {
-                    let out =
-                        ControllerOutput::hold(JointVector::zeros(), Mode::VisionHold, f64::NAN);
+                    let out = ControllerOutput::hold(
+                        JointVector::zeros(),
+                        ControllerMode::VisionHold,
+                        f64::NAN,
+                    );
                     return (JointVector::zeros(), out);
                 }
                 let e = e_c(&input.estimate, goal);
@@ -897,7 +921,8 @@ impl ControllerNode {
                 } else {
                     Vector6::zeros()
                 };
-                let mut out = ControllerOutput::hold(JointVector::zeros(), Mode::Track, f64::NAN);
+                let mut out =
+                    ControllerOutput::hold(JointVector::zeros(), ControllerMode::Track, f64::NAN);
                 out.u_c = u_c;
                 out.e_c = e;
                 (free_command(&u_c), out)
@@ -918,7 +943,8 @@ impl ControllerNode {
                 theta_hat,
                 q_hold,
             } => {
-                let mut out = hold_posture(law, theta_hat, q_hold, (q, qd), Mode::StaleHold);
+                let mut out =
+                    hold_posture(law, theta_hat, q_hold, (q, qd), ControllerMode::StaleHold);
                 out.theta_hat = *theta_hat;
                 (out.tau, Some(out))
             }

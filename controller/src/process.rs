@@ -1,7 +1,7 @@
 //! The controller process: on each joint state and the estimate for the same tick, computes
 //! the robust torque and publishes its telemetry, then the torque.
 
-use crate::{ControllerInput, ControllerNode, ControllerOutput, Mode, VisionState};
+use crate::{ControllerInput, ControllerMode, ControllerNode, ControllerOutput, VisionState};
 use model::robot::JointVector;
 use nalgebra::Vector6;
 use runtime::clock::{self, Strategy};
@@ -9,8 +9,7 @@ use runtime::contract::{
     self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, services,
 };
 use runtime::driver::{
-    Context, Control, Flow, JointStateInput, Mode as RunMode, Next, NodeError, NodeLoop, OnStop,
-    Summary,
+    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
 };
 use runtime::faults::FaultKind;
 use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
@@ -18,7 +17,7 @@ use runtime::monitor::{Path, PathId};
 use runtime::summary::{ControllerFigures, RoleFigures};
 
 struct Ports {
-    js: JointStateInput,
+    joint_state: JointStateInput,
     est: Subscriber<PoseEstimate>,
     tel: Publisher<ControllerTelemetry>,
     tau: Publisher<TorqueCommand>,
@@ -42,7 +41,7 @@ pub struct ControllerProcess {
     paths: Paths,
     faults: Faults,
     ctrl: ControllerNode,
-    mode: RunMode,
+    mode: Mode,
     strategy: Strategy,
     rejoin: bool,
     torque_deadline_ns: u64,
@@ -53,9 +52,6 @@ pub struct ControllerProcess {
     est: Option<PoseEstimate>,
     holds: u64,
     last_tick: u64,
-    /// The scenario's true θ, only for the telemetry's distance of θ̂ to it (the law never
-    /// sees it).
-    truth: Option<model::robot::Theta>,
 }
 
 impl NodeLoop for ControllerProcess {
@@ -64,7 +60,7 @@ impl NodeLoop for ControllerProcess {
     fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
-            js: JointStateInput::create(cx, OnStop::Now)?,
+            joint_state: JointStateInput::create(cx, OnStop::Now)?,
             est: Subscriber::create(cx.node, services::POSE_ESTIMATE, 4)?,
             tel: Publisher::create(cx.node, services::CONTROLLER_TELEMETRY)?,
             tau: Publisher::create(cx.node, services::TORQUE_COMMAND)?,
@@ -74,7 +70,7 @@ impl NodeLoop for ControllerProcess {
         let paths = Paths {
             latency: Path::new(
                 PathId::StateToTorquePublished,
-                (args.mode == RunMode::Realtime).then_some(torque_deadline_ns),
+                (args.mode == Mode::Realtime).then_some(torque_deadline_ns),
             ),
             estimate_wait: Path::new(PathId::ControllerEstimateWait, None),
             compute: Path::new(PathId::ControllerStep, None),
@@ -101,24 +97,23 @@ impl NodeLoop for ControllerProcess {
             est: None,
             holds: 0,
             last_tick: 0,
-            truth: s.arm.as_ref().map(|a| a.truth.dynamics.theta()),
         })
     }
 
     fn connect(&self) -> Result<(), IpcError> {
-        self.ports.js.update_connections()?;
+        self.ports.joint_state.update_connections()?;
         self.ports.est.update_connections()?;
         self.ports.tel.update_connections()?;
         self.ports.tau.update_connections()
     }
 
     fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
-        Ok(self.ports.js.wait_to_start()?)
+        Ok(self.ports.joint_state.wait_to_start()?)
     }
 
     fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
         let misses = self.paths.latency.misses;
-        if self.mode == RunMode::Lockstep && !self.ports.js.has_state()? {
+        if self.mode == Mode::Lockstep && !self.ports.joint_state.has_state()? {
             // Lockstep: the estimate of tick k comes after state k, so the controller sleeps
             // until the estimate alone and finds the state there: one wake-up per tick, not
             // one for the state and another for its estimate. After 100 ms without it (an
@@ -127,16 +122,20 @@ impl NodeLoop for ControllerProcess {
                 .est
                 .wait_until(self.strategy, clock::now_ns() + 100_000_000)?;
         }
-        let js = match self.ports.js.next(control, self.last_tick, misses)? {
-            Next::State(js) => js,
+        let joint_state = match self
+            .ports
+            .joint_state
+            .next(control, self.last_tick, misses)?
+        {
+            Next::State(joint_state) => joint_state,
             // Controller first: stop answering; the plant holds and goes to its safe stop.
             Next::Stopped => return Ok(Flow::Done),
             Next::Idle => return Ok(Flow::Continue),
         };
-        self.await_estimate(control, &js)?;
-        self.answer(&js)?;
-        self.last_tick = js.seq;
-        Ok(Flow::after(&js))
+        self.await_estimate(control, &joint_state)?;
+        self.answer(&joint_state)?;
+        self.last_tick = joint_state.seq;
+        Ok(Flow::after(&joint_state))
     }
 
     fn summary(&self) -> Summary<'_> {
@@ -165,13 +164,17 @@ impl ControllerProcess {
     /// not wait at all for an observer that already missed the last tick (stalled or gone):
     /// the wait's timeout is coarse (see `Subscriber::wait_until`) and must not eat the
     /// plant's deadline.
-    fn await_estimate(&mut self, control: &mut Control, js: &JointState) -> Result<(), IpcError> {
-        let k = js.seq;
+    fn await_estimate(
+        &mut self,
+        control: &mut Control,
+        joint_state: &JointState,
+    ) -> Result<(), IpcError> {
+        let k = joint_state.seq;
         let w0 = clock::now_ns();
         let give_up = match self.mode {
-            RunMode::Lockstep => w0 + self.lockstep_wait_ns,
-            RunMode::Realtime if self.est.is_some_and(|e| e.seq + 1 < k) => w0,
-            RunMode::Realtime => js.publish_ns + self.torque_deadline_ns * 4 / 10,
+            Mode::Lockstep => w0 + self.lockstep_wait_ns,
+            Mode::Realtime if self.est.is_some_and(|e| e.seq + 1 < k) => w0,
+            Mode::Realtime => joint_state.publish_ns + self.torque_deadline_ns * 4 / 10,
         };
         while self.est.is_none_or(|e| e.seq < k) {
             while let Some(e) = self.ports.est.receive()? {
@@ -183,8 +186,8 @@ impl ControllerProcess {
             // Lockstep waits in 100 ms slices, beating its heart: waiting for its input is not
             // being hung.
             let slice = match self.mode {
-                RunMode::Lockstep => give_up.min(clock::now_ns() + 100_000_000),
-                RunMode::Realtime => give_up,
+                Mode::Lockstep => give_up.min(clock::now_ns() + 100_000_000),
+                Mode::Realtime => give_up,
             };
             if self.ports.est.wait_until(self.strategy, slice)? == Wait::TimedOut {
                 if clock::now_ns() >= give_up {
@@ -205,13 +208,13 @@ impl ControllerProcess {
         Ok(())
     }
 
-    /// The torque that answers `js` (a hold if the estimate is stale), its telemetry first,
+    /// The torque that answers `joint_state` (a hold if the estimate is stale), its telemetry first,
     /// then the torque, with the injected faults.
-    fn answer(&mut self, js: &JointState) -> Result<(), IpcError> {
-        let k = js.seq;
+    fn answer(&mut self, joint_state: &JointState) -> Result<(), IpcError> {
+        let k = joint_state.seq;
         let t0 = clock::now_ns();
-        let q = JointVector::from_column_slice(&js.q);
-        let qd = JointVector::from_column_slice(&js.qd);
+        let q = JointVector::from_column_slice(&joint_state.q);
+        let qd = JointVector::from_column_slice(&joint_state.qd);
         let fresh = self.est.filter(|e| e.seq + self.stale_ticks >= k);
         let (cmd, out, mode) = match fresh {
             Some(e) => {
@@ -227,33 +230,33 @@ impl ControllerProcess {
                 (cmd, Some(out), out.mode)
             }
             None => match self.ctrl.stale_hold(&q, &qd) {
-                (cmd, Some(out)) => (cmd, Some(out), Mode::StaleHold),
+                (cmd, Some(out)) => (cmd, Some(out), ControllerMode::StaleHold),
                 (cmd, None) => {
                     self.holds += 1;
-                    (cmd, None, Mode::StaleHold)
+                    (cmd, None, ControllerMode::StaleHold)
                 }
             },
         };
         let c_ns = clock::now_ns() - t0;
         self.paths.compute.record(c_ns);
-        if out.is_some_and(|o| o.mode != Mode::Track) {
+        if out.is_some_and(|o| o.mode != ControllerMode::Track) {
             self.holds += 1;
         }
         // Lockstep: telemetry first, so that the observer has u_c of tick k before the plant
         // moves to k + 1 (the run is then deterministic). Realtime: the torque first, off
         // the plant's round trip; the observer takes the newest u_c, and telemetry k follows
         // torque k by microseconds, a period before state k + 1.
-        let lockstep = self.mode == RunMode::Lockstep;
+        let lockstep = self.mode == Mode::Lockstep;
         if lockstep {
-            self.publish_telemetry(js, mode, c_ns, out.as_ref())?;
+            self.publish_telemetry(joint_state, mode, c_ns, out.as_ref())?;
         }
         // Injected faults: a NaN torque once; torques held back past the deadline.
         let mut cmd = cmd;
         if self.faults.nan_ticks.contains(&k) {
             cmd = JointVector::from_fn(|j, _| if j < self.ctrl.dof() { f64::NAN } else { 0.0 });
         }
-        if self.mode == RunMode::Realtime && self.faults.late.iter().any(|r| r.contains(&k)) {
-            clock::sleep_until(js.publish_ns + self.torque_deadline_ns + 100_000);
+        if self.mode == Mode::Realtime && self.faults.late.iter().any(|r| r.contains(&k)) {
+            clock::sleep_until(joint_state.publish_ns + self.torque_deadline_ns + 100_000);
         }
         let publish_ns = clock::now_ns();
         self.ports.tau.publish(&TorqueCommand {
@@ -265,11 +268,11 @@ impl ControllerProcess {
             sample: 0,
         })?;
         if !lockstep {
-            self.publish_telemetry(js, mode, c_ns, out.as_ref())?;
+            self.publish_telemetry(joint_state, mode, c_ns, out.as_ref())?;
         }
         self.paths
             .latency
-            .record(publish_ns.saturating_sub(js.publish_ns));
+            .record(publish_ns.saturating_sub(joint_state.publish_ns));
         Ok(())
     }
 }
@@ -277,21 +280,14 @@ impl ControllerProcess {
 impl ControllerProcess {
     fn publish_telemetry(
         &mut self,
-        js: &JointState,
-        mode: Mode,
+        joint_state: &JointState,
+        mode: ControllerMode,
         c_ns: u64,
         out: Option<&ControllerOutput>,
     ) -> Result<(), IpcError> {
-        let mut tel = telemetry(
-            js.seq,
-            mode,
-            c_ns,
-            out,
-            self.ctrl.theta_hat(),
-            self.truth.as_ref(),
-        );
+        let mut tel = telemetry(joint_state.seq, mode, c_ns, out, self.ctrl.theta_hat());
         tel.publish_ns = clock::now_ns();
-        tel.latency_ns = tel.publish_ns.saturating_sub(js.publish_ns);
+        tel.latency_ns = tel.publish_ns.saturating_sub(joint_state.publish_ns);
         self.ports.tel.publish(&tel)
     }
 }
@@ -299,11 +295,10 @@ impl ControllerProcess {
 /// The telemetry sample of tick k (the law's internals when it ran, zeros for a hold).
 fn telemetry(
     k: u64,
-    mode: Mode,
+    mode: ControllerMode,
     compute_ns: u64,
     out: Option<&ControllerOutput>,
     theta_now: Option<&model::robot::Theta>,
-    truth: Option<&model::robot::Theta>,
 ) -> ControllerTelemetry {
     let mut tel = ControllerTelemetry {
         seq: k,
@@ -314,9 +309,6 @@ fn telemetry(
     // The parameters the law used; a stale hold ran no law: the parameters as they stand.
     if let Some(t) = out.map(|o| &o.theta_hat).or(theta_now) {
         tel.theta_hat.copy_from_slice(t.as_slice());
-    }
-    if let Some(truth) = truth {
-        tel.theta_distance = model::robot::distances(&tel.theta_hat, truth);
     }
     if let Some(o) = out {
         tel.u_c = o.u_c.into();

@@ -2,10 +2,12 @@
 //! separate processes on the run's own iceoryx2 identity, supervises them, records every
 //! topic, stops them in order and writes the run report.
 
+mod cli;
+
 use clap::{Parser, Subcommand};
+use executive::supervisor::error::SupervisorError;
 use executive::supervisor::locks::clean;
-use executive::supervisor::options::RunOpts;
-use executive::supervisor::run::{RunError, run};
+use executive::supervisor::run::run;
 use executive::supervisor::say;
 use runtime::contract::Role;
 use runtime::driver as rt;
@@ -40,7 +42,7 @@ enum Cmd {
         run_id: String,
     },
     /// Launch, supervise and report a run.
-    Run(RunOpts),
+    Run(cli::RunCmd),
     /// Print the sample contract (every sample's fields with type, offset, size and
     /// meaning; the codes and flags), generated from the Rust types.
     Contract {
@@ -49,14 +51,14 @@ enum Cmd {
     },
     /// Run one process of a run whose plant and controller are on another host (there:
     /// `executive run --remote observer`), with this host's end of the Zenoh link.
-    Agent(executive::supervisor::agent::AgentOpts),
+    Agent(cli::AgentCmd),
     /// Receive read-only copies of a run on a monitoring host (the robot host runs
     /// `executive run --monitor-listen`): every topic appears in this host's iceoryx2 under
     /// the run's id until the run ends; nothing published here reaches the run.
-    Watch(executive::supervisor::watch::WatchOpts),
+    Watch(cli::WatchCmd),
     /// Drive an observer and a controller with a recorded run's joint states and camera
     /// frames (lockstep) and compare their estimates and torques with the recorded ones.
-    Replay(executive::replay::ReplayOpts),
+    Replay(cli::ReplayCmd),
 }
 
 fn main() -> ExitCode {
@@ -83,30 +85,26 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Replay(opts) => {
+        Cmd::Replay(c) => {
             rt::install_signal_handlers();
-            replay(&opts)
+            replay(&c.plan())
         }
-        Cmd::Agent(opts) => {
+        Cmd::Agent(c) => {
             rt::install_signal_handlers();
-            agent(&opts)
+            agent(&c.plan())
         }
-        Cmd::Watch(opts) => {
+        Cmd::Watch(c) => {
             rt::install_signal_handlers();
-            watch(&opts)
+            watch(&c.plan())
         }
-        Cmd::Run(opts) => {
+        Cmd::Run(c) => {
             rt::install_signal_handlers();
-            match run(&opts) {
+            match run(&c.plan()) {
                 Ok(true) => ExitCode::SUCCESS,
                 Ok(false) => ExitCode::from(1),
-                Err(RunError::Failed(e)) => {
+                Err(e) => {
                     eprintln!("executive run: {e}");
-                    ExitCode::from(2)
-                }
-                Err(RunError::Write(e)) => {
-                    eprintln!("executive run: output write failed: {e}");
-                    ExitCode::from(74)
+                    ExitCode::from(e.exit_code())
                 }
             }
         }
@@ -133,7 +131,7 @@ fn check(scenario: &Path, remote: Option<Role>) -> ExitCode {
 
 /// `executive replay`: exit 0 when every estimate and torque came out bit for bit, 1 at a
 /// divergence, 2 when the replay could not run.
-fn replay(opts: &executive::replay::ReplayOpts) -> ExitCode {
+fn replay(opts: &executive::replay::ReplayPlan) -> ExitCode {
     match executive::replay::replay(opts) {
         Ok(o) => {
             say(&executive::replay::describe(&opts.run_dir, &o));
@@ -150,11 +148,11 @@ fn replay(opts: &executive::replay::ReplayOpts) -> ExitCode {
     }
 }
 
-fn agent(opts: &executive::supervisor::agent::AgentOpts) -> ExitCode {
+fn agent(opts: &executive::supervisor::agent::AgentPlan) -> ExitCode {
     let outcome = executive::supervisor::agent::agent(opts).map(|o| {
         let head = format!(
             "executive agent: run {}: {} exit {}, link exit {}, {} restarts\n",
-            opts.run_id,
+            opts.run_id.as_str(),
             opts.role.name(),
             o.process_exit.map_or("none".into(), |c| c.to_string()),
             o.link_exit.map_or("none".into(), |c| c.to_string()),
@@ -166,11 +164,11 @@ fn agent(opts: &executive::supervisor::agent::AgentOpts) -> ExitCode {
     remote_end("executive agent", outcome)
 }
 
-fn watch(opts: &executive::supervisor::watch::WatchOpts) -> ExitCode {
+fn watch(opts: &executive::supervisor::watch::WatchPlan) -> ExitCode {
     let outcome = executive::supervisor::watch::watch(opts).map(|o| {
         let head = format!(
             "executive watch: run {}: link exit {}\n",
-            opts.run_id,
+            opts.run_id.as_str(),
             o.link_exit.map_or("none".into(), |c| c.to_string())
         );
         let per_topic = o
@@ -189,7 +187,7 @@ fn watch(opts: &executive::supervisor::watch::WatchOpts) -> ExitCode {
 /// could not start.
 fn remote_end(
     what: &str,
-    outcome: Result<(String, Vec<String>, String, bool), String>,
+    outcome: Result<(String, Vec<String>, String, bool), SupervisorError>,
 ) -> ExitCode {
     match outcome {
         Ok((head, notes, tail, ok)) => {

@@ -25,29 +25,24 @@ use runtime::contract::{
     TorqueCommand, flags, services,
 };
 use runtime::driver::Mode;
-use runtime::ipc::{Publisher, RunId, Subscriber};
+use runtime::ipc::{IpcError, Publisher, RunId, Subscriber};
 use runtime::placement::sibling;
 use runtime::scenario::Scenario;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `executive replay`'s options.
-#[derive(clap::Args)]
-pub struct ReplayOpts {
-    /// The output folder of a recorded run (its run.mcap and scenario.toml)
+/// One `executive replay`.
+#[derive(Clone, Debug)]
+pub struct ReplayPlan {
+    /// The output folder of a recorded run (its run.mcap and scenario.toml).
     pub run_dir: PathBuf,
-    /// The observer binary to replay into (default: the one next to the executive)
-    #[arg(long)]
+    /// The observer and controller binaries to replay into; None: the ones next to the
+    /// executive.
     pub observer: Option<PathBuf>,
-    /// The controller binary to replay into (default: the one next to the executive)
-    #[arg(long)]
     pub controller: Option<PathBuf>,
-    /// The scenario the observer and controller load (default: the run's own); to try
-    /// changed gains on a recorded run
-    #[arg(long)]
+    /// The scenario the observer and controller load; None: the run's own.
     pub scenario: Option<PathBuf>,
-    /// Where the replay's report and the processes' summaries go (default RUN_DIR/replay)
-    #[arg(long)]
+    /// Where the replay's report and the processes' summaries go; None: RUN_DIR/replay.
     pub out: Option<PathBuf>,
 }
 
@@ -90,14 +85,14 @@ pub fn describe(run_dir: &Path, o: &Outcome) -> String {
 /// One tick of the recording: its state, and the estimate and torque that answered it.
 #[derive(Default)]
 struct Slot {
-    js: Option<JointState>,
+    joint_state: Option<JointState>,
     pe: Option<PoseEstimate>,
     tc: Option<TorqueCommand>,
 }
 
 /// The replayer's ports: it publishes as the plant did and reads what the others answer.
 struct Ports {
-    js: Publisher<JointState>,
+    joint_state: Publisher<JointState>,
     cf: Publisher<CameraFrame>,
     control: Publisher<RunControl>,
     pe: Subscriber<PoseEstimate>,
@@ -111,48 +106,25 @@ const ANSWER_TIMEOUT_NS: u64 = 10_000_000_000;
 const WINDOW: u64 = 2 * runtime::contract::RECORDER_SLACK;
 
 /// Replays the run in `o.run_dir`; see the module's documentation.
-pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
+pub fn replay(o: &ReplayPlan) -> Result<Outcome, ReplayError> {
     let scenario_path = o
         .scenario
         .clone()
         .unwrap_or_else(|| o.run_dir.join("scenario.toml"));
-    let s =
-        Scenario::load(&scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    let s = Scenario::load(&scenario_path).map_err(SupervisorError::scenario(&scenario_path))?;
     let files = log_files(&o.run_dir);
     if files.is_empty() {
-        return Err(format!("{}: no run.mcap", o.run_dir.display()));
+        return Err(ReplayError::NoRunLog(o.run_dir.clone()));
     }
     let out = o.out.clone().unwrap_or_else(|| o.run_dir.join("replay"));
-    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
     let copy = out.join("scenario.toml");
-    runtime::owned::write_own_file(&copy, s.to_toml().as_bytes()).map_err(|e| e.to_string())?;
+    runtime::owned::write_own_file(&copy, s.to_toml().as_bytes())
+        .map_err(SupervisorError::out(&out))?;
     let run = RunId::fresh();
-    let mut locks = RunLocks::take(&run).map_err(|e| match e {
-        crate::supervisor::locks::LockError::Live(why)
-        | crate::supervisor::locks::LockError::Refused(why) => {
-            format!("replay: {why}")
-        }
-    })?;
-    let node = runtime::ipc::node(&run, "executive").map_err(|e| e.to_string())?;
-    let mut p = Ports {
-        js: Publisher::create(&node, services::JOINT_STATE).map_err(|e| e.to_string())?,
-        cf: Publisher::create(&node, services::CAMERA_FRAME).map_err(|e| e.to_string())?,
-        control: Publisher::create(&node, services::RUN_CONTROL).map_err(|e| e.to_string())?,
-        pe: Subscriber::create(
-            &node,
-            services::POSE_ESTIMATE,
-            runtime::ipc::RECORDER_BUFFER,
-        )
-        .map_err(|e| e.to_string())?,
-        tc: Subscriber::create(
-            &node,
-            services::TORQUE_COMMAND,
-            runtime::ipc::RECORDER_BUFFER,
-        )
-        .map_err(|e| e.to_string())?,
-        status: Subscriber::create(&node, services::NODE_STATUS, runtime::ipc::RECORDER_BUFFER)
-            .map_err(|e| e.to_string())?,
-    };
+    let mut locks = RunLocks::take(&run).map_err(SupervisorError::from)?;
+    let node = runtime::ipc::node(&run, "executive").map_err(SupervisorError::from)?;
+    let mut p = Ports::create(&node).map_err(SupervisorError::from)?;
     locks.admit_nodes();
     let bin = |given: &Option<PathBuf>, name: &str| match given {
         Some(b) => Ok(b.clone()),
@@ -161,8 +133,8 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     let launch = Launch {
         binaries: vec![
             PathBuf::new(),
-            bin(&o.observer, "observer").map_err(|e| e.to_string())?,
-            bin(&o.controller, "controller").map_err(|e| e.to_string())?,
+            bin(&o.observer, "observer").map_err(SupervisorError::from)?,
+            bin(&o.controller, "controller").map_err(SupervisorError::from)?,
         ],
         scenario: copy,
         run_id: run.as_str().to_string(),
@@ -170,7 +142,7 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
         mode: Mode::Lockstep,
         strategy: Strategy::Event,
         priority: 0,
-        cpus: crate::supervisor::run::auto_cpus(Mode::Lockstep),
+        cpus: runtime::cpus::auto(Mode::Lockstep),
     };
     let mut table = Processes::default();
     let mut result = start_both(&launch, &mut table).and_then(|()| drive(&mut p, &s, &files));
@@ -190,7 +162,7 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     let ended = process_loop.finish(&mut table, &mut ReplayWire { p: &mut p }, clock::now_ns);
     table.end(Ending::Told, STOP_GRACE);
     if let (Ok(_), Err(e)) = (&result, ended) {
-        result = Err(e.to_string());
+        result = Err(e.into());
     }
     drop(p);
     let _ = node.try_cleanup_dead_nodes();
@@ -207,7 +179,7 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     j["scenario"] = scenario_path.display().to_string().into();
     let write = |name: &str, text: String| {
         let f = out.join(name);
-        std::fs::write(&f, text).map_err(|e| format!("{}: {e}", f.display()))
+        std::fs::write(&f, text).map_err(|source| ReplayError::Write { path: f, source })
     };
     write(
         "replay.json",
@@ -217,11 +189,28 @@ pub fn replay(o: &ReplayOpts) -> Result<Outcome, String> {
     Ok(o2)
 }
 
+impl Ports {
+    /// The replayer's ports: the plant's outputs, and the processes' answers.
+    fn create(
+        node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    ) -> Result<Self, IpcError> {
+        let answers = runtime::ipc::RECORDER_BUFFER;
+        Ok(Self {
+            joint_state: Publisher::create(node, services::JOINT_STATE)?,
+            cf: Publisher::create(node, services::CAMERA_FRAME)?,
+            control: Publisher::create(node, services::RUN_CONTROL)?,
+            pe: Subscriber::create(node, services::POSE_ESTIMATE, answers)?,
+            tc: Subscriber::create(node, services::TORQUE_COMMAND, answers)?,
+            status: Subscriber::create(node, services::NODE_STATUS, answers)?,
+        })
+    }
+}
+
 /// How long the replayed processes have to exit after the STOP.
 const STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// Starts the observer and the controller (the replayer is the plant).
-fn start_both(launch: &Launch, table: &mut Processes) -> Result<(), String> {
+fn start_both(launch: &Launch, table: &mut Processes) -> Result<(), ReplayError> {
     for role in [Role::Observer, Role::Controller] {
         let member = Member {
             role,
@@ -230,7 +219,10 @@ fn start_both(launch: &Launch, table: &mut Processes) -> Result<(), String> {
         };
         table
             .start(member, launch.start(role))
-            .map_err(|e| format!("{}: {e}", launch.binaries[role.index()].display()))?;
+            .map_err(|source| SupervisorError::Start {
+                what: launch.binaries[role.index()].display().to_string(),
+                source,
+            })?;
     }
     Ok(())
 }
@@ -247,7 +239,7 @@ impl Wire for ReplayWire<'_> {
     }
 
     fn send(&mut self, command: Command) -> Result<(), SupervisorError> {
-        send(self.p, command, 0).map_err(SupervisorError::Setup)
+        Ok(send(self.p, command, 0)?)
     }
 
     fn tick(&self) -> Option<u64> {
@@ -272,38 +264,35 @@ impl Wire for ReplayWire<'_> {
 }
 
 /// Publishes a run-control command.
-fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), String> {
-    p.control
-        .publish(&RunControl {
-            seq: p.control.sent + 1,
-            publish_ns: clock::now_ns(),
-            command: command.code(),
-            _reserved: 0,
-            start_ns,
-        })
-        .map_err(|e| e.to_string())
+fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), IpcError> {
+    p.control.publish(&RunControl {
+        seq: p.control.sent + 1,
+        publish_ns: clock::now_ns(),
+        command: command.code(),
+        _reserved: 0,
+        start_ns,
+    })
 }
 
 /// Waits until observer and controller are ready, starts them, and drives every tick.
-fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, String> {
-    let e = |x: runtime::ipc::IpcError| x.to_string();
+fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, ReplayError> {
     let mut ready = [false; 2];
     let until = clock::now_ns() + 20_000_000_000;
     while !ready.iter().all(|r| *r) {
         if clock::now_ns() > until {
-            return Err("observer and controller not ready within 20 s".into());
+            return Err(ReplayError::NotReady { within_s: 20 });
         }
         for x in [
             p.pe.update_connections(),
             p.tc.update_connections(),
             p.status.update_connections(),
             p.control.update_connections(),
-            p.js.update_connections(),
+            p.joint_state.update_connections(),
             p.cf.update_connections(),
         ] {
-            x.map_err(e)?;
+            x?;
         }
-        while let Some(st) = p.status.receive().map_err(e)? {
+        while let Some(st) = p.status.receive()? {
             // Observer 2, controller 3 (the plant, 1, is the replayer's place).
             if st.state == NodeState::Ready.code() && (2..=3).contains(&st.role) {
                 ready[st.role as usize - 2] = true;
@@ -313,12 +302,12 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Stri
     }
     std::thread::sleep(std::time::Duration::from_millis(50));
     for x in [
-        p.js.update_connections(),
+        p.joint_state.update_connections(),
         p.cf.update_connections(),
         p.pe.update_connections(),
         p.tc.update_connections(),
     ] {
-        x.map_err(e)?;
+        x?;
     }
     send(p, Command::Start, clock::now_ns())?;
     let latency = s.latency_ticks();
@@ -338,11 +327,11 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Stri
     // Tick k is driven once the log is WINDOW states past it (or at its end): the recorder
     // writes a frame up to a drain cycle after the state it came with, and a lockstep plant
     // runs at most RECORDER_SLACK ticks ahead of the recording.
-    read_log(files, |r| {
+    read_log(files, |r| -> Result<(), ReplayError> {
         match r {
             Recorded::State(j) => {
                 newest = newest.max(j.seq);
-                d.window.entry(j.seq).or_default().js = Some(j);
+                d.window.entry(j.seq).or_default().joint_state = Some(j);
             }
             Recorded::Estimate(x) => d.window.entry(x.seq).or_default().pe = Some(x),
             Recorded::Torque(x) => d.window.entry(x.seq).or_default().tc = Some(x),
@@ -374,7 +363,7 @@ struct Driver {
 
 impl Driver {
     /// Drives every tick up to `upto` not driven yet.
-    fn drive_up_to(&mut self, p: &mut Ports, upto: u64) -> Result<(), String> {
+    fn drive_up_to(&mut self, p: &mut Ports, upto: u64) -> Result<(), ReplayError> {
         while self.next <= upto && !self.done {
             let slot = self.window.remove(&self.next).unwrap_or_default();
             self.done = tick(p, self.next, slot, &mut self.frames, &mut self.out)?;
@@ -392,42 +381,42 @@ fn tick(
     slot: Slot,
     frames: &mut BTreeMap<u64, Vec<CameraFrame>>,
     out: &mut Outcome,
-) -> Result<bool, String> {
-    let e = |x: runtime::ipc::IpcError| x.to_string();
-    let Some(js) = slot.js else {
-        return Err(format!("tick {k}: no joint state recorded"));
+) -> Result<bool, ReplayError> {
+    let Some(joint_state) = slot.joint_state else {
+        return Err(ReplayError::NoState { tick: k });
     };
     let due: Vec<u64> = frames.range(..=k).map(|(t, _)| *t).collect();
     for t in due {
         for f in frames.remove(&t).unwrap_or_default() {
-            p.cf.publish(&f).map_err(e)?;
+            p.cf.publish(&f)?;
         }
     }
-    let mut js = js;
-    js.publish_ns = clock::now_ns();
-    p.js.publish(&js).map_err(e)?;
-    if js.flags & flags::FINAL != 0 {
+    let mut joint_state = joint_state;
+    joint_state.publish_ns = clock::now_ns();
+    p.joint_state.publish(&joint_state)?;
+    if joint_state.flags & flags::FINAL != 0 {
         return Ok(true);
     }
     let give_up = clock::now_ns() + ANSWER_TIMEOUT_NS;
     let (mut pe, mut tc) = (None, None);
     while tc.is_none() {
         if clock::now_ns() > give_up {
-            return Err(format!("tick {k}: no torque within 10 s"));
+            return Err(ReplayError::NoTorque {
+                tick: k,
+                within_s: ANSWER_TIMEOUT_NS / 1_000_000_000,
+            });
         }
-        let _ =
-            p.tc.wait_until(
-                Strategy::Event,
-                (clock::now_ns() + 100_000_000).min(give_up),
-            )
-            .map_err(e)?;
-        while let Some(t) = p.tc.receive().map_err(e)? {
+        let _ = p.tc.wait_until(
+            Strategy::Event,
+            (clock::now_ns() + 100_000_000).min(give_up),
+        )?;
+        while let Some(t) = p.tc.receive()? {
             if t.seq == k {
                 tc = Some(t);
             }
         }
     }
-    while let Some(x) = p.pe.receive().map_err(e)? {
+    while let Some(x) = p.pe.receive()? {
         if x.seq == k {
             pe = Some(x);
         }
@@ -439,6 +428,120 @@ fn tick(
     Ok(false)
 }
 
+/// Why a replay failed.
+#[derive(Debug)]
+pub enum ReplayError {
+    /// Setting it up, starting or stopping the processes, the replay's own ports.
+    Setup(SupervisorError),
+    /// The folder holds no run log.
+    NoRunLog(PathBuf),
+    /// The run log could not be read.
+    Read(LogReadError),
+    /// Observer and controller did not report READY in time.
+    NotReady { within_s: u64 },
+    /// The log has no joint state for a tick before its final one.
+    NoState { tick: u64 },
+    /// The controller did not answer a tick in time.
+    NoTorque { tick: u64, within_s: u64 },
+    /// replay.json or replay.svg could not be written.
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Setup(e) => e.fmt(f),
+            Self::NoRunLog(dir) => write!(f, "{}: no run.mcap", dir.display()),
+            Self::Read(e) => e.fmt(f),
+            Self::NotReady { within_s } => {
+                write!(f, "observer and controller not ready within {within_s} s")
+            }
+            Self::NoState { tick } => write!(f, "tick {tick}: no joint state recorded"),
+            Self::NoTorque { tick, within_s } => {
+                write!(f, "tick {tick}: no torque within {within_s} s")
+            }
+            Self::Write { path, source } => write!(f, "{}: {source}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for ReplayError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Setup(e) => Some(e),
+            Self::Read(e) => Some(e),
+            Self::Write { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+impl From<SupervisorError> for ReplayError {
+    fn from(e: SupervisorError) -> Self {
+        Self::Setup(e)
+    }
+}
+
+impl From<IpcError> for ReplayError {
+    fn from(e: IpcError) -> Self {
+        Self::Setup(SupervisorError::Ipc(e))
+    }
+}
+
+impl From<LogReadError> for ReplayError {
+    fn from(e: LogReadError) -> Self {
+        Self::Read(e)
+    }
+}
+
+/// Why a file of the run log could not be read.
+#[derive(Debug)]
+pub struct LogReadError {
+    pub path: PathBuf,
+    pub why: Unreadable,
+}
+
+/// What is wrong with a file of the run log.
+#[derive(Debug)]
+pub enum Unreadable {
+    Io(std::io::Error),
+    Empty,
+    /// Not MCAP, or damaged.
+    Mcap(mcap::McapError),
+    /// A message of a sample's topic that is not one sample.
+    Message {
+        topic: String,
+        bytes: usize,
+    },
+}
+
+impl std::fmt::Display for LogReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let path = self.path.display();
+        match &self.why {
+            Unreadable::Io(e) => write!(f, "{path}: {e}"),
+            Unreadable::Empty => write!(f, "{path}: empty"),
+            Unreadable::Mcap(e) => write!(f, "{path}: {e}"),
+            Unreadable::Message { topic, bytes } => {
+                write!(f, "{path}: a {topic} message of {bytes} bytes")
+            }
+        }
+    }
+}
+
+impl std::error::Error for LogReadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.why {
+            Unreadable::Io(e) => Some(e),
+            Unreadable::Mcap(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
 /// A read-only memory map of one file of the log (the OS pages it in as it is read: a
 /// gigabyte file costs no gigabyte of memory).
 struct Mapped {
@@ -447,14 +550,15 @@ struct Mapped {
 }
 
 impl Mapped {
-    fn open(path: &Path) -> Result<Self, String> {
-        let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let len = f
-            .metadata()
-            .map_err(|e| format!("{}: {e}", path.display()))?
-            .len() as usize;
+    fn open(path: &Path) -> Result<Self, LogReadError> {
+        let failed = |why| LogReadError {
+            path: path.to_path_buf(),
+            why,
+        };
+        let f = std::fs::File::open(path).map_err(|e| failed(Unreadable::Io(e)))?;
+        let len = f.metadata().map_err(|e| failed(Unreadable::Io(e)))?.len() as usize;
         if len == 0 {
-            return Err(format!("{}: empty", path.display()));
+            return Err(failed(Unreadable::Empty));
         }
         use std::os::fd::AsRawFd;
         // SAFETY: a fresh read-only private mapping of an open file, checked for failure.
@@ -469,11 +573,7 @@ impl Mapped {
             )
         };
         if ptr == libc::MAP_FAILED {
-            return Err(format!(
-                "{}: mmap: {}",
-                path.display(),
-                std::io::Error::last_os_error()
-            ));
+            return Err(failed(Unreadable::Io(std::io::Error::last_os_error())));
         }
         Ok(Self { ptr, len })
     }
@@ -524,24 +624,27 @@ pub fn log_files(run_dir: &Path) -> Vec<PathBuf> {
 
 /// Calls `on` with every recorded state, frame, estimate and torque of the log's files in
 /// the order they were written.
-pub fn read_log(
+pub fn read_log<E: From<LogReadError>>(
     files: &[PathBuf],
-    mut on: impl FnMut(Recorded) -> Result<(), String>,
-) -> Result<u64, String> {
+    mut on: impl FnMut(Recorded) -> Result<(), E>,
+) -> Result<u64, E> {
     let mut n = 0;
     for f in files {
         let m = Mapped::open(f)?;
+        let failed = |why| LogReadError {
+            path: f.clone(),
+            why,
+        };
         let stream =
-            mcap::MessageStream::new(m.bytes()).map_err(|e| format!("{}: {e}", f.display()))?;
+            mcap::MessageStream::new(m.bytes()).map_err(|e| failed(Unreadable::Mcap(e)))?;
         for msg in stream {
-            let msg = msg.map_err(|e| format!("{}: {e}", f.display()))?;
+            let msg = msg.map_err(|e| failed(Unreadable::Mcap(e)))?;
             let topic = msg.channel.topic.as_str();
             let bad = || {
-                format!(
-                    "{}: a {topic} message of {} bytes",
-                    f.display(),
-                    msg.data.len()
-                )
+                failed(Unreadable::Message {
+                    topic: topic.to_string(),
+                    bytes: msg.data.len(),
+                })
             };
             let r = match topic.strip_prefix('/') {
                 Some(JointState::SERVICE) => Recorded::State(decode(&msg.data).ok_or_else(bad)?),
@@ -719,7 +822,7 @@ mod tests {
 
     #[test]
     fn a_sample_comes_back_from_its_message() {
-        let js = JointState {
+        let joint_state = JointState {
             seq: 7,
             q: [0.5; 7],
             ..Default::default()
@@ -728,11 +831,11 @@ mod tests {
         // SAFETY: a sample's bytes (no padding, see runlog::check_layout).
         m.extend_from_slice(unsafe {
             std::slice::from_raw_parts(
-                (&js as *const JointState).cast::<u8>(),
+                (&joint_state as *const JointState).cast::<u8>(),
                 size_of::<JointState>(),
             )
         });
-        assert_eq!(decode::<JointState>(&m), Some(js));
+        assert_eq!(decode::<JointState>(&m), Some(joint_state));
         assert_eq!(decode::<JointState>(&m[1..]), None);
     }
 }

@@ -103,7 +103,6 @@ logged!(TorqueCommand, services::TORQUE_COMMAND, "vfx_msgs/msg/TorqueCommand", {
 logged!(ControllerTelemetry, services::CONTROLLER_TELEMETRY, "vfx_msgs/msg/ControllerTelemetry", {
     seq: "uint64", publish_ns: "uint64", u_c: "float64[6]", e_c: "float64[6]", xi: "float64[7]",
     qd_r: "float64[7]", qdd_r: "float64[7]", u_s: "float64[84]", theta_hat: "float64[84]",
-    theta_distance: "float64[5]",
     jacobian_condition: "float64",
     latency_ns: "uint64", compute_ns: "uint64", mode: "uint32", saturated: "uint32",
     sample: "uint64",
@@ -145,30 +144,126 @@ pub fn schema_text<T: Logged>() -> String {
 
 /// Checks that the CDR layout of `T`'s schema is its memory layout: every field at the offset
 /// CDR puts it, no padding before or after any field.
-pub fn check_layout<T: Logged>() -> Result<(), String> {
+pub fn check_layout<T: Logged>() -> Result<(), LayoutError> {
     let mut at = 0usize;
     for f in T::fields() {
-        let (size, n) = primitive(f.ty)
-            .ok_or_else(|| format!("{}: field `{}`: type `{}`", T::SCHEMA, f.name, f.ty))?;
+        let (size, n) = primitive(f.ty).ok_or(LayoutError::UnknownType {
+            schema: T::SCHEMA,
+            field: f,
+        })?;
         let cdr = at.div_ceil(size) * size;
         if cdr != f.offset || cdr != at {
-            return Err(format!(
-                "{}: field `{}` is at {} in memory, CDR puts it at {cdr} (previous field ends at {at})",
-                T::SCHEMA,
-                f.name,
-                f.offset
-            ));
+            return Err(LayoutError::Misplaced {
+                schema: T::SCHEMA,
+                field: f,
+                cdr,
+                previous_end: at,
+            });
         }
         at = cdr + size * n;
     }
     if at != size_of::<T>() {
-        return Err(format!(
-            "{}: the fields end at {at}, the sample is {} bytes",
-            T::SCHEMA,
-            size_of::<T>()
-        ));
+        return Err(LayoutError::Size {
+            schema: T::SCHEMA,
+            fields_end: at,
+            size: size_of::<T>(),
+        });
     }
     Ok(())
+}
+
+/// Why a sample's schema is not its memory layout.
+#[derive(Debug)]
+pub enum LayoutError {
+    /// A field's type is not a ROS 2 primitive the log knows.
+    UnknownType { schema: &'static str, field: Field },
+    /// A field is not where CDR puts it (padding before it, or a wrong offset).
+    Misplaced {
+        schema: &'static str,
+        field: Field,
+        cdr: usize,
+        previous_end: usize,
+    },
+    /// The fields do not fill the sample (padding at its end).
+    Size {
+        schema: &'static str,
+        fields_end: usize,
+        size: usize,
+    },
+}
+
+impl std::fmt::Display for LayoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::UnknownType { schema, field } => {
+                write!(f, "{schema}: field `{}`: type `{}`", field.name, field.ty)
+            }
+            Self::Misplaced {
+                schema,
+                field,
+                cdr,
+                previous_end,
+            } => write!(
+                f,
+                "{schema}: field `{}` is at {} in memory, CDR puts it at {cdr} (previous field ends at {previous_end})",
+                field.name, field.offset
+            ),
+            Self::Size {
+                schema,
+                fields_end,
+                size,
+            } => write!(
+                f,
+                "{schema}: the fields end at {fields_end}, the sample is {size} bytes"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for LayoutError {}
+
+/// Why the run log could not be begun or grown.
+#[derive(Debug)]
+pub enum RunLogError {
+    /// A sample's schema is not its memory layout.
+    Layout(LayoutError),
+    /// A file of the log could not be created or begun (its metadata, attachments, channels).
+    File {
+        path: std::path::PathBuf,
+        source: mcap::McapError,
+    },
+    /// A channel could not be added to the open file.
+    Channel {
+        topic: String,
+        source: mcap::McapError,
+    },
+}
+
+impl std::fmt::Display for RunLogError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Layout(e) => e.fmt(f),
+            Self::File { path, source } => write!(f, "{}: {}", path.display(), describe(source)),
+            Self::Channel { topic, source } => {
+                write!(f, "run log, {topic}: {}", describe(source))
+            }
+        }
+    }
+}
+
+impl std::error::Error for RunLogError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Layout(e) => Some(e),
+            Self::File { source, .. } | Self::Channel { source, .. } => Some(source),
+        }
+    }
+}
+
+impl From<LayoutError> for RunLogError {
+    fn from(e: LayoutError) -> Self {
+        Self::Layout(e)
+    }
 }
 
 /// CDR's encapsulation header for this machine's byte order (CDR_LE or CDR_BE).
@@ -365,10 +460,12 @@ fn open_file(
     offset_ns: i128,
     defs: &[ChannelDef],
     derived: &[ChannelDef],
-) -> Result<LogFile, String> {
-    let at = |e: mcap::McapError| format!("{}: {}", path.display(), describe(&e));
-    let file =
-        File::create(path).map_err(|e| format!("{}: {}", path.display(), describe_io(&e)))?;
+) -> Result<LogFile, RunLogError> {
+    let at = |source: mcap::McapError| RunLogError::File {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::create(path).map_err(|e| at(mcap::McapError::Io(e)))?;
     let written = std::rc::Rc::new(std::cell::Cell::new(0));
     let mut writer = mcap::WriteOptions::new()
         .compression(None)
@@ -434,7 +531,7 @@ impl RunLog {
         metadata: &BTreeMap<String, String>,
         attachments: Vec<Attachment>,
         split: Split,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, RunLogError> {
         let offset_ns = realtime_minus_monotonic();
         let file = open_file(path, metadata, &attachments, offset_ns, &[], &[])?;
         Ok(Self {
@@ -482,12 +579,12 @@ impl RunLog {
         let file = match opened {
             Ok(x) => x,
             Err(e) => {
-                self.error.get_or_insert(e);
+                self.error.get_or_insert(e.to_string());
                 return;
             }
         };
         let old = std::mem::replace(&mut self.file, file);
-        if let Err(e) = close(old.writer) {
+        if let Some(e) = close(old.writer) {
             self.error.get_or_insert(e);
         }
         self.index += 1;
@@ -509,7 +606,7 @@ impl RunLog {
     }
 
     /// Adds the schema and channel of `T`.
-    pub fn channel<T: Logged>(&mut self) -> Result<Channel, String> {
+    pub fn channel<T: Logged>(&mut self) -> Result<Channel, RunLogError> {
         check_layout::<T>()?;
         let def = ChannelDef {
             schema: T::SCHEMA,
@@ -517,8 +614,11 @@ impl RunLog {
             topic: format!("/{}", T::SERVICE),
             service: T::SERVICE,
         };
-        let id = add_channel(&mut self.file.writer, &def)
-            .map_err(|e| format!("run log, {}: {}", T::SERVICE, describe(&e)))?;
+        let id =
+            add_channel(&mut self.file.writer, &def).map_err(|source| RunLogError::Channel {
+                topic: T::SERVICE.to_string(),
+                source,
+            })?;
         self.defs.push(def);
         self.file.ids.push(id);
         self.topics.push(TopicCount {
@@ -536,15 +636,18 @@ impl RunLog {
         schema: &'static str,
         text: &str,
         from: &'static str,
-    ) -> Result<Derived, String> {
+    ) -> Result<Derived, RunLogError> {
         let def = ChannelDef {
             schema,
             text: text.to_string(),
             topic: topic.to_string(),
             service: from,
         };
-        let id = add_channel(&mut self.file.writer, &def)
-            .map_err(|e| format!("run log, {topic}: {}", describe(&e)))?;
+        let id =
+            add_channel(&mut self.file.writer, &def).map_err(|source| RunLogError::Channel {
+                topic: topic.to_string(),
+                source,
+            })?;
         self.derived.push(def);
         self.file.derived_ids.push(id);
         self.derived_written.push(0);
@@ -634,7 +737,7 @@ impl RunLog {
     pub fn finish(mut self) -> LogEnd {
         let closing = close(self.file.writer);
         let mut error = self.error.take();
-        if let Err(e) = closing {
+        if let Some(e) = closing {
             error.get_or_insert(e);
         }
         LogEnd {
@@ -646,15 +749,11 @@ impl RunLog {
     }
 }
 
-/// Writes a file's summary and footer and flushes it.
-fn close(mut w: mcap::Writer<Counting>) -> Result<(), String> {
+/// Writes a file's summary and footer and flushes it; the first error, in words.
+fn close(mut w: mcap::Writer<Counting>) -> Option<String> {
     let finishing = w.finish().err().map(|e| describe(&e));
     let flushed = std::io::Write::flush(&mut w.into_inner()).err();
-    match (finishing, flushed) {
-        (Some(e), _) => Err(e),
-        (None, Some(e)) => Err(describe_io(&e)),
-        (None, None) => Ok(()),
-    }
+    finishing.or_else(|| flushed.map(|e| describe_io(&e)))
 }
 
 /// Bytes an MCAP message takes besides its sample: the record (opcode, length, channel,
@@ -748,9 +847,24 @@ mod tests {
     #[test]
     fn padding_or_a_wrong_array_length_is_found() {
         let e = check_layout::<Padded>().unwrap_err();
-        assert!(e.contains("field `b`"), "{e}");
+        assert!(
+            matches!(e, LayoutError::Misplaced { field, .. } if field.name == "b"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("field `b`"), "{e}");
         let e = check_layout::<Mistyped>().unwrap_err();
-        assert!(e.contains("end at 32, the sample is 40"), "{e}");
+        assert!(
+            matches!(
+                e,
+                LayoutError::Size {
+                    fields_end: 32,
+                    size: 40,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("end at 32, the sample is 40"), "{e}");
     }
 
     #[test]

@@ -9,7 +9,7 @@ pub mod launch;
 pub mod live;
 pub mod locks;
 pub mod metrics;
-pub mod options;
+pub mod plan;
 pub mod policy;
 pub mod ports;
 pub mod process_loop;

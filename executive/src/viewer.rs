@@ -12,12 +12,15 @@
 //! (`/camera/annotations`: the measured features, and the target projected through the newest
 //! estimate) to draw on it, all stamped with the capture time.
 
-use crate::runlog::{Derived, RunLog};
+use crate::runlog::{Derived, RunLog, RunLogError};
 use crate::supervisor::live::{LiveChannel, LiveServer};
-use model::robot::{JointVector, Model, link_names};
+use crate::supervisor::metrics::ListenError;
+use model::robot::{JointVector, Model, PARAM_GROUPS, Theta, distances, link_names};
 use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
-use runtime::contract::{CameraFrame, GroundTruth, JointState, PoseEstimate, services};
+use runtime::contract::{
+    CameraFrame, ControllerTelemetry, GroundTruth, JointState, PoseEstimate, services,
+};
 use runtime::scenario::Scenario;
 
 /// A CDR (XCDR1, this machine's byte order) message under construction: the encapsulation
@@ -70,6 +73,11 @@ impl Cdr {
         self.buf.extend_from_slice(&x.to_ne_bytes());
     }
 
+    pub fn u64(&mut self, x: u64) {
+        self.align(8);
+        self.buf.extend_from_slice(&x.to_ne_bytes());
+    }
+
     pub fn f64(&mut self, x: f64) {
         self.align(8);
         self.buf.extend_from_slice(&x.to_ne_bytes());
@@ -114,6 +122,26 @@ pub fn joint_state_schema() -> String {
     format!(
         "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n{HEADER_DEFS}"
     )
+}
+
+/// `vfx_msgs/msg/ThetaDistance`: the tick and ‖θ̂ − θ‖ of each parameter group, in
+/// [`PARAM_GROUPS`]' order.
+pub fn theta_distance_schema() -> String {
+    let mut t = String::from("std_msgs/Header header\nuint64 seq\n");
+    for g in PARAM_GROUPS {
+        t += &format!("float64 {g}\n");
+    }
+    t + HEADER_DEFS
+}
+
+/// A `vfx_msgs/msg/ThetaDistance` of tick `seq`.
+fn encode_theta_distance(c: &mut Cdr, stamp: u64, seq: u64, d: &[f64; PARAM_GROUPS.len()]) {
+    c.clear();
+    c.header(stamp, "");
+    c.u64(seq);
+    for x in d {
+        c.f64(*x);
+    }
 }
 
 /// `tf2_msgs/msg/TFMessage` with its dependencies.
@@ -435,7 +463,9 @@ pub fn bytes_per_tick(s: &Scenario, overhead: usize) -> f64 {
                 };
                 let links = link_names(arm.truth.dof());
                 encode_links(&mut c, 0, &arm.truth, &links, &j, Some(&e));
-                (n + c.bytes().len() + 2 * overhead) as f64
+                let tf = c.bytes().len();
+                encode_theta_distance(&mut c, 0, 0, &[0.0; PARAM_GROUPS.len()]);
+                (n + tf + c.bytes().len() + 3 * overhead) as f64
             }
             None => {
                 let two = [
@@ -477,7 +507,7 @@ impl Builder<'_> {
         schema: &str,
         from: &'static str,
         rate_hz: f64,
-    ) -> Result<Ch, String> {
+    ) -> Result<Ch, RunLogError> {
         let log = self.log.derived_channel(topic, schema_name, schema, from)?;
         self.live.push(LiveChannel {
             topic: topic.to_string(),
@@ -493,9 +523,57 @@ impl Builder<'_> {
     }
 }
 
+impl Builder<'_> {
+    /// `/robot_description` (arms) and `/tf_static`, written now and at the start of every
+    /// later file; for the live view, (channel, stamp, payload) of each.
+    fn latched(
+        &mut self,
+        cdr: &mut Cdr,
+        s: &Scenario,
+        tf_static: Ch,
+        joint_names: &[String],
+        links: &[String],
+    ) -> Result<Vec<(u32, u64, Vec<u8>)>, RunLogError> {
+        let arm = s.arm.as_ref().map(|a| a.truth);
+        let mut latched = vec![];
+        if let Some(m) = &arm {
+            let robot = self.add(
+                "/robot_description",
+                "std_msgs/msg/String",
+                "string data\n",
+                services::JOINT_STATE,
+                0.0,
+            )?;
+            cdr.clear();
+            cdr.string(&m.urdf(&s.spec.name, joint_names));
+            self.log.latch(robot.log, cdr.bytes().to_vec());
+            let now = self.log.wall(runtime::clock::now_ns());
+            latched.push((robot.live, now, cdr.bytes().to_vec()));
+        }
+        let now = self.log.wall(runtime::clock::now_ns());
+        transforms(cdr, now, &static_transforms(s, arm.as_ref(), links));
+        self.log.latch(tf_static.log, cdr.bytes().to_vec());
+        latched.push((tf_static.live, now, cdr.bytes().to_vec()));
+        Ok(latched)
+    }
+
+    /// `/controller/theta_distance`, one per telemetry sample.
+    fn theta_distance(&mut self, rate_hz: f64) -> Result<Ch, RunLogError> {
+        self.add(
+            "/controller/theta_distance",
+            "vfx_msgs/msg/ThetaDistance",
+            &theta_distance_schema(),
+            services::CONTROLLER_TELEMETRY,
+            rate_hz,
+        )
+    }
+}
+
 /// The channels and what they are derived with.
 pub struct ViewerChannels {
     joint_states: Option<Ch>,
+    /// `/controller/theta_distance` and the true θ it measures θ̂ against (arms only).
+    theta_distance: Option<(Ch, Theta)>,
     tf: Ch,
     calibration: Ch,
     image: Ch,
@@ -521,7 +599,7 @@ pub struct ViewerChannels {
 impl ViewerChannels {
     /// Adds the channels to `log` and writes the latched messages (robot description, static
     /// transforms).
-    pub fn create(log: &mut RunLog, s: &Scenario) -> Result<Self, String> {
+    pub fn create(log: &mut RunLog, s: &Scenario) -> Result<Self, RunLogError> {
         let arm = s.arm.as_ref().map(|a| a.truth);
         let joint_names = s.arm.as_ref().map_or(vec![], |a| a.joint_names.clone());
         let links = link_names(s.arm.as_ref().map_or(0, |a| a.truth.dof()));
@@ -541,6 +619,10 @@ impl ViewerChannels {
                 )
             })
             .transpose()?;
+        let theta_distance = match &s.arm {
+            Some(a) => Some((b.theta_distance(per_tick)?, a.truth.dynamics.theta())),
+            None => None,
+        };
         let tf_from = if arm.is_some() {
             services::JOINT_STATE
         } else {
@@ -560,48 +642,29 @@ impl ViewerChannels {
             services::JOINT_STATE,
             0.0,
         )?;
-        let calibration = b.add(
-            "/camera/calibration",
-            "foxglove_msgs/msg/CameraCalibration",
-            &calibration_schema(),
-            services::CAMERA_FRAME,
-            camera,
-        )?;
-        let image = b.add(
-            "/camera/image",
-            "sensor_msgs/msg/CompressedImage",
-            &image_schema(),
-            services::CAMERA_FRAME,
-            camera,
-        )?;
-        let annotations = b.add(
-            "/camera/annotations",
-            "foxglove_msgs/msg/ImageAnnotations",
-            &annotations_schema(),
-            services::CAMERA_FRAME,
-            camera,
-        )?;
-        let mut latched = vec![];
-        if let Some(m) = &arm {
-            let robot = b.add(
-                "/robot_description",
-                "std_msgs/msg/String",
-                "string data\n",
-                services::JOINT_STATE,
-                0.0,
-            )?;
-            cdr.clear();
-            cdr.string(&m.urdf(&s.spec.name, &joint_names));
-            b.log.latch(robot.log, cdr.bytes().to_vec());
-            let now = b.log.wall(runtime::clock::now_ns());
-            latched.push((robot.live, now, cdr.bytes().to_vec()));
-        }
-        let now = b.log.wall(runtime::clock::now_ns());
-        transforms(&mut cdr, now, &static_transforms(s, arm.as_ref(), &links));
-        b.log.latch(tf_static.log, cdr.bytes().to_vec());
-        latched.push((tf_static.live, now, cdr.bytes().to_vec()));
+        let [calibration, image, annotations] = [
+            (
+                "/camera/calibration",
+                "foxglove_msgs/msg/CameraCalibration",
+                calibration_schema(),
+            ),
+            (
+                "/camera/image",
+                "sensor_msgs/msg/CompressedImage",
+                image_schema(),
+            ),
+            (
+                "/camera/annotations",
+                "foxglove_msgs/msg/ImageAnnotations",
+                annotations_schema(),
+            ),
+        ]
+        .map(|(topic, name, schema)| b.add(topic, name, &schema, services::CAMERA_FRAME, camera));
+        let (calibration, image, annotations) = (calibration?, image?, annotations?);
+        let latched = b.latched(&mut cdr, s, tf_static, &joint_names, &links)?;
         Ok(Self {
             joint_states,
+            theta_distance,
             tf,
             calibration,
             image,
@@ -621,7 +684,7 @@ impl ViewerChannels {
     }
 
     /// Serves the channels live on `server` from now on (`--live`).
-    pub fn attach_live(&mut self, mut server: LiveServer, s: &Scenario) -> Result<(), String> {
+    pub fn attach_live(&mut self, mut server: LiveServer, s: &Scenario) -> Result<(), ListenError> {
         let meta = vec![
             ("scenario".to_string(), s.spec.name.clone()),
             ("live_rate_hz".to_string(), LIVE_RATE_HZ.to_string()),
@@ -709,6 +772,19 @@ impl ViewerChannels {
             .unwrap_or_default();
         encode_annotations(&mut self.cdr, stamp, &seen, &projected, f.seq);
         self.emit(log, self.annotations, f.seq, recv_ns, f.publish_ns, true);
+    }
+
+    /// `/controller/theta_distance` of telemetry `t`: ‖θ̂ − θ‖ per parameter group against the
+    /// scenario's true robot (for the record; the controller never sees θ).
+    pub fn telemetry(&mut self, log: &mut RunLog, t: &ControllerTelemetry, recv_ns: u64) {
+        let Some((ch, truth)) = &self.theta_distance else {
+            return;
+        };
+        let ch = *ch;
+        let d = distances(&t.theta_hat, truth);
+        encode_theta_distance(&mut self.cdr, log.wall(t.publish_ns), t.seq, &d);
+        let live = t.seq.is_multiple_of(self.live_every);
+        self.emit(log, ch, t.seq, recv_ns, t.publish_ns, live);
     }
 
     /// Free-camera scenarios: `/tf` of the camera in the world from the ground truth, and the

@@ -35,7 +35,7 @@ fn the_readme_contract_section_is_the_generated_one() {
 #[test]
 fn the_json_form_gives_every_layout_and_code() {
     let v: serde_json::Value = serde_json::from_str(&contract("json")).unwrap();
-    assert_eq!(v["contract_version"], 5);
+    assert_eq!(v["contract_version"], 6);
     let samples = v["samples"].as_array().unwrap();
     let names: Vec<&str> = samples
         .iter()
@@ -49,7 +49,7 @@ fn the_json_form_gives_every_layout_and_code() {
         "CameraFrame",
     ] {
         assert!(
-            names.contains(&format!("vfx::{t}::v5").as_str()),
+            names.contains(&format!("vfx::{t}::v6").as_str()),
             "{names:?}"
         );
     }

@@ -27,63 +27,11 @@ use runtime::contract::{
     RunControl, TorqueCommand, services,
 };
 use runtime::ipc::{self as vipc, RunId};
+use runtime::link_args::LinkArgs as Args;
 use runtime::monitor::Path;
 use runtime::summary::{LinkClock, LinkSummary, PathSummary};
 use std::process::ExitCode;
 use std::time::Duration;
-
-/// Carries a run's topics to and from another host over Zenoh.
-#[derive(Parser, Debug)]
-#[command(name = "vfx-link")]
-struct Args {
-    /// The run's identity on this host (each host has its own iceoryx2).
-    #[arg(long)]
-    run_id: String,
-    /// Topics the other host publishes and this one's processes read (joint_state,
-    /// camera_frame, pose_estimate, controller_telemetry, ground_truth, run_control,
-    /// node_status, recorded), comma-separated.
-    #[arg(long, value_delimiter = ',')]
-    inbound: Vec<String>,
-    /// Topics this host publishes for the other, comma-separated.
-    #[arg(long, value_delimiter = ',')]
-    outbound: Vec<String>,
-    /// Zenoh endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Zenoh endpoints of the other host's link, e.g. `tcp/10.0.0.1:7447` (repeatable).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// A Zenoh configuration file (JSON5) instead of the settings above.
-    #[arg(long)]
-    zenoh_config: Option<std::path::PathBuf>,
-    /// Exit 0 this long (s) after the run's final joint state went through (joint_state
-    /// must be carried); otherwise run until SIGINT or SIGTERM.
-    #[arg(long)]
-    until_final: Option<f64>,
-    /// Exit 3 when the other host's link, once heard, has been silent this long (s): nothing
-    /// came from it, no beat and no sample; its run ended without its final state reaching
-    /// here, or the network between them is cut. Each link beats every 100 ms; without this
-    /// flag silence is not acted on.
-    #[arg(long)]
-    silence: Option<f64>,
-    /// Where to write link.json at the end: the offset between the hosts' clocks, measured
-    /// from the beats, and the histogram of each inbound topic's hop (`link_<topic>`).
-    #[arg(long)]
-    out: Option<std::path::PathBuf>,
-    /// This link only sends (`--inbound` is refused), and nothing the other host publishes
-    /// comes in through it: its Zenoh session's access control drops every sample that
-    /// arrives. The robot host's end of a monitoring host's copies; it may carry
-    /// torque_command (a copy to watch: nothing comes back through this link). Stopped by
-    /// SIGINT or SIGTERM, it beats once more saying the run is over.
-    #[arg(long, conflicts_with = "monitor")]
-    read_only: bool,
-    /// This link only receives (`--outbound` is refused): the monitoring host's end of a
-    /// `--read-only` link, which may bring torque_command too. It hears that link's beats but
-    /// cannot answer them, so the two clocks are not compared and no hop is timed; what came
-    /// in is counted per topic.
-    #[arg(long)]
-    monitor: bool,
-}
 
 /// How the link ended: its error, and the exit code that says which kind.
 enum Failure {

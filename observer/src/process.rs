@@ -21,7 +21,7 @@ use runtime::summary::{ObserverFigures, RoleFigures};
 const MAX_FRAMES_PER_TICK: usize = 8;
 
 struct Ports {
-    js: JointStateInput,
+    joint_state: JointStateInput,
     frame: Subscriber<CameraFrame>,
     tel: Subscriber<ControllerTelemetry>,
     est: Publisher<PoseEstimate>,
@@ -64,7 +64,7 @@ impl NodeLoop for ObserverProcess {
     fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
-            js: JointStateInput::create(cx, OnStop::WhenIdle)?,
+            joint_state: JointStateInput::create(cx, OnStop::WhenIdle)?,
             frame: Subscriber::create(cx.node, services::CAMERA_FRAME, MAX_FRAMES_PER_TICK)?,
             tel: Subscriber::create(cx.node, services::CONTROLLER_TELEMETRY, 4)?,
             est: Publisher::create(cx.node, services::POSE_ESTIMATE)?,
@@ -106,20 +106,24 @@ impl NodeLoop for ObserverProcess {
     }
 
     fn connect(&self) -> Result<(), IpcError> {
-        self.ports.js.update_connections()?;
+        self.ports.joint_state.update_connections()?;
         self.ports.frame.update_connections()?;
         self.ports.tel.update_connections()?;
         self.ports.est.update_connections()
     }
 
     fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
-        Ok(self.ports.js.wait_to_start()?)
+        Ok(self.ports.joint_state.wait_to_start()?)
     }
 
     fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
         let misses = self.paths.vision.misses;
-        let js = match self.ports.js.next(control, self.last_tick, misses)? {
-            Next::State(js) => js,
+        let joint_state = match self
+            .ports
+            .joint_state
+            .next(control, self.last_tick, misses)?
+        {
+            Next::State(joint_state) => joint_state,
             Next::Stopped => return Ok(Flow::Done),
             Next::Idle => {
                 // A controller that joined meanwhile (a restart) gets the newest estimate
@@ -132,21 +136,21 @@ impl NodeLoop for ObserverProcess {
         if !std::mem::replace(&mut self.running, true) && self.rejoin {
             // A restarted observer: the scenario's initial estimate, at this tick.
             self.obs.rejoin(
-                js.seq,
-                &JointVector::from_column_slice(&js.q),
-                &JointVector::from_column_slice(&js.qd),
+                joint_state.seq,
+                &JointVector::from_column_slice(&joint_state.q),
+                &JointVector::from_column_slice(&joint_state.qd),
             );
         }
         self.paths
             .input_age
-            .record(recv.saturating_sub(js.publish_ns));
-        self.await_frame(control, &js)?;
+            .record(recv.saturating_sub(joint_state.publish_ns));
+        self.await_frame(control, &joint_state)?;
         if control.stop {
             return Ok(Flow::Done);
         }
-        self.step(&js)?;
-        self.last_tick = js.seq;
-        Ok(Flow::after(&js))
+        self.step(&joint_state)?;
+        self.last_tick = joint_state.seq;
+        Ok(Flow::after(&joint_state))
     }
 
     fn summary(&self) -> Summary<'_> {
@@ -173,8 +177,12 @@ impl ObserverProcess {
     /// there first; across a link it may come after the state, so wait for it, up to the
     /// lockstep wait. A frame that does not come by then is given up (the estimate propagates
     /// without it, as for a lost frame) and not waited for again.
-    fn await_frame(&mut self, control: &mut Control, js: &JointState) -> Result<(), IpcError> {
-        if self.mode != Mode::Lockstep || js.flags & flags::FRAME == 0 {
+    fn await_frame(
+        &mut self,
+        control: &mut Control,
+        joint_state: &JointState,
+    ) -> Result<(), IpcError> {
+        if self.mode != Mode::Lockstep || joint_state.flags & flags::FRAME == 0 {
             return Ok(());
         }
         self.frames_due += 1;
@@ -217,15 +225,15 @@ impl ObserverProcess {
         Ok(n)
     }
 
-    /// The observer's step for joint state `js` and the estimate it publishes.
-    fn step(&mut self, js: &JointState) -> Result<(), IpcError> {
+    /// The observer's step for joint state `joint_state` and the estimate it publishes.
+    fn step(&mut self, joint_state: &JointState) -> Result<(), IpcError> {
         let t0 = clock::now_ns();
         let n = self.take_frames()?;
         if self.commanded {
             // u_c of tick k−1; in lockstep it was published before torque k−1, hence before
             // this state.
             while let Some(t) = self.ports.tel.receive()? {
-                if t.seq + 1 == js.seq || self.mode == Mode::Realtime {
+                if t.seq + 1 == joint_state.seq || self.mode == Mode::Realtime {
                     self.u_c_prev = Vector6::from_column_slice(&t.u_c);
                 }
             }
@@ -236,11 +244,11 @@ impl ObserverProcess {
             capture_tick: frames[i].capture_tick,
             features: &feats[i],
         });
-        let q = JointVector::from_column_slice(&js.q);
-        let qd = JointVector::from_column_slice(&js.qd);
-        let (est, accepted) = self
-            .obs
-            .on_tick(js.seq, &q, &qd, &self.u_c_prev, &inputs[..n]);
+        let q = JointVector::from_column_slice(&joint_state.q);
+        let qd = JointVector::from_column_slice(&joint_state.qd);
+        let (est, accepted) =
+            self.obs
+                .on_tick(joint_state.seq, &q, &qd, &self.u_c_prev, &inputs[..n]);
         let (p, r) = contract::motion_arrays(&est.pose);
         let last_accepted_capture = if accepted > 0 {
             (0..n)
@@ -256,7 +264,7 @@ impl ObserverProcess {
         self.paths.compute.record(clock::now_ns() - t0);
         let publish_ns = clock::now_ns();
         self.ports.est.publish(&PoseEstimate {
-            seq: js.seq,
+            seq: joint_state.seq,
             publish_ns,
             p,
             r,

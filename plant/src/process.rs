@@ -17,7 +17,7 @@ use runtime::summary::{PlantFigures, RoleFigures};
 
 /// The plant's ports.
 struct Ports {
-    js: Publisher<JointState>,
+    joint_state: Publisher<JointState>,
     frame: Publisher<CameraFrame>,
     gt: Publisher<GroundTruth>,
     torque: Subscriber<TorqueCommand>,
@@ -87,7 +87,7 @@ impl NodeLoop for PlantProcess {
     fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
-            js: Publisher::create(cx.node, services::JOINT_STATE)?,
+            joint_state: Publisher::create(cx.node, services::JOINT_STATE)?,
             frame: Publisher::create(cx.node, services::CAMERA_FRAME)?,
             gt: Publisher::create(cx.node, services::GROUND_TRUTH)?,
             torque: Subscriber::create(cx.node, services::TORQUE_COMMAND, 4)?,
@@ -150,7 +150,7 @@ impl NodeLoop for PlantProcess {
     }
 
     fn connect(&self) -> Result<(), IpcError> {
-        self.ports.js.update_connections()?;
+        self.ports.joint_state.update_connections()?;
         self.ports.frame.update_connections()?;
         self.ports.gt.update_connections()?;
         self.ports.torque.update_connections()
@@ -250,7 +250,7 @@ impl NodeLoop for PlantProcess {
         Summary {
             paths: vec![&p.round_trip, &p.warmup_round_trip, &p.lateness, &p.compute],
             published: vec![
-                ("joint_state", self.ports.js.sent),
+                ("joint_state", self.ports.joint_state.sent),
                 ("ground_truth", self.ports.gt.sent),
                 ("camera_frame", self.ports.frame.sent),
             ],
@@ -307,7 +307,7 @@ impl PlantProcess {
             }
         }
         let state_ns = clock::now_ns();
-        self.ports.js.publish(&JointState {
+        self.ports.joint_state.publish(&JointState {
             seq: k,
             publish_ns: state_ns,
             t_ns: k * self.t.period_ns,
@@ -394,7 +394,7 @@ impl PlantProcess {
                         // Still waiting: a process that joined meanwhile (a restart) gets
                         // state k from the topic's history now, not never; and waiting is not
                         // hanging.
-                        self.ports.js.update_connections()?;
+                        self.ports.joint_state.update_connections()?;
                         control.heartbeat(NodeState::Running, k, rt_path.misses)?;
                     }
                 }

@@ -8,7 +8,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub mod spec;
 
 /// Bumped whenever a layout changes; part of every type name.
-pub const CONTRACT_VERSION: u32 = 5;
+pub const CONTRACT_VERSION: u32 = 6;
 
 /// The length of every joint array: the largest arm ([`model::robot::NJ`]); a run's arm of
 /// `n` joints fills the first `n` entries and leaves the rest zero.
@@ -44,7 +44,7 @@ pub mod flags {
 /// Plant → everyone, every tick: the joint state at t_k.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::JointState::v5")]
+#[type_name("vfx::JointState::v6")]
 pub struct JointState {
     /// The tick k.
     pub seq: u64,
@@ -70,7 +70,7 @@ pub struct JointState {
 /// Plant → observer, at the camera's rate: one frame's image features.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::CameraFrame::v5")]
+#[type_name("vfx::CameraFrame::v6")]
 pub struct CameraFrame {
     /// Capture counter; gaps are lost frames.
     pub seq: u64,
@@ -109,7 +109,7 @@ impl Default for CameraFrame {
 /// Observer → controller, every tick: the estimate (p̄, R̄) of g_co and u_e.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::PoseEstimate::v5")]
+#[type_name("vfx::PoseEstimate::v6")]
 pub struct PoseEstimate {
     /// The tick k this estimate is for.
     pub seq: u64,
@@ -141,7 +141,7 @@ pub struct PoseEstimate {
 /// Controller → plant, every tick: the command that answers JointState `seq`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::TorqueCommand::v5")]
+#[type_name("vfx::TorqueCommand::v6")]
 pub struct TorqueCommand {
     /// The tick k this answers.
     pub seq: u64,
@@ -161,7 +161,7 @@ pub struct TorqueCommand {
 /// Controller → recorder, every tick: the robust law's internals.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::ControllerTelemetry::v5")]
+#[type_name("vfx::ControllerTelemetry::v6")]
 pub struct ControllerTelemetry {
     pub seq: u64,
     pub publish_ns: u64,
@@ -175,9 +175,6 @@ pub struct ControllerTelemetry {
     /// The parameters τ was computed with: θ0, or the update's θ̂ (`[controller.adaptation]`),
     /// in θ's layout (12 per joint).
     pub theta_hat: [f64; PARAMETERS],
-    /// ‖θ̂ − θ‖ per parameter group (mass, first moments, inertia, armature, viscous), against
-    /// the scenario's true robot: for the record, never used by the law.
-    pub theta_distance: [f64; 5],
     pub jacobian_condition: f64,
     /// Time from JointState k's publication to this sample (ns), and the step's compute time.
     pub latency_ns: u64,
@@ -201,7 +198,6 @@ impl Default for ControllerTelemetry {
             qdd_r: [0.0; JOINTS],
             u_s: [0.0; PARAMETERS],
             theta_hat: [0.0; PARAMETERS],
-            theta_distance: [0.0; 5],
             jacobian_condition: 0.0,
             latency_ns: 0,
             compute_ns: 0,
@@ -215,7 +211,7 @@ impl Default for ControllerTelemetry {
 /// Plant → recorder only, every tick: what no other process can measure.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::GroundTruth::v5")]
+#[type_name("vfx::GroundTruth::v6")]
 pub struct GroundTruth {
     pub seq: u64,
     pub publish_ns: u64,
@@ -232,7 +228,7 @@ pub struct GroundTruth {
 /// Executive → nodes: start and stop.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::RunControl::v5")]
+#[type_name("vfx::RunControl::v6")]
 pub struct RunControl {
     pub seq: u64,
     pub publish_ns: u64,
@@ -249,7 +245,7 @@ pub struct RunControl {
 /// buffers. Not in the run log (it is the recorder's own account).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::Recorded::v5")]
+#[type_name("vfx::Recorded::v6")]
 pub struct Recorded {
     pub seq: u64,
     pub publish_ns: u64,
@@ -416,7 +412,7 @@ wire_enum! {
 /// Nodes → executive, a few times a second: liveness and progress.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vfx::NodeStatus::v5")]
+#[type_name("vfx::NodeStatus::v6")]
 pub struct NodeStatus {
     pub seq: u64,
     pub publish_ns: u64,
@@ -616,7 +612,7 @@ mod tests {
         }
         assert_eq!(
             unsafe { <JointState as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "vfx::JointState::v5"
+            "vfx::JointState::v6"
         );
     }
 }

@@ -355,9 +355,9 @@ pub enum Flow {
 }
 
 impl Flow {
-    /// After answering joint state `js`: done on the plant's final state.
-    pub fn after(js: &JointState) -> Flow {
-        if js.flags & contract::flags::FINAL != 0 {
+    /// After answering joint state `joint_state`: done on the plant's final state.
+    pub fn after(joint_state: &JointState) -> Flow {
+        if joint_state.flags & contract::flags::FINAL != 0 {
             Flow::Done
         } else {
             Flow::Continue
@@ -595,18 +595,18 @@ impl JointStateInput {
                 });
             }
         }
-        let js = match self.mode {
+        let joint_state = match self.mode {
             Mode::Lockstep => self.sub.receive()?,
             Mode::Realtime => self.sub.latest()?,
         };
-        let Some(js) = js else {
+        let Some(joint_state) = joint_state else {
             return Ok(Next::Idle);
         };
         if !self.running {
             self.running = true;
-            control.status(NodeState::Running, js.seq, 0)?;
+            control.status(NodeState::Running, joint_state.seq, 0)?;
         }
-        Ok(Next::State(js))
+        Ok(Next::State(joint_state))
     }
 }
 

@@ -5,9 +5,11 @@
 
 pub mod clock;
 pub mod contract;
+pub mod cpus;
 pub mod driver;
 pub mod faults;
 pub mod ipc;
+pub mod link_args;
 pub mod monitor;
 pub mod owned;
 pub mod placement;

@@ -3,6 +3,7 @@
 //! share a host: the torque loop never crosses.
 
 use crate::contract::{Role, services};
+use crate::link_args::LinkArgs;
 use crate::scenario::{Scenario, VelocityInput};
 use std::path::PathBuf;
 
@@ -15,6 +16,14 @@ pub fn sibling(name: &str) -> Result<PathBuf, PlacementError> {
     } else {
         Err(PlacementError::NoBinary(p))
     }
+}
+
+/// The SCHED_FIFO priority of a role's process for a run at `priority`: in data-flow order,
+/// the plant, then the observer (whose estimate the controller waits for), then the
+/// controller, one step each, never below 1.
+pub fn priority_of(role: Role, priority: u8) -> u8 {
+    let below = role.index() as u8;
+    priority.saturating_sub(below).max(1)
 }
 
 /// Why a placement, or the binaries it needs, is refused.
@@ -174,44 +183,31 @@ pub fn link_command(
     robot: bool,
     ends: &Endpoints,
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), PlacementError> {
+) -> Result<(PathBuf, LinkArgs), PlacementError> {
     let (sent, inn) = if robot {
         (to_vision_host(s), to_robot_host())
     } else {
         (to_robot_host(), to_vision_host(s))
     };
-    let mut args = vec![
-        "--run-id".to_string(),
-        run_id.to_string(),
-        "--inbound".into(),
-        short(&inn),
-        "--outbound".into(),
-        short(&sent),
-        "--until-final".into(),
-        LINK_GRACE_S.to_string(),
-        "--silence".into(),
-        LINK_SILENCE_S.to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    endpoints(&mut args, "--listen", &ends.listen);
-    endpoints(&mut args, "--connect", &ends.connect);
+    let args = LinkArgs {
+        run_id: run_id.to_string(),
+        inbound: short(&inn),
+        outbound: short(&sent),
+        listen: ends.listen.clone(),
+        connect: ends.connect.clone(),
+        until_final: Some(LINK_GRACE_S),
+        silence: Some(LINK_SILENCE_S),
+        out: Some(out.to_path_buf()),
+        ..LinkArgs::default()
+    };
     Ok((sibling("vfx-link")?, args))
 }
 
-/// `flag e` for each Zenoh endpoint, as vfx-link takes them.
-fn endpoints(args: &mut Vec<String>, flag: &str, list: &[String]) {
-    for e in list {
-        args.extend([flag.to_string(), e.clone()]);
-    }
-}
-
-/// `a,b,c` of the topics' short names, as vfx-link takes them.
-fn short(v: &[&'static str]) -> String {
+/// The topics' short names, as vfx-link takes them.
+fn short(v: &[&'static str]) -> Vec<String> {
     v.iter()
-        .map(|n| n.trim_start_matches("vfx/"))
-        .collect::<Vec<_>>()
-        .join(",")
+        .map(|n| n.trim_start_matches("vfx/").to_string())
+        .collect()
 }
 
 /// The command line of the robot host's read-only link to monitoring hosts: it listens on
@@ -221,17 +217,15 @@ pub fn read_only_link_command(
     run_id: &str,
     listen: &[String],
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), PlacementError> {
-    let mut args = vec![
-        "--run-id".to_string(),
-        run_id.to_string(),
-        "--read-only".into(),
-        "--outbound".into(),
-        short(&to_monitoring_host()),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    endpoints(&mut args, "--listen", listen);
+) -> Result<(PathBuf, LinkArgs), PlacementError> {
+    let args = LinkArgs {
+        run_id: run_id.to_string(),
+        read_only: true,
+        outbound: short(&to_monitoring_host()),
+        out: Some(out.to_path_buf()),
+        listen: listen.to_vec(),
+        ..LinkArgs::default()
+    };
     Ok((sibling("vfx-link")?, args))
 }
 
@@ -242,21 +236,17 @@ pub fn monitor_link_command(
     run_id: &str,
     connect: &[String],
     out: &std::path::Path,
-) -> Result<(PathBuf, Vec<String>), PlacementError> {
-    let mut args = vec![
-        "--run-id".to_string(),
-        run_id.to_string(),
-        "--monitor".into(),
-        "--inbound".into(),
-        short(&to_monitoring_host()),
-        "--until-final".into(),
-        LINK_GRACE_S.to_string(),
-        "--silence".into(),
-        LINK_SILENCE_S.to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    endpoints(&mut args, "--connect", connect);
+) -> Result<(PathBuf, LinkArgs), PlacementError> {
+    let args = LinkArgs {
+        run_id: run_id.to_string(),
+        monitor: true,
+        inbound: short(&to_monitoring_host()),
+        until_final: Some(LINK_GRACE_S),
+        silence: Some(LINK_SILENCE_S),
+        out: Some(out.to_path_buf()),
+        connect: connect.to_vec(),
+        ..LinkArgs::default()
+    };
     Ok((sibling("vfx-link")?, args))
 }
 

@@ -5,8 +5,9 @@
 //! left on this host. Starting, stopping and the run's end come over the link from the other
 //! host's executive (START, STOP on `vfx/run_control`, the final joint state).
 
+use super::error::SupervisorError;
 use super::launch::{Launch, link_start, wait_for_topics};
-use super::locks::{RunLocks, take_clean};
+use super::locks::{LockError, RunLocks, take_clean};
 use super::policy::Role;
 use super::process_loop::{ProcessLoop, QuietWire, Rules};
 use super::table::{Ending, Member, Place, Processes, SlotId, Table};
@@ -14,40 +15,30 @@ use runtime::clock::{self, Strategy};
 use runtime::driver::Mode;
 use runtime::ipc::RunId;
 use runtime::placement::sibling;
-use runtime::placement::{Endpoints, link_command, parse_remote};
+use runtime::placement::{Endpoints, link_command};
 use runtime::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// `executive agent`'s options.
-#[derive(clap::Args)]
-pub struct AgentOpts {
-    /// The run's scenario (the same file as the other host's)
+/// One `executive agent`: the process this host runs of a run on another host.
+#[derive(Clone, Debug)]
+pub struct AgentPlan {
+    /// The run's scenario (the same file as the other host's).
     pub scenario: PathBuf,
-    /// The process this host runs: `observer`
-    #[arg(long, value_parser = parse_remote)]
+    /// The process this host runs.
     pub role: Role,
-    /// The run's identity on this host
-    #[arg(long)]
-    pub run_id: String,
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    /// The run's identity on this host.
+    pub run_id: RunId,
     pub mode: Mode,
-    /// How the process waits for inputs: event, spin or hybrid
-    #[arg(long, default_value = "event", value_parser = Strategy::parse)]
     pub strategy: Strategy,
-    /// SCHED_FIFO priority of the plant on the other host (the observer here gets one less,
-    /// as there); 0 keeps SCHED_OTHER. Realtime mode only
-    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
+    /// SCHED_FIFO priority of the plant on the other host (the process here gets its own
+    /// offset from it, as there); 0 keeps SCHED_OTHER. Realtime only.
     pub priority: u8,
-    /// Where the process writes its summary and histograms (default runs/<scenario>-<mode>-<role>)
-    #[arg(long)]
+    /// Where the process writes its summary and histograms; None:
+    /// `runs/<scenario>-<mode>-<role>`.
     pub out: Option<PathBuf>,
-    /// A Zenoh endpoint this host's link listens on, e.g. tcp/0.0.0.0:7447 (repeatable)
-    #[arg(long)]
-    pub link_listen: Vec<String>,
-    /// The other host's link, e.g. tcp/10.0.0.1:7447 (repeatable)
-    #[arg(long)]
-    pub link_connect: Vec<String>,
+    /// This host's end of the link.
+    pub link: Endpoints,
 }
 
 /// How the agent's processes ended.
@@ -69,41 +60,34 @@ impl AgentOutcome {
     }
 }
 
-pub fn agent(o: &AgentOpts) -> Result<AgentOutcome, String> {
-    let s = Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let ends = Endpoints {
-        listen: o.link_listen.clone(),
-        connect: o.link_connect.clone(),
-    };
-    ends.check(Some(o.role)).map_err(|e| e.to_string())?;
-    let run = RunId::new(&o.run_id).map_err(|e| format!("--run-id: {e}"))?;
-    let mut locks = take_clean(&run, "executive agent", |why| {
-        format!("--run-id {}: that run is live here: {why}", run.as_str())
-    })?;
-    let result = run_locked(o, &s, &run, &ends, &mut locks);
+pub fn agent(o: &AgentPlan) -> Result<AgentOutcome, SupervisorError> {
+    let s = Scenario::load(&o.scenario).map_err(SupervisorError::scenario(&o.scenario))?;
+    o.link.check(Some(o.role))?;
+    let run = &o.run_id;
+    let mut locks = take_clean(run, "executive agent").map_err(LockError::here)?;
+    let result = run_locked(o, &s, run, &o.link, &mut locks);
     locks.release();
     result
 }
 
 fn run_locked(
-    o: &AgentOpts,
+    o: &AgentPlan,
     s: &Scenario,
     run: &RunId,
     ends: &Endpoints,
     locks: &mut RunLocks,
-) -> Result<AgentOutcome, String> {
+) -> Result<AgentOutcome, SupervisorError> {
     let out = o.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}-{}", s.spec.name, o.mode, o.role.name()))
     });
-    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
     let scenario = o
         .scenario
         .canonicalize()
-        .map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    let (link_bin, link_args) =
-        link_command(s, run.as_str(), false, ends, &out).map_err(|e| e.to_string())?;
+        .map_err(SupervisorError::file(&o.scenario))?;
+    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out)?;
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
-    binaries[o.role.index()] = sibling(o.role.name()).map_err(|e| e.to_string())?;
+    binaries[o.role.index()] = sibling(o.role.name())?;
     let launch = Launch {
         binaries,
         scenario,
@@ -121,7 +105,7 @@ fn run_locked(
         s,
         run,
         &launch,
-        link_start(link_bin, link_args),
+        link_start(link_bin, &link_args),
         &mut table,
     );
     // The process is done (or given up), and the link too, or they get SIGTERM now.
@@ -159,18 +143,24 @@ fn start_and_supervise(
     launch: &Launch,
     link: super::table::Start,
     table: &mut Processes,
-) -> Result<AgentOutcome, String> {
+) -> Result<AgentOutcome, SupervisorError> {
     let name = role.name();
     let link_bin = link.program.display().to_string();
     let member = |place, name| Member { role, place, name };
     table
         .start(member(Place::Link, "the link"), link)
-        .map_err(|e| format!("{link_bin}: {e}"))?;
+        .map_err(|source| SupervisorError::Start {
+            what: link_bin,
+            source,
+        })?;
     // The link makes the topics as the run makes them; the process opens them after.
     wait_for_topics(run, table, SlotId(LINK))?;
     table
         .start(member(Place::Local, name), launch.start(role))
-        .map_err(|e| format!("{}: {e}", launch.binaries[role.index()].display()))?;
+        .map_err(|source| SupervisorError::Start {
+            what: launch.binaries[role.index()].display().to_string(),
+            source,
+        })?;
     eprintln!(
         "executive agent: run {}: {name} (pid {}) and its link (pid {}) started",
         run.as_str(),
@@ -183,10 +173,7 @@ fn start_and_supervise(
         notes: vec![],
         exit_is_final: true,
     };
-    while !process_loop
-        .cycle(table, &mut wire, clock::now_ns())
-        .map_err(|e| e.to_string())?
-    {
+    while !process_loop.cycle(table, &mut wire, clock::now_ns())? {
         std::thread::sleep(Duration::from_millis(10));
     }
     Ok(AgentOutcome {

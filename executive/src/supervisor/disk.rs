@@ -8,6 +8,7 @@ pub fn mb(bytes: u64) -> String {
 }
 
 /// What a run writes to its output folder, estimated from the sample sizes and the scenario.
+#[derive(Clone, Copy, Debug)]
 pub struct DiskUse {
     /// The whole run log, and what of it stays on disk (`output.log_keep_files`).
     pub log_total: u64,

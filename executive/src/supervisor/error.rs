@@ -1,8 +1,17 @@
 //! Why a run could not be set up or supervised: a typed error whose variants name what broke,
 //! with iceoryx2's error kept as the source of a port's failure.
 
+use super::disk::{DiskUse, REPORT_BYTES, mb};
+use super::locks::LockError;
+use super::metrics::ListenError;
 use super::policy::Role;
-use runtime::ipc::IpcError;
+use crate::runlog::{RunLogError, describe_io};
+use runtime::cpus::CpusError;
+use runtime::ipc::{BadRunId, IpcError};
+use runtime::owned::OwnedError;
+use runtime::placement::PlacementError;
+use runtime::scenario::ScenarioError;
+use std::path::PathBuf;
 
 #[derive(Debug)]
 pub enum SupervisorError {
@@ -20,10 +29,58 @@ pub enum SupervisorError {
         theirs: u32,
         ours: u32,
     },
-    /// Setting the run up failed; the message names the flag, file or key.
-    Setup(String),
     /// The placement, or a binary it needs, is refused.
-    Placement(runtime::placement::PlacementError),
+    Placement(PlacementError),
+    /// The scenario file, or the command line's `overrides` of it, are refused.
+    Scenario {
+        path: PathBuf,
+        overrides: Vec<&'static str>,
+        source: ScenarioError,
+    },
+    /// The run's locks: a bad id, a live run, a lock file that is not ours.
+    Lock(LockError),
+    /// The output folder (`--out`) is not ours to use or cannot be made.
+    Out { path: PathBuf, source: OwnedError },
+    /// The output folder's file system cannot hold the run.
+    OutTooSmall {
+        path: PathBuf,
+        free: u64,
+        needs: DiskUse,
+    },
+    /// A file of the run could not be read or written.
+    File {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The run log could not be begun.
+    RunLog(RunLogError),
+    /// A server of the run (`--metrics`, `--live`) cannot listen.
+    Listen(ListenError),
+    /// `--cpus` is refused.
+    Cpus(CpusError),
+    /// A process (`what`: its name or its program) could not be started.
+    Start {
+        what: String,
+        source: std::io::Error,
+    },
+    /// A link ended, or took too long, before it was ready (`done`: what it had to do;
+    /// `flag`: the command-line flag it came from, if any).
+    Link {
+        flag: Option<String>,
+        done: &'static str,
+        why: LinkWait,
+    },
+}
+
+/// Why the wait for a link ended early.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkWait {
+    Exited(i32),
+    /// SIGINT or SIGTERM reached this process.
+    Interrupted,
+    TimedOut {
+        within_s: u64,
+    },
 }
 
 impl std::fmt::Display for SupervisorError {
@@ -46,8 +103,59 @@ impl std::fmt::Display for SupervisorError {
                 "{} speaks contract v{theirs}, this executive v{ours}",
                 role.map_or("a process of unknown role", Role::name)
             ),
-            SupervisorError::Setup(m) => f.write_str(m),
             SupervisorError::Placement(e) => e.fmt(f),
+            SupervisorError::Scenario {
+                path,
+                overrides,
+                source,
+            } if overrides.is_empty() => write!(f, "{}: {source}", path.display()),
+            SupervisorError::Scenario {
+                path,
+                overrides,
+                source,
+            } => write!(
+                f,
+                "{} with {} applied: {source}",
+                path.display(),
+                overrides.join(" and ")
+            ),
+            SupervisorError::Lock(e) => e.fmt(f),
+            SupervisorError::Out { path, source } => {
+                write!(f, "--out {}: {source}", path.display())
+            }
+            SupervisorError::OutTooSmall { path, free, needs } => write!(
+                f,
+                "--out {}: its file system has {} free; this run writes about {} (run log {}, trajectory.csv {}, report {}): shorten the run, keep fewer log files (output.log_keep_files) or fewer trajectory rows (output.trajectory_max_rows)",
+                path.display(),
+                mb(*free),
+                mb(needs.needed()),
+                mb(needs.log_kept),
+                mb(needs.csv),
+                mb(REPORT_BYTES)
+            ),
+            SupervisorError::File { path, source } => {
+                write!(f, "{}: {}", path.display(), describe_io(source))
+            }
+            SupervisorError::RunLog(e) => e.fmt(f),
+            SupervisorError::Listen(e) => e.fmt(f),
+            SupervisorError::Cpus(e) => write!(f, "--cpus: {e}"),
+            SupervisorError::Start { what, source } => write!(f, "starting {what}: {source}"),
+            SupervisorError::Link { flag, done, why } => {
+                if let Some(flag) = flag {
+                    write!(f, "{flag}: ")?;
+                }
+                match why {
+                    LinkWait::Exited(code) => {
+                        write!(f, "the link exited with code {code} before it {done}")
+                    }
+                    LinkWait::Interrupted => {
+                        write!(f, "stopped by a signal before the link {done}")
+                    }
+                    LinkWait::TimedOut { within_s } => {
+                        write!(f, "the link has not {done} within {within_s} s")
+                    }
+                }
+            }
         }
     }
 }
@@ -57,6 +165,15 @@ impl std::error::Error for SupervisorError {
         match self {
             SupervisorError::Ipc(e) => Some(e),
             SupervisorError::Placement(e) => Some(e),
+            SupervisorError::Scenario { source, .. } => Some(source),
+            SupervisorError::Lock(e) => Some(e),
+            SupervisorError::Out { source, .. } => Some(source),
+            SupervisorError::File { source, .. } | SupervisorError::Start { source, .. } => {
+                Some(source)
+            }
+            SupervisorError::RunLog(e) => Some(e),
+            SupervisorError::Listen(e) => Some(e),
+            SupervisorError::Cpus(e) => Some(e),
             _ => None,
         }
     }
@@ -68,15 +185,66 @@ impl From<IpcError> for SupervisorError {
     }
 }
 
-impl From<runtime::placement::PlacementError> for SupervisorError {
-    fn from(e: runtime::placement::PlacementError) -> Self {
+impl From<PlacementError> for SupervisorError {
+    fn from(e: PlacementError) -> Self {
         SupervisorError::Placement(e)
     }
 }
 
-impl From<String> for SupervisorError {
-    fn from(m: String) -> Self {
-        SupervisorError::Setup(m)
+impl From<LockError> for SupervisorError {
+    fn from(e: LockError) -> Self {
+        SupervisorError::Lock(e)
+    }
+}
+
+impl From<BadRunId> for SupervisorError {
+    fn from(e: BadRunId) -> Self {
+        SupervisorError::Lock(LockError::RunId(e))
+    }
+}
+
+impl From<RunLogError> for SupervisorError {
+    fn from(e: RunLogError) -> Self {
+        SupervisorError::RunLog(e)
+    }
+}
+
+impl From<ListenError> for SupervisorError {
+    fn from(e: ListenError) -> Self {
+        SupervisorError::Listen(e)
+    }
+}
+
+impl From<CpusError> for SupervisorError {
+    fn from(e: CpusError) -> Self {
+        SupervisorError::Cpus(e)
+    }
+}
+
+impl SupervisorError {
+    /// `--out`'s refusal.
+    pub fn out(path: &std::path::Path) -> impl FnOnce(OwnedError) -> Self + '_ {
+        move |source| SupervisorError::Out {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// A file's error.
+    pub fn file(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |source| SupervisorError::File {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// A scenario file that would not load.
+    pub fn scenario(path: &std::path::Path) -> impl FnOnce(ScenarioError) -> Self + '_ {
+        move |source| SupervisorError::Scenario {
+            path: path.to_path_buf(),
+            overrides: vec![],
+            source,
+        }
     }
 }
 

@@ -1,5 +1,6 @@
 //! How each process of the run is started (again, for a restart).
 
+use super::error::{LinkWait, SupervisorError};
 use super::policy::Role;
 use super::table::{Processes, SlotId, Start};
 use runtime::clock;
@@ -7,10 +8,11 @@ use runtime::clock::Strategy;
 use runtime::contract::services;
 use runtime::driver as rt;
 use runtime::driver::Mode;
+use runtime::ipc::IpcError;
 use runtime::ipc::RunId;
+use runtime::link_args::LinkArgs;
 use std::ffi::OsString;
 use std::path::PathBuf;
-use std::process::Command as Proc;
 use std::time::Duration;
 
 /// How to start each process of the run on this host (again, for a restart).
@@ -43,7 +45,11 @@ impl Launch {
         ];
         if self.mode == Mode::Realtime && self.priority > 0 {
             args.push("--priority".into());
-            args.push(priority_of(role, self.priority).to_string().into());
+            args.push(
+                runtime::placement::priority_of(role, self.priority)
+                    .to_string()
+                    .into(),
+            );
         }
         if let Some(c) = self.cpus.get(i) {
             args.push("--cpu".into());
@@ -59,38 +65,13 @@ impl Launch {
 }
 
 /// The command line of a link (it is not told it rejoins: a new link simply links).
-pub fn link_start(program: PathBuf, args: Vec<String>) -> Start {
+pub fn link_start(program: PathBuf, args: &LinkArgs) -> Start {
     Start {
         program,
-        args: args.into_iter().map(OsString::from).collect(),
+        args: args.to_args().into_iter().map(OsString::from).collect(),
         rejoins: false,
         own_group: false,
     }
-}
-
-/// Should the executive itself die, the child gets SIGTERM: an orderly stop (the plant to its
-/// safe stop), never a loop running on unsupervised and unrecorded.
-pub fn with_parent_death(mut cmd: Proc) -> Proc {
-    let parent = std::process::id() as libc::pid_t;
-    // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
-    unsafe {
-        std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            if libc::getppid() != parent {
-                libc::raise(libc::SIGTERM);
-            }
-            Ok(())
-        });
-    }
-    cmd
-}
-
-/// The SCHED_FIFO priority of a role's process for a run at `priority`: in data-flow order,
-/// the plant, then the observer (whose estimate the controller waits for), then the
-/// controller, one step each, never below 1.
-pub fn priority_of(role: Role, priority: u8) -> u8 {
-    let below = role.index() as u8;
-    priority.saturating_sub(below).max(1)
 }
 
 /// Waits until the link in `slot` has made the run's joint-state topic (it makes every topic
@@ -99,7 +80,7 @@ pub(super) fn wait_for_topics(
     run: &RunId,
     table: &mut Processes,
     slot: SlotId,
-) -> Result<(), String> {
+) -> Result<(), SupervisorError> {
     wait_until_made(
         run,
         table,
@@ -116,11 +97,17 @@ pub(super) fn wait_until_made(
     table: &mut Processes,
     slot: SlotId,
     service: &str,
-    done: &str,
-) -> Result<(), String> {
+    done: &'static str,
+) -> Result<(), SupervisorError> {
     use iceoryx2::prelude::*;
-    let cfg = run.config().map_err(|e| e.to_string())?;
-    let name = ServiceName::new(service).map_err(|e| format!("{e:?}"))?;
+    let cfg = run.config()?;
+    let name = ServiceName::new(service)
+        .map_err(|e| IpcError::caused(format!("the service name {service}"), e))?;
+    let ended = |why| SupervisorError::Link {
+        flag: None,
+        done,
+        why,
+    };
     let until = clock::now_ns() + 20_000_000_000;
     loop {
         if ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
@@ -129,13 +116,13 @@ pub(super) fn wait_until_made(
             return Ok(());
         }
         if let Some(code) = table.code(slot) {
-            return Err(format!("the link exited with code {code} before it {done}"));
+            return Err(ended(LinkWait::Exited(code)));
         }
         if rt::stop_requested() {
-            return Err(format!("stopped by a signal before the link {done}"));
+            return Err(ended(LinkWait::Interrupted));
         }
         if clock::now_ns() > until {
-            return Err(format!("the link has not {done} within 20 s"));
+            return Err(ended(LinkWait::TimedOut { within_s: 20 }));
         }
         std::thread::sleep(Duration::from_millis(10));
     }

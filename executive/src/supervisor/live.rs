@@ -12,6 +12,7 @@
 //! handshake gets [`HANDSHAKE_TIMEOUT`] in all; at most [`MAX_VIEWERS`] are served, each pinged
 //! every second so that one gone without closing is found and dropped.
 
+use super::metrics::{ListenError, Listening};
 use std::collections::HashMap;
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
@@ -63,7 +64,7 @@ pub struct LiveServer {
 
 impl LiveServer {
     /// Listens on `addr` (`HOST:PORT`; port 0 takes a free one).
-    pub fn bind(addr: &str) -> Result<Self, String> {
+    pub fn bind(addr: &str) -> Result<Self, ListenError> {
         let (listener, bound) = super::metrics::listen("--live", addr, "127.0.0.1:8765")?;
         Ok(Self {
             listener: Some(listener),
@@ -86,7 +87,7 @@ impl LiveServer {
         name: String,
         channels: Vec<LiveChannel>,
         metadata: Vec<(String, String)>,
-    ) -> Result<(), String> {
+    ) -> Result<(), ListenError> {
         let Some(listener) = self.listener.take() else {
             return Ok(());
         };
@@ -111,7 +112,9 @@ impl LiveServer {
                     }
                     .run()
                 })
-                .map_err(|e| format!("--live: cannot start its thread: {e}"))?,
+                .map_err(|e| {
+                    ListenError::new("--live", &self.addr.to_string(), Listening::Thread(e))
+                })?,
         );
         self.tx = Some(tx);
         Ok(())

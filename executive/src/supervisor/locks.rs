@@ -1,30 +1,22 @@
 //! A run's id and its locks: who may run, or clean up after, a run id.
 
-use runtime::ipc::RunId;
+use runtime::ipc::{BadRunId, RunId};
 use runtime::owned::{Lock, OwnedError};
+use std::path::PathBuf;
 
-pub fn clean(id: &str) -> Result<usize, String> {
-    let run = RunId::new(id).map_err(|e| format!("--run-id: {e}"))?;
-    let locks = RunLocks::take(&run).map_err(|e| match e {
-        LockError::Live(why) => format!("run {id} is live: {why}"),
-        LockError::Refused(why) => why,
-    })?;
+/// `executive clean`: removes what a dead run of id `id` left; the number of files.
+pub fn clean(id: &str) -> Result<usize, LockError> {
+    let run = RunId::new(id)?;
+    let locks = RunLocks::take(&run).map_err(|e| e.here())?;
     let n = remove_leftovers(&run);
     locks.release();
     Ok(n)
 }
 
 /// Takes run `run`'s locks for `who` (the command, for its messages), and removes what a
-/// dead run of that id left; `live` words the refusal of a live run from its reason.
-pub fn take_clean(
-    run: &RunId,
-    who: &str,
-    live: impl FnOnce(String) -> String,
-) -> Result<RunLocks, String> {
-    let locks = RunLocks::take(run).map_err(|e| match e {
-        LockError::Live(why) => live(why),
-        LockError::Refused(why) => why,
-    })?;
+/// dead run of that id left.
+pub fn take_clean(run: &RunId, who: &str) -> Result<RunLocks, LockError> {
+    let locks = RunLocks::take(run)?;
     if !run.leftover_files().is_empty() {
         let n = remove_leftovers(run);
         eprintln!(
@@ -57,31 +49,111 @@ pub struct RunLocks {
 }
 
 /// Why the run's locks could not be taken.
+#[derive(Debug)]
 pub enum LockError {
-    /// Another process holds one: the run is live.
-    Live(String),
+    /// `--run-id` is not a run id.
+    RunId(BadRunId),
+    /// Another process holds one of the locks: the run is live. `here`: the command runs a
+    /// part of a run with that id on this host (the agent, a watch, clean), so another id
+    /// will not do.
+    Live {
+        run: String,
+        holder: Holder,
+        lock: PathBuf,
+        here: bool,
+    },
     /// The base directory or a lock file is not ours to use.
-    Refused(String),
+    Refused(OwnedError),
+}
+
+/// Who holds a live run's lock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Holder {
+    Executive,
+    /// A plant, observer or controller of it (however it was started).
+    Process,
+}
+
+impl LockError {
+    /// The refusal worded for a command that runs a part of the run here.
+    pub fn here(self) -> Self {
+        match self {
+            Self::Live {
+                run, holder, lock, ..
+            } => Self::Live {
+                run,
+                holder,
+                lock,
+                here: true,
+            },
+            e => e,
+        }
+    }
+}
+
+impl std::fmt::Display for LockError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::RunId(e) => write!(f, "--run-id: {e}"),
+            Self::Live {
+                run,
+                holder,
+                lock,
+                here,
+            } => {
+                let why = match holder {
+                    Holder::Executive => format!("another executive holds {}", lock.display()),
+                    Holder::Process => format!(
+                        "a plant, observer or controller of it is running (it holds {})",
+                        lock.display()
+                    ),
+                };
+                if *here {
+                    write!(f, "--run-id {run}: that run is live here: {why}")
+                } else {
+                    write!(
+                        f,
+                        "--run-id {run}: that run is live: {why}; give another id, or none"
+                    )
+                }
+            }
+            Self::Refused(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for LockError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::RunId(e) => Some(e),
+            Self::Refused(e) => Some(e),
+            Self::Live { .. } => None,
+        }
+    }
+}
+
+impl From<BadRunId> for LockError {
+    fn from(e: BadRunId) -> Self {
+        Self::RunId(e)
+    }
 }
 
 impl RunLocks {
     pub fn take(run: &RunId) -> Result<Self, LockError> {
-        let refused = |e: OwnedError| LockError::Refused(e.to_string());
-        let lock = run.lock().map_err(refused)?.ok_or_else(|| {
-            LockError::Live(format!(
-                "another executive holds {}",
-                run.lock_path().display()
-            ))
-        })?;
+        let live = |holder, lock| LockError::Live {
+            run: run.as_str().to_string(),
+            holder,
+            lock,
+            here: false,
+        };
+        let lock = run
+            .lock()
+            .map_err(LockError::Refused)?
+            .ok_or_else(|| live(Holder::Executive, run.lock_path()))?;
         let nodes = run
             .nodes_lock_exclusive()
-            .map_err(refused)?
-            .ok_or_else(|| {
-                LockError::Live(format!(
-                    "a plant, observer or controller of it is running (it holds {})",
-                    run.nodes_lock_path().display()
-                ))
-            })?;
+            .map_err(LockError::Refused)?
+            .ok_or_else(|| live(Holder::Process, run.nodes_lock_path()))?;
         Ok(Self {
             run: run.clone(),
             lock,

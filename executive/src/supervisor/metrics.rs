@@ -31,7 +31,7 @@ pub struct MetricsServer {
 
 impl MetricsServer {
     /// Listens on `addr` (`HOST:PORT`; port 0 takes a free one, see [`MetricsServer::addr`]).
-    pub fn bind(addr: &str) -> Result<Self, String> {
+    pub fn bind(addr: &str) -> Result<Self, ListenError> {
         let (listener, bound) = listen("--metrics", addr, "127.0.0.1:9184")?;
         let text = Arc::new(Mutex::new(String::from("# the run has not started yet\n")));
         let stop = Arc::new(AtomicBool::new(false));
@@ -39,7 +39,7 @@ impl MetricsServer {
         let thread = std::thread::Builder::new()
             .name("metrics".into())
             .spawn(move || serve(&listener, &t, &s))
-            .map_err(|e| format!("--metrics {addr}: cannot start its thread: {e}"))?;
+            .map_err(|e| ListenError::new("--metrics", addr, Listening::Thread(e)))?;
         Ok(Self {
             addr: bound,
             text,
@@ -72,23 +72,76 @@ impl Drop for MetricsServer {
 
 /// A nonblocking listener on `addr`, the value of command-line flag `flag` (errors name both;
 /// `example` shows the form); and the address it got (port 0 takes a free one).
-pub fn listen(flag: &str, addr: &str, example: &str) -> Result<(TcpListener, SocketAddr), String> {
+pub fn listen(
+    flag: &'static str,
+    addr: &str,
+    example: &'static str,
+) -> Result<(TcpListener, SocketAddr), ListenError> {
     use std::net::ToSocketAddrs;
-    let not = || format!("{flag} `{addr}`: not an address (HOST:PORT, e.g. {example})");
+    let not = || ListenError::new(flag, addr, Listening::NotAnAddress { example });
     let parsed = addr
         .to_socket_addrs()
         .map_err(|_| not())?
         .next()
         .ok_or_else(not)?;
-    let listener =
-        TcpListener::bind(parsed).map_err(|e| format!("{flag} {addr}: cannot listen: {e}"))?;
-    let bound = listener
-        .local_addr()
-        .map_err(|e| format!("{flag} {addr}: {e}"))?;
-    listener
-        .set_nonblocking(true)
-        .map_err(|e| format!("{flag} {addr}: {e}"))?;
+    let failed = |e| ListenError::new(flag, addr, Listening::Listen(e));
+    let listener = TcpListener::bind(parsed).map_err(failed)?;
+    let bound = listener.local_addr().map_err(failed)?;
+    listener.set_nonblocking(true).map_err(failed)?;
     Ok((listener, bound))
+}
+
+/// Why a server of the run (`--metrics`, `--live`) could not listen.
+#[derive(Debug)]
+pub struct ListenError {
+    /// The command-line flag the address came with.
+    pub flag: &'static str,
+    pub addr: String,
+    pub why: Listening,
+}
+
+/// What went wrong with a server's address.
+#[derive(Debug)]
+pub enum Listening {
+    /// Not `HOST:PORT`; `example` shows the form.
+    NotAnAddress { example: &'static str },
+    /// The socket could not be bound or set up.
+    Listen(std::io::Error),
+    /// The server's thread could not be started.
+    Thread(std::io::Error),
+}
+
+impl ListenError {
+    pub fn new(flag: &'static str, addr: &str, why: Listening) -> Self {
+        Self {
+            flag,
+            addr: addr.to_string(),
+            why,
+        }
+    }
+}
+
+impl std::fmt::Display for ListenError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (flag, addr) = (self.flag, &self.addr);
+        match &self.why {
+            Listening::NotAnAddress { example } => write!(
+                f,
+                "{flag} `{addr}`: not an address (HOST:PORT, e.g. {example})"
+            ),
+            Listening::Listen(e) => write!(f, "{flag} {addr}: cannot listen: {e}"),
+            Listening::Thread(e) => write!(f, "{flag} {addr}: cannot start its thread: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ListenError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.why {
+            Listening::NotAnAddress { .. } => None,
+            Listening::Listen(e) | Listening::Thread(e) => Some(e),
+        }
+    }
 }
 
 /// Accepts until told to stop; looks for a connection every 10 ms.
@@ -419,6 +472,7 @@ mod tests {
     #[test]
     fn a_bad_address_is_named() {
         let e = MetricsServer::bind("localhost").err().unwrap();
-        assert!(e.contains("--metrics `localhost`"), "{e}");
+        assert!(matches!(e.why, Listening::NotAnAddress { .. }), "{e}");
+        assert!(e.to_string().contains("--metrics `localhost`"), "{e}");
     }
 }

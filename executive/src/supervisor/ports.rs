@@ -15,7 +15,7 @@ use runtime::scenario::Scenario;
 
 /// The executive's own ports: a recorder subscriber per topic and the control publisher.
 pub struct OwnPorts {
-    pub js: Subscriber<JointState>,
+    pub joint_state: Subscriber<JointState>,
     pub cf: Subscriber<CameraFrame>,
     pub pe: Subscriber<PoseEstimate>,
     pub tc: Subscriber<TorqueCommand>,
@@ -33,7 +33,7 @@ impl OwnPorts {
     ) -> Result<Self, IpcError> {
         let buf = runtime::ipc::RECORDER_BUFFER;
         Ok(Self {
-            js: Subscriber::create(node, services::JOINT_STATE, buf)?,
+            joint_state: Subscriber::create(node, services::JOINT_STATE, buf)?,
             cf: Subscriber::create(node, services::CAMERA_FRAME, buf)?,
             pe: Subscriber::create(node, services::POSE_ESTIMATE, buf)?,
             tc: Subscriber::create(node, services::TORQUE_COMMAND, buf)?,
@@ -65,7 +65,7 @@ impl OwnPorts {
 /// The run log's channels.
 #[derive(Clone, Copy)]
 pub struct Chans {
-    pub js: Channel,
+    pub joint_state: Channel,
     pub cf: Channel,
     pub pe: Channel,
     pub tc: Channel,
@@ -168,12 +168,15 @@ pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result
         r.camera_frame(x);
         v.camera_frame(log, x, recv, r.last_pe.as_ref());
     })?;
-    drain(&p.own.js, p.log, c.js, |x, log, recv| {
+    drain(&p.own.joint_state, p.log, c.joint_state, |x, log, recv| {
         r.joint_state(s, x);
         v.joint_state(log, x, recv, r.last_pe.as_ref());
     })?;
     drain(&p.own.pe, p.log, c.pe, |x, _, _| r.pose_estimate(s, x))?;
-    drain(&p.own.tel, p.log, c.tel, |x, _, _| r.telemetry(s, x))?;
+    drain(&p.own.tel, p.log, c.tel, |x, log, recv| {
+        r.telemetry(s, x);
+        v.telemetry(log, x, recv);
+    })?;
     drain(&p.own.tc, p.log, c.tc, |x, _, _| r.torque(s, x))?;
     r.settle(s);
     Ok(())

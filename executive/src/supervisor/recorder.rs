@@ -33,7 +33,7 @@ pub const MAX_EVENTS: usize = 10_000;
 struct Slot {
     tick: u64,
     gt: Option<GroundTruth>,
-    js: Option<JointState>,
+    joint_state: Option<JointState>,
     pe: Option<PoseEstimate>,
     tel: Option<ControllerTelemetry>,
     tc: Option<TorqueCommand>,
@@ -42,7 +42,7 @@ struct Slot {
 impl Slot {
     fn complete(&self) -> bool {
         self.gt.is_some()
-            && self.js.is_some()
+            && self.joint_state.is_some()
             && self.pe.is_some()
             && self.tel.is_some()
             && self.tc.is_some()
@@ -243,7 +243,7 @@ impl Recorder {
             }
         }
         if let Some(slot) = self.slot(s, j.seq) {
-            slot.js = Some(*j);
+            slot.joint_state = Some(*j);
         }
     }
 
@@ -296,7 +296,7 @@ impl Recorder {
         }
         let state = self.slot(s, c.seq).and_then(|slot| {
             slot.tc = Some(*c);
-            slot.js
+            slot.joint_state
         });
         if let Some(j) = state {
             self.live
@@ -364,7 +364,7 @@ impl Recorder {
         } else {
             Slot::default()
         };
-        let (Some(g), Some(j)) = (slot.gt, slot.js) else {
+        let (Some(g), Some(j)) = (slot.gt, slot.joint_state) else {
             self.missing += 1;
             return;
         };

@@ -1,16 +1,16 @@
 //! `executive run`: set up the run's identity, recorder and processes, supervise them until
 //! the end, and hand what was recorded to the report.
 
-use super::disk::{DiskUse, REPORT_BYTES, mb};
+use super::disk::DiskUse;
 use super::error::SupervisorError;
 use super::launch::{Launch, link_start};
 use super::live::LiveServer;
 use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
-use super::options::RunOpts;
+use super::plan::RunPlan;
 use super::policy::Role;
 use super::ports::{Chans, OwnPorts, Recording};
-use super::summary::finish;
+use super::summary::{ReportError, finish};
 use super::supervise::supervise;
 use super::table::{Ending, Member, Place, Processes, Start, Table};
 use crate::report::{self};
@@ -21,133 +21,69 @@ use runtime::contract::{
     RunControl, TorqueCommand, flags,
 };
 use runtime::driver::Mode;
-use runtime::ipc::{IpcError, RunId};
+use runtime::ipc::RunId;
+use runtime::owned::OwnedError;
 use runtime::placement::sibling;
 use runtime::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
 
-pub fn run(o: &RunOpts) -> Result<bool, RunError> {
-    o.endpoints().check(o.remote)?;
-    let mut s =
-        Scenario::load(&o.scenario).map_err(|e| format!("{}: {e}", o.scenario.display()))?;
-    if o.duration.is_some() || !o.faults.is_empty() || o.on_failure.is_some() {
+pub fn run(o: &RunPlan) -> Result<bool, RunError> {
+    o.link.check(o.kind.remote)?;
+    let mut s = Scenario::load(&o.scenario).map_err(SupervisorError::scenario(&o.scenario))?;
+    let changes = &o.overrides;
+    let overrides = changes.flags();
+    if !overrides.is_empty() {
         let mut spec = s.spec.clone();
-        if let Some(d) = o.duration {
+        if let Some(d) = changes.duration_s {
             spec.duration_s = d;
         }
-        spec.faults.extend(o.faults.iter().cloned());
-        if let Some(p) = o.on_failure {
+        spec.faults.extend(changes.faults.iter().cloned());
+        if let Some(p) = changes.on_failure {
             spec.supervision.on_failure = p;
         }
-        let mut what = vec![];
-        if o.duration.is_some() {
-            what.push("--duration");
-        }
-        if !o.faults.is_empty() {
-            what.push("--fault");
-        }
-        if o.on_failure.is_some() {
-            what.push("--on-failure");
-        }
-        s = Scenario::validate(spec).map_err(|e| {
-            format!(
-                "{} with {} applied: {e}",
-                o.scenario.display(),
-                what.join(" and ")
-            )
+        s = Scenario::validate(spec).map_err(|source| SupervisorError::Scenario {
+            path: o.scenario.clone(),
+            overrides,
+            source,
         })?;
     }
-    let run = match &o.run_id {
-        Some(id) => RunId::new(id).map_err(|e| format!("--run-id: {e}"))?,
-        None => RunId::fresh(),
-    };
+    let run = o.run_id.clone().unwrap_or_else(RunId::fresh);
     // One run per identity: a second one on the same topics would corrupt both.
-    let mut locks = take_clean(&run, "executive", |why| {
-        format!(
-            "--run-id {}: that run is live: {why}; give another id, or none",
-            run.as_str()
-        )
-    })?;
+    let mut locks = take_clean(&run, "executive").map_err(SupervisorError::from)?;
     let result = run_locked(o, s, &run, &mut locks);
     locks.release();
     result
 }
 
-/// Where `--cpus auto` puts plant, observer and controller, from the CPUs this process may
-/// run on (empty: fewer than two, no pinning). Realtime: the plant alone on the last, the
-/// others on the first. Lockstep: all three on the last (its processes take turns: on one
-/// CPU each hop is a context switch, where a wake-up on another CPU costs several times that
-/// on a virtual machine, see `bench lockstep`); the executive records on the others.
-pub fn auto_cpus(mode: Mode) -> Vec<usize> {
-    let allowed = runtime::clock::allowed_cpus();
-    match (allowed.first(), allowed.last()) {
-        (Some(&first), Some(&last)) if first != last => match mode {
-            Mode::Lockstep => vec![last; 3],
-            Mode::Realtime => vec![last, first, first],
-        },
-        _ => vec![],
-    }
-}
-
-/// The CPUs of plant, observer and controller from `--cpus`.
-fn cpus(o: &RunOpts) -> Result<Vec<usize>, String> {
-    let cpus: Vec<usize> = match o.cpus.as_str() {
-        "none" | "" => vec![],
-        "auto" => auto_cpus(o.mode),
-        list => list
-            .split(',')
-            .map(|c| {
-                let n = c
-                    .trim()
-                    .parse::<usize>()
-                    .map_err(|_| format!("--cpus: `{c}` is not a CPU number"))?;
-                if runtime::clock::cpu_exists(n) {
-                    Ok(n)
-                } else {
-                    Err(format!("--cpus: CPU {n} does not exist here"))
-                }
-            })
-            .collect::<Result<_, _>>()?,
-    };
-    if !cpus.is_empty() && cpus.len() != 3 {
-        return Err(format!(
-            "--cpus: give three CPUs (plant,observer,controller), got {}",
-            cpus.len()
-        ));
-    }
-    Ok(cpus)
-}
-
 /// The output folder, made and checked: it can hold the run, it has the run's scenario, and
 /// no summary of an earlier run.
-fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
+fn prepare_out(o: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError> {
     let out = o
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, o.mode)));
-    runtime::owned::output_dir(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
-    let out = out
-        .canonicalize()
-        .map_err(|e| format!("--out {}: {e}", out.display()))?;
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, o.kind.mode)));
+    runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
+    let out = out.canonicalize().map_err(|source| {
+        SupervisorError::out(&out)(OwnedError::Io {
+            path: out.clone(),
+            source,
+        })
+    })?;
     // Refuse a run its output cannot hold, rather than stop it when the disk is full.
-    let du = DiskUse::of(s);
-    let free = runtime::owned::free_bytes(&out).map_err(|e| format!("--out: {e}"))?;
-    if free < du.needed() {
-        return Err(format!(
-            "--out {}: its file system has {} free; this run writes about {} (run log {}, trajectory.csv {}, report {}): shorten the run, keep fewer log files (output.log_keep_files) or fewer trajectory rows (output.trajectory_max_rows)",
-            out.display(),
-            mb(free),
-            mb(du.needed()),
-            mb(du.log_kept),
-            mb(du.csv),
-            mb(REPORT_BYTES)
-        ));
+    let needs = DiskUse::of(s);
+    let free = runtime::owned::free_bytes(&out).map_err(SupervisorError::out(&out))?;
+    if free < needs.needed() {
+        return Err(SupervisorError::OutTooSmall {
+            path: out,
+            free,
+            needs,
+        });
     }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
     runtime::owned::write_own_file(&scenario_path, s.to_toml().as_bytes())
-        .map_err(|e| e.to_string())?;
+        .map_err(SupervisorError::out(&out))?;
     // A summary left by an earlier run in this folder must not pass for this run's.
     for name in Role::ALL.map(Role::name) {
         let _ = std::fs::remove_file(out.join(format!("{name}.json")));
@@ -157,15 +93,15 @@ fn prepare_out(o: &RunOpts, s: &Scenario) -> Result<PathBuf, String> {
 
 /// The run log with its channels, and trajectory.csv (unless it is off).
 fn open_outputs(
-    o: &RunOpts,
+    o: &RunPlan,
     s: &Scenario,
     run: &RunId,
     out: &std::path::Path,
-) -> Result<(RunLog, Chans, ViewerChannels, Option<report::Trajectory>), String> {
+) -> Result<(RunLog, Chans, ViewerChannels, Option<report::Trajectory>), SupervisorError> {
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("scenario".to_string(), s.spec.name.clone());
-    meta.insert("mode".to_string(), o.mode.to_string());
-    meta.insert("strategy".to_string(), o.strategy.to_string());
+    meta.insert("mode".to_string(), o.kind.mode.to_string());
+    meta.insert("strategy".to_string(), o.kind.strategy.to_string());
     meta.insert("run_id".to_string(), run.as_str().to_string());
     meta.insert("ticks".to_string(), s.ticks.to_string());
     meta.insert("period_s".to_string(), s.period_s.to_string());
@@ -191,9 +127,9 @@ fn open_outputs(
     let csv = (report::trajectory_rows(s) > 0)
         .then(|| report::Trajectory::create(&csv_path, s))
         .transpose()
-        .map_err(|e| format!("{}: {}", csv_path.display(), crate::runlog::describe_io(&e)))?;
+        .map_err(SupervisorError::file(&csv_path))?;
     let chans = Chans {
-        js: log.channel::<JointState>()?,
+        joint_state: log.channel::<JointState>()?,
         cf: log.channel::<CameraFrame>()?,
         pe: log.channel::<PoseEstimate>()?,
         tc: log.channel::<TorqueCommand>()?,
@@ -226,10 +162,10 @@ fn start_all(
         };
         if let Err(e) = table.start(member, start) {
             table.signal_all(libc::SIGTERM);
-            return Err(SupervisorError::Setup(format!(
-                "starting {}: {e}",
-                role.name()
-            )));
+            return Err(SupervisorError::Start {
+                what: role.name().to_string(),
+                source: e,
+            });
         }
     }
     Ok(())
@@ -253,17 +189,17 @@ fn robot_at_end(last: Option<JointState>, ticks: u64) -> String {
 }
 
 pub fn run_locked(
-    o: &RunOpts,
+    o: &RunPlan,
     s: Scenario,
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
-    runtime::ipc::check_shm_space().map_err(|e| format!("executive: {e}"))?;
-    let cpus = cpus(o)?;
+    runtime::ipc::check_shm_space().map_err(SupervisorError::from)?;
+    let cpus = o.cpus.of(o.kind.mode);
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
     // unpinned: kept off the plant's CPU it shares CPU 0 with the observer and controller,
     // which measured no better, see the README.)
-    if o.mode == Mode::Lockstep
+    if o.kind.mode == Mode::Lockstep
         && let Some(&c) = cpus.first()
         && cpus.iter().all(|&x| x == c)
         && let Err(e) = runtime::clock::keep_off(c)
@@ -279,11 +215,11 @@ pub fn run_locked(
         .iter()
         .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
-    let remote = match o.remote {
+    let remote = match o.kind.remote {
         Some(r) => {
             let (bin, args) =
-                runtime::placement::link_command(&s, run.as_str(), true, &o.endpoints(), &out)?;
-            Some((r, link_start(bin, args)))
+                runtime::placement::link_command(&s, run.as_str(), true, &o.link, &out)?;
+            Some((r, link_start(bin, &args)))
         }
         None => None,
     };
@@ -296,8 +232,7 @@ pub fn run_locked(
         viewer.attach_live(l, &s)?;
     }
     // Recorder and control ports exist before any child starts.
-    let node = runtime::ipc::node(run, "executive")
-        .map_err(|e| format!("executive: run {}: {e}", run.as_str()))?;
+    let node = runtime::ipc::node(run, "executive").map_err(SupervisorError::from)?;
     let mut own = OwnPorts::create(&node)?;
     locks.admit_nodes();
     let launch = Launch {
@@ -305,15 +240,16 @@ pub fn run_locked(
         scenario: out.join("scenario.toml"),
         run_id: run.as_str().to_string(),
         out: out.clone(),
-        mode: o.mode,
-        strategy: o.strategy,
+        mode: o.kind.mode,
+        strategy: o.kind.strategy,
         priority: o.priority,
         cpus,
     };
     let mut children = Processes::default();
     let result = start_all(&launch, remote, &mut children).and_then(|()| {
         supervise(
-            o,
+            o.kind,
+            o.progress,
             &s,
             &node,
             &launch,
@@ -342,7 +278,7 @@ pub fn run_locked(
 }
 
 /// The metrics endpoint and the live view, bound (or refused) before anything is made.
-fn servers(o: &RunOpts) -> Result<(Option<MetricsServer>, Option<LiveServer>), RunError> {
+fn servers(o: &RunPlan) -> Result<(Option<MetricsServer>, Option<LiveServer>), RunError> {
     let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
     if let Some(m) = &metrics {
         eprintln!("executive: metrics on http://{}/metrics", m.addr());
@@ -359,7 +295,7 @@ fn servers(o: &RunOpts) -> Result<(Option<MetricsServer>, Option<LiveServer>), R
 
 /// The read-only link to monitoring hosts (`--monitor-listen`), listening; none without.
 fn read_only_link(
-    o: &RunOpts,
+    o: &RunPlan,
     run: &RunId,
     locks: &mut RunLocks,
     out: &std::path::Path,
@@ -381,7 +317,7 @@ fn read_only_link(
 /// finished and the report written; a failed write is the run's error.
 #[allow(clippy::too_many_arguments)]
 fn conclude(
-    o: &RunOpts,
+    o: &RunPlan,
     s: &Scenario,
     run: &RunId,
     out: &std::path::Path,
@@ -410,19 +346,25 @@ fn conclude(
     }
     let write_error = rec.write_error.clone();
     let last = rec.r.last_js;
-    let reported = finish(o, s, out, rec, children, &leftovers, &end, control_sent);
-    if let Some(e) = write_error {
-        let report = match &reported {
-            Ok(_) => "report written".to_string(),
-            Err(r) => format!("no report ({r})"),
-        };
-        return Err(RunError::Write(format!(
-            "{e}; {}; {report}",
-            robot_at_end(last, s.ticks)
-        )));
+    let reported = finish(
+        o.kind,
+        s,
+        out,
+        rec,
+        children,
+        &leftovers,
+        &end,
+        control_sent,
+    );
+    if let Some(error) = write_error {
+        return Err(RunError::Write {
+            error,
+            robot: robot_at_end(last, s.ticks),
+            report: reported.map(|_| ()),
+        });
     }
     // What fails here is writing the report: an output error like the log's.
-    reported.map_err(RunError::Write)
+    reported.map_err(RunError::Report)
 }
 
 /// How `executive run` failed.
@@ -430,30 +372,62 @@ fn conclude(
 pub enum RunError {
     /// The run could not be set up, or broke (exit 2).
     Failed(SupervisorError),
-    /// An output file could not be written; the run was stopped for it (exit 74, EX_IOERR).
-    Write(String),
+    /// An output file could not be written (`error`, in words); the run was stopped for it
+    /// (exit 74, EX_IOERR). Where the robot ended, and whether the report was written.
+    Write {
+        error: String,
+        robot: String,
+        report: Result<(), ReportError>,
+    },
+    /// The report could not be written (exit 74).
+    Report(ReportError),
 }
 
-impl From<String> for RunError {
-    fn from(e: String) -> Self {
-        Self::Failed(SupervisorError::Setup(e))
+impl RunError {
+    /// The exit code `executive run` ends with.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Failed(_) => 2,
+            Self::Write { .. } | Self::Report(_) => 74,
+        }
     }
 }
 
-impl From<SupervisorError> for RunError {
-    fn from(e: SupervisorError) -> Self {
-        Self::Failed(e)
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Failed(e) => e.fmt(f),
+            Self::Write {
+                error,
+                robot,
+                report,
+            } => {
+                write!(f, "output write failed: {error}; {robot}; ")?;
+                match report {
+                    Ok(()) => f.write_str("report written"),
+                    Err(r) => write!(f, "no report ({r})"),
+                }
+            }
+            Self::Report(e) => write!(f, "output write failed: {e}"),
+        }
     }
 }
 
-impl From<runtime::placement::PlacementError> for RunError {
-    fn from(e: runtime::placement::PlacementError) -> Self {
-        Self::Failed(SupervisorError::Placement(e))
+impl std::error::Error for RunError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Failed(e) => Some(e),
+            Self::Write { report, .. } => report.as_ref().err().map(|e| e as _),
+            Self::Report(e) => Some(e),
+        }
     }
 }
 
-impl From<IpcError> for RunError {
-    fn from(e: IpcError) -> Self {
-        Self::Failed(SupervisorError::Ipc(e))
+impl<E> From<E> for RunError
+where
+    SupervisorError: From<E>,
+{
+    fn from(e: E) -> Self {
+        Self::Failed(SupervisorError::from(e))
     }
 }

@@ -1,7 +1,7 @@
 //! The run report: what was recorded and what the processes said, as report.json and
 //! report.txt.
 
-use super::options::RunOpts;
+use super::plan::RunKind;
 use super::policy::Role;
 use super::ports::Recording;
 use super::say;
@@ -9,6 +9,7 @@ use super::table::{Processes, Table};
 use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
+use crate::runlog::describe_io;
 use runtime::contract::flags;
 use runtime::driver::Mode;
 use runtime::monitor::PathId;
@@ -325,7 +326,7 @@ fn torque_misses(
 /// Every tick of the plant is there, and the observer and controller answered from the
 /// warm-up on (realtime: in the first ticks after START a late wake-up can skip a state, and
 /// those ticks have no estimate or torque to report yet).
-fn complete(o: &RunOpts, s: &Scenario, r: &super::recorder::Recorder) -> bool {
+fn complete(o: RunKind, s: &Scenario, r: &super::recorder::Recorder) -> bool {
     let warmup_ticks = match o.mode {
         Mode::Realtime => {
             u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
@@ -342,30 +343,61 @@ fn write_report(
     acc: &report::Accumulator,
     summary: &report::Summary,
     text: &str,
-) -> Result<(), String> {
+) -> Result<(), ReportError> {
     report::write_summary(out, summary)
         .and_then(|()| report::write_plots(out, s, acc))
-        .map_err(|e| {
-            format!(
+        .map_err(|source| ReportError::Report {
+            out: out.to_path_buf(),
+            source,
+        })?;
+    let path = out.join("report.txt");
+    std::fs::write(&path, text).map_err(|source| ReportError::Text { path, source })
+}
+
+/// Why the report could not be written.
+#[derive(Debug)]
+pub enum ReportError {
+    /// report.json or a plot, in folder `out`.
+    Report {
+        out: PathBuf,
+        source: std::io::Error,
+    },
+    /// report.txt.
+    Text {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for ReportError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Report { out, source } => write!(
+                f,
                 "writing the report to {}: {}",
                 out.display(),
-                crate::runlog::describe_io(&e)
-            )
-        })?;
-    std::fs::write(out.join("report.txt"), text).map_err(|e| {
-        format!(
-            "{}: {}",
-            out.join("report.txt").display(),
-            crate::runlog::describe_io(&e)
-        )
-    })
+                describe_io(source)
+            ),
+            Self::Text { path, source } => {
+                write!(f, "{}: {}", path.display(), describe_io(source))
+            }
+        }
+    }
+}
+
+impl std::error::Error for ReportError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Report { source, .. } | Self::Text { source, .. } => Some(source),
+        }
+    }
 }
 
 /// Writes the run report (report.json, report.txt, the plots) and prints report.txt; true
 /// when the run passed.
 #[allow(clippy::too_many_arguments)]
 pub fn finish(
-    o: &RunOpts,
+    o: RunKind,
     s: &Scenario,
     out: &Path,
     rec: Recording,
@@ -373,7 +405,7 @@ pub fn finish(
     leftovers: &[PathBuf],
     log: &crate::runlog::LogEnd,
     control_sent: u64,
-) -> Result<bool, String> {
+) -> Result<bool, ReportError> {
     let r = &rec.r;
     let nodes = node_summaries(out);
     let deadlines = deadlines(&nodes);

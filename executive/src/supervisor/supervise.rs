@@ -5,7 +5,7 @@
 use super::error::SupervisorError;
 use super::launch::Launch;
 use super::metrics;
-use super::options::RunOpts;
+use super::plan::RunKind;
 use super::policy::Role;
 use super::ports::{Ports, Recording, drain_all};
 use super::process_loop::{ProcessLoop, Rules, Wire};
@@ -93,7 +93,7 @@ impl Wire for RunWire<'_, '_> {
 
 /// Everything the executive keeps between the loop's cycles.
 struct Supervision<'a, 'p> {
-    o: &'a RunOpts,
+    kind: RunKind,
     s: &'a Scenario,
     launch: &'a Launch,
     table: &'a mut Processes,
@@ -111,8 +111,10 @@ struct Supervision<'a, 'p> {
 }
 
 /// Supervises the run until its end and returns what was recorded.
+#[allow(clippy::too_many_arguments)]
 pub fn supervise(
-    o: &RunOpts,
+    kind: RunKind,
+    progress: bool,
     s: &Scenario,
     node: &Node,
     launch: &Launch,
@@ -123,7 +125,7 @@ pub fn supervise(
     let now = clock::now_ns();
     let slots = table.len();
     let mut sup = Supervision {
-        o,
+        kind,
         s,
         launch,
         table,
@@ -132,7 +134,7 @@ pub fn supervise(
             node,
             p,
             rec: Recording {
-                r: Recorder::new(s, o.mode, csv),
+                r: Recorder::new(s, kind.mode, csv),
                 stopped_by_user: false,
                 write_error: None,
                 wall_s: 0.0,
@@ -153,7 +155,7 @@ pub fn supervise(
         last_progress: 0,
         // The progress line rewrites itself with \r: only on a terminal, not in a log or a
         // pipe. SAFETY: isatty has no preconditions.
-        progress: !o.quiet && unsafe { libc::isatty(2) } == 1,
+        progress: progress && unsafe { libc::isatty(2) } == 1,
         last_metrics: 0,
     };
     for slot in sup.table.slots() {
@@ -175,7 +177,7 @@ pub fn supervise(
         }
     };
     // Lockstep starts on START at once (realtime at start_ns): its wall time runs from here.
-    let wall_from = match o.mode {
+    let wall_from = match kind.mode {
         Mode::Lockstep => clock::now_ns(),
         Mode::Realtime => start_ns,
     };
@@ -233,7 +235,7 @@ impl Supervision<'_, '_> {
                 });
             }
             for x in [
-                p.own.js.update_connections(),
+                p.own.joint_state.update_connections(),
                 p.own.pe.update_connections(),
                 p.own.status.update_connections(),
                 p.own.control.update_connections(),
@@ -257,7 +259,7 @@ impl Supervision<'_, '_> {
         // Let every port see every other (they update their connections while ready).
         std::thread::sleep(Duration::from_millis(50));
         for x in [
-            p.own.js.update_connections(),
+            p.own.joint_state.update_connections(),
             p.own.cf.update_connections(),
             p.own.pe.update_connections(),
             p.own.tc.update_connections(),
@@ -268,14 +270,14 @@ impl Supervision<'_, '_> {
         }
         let start_ns = clock::now_ns() + 20_000_000;
         p.send(Command::Start, start_ns)?;
-        let (o, s) = (self.o, self.s);
+        let (kind, s) = (self.kind, self.s);
         let _ = writeln!(
             std::io::stderr(),
             "executive: run {} started: {} {} ticks, {} strategy, on failure {}, output {}",
             self.launch.run_id,
-            o.mode,
+            kind.mode,
             s.ticks,
-            o.strategy,
+            kind.strategy,
             s.spec.supervision.on_failure,
             self.launch.out.display()
         );
@@ -291,7 +293,7 @@ impl Supervision<'_, '_> {
                 self.process_loop.schedule(f.tick(h), f.clone());
                 continue;
             }
-            if f.kind == FaultKind::LateTorque && self.o.mode == Mode::Lockstep {
+            if f.kind == FaultKind::LateTorque && self.kind.mode == Mode::Lockstep {
                 self.wire.rec.injected(
                     f.tick(h),
                     format!(
@@ -348,7 +350,7 @@ impl Supervision<'_, '_> {
         self.last_metrics = now;
         let r = &self.wire.rec.r;
         let restarts = Role::ALL.map(|role| self.table.restarts_of(role));
-        let mode = self.o.mode.to_string();
+        let mode = self.kind.mode.to_string();
         let text = metrics::render(&metrics::Snapshot {
             run_id: &self.launch.run_id,
             mode: &mode,
@@ -378,7 +380,7 @@ impl Supervision<'_, '_> {
     /// slows the run instead of losing samples). Realtime cannot wait, and is not told.
     fn tell_recorded(&mut self) -> Result<(), SupervisorError> {
         let tick = self.wire.rec.tick();
-        if self.o.mode != Mode::Lockstep || tick <= self.told_recorded {
+        if self.kind.mode != Mode::Lockstep || tick <= self.told_recorded {
             return Ok(());
         }
         self.told_recorded = tick;

@@ -2,7 +2,6 @@
 //! restart), its current incarnation and the ones before. [`Table`] is what the supervision
 //! loop asks of it; [`Processes`] is the table of real child processes.
 
-use super::launch::with_parent_death;
 use super::policy::Role;
 use runtime::clock;
 use std::ffi::OsString;
@@ -273,4 +272,21 @@ impl Table for Processes {
     fn restarts(&self) -> u32 {
         self.slots.iter().map(|p| p.history.len() as u32).sum()
     }
+}
+
+/// Should the executive itself die, the child gets SIGTERM: an orderly stop (the plant to its
+/// safe stop), never a loop running on unsupervised and unrecorded.
+fn with_parent_death(mut cmd: std::process::Command) -> std::process::Command {
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: between fork and exec only async-signal-safe calls: prctl, getppid, raise.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            if libc::getppid() != parent {
+                libc::raise(libc::SIGTERM);
+            }
+            Ok(())
+        });
+    }
+    cmd
 }

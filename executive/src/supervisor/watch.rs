@@ -5,8 +5,9 @@
 //! under the run id it is given, for any reader there (e.g. the Python `vfx` package's
 //! subscribers). Nothing a monitoring host publishes reaches the robot's processes.
 
+use super::error::SupervisorError;
 use super::launch::{link_start, wait_for_topics, wait_until_made};
-use super::locks::{RunLocks, take_clean};
+use super::locks::{LockError, RunLocks, take_clean};
 use super::policy::Role;
 use super::process_loop::{ProcessLoop, QuietWire, Rules};
 use super::table::{Ending, Member, Place, Processes, SlotId, Table};
@@ -31,24 +32,33 @@ pub struct ReadOnlyLink {
 impl ReadOnlyLink {
     /// Starts it and waits until its Zenoh session is listening (its beat's service exists);
     /// an error naming the flag if it exits first (a taken port) or takes too long.
-    pub fn start(run: &RunId, listen: &[String], out: &Path) -> Result<Self, String> {
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let (bin, args) =
-            read_only_link_command(run.as_str(), listen, out).map_err(|e| e.to_string())?;
+    pub fn start(run: &RunId, listen: &[String], out: &Path) -> Result<Self, SupervisorError> {
+        std::fs::create_dir_all(out).map_err(SupervisorError::file(out))?;
+        let (bin, args) = read_only_link_command(run.as_str(), listen, out)?;
         // A group of its own: a Ctrl-C at the terminal stops the run, which then stops this
         // link in order, not the link at once (the watch would miss the run's end).
-        let mut start = link_start(bin, args);
+        let mut start = link_start(bin, &args);
         start.own_group = true;
         let program = start.program.display().to_string();
         let mut table = Processes::default();
         let slot = table
             .start(monitor_link(), start)
-            .map_err(|e| format!("--monitor-listen: {program}: {e}"))?;
+            .map_err(|source| SupervisorError::Start {
+                what: format!("--monitor-listen's link {program}"),
+                source,
+            })?;
         // Its beat's service is made once its session is listening.
         let ready = wait_until_made(run, &mut table, slot, READ_ONLY_BEAT, "listened");
         if let Err(e) = ready {
             table.end(Ending::Terminate, STOP_GRACE);
-            return Err(format!("--monitor-listen {}: {e}", listen.join(",")));
+            return Err(match e {
+                SupervisorError::Link { done, why, .. } => SupervisorError::Link {
+                    flag: Some(format!("--monitor-listen {}", listen.join(","))),
+                    done,
+                    why,
+                },
+                e => e,
+            });
         }
         Ok(Self {
             table,
@@ -84,18 +94,14 @@ impl ReadOnlyLink {
     }
 }
 
-/// `executive watch`'s options.
-#[derive(clap::Args)]
-pub struct WatchOpts {
-    /// The run's identity on this host: its copies appear in this host's iceoryx2 under it
-    #[arg(long)]
-    pub run_id: String,
-    /// The robot host's read-only link (its `executive run --monitor-listen`), e.g.
-    /// tcp/10.0.0.1:7448 (repeatable)
-    #[arg(long, required = true)]
+/// One `executive watch`: read-only copies of a run on a monitoring host.
+#[derive(Clone, Debug)]
+pub struct WatchPlan {
+    /// The run's identity on this host: its copies appear in this host's iceoryx2 under it.
+    pub run_id: RunId,
+    /// The robot host's read-only link (its `executive run --monitor-listen`).
     pub link_connect: Vec<String>,
-    /// Where the link writes link.json (what came in, per topic)
-    #[arg(long, default_value = "runs/watch")]
+    /// Where the link writes link.json (what came in, per topic).
     pub out: PathBuf,
 }
 
@@ -116,24 +122,25 @@ impl WatchOutcome {
     }
 }
 
-pub fn watch(o: &WatchOpts) -> Result<WatchOutcome, String> {
-    let run = RunId::new(&o.run_id).map_err(|e| format!("--run-id: {e}"))?;
-    let mut locks = take_clean(&run, "executive watch", |why| {
-        format!("--run-id {}: that run is live here: {why}", run.as_str())
-    })?;
-    runtime::owned::output_dir(&o.out).map_err(|e| format!("--out {}: {e}", o.out.display()))?;
+pub fn watch(o: &WatchPlan) -> Result<WatchOutcome, SupervisorError> {
+    let run = o.run_id.clone();
+    let mut locks = take_clean(&run, "executive watch").map_err(LockError::here)?;
+    runtime::owned::output_dir(&o.out).map_err(SupervisorError::out(&o.out))?;
     let result = watch_locked(o, &run, &mut locks);
     run.remove_files();
     locks.release();
     result
 }
 
-fn watch_locked(o: &WatchOpts, run: &RunId, locks: &mut RunLocks) -> Result<WatchOutcome, String> {
-    let (bin, args) =
-        monitor_link_command(run.as_str(), &o.link_connect, &o.out).map_err(|e| e.to_string())?;
+fn watch_locked(
+    o: &WatchPlan,
+    run: &RunId,
+    locks: &mut RunLocks,
+) -> Result<WatchOutcome, SupervisorError> {
+    let (bin, args) = monitor_link_command(run.as_str(), &o.link_connect, &o.out)?;
     locks.admit_nodes();
     let mut table = Processes::default();
-    let result = watch_link(o, run, &mut table, link_start(bin, args));
+    let result = watch_link(o, run, &mut table, link_start(bin, &args));
     table.end(Ending::Terminate, STOP_GRACE);
     if let Ok(node) = runtime::ipc::node(run, "watch") {
         let _ = node.try_cleanup_dead_nodes();
@@ -166,15 +173,18 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 /// Starts the monitoring link and runs the supervision loop over it until the run's end came
 /// through it, it failed, or a signal stopped the watch: the notes, and whether a signal did.
 fn watch_link(
-    o: &WatchOpts,
+    o: &WatchPlan,
     run: &RunId,
     table: &mut Processes,
     start: super::table::Start,
-) -> Result<(Vec<String>, bool), String> {
+) -> Result<(Vec<String>, bool), SupervisorError> {
     let program = start.program.display().to_string();
     let slot = table
         .start(monitor_link(), start)
-        .map_err(|e| format!("{program}: {e}"))?;
+        .map_err(|source| SupervisorError::Start {
+            what: program,
+            source,
+        })?;
     wait_for_topics(run, table, slot)?;
     eprintln!(
         "executive watch: run {}: waiting for copies from {} (link pid {}); they appear in \
@@ -194,10 +204,7 @@ fn watch_link(
         notes: vec![],
         exit_is_final: false,
     };
-    while !process_loop
-        .cycle(table, &mut wire, clock::now_ns())
-        .map_err(|e| e.to_string())?
-    {
+    while !process_loop.cycle(table, &mut wire, clock::now_ns())? {
         std::thread::sleep(Duration::from_millis(10));
     }
     Ok((wire.notes, process_loop.user_stopped()))

@@ -62,7 +62,7 @@ pub const fn param_group(i: usize) -> usize {
 }
 
 /// ‖θ̂_g − θ_g‖ for each group g of `PARAM_GROUPS`, in that order; one pass, no allocation
-/// (the controller fills its telemetry with it every tick).
+/// (the recorder derives the run log's `/controller/theta_distance` with it every tick).
 pub fn distances(theta_hat: &[f64], theta: &Theta) -> [f64; PARAM_GROUPS.len()] {
     let mut d = [0.0; PARAM_GROUPS.len()];
     for (i, (a, b)) in theta_hat.iter().zip(theta.iter()).enumerate() {

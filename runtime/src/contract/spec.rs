@@ -117,7 +117,6 @@ pub fn samples() -> Vec<SampleSpec> {
             qdd_r: "q̈_r (rad/s²), the first n",
             u_s: "u_s of eq. (44), 12 per joint",
             theta_hat: "the parameters τ was computed with (θ0 or θ̂), 12 per joint",
-            theta_distance: "‖θ̂ − θ‖ per group: mass, first moment, inertia, armature, viscous",
             jacobian_condition: "condition number of J_b (1-norm)",
             latency_ns: "JointState k's publication to this sample (ns)",
             compute_ns: "the step's compute time (ns)",
@@ -303,7 +302,10 @@ mod tests {
             }
             assert_eq!(at, s.size, "{}", s.type_name);
         }
-        let js = &samples()[0];
-        assert_eq!((js.size, js.fields[3].ty), (208, "[f64; 7]"));
+        let joint_state = &samples()[0];
+        assert_eq!(
+            (joint_state.size, joint_state.fields[3].ty),
+            (208, "[f64; 7]")
+        );
     }
 }

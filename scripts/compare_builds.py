@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""`bench lockstep` and `bench loop` of two builds of the project, in alternating rounds on
+the same machine, and their ratios side by side.
+
+    scripts/compare_builds.py --old TREE --new TREE [--pairs 3] [--out FILE]
+
+TREE is a checkout with its release build (TREE/target/release/bench and its siblings);
+each build runs in its own tree, on its own scenario files. The rounds alternate old, new,
+old, new, ... so that a drift of the machine's load falls on both. Each round's figures come
+from the summary the benchmark wrote (lockstep.json, loop.json); FILE gets them with the
+machine, both commits and the date, and the medians:
+
+- lockstep: the executive's wall time per tick against the raw chain's
+  (`ours_wall_over_raw_chain`, 1 is the chain's speed, higher is slower) and its speed
+  (`ours.sim_to_wall`);
+- loop: the torque round trip's p50 and p99 against the raw chain's (`round_trip.ratio`),
+  the misses, and cyclictest's p99 and max from the same round.
+"""
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+
+
+def commit(tree):
+    r = subprocess.run(["git", "-C", tree, "rev-parse", "--short", "HEAD"],
+                       capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", tree, "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return r.stdout.strip() + ("+changes" if dirty else "")
+
+
+def bench(tree, args, out):
+    exe = os.path.join(tree, "target", "release", "bench")
+    cmd = [exe] + args + ["--out", out]
+    r = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} (in {tree}) failed with {r.returncode}: {r.stderr[-2000:]}")
+
+
+def lockstep_round(tree, out):
+    bench(tree, ["lockstep", "--rounds", "1"], out)
+    with open(os.path.join(out, "lockstep.json")) as f:
+        j = json.load(f)
+    return {
+        "ours_wall_over_raw_chain": j["ours_wall_over_raw_chain"],
+        "ours_sim_to_wall": j["ours"]["sim_to_wall"],
+        "raw_chain_sim_to_wall": j["raw_chain"]["sim_to_wall"],
+    }
+
+
+def loop_round(tree, out):
+    bench(tree, ["loop", "--rounds", "2"], out)
+    with open(os.path.join(out, "loop.json")) as f:
+        j = json.load(f)
+    rt = j["round_trip"]
+    return {
+        "round_trip_p50_ratio": rt["ratio"]["p50"],
+        "round_trip_p99_ratio": rt["ratio"]["p99"],
+        "round_trip_p99_ns": rt["ours"]["p99_ns"],
+        "misses": j["misses"]["ours"],
+        "raw_chain_misses": j["misses"]["raw_chain"],
+        "cyclictest_p99_ns": (j.get("cyclictest") or {}).get("p99_ns"),
+        "cyclictest_max_ns": (j.get("cyclictest") or {}).get("max_ns"),
+    }
+
+
+def medians(rounds):
+    keys = rounds[0].keys()
+    out = {}
+    for k in keys:
+        v = [r[k] for r in rounds if isinstance(r.get(k), (int, float))]
+        out[k] = statistics.median(v) if v else None
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--old", required=True)
+    ap.add_argument("--new", required=True)
+    ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--out", default="runs/compare-builds.json")
+    ap.add_argument("--work", default="runs/compare-builds")
+    a = ap.parse_args()
+    trees = {"old": os.path.abspath(a.old), "new": os.path.abspath(a.new)}
+    work = os.path.abspath(a.work)
+    rounds = {b: {"lockstep": [], "loop": []} for b in trees}
+    for i in range(a.pairs):
+        for b, tree in trees.items():
+            for kind, fn in (("lockstep", lockstep_round), ("loop", loop_round)):
+                r = fn(tree, os.path.join(work, f"{b}-{kind}-{i}"))
+                rounds[b][kind].append(r)
+                print(f"pair {i + 1}, {b}, {kind}: {r}", flush=True)
+    result = {
+        "benchmark": "compare_builds",
+        "command": " ".join(sys.argv),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": {"host": platform.node(), "kernel": platform.release(),
+                    "cpus": os.cpu_count()},
+        "builds": {b: {"tree": t, "commit": commit(t)} for b, t in trees.items()},
+        "pairs": a.pairs,
+        "rounds": rounds,
+        "median": {b: {k: medians(v) for k, v in r.items()} for b, r in rounds.items()},
+    }
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+    with open(a.out, "w") as f:
+        json.dump(result, f, indent=1)
+    m = result["median"]
+    print(f"\nmedians over {a.pairs} alternated pairs (old {result['builds']['old']['commit']}, "
+          f"new {result['builds']['new']['commit']}):")
+    for kind in ("lockstep", "loop"):
+        for k in m["old"][kind]:
+            print(f"  {kind} {k}: old {m['old'][kind][k]}, new {m['new'][kind][k]}")
+    print(f"written to {a.out}")
+
+
+if __name__ == "__main__":
+    main()
