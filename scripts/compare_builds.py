@@ -44,7 +44,7 @@ def bench(tree, args, out):
 
 
 def lockstep_round(tree, out):
-    bench(tree, ["lockstep", "--rounds", "1"], out)
+    bench(tree, ["lockstep", "scenarios/puma-eye-in-hand.toml", "--rounds", "1"], out)
     with open(os.path.join(out, "lockstep.json")) as f:
         j = json.load(f)
     return {
@@ -55,7 +55,7 @@ def lockstep_round(tree, out):
 
 
 def loop_round(tree, out):
-    bench(tree, ["loop", "--rounds", "2"], out)
+    bench(tree, ["loop", "scenarios/puma-eye-in-hand.toml", "--rounds", "2"], out)
     with open(os.path.join(out, "loop.json")) as f:
         j = json.load(f)
     rt = j["round_trip"]
@@ -71,6 +71,8 @@ def loop_round(tree, out):
 
 
 def medians(rounds):
+    if not rounds:
+        return {}
     keys = rounds[0].keys()
     out = {}
     for k in keys:
@@ -86,6 +88,7 @@ def main():
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--out", default="runs/compare-builds.json")
     ap.add_argument("--work", default="runs/compare-builds")
+    ap.add_argument("--only", choices=["lockstep", "loop"], help="one of the two benchmarks")
     a = ap.parse_args()
     trees = {"old": os.path.abspath(a.old), "new": os.path.abspath(a.new)}
     work = os.path.abspath(a.work)
@@ -93,6 +96,8 @@ def main():
     for i in range(a.pairs):
         for b, tree in trees.items():
             for kind, fn in (("lockstep", lockstep_round), ("loop", loop_round)):
+                if a.only and kind != a.only:
+                    continue
                 r = fn(tree, os.path.join(work, f"{b}-{kind}-{i}"))
                 rounds[b][kind].append(r)
                 print(f"pair {i + 1}, {b}, {kind}: {r}", flush=True)
@@ -114,6 +119,8 @@ def main():
     print(f"\nmedians over {a.pairs} alternated pairs (old {result['builds']['old']['commit']}, "
           f"new {result['builds']['new']['commit']}):")
     for kind in ("lockstep", "loop"):
+        if not rounds["old"][kind]:
+            continue
         for k in m["old"][kind]:
             print(f"  {kind} {k}: old {m['old'][kind][k]}, new {m['new'][kind][k]}")
     print(f"written to {a.out}")

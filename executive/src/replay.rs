@@ -59,13 +59,13 @@ pub struct Outcome {
 
 /// The replay's account as `executive replay` prints it: the ticks compared, and the first
 /// divergence with the largest difference of each field, or that all came out bit for bit.
-pub fn describe(run_dir: &Path, o: &Outcome) -> String {
-    let c = &o.comparison;
+pub fn describe(run_dir: &Path, outcome: &Outcome) -> String {
+    let c = &outcome.comparison;
     let mut t = format!(
         "replay of {}: {} ticks compared, {} without a recorded answer\n",
         run_dir.display(),
         c.ticks,
-        o.unrecorded
+        outcome.unrecorded
     );
     match &c.first {
         None => t += "identical: every estimate and torque, bit for bit\n",
@@ -105,18 +105,21 @@ const ANSWER_TIMEOUT_NS: u64 = 10_000_000_000;
 /// How far behind the log's newest state the replay drives (see [`drive`]).
 const WINDOW: u64 = 2 * runtime::contract::RECORDER_SLACK;
 
-/// Replays the run in `o.run_dir`; see the module's documentation.
-pub fn replay(o: &ReplayPlan) -> Result<Outcome, ReplayError> {
-    let scenario_path = o
+/// Replays the run in `plan.run_dir`; see the module's documentation.
+pub fn replay(plan: &ReplayPlan) -> Result<Outcome, ReplayError> {
+    let scenario_path = plan
         .scenario
         .clone()
-        .unwrap_or_else(|| o.run_dir.join("scenario.toml"));
+        .unwrap_or_else(|| plan.run_dir.join("scenario.toml"));
     let s = Scenario::load(&scenario_path).map_err(SupervisorError::scenario(&scenario_path))?;
-    let files = log_files(&o.run_dir);
+    let files = log_files(&plan.run_dir);
     if files.is_empty() {
-        return Err(ReplayError::NoRunLog(o.run_dir.clone()));
+        return Err(ReplayError::NoRunLog(plan.run_dir.clone()));
     }
-    let out = o.out.clone().unwrap_or_else(|| o.run_dir.join("replay"));
+    let out = plan
+        .out
+        .clone()
+        .unwrap_or_else(|| plan.run_dir.join("replay"));
     runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
     let copy = out.join("scenario.toml");
     runtime::owned::write_own_file(&copy, s.to_toml().as_bytes())
@@ -133,8 +136,8 @@ pub fn replay(o: &ReplayPlan) -> Result<Outcome, ReplayError> {
     let launch = Launch {
         binaries: vec![
             PathBuf::new(),
-            bin(&o.observer, "observer").map_err(SupervisorError::from)?,
-            bin(&o.controller, "controller").map_err(SupervisorError::from)?,
+            bin(&plan.observer, "observer").map_err(SupervisorError::from)?,
+            bin(&plan.controller, "controller").map_err(SupervisorError::from)?,
         ],
         scenario: copy,
         run_id: run.as_str().to_string(),
@@ -175,7 +178,7 @@ pub fn replay(o: &ReplayPlan) -> Result<Outcome, ReplayError> {
     let mut j = o2.comparison.to_json();
     j["run_id"] = run.as_str().into();
     j["unrecorded_ticks"] = o2.unrecorded.into();
-    j["recording"] = o.run_dir.display().to_string().into();
+    j["recording"] = plan.run_dir.display().to_string().into();
     j["scenario"] = scenario_path.display().to_string().into();
     let write = |name: &str, text: String| {
         let f = out.join(name);

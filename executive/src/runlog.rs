@@ -592,8 +592,8 @@ impl RunLog {
         // Each file stands alone: it begins with the latched messages again.
         let latched = std::mem::take(&mut self.latched);
         let now = runtime::clock::now_ns();
-        for (ch, payload) in &latched {
-            self.write_derived(*ch, 0, now, now, payload);
+        for (channel, payload) in &latched {
+            self.write_derived(*channel, 0, now, now, payload);
         }
         self.latched = latched;
         let keep = self.split.keep_files as usize;
@@ -658,15 +658,15 @@ impl RunLog {
     /// was received at `recv_ns` and published at `publish_ns` (CLOCK_MONOTONIC).
     pub fn write_derived(
         &mut self,
-        ch: Derived,
+        channel: Derived,
         sequence: u64,
         recv_ns: u64,
         publish_ns: u64,
         payload: &[u8],
     ) {
-        self.derived_written[ch.0] += 1;
+        self.derived_written[channel.0] += 1;
         let header = mcap::records::MessageHeader {
-            channel_id: self.file.derived_ids[ch.0],
+            channel_id: self.file.derived_ids[channel.0],
             sequence: sequence as u32,
             log_time: self.wall(recv_ns),
             publish_time: self.wall(publish_ns),
@@ -681,10 +681,10 @@ impl RunLog {
 
     /// Writes `payload` now and again at the start of every later file (a message a viewer
     /// needs whichever file it opens: the robot description, the static transforms).
-    pub fn latch(&mut self, ch: Derived, payload: Vec<u8>) {
+    pub fn latch(&mut self, channel: Derived, payload: Vec<u8>) {
         let now = runtime::clock::now_ns();
-        self.write_derived(ch, 0, now, now, &payload);
-        self.latched.push((ch, payload));
+        self.write_derived(channel, 0, now, now, &payload);
+        self.latched.push((channel, payload));
     }
 
     /// CLOCK_MONOTONIC nanoseconds as the log's wall-clock nanoseconds.
@@ -694,8 +694,8 @@ impl RunLog {
 
     /// Writes one sample received at `recv_ns` (CLOCK_MONOTONIC). The first write error is
     /// kept (see [`RunLog::error`]); the counts go on.
-    pub fn write<T: Logged>(&mut self, ch: Channel, x: &T, recv_ns: u64) {
-        self.topics[ch.0].count(x.source(), x.number());
+    pub fn write<T: Logged>(&mut self, channel: Channel, x: &T, recv_ns: u64) {
+        self.topics[channel.0].count(x.source(), x.number());
         let s = x.seq();
         self.buf.clear();
         self.buf.extend_from_slice(&CDR_HEADER);
@@ -705,7 +705,7 @@ impl RunLog {
             unsafe { std::slice::from_raw_parts((x as *const T).cast::<u8>(), size_of::<T>()) };
         self.buf.extend_from_slice(bytes);
         let header = mcap::records::MessageHeader {
-            channel_id: self.file.ids[ch.0],
+            channel_id: self.file.ids[channel.0],
             sequence: s as u32,
             log_time: self.wall(recv_ns),
             publish_time: self.wall(x.publish_ns()),

@@ -694,8 +694,8 @@ impl ViewerChannels {
             self.live_channels.clone(),
             meta,
         )?;
-        for (ch, stamp, payload) in &self.latched {
-            server.offer(*ch, *stamp, payload);
+        for (channel, stamp, payload) in &self.latched {
+            server.offer(*channel, *stamp, payload);
         }
         self.live = Some(server);
         Ok(())
@@ -706,12 +706,20 @@ impl ViewerChannels {
         self.live.as_ref().map_or(0, LiveServer::dropped)
     }
 
-    /// Writes the message in the encoder to channel `ch` of the log, and offers it to the live
+    /// Writes the message in the encoder to channel `channel` of the log, and offers it to the live
     /// view if `live`.
-    fn emit(&self, log: &mut RunLog, ch: Ch, seq: u64, recv_ns: u64, publish_ns: u64, live: bool) {
-        log.write_derived(ch.log, seq, recv_ns, publish_ns, self.cdr.bytes());
+    fn emit(
+        &self,
+        log: &mut RunLog,
+        channel: Ch,
+        seq: u64,
+        recv_ns: u64,
+        publish_ns: u64,
+        live: bool,
+    ) {
+        log.write_derived(channel.log, seq, recv_ns, publish_ns, self.cdr.bytes());
         if live && let Some(l) = &self.live {
-            l.offer(ch.live, log.wall(publish_ns), self.cdr.bytes());
+            l.offer(channel.live, log.wall(publish_ns), self.cdr.bytes());
         }
     }
 
@@ -724,13 +732,13 @@ impl ViewerChannels {
         recv_ns: u64,
         estimate: Option<&PoseEstimate>,
     ) {
-        let (Some(arm), Some(ch)) = (&self.arm, self.joint_states) else {
+        let (Some(arm), Some(channel)) = (&self.arm, self.joint_states) else {
             return;
         };
         let stamp = log.wall(j.publish_ns);
         let live = j.seq.is_multiple_of(self.live_every);
         encode_joint_state(&mut self.cdr, stamp, j, &self.joint_names);
-        self.emit(log, ch, j.seq, recv_ns, j.publish_ns, live);
+        self.emit(log, channel, j.seq, recv_ns, j.publish_ns, live);
         let arm = *arm;
         if encode_links(&mut self.cdr, stamp, &arm, &self.links, j, estimate) {
             self.emit(log, self.tf, j.seq, recv_ns, j.publish_ns, live);
@@ -777,14 +785,14 @@ impl ViewerChannels {
     /// `/controller/theta_distance` of telemetry `t`: ‖θ̂ − θ‖ per parameter group against the
     /// scenario's true robot (for the record; the controller never sees θ).
     pub fn telemetry(&mut self, log: &mut RunLog, t: &ControllerTelemetry, recv_ns: u64) {
-        let Some((ch, truth)) = &self.theta_distance else {
+        let Some((channel, truth)) = &self.theta_distance else {
             return;
         };
-        let ch = *ch;
+        let channel = *channel;
         let d = distances(&t.theta_hat, truth);
         encode_theta_distance(&mut self.cdr, log.wall(t.publish_ns), t.seq, &d);
         let live = t.seq.is_multiple_of(self.live_every);
-        self.emit(log, ch, t.seq, recv_ns, t.publish_ns, live);
+        self.emit(log, channel, t.seq, recv_ns, t.publish_ns, live);
     }
 
     /// Free-camera scenarios: `/tf` of the camera in the world from the ground truth, and the

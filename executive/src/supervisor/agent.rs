@@ -60,48 +60,53 @@ impl AgentOutcome {
     }
 }
 
-pub fn agent(o: &AgentPlan) -> Result<AgentOutcome, SupervisorError> {
-    let s = Scenario::load(&o.scenario).map_err(SupervisorError::scenario(&o.scenario))?;
-    o.link.check(Some(o.role))?;
-    let run = &o.run_id;
+pub fn agent(plan: &AgentPlan) -> Result<AgentOutcome, SupervisorError> {
+    let s = Scenario::load(&plan.scenario).map_err(SupervisorError::scenario(&plan.scenario))?;
+    plan.link.check(Some(plan.role))?;
+    let run = &plan.run_id;
     let mut locks = take_clean(run, "executive agent").map_err(LockError::here)?;
-    let result = run_locked(o, &s, run, &o.link, &mut locks);
+    let result = run_locked(plan, &s, run, &plan.link, &mut locks);
     locks.release();
     result
 }
 
 fn run_locked(
-    o: &AgentPlan,
+    plan: &AgentPlan,
     s: &Scenario,
     run: &RunId,
     ends: &Endpoints,
     locks: &mut RunLocks,
 ) -> Result<AgentOutcome, SupervisorError> {
-    let out = o.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("runs/{}-{}-{}", s.spec.name, o.mode, o.role.name()))
+    let out = plan.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/{}-{}-{}",
+            s.spec.name,
+            plan.mode,
+            plan.role.name()
+        ))
     });
     runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
-    let scenario = o
+    let scenario = plan
         .scenario
         .canonicalize()
-        .map_err(SupervisorError::file(&o.scenario))?;
+        .map_err(SupervisorError::file(&plan.scenario))?;
     let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out)?;
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
-    binaries[o.role.index()] = sibling(o.role.name())?;
+    binaries[plan.role.index()] = sibling(plan.role.name())?;
     let launch = Launch {
         binaries,
         scenario,
         run_id: run.as_str().to_string(),
         out,
-        mode: o.mode,
-        strategy: o.strategy,
-        priority: o.priority,
+        mode: plan.mode,
+        strategy: plan.strategy,
+        priority: plan.priority,
         cpus: vec![],
     };
     locks.admit_nodes();
     let mut table = Processes::default();
     let result = start_and_supervise(
-        o.role,
+        plan.role,
         s,
         run,
         &launch,

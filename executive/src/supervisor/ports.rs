@@ -48,14 +48,14 @@ impl OwnPorts {
     pub(super) fn ports<'a>(
         &'a mut self,
         log: &'a mut RunLog,
-        ch: Chans,
+        channels: Chans,
         viewer: ViewerChannels,
         metrics: Option<&'a MetricsServer>,
     ) -> Ports<'a> {
         Ports {
             own: self,
             log,
-            ch,
+            channels,
             viewer,
             metrics,
         }
@@ -80,7 +80,7 @@ pub struct Chans {
 pub struct Ports<'a> {
     pub own: &'a mut OwnPorts,
     pub log: &'a mut RunLog,
-    pub ch: Chans,
+    pub channels: Chans,
     pub viewer: ViewerChannels,
     pub metrics: Option<&'a MetricsServer>,
 }
@@ -96,7 +96,7 @@ impl Ports<'_> {
             start_ns,
         };
         self.own.control.publish(&c)?;
-        self.log.write(self.ch.control, &c, c.publish_ns);
+        self.log.write(self.channels.control, &c, c.publish_ns);
         Ok(())
     }
 
@@ -104,7 +104,7 @@ impl Ports<'_> {
     pub fn statuses(&mut self) -> Result<Vec<NodeStatus>, IpcError> {
         let mut v = vec![];
         while let Some(st) = self.own.status.receive()? {
-            self.log.write(self.ch.status, &st, clock::now_ns());
+            self.log.write(self.channels.status, &st, clock::now_ns());
             v.push(st);
         }
         Ok(v)
@@ -113,7 +113,7 @@ impl Ports<'_> {
 
 /// What the supervision loop keeps: the recorder (bounded) and how the run ended.
 pub struct Recording {
-    pub r: Recorder,
+    pub recorder: Recorder,
     pub stopped_by_user: bool,
     /// The first output write that failed (the run was stopped for it).
     pub write_error: Option<String>,
@@ -128,27 +128,27 @@ pub struct Recording {
 
 impl Recording {
     pub fn tick(&self) -> u64 {
-        self.r.tick()
+        self.recorder.tick()
     }
 
     pub fn note(&mut self, text: String) {
-        self.r.note(text);
+        self.recorder.note(text);
     }
 
     pub fn injected(&mut self, tick: u64, text: String) {
-        self.r.injected(tick, text);
+        self.recorder.injected(tick, text);
     }
 }
 
 pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logged>(
     sub: &Subscriber<T>,
     log: &mut RunLog,
-    ch: Channel,
+    channel: Channel,
     mut on: impl FnMut(&T, &mut RunLog, u64),
 ) -> Result<(), IpcError> {
     while let Some(x) = sub.receive()? {
         let recv = clock::now_ns();
-        log.write(ch, &x, recv);
+        log.write(channel, &x, recv);
         on(&x, log, recv);
     }
     Ok(())
@@ -157,8 +157,8 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
 /// Everything waiting on the recorded topics, ground truth first (the plant publishes it
 /// before the state of the same tick); then the ticks every topic has reached become rows.
 pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
-    let c = p.ch;
-    let r = &mut rec.r;
+    let c = p.channels;
+    let r = &mut rec.recorder;
     let v = &mut p.viewer;
     drain(&p.own.gt, p.log, c.gt, |x, log, recv| {
         r.ground_truth(s, x);

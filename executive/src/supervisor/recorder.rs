@@ -130,7 +130,7 @@ pub struct Recorder {
     pub csv_error: Option<std::io::Error>,
     facts: Vec<Facts>,
     prev_rejected: Option<u64>,
-    pub last_js: Option<JointState>,
+    pub last_joint_state: Option<JointState>,
     pub last_pe: Option<PoseEstimate>,
     /// Recorded states flagged TORQUE_MISSED.
     pub flagged_misses: u64,
@@ -168,7 +168,7 @@ impl Recorder {
             csv_error: None,
             facts: vec![Facts::default(); RING],
             prev_rejected: None,
-            last_js: None,
+            last_joint_state: None,
             last_pe: None,
             flagged_misses: 0,
             safe_stop_entered: false,
@@ -181,7 +181,7 @@ impl Recorder {
 
     /// The tick the plant has reached (its newest state recorded).
     pub fn tick(&self) -> u64 {
-        self.last_js.map_or(0, |j| j.seq)
+        self.last_joint_state.map_or(0, |j| j.seq)
     }
 
     fn facts(&mut self, tick: u64) -> Option<&mut Facts> {
@@ -226,7 +226,7 @@ impl Recorder {
     }
 
     pub fn joint_state(&mut self, s: &Scenario, j: &JointState) {
-        self.last_js = Some(*j);
+        self.last_joint_state = Some(*j);
         self.newest = Some(self.newest.map_or(j.seq, |n| n.max(j.seq)));
         if j.flags & flags::TORQUE_MISSED != 0 {
             self.flagged_misses += 1;

@@ -28,10 +28,11 @@ use runtime::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
 
-pub fn run(o: &RunPlan) -> Result<bool, RunError> {
-    o.link.check(o.kind.remote)?;
-    let mut s = Scenario::load(&o.scenario).map_err(SupervisorError::scenario(&o.scenario))?;
-    let changes = &o.overrides;
+pub fn run(plan: &RunPlan) -> Result<bool, RunError> {
+    plan.link.check(plan.kind.remote)?;
+    let mut s =
+        Scenario::load(&plan.scenario).map_err(SupervisorError::scenario(&plan.scenario))?;
+    let changes = &plan.overrides;
     let overrides = changes.flags();
     if !overrides.is_empty() {
         let mut spec = s.spec.clone();
@@ -43,26 +44,26 @@ pub fn run(o: &RunPlan) -> Result<bool, RunError> {
             spec.supervision.on_failure = p;
         }
         s = Scenario::validate(spec).map_err(|source| SupervisorError::Scenario {
-            path: o.scenario.clone(),
+            path: plan.scenario.clone(),
             overrides,
             source,
         })?;
     }
-    let run = o.run_id.clone().unwrap_or_else(RunId::fresh);
+    let run = plan.run_id.clone().unwrap_or_else(RunId::fresh);
     // One run per identity: a second one on the same topics would corrupt both.
     let mut locks = take_clean(&run, "executive").map_err(SupervisorError::from)?;
-    let result = run_locked(o, s, &run, &mut locks);
+    let result = run_locked(plan, s, &run, &mut locks);
     locks.release();
     result
 }
 
 /// The output folder, made and checked: it can hold the run, it has the run's scenario, and
 /// no summary of an earlier run.
-fn prepare_out(o: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError> {
-    let out = o
+fn prepare_out(plan: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError> {
+    let out = plan
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, o.kind.mode)));
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, plan.kind.mode)));
     runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
     let out = out.canonicalize().map_err(|source| {
         SupervisorError::out(&out)(OwnedError::Io {
@@ -93,15 +94,15 @@ fn prepare_out(o: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError> {
 
 /// The run log with its channels, and trajectory.csv (unless it is off).
 fn open_outputs(
-    o: &RunPlan,
+    plan: &RunPlan,
     s: &Scenario,
     run: &RunId,
     out: &std::path::Path,
 ) -> Result<(RunLog, Chans, ViewerChannels, Option<report::Trajectory>), SupervisorError> {
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("scenario".to_string(), s.spec.name.clone());
-    meta.insert("mode".to_string(), o.kind.mode.to_string());
-    meta.insert("strategy".to_string(), o.kind.strategy.to_string());
+    meta.insert("mode".to_string(), plan.kind.mode.to_string());
+    meta.insert("strategy".to_string(), plan.kind.strategy.to_string());
     meta.insert("run_id".to_string(), run.as_str().to_string());
     meta.insert("ticks".to_string(), s.ticks.to_string());
     meta.insert("period_s".to_string(), s.period_s.to_string());
@@ -189,17 +190,17 @@ fn robot_at_end(last: Option<JointState>, ticks: u64) -> String {
 }
 
 pub fn run_locked(
-    o: &RunPlan,
+    plan: &RunPlan,
     s: Scenario,
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
     runtime::ipc::check_shm_space().map_err(SupervisorError::from)?;
-    let cpus = o.cpus.of(o.kind.mode);
+    let cpus = plan.cpus.of(plan.kind.mode);
     // Lockstep: the executive records off the CPU the three share. (In realtime it is left
     // unpinned: kept off the plant's CPU it shares CPU 0 with the observer and controller,
     // which measured no better, see the README.)
-    if o.kind.mode == Mode::Lockstep
+    if plan.kind.mode == Mode::Lockstep
         && let Some(&c) = cpus.first()
         && cpus.iter().all(|&x| x == c)
         && let Err(e) = runtime::clock::keep_off(c)
@@ -208,17 +209,17 @@ pub fn run_locked(
     }
     // Before anything is made (a bad or taken address leaves nothing behind), and after
     // keep_off: their threads stay off the lockstep CPU too.
-    let (metrics, live) = servers(o)?;
-    let out = prepare_out(o, &s)?;
+    let (metrics, live) = servers(plan)?;
+    let out = prepare_out(plan, &s)?;
     // Every binary is there, and the run log can be written, before anything is created.
     let binaries: Vec<PathBuf> = Role::ALL
         .iter()
         .map(|r| sibling(r.name()))
         .collect::<Result<_, _>>()?;
-    let remote = match o.kind.remote {
+    let remote = match plan.kind.remote {
         Some(r) => {
             let (bin, args) =
-                runtime::placement::link_command(&s, run.as_str(), true, &o.link, &out)?;
+                runtime::placement::link_command(&s, run.as_str(), true, &plan.link, &out)?;
             Some((r, link_start(bin, &args)))
         }
         None => None,
@@ -226,8 +227,8 @@ pub fn run_locked(
     // Listening before the processes start: a monitoring host sees the run from its start.
     // Before the run log is opened: a read-only link that cannot listen refuses the run
     // with nothing written.
-    let read_only = read_only_link(o, run, locks, &out)?;
-    let (mut log, chans, mut viewer, csv) = open_outputs(o, &s, run, &out)?;
+    let read_only = read_only_link(plan, run, locks, &out)?;
+    let (mut log, chans, mut viewer, csv) = open_outputs(plan, &s, run, &out)?;
     if let Some(l) = live {
         viewer.attach_live(l, &s)?;
     }
@@ -240,16 +241,16 @@ pub fn run_locked(
         scenario: out.join("scenario.toml"),
         run_id: run.as_str().to_string(),
         out: out.clone(),
-        mode: o.kind.mode,
-        strategy: o.kind.strategy,
-        priority: o.priority,
+        mode: plan.kind.mode,
+        strategy: plan.kind.strategy,
+        priority: plan.priority,
         cpus,
     };
     let mut children = Processes::default();
     let result = start_all(&launch, remote, &mut children).and_then(|()| {
         supervise(
-            o.kind,
-            o.progress,
+            plan.kind,
+            plan.progress,
             &s,
             &node,
             &launch,
@@ -265,7 +266,7 @@ pub fn run_locked(
     drop(own);
     drop(node);
     conclude(
-        o,
+        plan,
         &s,
         run,
         &out,
@@ -278,12 +279,16 @@ pub fn run_locked(
 }
 
 /// The metrics endpoint and the live view, bound (or refused) before anything is made.
-fn servers(o: &RunPlan) -> Result<(Option<MetricsServer>, Option<LiveServer>), RunError> {
-    let metrics = o.metrics.as_deref().map(MetricsServer::bind).transpose()?;
+fn servers(plan: &RunPlan) -> Result<(Option<MetricsServer>, Option<LiveServer>), RunError> {
+    let metrics = plan
+        .metrics
+        .as_deref()
+        .map(MetricsServer::bind)
+        .transpose()?;
     if let Some(m) = &metrics {
         eprintln!("executive: metrics on http://{}/metrics", m.addr());
     }
-    let live = o.live.as_deref().map(LiveServer::bind).transpose()?;
+    let live = plan.live.as_deref().map(LiveServer::bind).transpose()?;
     if let Some(l) = &live {
         eprintln!(
             "executive: live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
@@ -295,16 +300,16 @@ fn servers(o: &RunPlan) -> Result<(Option<MetricsServer>, Option<LiveServer>), R
 
 /// The read-only link to monitoring hosts (`--monitor-listen`), listening; none without.
 fn read_only_link(
-    o: &RunPlan,
+    plan: &RunPlan,
     run: &RunId,
     locks: &mut RunLocks,
     out: &std::path::Path,
 ) -> Result<Option<super::watch::ReadOnlyLink>, RunError> {
-    if o.monitor_listen.is_empty() {
+    if plan.monitor_listen.is_empty() {
         return Ok(None);
     }
     locks.admit_nodes();
-    match super::watch::ReadOnlyLink::start(run, &o.monitor_listen, &out.join("monitor_link")) {
+    match super::watch::ReadOnlyLink::start(run, &plan.monitor_listen, &out.join("monitor_link")) {
         Ok(l) => Ok(Some(l)),
         Err(e) => {
             run.remove_files();
@@ -317,7 +322,7 @@ fn read_only_link(
 /// finished and the report written; a failed write is the run's error.
 #[allow(clippy::too_many_arguments)]
 fn conclude(
-    o: &RunPlan,
+    plan: &RunPlan,
     s: &Scenario,
     run: &RunId,
     out: &std::path::Path,
@@ -338,16 +343,16 @@ fn conclude(
         rec.note(m["note"].as_str().unwrap_or_default().to_string());
     }
     rec.monitor = monitor;
-    let csv_error = rec.r.finish(s);
+    let csv_error = rec.recorder.finish(s);
     if rec.write_error.is_none() {
         rec.write_error = end.error.clone().or_else(|| {
             csv_error.map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(&e)))
         });
     }
     let write_error = rec.write_error.clone();
-    let last = rec.r.last_js;
+    let last = rec.recorder.last_joint_state;
     let reported = finish(
-        o.kind,
+        plan.kind,
         s,
         out,
         rec,

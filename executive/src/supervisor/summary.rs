@@ -40,7 +40,7 @@ pub const PUBLISHERS: [(&str, &[&str]); 8] = [
 pub fn recording_table(
     topics: &[TopicCount],
     nodes: &[NodeSummary],
-    ch: &Processes,
+    table: &Processes,
     control_sent: u64,
     remote: Option<Role>,
 ) -> Value {
@@ -64,7 +64,7 @@ pub fn recording_table(
             let (source, own) = if *who == "executive" {
                 (0, Some(control_sent))
             } else {
-                let Some(slot) = ch.slots.iter().find(|p| p.member.name == *who) else {
+                let Some(slot) = table.slots.iter().find(|p| p.member.name == *who) else {
                     continue;
                 };
                 // Its own count, from the summary of the current incarnation.
@@ -138,10 +138,10 @@ fn nodes_json(nodes: &[NodeSummary]) -> Value {
 }
 
 /// Every incarnation of every process, and each one's last exit.
-fn processes(ch: &Processes) -> (Value, Vec<(&'static str, Option<i32>)>) {
+fn processes(table: &Processes) -> (Value, Vec<(&'static str, Option<i32>)>) {
     let mut processes = serde_json::Map::new();
     let mut exits = vec![];
-    for p in &ch.slots {
+    for p in &table.slots {
         let mut inc: Vec<Value> = p
             .history
             .iter()
@@ -199,11 +199,11 @@ fn recording_json(
     r: &super::recorder::Recorder,
     log: &crate::runlog::LogEnd,
     nodes: &[NodeSummary],
-    ch: &Processes,
+    table: &Processes,
     control_sent: u64,
     remote: Option<Role>,
 ) -> Value {
-    let mut recording = recording_table(&log.topics, nodes, ch, control_sent, remote);
+    let mut recording = recording_table(&log.topics, nodes, table, control_sent, remote);
     recording["ticks_without_plant_sample"] = json!(r.missing);
     recording["ticks_before_the_first_answer"] = json!(r.before_first);
     recording["ticks_filled_from_previous"] = json!(r.filled);
@@ -326,8 +326,8 @@ fn torque_misses(
 /// Every tick of the plant is there, and the observer and controller answered from the
 /// warm-up on (realtime: in the first ticks after START a late wake-up can skip a state, and
 /// those ticks have no estimate or torque to report yet).
-fn complete(o: RunKind, s: &Scenario, r: &super::recorder::Recorder) -> bool {
-    let warmup_ticks = match o.mode {
+fn complete(kind: RunKind, s: &Scenario, r: &super::recorder::Recorder) -> bool {
+    let warmup_ticks = match kind.mode {
         Mode::Realtime => {
             u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
         }
@@ -397,22 +397,25 @@ impl std::error::Error for ReportError {
 /// when the run passed.
 #[allow(clippy::too_many_arguments)]
 pub fn finish(
-    o: RunKind,
+    kind: RunKind,
     s: &Scenario,
     out: &Path,
     rec: Recording,
-    ch: &Processes,
+    table: &Processes,
     leftovers: &[PathBuf],
     log: &crate::runlog::LogEnd,
     control_sent: u64,
 ) -> Result<bool, ReportError> {
-    let r = &rec.r;
+    let r = &rec.recorder;
     let nodes = node_summaries(out);
     let deadlines = deadlines(&nodes);
     let plant = nodes.iter().find_map(NodeSummary::plant);
     // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
     let safe_stop = plant.map_or_else(
-        || r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
+        || {
+            r.last_joint_state
+                .is_some_and(|j| j.flags & flags::SAFE_STOP != 0)
+        },
         |p| p.safe_stop,
     );
     let (torque_misses, misses_from) = torque_misses(&deadlines, r);
@@ -420,10 +423,10 @@ pub fn finish(
         .get(PathId::PlantWakeupLateness.name())
         .and_then(|p| p["misses"].as_u64())
         .unwrap_or(0);
-    let (processes, exits) = processes(ch);
+    let (processes, exits) = processes(table);
     let faults = r.faults();
     let facts = RunFacts {
-        mode: o.mode.to_string(),
+        mode: kind.mode.to_string(),
         frames_accepted: r.last_pe.map_or(0, |e| e.frames_accepted),
         frames_rejected: r.last_pe.map_or(0, |e| e.frames_rejected),
         frames_dropped: plant.map_or(0, |p| p.frames_dropped),
@@ -435,8 +438,8 @@ pub fn finish(
         theta_hat: r.last_theta_hat(),
     };
     let mut summary = r.acc.summary(s, &facts);
-    let recording = recording_json(r, log, &nodes, ch, control_sent, o.remote);
-    let restarts = ch.restarts();
+    let recording = recording_json(r, log, &nodes, table, control_sent, kind.remote);
+    let restarts = table.restarts();
     let verdict = Verdict {
         stopped_by_user: rec.stopped_by_user,
         write_failed: rec.write_error.is_some(),
@@ -449,7 +452,7 @@ pub fn finish(
             .unwrap_or(0),
         safe_stop,
         exits_ok: exits.iter().all(|(_, c)| *c == Some(0)),
-        complete: complete(o, s, r),
+        complete: complete(kind, s, r),
     };
     let passed = verdict.passed();
     let report = SupervisedReport {
@@ -460,14 +463,14 @@ pub fn finish(
         restarts: restarts as u64,
         on_failure: s.spec.supervision.on_failure.to_string(),
         nodes: nodes_json(&nodes),
-        strategy: o.strategy.to_string(),
+        strategy: kind.strategy.to_string(),
         leftover_iceoryx2_files: leftovers.iter().map(|p| p.display().to_string()).collect(),
-        link: o
+        link: kind
             .remote
             .and_then(|_| runtime::summary::LinkSummary::read(out))
             .and_then(|l| serde_json::to_value(l).ok()),
         monitor_link: rec.monitor.clone(),
-        remote_restarts: o.remote.map(|_| rec.remote_restarts),
+        remote_restarts: kind.remote.map(|_| rec.remote_restarts),
         deadlines_note: (restarts > 0).then(|| {
             "the paths of a restarted process cover its last incarnation only (a killed process's histograms die with it)".to_string()
         }),

@@ -55,8 +55,8 @@ impl Wire for RunWire<'_, '_> {
         }
         let seen = self
             .rec
-            .r
-            .last_js
+            .recorder
+            .last_joint_state
             .is_some_and(|j| j.flags & flags::FINAL != 0);
         let k = self.rec.tick();
         if seen && k < self.s.ticks && !self.stop_sent {
@@ -134,7 +134,7 @@ pub fn supervise(
             node,
             p,
             rec: Recording {
-                r: Recorder::new(s, kind.mode, csv),
+                recorder: Recorder::new(s, kind.mode, csv),
                 stopped_by_user: false,
                 write_error: None,
                 wall_s: 0.0,
@@ -348,7 +348,7 @@ impl Supervision<'_, '_> {
             return;
         }
         self.last_metrics = now;
-        let r = &self.wire.rec.r;
+        let r = &self.wire.rec.recorder;
         let restarts = Role::ALL.map(|role| self.table.restarts_of(role));
         let mode = self.kind.mode.to_string();
         let text = metrics::render(&metrics::Snapshot {
@@ -359,7 +359,9 @@ impl Supervision<'_, '_> {
             ticks: self.s.ticks,
             period_s: self.s.period_s,
             torque_misses: r.flagged_misses,
-            safe_stop: r.last_js.is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
+            safe_stop: r
+                .last_joint_state
+                .is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
             safe_stop_entered: r.safe_stop_entered,
             restarts,
             topics: self
@@ -425,7 +427,7 @@ impl Supervision<'_, '_> {
             .error()
             .map(|e| format!("run log: {e}"))
             .or_else(|| {
-                rec.r
+                rec.recorder
                     .csv_error
                     .as_ref()
                     .map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(e)))

@@ -122,31 +122,31 @@ impl WatchOutcome {
     }
 }
 
-pub fn watch(o: &WatchPlan) -> Result<WatchOutcome, SupervisorError> {
-    let run = o.run_id.clone();
+pub fn watch(plan: &WatchPlan) -> Result<WatchOutcome, SupervisorError> {
+    let run = plan.run_id.clone();
     let mut locks = take_clean(&run, "executive watch").map_err(LockError::here)?;
-    runtime::owned::output_dir(&o.out).map_err(SupervisorError::out(&o.out))?;
-    let result = watch_locked(o, &run, &mut locks);
+    runtime::owned::output_dir(&plan.out).map_err(SupervisorError::out(&plan.out))?;
+    let result = watch_locked(plan, &run, &mut locks);
     run.remove_files();
     locks.release();
     result
 }
 
 fn watch_locked(
-    o: &WatchPlan,
+    plan: &WatchPlan,
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<WatchOutcome, SupervisorError> {
-    let (bin, args) = monitor_link_command(run.as_str(), &o.link_connect, &o.out)?;
+    let (bin, args) = monitor_link_command(run.as_str(), &plan.link_connect, &plan.out)?;
     locks.admit_nodes();
     let mut table = Processes::default();
-    let result = watch_link(o, run, &mut table, link_start(bin, &args));
+    let result = watch_link(plan, run, &mut table, link_start(bin, &args));
     table.end(Ending::Terminate, STOP_GRACE);
     if let Ok(node) = runtime::ipc::node(run, "watch") {
         let _ = node.try_cleanup_dead_nodes();
     }
     let (notes, stopped) = result?;
-    let received = LinkSummary::read(&o.out)
+    let received = LinkSummary::read(&plan.out)
         .map(|l| l.received.into_iter().collect())
         .unwrap_or_default();
     Ok(WatchOutcome {
@@ -173,7 +173,7 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 /// Starts the monitoring link and runs the supervision loop over it until the run's end came
 /// through it, it failed, or a signal stopped the watch: the notes, and whether a signal did.
 fn watch_link(
-    o: &WatchPlan,
+    plan: &WatchPlan,
     run: &RunId,
     table: &mut Processes,
     start: super::table::Start,
@@ -190,7 +190,7 @@ fn watch_link(
         "executive watch: run {}: waiting for copies from {} (link pid {}); they appear in \
          this host's iceoryx2 under the run's id",
         run.as_str(),
-        o.link_connect.join(","),
+        plan.link_connect.join(","),
         table.pid(slot)
     );
     // Nothing here is restarted: a watch follows one run, and ends with it.
