@@ -13,6 +13,7 @@ use std::io::Write;
 use std::path::Path;
 
 mod accumulator;
+pub mod figures;
 pub mod parameters;
 pub mod schema;
 pub mod vision;

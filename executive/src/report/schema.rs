@@ -184,6 +184,9 @@ pub struct SupervisedReport {
     pub deadlines_budget: DeadlineBudget,
     pub passed: bool,
     pub output_error: Option<String>,
+    /// The run's figures at its end (`report::figures::RunFigures`, as `--metrics` serves
+    /// them during the run): key → value, null where not known.
+    pub figures: Value,
 }
 
 /// One loss of vision or re-initialisation of the estimate (times from the start of the run).

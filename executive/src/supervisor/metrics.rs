@@ -4,6 +4,7 @@
 //! a time, so a slow or absent scraper costs the loop nothing (it never waits for the
 //! thread: it swaps the text under a lock the thread holds only to clone it).
 
+use crate::report::figures::RunFigures;
 use runtime::monitor::Path;
 use std::fmt::Write as _;
 use std::io::{Read, Write};
@@ -210,14 +211,8 @@ pub struct Snapshot<'a> {
     pub run_id: &'a str,
     pub mode: &'a str,
     pub scenario: &'a str,
-    /// The newest tick recorded, and the run's planned ticks.
-    pub tick: u64,
-    pub ticks: u64,
-    pub period_s: f64,
-    /// States flagged TORQUE_MISSED so far.
-    pub torque_misses: u64,
-    pub safe_stop: bool,
-    pub safe_stop_entered: bool,
+    /// The run's figures so far (the same value report.json and report.txt render).
+    pub figures: RunFigures,
     /// Restarts of plant, observer and controller.
     pub restarts: [u32; 3],
     /// Per topic: its service name, samples recorded, samples numbered but never recorded.
@@ -228,14 +223,6 @@ pub struct Snapshot<'a> {
 /// Prometheus' text exposition format (version 0.0.4) of `s`.
 pub fn render(s: &Snapshot<'_>) -> String {
     let mut o = String::with_capacity(4096);
-    run_figures(&mut o, s);
-    counters(&mut o, s);
-    paths(&mut o, s);
-    o
-}
-
-/// Which run, how far, its misses and safe stop.
-fn run_figures(o: &mut String, s: &Snapshot<'_>) {
     let _ = writeln!(
         o,
         "# HELP vfx_run_info The run: its id, mode and scenario (always 1).\n# TYPE vfx_run_info gauge\nvfx_run_info{{run_id=\"{}\",mode=\"{}\",scenario=\"{}\"}} 1",
@@ -243,51 +230,10 @@ fn run_figures(o: &mut String, s: &Snapshot<'_>) {
         escape(s.mode),
         escape(s.scenario)
     );
-    let gauge = |o: &mut String, name: &str, kind: &str, help: &str, v: String| {
-        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {v}");
-    };
-    gauge(
-        o,
-        "vfx_tick",
-        "gauge",
-        "The newest tick recorded (the plant's joint state).",
-        s.tick.to_string(),
-    );
-    gauge(
-        o,
-        "vfx_ticks_planned",
-        "gauge",
-        "The ticks the run is to take.",
-        s.ticks.to_string(),
-    );
-    gauge(
-        o,
-        "vfx_simulated_seconds",
-        "gauge",
-        "Simulated time at the newest tick recorded.",
-        float(s.tick as f64 * s.period_s),
-    );
-    gauge(
-        o,
-        "vfx_torque_misses_total",
-        "counter",
-        "States the plant flagged TORQUE_MISSED: the torque for the tick before came late or never.",
-        s.torque_misses.to_string(),
-    );
-    gauge(
-        o,
-        "vfx_safe_stop",
-        "gauge",
-        "1 while the plant is in its safe stop (the newest state's SAFE_STOP flag).",
-        u8::from(s.safe_stop).to_string(),
-    );
-    gauge(
-        o,
-        "vfx_safe_stop_entered",
-        "gauge",
-        "1 once the plant has been in its safe stop in this run.",
-        u8::from(s.safe_stop_entered).to_string(),
-    );
+    s.figures.prometheus(&mut o);
+    counters(&mut o, s);
+    paths(&mut o, s);
+    o
 }
 
 /// Restarts per process, samples recorded and lost per topic.
@@ -404,12 +350,14 @@ mod tests {
             run_id: "r1",
             mode: "realtime",
             scenario: "a \"quoted\" \\ name",
-            tick: 1500,
-            ticks: 3000,
-            period_s: 0.001,
-            torque_misses: 4,
-            safe_stop: false,
-            safe_stop_entered: true,
+            figures: RunFigures {
+                tick: 1500,
+                ticks_planned: 3000,
+                simulated_s: 1.5,
+                torque_misses: 4,
+                safe_stop_entered: true,
+                ..RunFigures::default()
+            },
             restarts: [0, 1, 2],
             topics: vec![("vfx/joint_state", 1501, 0), ("vfx/pose_estimate", 1490, 3)],
             paths,

@@ -4,6 +4,7 @@
 //! for the last few seconds only. The run log has every sample; this has what the report
 //! needs.
 
+use crate::report::figures::RunFigures;
 use crate::report::{Accumulator, FrameRecord, Row, Trajectory};
 use model::robot::JointVector;
 use nalgebra::Vector6;
@@ -182,6 +183,25 @@ impl Recorder {
     /// The tick the plant has reached (its newest state recorded).
     pub fn tick(&self) -> u64 {
         self.last_joint_state.map_or(0, |j| j.seq)
+    }
+
+    /// The run's figures as recorded so far (the camera's dropped frames are the plant's to
+    /// say, at the end).
+    pub fn figures(&self, s: &Scenario) -> RunFigures {
+        let tick = self.tick();
+        RunFigures {
+            tick,
+            ticks_planned: s.ticks,
+            simulated_s: tick as f64 * s.period_s,
+            torque_misses: self.flagged_misses,
+            safe_stop: self
+                .last_joint_state
+                .is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
+            safe_stop_entered: self.safe_stop_entered,
+            frames_accepted: self.last_pe.map_or(0, |e| e.frames_accepted),
+            frames_rejected: self.last_pe.map_or(0, |e| e.frames_rejected),
+            frames_dropped: None,
+        }
     }
 
     fn facts(&mut self, tick: u64) -> Option<&mut Facts> {

@@ -6,11 +6,11 @@ use super::policy::Role;
 use super::ports::Recording;
 use super::say;
 use super::table::{Processes, Table};
+use crate::report::figures::RunFigures;
 use crate::report::schema::{DeadlineBudget, SupervisedReport};
 use crate::report::{self, RunFacts};
 use crate::runlog::TopicCount;
 use crate::runlog::describe_io;
-use runtime::contract::flags;
 use runtime::driver::Mode;
 use runtime::monitor::PathId;
 use runtime::scenario::Scenario;
@@ -225,6 +225,7 @@ fn recording_json(
 /// report.txt: the summary, the tables, every event in order and the verdict.
 fn report_text(
     summary: &report::Summary,
+    figures: &RunFigures,
     faults: &[String],
     exits: &[(&str, Option<i32>)],
     verdict: &Verdict,
@@ -253,6 +254,7 @@ fn report_text(
             None => format!("{n} not reaped"),
         })
         .collect();
+    text += &figures.text();
     let b = &j["deadlines_budget"];
     let passed = verdict.passed();
     text += &format!(
@@ -393,6 +395,26 @@ impl std::error::Error for ReportError {
     }
 }
 
+/// The run's figures at its end: the recorder's, with the plant's own account where it left
+/// one (where the run ended, in the safe stop or not, as the plant can leave it on RESUME;
+/// its torque misses; the camera's drops); and where the misses were counted from.
+fn end_figures(
+    s: &Scenario,
+    r: &super::recorder::Recorder,
+    plant: Option<&runtime::summary::PlantFigures>,
+    deadlines: &serde_json::Map<String, Value>,
+) -> (RunFigures, &'static str) {
+    let recorded = r.figures(s);
+    let (torque_misses, misses_from) = torque_misses(deadlines, r);
+    let figures = RunFigures {
+        torque_misses,
+        safe_stop: plant.map_or(recorded.safe_stop, |p| p.safe_stop),
+        frames_dropped: plant.map(|p| p.frames_dropped),
+        ..recorded
+    };
+    (figures, misses_from)
+}
+
 /// Writes the run report (report.json, report.txt, the plots) and prints report.txt; true
 /// when the run passed.
 #[allow(clippy::too_many_arguments)]
@@ -410,15 +432,8 @@ pub fn finish(
     let nodes = node_summaries(out);
     let deadlines = deadlines(&nodes);
     let plant = nodes.iter().find_map(NodeSummary::plant);
-    // Where the run ended: in the safe stop or not (the plant can leave it on RESUME).
-    let safe_stop = plant.map_or_else(
-        || {
-            r.last_joint_state
-                .is_some_and(|j| j.flags & flags::SAFE_STOP != 0)
-        },
-        |p| p.safe_stop,
-    );
-    let (torque_misses, misses_from) = torque_misses(&deadlines, r);
+    let (figures, misses_from) = end_figures(s, r, plant, &deadlines);
+    let (safe_stop, torque_misses) = (figures.safe_stop, figures.torque_misses);
     let overruns = deadlines
         .get(PathId::PlantWakeupLateness.name())
         .and_then(|p| p["misses"].as_u64())
@@ -427,9 +442,9 @@ pub fn finish(
     let faults = r.faults();
     let facts = RunFacts {
         mode: kind.mode.to_string(),
-        frames_accepted: r.last_pe.map_or(0, |e| e.frames_accepted),
-        frames_rejected: r.last_pe.map_or(0, |e| e.frames_rejected),
-        frames_dropped: plant.map_or(0, |p| p.frames_dropped),
+        frames_accepted: figures.frames_accepted,
+        frames_rejected: figures.frames_rejected,
+        frames_dropped: figures.frames_dropped.unwrap_or(0),
         deadlines: Value::Object(deadlines),
         safe_stop,
         faults: faults.clone(),
@@ -482,10 +497,12 @@ pub fn finish(
         },
         passed,
         output_error: rec.write_error.clone(),
+        figures: figures.json(),
     };
     summary.json = serde_json::to_value(&report).unwrap_or(Value::Null);
     let text = report_text(
         &summary,
+        &figures,
         &faults,
         &exits,
         &verdict,

@@ -355,14 +355,7 @@ impl Supervision<'_, '_> {
             run_id: &self.launch.run_id,
             mode: &mode,
             scenario: &self.s.spec.name,
-            tick: r.tick(),
-            ticks: self.s.ticks,
-            period_s: self.s.period_s,
-            torque_misses: r.flagged_misses,
-            safe_stop: r
-                .last_joint_state
-                .is_some_and(|j| j.flags & flags::SAFE_STOP != 0),
-            safe_stop_entered: r.safe_stop_entered,
+            figures: r.figures(self.s),
             restarts,
             topics: self
                 .wire
