@@ -1,10 +1,10 @@
 //! The closed loop in one process, as fast as the machine allows: plant, observer and
 //! controller nodes called in the order the processes run them (DESIGN.md, data flow).
 
-use controller::{ControllerInput, ControllerNode};
+use controller::{ControllerInput, ControllerStepper};
 use executive::report::{self, Derived, FrameRecord, Row, RunFacts, Summary};
-use observer::{FrameInput, ObserverNode};
-use plant::PlantNode;
+use observer::{FrameInput, ObserverStepper};
+use plant::PlantStepper;
 use plant::safety::{Answer, SafeStop};
 use runtime::scenario::Scenario;
 use std::time::Instant;
@@ -22,9 +22,9 @@ pub struct SimRun {
 
 /// Runs the scenario for its duration (ticks 0..=N).
 pub fn run(s: &Scenario) -> SimRun {
-    let mut plant = PlantNode::from_scenario(s);
-    let mut obs = ObserverNode::from_scenario(s);
-    let mut ctrl = ControllerNode::from_scenario(s);
+    let mut plant = PlantStepper::from_scenario(s);
+    let mut obs = ObserverStepper::from_scenario(s);
+    let mut ctrl = ControllerStepper::from_scenario(s);
     let n = s.ticks as usize + 1;
     let mut rows = Vec::with_capacity(n);
     let mut telemetry = Vec::with_capacity(n);
@@ -121,8 +121,8 @@ pub fn run(s: &Scenario) -> SimRun {
 /// What the in-process run knows besides its rows: the vision counts, the safe stop, θ̂.
 fn facts(
     wall_time_s: f64,
-    obs: &ObserverNode,
-    plant: &PlantNode,
+    obs: &ObserverStepper,
+    plant: &PlantStepper,
     safety: &SafeStop,
     theta_hat: Option<model::robot::Theta>,
 ) -> RunFacts {
@@ -171,9 +171,9 @@ pub fn without_robust_term(s: &Scenario) -> Option<Scenario> {
 
 /// The three nodes part-way through a run, for measuring a step on a state mid-manoeuvre.
 pub struct MidRun {
-    pub plant: PlantNode,
-    pub observer: ObserverNode,
-    pub controller: ControllerNode,
+    pub plant: PlantStepper,
+    pub observer: ObserverStepper,
+    pub controller: ControllerStepper,
     /// The controller's input and its command at the last tick.
     pub input: ControllerInput,
     pub command: model::robot::JointVector,
@@ -184,9 +184,9 @@ pub struct MidRun {
 
 /// Runs the loop for `ticks` ticks (at least one) and stops there.
 pub fn mid_run(s: &Scenario, ticks: u64) -> MidRun {
-    let mut plant = PlantNode::from_scenario(s);
-    let mut observer = ObserverNode::from_scenario(s);
-    let mut controller = ControllerNode::from_scenario(s);
+    let mut plant = PlantStepper::from_scenario(s);
+    let mut observer = ObserverStepper::from_scenario(s);
+    let mut controller = ControllerStepper::from_scenario(s);
     let mut u_c = nalgebra::Vector6::zeros();
     let mut frame = None;
     let mut last = None;

@@ -2,7 +2,7 @@
 //! the robust torque law τ = Y θ0 + u_ξ (eqs. 38, 44) on the nominal parameters, with the
 //! saturation-type auxiliary input u_s; optionally θ0 replaced by an estimate θ̂ that the
 //! Slotine–Li update θ̂̇ = −Γ Yᵀξ moves within a box ([`adapt`]). The step is a pure function
-//! (no clock, no I/O); [`ControllerNode`] keeps θ̂ between ticks; `process` runs it as the
+//! (no clock, no I/O); [`ControllerStepper`] keeps θ̂ between ticks; `process` runs it as the
 //! `controller` process of the loop.
 
 pub mod process;
@@ -529,7 +529,7 @@ mod tests {
                 law.nominal.q_min[j] = input.q[j] - 0.5 * margin;
             }
             let theta0 = law.nominal.dynamics.theta();
-            let mut node = ControllerNode::Arm {
+            let mut node = ControllerStepper::Arm {
                 law,
                 theta_hat: theta0,
                 q_hold: None,
@@ -546,7 +546,7 @@ mod tests {
         }
         // Vision lost: the posture at the first lost tick is held; moved off it, the hold's
         // reference velocity points back.
-        let mut node = ControllerNode::Arm {
+        let mut node = ControllerStepper::Arm {
             law: config(),
             theta_hat: config().nominal.dynamics.theta(),
             q_hold: None,
@@ -578,7 +578,7 @@ mod tests {
             upper: Theta::repeat(1e3),
         });
         let theta0 = law.nominal.dynamics.theta();
-        let mut node = ControllerNode::Arm {
+        let mut node = ControllerStepper::Arm {
             law,
             theta_hat: theta0,
             q_hold: None,
@@ -810,7 +810,7 @@ pub fn free_command(u_c: &Vector6<f64>) -> JointVector {
 }
 
 #[derive(Clone, Debug)]
-pub enum ControllerNode {
+pub enum ControllerStepper {
     /// The robust torque law on the Puma, with the parameters it uses (θ0, or θ̂ as the
     /// update has moved it).
     Arm {
@@ -839,11 +839,11 @@ fn hold_posture(
     law.posture_hold(state, theta_hat, &held, mode)
 }
 
-impl ControllerNode {
+impl ControllerStepper {
     pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
         let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
         match &s.arm {
-            Some(arm) => ControllerNode::Arm {
+            Some(arm) => ControllerStepper::Arm {
                 theta_hat: arm.nominal.dynamics.theta(),
                 q_hold: None,
                 law: ControllerConfig {
@@ -868,7 +868,7 @@ impl ControllerNode {
                     posture_gain: s.spec.controller.posture_hold_gain,
                 },
             },
-            None => ControllerNode::Free { goal: s.goal, k_c },
+            None => ControllerStepper::Free { goal: s.goal, k_c },
         }
     }
 
@@ -878,7 +878,7 @@ impl ControllerNode {
     /// the law's).
     pub fn on_tick(&mut self, input: &ControllerInput) -> (JointVector, ControllerOutput) {
         match self {
-            ControllerNode::Arm {
+            ControllerStepper::Arm {
                 law,
                 theta_hat,
                 q_hold,
@@ -905,7 +905,7 @@ impl ControllerNode {
                 }
                 (out.tau, out)
             }
-            ControllerNode::Free { goal, k_c } => {
+            ControllerStepper::Free { goal, k_c } => {
                 if input.vision != VisionState::Tracking {
                     let out = ControllerOutput::hold(
                         JointVector::zeros(),
@@ -938,7 +938,7 @@ impl ControllerNode {
         qd: &JointVector,
     ) -> (JointVector, Option<ControllerOutput>) {
         match self {
-            ControllerNode::Arm {
+            ControllerStepper::Arm {
                 law,
                 theta_hat,
                 q_hold,
@@ -948,23 +948,23 @@ impl ControllerNode {
                 out.theta_hat = *theta_hat;
                 (out.tau, Some(out))
             }
-            ControllerNode::Free { .. } => (JointVector::zeros(), None),
+            ControllerStepper::Free { .. } => (JointVector::zeros(), None),
         }
     }
 
     /// The number of entries of the command: the arm's joints, or the free camera's six.
     pub fn dof(&self) -> usize {
         match self {
-            ControllerNode::Arm { law, .. } => law.nominal.dof(),
-            ControllerNode::Free { .. } => 6,
+            ControllerStepper::Arm { law, .. } => law.nominal.dof(),
+            ControllerStepper::Free { .. } => 6,
         }
     }
 
     /// The parameters the arm's law uses now (None for the free camera).
     pub fn theta_hat(&self) -> Option<&Theta> {
         match self {
-            ControllerNode::Arm { theta_hat, .. } => Some(theta_hat),
-            ControllerNode::Free { .. } => None,
+            ControllerStepper::Arm { theta_hat, .. } => Some(theta_hat),
+            ControllerStepper::Free { .. } => None,
         }
     }
 }

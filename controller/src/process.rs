@@ -1,7 +1,7 @@
 //! The controller process: on each joint state and the estimate for the same tick, computes
 //! the robust torque and publishes its telemetry, then the torque.
 
-use crate::{ControllerInput, ControllerMode, ControllerNode, ControllerOutput, VisionState};
+use crate::{ControllerInput, ControllerMode, ControllerOutput, ControllerStepper, VisionState};
 use model::robot::JointVector;
 use nalgebra::Vector6;
 use runtime::clock::{self, Strategy};
@@ -9,7 +9,8 @@ use runtime::contract::{
     self, ControllerTelemetry, JointState, NodeState, PoseEstimate, Role, TorqueCommand, services,
 };
 use runtime::driver::{
-    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
+    Context, Control, DrivenProcess, Flow, JointStateInput, Mode, Next, OnStop, ProcessError,
+    Summary,
 };
 use runtime::faults::FaultKind;
 use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
@@ -40,7 +41,7 @@ pub struct ControllerProcess {
     ports: Ports,
     paths: Paths,
     faults: Faults,
-    ctrl: ControllerNode,
+    ctrl: ControllerStepper,
     mode: Mode,
     strategy: Strategy,
     rejoin: bool,
@@ -54,10 +55,10 @@ pub struct ControllerProcess {
     last_tick: u64,
 }
 
-impl NodeLoop for ControllerProcess {
+impl DrivenProcess for ControllerProcess {
     const ROLE: Role = Role::Controller;
 
-    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+    fn open(cx: &Context<'_>) -> Result<Self, ProcessError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
             joint_state: JointStateInput::create(cx, OnStop::Now)?,
@@ -87,7 +88,7 @@ impl NodeLoop for ControllerProcess {
             ports,
             paths,
             faults,
-            ctrl: ControllerNode::from_scenario(s),
+            ctrl: ControllerStepper::from_scenario(s),
             mode: args.mode,
             lockstep_wait_ns: args.lockstep_wait_ns(),
             strategy: args.strategy,
@@ -107,11 +108,11 @@ impl NodeLoop for ControllerProcess {
         self.ports.tau.update_connections()
     }
 
-    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
+    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, ProcessError> {
         Ok(self.ports.joint_state.wait_to_start()?)
     }
 
-    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, ProcessError> {
         let misses = self.paths.latency.misses;
         if self.mode == Mode::Lockstep && !self.ports.joint_state.has_state()? {
             // Lockstep: the estimate of tick k comes after state k, so the controller sleeps

@@ -756,14 +756,14 @@ mod tests {
 
 /// The observer as one node of the loop (what the `observer` binary wraps).
 #[derive(Clone, Debug)]
-pub struct ObserverNode {
+pub struct ObserverStepper {
     pub observer: Observer,
     /// The nominal kinematics for the measured camera velocity J_b q̇ (Puma only).
     nominal: Option<model::robot::Model>,
     prev_measured: Vector6<f64>,
 }
 
-impl ObserverNode {
+impl ObserverStepper {
     pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
         let o = &s.spec.observer;
         let frame_ticks = s.max_ticks_between_frames() as usize;

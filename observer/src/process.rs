@@ -1,7 +1,7 @@
 //! The observer process: on each joint state, propagates eq. (17) to its tick, corrects
 //! from the camera frames that arrived, and publishes the estimate.
 
-use crate::{FrameInput, ObserverNode};
+use crate::{FrameInput, ObserverStepper};
 use model::camera::Features;
 use model::robot::JointVector;
 use nalgebra::Vector6;
@@ -11,7 +11,8 @@ use runtime::contract::{
     services,
 };
 use runtime::driver::{
-    Context, Control, Flow, JointStateInput, Mode, Next, NodeError, NodeLoop, OnStop, Summary,
+    Context, Control, DrivenProcess, Flow, JointStateInput, Mode, Next, OnStop, ProcessError,
+    Summary,
 };
 use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
 use runtime::monitor::{Path, PathId};
@@ -36,7 +37,7 @@ struct Paths {
 pub struct ObserverProcess {
     ports: Ports,
     paths: Paths,
-    obs: ObserverNode,
+    obs: ObserverStepper,
     mode: Mode,
     strategy: Strategy,
     lockstep_wait_ns: u64,
@@ -58,10 +59,10 @@ pub struct ObserverProcess {
     running: bool,
 }
 
-impl NodeLoop for ObserverProcess {
+impl DrivenProcess for ObserverProcess {
     const ROLE: Role = Role::Observer;
 
-    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+    fn open(cx: &Context<'_>) -> Result<Self, ProcessError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
             joint_state: JointStateInput::create(cx, OnStop::WhenIdle)?,
@@ -82,7 +83,7 @@ impl NodeLoop for ObserverProcess {
         Ok(Self {
             ports,
             paths,
-            obs: ObserverNode::from_scenario(s),
+            obs: ObserverStepper::from_scenario(s),
             mode: args.mode,
             strategy: args.strategy,
             lockstep_wait_ns: args.lockstep_wait_ns(),
@@ -112,11 +113,11 @@ impl NodeLoop for ObserverProcess {
         self.ports.est.update_connections()
     }
 
-    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, NodeError> {
+    fn wait(&mut self, _: &mut Control, _: Option<u64>) -> Result<Option<u64>, ProcessError> {
         Ok(self.ports.joint_state.wait_to_start()?)
     }
 
-    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, ProcessError> {
         let misses = self.paths.vision.misses;
         let joint_state = match self
             .ports

@@ -4,14 +4,14 @@
 
 pub mod camera;
 pub mod free_camera;
-pub mod node;
 pub mod process;
 pub mod rng;
 pub mod safety;
+pub mod stepper;
 
 pub use camera::{Camera, CameraConfig, Frame};
 pub use free_camera::FreeCamera;
-pub use node::{PlantNode, PlantOutput};
+pub use stepper::{PlantOutput, PlantStepper};
 
 use model::ModelError;
 use model::robot::{JointVector, Model};

@@ -2,7 +2,7 @@
 //! ground truth, applies the torque that answered each tick if it came in time and otherwise
 //! holds the previous one; its [`SafeStop`] decides when the robot is held instead.
 
-use crate::PlantNode;
+use crate::PlantStepper;
 use crate::safety::{Answer, Cause, SafeStop};
 use model::robot::JointVector;
 use runtime::clock::{self, PeriodicClock, Strategy};
@@ -10,7 +10,7 @@ use runtime::contract::{
     self, CameraFrame, GroundTruth, JointState, NodeState, RECORDER_SLACK, Recorded, Role,
     TorqueCommand, flags, services,
 };
-use runtime::driver::{Context, Control, Flow, Mode, NodeError, NodeLoop, Summary};
+use runtime::driver::{Context, Control, DrivenProcess, Flow, Mode, ProcessError, Summary};
 use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
 use runtime::monitor::{Path, PathId};
 use runtime::summary::{PlantFigures, RoleFigures};
@@ -61,7 +61,7 @@ pub struct PlantProcess {
     ports: Ports,
     paths: Paths,
     t: Timing,
-    plant: PlantNode,
+    plant: PlantStepper,
     safety: SafeStop,
     clk: Option<PeriodicClock>,
     /// Capture times of recent ticks, for frames published after the camera's latency.
@@ -81,10 +81,10 @@ pub struct PlantProcess {
     recorder_wait_ns: u64,
 }
 
-impl NodeLoop for PlantProcess {
+impl DrivenProcess for PlantProcess {
     const ROLE: Role = Role::Plant;
 
-    fn open(cx: &Context<'_>) -> Result<Self, NodeError> {
+    fn open(cx: &Context<'_>) -> Result<Self, ProcessError> {
         let (s, args) = (cx.scenario, cx.args);
         let ports = Ports {
             joint_state: Publisher::create(cx.node, services::JOINT_STATE)?,
@@ -128,7 +128,7 @@ impl NodeLoop for PlantProcess {
             ports,
             paths,
             t,
-            plant: PlantNode::from_scenario(s),
+            plant: PlantStepper::from_scenario(s),
             safety: SafeStop::new(
                 u64::from(s.spec.deadlines.safe_stop_after),
                 s.vision_ticks().safe_stop_after,
@@ -157,7 +157,7 @@ impl NodeLoop for PlantProcess {
     }
 
     /// On START; or, with `--autostart`, once the controller's torque publisher is there.
-    fn wait(&mut self, _: &mut Control, start: Option<u64>) -> Result<Option<u64>, NodeError> {
+    fn wait(&mut self, _: &mut Control, start: Option<u64>) -> Result<Option<u64>, ProcessError> {
         if let Some(t) = start {
             return Ok(Some(t.max(clock::now_ns())));
         }
@@ -170,7 +170,7 @@ impl NodeLoop for PlantProcess {
         Ok(None)
     }
 
-    fn begin(&mut self, control: &mut Control, start_ns: u64) -> Result<(), NodeError> {
+    fn begin(&mut self, control: &mut Control, start_ns: u64) -> Result<(), ProcessError> {
         let clk = PeriodicClock::new(start_ns, self.t.period_ns, 0);
         if self.t.mode == Mode::Realtime {
             clk.wait(0);
@@ -180,7 +180,7 @@ impl NodeLoop for PlantProcess {
         Ok(())
     }
 
-    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError> {
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, ProcessError> {
         let k = self.k;
         self.keep_behind_recorder(control, k)?;
         if control.stop && self.stopping.is_none() && k < self.t.ticks {

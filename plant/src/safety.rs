@@ -3,7 +3,7 @@
 //! damping instead of the torques that answer the ticks. The `plant` process and the
 //! in-process run (`bench sim`) both drive it.
 
-use crate::node::{Body, PlantNode};
+use crate::stepper::{Body, PlantStepper};
 use model::robot::JointVector;
 use runtime::contract::{ControllerMode, TorqueCommand};
 
@@ -176,7 +176,7 @@ impl SafeStop {
 
     /// The torque that holds the robot: gravity compensation of the true arm and joint
     /// damping; zero for the free camera.
-    pub fn hold_torque(&self, plant: &PlantNode) -> JointVector {
+    pub fn hold_torque(&self, plant: &PlantStepper) -> JointVector {
         match &plant.body {
             Body::Arm(a) => {
                 let st = a.state();

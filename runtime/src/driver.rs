@@ -99,7 +99,7 @@ impl std::error::Error for ArgsError {
     }
 }
 
-/// The command line every node takes (the executive passes the same to all three).
+/// The command line every process takes (the executive passes the same to all three).
 #[derive(Args, Clone, Debug)]
 pub struct NodeArgs {
     /// The scenario file (TOML).
@@ -208,7 +208,7 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::Relaxed)
 }
 
-/// The run-control side of a node: START/STOP from the executive, status to it.
+/// The run-control side of a process: START/STOP from the executive, status to it.
 pub struct Control {
     role: Role,
     control: Subscriber<RunControl>,
@@ -236,7 +236,7 @@ impl Control {
         })
     }
 
-    /// Publishes this node's status now.
+    /// Publishes this process's status now.
     pub fn status(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
         self.seq += 1;
         self.last_status_ns = clock::now_ns();
@@ -294,9 +294,9 @@ impl Control {
     }
 }
 
-/// Why a node process stopped with an error.
+/// Why a process stopped with an error.
 #[derive(Debug)]
-pub enum NodeError {
+pub enum ProcessError {
     /// A command-line value was refused (the error names the flag).
     Args(ArgsError),
     /// Creating this process's iceoryx2 node for the run failed.
@@ -310,36 +310,36 @@ pub enum NodeError {
     },
 }
 
-impl std::fmt::Display for NodeError {
+impl std::fmt::Display for ProcessError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            NodeError::Args(e) => e.fmt(f),
-            NodeError::Node { run, source } => write!(f, "run {run}: {source}"),
-            NodeError::Ipc(e) => e.fmt(f),
-            NodeError::Summary { dir, source } => {
+            ProcessError::Args(e) => e.fmt(f),
+            ProcessError::Node { run, source } => write!(f, "run {run}: {source}"),
+            ProcessError::Ipc(e) => e.fmt(f),
+            ProcessError::Summary { dir, source } => {
                 write!(f, "writing the summary to {}: {source}", dir.display())
             }
         }
     }
 }
 
-impl std::error::Error for NodeError {
+impl std::error::Error for ProcessError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            NodeError::Args(e) => Some(e),
-            NodeError::Node { source, .. } | NodeError::Ipc(source) => Some(source),
-            NodeError::Summary { source, .. } => Some(source),
+            ProcessError::Args(e) => Some(e),
+            ProcessError::Node { source, .. } | ProcessError::Ipc(source) => Some(source),
+            ProcessError::Summary { source, .. } => Some(source),
         }
     }
 }
 
-impl From<IpcError> for NodeError {
+impl From<IpcError> for ProcessError {
     fn from(e: IpcError) -> Self {
-        NodeError::Ipc(e)
+        ProcessError::Ipc(e)
     }
 }
 
-/// What a node is given to open its ports and build itself from the scenario.
+/// What a process is given to open its ports and build itself from the scenario.
 pub struct Context<'a> {
     pub args: &'a NodeArgs,
     pub scenario: &'a Scenario,
@@ -350,7 +350,7 @@ pub struct Context<'a> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Flow {
     Continue,
-    /// The node's part of the run is over: it writes its summary and reports DONE.
+    /// The process's part of the run is over: it writes its summary and reports DONE.
     Done,
 }
 
@@ -365,7 +365,7 @@ impl Flow {
     }
 }
 
-/// What a node writes when it stops: its deadline paths' histograms, the samples it
+/// What a process writes when it stops: its deadline paths' histograms, the samples it
 /// published per topic, its own figures, and the tick, misses and exit code of its last
 /// status.
 pub struct Summary<'a> {
@@ -381,11 +381,11 @@ pub struct Summary<'a> {
 /// be started, runs tick by tick and summarises. The driver owns everything the three share:
 /// the scenario and run from the command line, the iceoryx2 node, the control and status
 /// topics, the real-time set-up, READY while waiting, the summary files and DONE.
-pub trait NodeLoop: Sized {
+pub trait DrivenProcess: Sized {
     const ROLE: Role;
 
-    /// Opens the node's ports and builds its state from the scenario.
-    fn open(cx: &Context<'_>) -> Result<Self, NodeError>;
+    /// Opens the process's ports and builds its state from the scenario.
+    fn open(cx: &Context<'_>) -> Result<Self, ProcessError>;
 
     /// Refreshes its ports' connections (while waiting to start).
     fn connect(&self) -> Result<(), IpcError>;
@@ -393,30 +393,33 @@ pub trait NodeLoop: Sized {
     /// One round of waiting to start, after the control topic was read (`start`: a START's
     /// time of tick 0, if one came): `Some(start_ns)` begins the run. A round that returns
     /// `None` waits a little (a sleep, or for its input) so that the driver does not spin.
-    fn wait(&mut self, control: &mut Control, start: Option<u64>)
-    -> Result<Option<u64>, NodeError>;
+    fn wait(
+        &mut self,
+        control: &mut Control,
+        start: Option<u64>,
+    ) -> Result<Option<u64>, ProcessError>;
 
-    /// The run begins, tick 0 at `start_ns` (the plant starts its clock; a node that runs on
+    /// The run begins, tick 0 at `start_ns` (the plant starts its clock; a process that runs on
     /// its inputs has nothing to do).
-    fn begin(&mut self, _control: &mut Control, _start_ns: u64) -> Result<(), NodeError> {
+    fn begin(&mut self, _control: &mut Control, _start_ns: u64) -> Result<(), ProcessError> {
         Ok(())
     }
 
     /// One round of the loop: in the plant one tick; in the observer and controller one
     /// input waited for and answered.
-    fn tick(&mut self, control: &mut Control) -> Result<Flow, NodeError>;
+    fn tick(&mut self, control: &mut Control) -> Result<Flow, ProcessError>;
 
     /// The summary (the driver adds what the real-time set-up achieved and the status
     /// samples sent).
     fn summary(&self) -> Summary<'_>;
 }
 
-/// Runs node `N` for the run on the command line, from its ports to its summary.
-pub fn drive<N: NodeLoop>(args: &NodeArgs) -> Result<std::process::ExitCode, NodeError> {
-    let s = args.load_scenario().map_err(NodeError::Args)?;
-    let run = args.run().map_err(NodeError::Args)?;
+/// Runs process `N` for the run on the command line, from its ports to its summary.
+pub fn drive<N: DrivenProcess>(args: &NodeArgs) -> Result<std::process::ExitCode, ProcessError> {
+    let s = args.load_scenario().map_err(ProcessError::Args)?;
+    let run = args.run().map_err(ProcessError::Args)?;
     let who = N::ROLE.name();
-    let node = ipc::node(&run, who).map_err(|source| NodeError::Node {
+    let node = ipc::node(&run, who).map_err(|source| ProcessError::Node {
         run: run.as_str().to_string(),
         source,
     })?;
@@ -473,7 +476,7 @@ pub fn drive<N: NodeLoop>(args: &NodeArgs) -> Result<std::process::ExitCode, Nod
         },
     };
     file.write(&args.run_dir, &sum.paths)
-        .map_err(|source| NodeError::Summary {
+        .map_err(|source| ProcessError::Summary {
             dir: args.run_dir.clone(),
             source,
         })?;
@@ -481,7 +484,7 @@ pub fn drive<N: NodeLoop>(args: &NodeArgs) -> Result<std::process::ExitCode, Nod
     Ok(sum.exit)
 }
 
-/// How a node driven by the joint state takes a STOP.
+/// How a process driven by the joint state takes a STOP.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OnStop {
     /// At once: the controller stops answering first, and the plant holds.
@@ -496,11 +499,11 @@ pub enum Next {
     State(JointState),
     /// Nothing came within 100 ms (or a wake-up had nothing): go round again.
     Idle,
-    /// Stopped: the node's part of the run is over.
+    /// Stopped: the process's part of the run is over.
     Stopped,
 }
 
-/// How a node process (or the raw chain standing in for one) sets itself up: realtime gets
+/// How a process (or the raw chain standing in for one) sets itself up: realtime gets
 /// the whole real-time set-up; lockstep runs as fast as it can, unprivileged, under
 /// SCHED_BATCH ([`clock::batch`]), and is only pinned where `cpu` says (the process set shares
 /// one CPU there, see `executive run --cpus`).
@@ -559,7 +562,7 @@ impl JointStateInput {
         Ok(self.pending || self.sub.has_samples()?)
     }
 
-    /// [`NodeLoop::wait`] for a node that starts on the first joint state: waits up to
+    /// [`DrivenProcess::wait`] for a process that starts on the first joint state: waits up to
     /// 100 ms for one.
     pub fn wait_to_start(&mut self) -> Result<Option<u64>, IpcError> {
         let until = clock::now_ns() + 100_000_000;
@@ -616,10 +619,10 @@ struct NodeCli {
     args: NodeArgs,
 }
 
-/// The `main` of node binary `N`: parses the shared command line (named after its role,
+/// The `main` of process binary `N`: parses the shared command line (named after its role,
 /// described by `about`), installs the signal handlers and [`drive`]s it; an error is
 /// printed with the process's name and exits with 2.
-pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
+pub fn main<N: DrivenProcess>(about: &'static str) -> std::process::ExitCode {
     let who = N::ROLE.name();
     let matches = NodeCli::command().name(who).about(about).get_matches();
     let cli = match NodeCli::from_arg_matches(&matches) {
@@ -652,7 +655,7 @@ pub fn main<N: NodeLoop>(about: &'static str) -> std::process::ExitCode {
             std::process::ExitCode::from(2)
         }
     };
-    // The last process of the run to leave takes its lock file with it: no other node holds
+    // The last process of the run to leave takes its lock file with it: no other process holds
     // a share and no executive holds it (a refused start leaves nothing behind).
     drop(_live);
     if let Ok(run) = cli.args.run()

@@ -134,7 +134,7 @@ pub struct RunReport {
     /// Losses of vision, re-initialisations and joint limits (absent in reports from before).
     #[serde(default)]
     pub vision: VisionReport,
-    /// Per deadline path (`node_summary::PathSummary`).
+    /// Per deadline path (`runtime::summary::PathSummary`).
     pub deadlines: Value,
     pub safe_stop: bool,
     pub faults: Vec<String>,
@@ -164,11 +164,11 @@ pub struct SupervisedReport {
     pub safe_stop_entered: bool,
     pub restarts: u64,
     pub on_failure: String,
-    /// Each process's own account (`node_summary::Figures`), null if it left none.
+    /// Each process's own account (`runtime::summary::Figures`), null if it left none.
     pub nodes: Value,
     pub strategy: String,
     pub leftover_iceoryx2_files: Vec<String>,
-    /// With a process on another host: this host's link's account (`node_summary::LinkSummary`).
+    /// With a process on another host: this host's link's account (`runtime::summary::LinkSummary`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<Value>,
     /// With `--monitor-listen`: the read-only link to monitoring hosts (its endpoints, exit,

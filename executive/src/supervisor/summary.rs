@@ -109,7 +109,7 @@ pub fn recording_table(
 }
 
 /// Every process's summary (`<name>.json`) that reads back; a killed process left none.
-fn node_summaries(out: &Path) -> Vec<NodeSummary> {
+fn process_summaries(out: &Path) -> Vec<NodeSummary> {
     Role::ALL
         .iter()
         .filter_map(|r| NodeSummary::read(out, r.name()))
@@ -429,7 +429,7 @@ pub fn finish(
     control_sent: u64,
 ) -> Result<bool, ReportError> {
     let r = &rec.recorder;
-    let nodes = node_summaries(out);
+    let nodes = process_summaries(out);
     let deadlines = deadlines(&nodes);
     let plant = nodes.iter().find_map(NodeSummary::plant);
     let (figures, misses_from) = end_figures(s, r, plant, &deadlines);

@@ -32,7 +32,7 @@ pub struct PlantOutput {
 }
 
 #[derive(Clone, Debug)]
-pub struct PlantNode {
+pub struct PlantStepper {
     pub body: Body,
     pub camera: Camera,
     target_pose: RigidMotion,
@@ -44,7 +44,7 @@ pub struct PlantNode {
     flags: PlantFlags,
 }
 
-impl PlantNode {
+impl PlantStepper {
     pub fn from_scenario(s: &Scenario) -> Self {
         let c = &s.spec.camera;
         let camera = Camera::new(CameraConfig {
