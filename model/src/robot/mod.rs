@@ -312,11 +312,34 @@ mod tests {
     }
 
     #[test]
-    fn theta_round_trip() {
-        let m = Model::puma560(RigidMotion::identity());
-        let t = m.dynamics.theta();
-        let d = m.dynamics.with_theta(&t).expect("finite theta");
-        assert!((d.theta() - t).norm() < 1e-15);
+    fn with_theta_gives_the_dynamics_of_the_theta_it_is_given() {
+        // θ of another robot (heavier links, a payload, link 3's physical inertia), set into
+        // the nominal Puma: its θ is that θ, and its inverse dynamics the other robot's.
+        let m = Model::puma560(RigidMotion::translation(Vector3::new(0.0, 0.0, 0.1)));
+        let other = m
+            .perturbed(&Perturbation {
+                mass_scale: [1.3, 0.8, 1.1, 1.5, 0.7, 1.2, 1.0],
+                payload_kg: 0.5,
+                physical_link3: true,
+            })
+            .expect("valid perturbation");
+        let t = other.dynamics.theta();
+        assert!((t - m.dynamics.theta()).norm() > 1.0, "the two θ differ");
+        let set = Model {
+            dynamics: m.dynamics.with_theta(&t).expect("finite theta"),
+            ..m
+        };
+        assert!((set.dynamics.theta() - t).norm() < 1e-12);
+        let q = joint_vector([0.3, -0.7, 0.4, 0.9, -0.5, 1.1]);
+        let qd = joint_vector([0.5, -0.2, 0.8, -1.0, 0.3, 0.6]);
+        let qdd = joint_vector([1.0, 0.4, -0.6, 0.2, -1.5, 0.7]);
+        let tau = |model: &Model| model.kinematics(&q).unwrap().rnea(&qd, &qdd).unwrap();
+        let (want, got, before) = (tau(&other), tau(&set), tau(&m));
+        assert!((got - want).norm() < 1e-9 * want.norm(), "{got} vs {want}");
+        assert!(
+            (before - want).norm() > 1e-3 * want.norm(),
+            "{before} vs {want}"
+        );
     }
 
     #[test]
