@@ -76,9 +76,9 @@ fn w_dot_follows_eq_47() {
 }
 
 #[test]
-fn w_dot_follows_eq_47_for_the_ur5_and_the_redundant_panda() {
+fn w_dot_follows_eq_47_for_the_ur5_but_not_the_sampled_panda() {
     w_dot_follows_eq_47_in("ur5-ideal");
-    // The Panda's null-space term is checked in the controller (q̈_r against a finite
+    // Not the Panda: its null-space term is checked in the controller (q̈_r against a finite
     // difference of q̇_r): here, at ε = 0.01, its light wrist chatters at 500 Hz, a property of
     // the sampled loop that eq. (47), continuous, does not describe (README).
 }
