@@ -166,10 +166,13 @@ impl RunFigures {
     }
 }
 
-/// A value as Prometheus and report.txt write it: integers without a fraction.
-fn number(v: f64) -> String {
-    if v.fract() == 0.0 && v.abs() < 9e15 {
-        format!("{}", v as i64)
+/// A value as Prometheus' text format (and report.txt) writes it: the shortest decimal that
+/// reads back (an integer has no fraction), `NaN`, `+Inf`, `-Inf`.
+pub fn number(v: f64) -> String {
+    if v.is_nan() {
+        "NaN".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "+Inf" } else { "-Inf" }.into()
     } else {
         format!("{v}")
     }
@@ -191,6 +194,15 @@ mod tests {
             frames_rejected: 2,
             frames_dropped: None,
         }
+    }
+
+    #[test]
+    fn values_are_written_as_prometheus_reads_them() {
+        assert_eq!(number(4000.0), "4000");
+        assert_eq!(number(1.5), "1.5");
+        assert_eq!(number(f64::NAN), "NaN");
+        assert_eq!(number(f64::INFINITY), "+Inf");
+        assert_eq!(number(f64::NEG_INFINITY), "-Inf");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! a time, so a slow or absent scraper costs the loop nothing (it never waits for the
 //! thread: it swaps the text under a lock the thread holds only to clone it).
 
-use crate::report::figures::RunFigures;
+use crate::report::figures::{RunFigures, number};
 use runtime::monitor::Path;
 use std::fmt::Write as _;
 use std::io::{Read, Write};
@@ -280,14 +280,14 @@ fn paths(o: &mut String, s: &Snapshot<'_>) {
                 if p.samples() == 0 {
                     "NaN".to_string()
                 } else {
-                    float(p.quantile(q) as f64 / 1e9)
+                    number(p.quantile(q) as f64 / 1e9)
                 }
             );
         }
         let _ = writeln!(
             o,
             "vfx_path_latency_seconds_sum{{path=\"{l}\"}} {}\nvfx_path_latency_seconds_count{{path=\"{l}\"}} {}",
-            float(p.mean_ns() * p.samples() as f64 / 1e9),
+            number(p.mean_ns() * p.samples() as f64 / 1e9),
             p.samples()
         );
     }
@@ -311,25 +311,14 @@ fn paths(o: &mut String, s: &Snapshot<'_>) {
         let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}");
         for p in &s.paths {
             let v = match name {
-                "vfx_path_max_seconds" => Some(float(p.max() as f64 / 1e9)),
+                "vfx_path_max_seconds" => Some(number(p.max() as f64 / 1e9)),
                 "vfx_path_misses_total" => Some(p.misses.to_string()),
-                _ => p.deadline_ns.map(|d| float(d as f64 / 1e9)),
+                _ => p.deadline_ns.map(|d| number(d as f64 / 1e9)),
             };
             if let Some(v) = v {
                 let _ = writeln!(o, "{name}{{path=\"{}\"}} {v}", escape(&p.name));
             }
         }
-    }
-}
-
-/// A float as Prometheus reads it (`NaN`, `+Inf`, `-Inf` by their names).
-fn float(x: f64) -> String {
-    if x.is_nan() {
-        "NaN".into()
-    } else if x.is_infinite() {
-        if x > 0.0 { "+Inf" } else { "-Inf" }.into()
-    } else {
-        format!("{x}")
     }
 }
 

@@ -867,6 +867,24 @@ mod tests {
         ProcessLoop::new(&sv, Rules::of_run(&sv), t.len(), 0)
     }
 
+    /// A loop over `t` as the agent and watch run it (their own link carries the run).
+    fn link_loop(t: &FakeTable, on_failure: OnFailure, max_restarts: u32) -> ProcessLoop {
+        ProcessLoop::new(
+            &spec(on_failure, max_restarts),
+            Rules::of_link(),
+            t.len(),
+            0,
+        )
+    }
+
+    /// The agent's table: its link to the other host, and the observer it runs here.
+    fn agent_table() -> FakeTable {
+        FakeTable::new(&[
+            (Role::Observer, Place::Link, "the link"),
+            (Role::Observer, Place::Local, "observer"),
+        ])
+    }
+
     /// Every live slot beats, as the processes' 10 Hz statuses do.
     fn all_beat(t: &FakeTable, w: &mut FakeWire) {
         for s in t.slots.iter().filter(|s| s.alive && !s.stopped) {
@@ -1032,13 +1050,9 @@ mod tests {
 
     #[test]
     fn a_carrying_link_whose_other_host_is_gone_stops_this_hosts_part_in_order() {
-        let mut t = FakeTable::new(&[
-            (Role::Observer, Place::Link, "the link"),
-            (Role::Observer, Place::Local, "observer"),
-        ]);
+        let mut t = agent_table();
         let mut w = FakeWire::default();
-        let sv = spec(OnFailure::Restart, 3);
-        let mut l = ProcessLoop::new(&sv, Rules::of_link(), t.len(), 0);
+        let mut l = link_loop(&t, OnFailure::Restart, 3);
         t.die(0, LINK_SILENT);
         assert!(l.cycle(&mut t, &mut w, MS).unwrap());
         // No restart (a new link would wait forever): SIGTERM to the observer.
@@ -1052,13 +1066,9 @@ mod tests {
 
     #[test]
     fn a_carrying_links_clean_exit_is_the_runs_end_and_the_rest_get_their_grace() {
-        let mut t = FakeTable::new(&[
-            (Role::Observer, Place::Link, "the link"),
-            (Role::Observer, Place::Local, "observer"),
-        ]);
+        let mut t = agent_table();
         let mut w = FakeWire::default();
-        let sv = spec(OnFailure::Restart, 3);
-        let mut l = ProcessLoop::new(&sv, Rules::of_link(), t.len(), 0);
+        let mut l = link_loop(&t, OnFailure::Restart, 3);
         t.die(0, 0);
         assert!(!l.cycle(&mut t, &mut w, MS).unwrap());
         assert_eq!(l.final_at(), Some(MS));
@@ -1099,8 +1109,7 @@ mod tests {
     fn by_signal_an_orderly_stop_terminates_the_slots_in_the_tables_order() {
         let mut t = FakeTable::run(Place::Local);
         let mut w = FakeWire::default();
-        let sv = spec(OnFailure::Stop, 0);
-        let mut l = ProcessLoop::new(&sv, Rules::of_link(), t.len(), 0);
+        let mut l = link_loop(&t, OnFailure::Stop, 0);
         w.user_stop = true;
         l.cycle(&mut t, &mut w, MS).unwrap();
         let order: Vec<_> = t.signals.iter().map(|(s, sig)| (s.0, *sig)).collect();
