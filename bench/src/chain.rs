@@ -179,7 +179,7 @@ fn next_state(
 }
 
 /// The plant's side: waits for both peers, then publishes the ticks and times the answers.
-fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
+fn plant(run: &RunId, opts: &ChainOpts) -> Result<ChainRun, BenchError> {
     let node = runtime::ipc::node(run, "plant")?;
     let mut joint_state = raw::out::<JointState>(&node, JS, SUBSCRIBERS)?;
     let tau = raw::input::<TorqueCommand>(&node, TAU, SUBSCRIBERS)?;
@@ -208,22 +208,22 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
         .map_err(|e| IpcError::caused(TAU, e))?;
     let mut h = stats::histogram();
     let mut misses = 0;
-    let n = o.warmup_ticks + o.ticks;
+    let n = opts.warmup_ticks + opts.ticks;
     let start = clock::now_ns() + 20_000_000;
-    let clk = clock::PeriodicClock::new(start, o.period_ns, 0);
+    let clk = clock::PeriodicClock::new(start, opts.period_ns, 0);
     let mut measured_from = start;
     for k in 0..=n {
-        if k == o.warmup_ticks {
+        if k == opts.warmup_ticks {
             measured_from = clock::now_ns();
         }
-        if o.mode == Mode::Realtime {
+        if opts.mode == Mode::Realtime {
             clk.wait(k);
         }
         let t0 = clock::now_ns();
         joint_state.send(JointState {
             seq: k,
             publish_ns: t0,
-            t_ns: k * o.period_ns,
+            t_ns: k * opts.period_ns,
             flags: if k == n { flags::FINAL } else { 0 },
             ..Default::default()
         })?;
@@ -231,16 +231,18 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
             // The final state, answered by nobody: n round trips, as the plant's.
             break;
         }
-        let until = match o.mode {
-            Mode::Realtime => t0 + o.deadline_ns,
+        let until = match opts.mode {
+            Mode::Realtime => t0 + opts.deadline_ns,
             Mode::Lockstep => t0 + SILENCE_NS,
         };
-        let precise = o.mode == Mode::Realtime;
-        let got = tau.wait_for(o.strategy, until, precise, |t| (t.seq == k).then_some(()))?;
+        let precise = opts.mode == Mode::Realtime;
+        let got = tau.wait_for(opts.strategy, until, precise, |t| {
+            (t.seq == k).then_some(())
+        })?;
         let rt = clock::now_ns() - t0;
-        let measured = k >= o.warmup_ticks;
+        let measured = k >= opts.warmup_ticks;
         match got {
-            None if o.mode == Mode::Lockstep => {
+            None if opts.mode == Mode::Lockstep => {
                 return Err(BenchError::Silent {
                     waited_for: Waited::Torque(k),
                     within_s: SILENCE_NS / 1_000_000_000,
@@ -251,7 +253,7 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
                 // As the plant counts: a torque seen after the deadline (the plant itself
                 // woke late) is a miss too.
                 h.saturating_record(rt.max(1));
-                misses += u64::from(o.mode == Mode::Realtime && rt > o.deadline_ns);
+                misses += u64::from(opts.mode == Mode::Realtime && rt > opts.deadline_ns);
             }
             Some(_) => {}
         }
@@ -266,22 +268,22 @@ fn plant(run: &RunId, o: &ChainOpts) -> Result<ChainRun, BenchError> {
 /// One chain run: the observer and controller as child processes (this binary,
 /// `chain-peer`), the plant in a thread of this process, each set up as `executive run` sets
 /// up its process.
-pub fn measure(o: &ChainOpts) -> Result<ChainRun, BenchError> {
+pub fn measure(opts: &ChainOpts) -> Result<ChainRun, BenchError> {
     let run = RunId::fresh();
     let exe = std::env::current_exe().map_err(BenchError::Own)?;
-    let realtime = o.mode == Mode::Realtime && o.priority > 0;
+    let realtime = opts.mode == Mode::Realtime && opts.priority > 0;
     let mut children = vec![];
     for (i, role) in [Role::Observer, Role::Controller].into_iter().enumerate() {
         let mut cmd = Command::new(&exe);
         cmd.arg("chain-peer")
             .args(["--run-id", run.as_str(), "--role", role.name()])
-            .args(["--mode", &o.mode.to_string()])
-            .args(["--strategy", &o.strategy.to_string()]);
+            .args(["--mode", &opts.mode.to_string()])
+            .args(["--strategy", &opts.strategy.to_string()]);
         if realtime {
-            let p = runtime::placement::priority_of(role.in_run(), o.priority);
+            let p = runtime::placement::priority_of(role.in_run(), opts.priority);
             cmd.args(["--priority", &p.to_string()]);
         }
-        if let Some(c) = o.cpus.get(i + 1) {
+        if let Some(c) = opts.cpus.get(i + 1) {
             cmd.args(["--cpu", &c.to_string()]);
         }
         match cmd.spawn() {
@@ -297,10 +299,10 @@ pub fn measure(o: &ChainOpts) -> Result<ChainRun, BenchError> {
     }
     let result = std::thread::scope(|sc| {
         sc.spawn(|| {
-            for w in raw::set_up(o.mode, o.cpus.first().copied(), o.priority) {
+            for w in raw::set_up(opts.mode, opts.cpus.first().copied(), opts.priority) {
                 eprintln!("bench chain plant: warning: {w}");
             }
-            plant(&run, o)
+            plant(&run, opts)
         })
         .join()
         .unwrap_or_else(|_| Err(BenchError::Panicked("the chain's plant thread")))

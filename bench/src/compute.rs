@@ -40,8 +40,8 @@ fn time<F: FnMut()>(name: &'static str, n: usize, mut f: F) -> StepCost {
 }
 
 /// Measures every step `n` times from a state 0.5 s into the scenario.
-pub fn measure(s: &Scenario, n: usize) -> Vec<StepCost> {
-    let m = crate::sim::mid_run(s, 500);
+pub fn measure(scenario: &Scenario, n: usize) -> Vec<StepCost> {
+    let m = crate::sim::mid_run(scenario, 500);
     let (plant, obs, mut ctrl, ci, cmd, u_c, frame) = (
         m.plant,
         m.observer,
@@ -86,7 +86,7 @@ pub fn measure(s: &Scenario, n: usize) -> Vec<StepCost> {
             o.observer.propagate(black_box(&u_c));
         }));
     }
-    if let Some(arm) = &s.arm {
+    if let Some(arm) = &scenario.arm {
         let m = arm.nominal;
         let (q, qd) = (ci.q, ci.qd);
         out.push(time("kernel: FK + J_b + dJ_b", n, || {
@@ -110,12 +110,12 @@ pub fn measure(s: &Scenario, n: usize) -> Vec<StepCost> {
     if let Some(f) = frame {
         let g = obs.observer.estimate().pose;
         out.push(time("kernel: projection + J + pseudo-inverse", n, || {
-            let feats = camera::project(&s.intrinsics, black_box(&g), &s.target);
+            let feats = camera::project(&scenario.intrinsics, black_box(&g), &scenario.target);
             black_box(
                 camera::measurement(
-                    &s.intrinsics,
+                    &scenario.intrinsics,
                     &g,
-                    &s.target,
+                    &scenario.target,
                     &feats,
                     camera::DEFAULT_CONDITION_LIMIT,
                 )
@@ -133,9 +133,9 @@ fn unreachable_kin() -> ! {
     panic!("the simulated state is finite by construction")
 }
 
-pub fn run(s: &Scenario, n: usize, out: &Path) -> Result<Value, BenchError> {
+pub fn run(scenario: &Scenario, n: usize, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
-    let costs = measure(s, n);
+    let costs = measure(scenario, n);
     let mut rows = serde_json::Map::new();
     let mut t = String::from(
         "| step | p50 (µs) | p90 | p99 | p99.9 | max | allocations |\n|---|---|---|---|---|---|---|\n",
@@ -165,8 +165,7 @@ pub fn run(s: &Scenario, n: usize, out: &Path) -> Result<Value, BenchError> {
         &out.join("compute.svg"),
         stats::percentile_svg("Per-step compute time", &lines),
     )?;
-    let summary =
-        json!({ "benchmark": "compute", "scenario": s.spec.name, "iterations": n, "steps": rows });
+    let summary = json!({ "benchmark": "compute", "scenario": scenario.spec.name, "iterations": n, "steps": rows });
     stats::write_json(&out.join("compute.json"), &summary)?;
     print!("{t}");
     Ok(summary)

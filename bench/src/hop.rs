@@ -260,7 +260,7 @@ pub struct HopOpts {
 }
 
 /// Runs one implementation: spawns the peer (this binary, `hop-peer`), pings it.
-pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, BenchError> {
+pub fn measure(opts: &HopOpts, imp: Impl) -> Result<Histogram<u64>, BenchError> {
     let run = RunId::fresh();
     let exe = std::env::current_exe().map_err(BenchError::Own)?;
     let mut cmd = Command::new(exe);
@@ -273,26 +273,26 @@ pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, BenchError> {
         ])
         .args([
             "--strategy",
-            &o.strategy.to_string(),
+            &opts.strategy.to_string(),
             "--payload",
-            &o.payload.to_string(),
+            &opts.payload.to_string(),
             "--samples",
-            &o.samples.to_string(),
+            &opts.samples.to_string(),
         ])
-        .args(["--priority", &o.priority.to_string()]);
-    if let Some(c) = o.cpus.1 {
+        .args(["--priority", &opts.priority.to_string()]);
+    if let Some(c) = opts.cpus.1 {
         cmd.args(["--cpu", &c.to_string()]);
     }
     let mut child = cmd.spawn().map_err(BenchError::start("the peer"))?;
     let result = std::thread::scope(|sc| {
         sc.spawn(|| {
-            for w in raw::set_up(Mode::Realtime, o.cpus.0, o.priority) {
+            for w in raw::set_up(Mode::Realtime, opts.cpus.0, opts.priority) {
                 eprintln!("bench hop: warning: {w}");
             }
-            match o.payload {
-                64 => ping::<Blob64>(&run, imp, o.strategy, o.samples),
-                1024 => ping::<Blob1k>(&run, imp, o.strategy, o.samples),
-                _ => ping::<Blob16k>(&run, imp, o.strategy, o.samples),
+            match opts.payload {
+                64 => ping::<Blob64>(&run, imp, opts.strategy, opts.samples),
+                1024 => ping::<Blob1k>(&run, imp, opts.strategy, opts.samples),
+                _ => ping::<Blob16k>(&run, imp, opts.strategy, opts.samples),
             }
         })
         .join()
@@ -314,33 +314,36 @@ pub fn measure(o: &HopOpts, imp: Impl) -> Result<Histogram<u64>, BenchError> {
     Ok(h)
 }
 
-pub fn run(o: &HopOpts, out: &Path) -> Result<Value, BenchError> {
+pub fn run(opts: &HopOpts, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
-    let ours = measure(o, Impl::Ours)?;
-    let raw = measure(o, Impl::Raw)?;
-    let tag = format!("hop_{}_{}", o.strategy, o.payload);
+    let ours = measure(opts, Impl::Ours)?;
+    let raw = measure(opts, Impl::Raw)?;
+    let tag = format!("hop_{}_{}", opts.strategy, opts.payload);
     stats::write_hgrm(out, &format!("{tag}_ours"), &ours)?;
     stats::write_hgrm(out, &format!("{tag}_raw"), &raw)?;
     crate::error::write(
         &out.join(format!("{tag}.svg")),
         stats::percentile_svg(
-            &format!("One-way hop, {} strategy, {} B", o.strategy, o.payload),
+            &format!(
+                "One-way hop, {} strategy, {} B",
+                opts.strategy, opts.payload
+            ),
             &[("ours (runtime::ipc)", &ours), ("raw iceoryx2", &raw)],
         ),
     )?;
     let cmp = Comparison {
-        name: format!("hop {} {} B", o.strategy, o.payload),
+        name: format!("hop {} {} B", opts.strategy, opts.payload),
         ours: Percentiles::of(&ours),
         limit: Percentiles::of(&raw),
         limit_name: "raw iceoryx2".into(),
     };
     let summary = json!({
         "benchmark": "hop",
-        "strategy": o.strategy.to_string(),
-        "payload_bytes": o.payload,
-        "samples": o.samples,
-        "cpus": [o.cpus.0, o.cpus.1],
-        "priority": o.priority,
+        "strategy": opts.strategy.to_string(),
+        "payload_bytes": opts.payload,
+        "samples": opts.samples,
+        "cpus": [opts.cpus.0, opts.cpus.1],
+        "priority": opts.priority,
         "one_way": cmp.json(),
     });
     stats::write_json(&out.join(format!("{tag}.json")), &summary)?;

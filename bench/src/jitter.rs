@@ -24,14 +24,14 @@ pub struct JitterOpts {
 /// periods skipped. After a late wake-up the next deadline is the first one still ahead, as
 /// cyclictest does (the plant instead runs the ticks it owes back to back; those catch-up
 /// ticks are not wake-ups and would not be comparable).
-pub fn ours(o: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
+pub fn ours(opts: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
     let req = RtRequest {
-        priority: (o.priority > 0).then_some(o.priority),
-        cpu: Some(o.cpu),
+        priority: (opts.priority > 0).then_some(opts.priority),
+        cpu: Some(opts.cpu),
         lock_memory: true,
     };
-    let interval = o.interval_us * 1000;
-    let n = (o.duration_s * 1e9 / interval as f64) as u64;
+    let interval = opts.interval_us * 1000;
+    let n = (opts.duration_s * 1e9 / interval as f64) as u64;
     std::thread::scope(|sc| {
         sc.spawn(|| {
             let rep = clock::setup_realtime(&req);
@@ -63,18 +63,18 @@ pub fn ours(o: &JitterOpts) -> (Histogram<u64>, u64, Vec<String>) {
 }
 
 /// cyclictest's histogram (µs buckets) as a histogram in ns, or why it could not run.
-pub fn cyclictest(o: &JitterOpts) -> Result<Histogram<u64>, BenchError> {
+pub fn cyclictest(opts: &JitterOpts) -> Result<Histogram<u64>, BenchError> {
     let out = Command::new("cyclictest")
         .args(["-m", "-q", "-h", "20000"])
         .args([
             "-p",
-            &o.priority.to_string(),
+            &opts.priority.to_string(),
             "-i",
-            &o.interval_us.to_string(),
+            &opts.interval_us.to_string(),
             "-a",
-            &o.cpu.to_string(),
+            &opts.cpu.to_string(),
         ])
-        .args(["-D", &format!("{}", o.duration_s.ceil().max(1.0) as u64)])
+        .args(["-D", &format!("{}", opts.duration_s.ceil().max(1.0) as u64)])
         .output()
         .map_err(|e| BenchError::Cyclictest(Cyclictest::NotFound(e)))?;
     if !out.status.success() {
@@ -127,17 +127,17 @@ pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>, BenchError> {
 
 /// Ours and cyclictest in alternating rounds of at most one second.
 fn interleaved(
-    o: &JitterOpts,
+    opts: &JitterOpts,
 ) -> (
     Histogram<u64>,
     u64,
     Result<Histogram<u64>, BenchError>,
     Vec<String>,
 ) {
-    let rounds = o.duration_s.ceil().max(1.0) as usize;
+    let rounds = opts.duration_s.ceil().max(1.0) as usize;
     let slice = JitterOpts {
-        duration_s: o.duration_s / rounds as f64,
-        ..*o
+        duration_s: opts.duration_s / rounds as f64,
+        ..*opts
     };
     let mut h = stats::histogram();
     let mut c = stats::histogram();
@@ -170,9 +170,9 @@ fn interleaved(
     (h, skipped, limit, warnings)
 }
 
-pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, BenchError> {
+pub fn run(opts: &JitterOpts, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
-    let (h, skipped, limit, warnings) = interleaved(o);
+    let (h, skipped, limit, warnings) = interleaved(opts);
     for w in &warnings {
         eprintln!("bench jitter: warning: {w}");
     }
@@ -204,12 +204,12 @@ pub fn run(o: &JitterOpts, out: &Path) -> Result<Value, BenchError> {
     )?;
     let summary = json!({
         "benchmark": "jitter",
-        "interval_us": o.interval_us,
-        "duration_s": o.duration_s,
-        "priority": o.priority,
-        "cpu": o.cpu,
+        "interval_us": opts.interval_us,
+        "duration_s": opts.duration_s,
+        "priority": opts.priority,
+        "cpu": opts.cpu,
         "warnings": warnings,
-        "rounds": o.duration_s.ceil().max(1.0) as u64,
+        "rounds": opts.duration_s.ceil().max(1.0) as u64,
         "overruns_skipped": skipped,
         "wakeup": limit_json,
     });

@@ -59,17 +59,17 @@ const STEPS: [PathId; 3] = [
     PathId::ControllerStep,
 ];
 
-fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, BenchError> {
-    let d = o.duration_s.to_string();
+fn ours_round(opts: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, BenchError> {
+    let d = opts.duration_s.to_string();
     let args = [
         "--mode",
         "lockstep",
         "--strategy",
-        &o.strategy,
+        &opts.strategy,
         "--duration",
         &d,
     ];
-    let report = crate::loop_bench::executive_run(o.scenario, &args, run_dir)?;
+    let report = crate::loop_bench::executive_run(opts.scenario, &args, run_dir)?;
     let wall = report["wall_time_s"]
         .as_f64()
         .ok_or_else(|| BenchError::NoFigure {
@@ -88,19 +88,19 @@ fn ours_round(o: &LockstepOpts<'_>, run_dir: &Path) -> Result<OursRound, BenchEr
         }
     }
     Ok(OursRound {
-        sim_s: report["duration_s"].as_f64().unwrap_or(o.duration_s),
+        sim_s: report["duration_s"].as_f64().unwrap_or(opts.duration_s),
         wall_s: wall,
         steps_s,
     })
 }
 
-pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+pub fn run(opts: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
-    crate::loop_bench::check_rounds(o.duration_s, o.rounds)?;
-    let s = Scenario::load(o.scenario)
-        .and_then(|s| s.with_duration(o.duration_s))
-        .map_err(BenchError::scenario(o.scenario))?;
-    let strategy = Strategy::parse(&o.strategy)?;
+    crate::loop_bench::check_rounds(opts.duration_s, opts.rounds)?;
+    let s = Scenario::load(opts.scenario)
+        .and_then(|s| s.with_duration(opts.duration_s))
+        .map_err(BenchError::scenario(opts.scenario))?;
+    let strategy = Strategy::parse(&opts.strategy)?;
     let period_ns = (s.period_s * 1e9).round() as u64;
     let copts = ChainOpts {
         mode: Mode::Lockstep,
@@ -119,8 +119,8 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     // the same rounds: what a tick would cost with the hops and the compute and nothing else.
     let mut raw_plus_steps = Speed::default();
     let mut answered = 0;
-    for i in 0..o.rounds {
-        let r = ours_round(o, &out.join("lockstep_run"))?;
+    for i in 0..opts.rounds {
+        let r = ours_round(opts, &out.join("lockstep_run"))?;
         ours.add(r.sim_s, r.wall_s);
         let c = chain::measure(&copts).map_err(BenchError::round("chain", i))?;
         raw.add(s.ticks as f64 * s.period_s, c.wall_s);
@@ -141,10 +141,10 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
          | executive run --mode lockstep | {:.1} | {:.1} |\n\
          ours against the raw chain: {:.2}× its wall time per tick; \
          against the raw chain + our steps: {:.2}×\n",
-        o.rounds,
-        o.duration_s,
-        o.scenario.display(),
-        o.strategy,
+        opts.rounds,
+        opts.duration_s,
+        opts.scenario.display(),
+        opts.strategy,
         inproc.ratio(),
         per_tick(inproc.ratio()),
         raw.ratio(),
@@ -158,10 +158,10 @@ pub fn run(o: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     );
     let summary = json!({
         "benchmark": "lockstep",
-        "scenario": o.scenario.display().to_string(),
-        "strategy": o.strategy,
-        "rounds": o.rounds,
-        "duration_s": o.duration_s,
+        "scenario": opts.scenario.display().to_string(),
+        "strategy": opts.strategy,
+        "rounds": opts.rounds,
+        "duration_s": opts.duration_s,
         "in_process": inproc.json(),
         "raw_chain": raw.json(),
         "raw_chain_ticks_answered": answered,

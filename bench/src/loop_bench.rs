@@ -81,19 +81,19 @@ pub fn check_rounds(duration_s: f64, rounds: usize) -> Result<(), BenchError> {
 }
 
 /// One realtime round of ours.
-fn ours_round(o: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, BenchError> {
-    let (d, p) = (duration_s.to_string(), o.priority.to_string());
+fn ours_round(opts: &LoopOpts<'_>, duration_s: f64, run_dir: &Path) -> Result<Value, BenchError> {
+    let (d, p) = (duration_s.to_string(), opts.priority.to_string());
     let args = [
         "--mode",
         "realtime",
         "--duration",
         &d,
         "--strategy",
-        &o.strategy,
+        &opts.strategy,
         "--priority",
         &p,
     ];
-    executive_run(o.scenario, &args, run_dir)
+    executive_run(opts.scenario, &args, run_dir)
 }
 
 /// Adds a node's path counts (`<node>.<path>.counts.csv`) of a run to `h`.
@@ -134,24 +134,28 @@ struct Rounds {
 
 /// The chain set up as `executive run` sets up the process set in realtime, with as many
 /// measured ticks as a round of ours has after its warm-up.
-fn chain_opts(o: &LoopOpts<'_>, s: &Scenario, round_s: f64) -> Result<ChainOpts, BenchError> {
-    let period_ns = (s.period_s * 1e9).round() as u64;
-    let warmup_ticks = u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns;
+fn chain_opts(
+    opts: &LoopOpts<'_>,
+    scenario: &Scenario,
+    round_s: f64,
+) -> Result<ChainOpts, BenchError> {
+    let period_ns = (scenario.period_s * 1e9).round() as u64;
+    let warmup_ticks = u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000 / period_ns;
     Ok(ChainOpts {
         mode: Mode::Realtime,
-        strategy: Strategy::parse(&o.strategy)?,
-        ticks: ((round_s / s.period_s).round() as u64).saturating_sub(warmup_ticks),
+        strategy: Strategy::parse(&opts.strategy)?,
+        ticks: ((round_s / scenario.period_s).round() as u64).saturating_sub(warmup_ticks),
         warmup_ticks,
         period_ns,
-        deadline_ns: u64::from(s.spec.deadlines.torque_us) * 1000,
+        deadline_ns: u64::from(scenario.spec.deadlines.torque_us) * 1000,
         cpus: runtime::cpus::auto(Mode::Realtime),
-        priority: o.priority,
+        priority: opts.priority,
     })
 }
 
 /// `rounds` rounds of ours, each followed by one of the chain.
 fn measure_rounds(
-    o: &LoopOpts<'_>,
+    opts: &LoopOpts<'_>,
     copts: &ChainOpts,
     round_s: f64,
     run_dir: &Path,
@@ -165,8 +169,8 @@ fn measure_rounds(
         raw_misses: 0,
         report: Value::Null,
     };
-    for i in 0..o.rounds {
-        r.report = ours_round(o, round_s, run_dir)?;
+    for i in 0..opts.rounds {
+        r.report = ours_round(opts, round_s, run_dir)?;
         add_counts(&mut r.ours, run_dir, "plant", PathId::TorqueRoundTrip)?;
         add_counts(&mut r.obs_step, run_dir, "observer", PathId::ObserverStep)?;
         add_counts(
@@ -217,8 +221,8 @@ fn machine_wakeup(
 }
 
 /// Each stage's share of the period in a run's deadlines: as JSON, and the table's line.
-fn stage_shares(d: &Value, period_ns: f64) -> (Value, String) {
-    let q = |path: PathId, k: &str| d[path.name()][k].as_f64().unwrap_or(f64::NAN);
+fn stage_shares(deadlines: &Value, period_ns: f64) -> (Value, String) {
+    let q = |path: PathId, k: &str| deadlines[path.name()][k].as_f64().unwrap_or(f64::NAN);
     let share = |ns: f64| 100.0 * ns / period_ns;
     // The hops: what the round trip spends outside the observer's and controller's steps.
     let hops = |k: &str| {
@@ -243,7 +247,7 @@ fn stage_shares(d: &Value, period_ns: f64) -> (Value, String) {
 }
 
 /// loop.svg: both round trips over every round, the last round's other paths.
-fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), BenchError> {
+fn plot(out: &Path, run_dir: &Path, rounds: &Rounds) -> Result<(), BenchError> {
     let mut lines = vec![];
     for (node, path) in [
         ("plant", PathId::PlantWakeupLateness),
@@ -258,11 +262,11 @@ fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), BenchError> {
     }
     lines.push((
         "torque round trip, all rounds",
-        stats::percentile_points(&r.ours),
+        stats::percentile_points(&rounds.ours),
     ));
     lines.push((
         "raw chain round trip, all rounds",
-        stats::percentile_points(&r.raw),
+        stats::percentile_points(&rounds.raw),
     ));
     crate::error::write(
         &out.join("loop.svg"),
@@ -270,16 +274,16 @@ fn plot(out: &Path, run_dir: &Path, r: &Rounds) -> Result<(), BenchError> {
     )
 }
 
-pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
-    check_rounds(o.duration_s, o.rounds)?;
+pub fn run(opts: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    check_rounds(opts.duration_s, opts.rounds)?;
     crate::error::out_dir(out)?;
-    let s = Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
-    let round_s = o.duration_s / o.rounds as f64;
-    let copts = chain_opts(o, &s, round_s)?;
+    let s = Scenario::load(opts.scenario).map_err(BenchError::scenario(opts.scenario))?;
+    let round_s = opts.duration_s / opts.rounds as f64;
+    let copts = chain_opts(opts, &s, round_s)?;
     let run_dir = out.join("loop_run");
-    let r = measure_rounds(o, &copts, round_s, &run_dir)?;
+    let r = measure_rounds(opts, &copts, round_s, &run_dir)?;
     // The machine's wake-up on the plant's CPU in the same invocation, for the misses.
-    let (cyc, cyc_line) = machine_wakeup(&copts, round_s, o.priority);
+    let (cyc, cyc_line) = machine_wakeup(&copts, round_s, opts.priority);
     let d = &r.report["deadlines"];
     let (stages, shares) = stage_shares(d, copts.period_ns as f64);
     plot(out, &run_dir, &r)?;
@@ -304,7 +308,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     ];
     let t = format!(
         "{} rounds of {round_s:.1} s each, alternating; misses: ours {}, raw chain {}\n{cyc_line}{}\nthe last round's process set:\n{}{shares}",
-        o.rounds,
+        opts.rounds,
         r.ours_misses,
         r.raw_misses,
         stats::table(&cmps),
@@ -315,7 +319,7 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     let report = &r.report;
     let summary = json!({
         "benchmark": "loop",
-        "rounds": o.rounds,
+        "rounds": opts.rounds,
         "round_s": round_s,
         "round_trip": cmps[0].json(),
         "round_trip_vs_chain_plus_steps": cmps[1].json(),
@@ -326,8 +330,8 @@ pub fn run(o: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
             None => Value::Null,
         },
         "scenario": report["scenario"],
-        "duration_s": o.duration_s,
-        "strategy": o.strategy,
+        "duration_s": opts.duration_s,
+        "strategy": opts.strategy,
         "passed": report["passed"],
         "converged": report["converged"],
         "deadlines": d,

@@ -90,17 +90,17 @@ fn plot(samples: &[Sample], ratio: f64, rss_60: Option<u64>) -> String {
     }])
 }
 
-pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+pub fn run(opts: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
     let exe = std::env::current_exe()
         .map_err(BenchError::Own)?
         .with_file_name("executive");
-    let s =
-        runtime::scenario::Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
+    let s = runtime::scenario::Scenario::load(opts.scenario)
+        .map_err(BenchError::scenario(opts.scenario))?;
     let mut spec = s.spec.clone();
-    spec.duration_s = o.duration_s;
-    spec.output.log_file_mb = o.log_file_mb;
-    spec.output.log_keep_files = o.log_keep_files;
+    spec.duration_s = opts.duration_s;
+    spec.output.log_file_mb = opts.log_file_mb;
+    spec.output.log_keep_files = opts.log_keep_files;
     let s = runtime::scenario::Scenario::validate(spec).map_err(BenchError::Overrides)?;
     let scenario = out.join("memory-scenario.toml");
     crate::error::write(&scenario, s.to_toml())?;
@@ -108,7 +108,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     let _ = std::fs::remove_dir_all(&run_dir);
     println!(
         "memory: {} s of {} in lockstep, the executive's RSS every {} s; the run log in files of {} MiB, the newest {} kept",
-        o.duration_s, s.spec.name, o.sample_s, o.log_file_mb, o.log_keep_files
+        opts.duration_s, s.spec.name, opts.sample_s, opts.log_file_mb, opts.log_keep_files
     );
     let started = std::time::Instant::now();
     let mut child = Command::new(&exe)
@@ -123,7 +123,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
             "{} (build the workspace)",
             exe.display()
         )))?;
-    let (samples, status) = sample(&mut child, &run_dir, started, o.sample_s)?;
+    let (samples, status) = sample(&mut child, &run_dir, started, opts.sample_s)?;
     let max_dir = samples.iter().map(|(_, _, d)| *d).max().unwrap_or(0);
     let wall = started.elapsed().as_secs_f64();
     let report: Value = std::fs::read_to_string(run_dir.join("report.json"))
@@ -131,7 +131,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
     // Sampled in wall time; the run's own time is wall × its simulated/wall ratio.
-    let ratio = o.duration_s / wall.max(1e-9);
+    let ratio = opts.duration_s / wall.max(1e-9);
     let at = |sim_s: f64| {
         samples
             .iter()
@@ -141,7 +141,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     let rss_60 = at(60.0);
     let rss_max = samples.iter().map(|(_, r, _)| *r).max();
     let growth = rss_max.zip(rss_60).map(|(m, a)| m.saturating_sub(a));
-    let limit = u64::from(o.log_keep_files) * (u64::from(o.log_file_mb) << 20);
+    let limit = u64::from(opts.log_keep_files) * (u64::from(opts.log_file_mb) << 20);
     let csv_bytes = std::fs::metadata(run_dir.join("trajectory.csv")).map_or(0, |m| m.len());
     let svg = plot(&samples, ratio, rss_60);
     crate::error::write(&out.join("rss.svg"), svg)?;
@@ -152,7 +152,7 @@ pub fn run(o: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     crate::error::write(&out.join("rss.csv"), csv)?;
     let summary = json!({
         "scenario": s.spec.name,
-        "duration_s": o.duration_s,
+        "duration_s": opts.duration_s,
         "wall_s": wall,
         "exit": status.code(),
         "samples": samples.len(),

@@ -21,26 +21,28 @@ pub struct SimRun {
 }
 
 /// Runs the scenario for its duration (ticks 0..=N).
-pub fn run(s: &Scenario) -> SimRun {
-    let mut plant = PlantStepper::from_scenario(s);
-    let mut obs = ObserverStepper::from_scenario(s);
-    let mut ctrl = ControllerStepper::from_scenario(s);
-    let n = s.ticks as usize + 1;
+pub fn run(scenario: &Scenario) -> SimRun {
+    let mut plant = PlantStepper::from_scenario(scenario);
+    let mut obs = ObserverStepper::from_scenario(scenario);
+    let mut ctrl = ControllerStepper::from_scenario(scenario);
+    let n = scenario.ticks as usize + 1;
     let mut rows = Vec::with_capacity(n);
     let mut telemetry = Vec::with_capacity(n);
-    let mut frames = Vec::with_capacity((s.spec.camera.rate_hz * s.spec.duration_s) as usize + 2);
+    let mut frames =
+        Vec::with_capacity((scenario.spec.camera.rate_hz * scenario.spec.duration_s) as usize + 2);
     let mut last_u_c = nalgebra::Vector6::zeros();
     // The plant's safe stop, as the plant process drives it: no torque is ever late here,
     // but a non-finite one is held off the robot just the same.
     let mut safety = SafeStop::new(
-        u64::from(s.spec.deadlines.safe_stop_after),
-        s.vision_ticks().safe_stop_after,
-        s.arm
+        u64::from(scenario.spec.deadlines.safe_stop_after),
+        scenario.vision_ticks().safe_stop_after,
+        scenario
+            .arm
             .as_ref()
             .map_or(model::robot::JointVector::zeros(), |a| a.hold_damping),
     );
     let start = Instant::now();
-    for k in 0..=s.ticks {
+    for k in 0..=scenario.ticks {
         let (out, frame) = plant.output();
         let input = frame.as_ref().map(|f| FrameInput {
             seq: f.seq,
@@ -84,11 +86,11 @@ pub fn run(s: &Scenario) -> SimRun {
             vision: est.vision.code() as u8,
             age_ticks: est.age_ticks,
             reinitialisations: est.reinitialisations as u32,
-            w_theta: report::parameters::storage_term(s, tel.theta_hat.as_slice()),
+            w_theta: report::parameters::storage_term(scenario, tel.theta_hat.as_slice()),
         });
         last_u_c = tel.u_c;
         telemetry.push(tel);
-        if k < s.ticks {
+        if k < scenario.ticks {
             let command = runtime::contract::TorqueCommand {
                 tau: cmd.into(),
                 mode: tel.mode.code(),
@@ -141,15 +143,19 @@ fn facts(
 }
 
 /// Derives the true errors of every row and summarises the run.
-pub fn analyse(s: &Scenario, run: &SimRun) -> (Vec<Derived>, Summary) {
-    let derived: Vec<Derived> = run.rows.iter().map(|r| report::derive(s, r)).collect();
-    let summary = report::summarise(s, &run.rows, &derived, &run.frames, &run.facts);
+pub fn analyse(scenario: &Scenario, run: &SimRun) -> (Vec<Derived>, Summary) {
+    let derived: Vec<Derived> = run
+        .rows
+        .iter()
+        .map(|r| report::derive(scenario, r))
+        .collect();
+    let summary = report::summarise(scenario, &run.rows, &derived, &run.frames, &run.facts);
     (derived, summary)
 }
 
 /// The same scenario without the parameter update (the robust law on θ0), if it had one.
-pub fn without_adaptation(s: &Scenario) -> Option<Scenario> {
-    let mut n = s.clone();
+pub fn without_adaptation(scenario: &Scenario) -> Option<Scenario> {
+    let mut n = scenario.clone();
     n.arm.as_mut()?.adaptation.take()?;
     if let Some(a) = n.spec.controller.adaptation.as_mut() {
         a.enabled = false;
@@ -158,8 +164,8 @@ pub fn without_adaptation(s: &Scenario) -> Option<Scenario> {
 }
 
 /// The same scenario with the robust term off (the nominal law (38) with u_s = 0).
-pub fn without_robust_term(s: &Scenario) -> Option<Scenario> {
-    let mut n = s.clone();
+pub fn without_robust_term(scenario: &Scenario) -> Option<Scenario> {
+    let mut n = scenario.clone();
     let arm = n.arm.as_mut()?;
     if !arm.robust {
         return None;
@@ -183,10 +189,10 @@ pub struct MidRun {
 }
 
 /// Runs the loop for `ticks` ticks (at least one) and stops there.
-pub fn mid_run(s: &Scenario, ticks: u64) -> MidRun {
-    let mut plant = PlantStepper::from_scenario(s);
-    let mut observer = ObserverStepper::from_scenario(s);
-    let mut controller = ControllerStepper::from_scenario(s);
+pub fn mid_run(scenario: &Scenario, ticks: u64) -> MidRun {
+    let mut plant = PlantStepper::from_scenario(scenario);
+    let mut observer = ObserverStepper::from_scenario(scenario);
+    let mut controller = ControllerStepper::from_scenario(scenario);
     let mut u_c = nalgebra::Vector6::zeros();
     let mut frame = None;
     let mut last = None;

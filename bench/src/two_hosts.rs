@@ -38,13 +38,13 @@ fn sibling(name: &str) -> Result<std::path::PathBuf, BenchError> {
 
 /// One round across the link: the agent with the observer (listening), then the robot
 /// host's run (connecting); the robot host's report.
-fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, BenchError> {
+fn two_host_round(opts: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, BenchError> {
     let port = free_port()?;
     let vision_dir = dir.join("vision");
     let _ = std::fs::remove_dir_all(dir);
     let agent = Command::new(sibling("executive")?)
         .arg("agent")
-        .arg(o.scenario)
+        .arg(opts.scenario)
         .args(["--role", "observer", "--mode", "realtime"])
         .args([
             "--run-id",
@@ -57,7 +57,7 @@ fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, Bench
         .stderr(Stdio::piped())
         .spawn()
         .map_err(BenchError::start("executive agent"))?;
-    let d = o.duration_s.to_string();
+    let d = opts.duration_s.to_string();
     let connect = format!("tcp/127.0.0.1:{port}");
     let args = [
         "--mode",
@@ -69,7 +69,7 @@ fn two_host_round(o: &LinkOpts<'_>, i: usize, dir: &Path) -> Result<Value, Bench
         "--link-connect",
         &connect,
     ];
-    let report = crate::loop_bench::executive_run(o.scenario, &args, dir);
+    let report = crate::loop_bench::executive_run(opts.scenario, &args, dir);
     let said = agent
         .wait_with_output()
         .map_err(BenchError::start("executive agent (waiting for it)"))?;
@@ -126,22 +126,22 @@ impl Side {
     }
 }
 
-pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+pub fn run(opts: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     crate::error::out_dir(out)?;
-    crate::loop_bench::check_rounds(o.duration_s, o.rounds)?;
+    crate::loop_bench::check_rounds(opts.duration_s, opts.rounds)?;
     let (mut one, mut two) = (Side::new(), Side::new());
     let mut last_link = Value::Null;
-    for i in 0..o.rounds {
-        let d = o.duration_s.to_string();
+    for i in 0..opts.rounds {
+        let d = opts.duration_s.to_string();
         let dir = out.join("one_host");
         let r = crate::loop_bench::executive_run(
-            o.scenario,
+            opts.scenario,
             &["--mode", "realtime", "--duration", &d],
             &dir,
         )?;
         one.add(&r, &dir, ("observer", "vision_capture_to_estimate"))?;
         let dir = out.join("two_hosts");
-        let r = two_host_round(o, i, &dir)?;
+        let r = two_host_round(opts, i, &dir)?;
         two.add(&r, &dir, ("link", "capture_to_estimate_here"))?;
         last_link = r["link"].clone();
     }
@@ -167,9 +167,9 @@ pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     let mut t = format!(
         "{} × {} s of {}, realtime, one host and two (the observer behind vfx-link) alternating:\n\
          | µs | p50 | p99 | p99.9 | max | samples |\n|---|---|---|---|---|---|\n",
-        o.rounds,
-        o.duration_s,
-        o.scenario.display()
+        opts.rounds,
+        opts.duration_s,
+        opts.scenario.display()
     );
     t += &row("capture → estimate, one host", &c1);
     t += &row("capture → estimate at the robot host, two hosts", &c2);
@@ -187,16 +187,16 @@ pub fn run(o: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         two.misses,
         one.misses,
         two.converged,
-        o.rounds,
+        opts.rounds,
         one.converged,
-        o.rounds
+        opts.rounds
     );
     let p = Percentiles::json;
     let summary = json!({
         "benchmark": "link",
-        "scenario": o.scenario.display().to_string(),
-        "rounds": o.rounds,
-        "duration_s": o.duration_s,
+        "scenario": opts.scenario.display().to_string(),
+        "rounds": opts.rounds,
+        "duration_s": opts.duration_s,
         "one_host": {
             "capture_to_estimate": p(&c1), "torque_round_trip": p(&t1),
             "controller_hold_ticks": one.hold_ticks, "torque_misses": one.misses,

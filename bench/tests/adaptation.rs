@@ -14,9 +14,9 @@ fn shipped(name: &str) -> String {
     std::fs::read_to_string(path).unwrap()
 }
 
-fn run(s: &Scenario) -> (SimRun, Vec<Derived>, Summary) {
-    let r = sim::run(s);
-    let (d, sum) = sim::analyse(s, &r);
+fn run(scenario: &Scenario) -> (SimRun, Vec<Derived>, Summary) {
+    let r = sim::run(scenario);
+    let (d, sum) = sim::analyse(scenario, &r);
     (r, d, sum)
 }
 
@@ -151,7 +151,7 @@ fn w_dot_of_the_combined_law_follows_its_derivation() {
         let xqx = q.xqx(&xi, &e_c, &e_e);
         let tel = &r.telemetry[k];
         let tilde: Theta = tel.theta_hat - theta;
-        let robust = tel.y_t_xi.dot(&(tilde + tel.u_s));
+        let robust = tel.y_transpose_xi.dot(&(tilde + tel.u_s));
         // θ̃ᵀΓ⁻¹θ̂̇ by the same central difference as W's (θ̃ averaged over k ± 1).
         let (prev, next) = (&r.telemetry[k - 1].theta_hat, &r.telemetry[k + 1].theta_hat);
         let update: f64 = (0..tilde.len())
@@ -179,7 +179,7 @@ fn w_dot_of_the_combined_law_follows_its_derivation() {
             };
             let (p, c, n) = (at(prev[i]), at(tel.theta_hat[i]), at(next[i]));
             let mid = 0.5 * (next[i] + prev[i]) - theta[i];
-            let term = tel.y_t_xi[i] * tilde[i];
+            let term = tel.y_transpose_xi[i] * tilde[i];
             if p == 0 && c == 0 && n == 0 {
                 free += term + mid * (next[i] - prev[i]) / (2.0 * h) / a.gamma[i];
             } else if p == c && c == n {

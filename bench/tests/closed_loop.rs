@@ -13,9 +13,9 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(std::path::Path::new(&path)).expect("shipped scenario is valid")
 }
 
-fn run(s: &Scenario) -> (SimRun, Vec<Derived>, Summary) {
-    let r = sim::run(s);
-    let (d, sum) = sim::analyse(s, &r);
+fn run(scenario: &Scenario) -> (SimRun, Vec<Derived>, Summary) {
+    let r = sim::run(scenario);
+    let (d, sum) = sim::analyse(scenario, &r);
     (r, d, sum)
 }
 
@@ -87,13 +87,13 @@ fn w_dot_follows_eq_47_in(name: &str) {
     w_dot_follows_eq_47_of(name, &scenario(name));
 }
 
-fn w_dot_follows_eq_47_of(name: &str, s: &Scenario) {
-    let s = s.clone();
-    let (r, d, _) = run(&s);
-    let arm = s.arm.as_ref().unwrap();
+fn w_dot_follows_eq_47_of(name: &str, scenario: &Scenario) {
+    let scenario = scenario.clone();
+    let (r, d, _) = run(&scenario);
+    let arm = scenario.arm.as_ref().unwrap();
     let theta_tilde = arm.nominal.dynamics.theta() - arm.truth.dynamics.theta();
-    let q = lyapunov::Dissipation::of(&s).unwrap();
-    let h = s.period_s;
+    let q = lyapunov::Dissipation::of(&scenario).unwrap();
+    let h = scenario.period_s;
     let (mut worst, mut scale) = (0.0f64, 0.0f64);
     for k in 1000..d.len() - 1 {
         let xi = r.rows[k].xi;
@@ -101,7 +101,7 @@ fn w_dot_follows_eq_47_of(name: &str, s: &Scenario) {
         let e_e = d[k].e_e;
         let xqx = q.xqx(&xi, &e_c, &e_e);
         let tel = &r.telemetry[k];
-        let robust: f64 = tel.y_t_xi.dot(&(theta_tilde + tel.u_s));
+        let robust: f64 = tel.y_transpose_xi.dot(&(theta_tilde + tel.u_s));
         let predicted = -xqx - q.friction(&xi) + robust;
         let measured = (d[k + 1].w - d[k - 1].w) / (2.0 * h);
         worst = worst.max((measured - predicted).abs());

@@ -28,9 +28,9 @@ struct Ran {
     summary: Summary,
 }
 
-fn run(s: &Scenario) -> Ran {
-    let r = sim::run(s);
-    let (derived, summary) = sim::analyse(s, &r);
+fn run(scenario: &Scenario) -> Ran {
+    let r = sim::run(scenario);
+    let (derived, summary) = sim::analyse(scenario, &r);
     Ran {
         rows: r.rows,
         derived,

@@ -78,7 +78,7 @@ pub struct ControllerOutput {
     pub qd_r: JointVector,
     pub qdd_r: JointVector,
     /// Yᵀξ and u_s of eq. (44).
-    pub y_t_xi: Theta,
+    pub y_transpose_xi: Theta,
     pub u_s: Theta,
     /// The parameters the torque was computed with: θ0, or the update's θ̂ of this tick.
     pub theta_hat: Theta,
@@ -97,7 +97,7 @@ impl ControllerOutput {
             xi: JointVector::zeros(),
             qd_r: JointVector::zeros(),
             qdd_r: JointVector::zeros(),
-            y_t_xi: Theta::zeros(),
+            y_transpose_xi: Theta::zeros(),
             u_s: Theta::zeros(),
             theta_hat: Theta::zeros(),
             jacobian_condition: condition,
@@ -108,10 +108,10 @@ impl ControllerOutput {
 /// One period of the parameter update: θ̂ ← clip(θ̂ − h Γ s, lower, upper), s = Yᵀξ, component
 /// by component. With Γ diagonal, clipping to the box is the Γ⁻¹-weighted projection onto it,
 /// so for a true θ inside the box ½θ̃ᵀΓ⁻¹θ̃ never grows by the clipping.
-pub fn adapt(a: &Adaptation, theta_hat: &mut Theta, s: &Theta, h: f64) {
+pub fn adapt(adaptation: &Adaptation, theta_hat: &mut Theta, y_transpose_xi: &Theta, h: f64) {
     for i in 0..theta_hat.len() {
-        let next = theta_hat[i] - h * a.gamma[i] * s[i];
-        theta_hat[i] = next.clamp(a.lower[i], a.upper[i]);
+        let next = theta_hat[i] - h * adaptation.gamma[i] * y_transpose_xi[i];
+        theta_hat[i] = next.clamp(adaptation.lower[i], adaptation.upper[i]);
     }
 }
 
@@ -124,9 +124,9 @@ pub fn e_c(estimate: &RigidMotion, goal: &RigidMotion) -> Vector6<f64> {
 
 /// u_s of eq. (44), component by component: `−ρ_i sgn(s_i)` outside the boundary layer
 /// `|s_i| > ε_i`, `−(ρ_i/ε_i) s_i` inside, with `s = Yᵀξ`.
-pub fn u_s(y_t_xi: &Theta, rho: &Theta, epsilon: &Theta) -> Theta {
+pub fn u_s(y_transpose_xi: &Theta, rho: &Theta, epsilon: &Theta) -> Theta {
     Theta::from_fn(|i, _| {
-        let s = y_t_xi[i];
+        let s = y_transpose_xi[i];
         if s.abs() > epsilon[i] {
             -rho[i] * s.signum()
         } else {
@@ -350,9 +350,9 @@ impl ControllerConfig {
                 condition,
             );
         };
-        let y_t_xi: Theta = y.transpose() * xi;
+        let y_transpose_xi: Theta = y.transpose() * xi;
         let u_s = if self.robust {
-            u_s(&y_t_xi, &self.rho, &self.epsilon)
+            u_s(&y_transpose_xi, &self.rho, &self.epsilon)
         } else {
             Theta::zeros()
         };
@@ -375,7 +375,7 @@ impl ControllerConfig {
             xi,
             qd_r,
             qdd_r,
-            y_t_xi,
+            y_transpose_xi,
             u_s,
             theta_hat: *theta,
             jacobian_condition: condition,
@@ -595,7 +595,7 @@ mod tests {
         assert_eq!(out.mode, ControllerMode::Track);
         assert_eq!(out.theta_hat, theta0, "the torque used θ̂ as it was");
         let moved = *node.theta_hat().unwrap();
-        assert_eq!(moved, theta0 - out.y_t_xi * 1e-3, "θ̂ ← θ̂ − h Γ Yᵀξ");
+        assert_eq!(moved, theta0 - out.y_transpose_xi * 1e-3, "θ̂ ← θ̂ − h Γ Yᵀξ");
         input.qd[0] = f64::NAN;
         let (_, out) = node.on_tick(&input);
         assert_eq!(out.mode, ControllerMode::InvalidInput);
@@ -840,35 +840,42 @@ fn hold_posture(
 }
 
 impl ControllerStepper {
-    pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
-        let k_c = Vector6::from_column_slice(&s.spec.controller.k_c);
-        match &s.arm {
+    pub fn from_scenario(scenario: &runtime::scenario::Scenario) -> Self {
+        let k_c = Vector6::from_column_slice(&scenario.spec.controller.k_c);
+        match &scenario.arm {
             Some(arm) => ControllerStepper::Arm {
                 theta_hat: arm.nominal.dynamics.theta(),
                 q_hold: None,
                 law: ControllerConfig {
                     nominal: arm.nominal,
-                    goal: s.goal,
+                    goal: scenario.goal,
                     k_c,
                     k_xi: arm.k_xi,
                     robust: arm.robust,
                     rho: arm.rho,
                     epsilon: arm.epsilon,
                     torque_limit: arm.torque_limit,
-                    jacobian_condition_limit: s.spec.controller.jacobian_condition_limit,
+                    jacobian_condition_limit: scenario.spec.controller.jacobian_condition_limit,
                     hold_damping: arm.hold_damping,
-                    velocity_input: s.spec.observer.velocity_input,
+                    velocity_input: scenario.spec.observer.velocity_input,
                     adaptation: arm.adaptation,
-                    period_s: s.period_s,
+                    period_s: scenario.period_s,
                     null_space: NullSpace {
                         gain: arm.null_space_gain,
                         rest: arm.rest_q,
                     },
-                    joint_limit_margin: s.spec.controller.joint_limit_margin_deg.to_radians(),
-                    posture_gain: s.spec.controller.posture_hold_gain,
+                    joint_limit_margin: scenario
+                        .spec
+                        .controller
+                        .joint_limit_margin_deg
+                        .to_radians(),
+                    posture_gain: scenario.spec.controller.posture_hold_gain,
                 },
             },
-            None => ControllerStepper::Free { goal: s.goal, k_c },
+            None => ControllerStepper::Free {
+                goal: scenario.goal,
+                k_c,
+            },
         }
     }
 
@@ -901,7 +908,7 @@ impl ControllerStepper {
                 if let Some(a) = &law.adaptation
                     && out.mode == ControllerMode::Track
                 {
-                    adapt(a, theta_hat, &out.y_t_xi, law.period_s);
+                    adapt(a, theta_hat, &out.y_transpose_xi, law.period_s);
                 }
                 (out.tau, out)
             }

@@ -6,14 +6,19 @@ use crate::supervisor::disk::{DiskUse, mb};
 use runtime::scenario::{RhoSpec, Scenario};
 
 /// The scenario as `executive check` prints it.
-pub fn describe(s: &Scenario) -> String {
-    let sp = &s.spec;
+pub fn describe(scenario: &Scenario) -> String {
+    let sp = &scenario.spec;
     let mut t = format!("scenario `{}`: {}\n", sp.name, sp.description);
     t += &format!(
         "  plant: {:?}, {} periods of {} us ({} s, states at ticks 0..={}), {} RK4 substep(s)\n",
-        sp.plant.kind, s.ticks, sp.plant.period_us, sp.duration_s, s.ticks, sp.plant.substeps
+        sp.plant.kind,
+        scenario.ticks,
+        sp.plant.period_us,
+        sp.duration_s,
+        scenario.ticks,
+        sp.plant.substeps
     );
-    if let Some(a) = &s.arm {
+    if let Some(a) = &scenario.arm {
         let urdf = sp.plant.urdf.as_ref().map_or(String::new(), |u| {
             format!(
                 " from {} ({} to {})",
@@ -33,15 +38,15 @@ pub fn describe(s: &Scenario) -> String {
         "  camera: {} Hz, latency {} s ({} ticks), noise {} px, {} points\n",
         sp.camera.rate_hz,
         sp.camera.latency_s,
-        s.latency_ticks(),
+        scenario.latency_ticks(),
         sp.camera.noise_px,
-        s.target.len()
+        scenario.target.len()
     );
     t += &format!(
         "  observer: velocity {:?}, K_e {:?}\n",
         sp.observer.velocity_input, sp.observer.k_e
     );
-    t += &describe_controller(s);
+    t += &describe_controller(scenario);
     t += &format!(
         "  deadlines: torque {} us, vision {} us, estimate {} us; safe stop after {} misses, budget {}\n",
         sp.deadlines.torque_us,
@@ -50,7 +55,7 @@ pub fn describe(s: &Scenario) -> String {
         sp.deadlines.safe_stop_after,
         sp.deadlines.miss_budget
     );
-    let du = DiskUse::of(s);
+    let du = DiskUse::of(scenario);
     let out = &sp.output;
     t += &format!(
         "  output: run log about {} in all, in files of {} MiB, {}; trajectory.csv {} rows, about {}; at most {} on disk\n",
@@ -65,7 +70,7 @@ pub fn describe(s: &Scenario) -> String {
                 mb(du.log_kept)
             )
         },
-        report::trajectory_rows(s),
+        report::trajectory_rows(scenario),
         mb(du.csv),
         mb(du.needed())
     );
@@ -74,15 +79,15 @@ pub fn describe(s: &Scenario) -> String {
         "  supervision: on failure {}, at most {} restarts, heartbeat timeout {} ms, hung after {} ms, stop hold {} ms\n",
         sv.on_failure, sv.max_restarts, sv.heartbeat_timeout_ms, sv.hung_after_ms, sv.stop_hold_ms
     );
-    t += &describe_faults(s);
+    t += &describe_faults(scenario);
     t
 }
 
 /// The controller, the parameter update, the parameters against their bounds, Theorem 1.
-fn describe_controller(s: &Scenario) -> String {
-    let sp = &s.spec;
+fn describe_controller(scenario: &Scenario) -> String {
+    let sp = &scenario.spec;
     let mut t = String::new();
-    if let Some(a) = &s.arm {
+    if let Some(a) = &scenario.arm {
         t += &format!(
             "  controller: K_c {:?}, K_xi {:?}, robust {}, epsilon {}, sum rho {:.3}\n",
             sp.controller.k_c,
@@ -94,7 +99,10 @@ fn describe_controller(s: &Scenario) -> String {
     }
     if let (Some(spec), true) = (
         &sp.controller.adaptation,
-        s.arm.as_ref().is_some_and(|a| a.adaptation.is_some()),
+        scenario
+            .arm
+            .as_ref()
+            .is_some_and(|a| a.adaptation.is_some()),
     ) {
         let g = &spec.gamma;
         let bounds = match spec.bounds {
@@ -111,7 +119,7 @@ fn describe_controller(s: &Scenario) -> String {
     } else if sp.controller.adaptation.is_some() {
         t += "  adaptation: off (enabled = false): the robust law on theta0\n";
     }
-    if let Some(p) = report::parameters::check(s, None) {
+    if let Some(p) = report::parameters::check(scenario, None) {
         t += &format!(
             "  parameters: the true theta is {} theta0 +- rho{}\n",
             if p.within_rho { "inside" } else { "OUTSIDE" },
@@ -122,15 +130,15 @@ fn describe_controller(s: &Scenario) -> String {
             }
         );
     }
-    if let Some((omega, lam)) = report::uub_radius(s) {
+    if let Some((omega, lam)) = report::uub_radius(scenario) {
         t += &format!("  Theorem 1: omega = {omega:.4e} (lambda_min(Q) = {lam:.4})\n");
     }
     t
 }
 
 /// The faults in the file, each at its tick.
-fn describe_faults(s: &Scenario) -> String {
-    let sp = &s.spec;
+fn describe_faults(scenario: &Scenario) -> String {
+    let sp = &scenario.spec;
     let mut t = String::new();
     if sp.faults.is_empty() {
         t += "  faults: none\n";
@@ -141,7 +149,7 @@ fn describe_faults(s: &Scenario) -> String {
             "  fault: {} at {} s (tick {}): {what}\n",
             f.kind.name(),
             f.at_s,
-            f.tick(s.period_s)
+            f.tick(scenario.period_s)
         );
     }
     t

@@ -162,7 +162,7 @@ pub fn replay(plan: &ReplayPlan) -> Result<Outcome, ReplayError> {
         table.len(),
         clock::now_ns(),
     );
-    let ended = process_loop.finish(&mut table, &mut ReplayWire { p: &mut p }, clock::now_ns);
+    let ended = process_loop.finish(&mut table, &mut ReplayWire { ports: &mut p }, clock::now_ns);
     table.end(Ending::Told, STOP_GRACE);
     if let (Ok(_), Err(e)) = (&result, ended) {
         result = Err(e.into());
@@ -233,7 +233,7 @@ fn start_both(launch: &Launch, table: &mut Processes) -> Result<(), ReplayError>
 /// What the loop says at a replay's end: STOP on the replay's own control topic; what it
 /// notes (a process that did not end cleanly) goes to stderr.
 struct ReplayWire<'a> {
-    p: &'a mut Ports,
+    ports: &'a mut Ports,
 }
 
 impl Wire for ReplayWire<'_> {
@@ -242,7 +242,7 @@ impl Wire for ReplayWire<'_> {
     }
 
     fn send(&mut self, command: Command) -> Result<(), SupervisorError> {
-        Ok(send(self.p, command, 0)?)
+        Ok(send(self.ports, command, 0)?)
     }
 
     fn tick(&self) -> Option<u64> {
@@ -267,9 +267,9 @@ impl Wire for ReplayWire<'_> {
 }
 
 /// Publishes a run-control command.
-fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), IpcError> {
-    p.control.publish(&RunControl {
-        seq: p.control.sent + 1,
+fn send(ports: &mut Ports, command: Command, start_ns: u64) -> Result<(), IpcError> {
+    ports.control.publish(&RunControl {
+        seq: ports.control.sent + 1,
         publish_ns: clock::now_ns(),
         command: command.code(),
         _reserved: 0,
@@ -278,7 +278,11 @@ fn send(p: &mut Ports, command: Command, start_ns: u64) -> Result<(), IpcError> 
 }
 
 /// Waits until observer and controller are ready, starts them, and drives every tick.
-fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, ReplayError> {
+fn drive(
+    ports: &mut Ports,
+    scenario: &Scenario,
+    files: &[PathBuf],
+) -> Result<Outcome, ReplayError> {
     let mut ready = [false; 2];
     let until = clock::now_ns() + 20_000_000_000;
     while !ready.iter().all(|r| *r) {
@@ -286,16 +290,16 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Repl
             return Err(ReplayError::NotReady { within_s: 20 });
         }
         for x in [
-            p.pe.update_connections(),
-            p.tc.update_connections(),
-            p.status.update_connections(),
-            p.control.update_connections(),
-            p.joint_state.update_connections(),
-            p.cf.update_connections(),
+            ports.pe.update_connections(),
+            ports.tc.update_connections(),
+            ports.status.update_connections(),
+            ports.control.update_connections(),
+            ports.joint_state.update_connections(),
+            ports.cf.update_connections(),
         ] {
             x?;
         }
-        while let Some(st) = p.status.receive()? {
+        while let Some(st) = ports.status.receive()? {
             // Observer 2, controller 3 (the plant, 1, is the replayer's place).
             if st.state == NodeState::Ready.code() && (2..=3).contains(&st.role) {
                 ready[st.role as usize - 2] = true;
@@ -305,15 +309,15 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Repl
     }
     std::thread::sleep(std::time::Duration::from_millis(50));
     for x in [
-        p.joint_state.update_connections(),
-        p.cf.update_connections(),
-        p.pe.update_connections(),
-        p.tc.update_connections(),
+        ports.joint_state.update_connections(),
+        ports.cf.update_connections(),
+        ports.pe.update_connections(),
+        ports.tc.update_connections(),
     ] {
         x?;
     }
-    send(p, Command::Start, clock::now_ns())?;
-    let latency = s.latency_ticks();
+    send(ports, Command::Start, clock::now_ns())?;
+    let latency = scenario.latency_ticks();
     let mut d = Driver {
         window: BTreeMap::new(),
         frames: BTreeMap::new(),
@@ -345,11 +349,11 @@ fn drive(p: &mut Ports, s: &Scenario, files: &[PathBuf]) -> Result<Outcome, Repl
                 .push(f),
         }
         if newest >= d.next + WINDOW {
-            d.drive_up_to(p, newest - WINDOW)?;
+            d.drive_up_to(ports, newest - WINDOW)?;
         }
         Ok(())
     })?;
-    d.drive_up_to(p, newest)?;
+    d.drive_up_to(ports, newest)?;
     Ok(d.out)
 }
 
@@ -366,10 +370,10 @@ struct Driver {
 
 impl Driver {
     /// Drives every tick up to `upto` not driven yet.
-    fn drive_up_to(&mut self, p: &mut Ports, upto: u64) -> Result<(), ReplayError> {
+    fn drive_up_to(&mut self, ports: &mut Ports, upto: u64) -> Result<(), ReplayError> {
         while self.next <= upto && !self.done {
             let slot = self.window.remove(&self.next).unwrap_or_default();
-            self.done = tick(p, self.next, slot, &mut self.frames, &mut self.out)?;
+            self.done = tick(ports, self.next, slot, &mut self.frames, &mut self.out)?;
             self.next += 1;
         }
         Ok(())
@@ -379,7 +383,7 @@ impl Driver {
 /// Publishes tick k's frames and state and compares what answers it; true after the final
 /// state.
 fn tick(
-    p: &mut Ports,
+    ports: &mut Ports,
     k: u64,
     slot: Slot,
     frames: &mut BTreeMap<u64, Vec<CameraFrame>>,
@@ -391,12 +395,12 @@ fn tick(
     let due: Vec<u64> = frames.range(..=k).map(|(t, _)| *t).collect();
     for t in due {
         for f in frames.remove(&t).unwrap_or_default() {
-            p.cf.publish(&f)?;
+            ports.cf.publish(&f)?;
         }
     }
     let mut joint_state = joint_state;
     joint_state.publish_ns = clock::now_ns();
-    p.joint_state.publish(&joint_state)?;
+    ports.joint_state.publish(&joint_state)?;
     if joint_state.flags & flags::FINAL != 0 {
         return Ok(true);
     }
@@ -409,17 +413,17 @@ fn tick(
                 within_s: ANSWER_TIMEOUT_NS / 1_000_000_000,
             });
         }
-        let _ = p.tc.wait_until(
+        let _ = ports.tc.wait_until(
             Strategy::Event,
             (clock::now_ns() + 100_000_000).min(give_up),
         )?;
-        while let Some(t) = p.tc.receive()? {
+        while let Some(t) = ports.tc.receive()? {
             if t.seq == k {
                 tc = Some(t);
             }
         }
     }
-    while let Some(x) = p.pe.receive()? {
+    while let Some(x) = ports.pe.receive()? {
         if x.seq == k {
             pe = Some(x);
         }

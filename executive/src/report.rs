@@ -82,8 +82,8 @@ fn vec6(p: nalgebra::Vector3<f64>, r: nalgebra::Vector3<f64>) -> Vector6<f64> {
 }
 
 /// The derived quantities of one row.
-pub fn derive(s: &Scenario, row: &Row) -> Derived {
-    let g = &s.goal;
+pub fn derive(scenario: &Scenario, row: &Row) -> Derived {
+    let g = &scenario.goal;
     let t = &row.truth;
     let r_ec = t.r * g.r.transpose();
     let r_ee = row.estimate.r.transpose() * t.r;
@@ -92,7 +92,7 @@ pub fn derive(s: &Scenario, row: &Row) -> Derived {
     let e_c = vec6(p_ec, e_r(&r_ec));
     let e_e = vec6(p_ee, e_r(&r_ee));
     let v = 0.5 * p_ec.norm_squared() + phi(&r_ec) + 0.5 * p_ee.norm_squared() + phi(&r_ee);
-    let kinetic = match &s.arm {
+    let kinetic = match &scenario.arm {
         Some(a) => a
             .truth
             .kinematics(&row.q)
@@ -119,10 +119,10 @@ pub fn derive(s: &Scenario, row: &Row) -> Derived {
 
 /// Theorem 1's radius `ω = (Σ ε_i ρ_i / (4 λ_min(Q)))^½` with Q = diag(K_ξ, Bᵀ K_c B, K_e),
 /// and λ_min(Q). None for the free camera.
-pub fn uub_radius(s: &Scenario) -> Option<(f64, f64)> {
-    let arm = s.arm.as_ref()?;
-    let b = b_matrix(&s.goal.p);
-    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
+pub fn uub_radius(scenario: &Scenario) -> Option<(f64, f64)> {
+    let arm = scenario.arm.as_ref()?;
+    let b = b_matrix(&scenario.goal.p);
+    let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&scenario.spec.controller.k_c));
     let k = b.transpose() * kc * b;
     let lam_k = k.symmetric_eigenvalues().min();
     let n = arm.nominal.dof();
@@ -130,7 +130,7 @@ pub fn uub_radius(s: &Scenario) -> Option<(f64, f64)> {
         .iter()
         .copied()
         .fold(f64::INFINITY, f64::min);
-    let lam = k_xi_min.min(lam_k).min(s.k_e().min());
+    let lam = k_xi_min.min(lam_k).min(scenario.k_e().min());
     let sum: f64 = arm
         .epsilon
         .iter()
@@ -173,24 +173,24 @@ pub struct RunFacts {
 /// The summary of a run held in memory (`bench sim`): the rows fed to an [`Accumulator`],
 /// the same code that `executive run` feeds as the rows arrive.
 pub fn summarise(
-    s: &Scenario,
+    scenario: &Scenario,
     rows: &[Row],
     derived: &[Derived],
     frames: &[FrameRecord],
     facts: &RunFacts,
 ) -> Summary {
-    accumulate(s, rows, derived, frames).summary(s, facts)
+    accumulate(scenario, rows, derived, frames).summary(scenario, facts)
 }
 
 fn accumulate(
-    s: &Scenario,
+    scenario: &Scenario,
     rows: &[Row],
     derived: &[Derived],
     frames: &[FrameRecord],
 ) -> Accumulator {
-    let mut acc = Accumulator::new(s);
+    let mut acc = Accumulator::new(scenario);
     for (r, d) in rows.iter().zip(derived) {
-        acc.push_derived(s, r, d);
+        acc.push_derived(scenario, r, d);
     }
     for f in frames {
         acc.push_frame(*f);
@@ -291,10 +291,10 @@ fn sci(v: &Value) -> String {
 
 /// Theorem 1's check in report.txt: ω against ‖x‖, where the run settled, and W (W_a with the
 /// parameter update) outside the ball.
-fn uub_lines(j: &Value) -> String {
+fn uub_lines(uub: &Value) -> String {
     let f = sci;
     let mut s = String::new();
-    let u = &j["uub"];
+    let u = &uub["uub"];
     s += &format!(
         "Theorem 1: omega {}  max |x| over the {} {}  held: {}  (ratio {:.3})\n",
         f(&u["omega"]),
@@ -303,7 +303,7 @@ fn uub_lines(j: &Value) -> String {
         u["held"],
         u["ratio_to_omega"].as_f64().unwrap_or(f64::NAN)
     );
-    if j["parameters"]["within_rho"] == false {
+    if uub["parameters"]["within_rho"] == false {
         s += "           (its assumption |theta - theta0| <= rho does not hold: see parameters)\n";
     }
     if let Some(n) = u["nonfinite_ticks"].as_u64().filter(|n| *n > 0) {
@@ -319,7 +319,7 @@ fn uub_lines(j: &Value) -> String {
         u["settle_time_s"]
             .as_f64()
             .map_or("never settles".into(), |t| format!("settles at {t:.3} s")),
-        if j["parameters"]["adaptation"] == true {
+        if uub["parameters"]["adaptation"] == true {
             "W_a (W plus the parameter term)"
         } else {
             "W"
@@ -331,8 +331,8 @@ fn uub_lines(j: &Value) -> String {
 }
 
 /// The parameter check in report.txt: the bound's assumption, and θ̂'s way to θ.
-fn parameter_lines(p: &schema::ParameterCheck) -> String {
-    let outside: Vec<String> = p
+fn parameter_lines(check: &schema::ParameterCheck) -> String {
+    let outside: Vec<String> = check
         .groups
         .iter()
         .filter(|g| g.outside > 0)
@@ -348,7 +348,7 @@ fn parameter_lines(p: &schema::ParameterCheck) -> String {
             )
         })
         .collect();
-    let mut s = if p.within_rho {
+    let mut s = if check.within_rho {
         "parameters: the true theta is inside theta0 +- rho (the robust law's assumption)
 "
         .into()
@@ -359,8 +359,8 @@ fn parameter_lines(p: &schema::ParameterCheck) -> String {
             outside.join("; ")
         )
     };
-    if p.adaptation {
-        let moved: Vec<String> = p
+    if check.adaptation {
+        let moved: Vec<String> = check
             .groups
             .iter()
             .filter(|g| g.distance_initial > 0.0)
@@ -377,7 +377,7 @@ fn parameter_lines(p: &schema::ParameterCheck) -> String {
         s += &format!(
             "            adaptation: theta inside the projection box: {}; |theta_hat - theta| {}
 ",
-            p.within_projection.unwrap_or(false),
+            check.within_projection.unwrap_or(false),
             moved.join(", ")
         );
     }
@@ -388,20 +388,20 @@ fn parameter_lines(p: &schema::ParameterCheck) -> String {
 /// in memory.
 pub fn write(
     dir: &Path,
-    s: &Scenario,
+    scenario: &Scenario,
     summary: &Summary,
     rows: &[Row],
     derived: &[Derived],
     frames: &[FrameRecord],
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
-    let mut csv = Trajectory::create(&dir.join("trajectory.csv"), s)?;
+    let mut csv = Trajectory::create(&dir.join("trajectory.csv"), scenario)?;
     for (r, d) in rows.iter().zip(derived) {
         csv.row(r, d)?;
     }
     csv.finish()?;
     write_summary(dir, summary)?;
-    write_plots(dir, s, &accumulate(s, rows, derived, frames))
+    write_plots(dir, scenario, &accumulate(scenario, rows, derived, frames))
 }
 
 /// Writes report.json and report.txt.
@@ -414,18 +414,18 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
 
 /// One row of trajectory.csv every this many ticks: every tick up to
 /// `output.trajectory_max_rows` ticks, evenly fewer beyond (about 1.2 kB a row).
-pub fn trajectory_stride(s: &Scenario) -> u64 {
-    (s.ticks + 1)
-        .div_ceil(s.spec.output.trajectory_max_rows.max(1))
+pub fn trajectory_stride(scenario: &Scenario) -> u64 {
+    (scenario.ticks + 1)
+        .div_ceil(scenario.spec.output.trajectory_max_rows.max(1))
         .max(1)
 }
 
 /// Rows trajectory.csv will have (0 when it is off).
-pub fn trajectory_rows(s: &Scenario) -> u64 {
-    if s.spec.output.trajectory_max_rows == 0 {
+pub fn trajectory_rows(scenario: &Scenario) -> u64 {
+    if scenario.spec.output.trajectory_max_rows == 0 {
         return 0;
     }
-    (s.ticks + 1).div_ceil(trajectory_stride(s))
+    (scenario.ticks + 1).div_ceil(trajectory_stride(scenario))
 }
 
 /// trajectory.csv, written row by row as a run goes.
@@ -439,10 +439,10 @@ pub struct Trajectory {
 
 impl Trajectory {
     /// Creates the file and writes its header.
-    pub fn create(path: &Path, s: &Scenario) -> std::io::Result<Self> {
+    pub fn create(path: &Path, scenario: &Scenario) -> std::io::Result<Self> {
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
         let mut head = vec!["t".to_string()];
-        let joints = s.dof();
+        let joints = scenario.dof();
         for (name, n) in [
             ("q", joints),
             ("qd", joints),
@@ -474,8 +474,8 @@ impl Trajectory {
         writeln!(w, "{}", head.join(","))?;
         Ok(Self {
             w,
-            period_s: s.period_s,
-            stride: trajectory_stride(s),
+            period_s: scenario.period_s,
+            stride: trajectory_stride(scenario),
             n: joints,
         })
     }
@@ -483,23 +483,23 @@ impl Trajectory {
     /// Writes the row if its tick is on the stride. Every number is the shortest text that
     /// reads back to the same f64 (zmij: several times faster than `{}`, on the recorder's
     /// path once per tick).
-    pub fn row(&mut self, r: &Row, d: &Derived) -> std::io::Result<()> {
-        if !r.tick.is_multiple_of(self.stride) {
+    pub fn row(&mut self, row: &Row, derived: &Derived) -> std::io::Result<()> {
+        if !row.tick.is_multiple_of(self.stride) {
             return Ok(());
         }
         let mut b = zmij::Buffer::new();
         let w = &mut self.w;
-        w.write_all(b.format(r.tick as f64 * self.period_s).as_bytes())?;
+        w.write_all(b.format(row.tick as f64 * self.period_s).as_bytes())?;
         let n = self.n;
         for v in [
-            &r.q.as_slice()[..n],
-            &r.qd.as_slice()[..n],
-            &r.command.as_slice()[..n],
-            d.e_c.as_slice(),
-            d.e_e.as_slice(),
-            &r.xi.as_slice()[..n],
-            r.u_c.as_slice(),
-            r.u_e.as_slice(),
+            &row.q.as_slice()[..n],
+            &row.qd.as_slice()[..n],
+            &row.command.as_slice()[..n],
+            derived.e_c.as_slice(),
+            derived.e_e.as_slice(),
+            &row.xi.as_slice()[..n],
+            row.u_c.as_slice(),
+            row.u_e.as_slice(),
         ] {
             for x in v.iter() {
                 w.write_all(b",")?;
@@ -507,18 +507,18 @@ impl Trajectory {
             }
         }
         for x in [
-            d.norm_x,
-            d.w,
-            d.v,
-            d.position_error,
-            d.rotation_error,
-            d.estimation_position_error,
-            d.estimation_rotation_error,
+            derived.norm_x,
+            derived.w,
+            derived.v,
+            derived.position_error,
+            derived.rotation_error,
+            derived.estimation_position_error,
+            derived.estimation_rotation_error,
         ] {
             w.write_all(b",")?;
             w.write_all(b.format(x).as_bytes())?;
         }
-        writeln!(w, ",{},{}", r.mode, r.flags)
+        writeln!(w, ",{},{}", row.mode, row.flags)
     }
 
     pub fn finish(mut self) -> std::io::Result<()> {
@@ -527,18 +527,18 @@ impl Trajectory {
 }
 
 /// The four SVG plots, from the decimated rows and frames of `acc`.
-pub fn write_plots(dir: &Path, s: &Scenario, acc: &Accumulator) -> std::io::Result<()> {
+pub fn write_plots(dir: &Path, scenario: &Scenario, acc: &Accumulator) -> std::io::Result<()> {
     let kept = acc.plot.items();
     let t: Vec<f64> = kept
         .iter()
-        .map(|p| p.row.tick as f64 * s.period_s)
+        .map(|p| p.row.tick as f64 * scenario.period_s)
         .collect();
-    std::fs::write(dir.join("errors.svg"), errors_plot(s, kept, &t))?;
-    std::fs::write(dir.join("uub.svg"), uub_plot(s, kept, &t))?;
-    std::fs::write(dir.join("commands.svg"), commands_plot(s, kept, &t))?;
+    std::fs::write(dir.join("errors.svg"), errors_plot(scenario, kept, &t))?;
+    std::fs::write(dir.join("uub.svg"), uub_plot(scenario, kept, &t))?;
+    std::fs::write(dir.join("commands.svg"), commands_plot(scenario, kept, &t))?;
     std::fs::write(
         dir.join("features.svg"),
-        features_plot(s, acc.frame_plot.items()),
+        features_plot(scenario, acc.frame_plot.items()),
     )
 }
 
@@ -562,7 +562,7 @@ fn column(kept: &[Plotted], f: impl Fn(&Derived) -> f64) -> Vec<f64> {
 }
 
 /// The true pose error and the estimation error, against the convergence targets.
-fn errors_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
+fn errors_plot(scenario: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
     let pe = column(kept, |d| d.position_error);
     let re = column(kept, |d| d.rotation_error);
     let ep = column(kept, |d| d.estimation_position_error);
@@ -573,9 +573,12 @@ fn errors_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
         true,
     );
     p.hlines = vec![
-        (s.spec.convergence.position_m, "position target".into()),
         (
-            s.spec.convergence.rotation_deg.to_radians(),
+            scenario.spec.convergence.position_m,
+            "position target".into(),
+        ),
+        (
+            scenario.spec.convergence.rotation_deg.to_radians(),
             "rotation target".into(),
         ),
     ];
@@ -588,16 +591,16 @@ fn errors_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
 }
 
 /// ‖x‖ and W against Theorem 1's radius ω.
-fn uub_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
+fn uub_plot(scenario: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
     let nx = column(kept, |d| d.norm_x);
     let w = column(kept, |d| d.w);
-    let title = if s.arm.is_some() {
+    let title = if scenario.arm.is_some() {
         "|x| against Theorem 1's radius omega"
     } else {
         "|x| and V = W (free camera: no Theorem 1)"
     };
     let mut p = time_plot(title, "|x|, W", true);
-    if let Some((omega, _)) = uub_radius(s) {
+    if let Some((omega, _)) = uub_radius(scenario) {
         p.hlines = vec![(omega, format!("omega = {omega:.3e}"))];
     }
     p.render(&[
@@ -607,11 +610,11 @@ fn uub_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
 }
 
 /// The joint torques (or the free camera's body velocity).
-fn commands_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
+fn commands_plot(scenario: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
     let cmds: Vec<Vec<f64>> = (0..6)
         .map(|j| kept.iter().map(|p| p.row.command[j]).collect())
         .collect();
-    let (title, labels) = if s.arm.is_some() {
+    let (title, labels) = if scenario.arm.is_some() {
         (
             "Joint torques",
             ["tau1 (N m)", "tau2", "tau3", "tau4", "tau5", "tau6"],
@@ -629,8 +632,8 @@ fn commands_plot(s: &Scenario, kept: &[Plotted], t: &[f64]) -> String {
 }
 
 /// The feature tracks of the published frames in the image.
-fn features_plot(s: &Scenario, frames: &[FrameRecord]) -> String {
-    let n = s.target.len().min(MAX_POINTS);
+fn features_plot(scenario: &Scenario, frames: &[FrameRecord]) -> String {
+    let n = scenario.target.len().min(MAX_POINTS);
     let mut us: Vec<Vec<f64>> = vec![Vec::new(); n];
     let mut vs: Vec<Vec<f64>> = vec![Vec::new(); n];
     for f in frames {
@@ -656,20 +659,20 @@ fn features_plot(s: &Scenario, frames: &[FrameRecord]) -> String {
         y_label: "v (px)",
         log_y: false,
         invert_y: true,
-        x_range: Some((0.0, s.intrinsics.width())),
-        y_range: Some((0.0, s.intrinsics.height())),
+        x_range: Some((0.0, scenario.intrinsics.width())),
+        y_range: Some((0.0, scenario.intrinsics.height())),
         hlines: vec![],
     };
     img.render(&series)
 }
 
 /// The deadline paths of a report as a text table (µs).
-pub fn deadline_table(d: &Value) -> String {
+pub fn deadline_table(deadlines: &Value) -> String {
     let mut t = format!(
         "{:<28} {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         "path (us)", "samples", "misses", "p50", "p99", "p99.9", "max", "deadline"
     );
-    if let Some(m) = d.as_object() {
+    if let Some(m) = deadlines.as_object() {
         for (k, v) in m {
             let us = |key: &str| {
                 v[key]
@@ -693,7 +696,7 @@ pub fn deadline_table(d: &Value) -> String {
 }
 
 /// The run log's per-topic counts as text.
-pub fn recording_table(r: &Value) -> String {
+pub fn recording_table(recording: &Value) -> String {
     let mut t = format!(
         "{:<22} {:>10} {:>10} {:>6} {:>9}\n",
         "topic (run.mcap)", "published", "recorded", "lost", "restarts"
@@ -702,7 +705,7 @@ pub fn recording_table(r: &Value) -> String {
         Value::Null => "?".to_string(),
         v => v.to_string(),
     };
-    if let Some(m) = r.as_object() {
+    if let Some(m) = recording.as_object() {
         for (k, v) in m.iter().filter(|(_, v)| v.is_object()) {
             t += &format!(
                 "{:<22} {:>10} {:>10} {:>6} {:>9}{}\n",
@@ -723,8 +726,8 @@ pub fn recording_table(r: &Value) -> String {
 /// What happened around each injected fault, as text: torque misses in the second before and
 /// after, then in the second after: controller hold ticks, plant safe-stop ticks, frames the
 /// observer rejected, frames recorded of those expected; and the executive's reactions.
-pub fn fault_table(w: &Value) -> String {
-    let Some(a) = w.as_array().filter(|a| !a.is_empty()) else {
+pub fn fault_table(windows: &Value) -> String {
+    let Some(a) = windows.as_array().filter(|a| !a.is_empty()) else {
         return String::new();
     };
     let mut t = format!(

@@ -515,11 +515,14 @@ fn open_file(
     })
 }
 
-fn add_channel(w: &mut mcap::Writer<Counting>, d: &ChannelDef) -> Result<u16, mcap::McapError> {
-    let schema = w.add_schema(d.schema, "ros2msg", d.text.as_bytes())?;
+fn add_channel(
+    writer: &mut mcap::Writer<Counting>,
+    channel: &ChannelDef,
+) -> Result<u16, mcap::McapError> {
+    let schema = writer.add_schema(channel.schema, "ros2msg", channel.text.as_bytes())?;
     let mut meta = BTreeMap::new();
-    meta.insert("iceoryx2_service".to_string(), d.service.to_string());
-    w.add_channel(schema, &d.topic, "cdr", &meta)
+    meta.insert("iceoryx2_service".to_string(), channel.service.to_string());
+    writer.add_channel(schema, &channel.topic, "cdr", &meta)
 }
 
 impl RunLog {

@@ -152,68 +152,68 @@ impl Plot<'_> {
     }
 
     /// The header, the title, the plot area, its ticks and the axis labels.
-    fn frame(&self, s: &mut String, ax: &Axes) {
+    fn frame(&self, out: &mut String, axes: &Axes) {
         let _ = write!(
-            s,
+            out,
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">"#
         );
-        let _ = write!(s, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
+        let _ = write!(out, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
         let _ = write!(
-            s,
+            out,
             r#"<text x="{}" y="20" font-size="14" text-anchor="middle">{}</text>"#,
             (L + W - R) / 2.0,
             esc(self.title)
         );
         let _ = write!(
-            s,
+            out,
             r##"<rect x="{L}" y="{T}" width="{}" height="{}" fill="none" stroke="#333"/>"##,
             W - L - R,
             H - T - B
         );
-        for x in nice_ticks(ax.x0, ax.x1) {
+        for x in nice_ticks(axes.x0, axes.x1) {
             let _ = write!(
-                s,
+                out,
                 r#"<text x="{:.1}" y="{}" text-anchor="middle">{}</text>"#,
-                ax.px(x),
+                axes.px(x),
                 H - B + 16.0,
                 num(x)
             );
         }
         // y ticks: the decades on a log axis, else round numbers.
         let y_ticks: Vec<(f64, String, &str)> = if self.log_y {
-            (ax.y0 as i32..=ax.y1 as i32)
+            (axes.y0 as i32..=axes.y1 as i32)
                 .map(|e| (10f64.powi(e), format!("1e{e}"), "#ddd"))
                 .collect()
         } else {
-            nice_ticks(ax.y0, ax.y1)
+            nice_ticks(axes.y0, axes.y1)
                 .into_iter()
                 .map(|y| (y, num(y), "#eee"))
                 .collect()
         };
         for (y, label, grid) in y_ticks {
             let _ = write!(
-                s,
+                out,
                 r#"<line x1="{L}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="{grid}"/>"#,
                 W - R,
-                ax.py(y),
-                ax.py(y)
+                axes.py(y),
+                axes.py(y)
             );
             let _ = write!(
-                s,
+                out,
                 r#"<text x="{}" y="{:.1}" text-anchor="end">{label}</text>"#,
                 L - 4.0,
-                ax.py(y) + 4.0
+                axes.py(y) + 4.0
             );
         }
         let _ = write!(
-            s,
+            out,
             r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
             (L + W - R) / 2.0,
             H - 12.0,
             esc(self.x_label)
         );
         let _ = write!(
-            s,
+            out,
             r#"<text transform="translate(16,{}) rotate(-90)" text-anchor="middle">{}</text>"#,
             (T + H - B) / 2.0,
             esc(self.y_label)
@@ -221,20 +221,20 @@ impl Plot<'_> {
     }
 
     /// The dashed reference lines, with their legend entries below the series'.
-    fn hlines(&self, s: &mut String, ax: &Axes, n_series: usize) {
+    fn hlines(&self, out: &mut String, axes: &Axes, n_series: usize) {
         for (i, (v, label)) in self.hlines.iter().enumerate() {
-            if !ax.drawable(*v) {
+            if !axes.drawable(*v) {
                 continue;
             }
-            let y = ax.py(*v);
+            let y = axes.py(*v);
             let ly = T + 10.0 + 16.0 * (n_series + i) as f64;
             let _ = write!(
-                s,
+                out,
                 r##"<line x1="{L}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#000" stroke-dasharray="6,4"/>"##,
                 W - R
             );
             let _ = write!(
-                s,
+                out,
                 r##"<line x1="{}" x2="{}" y1="{ly}" y2="{ly}" stroke="#000" stroke-dasharray="4,2"/><text x="{}" y="{}">{}</text>"##,
                 W - R + 8.0,
                 W - R + 22.0,
@@ -248,7 +248,7 @@ impl Plot<'_> {
 
 /// Series `i`: its points or its line (at most about 2000 of its samples), and its legend
 /// entry.
-fn draw_series(s: &mut String, ax: &Axes, ser: &Series<'_>, i: usize) {
+fn draw_series(out: &mut String, axes: &Axes, ser: &Series<'_>, i: usize) {
     let c = COLOURS[i % COLOURS.len()];
     let n = ser.x.len().min(ser.y.len());
     let stride = (n / 2000).max(1);
@@ -257,10 +257,10 @@ fn draw_series(s: &mut String, ax: &Axes, ser: &Series<'_>, i: usize) {
         for (x, y) in samples {
             if x.is_finite() && y.is_finite() {
                 let _ = write!(
-                    s,
+                    out,
                     r#"<circle cx="{:.1}" cy="{:.1}" r="1.5" fill="{c}"/>"#,
-                    ax.px(x),
-                    ax.py(y)
+                    axes.px(x),
+                    axes.py(y)
                 );
             }
         }
@@ -268,28 +268,28 @@ fn draw_series(s: &mut String, ax: &Axes, ser: &Series<'_>, i: usize) {
         let mut d = String::new();
         let mut pen_up = true;
         for (x, y) in samples {
-            if !(x.is_finite() && ax.drawable(y)) {
+            if !(x.is_finite() && axes.drawable(y)) {
                 pen_up = true;
                 continue;
             }
             let pen = if pen_up { "M" } else { "L" };
-            let _ = write!(d, "{pen}{:.1},{:.1} ", ax.px(x), ax.py(y));
+            let _ = write!(d, "{pen}{:.1},{:.1} ", axes.px(x), axes.py(y));
             pen_up = false;
         }
         let _ = write!(
-            s,
+            out,
             r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.4"/>"#
         );
     }
     let ly = T + 14.0 + 16.0 * i as f64;
     let _ = write!(
-        s,
+        out,
         r#"<rect x="{}" y="{}" width="14" height="4" fill="{c}"/>"#,
         W - R + 8.0,
         ly - 4.0
     );
     let _ = write!(
-        s,
+        out,
         r#"<text x="{}" y="{}">{}</text>"#,
         W - R + 26.0,
         ly,

@@ -273,7 +273,7 @@ fn quaternion(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
 }
 
 /// `sensor_msgs/JointState` of the arm's joints (the sample's first `names.len()` entries).
-fn encode_joint_state(c: &mut Cdr, stamp: u64, j: &JointState, names: &[String]) {
+fn encode_joint_state(c: &mut Cdr, stamp: u64, joint_state: &JointState, names: &[String]) {
     c.clear();
     c.header(stamp, "base_link");
     let n = names.len();
@@ -281,7 +281,7 @@ fn encode_joint_state(c: &mut Cdr, stamp: u64, j: &JointState, names: &[String])
     for name in names {
         c.string(name);
     }
-    for v in [&j.q, &j.qd, &j.applied] {
+    for v in [&joint_state.q, &joint_state.qd, &joint_state.applied] {
         c.len(n);
         for x in &v[..n] {
             c.f64(*x);
@@ -297,10 +297,10 @@ fn encode_links(
     stamp: u64,
     arm: &Model,
     links: &[String],
-    j: &JointState,
+    joint_state: &JointState,
     estimate: Option<&PoseEstimate>,
 ) -> bool {
-    let Ok(kin) = arm.kinematics(&JointVector::from_column_slice(&j.q)) else {
+    let Ok(kin) = arm.kinematics(&JointVector::from_column_slice(&joint_state.q)) else {
         return false;
     };
     let mut tfs: Vec<Tf<'_>> = (0..arm.dof())
@@ -398,11 +398,15 @@ fn encode_annotations(
 
 /// `/tf_static`: the true target in the world; with an arm, its base (the world frame), the
 /// flange on the last link and the camera on the flange.
-fn static_transforms<'a>(s: &Scenario, arm: Option<&Model>, links: &'a [String]) -> Vec<Tf<'a>> {
+fn static_transforms<'a>(
+    scenario: &Scenario,
+    arm: Option<&Model>,
+    links: &'a [String],
+) -> Vec<Tf<'a>> {
     let mut t = vec![Tf {
         parent: "world",
         child: "target",
-        pose: s.target_pose,
+        pose: scenario.target_pose,
     }];
     if let Some(m) = arm {
         t.extend([
@@ -440,19 +444,19 @@ fn estimate_tf(e: &PoseEstimate) -> Tf<'static> {
 
 /// The bytes the derived channels add to the run log per tick (their messages have fixed
 /// sizes; `overhead` is what the log adds to each message).
-pub fn bytes_per_tick(s: &Scenario, overhead: usize) -> f64 {
+pub fn bytes_per_tick(scenario: &Scenario, overhead: usize) -> f64 {
     let mut c = Cdr::new();
     // Per camera frame: the calibration (fixed), the annotations with every point twice.
-    encode_calibration(&mut c, 0, &s.intrinsics);
+    encode_calibration(&mut c, 0, &scenario.intrinsics);
     let calibration = c.bytes().len();
-    encode_image(&mut c, 0, &camera_png(&s.intrinsics));
+    encode_image(&mut c, 0, &camera_png(&scenario.intrinsics));
     let image = c.bytes().len();
-    let n = s.target.len();
+    let n = scenario.target.len();
     encode_annotations(&mut c, 0, &vec![[0.0; 2]; n], &vec![[0.0; 2]; n], 100_000);
     let per_frame = calibration + image + c.bytes().len() + 3 * overhead;
-    let frames = s.spec.camera.rate_hz * s.period_s * per_frame as f64;
+    let frames = scenario.spec.camera.rate_hz * scenario.period_s * per_frame as f64;
     frames
-        + match &s.arm {
+        + match &scenario.arm {
             Some(arm) => {
                 let j = JointState::default();
                 encode_joint_state(&mut c, 0, &j, &arm.joint_names);
@@ -529,12 +533,12 @@ impl Builder<'_> {
     fn latched(
         &mut self,
         cdr: &mut Cdr,
-        s: &Scenario,
+        scenario: &Scenario,
         tf_static: Ch,
         joint_names: &[String],
         links: &[String],
     ) -> Result<Vec<(u32, u64, Vec<u8>)>, RunLogError> {
-        let arm = s.arm.as_ref().map(|a| a.truth);
+        let arm = scenario.arm.as_ref().map(|a| a.truth);
         let mut latched = vec![];
         if let Some(m) = &arm {
             let robot = self.add(
@@ -545,13 +549,13 @@ impl Builder<'_> {
                 0.0,
             )?;
             cdr.clear();
-            cdr.string(&m.urdf(&s.spec.name, joint_names));
+            cdr.string(&m.urdf(&scenario.spec.name, joint_names));
             self.log.latch(robot.log, cdr.bytes().to_vec());
             let now = self.log.wall(runtime::clock::now_ns());
             latched.push((robot.live, now, cdr.bytes().to_vec()));
         }
         let now = self.log.wall(runtime::clock::now_ns());
-        transforms(cdr, now, &static_transforms(s, arm.as_ref(), links));
+        transforms(cdr, now, &static_transforms(scenario, arm.as_ref(), links));
         self.log.latch(tf_static.log, cdr.bytes().to_vec());
         latched.push((tf_static.live, now, cdr.bytes().to_vec()));
         Ok(latched)
@@ -599,13 +603,16 @@ pub struct ViewerChannels {
 impl ViewerChannels {
     /// Adds the channels to `log` and writes the latched messages (robot description, static
     /// transforms).
-    pub fn create(log: &mut RunLog, s: &Scenario) -> Result<Self, RunLogError> {
-        let arm = s.arm.as_ref().map(|a| a.truth);
-        let joint_names = s.arm.as_ref().map_or(vec![], |a| a.joint_names.clone());
-        let links = link_names(s.arm.as_ref().map_or(0, |a| a.truth.dof()));
-        let live_every = ((1.0 / (LIVE_RATE_HZ * s.period_s)).round() as u64).max(1);
-        let per_tick = 1.0 / (s.period_s * live_every as f64);
-        let camera = s.spec.camera.rate_hz;
+    pub fn create(log: &mut RunLog, scenario: &Scenario) -> Result<Self, RunLogError> {
+        let arm = scenario.arm.as_ref().map(|a| a.truth);
+        let joint_names = scenario
+            .arm
+            .as_ref()
+            .map_or(vec![], |a| a.joint_names.clone());
+        let links = link_names(scenario.arm.as_ref().map_or(0, |a| a.truth.dof()));
+        let live_every = ((1.0 / (LIVE_RATE_HZ * scenario.period_s)).round() as u64).max(1);
+        let per_tick = 1.0 / (scenario.period_s * live_every as f64);
+        let camera = scenario.spec.camera.rate_hz;
         let mut b = Builder { log, live: vec![] };
         let mut cdr = Cdr::new();
         let joint_states = arm
@@ -619,7 +626,7 @@ impl ViewerChannels {
                 )
             })
             .transpose()?;
-        let theta_distance = match &s.arm {
+        let theta_distance = match &scenario.arm {
             Some(a) => Some((b.theta_distance(per_tick)?, a.truth.dynamics.theta())),
             None => None,
         };
@@ -661,7 +668,7 @@ impl ViewerChannels {
         ]
         .map(|(topic, name, schema)| b.add(topic, name, &schema, services::CAMERA_FRAME, camera));
         let (calibration, image, annotations) = (calibration?, image?, annotations?);
-        let latched = b.latched(&mut cdr, s, tf_static, &joint_names, &links)?;
+        let latched = b.latched(&mut cdr, scenario, tf_static, &joint_names, &links)?;
         Ok(Self {
             joint_states,
             theta_distance,
@@ -669,9 +676,9 @@ impl ViewerChannels {
             calibration,
             image,
             annotations,
-            png: camera_png(&s.intrinsics),
-            intrinsics: s.intrinsics,
-            target: s.target,
+            png: camera_png(&scenario.intrinsics),
+            intrinsics: scenario.intrinsics,
+            target: scenario.target,
             arm,
             joint_names,
             links,
@@ -684,13 +691,17 @@ impl ViewerChannels {
     }
 
     /// Serves the channels live on `server` from now on (`--live`).
-    pub fn attach_live(&mut self, mut server: LiveServer, s: &Scenario) -> Result<(), ListenError> {
+    pub fn attach_live(
+        &mut self,
+        mut server: LiveServer,
+        scenario: &Scenario,
+    ) -> Result<(), ListenError> {
         let meta = vec![
-            ("scenario".to_string(), s.spec.name.clone()),
+            ("scenario".to_string(), scenario.spec.name.clone()),
             ("live_rate_hz".to_string(), LIVE_RATE_HZ.to_string()),
         ];
         server.start(
-            format!("vfx executive: {}", s.spec.name),
+            format!("vfx executive: {}", scenario.spec.name),
             self.live_channels.clone(),
             meta,
         )?;
@@ -728,20 +739,41 @@ impl ViewerChannels {
     pub fn joint_state(
         &mut self,
         log: &mut RunLog,
-        j: &JointState,
+        joint_state: &JointState,
         recv_ns: u64,
         estimate: Option<&PoseEstimate>,
     ) {
         let (Some(arm), Some(channel)) = (&self.arm, self.joint_states) else {
             return;
         };
-        let stamp = log.wall(j.publish_ns);
-        let live = j.seq.is_multiple_of(self.live_every);
-        encode_joint_state(&mut self.cdr, stamp, j, &self.joint_names);
-        self.emit(log, channel, j.seq, recv_ns, j.publish_ns, live);
+        let stamp = log.wall(joint_state.publish_ns);
+        let live = joint_state.seq.is_multiple_of(self.live_every);
+        encode_joint_state(&mut self.cdr, stamp, joint_state, &self.joint_names);
+        self.emit(
+            log,
+            channel,
+            joint_state.seq,
+            recv_ns,
+            joint_state.publish_ns,
+            live,
+        );
         let arm = *arm;
-        if encode_links(&mut self.cdr, stamp, &arm, &self.links, j, estimate) {
-            self.emit(log, self.tf, j.seq, recv_ns, j.publish_ns, live);
+        if encode_links(
+            &mut self.cdr,
+            stamp,
+            &arm,
+            &self.links,
+            joint_state,
+            estimate,
+        ) {
+            self.emit(
+                log,
+                self.tf,
+                joint_state.seq,
+                recv_ns,
+                joint_state.publish_ns,
+                live,
+            );
         }
     }
 

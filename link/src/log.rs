@@ -44,12 +44,12 @@ fn level(l: LogLevel) -> &'static str {
     }
 }
 
-fn repeated(s: &Seen, now: Instant) -> String {
+fn repeated(seen: &Seen, now: Instant) -> String {
     format!(
         "vfx-link: {} (and {} more like it in the last {:.1} s, not printed)\n",
-        s.line,
-        s.repeats,
-        (now - s.printed).as_secs_f64()
+        seen.line,
+        seen.repeats,
+        (now - seen.printed).as_secs_f64()
     )
 }
 

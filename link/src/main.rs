@@ -482,11 +482,11 @@ const WAKE_RECHECK: Duration = Duration::from_millis(5);
 /// (with any whose wake-up came just as it ran out).
 fn pass_on_wakes(
     remote: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
-    cfg: &iceoryx2::config::Config,
+    config: &iceoryx2::config::Config,
     found: &std::sync::atomic::AtomicU64,
 ) {
     let Ok(node) = NodeBuilder::new()
-        .config(cfg)
+        .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
     else {
@@ -669,10 +669,13 @@ fn beat_service_of(
 }
 
 /// A node of this process, named `name`, in the run's configuration.
-fn node_named(name: &str, cfg: &iceoryx2::config::Config) -> Result<Node<ipc::Service>, Failure> {
+fn node_named(
+    name: &str,
+    config: &iceoryx2::config::Config,
+) -> Result<Node<ipc::Service>, Failure> {
     Ok(NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| format!("{e:?}"))?)
-        .config(cfg)
+        .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| format!("creating the node {name}: {e:?}"))?)
@@ -707,7 +710,7 @@ fn local_wake_ups(
 fn start_passing_on_wakes(
     own: &Node<ipc::Service>,
     remote: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
-    cfg: &iceoryx2::config::Config,
+    config: &iceoryx2::config::Config,
 ) -> Result<
     (
         iceoryx2::port::listener::Listener<ipc::Service>,
@@ -725,7 +728,7 @@ fn start_passing_on_wakes(
         .listener_builder()
         .create()
         .map_err(|e| format!("{WAKE}: {e:?}"))?;
-    let thread_cfg = cfg.clone();
+    let thread_cfg = config.clone();
     let found = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let counted = found.clone();
     std::thread::Builder::new()
@@ -823,7 +826,7 @@ fn run(a: &Args) -> Result<(), Failure> {
 /// The end of the link: the read-only link's last beat, its summary, and how it ended.
 fn end(
     a: &Args,
-    st: Pump,
+    pump: Pump,
     c: &mut Connected,
     plan: &Plan,
     paths: &LinkPaths,
@@ -838,7 +841,7 @@ fn end(
         received,
         mut beats,
         ..
-    } = st;
+    } = pump;
     if a.read_only && failure.is_none() && runtime::driver::stop_requested() {
         let mut propagate = || {
             let _ = c.link.propagate();
@@ -873,7 +876,7 @@ struct Connected {
 /// whoever started this link may take it for ready then.
 fn connect(
     plan: &Plan,
-    cfg: &iceoryx2::config::Config,
+    config: &iceoryx2::config::Config,
     own: &Node<ipc::Service>,
     link_node: Node<ipc::Service>,
     opened: &[Opened],
@@ -886,7 +889,7 @@ fn connect(
     names.extend(plan.beat_out.iter().chain(&plan.beat_in).cloned());
     let carrier = ZenohCarrier::create(plan.zenoh.clone())
         .map_err(|e| format!("the Zenoh session: {e:?}"))?;
-    let link = Link::new(link_node, Tunnel::new(carrier, cfg))
+    let link = Link::new(link_node, Tunnel::new(carrier, config))
         .with_filter(move |n: &ServiceName| names.iter().any(|m| m == n.as_str()));
     let mut bridged: Vec<ServiceHash> = opened.iter().flat_map(|o| o.hashes.clone()).collect();
     // A beat's service, counted among those the link must bridge.

@@ -764,24 +764,24 @@ pub struct ObserverStepper {
 }
 
 impl ObserverStepper {
-    pub fn from_scenario(s: &runtime::scenario::Scenario) -> Self {
-        let o = &s.spec.observer;
-        let frame_ticks = s.max_ticks_between_frames() as usize;
+    pub fn from_scenario(scenario: &runtime::scenario::Scenario) -> Self {
+        let o = &scenario.spec.observer;
+        let frame_ticks = scenario.max_ticks_between_frames() as usize;
         let cfg = ObserverConfig {
-            intrinsics: s.intrinsics,
-            target: s.target,
-            k_e: s.k_e(),
+            intrinsics: scenario.intrinsics,
+            target: scenario.target,
+            k_e: scenario.k_e(),
             velocity_input: o.velocity_input,
             condition_limit: o.condition_limit,
-            period_s: s.period_s,
+            period_s: scenario.period_s,
             latency_compensation: o.latency_compensation,
-            history_ticks: s.latency_ticks() as usize + frame_ticks + 2,
+            history_ticks: scenario.latency_ticks() as usize + frame_ticks + 2,
             max_residual_px: o.max_residual_px,
-            vision: s.vision_ticks(),
+            vision: scenario.vision_ticks(),
         };
         Self {
-            observer: Observer::new(cfg, s.initial_estimate),
-            nominal: s.arm.as_ref().map(|a| a.nominal),
+            observer: Observer::new(cfg, scenario.initial_estimate),
+            nominal: scenario.arm.as_ref().map(|a| a.nominal),
             prev_measured: Vector6::zeros(),
         }
     }

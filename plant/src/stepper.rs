@@ -45,15 +45,15 @@ pub struct PlantStepper {
 }
 
 impl PlantStepper {
-    pub fn from_scenario(s: &Scenario) -> Self {
-        let c = &s.spec.camera;
+    pub fn from_scenario(scenario: &Scenario) -> Self {
+        let c = &scenario.spec.camera;
         let camera = Camera::new(CameraConfig {
-            intrinsics: s.intrinsics,
-            target: s.target,
-            target_pose: s.target_pose,
+            intrinsics: scenario.intrinsics,
+            target: scenario.target,
+            target_pose: scenario.target_pose,
             rate_hz: c.rate_hz,
-            period_s: s.period_s,
-            latency_ticks: s.latency_ticks(),
+            period_s: scenario.period_s,
+            latency_ticks: scenario.latency_ticks(),
             noise_px: c.noise_px,
             quantisation_px: c.quantisation_px,
             frame_dropout: c.frame_dropout,
@@ -61,32 +61,32 @@ impl PlantStepper {
             seed: c.seed,
         });
         let mut camera = camera;
-        let h = s.period_s;
-        camera.set_faults(CameraFault::of(&s.spec.faults, h));
-        let body = match &s.arm {
+        let h = scenario.period_s;
+        camera.set_faults(CameraFault::of(&scenario.spec.faults, h));
+        let body = match &scenario.arm {
             Some(arm) => Body::Arm(Arm::new(
                 ArmConfig {
                     truth: arm.truth,
-                    period_s: s.period_s,
-                    substeps: s.spec.plant.substeps,
-                    coulomb_friction: s.spec.plant.coulomb_friction,
+                    period_s: scenario.period_s,
+                    substeps: scenario.spec.plant.substeps,
+                    coulomb_friction: scenario.spec.plant.coulomb_friction,
                     torque_limit: arm.torque_limit,
                 },
                 arm.q0,
             )),
-            None => Body::Free(FreeCamera::new(s.initial_camera)),
+            None => Body::Free(FreeCamera::new(scenario.initial_camera)),
         };
         // Each move shifts the target along its own x axis and turns it about its z axis from
         // where the moves before it left it; the list is in the order they happen, the next
         // one last.
-        let mut moves: Vec<&runtime::faults::FaultSpec> = s
+        let mut moves: Vec<&runtime::faults::FaultSpec> = scenario
             .spec
             .faults
             .iter()
             .filter(|f| f.kind == FaultKind::MoveTarget)
             .collect();
         moves.sort_by_key(|f| f.tick(h));
-        let mut pose = s.target_pose;
+        let mut pose = scenario.target_pose;
         let mut target_moves: Vec<(u64, RigidMotion)> = moves
             .iter()
             .map(|f| {
@@ -105,9 +105,9 @@ impl PlantStepper {
         Self {
             body,
             camera,
-            target_pose: s.target_pose,
+            target_pose: scenario.target_pose,
             target_moves,
-            period_s: s.period_s,
+            period_s: scenario.period_s,
             tick: 0,
             applied: JointVector::zeros(),
             flags: PlantFlags::default(),

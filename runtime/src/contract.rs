@@ -487,8 +487,8 @@ use model::se3::RigidMotion;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 /// (p, R) from a position and a row-major rotation.
-pub fn motion(p: &[f64; 3], r: &[f64; 9]) -> RigidMotion {
-    RigidMotion::new(Vector3::from(*p), Matrix3::from_row_slice(r))
+pub fn motion(position: &[f64; 3], rotation: &[f64; 9]) -> RigidMotion {
+    RigidMotion::new(Vector3::from(*position), Matrix3::from_row_slice(rotation))
 }
 
 /// A rigid motion as a position and a row-major rotation.

@@ -114,13 +114,13 @@ impl Endpoints {
 /// The topics that go from the robot's host (plant, controller) to the vision host
 /// (observer): the joint state every tick, the camera's frames, the run's commands, and the
 /// controller's telemetry when the observer is fed the commanded velocity.
-pub fn to_vision_host(s: &Scenario) -> Vec<&'static str> {
+pub fn to_vision_host(scenario: &Scenario) -> Vec<&'static str> {
     let mut t = vec![
         services::JOINT_STATE,
         services::CAMERA_FRAME,
         services::RUN_CONTROL,
     ];
-    if s.spec.observer.velocity_input == VelocityInput::Commanded {
+    if scenario.spec.observer.velocity_input == VelocityInput::Commanded {
         t.push(services::CONTROLLER_TELEMETRY);
     }
     t
@@ -153,13 +153,13 @@ pub fn to_monitoring_host() -> Vec<&'static str> {
 pub const READ_ONLY_BEAT: &str = "vfx/link_beat/read_only";
 
 /// What `executive check --remote` prints: who runs where and what crosses.
-pub fn describe(s: &Scenario, remote: Role) -> String {
+pub fn describe(scenario: &Scenario, remote: Role) -> String {
     let names = |v: Vec<&'static str>| v.join(", ");
     format!(
         "  placement: plant and controller here, the {} on another host; to it: {}; back: {}; \
          torque_command stays here\n",
         remote.name(),
-        names(to_vision_host(s)),
+        names(to_vision_host(scenario)),
         names(to_robot_host())
     )
 }
@@ -178,16 +178,16 @@ pub const LINK_SILENT: i32 = 3;
 /// The command line of this host's `vfx-link` for run `run_id`: `robot` is the host of the
 /// plant and the controller, the other the vision host; the link writes link.json to `out`.
 pub fn link_command(
-    s: &Scenario,
+    scenario: &Scenario,
     run_id: &str,
     robot: bool,
     ends: &Endpoints,
     out: &std::path::Path,
 ) -> Result<(PathBuf, LinkArgs), PlacementError> {
     let (sent, inn) = if robot {
-        (to_vision_host(s), to_robot_host())
+        (to_vision_host(scenario), to_robot_host())
     } else {
-        (to_robot_host(), to_vision_host(s))
+        (to_robot_host(), to_vision_host(scenario))
     };
     let args = LinkArgs {
         run_id: run_id.to_string(),

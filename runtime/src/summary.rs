@@ -22,18 +22,18 @@ pub struct PathSummary {
 }
 
 impl PathSummary {
-    pub fn of(p: &Path) -> Self {
+    pub fn of(path: &Path) -> Self {
         Self {
-            deadline_ns: p.deadline_ns,
-            samples: p.samples(),
-            misses: p.misses,
-            lost: p.lost,
-            p50_ns: p.quantile(0.5),
-            p90_ns: p.quantile(0.9),
-            p99_ns: p.quantile(0.99),
-            p999_ns: p.quantile(0.999),
-            max_ns: p.max(),
-            mean_ns: p.mean_ns(),
+            deadline_ns: path.deadline_ns,
+            samples: path.samples(),
+            misses: path.misses,
+            lost: path.lost,
+            p50_ns: path.quantile(0.5),
+            p90_ns: path.quantile(0.9),
+            p99_ns: path.quantile(0.99),
+            p999_ns: path.quantile(0.999),
+            max_ns: path.max(),
+            mean_ns: path.mean_ns(),
         }
     }
 }

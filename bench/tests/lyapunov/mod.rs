@@ -17,14 +17,14 @@ pub struct Dissipation {
 
 impl Dissipation {
     /// For an arm scenario (None for the free camera).
-    pub fn of(s: &Scenario) -> Option<Self> {
-        let arm = s.arm.as_ref()?;
-        let b = b_matrix(&s.goal.p);
-        let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&s.spec.controller.k_c));
+    pub fn of(scenario: &Scenario) -> Option<Self> {
+        let arm = scenario.arm.as_ref()?;
+        let b = b_matrix(&scenario.goal.p);
+        let kc = Matrix6::from_diagonal(&Vector6::from_column_slice(&scenario.spec.controller.k_c));
         Some(Self {
             k_xi: arm.k_xi,
             k_ctrl: b.transpose() * kc * b,
-            k_e: s.k_e(),
+            k_e: scenario.k_e(),
             f_v: JointVector::from_column_slice(&arm.truth.dynamics.viscous),
         })
     }

@@ -130,10 +130,10 @@ pub struct Accumulator {
 }
 
 impl Accumulator {
-    pub fn new(s: &Scenario) -> Self {
-        let scheduled = s.ticks + 1;
+    pub fn new(scenario: &Scenario) -> Self {
+        let scheduled = scenario.ticks + 1;
         Self {
-            omega: uub_radius(s),
+            omega: uub_radius(scenario),
             window_start: ((1.0 - ULTIMATE_WINDOW) * scheduled as f64) as u64,
             n: 0,
             first: None,
@@ -144,7 +144,7 @@ impl Accumulator {
             window: [Stat::default(); 4],
             norm_x_window_max: 0.0,
             window_n: 0,
-            passivity: s.arm.is_none().then(Passivity::default),
+            passivity: scenario.arm.is_none().then(Passivity::default),
             holds: 0,
             nonfinite: 0,
             first_nonfinite: None,
@@ -156,16 +156,16 @@ impl Accumulator {
     }
 
     /// Adds the next row (in tick order) and returns what was derived from it.
-    pub fn push(&mut self, s: &Scenario, row: &Row) -> Derived {
-        let d = derive(s, row);
-        self.push_derived(s, row, &d);
+    pub fn push(&mut self, scenario: &Scenario, row: &Row) -> Derived {
+        let d = derive(scenario, row);
+        self.push_derived(scenario, row, &d);
         d
     }
 
     /// [`Accumulator::push`] with the derived quantities already computed.
-    pub fn push_derived(&mut self, s: &Scenario, row: &Row, d: &Derived) {
+    pub fn push_derived(&mut self, scenario: &Scenario, row: &Row, derived: &Derived) {
         let i = self.n;
-        if !d.norm_x.is_finite() {
+        if !derived.norm_x.is_finite() {
             self.nonfinite += 1;
             self.first_nonfinite.get_or_insert(row.tick);
         }
@@ -174,11 +174,11 @@ impl Accumulator {
                 && p.norm_x > omega
             {
                 self.outside += 1;
-                if d.w >= p.w {
+                if derived.w >= p.w {
                     self.w_up_outside += 1;
                 }
             }
-            if d.norm_x > omega {
+            if derived.norm_x > omega {
                 self.last_outside = Some(i);
             }
         }
@@ -191,30 +191,30 @@ impl Accumulator {
                 u_e: prow.u_e,
                 ..*row
             };
-            let u_nu_end = derive(s, &next).u_nu;
-            pas.integral += 0.5 * (pd.u_nu + u_nu_end) * s.period_s;
-            pas.worst = pas.worst.max((d.v - first.v - pas.integral).abs());
+            let u_nu_end = derive(scenario, &next).u_nu;
+            pas.integral += 0.5 * (pd.u_nu + u_nu_end) * scenario.period_s;
+            pas.worst = pas.worst.max((derived.v - first.v - pas.integral).abs());
         }
         if row.tick >= self.window_start {
             for (st, f) in self.window.iter_mut().zip(ERRORS) {
-                st.add(f(d));
+                st.add(f(derived));
             }
-            self.norm_x_window_max = self.norm_x_window_max.max(d.norm_x);
+            self.norm_x_window_max = self.norm_x_window_max.max(derived.norm_x);
             self.window_n += 1;
         }
         if u32::from(row.mode) != runtime::contract::ControllerMode::Track.code() {
             self.holds += 1;
         }
-        self.vision.push(row, d, s.period_s);
+        self.vision.push(row, derived, scenario.period_s);
         if self.first.is_none() {
-            self.first = Some(*d);
+            self.first = Some(*derived);
         }
         self.plot.push(Plotted {
             index: i,
             row: *row,
-            derived: *d,
+            derived: *derived,
         });
-        self.prev = Some((*row, *d));
+        self.prev = Some((*row, *derived));
         self.n += 1;
     }
 
@@ -273,8 +273,8 @@ impl Accumulator {
     /// The summary of what was pushed, with the facts the rows do not hold.
     /// Theorem 1's check: the state's norm over the window against ω, the settling time, W
     /// outside the ball; none without ω (a free camera) or rows.
-    fn uub(&self, s: &Scenario, tail_max: f64, window: String) -> Option<UubCheck> {
-        let (h, n) = (s.period_s, self.n);
+    fn uub(&self, scenario: &Scenario, tail_max: f64, window: String) -> Option<UubCheck> {
+        let (h, n) = (scenario.period_s, self.n);
         self.omega.filter(|_| n > 0).map(|(omega, lam)| {
             let settle = match self.last_outside {
                 None => Some(0),
@@ -284,7 +284,7 @@ impl Accumulator {
             UubCheck {
                 omega,
                 lambda_min_q: lam,
-                sum_eps_rho: s.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
+                sum_eps_rho: scenario.arm.as_ref().map(|a| a.epsilon.dot(&a.rho)),
                 norm_x_max_after_settle: tail_max,
                 window,
                 settle_time_s: settle.map(|i| i as f64 * h),
@@ -301,16 +301,16 @@ impl Accumulator {
         })
     }
 
-    pub fn summary(&self, s: &Scenario, facts: &RunFacts) -> Summary {
-        let h = s.period_s;
+    pub fn summary(&self, scenario: &Scenario, facts: &RunFacts) -> Summary {
+        let h = scenario.period_s;
         let n = self.n;
         let last = self.last().copied();
         let converged = last.is_some_and(|d| {
-            d.position_error <= s.spec.convergence.position_m
-                && d.rotation_error <= s.spec.convergence.rotation_deg.to_radians()
+            d.position_error <= scenario.spec.convergence.position_m
+                && d.rotation_error <= scenario.spec.convergence.rotation_deg.to_radians()
         });
         let (stats, tail_max, window) = self.window();
-        let uub = self.uub(s, tail_max, window.clone());
+        let uub = self.uub(scenario, tail_max, window.clone());
         let uub_held = uub.as_ref().map(|u| u.held);
         let passivity = match (&self.passivity, &self.first, &last) {
             (Some(p), Some(first), Some(last)) if n > 1 => Some(PassivityCheck {
@@ -322,11 +322,11 @@ impl Accumulator {
             }),
             _ => None,
         };
-        let parameters = super::parameters::check(s, facts.theta_hat.as_ref());
+        let parameters = super::parameters::check(scenario, facts.theta_hat.as_ref());
         let [pos, rot, est_pos, est_rot] = stats;
         let fin = |f: fn(&Derived) -> f64| last.map(|d| f(&d));
         let report = RunReport {
-            scenario: s.spec.name.clone(),
+            scenario: scenario.spec.name.clone(),
             mode: facts.mode.clone(),
             duration_s: (n.saturating_sub(1)) as f64 * h,
             ticks: n,
@@ -353,8 +353,8 @@ impl Accumulator {
             },
             converged,
             convergence: ConvergenceTargets {
-                position_m: s.spec.convergence.position_m,
-                rotation_deg: s.spec.convergence.rotation_deg,
+                position_m: scenario.spec.convergence.position_m,
+                rotation_deg: scenario.spec.convergence.rotation_deg,
             },
             uub,
             passivity,

@@ -46,8 +46,8 @@ fn component(i: usize) -> String {
 
 /// ½ θ̃ᵀ Γ⁻¹ θ̃ over the components that adapt (Γ_i > 0), θ̃ = θ̂ − θ: the parameter term of
 /// the storage function with adaptation. 0 without adaptation (θ̂ = θ0 is not a state then).
-pub fn storage_term(s: &Scenario, theta_hat: &[f64]) -> f64 {
-    let Some(arm) = &s.arm else { return 0.0 };
+pub fn storage_term(scenario: &Scenario, theta_hat: &[f64]) -> f64 {
+    let Some(arm) = &scenario.arm else { return 0.0 };
     let Some(a) = &arm.adaptation else {
         return 0.0;
     };
@@ -59,8 +59,8 @@ pub fn storage_term(s: &Scenario, theta_hat: &[f64]) -> f64 {
 }
 
 /// The check of a Puma scenario, with the controller's last θ̂ if the run reported one.
-pub fn check(s: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> {
-    let arm = s.arm.as_ref()?;
+pub fn check(scenario: &Scenario, theta_hat: Option<&Theta>) -> Option<ParameterCheck> {
+    let arm = scenario.arm.as_ref()?;
     let theta = arm.truth.dynamics.theta();
     let theta0 = arm.nominal.dynamics.theta();
     let initial = distances(theta0.as_slice(), &theta);

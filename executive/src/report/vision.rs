@@ -43,7 +43,7 @@ pub struct VisionAccount {
 
 impl VisionAccount {
     /// Adds the next row (in tick order).
-    pub fn push(&mut self, row: &Row, d: &Derived, h: f64) {
+    pub fn push(&mut self, row: &Row, derived: &Derived, h: f64) {
         let tracking = row.vision == VisionState::Tracking.code() as u8;
         let mode = row.mode;
         if mode == ControllerMode::VisionHold.code() as u8 {
@@ -67,17 +67,17 @@ impl VisionAccount {
                 back_tick: None,
                 reinitialisations_before: self.reinitialisations,
                 // The error on the tick before the episode: where the loss found the arm.
-                position_error_at_start: self.prev_error.unwrap_or(d.position_error),
+                position_error_at_start: self.prev_error.unwrap_or(derived.position_error),
                 max_position_error: self
                     .prev_error
-                    .unwrap_or(d.position_error)
-                    .max(d.position_error),
+                    .unwrap_or(derived.position_error)
+                    .max(derived.position_error),
                 vision_hold_ticks: 0,
                 safe_stop_tick: None,
             });
         }
         if let Some(o) = self.open.as_mut() {
-            o.max_position_error = o.max_position_error.max(d.position_error);
+            o.max_position_error = o.max_position_error.max(derived.position_error);
             if mode == ControllerMode::VisionHold.code() as u8 {
                 o.vision_hold_ticks += 1;
             }
@@ -99,7 +99,7 @@ impl VisionAccount {
             self.close(Some(row.tick), row.tick, h);
         }
         self.prev_mode = mode;
-        self.prev_error = Some(d.position_error);
+        self.prev_error = Some(derived.position_error);
     }
 
     /// Lists the open episode: settled at `settled`, or still open at `last`.

@@ -72,7 +72,7 @@ pub fn agent(plan: &AgentPlan) -> Result<AgentOutcome, SupervisorError> {
 
 fn run_locked(
     plan: &AgentPlan,
-    s: &Scenario,
+    scenario: &Scenario,
     run: &RunId,
     ends: &Endpoints,
     locks: &mut RunLocks,
@@ -80,22 +80,22 @@ fn run_locked(
     let out = plan.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/{}-{}-{}",
-            s.spec.name,
+            scenario.spec.name,
             plan.mode,
             plan.role.name()
         ))
     });
     runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
-    let scenario = plan
+    let scenario_file = plan
         .scenario
         .canonicalize()
         .map_err(SupervisorError::file(&plan.scenario))?;
-    let (link_bin, link_args) = link_command(s, run.as_str(), false, ends, &out)?;
+    let (link_bin, link_args) = link_command(scenario, run.as_str(), false, ends, &out)?;
     let mut binaries = vec![PathBuf::new(); Role::ALL.len()];
     binaries[plan.role.index()] = sibling(plan.role.name())?;
     let launch = Launch {
         binaries,
-        scenario,
+        scenario: scenario_file,
         run_id: run.as_str().to_string(),
         out,
         mode: plan.mode,
@@ -107,7 +107,7 @@ fn run_locked(
     let mut table = Processes::default();
     let result = start_and_supervise(
         plan.role,
-        s,
+        scenario,
         run,
         &launch,
         link_start(link_bin, &link_args),
@@ -143,7 +143,7 @@ const PROCESS: usize = 1;
 /// state or a STOP).
 fn start_and_supervise(
     role: Role,
-    s: &Scenario,
+    scenario: &Scenario,
     run: &RunId,
     launch: &Launch,
     link: super::table::Start,
@@ -172,7 +172,7 @@ fn start_and_supervise(
         table.pid(SlotId(PROCESS)),
         table.pid(SlotId(LINK)),
     );
-    let sv = &s.spec.supervision;
+    let sv = &scenario.spec.supervision;
     let mut process_loop = ProcessLoop::new(sv, Rules::of_link(), table.len(), clock::now_ns());
     let mut wire = QuietWire {
         notes: vec![],

@@ -22,11 +22,12 @@ pub const CSV_ROW_BYTES: u64 = 1300;
 pub const REPORT_BYTES: u64 = 2 << 20;
 
 impl DiskUse {
-    pub fn of(s: &Scenario) -> Self {
-        let per_tick = crate::runlog::bytes_per_tick(s.spec.camera.rate_hz, s.period_s)
-            + crate::viewer::bytes_per_tick(s, crate::runlog::MESSAGE_OVERHEAD);
-        let log_total = (per_tick * (s.ticks + 1) as f64) as u64;
-        let out = &s.spec.output;
+    pub fn of(scenario: &Scenario) -> Self {
+        let per_tick =
+            crate::runlog::bytes_per_tick(scenario.spec.camera.rate_hz, scenario.period_s)
+                + crate::viewer::bytes_per_tick(scenario, crate::runlog::MESSAGE_OVERHEAD);
+        let log_total = (per_tick * (scenario.ticks + 1) as f64) as u64;
+        let out = &scenario.spec.output;
         let file = u64::from(out.log_file_mb) << 20;
         let log_kept = match out.log_keep_files {
             0 => log_total,
@@ -35,7 +36,7 @@ impl DiskUse {
         Self {
             log_total,
             log_kept,
-            csv: report::trajectory_rows(s) * CSV_ROW_BYTES,
+            csv: report::trajectory_rows(scenario) * CSV_ROW_BYTES,
         }
     }
 

@@ -221,29 +221,32 @@ pub struct Snapshot<'a> {
 }
 
 /// Prometheus' text exposition format (version 0.0.4) of `s`.
-pub fn render(s: &Snapshot<'_>) -> String {
+pub fn render(snapshot: &Snapshot<'_>) -> String {
     let mut o = String::with_capacity(4096);
     let _ = writeln!(
         o,
         "# HELP vfx_run_info The run: its id, mode and scenario (always 1).\n# TYPE vfx_run_info gauge\nvfx_run_info{{run_id=\"{}\",mode=\"{}\",scenario=\"{}\"}} 1",
-        escape(s.run_id),
-        escape(s.mode),
-        escape(s.scenario)
+        escape(snapshot.run_id),
+        escape(snapshot.mode),
+        escape(snapshot.scenario)
     );
-    s.figures.prometheus(&mut o);
-    counters(&mut o, s);
-    paths(&mut o, s);
+    snapshot.figures.prometheus(&mut o);
+    counters(&mut o, snapshot);
+    paths(&mut o, snapshot);
     o
 }
 
 /// Restarts per process, samples recorded and lost per topic.
-fn counters(o: &mut String, s: &Snapshot<'_>) {
+fn counters(out: &mut String, snapshot: &Snapshot<'_>) {
     let _ = writeln!(
-        o,
+        out,
         "# HELP vfx_restarts_total Restarts of each process by the executive.\n# TYPE vfx_restarts_total counter"
     );
-    for (who, r) in ["plant", "observer", "controller"].iter().zip(s.restarts) {
-        let _ = writeln!(o, "vfx_restarts_total{{process=\"{who}\"}} {r}");
+    for (who, r) in ["plant", "observer", "controller"]
+        .iter()
+        .zip(snapshot.restarts)
+    {
+        let _ = writeln!(out, "vfx_restarts_total{{process=\"{who}\"}} {r}");
     }
     for (name, help, col) in [
         (
@@ -257,25 +260,25 @@ fn counters(o: &mut String, s: &Snapshot<'_>) {
             1,
         ),
     ] {
-        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} counter");
-        for (topic, recorded, lost) in &s.topics {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter");
+        for (topic, recorded, lost) in &snapshot.topics {
             let v = if col == 0 { recorded } else { lost };
-            let _ = writeln!(o, "{name}{{topic=\"{}\"}} {v}", escape(topic));
+            let _ = writeln!(out, "{name}{{topic=\"{}\"}} {v}", escape(topic));
         }
     }
 }
 
 /// Each timed path: a summary of its latencies, its largest, misses and deadline.
-fn paths(o: &mut String, s: &Snapshot<'_>) {
+fn paths(out: &mut String, snapshot: &Snapshot<'_>) {
     let _ = writeln!(
-        o,
+        out,
         "# HELP vfx_path_latency_seconds Latency of each timed path, from the recorded samples' stamps.\n# TYPE vfx_path_latency_seconds summary"
     );
-    for p in &s.paths {
+    for p in &snapshot.paths {
         let l = escape(&p.name);
         for q in QUANTILES {
             let _ = writeln!(
-                o,
+                out,
                 "vfx_path_latency_seconds{{path=\"{l}\",quantile=\"{q}\"}} {}",
                 if p.samples() == 0 {
                     "NaN".to_string()
@@ -285,7 +288,7 @@ fn paths(o: &mut String, s: &Snapshot<'_>) {
             );
         }
         let _ = writeln!(
-            o,
+            out,
             "vfx_path_latency_seconds_sum{{path=\"{l}\"}} {}\nvfx_path_latency_seconds_count{{path=\"{l}\"}} {}",
             number(p.mean_ns() * p.samples() as f64 / 1e9),
             p.samples()
@@ -308,15 +311,15 @@ fn paths(o: &mut String, s: &Snapshot<'_>) {
             "The path's deadline (paths without one are measured, not enforced).",
         ),
     ] {
-        let _ = writeln!(o, "# HELP {name} {help}\n# TYPE {name} {kind}");
-        for p in &s.paths {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+        for p in &snapshot.paths {
             let v = match name {
                 "vfx_path_max_seconds" => Some(number(p.max() as f64 / 1e9)),
                 "vfx_path_misses_total" => Some(p.misses.to_string()),
                 _ => p.deadline_ns.map(|d| number(d as f64 / 1e9)),
             };
             if let Some(v) = v {
-                let _ = writeln!(o, "{name}{{path=\"{}\"}} {v}", escape(&p.name));
+                let _ = writeln!(out, "{name}{{path=\"{}\"}} {v}", escape(&p.name));
             }
         }
     }

@@ -156,28 +156,41 @@ pub fn drain<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Logge
 
 /// Everything waiting on the recorded topics, ground truth first (the plant publishes it
 /// before the state of the same tick); then the ticks every topic has reached become rows.
-pub fn drain_all(p: &mut Ports<'_>, rec: &mut Recording, s: &Scenario) -> Result<(), IpcError> {
-    let c = p.channels;
-    let r = &mut rec.recorder;
-    let v = &mut p.viewer;
-    drain(&p.own.gt, p.log, c.gt, |x, log, recv| {
-        r.ground_truth(s, x);
+pub fn drain_all(
+    ports: &mut Ports<'_>,
+    recording: &mut Recording,
+    scenario: &Scenario,
+) -> Result<(), IpcError> {
+    let c = ports.channels;
+    let r = &mut recording.recorder;
+    let v = &mut ports.viewer;
+    drain(&ports.own.gt, ports.log, c.gt, |x, log, recv| {
+        r.ground_truth(scenario, x);
         v.ground_truth(log, x, recv, r.last_pe.as_ref());
     })?;
-    drain(&p.own.cf, p.log, c.cf, |x, log, recv| {
+    drain(&ports.own.cf, ports.log, c.cf, |x, log, recv| {
         r.camera_frame(x);
         v.camera_frame(log, x, recv, r.last_pe.as_ref());
     })?;
-    drain(&p.own.joint_state, p.log, c.joint_state, |x, log, recv| {
-        r.joint_state(s, x);
-        v.joint_state(log, x, recv, r.last_pe.as_ref());
+    drain(
+        &ports.own.joint_state,
+        ports.log,
+        c.joint_state,
+        |x, log, recv| {
+            r.joint_state(scenario, x);
+            v.joint_state(log, x, recv, r.last_pe.as_ref());
+        },
+    )?;
+    drain(&ports.own.pe, ports.log, c.pe, |x, _, _| {
+        r.pose_estimate(scenario, x)
     })?;
-    drain(&p.own.pe, p.log, c.pe, |x, _, _| r.pose_estimate(s, x))?;
-    drain(&p.own.tel, p.log, c.tel, |x, log, recv| {
-        r.telemetry(s, x);
+    drain(&ports.own.tel, ports.log, c.tel, |x, log, recv| {
+        r.telemetry(scenario, x);
         v.telemetry(log, x, recv);
     })?;
-    drain(&p.own.tc, p.log, c.tc, |x, _, _| r.torque(s, x))?;
-    r.settle(s);
+    drain(&ports.own.tc, ports.log, c.tc, |x, _, _| {
+        r.torque(scenario, x)
+    })?;
+    r.settle(scenario);
     Ok(())
 }

@@ -224,11 +224,11 @@ impl ProcessLoop {
     pub fn write_failed<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         let d = self.policy.decide(&Happened::WriteFailed, t.restarts());
-        self.carry_out_stop(&d, t, w, now)
+        self.carry_out_stop(&d, t, wire, now)
     }
 
     /// The run's end from outside the loop (a replay driven to its last tick): an orderly
@@ -236,14 +236,14 @@ impl ProcessLoop {
     pub fn finish<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: impl Fn() -> u64,
     ) -> Result<(), SupervisorError> {
         let d = self.policy.decide(&Happened::Final, t.restarts());
         debug_assert!(matches!(d, Decision::Nothing { .. }));
         self.final_at = Some(now());
-        self.stop(t, w, now())?;
-        while !self.cycle(t, w, now())? {
+        self.stop(t, wire, now())?;
+        while !self.cycle(t, wire, now())? {
             std::thread::sleep(Duration::from_millis(1));
         }
         Ok(())
@@ -253,18 +253,18 @@ impl ProcessLoop {
     pub fn cycle<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<bool, SupervisorError> {
-        self.user_stop(t, w, now)?;
-        if self.stop_grace_is_over(t, w, now) {
+        self.user_stop(t, wire, now)?;
+        if self.stop_grace_is_over(t, wire, now) {
             return Ok(true);
         }
-        self.statuses(t, w, now)?;
-        self.silences(t, w, now);
-        self.inject(t, w, now);
-        self.check_final(t, w, false, now)?;
-        self.exits(t, w, now)?;
+        self.statuses(t, wire, now)?;
+        self.silences(t, wire, now);
+        self.inject(t, wire, now);
+        self.check_final(t, wire, false, now)?;
+        self.exits(t, wire, now)?;
         if t.all_handled() {
             return Ok(true);
         }
@@ -273,7 +273,7 @@ impl ProcessLoop {
             .final_at
             .is_some_and(|f| now.saturating_sub(f) > self.rules.final_grace.as_nanos() as u64)
         {
-            w.note(format!(
+            wire.note(format!(
                 "a process did not exit within {} s of the final state",
                 self.rules.final_grace.as_secs()
             ));
@@ -287,11 +287,11 @@ impl ProcessLoop {
     fn stop<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         match self.rules.stop_by {
-            StopBy::Command => w.send(Command::Stop)?,
+            StopBy::Command => wire.send(Command::Stop)?,
             StopBy::Signal => terminate(t),
         }
         self.stop_sent = true;
@@ -301,13 +301,13 @@ impl ProcessLoop {
 
     fn carry_out_stop<T: Table, W: Wire>(
         &mut self,
-        d: &Decision,
+        decision: &Decision,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
-        if let Decision::StopInOrder { .. } = d {
-            self.stop(t, w, now)?;
+        if let Decision::StopInOrder { .. } = decision {
+            self.stop(t, wire, now)?;
         }
         Ok(())
     }
@@ -317,22 +317,22 @@ impl ProcessLoop {
     fn user_stop<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
-        if w.stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
-            w.note("stopped by the user (SIGINT/SIGTERM)".into());
+        if wire.stop_requested() && !self.stop_sent && !self.policy.user_stopped() {
+            wire.note("stopped by the user (SIGINT/SIGTERM)".into());
             let d = self.policy.decide(&Happened::UserStop, t.restarts());
-            self.carry_out_stop(&d, t, w, now)?;
+            self.carry_out_stop(&d, t, wire, now)?;
         }
         Ok(())
     }
 
     /// After a STOP the processes have the stop's grace to exit; then SIGTERM.
-    fn stop_grace_is_over<T: Table, W: Wire>(&mut self, t: &mut T, w: &mut W, now: u64) -> bool {
+    fn stop_grace_is_over<T: Table, W: Wire>(&mut self, t: &mut T, wire: &mut W, now: u64) -> bool {
         let grace = self.rules.stop_grace.as_nanos() as u64;
         if self.stop_at.is_some_and(|s| now.saturating_sub(s) > grace) && self.final_at.is_none() {
-            w.note(format!(
+            wire.note(format!(
                 "processes still running {} ms after the STOP: SIGTERM",
                 grace / 1_000_000
             ));
@@ -346,13 +346,13 @@ impl ProcessLoop {
     fn statuses<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         if self.rules.heartbeats.is_none() {
             return Ok(());
         }
-        for st in w.statuses()? {
+        for st in wire.statuses()? {
             let Some(slot) = Role::try_from(st.role).ok().and_then(|r| t.of_role(r)) else {
                 continue;
             };
@@ -364,13 +364,13 @@ impl ProcessLoop {
                 continue;
             }
             if remote {
-                self.remote_incarnation(slot, &st, t, w);
+                self.remote_incarnation(slot, &st, t, wire);
             }
             let role = m.role;
             if self.slots[slot.0].silent {
                 let resume =
                     self.policy.decide(&Happened::Back { role }, t.restarts()) == Decision::Resume;
-                w.note(format!(
+                wire.note(format!(
                     "{} heartbeat back after {} ms{}",
                     m.who(),
                     now.saturating_sub(self.slots[slot.0].last_beat) / 1_000_000,
@@ -381,7 +381,7 @@ impl ProcessLoop {
                     }
                 ));
                 if resume {
-                    w.send(Command::Resume)?;
+                    wire.send(Command::Resume)?;
                 }
                 self.slots[slot.0].silent = false;
             }
@@ -393,7 +393,7 @@ impl ProcessLoop {
                     .policy
                     .decide(&Happened::Rejoined { role }, t.restarts())
                     == Decision::Resume;
-                w.note(format!(
+                wire.note(format!(
                     "{} rejoined at tick {} ({} ms after its restart){}",
                     m.name,
                     st.tick,
@@ -405,7 +405,7 @@ impl ProcessLoop {
                     }
                 ));
                 if resume {
-                    w.send(Command::Resume)?;
+                    wire.send(Command::Resume)?;
                 }
             }
         }
@@ -417,27 +417,27 @@ impl ProcessLoop {
     fn remote_incarnation<T: Table, W: Wire>(
         &mut self,
         slot: SlotId,
-        st: &NodeStatus,
+        status: &NodeStatus,
         t: &T,
-        w: &mut W,
+        wire: &mut W,
     ) {
         let s = &mut self.slots[slot.0];
-        if let Some(before) = s.remote_pid.filter(|p| *p != st.pid) {
+        if let Some(before) = s.remote_pid.filter(|p| *p != status.pid) {
             self.remote_restarts += 1;
-            w.note(format!(
+            wire.note(format!(
                 "{} started again on the other host by its agent (pid {before}, now {}; \
                  restart {} there)",
                 t.member(slot).name,
-                st.pid,
+                status.pid,
                 self.remote_restarts
             ));
         }
-        s.remote_pid = Some(st.pid);
+        s.remote_pid = Some(status.pid);
     }
 
     /// A process that is alive but silent is reported, and past `hung_after` killed: then
     /// it is a dead process like any other.
-    fn silences<T: Table, W: Wire>(&mut self, t: &mut T, w: &mut W, now: u64) {
+    fn silences<T: Table, W: Wire>(&mut self, t: &mut T, wire: &mut W, now: u64) {
         let Some(h) = self.rules.heartbeats else {
             return;
         };
@@ -452,18 +452,18 @@ impl ProcessLoop {
             if !self.slots[slot.0].silent && quiet > timeout {
                 self.slots[slot.0].silent = true;
                 self.policy.decide(&Happened::Silent { role }, t.restarts());
-                w.note(format!(
+                wire.note(format!(
                     "{} missed its heartbeats for {} ms at tick {} (hung?)",
                     m.who(),
                     timeout / 1_000_000,
-                    w.tick().unwrap_or(0)
+                    wire.tick().unwrap_or(0)
                 ));
             }
             if quiet > hung_after {
                 if let Decision::Kill(_) =
                     self.policy.decide(&Happened::Hung { role }, t.restarts())
                 {
-                    w.note(format!(
+                    wire.note(format!(
                         "{} silent for {} ms: declared hung, {}",
                         m.who(),
                         hung_after / 1_000_000,
@@ -483,8 +483,8 @@ impl ProcessLoop {
     }
 
     /// Kill and stall faults whose tick the run has reached; stalls whose time is up.
-    fn inject<T: Table, W: Wire>(&mut self, t: &mut T, w: &mut W, now: u64) {
-        let tick = w.tick().unwrap_or(0);
+    fn inject<T: Table, W: Wire>(&mut self, t: &mut T, wire: &mut W, now: u64) {
+        let tick = wire.tick().unwrap_or(0);
         let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
             .into_iter()
             .partition(|(at, _)| tick >= *at);
@@ -495,16 +495,16 @@ impl ProcessLoop {
                 continue;
             };
             if !t.alive(slot) {
-                w.injected(tick, format!("not injected: {name} is not running"));
+                wire.injected(tick, format!("not injected: {name} is not running"));
                 continue;
             }
             let who = t.member(slot).who();
             if f.kind == FaultKind::Kill {
                 t.signal(slot, libc::SIGKILL);
-                w.injected(tick, format!("injected: SIGKILL to {who} at tick {tick}"));
+                wire.injected(tick, format!("injected: SIGKILL to {who} at tick {tick}"));
             } else {
                 t.signal(slot, libc::SIGSTOP);
-                w.injected(
+                wire.injected(
                     tick,
                     format!(
                         "injected: {who} stopped (SIGSTOP) for {} s at tick {tick}",
@@ -522,7 +522,7 @@ impl ProcessLoop {
         for (_, slot) in due {
             t.signal(slot, libc::SIGCONT);
             let who = t.member(slot).who();
-            w.note(format!("injected: {who} continued (SIGCONT)"));
+            wire.note(format!("injected: {who} continued (SIGCONT)"));
         }
     }
 
@@ -530,11 +530,11 @@ impl ProcessLoop {
     fn check_final<T: Table, W: Wire>(
         &mut self,
         t: &T,
-        w: &mut W,
+        wire: &mut W,
         after_exit: bool,
         now: u64,
     ) -> Result<(), SupervisorError> {
-        if self.final_at.is_none() && w.final_seen(after_exit)? {
+        if self.final_at.is_none() && wire.final_seen(after_exit)? {
             self.ended(t, now);
         }
         Ok(())
@@ -550,7 +550,7 @@ impl ProcessLoop {
     fn exits<T: Table, W: Wire>(
         &mut self,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         while let Some((slot, code)) = t.next_exit() {
@@ -558,7 +558,7 @@ impl ProcessLoop {
             // look at the signal saw it; the signal reached this process before that exit
             // did (its handler has run by the time waitpid returns), so looking again here
             // makes the exit the stop's, never a failure to restart.
-            self.user_stop(t, w, now)?;
+            self.user_stop(t, wire, now)?;
             let m = t.member(slot);
             if code == 0 && self.final_at.is_none() {
                 if m.place == Place::Link {
@@ -568,13 +568,13 @@ impl ProcessLoop {
                     // A process that saw the final state may exit before this loop has read
                     // it (behind on a loaded machine): what is there is read first, or a
                     // normal end would be taken for a failure.
-                    self.check_final(t, w, true, now)?;
+                    self.check_final(t, wire, true, now)?;
                 }
             }
             if code == 0 && self.final_at.is_some() {
                 continue;
             }
-            self.exited(slot, code, t, w, now)?;
+            self.exited(slot, code, t, wire, now)?;
         }
         Ok(())
     }
@@ -585,7 +585,7 @@ impl ProcessLoop {
         slot: SlotId,
         code: i32,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         let m = t.member(slot);
@@ -594,17 +594,17 @@ impl ProcessLoop {
         } else {
             format!("exited with code {code}")
         };
-        let at = w
+        let at = wire
             .tick()
             .map(|k| format!(" at tick {k}"))
             .unwrap_or_default();
-        w.note(format!("{} {how}{at}", m.name));
+        wire.note(format!("{} {how}{at}", m.name));
         if !self.policy.ending() {
             self.slots[slot.0].failures += 1;
         }
         let gone = code == LINK_SILENT && m.place != Place::Local;
         if gone && m.place == Place::Remote {
-            w.note(format!(
+            wire.note(format!(
                 "{}: this host's link heard nothing from the other host for {} s (no beat, \
                  no sample): that host, or the network to it, is gone",
                 m.who(),
@@ -612,14 +612,14 @@ impl ProcessLoop {
             ));
         }
         if gone && m.place == Place::Link {
-            w.note(format!(
+            wire.note(format!(
                 "the other host went silent: this host's link heard nothing from it for {} s",
                 LINK_SILENCE_S
             ));
         }
         self.to_continue.retain(|(_, s)| *s != slot);
         self.slots[slot.0].rejoining = None;
-        w.dead_process();
+        wire.dead_process();
         let role = m.role;
         // A new link to a host gone would wait for it forever; a stand-in link is started
         // again like the process it stands for.
@@ -629,11 +629,11 @@ impl ProcessLoop {
             Happened::Exited { role, code }
         };
         match self.policy.decide(&h, t.restarts()) {
-            Decision::Restart(_) => self.restart(slot, t, w, now)?,
+            Decision::Restart(_) => self.restart(slot, t, wire, now)?,
             Decision::StopInOrder { why } => {
                 // Orderly stop of the rest: the plant goes to its safe stop.
-                w.note(format!("{why}: orderly stop of the rest"));
-                self.stop(t, w, now)?;
+                wire.note(format!("{why}: orderly stop of the rest"));
+                self.stop(t, wire, now)?;
             }
             Decision::Nothing { .. } | Decision::Resume | Decision::Kill(_) => {}
         }
@@ -644,7 +644,7 @@ impl ProcessLoop {
         &mut self,
         slot: SlotId,
         t: &mut T,
-        w: &mut W,
+        wire: &mut W,
         now: u64,
     ) -> Result<(), SupervisorError> {
         let m = t.member(slot);
@@ -654,7 +654,7 @@ impl ProcessLoop {
                 s.rejoining = Some(now);
                 s.last_beat = now;
                 s.silent = false;
-                w.note(format!(
+                wire.note(format!(
                     "restart policy: {} started again (restart {} of {})",
                     m.name,
                     t.restarts(),
@@ -662,11 +662,11 @@ impl ProcessLoop {
                 ));
             }
             Err(e) => {
-                w.note(format!("restarting {} failed: {e}; orderly stop", m.name));
+                wire.note(format!("restarting {} failed: {e}; orderly stop", m.name));
                 let d = self
                     .policy
                     .decide(&Happened::RestartFailed { role: m.role }, t.restarts());
-                self.carry_out_stop(&d, t, w, now)?;
+                self.carry_out_stop(&d, t, wire, now)?;
             }
         }
         Ok(())

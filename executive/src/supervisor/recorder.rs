@@ -86,9 +86,9 @@ pub struct LivePaths {
 
 impl LivePaths {
     /// With the deadlines the processes enforce in `mode` (none in lockstep).
-    pub fn new(s: &Scenario, mode: Mode) -> Self {
+    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
         let enforce = |us: u32| (mode == Mode::Realtime).then_some(u64::from(us) * 1000);
-        let d = &s.spec.deadlines;
+        let d = &scenario.spec.deadlines;
         Self {
             state_to_torque: Path::new(PathId::StateToTorquePublished, enforce(d.torque_us)),
             vision: Path::new(PathId::VisionCaptureToEstimate, enforce(d.vision_us)),
@@ -146,14 +146,14 @@ pub struct Recorder {
 
 impl Recorder {
     /// `csv`: trajectory.csv, written as the rows complete.
-    pub fn new(s: &Scenario, mode: Mode, csv: Option<Trajectory>) -> Self {
+    pub fn new(scenario: &Scenario, mode: Mode, csv: Option<Trajectory>) -> Self {
         Self {
-            live: LivePaths::new(s, mode),
-            ticks: s.ticks,
-            period_s: s.period_s,
-            latency_ticks: s.latency_ticks(),
-            second: (1.0 / s.period_s).round() as u64,
-            frames_per_second: s.spec.camera.rate_hz,
+            live: LivePaths::new(scenario, mode),
+            ticks: scenario.ticks,
+            period_s: scenario.period_s,
+            latency_ticks: scenario.latency_ticks(),
+            second: (1.0 / scenario.period_s).round() as u64,
+            frames_per_second: scenario.spec.camera.rate_hz,
             join: vec![Slot::default(); RING],
             next: 0,
             newest: None,
@@ -164,7 +164,7 @@ impl Recorder {
             before_first: 0,
             filled: 0,
             late: 0,
-            acc: Accumulator::new(s),
+            acc: Accumulator::new(scenario),
             csv,
             csv_error: None,
             facts: vec![Facts::default(); RING],
@@ -187,12 +187,12 @@ impl Recorder {
 
     /// The run's figures as recorded so far (the camera's dropped frames are the plant's to
     /// say, at the end).
-    pub fn figures(&self, s: &Scenario) -> RunFigures {
+    pub fn figures(&self, scenario: &Scenario) -> RunFigures {
         let tick = self.tick();
         RunFigures {
             tick,
-            ticks_planned: s.ticks,
-            simulated_s: tick as f64 * s.period_s,
+            ticks_planned: scenario.ticks,
+            simulated_s: tick as f64 * scenario.period_s,
             torque_misses: self.flagged_misses,
             safe_stop: self
                 .last_joint_state
@@ -220,14 +220,14 @@ impl Recorder {
     }
 
     /// The join slot of `tick`, or None when the tick was completed already.
-    fn slot(&mut self, s: &Scenario, tick: u64) -> Option<&mut Slot> {
+    fn slot(&mut self, scenario: &Scenario, tick: u64) -> Option<&mut Slot> {
         if tick < self.next || tick > self.ticks {
             self.late += u64::from(tick < self.next);
             return None;
         }
         // The ring must not wrap over a tick still open.
         while tick >= self.next + RING as u64 {
-            self.complete_next(s);
+            self.complete_next(scenario);
         }
         let slot = &mut self.join[tick as usize % RING];
         if slot.tick != tick {
@@ -239,35 +239,38 @@ impl Recorder {
         Some(slot)
     }
 
-    pub fn ground_truth(&mut self, s: &Scenario, g: &GroundTruth) {
-        if let Some(slot) = self.slot(s, g.seq) {
+    pub fn ground_truth(&mut self, scenario: &Scenario, g: &GroundTruth) {
+        if let Some(slot) = self.slot(scenario, g.seq) {
             slot.gt = Some(*g);
         }
     }
 
-    pub fn joint_state(&mut self, s: &Scenario, j: &JointState) {
-        self.last_joint_state = Some(*j);
-        self.newest = Some(self.newest.map_or(j.seq, |n| n.max(j.seq)));
-        if j.flags & flags::TORQUE_MISSED != 0 {
+    pub fn joint_state(&mut self, scenario: &Scenario, joint_state: &JointState) {
+        self.last_joint_state = Some(*joint_state);
+        self.newest = Some(
+            self.newest
+                .map_or(joint_state.seq, |n| n.max(joint_state.seq)),
+        );
+        if joint_state.flags & flags::TORQUE_MISSED != 0 {
             self.flagged_misses += 1;
-            if j.seq > 0
-                && let Some(f) = self.facts(j.seq - 1)
+            if joint_state.seq > 0
+                && let Some(f) = self.facts(joint_state.seq - 1)
             {
                 f.missed = true;
             }
         }
-        if j.flags & flags::SAFE_STOP != 0 {
+        if joint_state.flags & flags::SAFE_STOP != 0 {
             self.safe_stop_entered = true;
-            if let Some(f) = self.facts(j.seq) {
+            if let Some(f) = self.facts(joint_state.seq) {
                 f.safe_stop = true;
             }
         }
-        if let Some(slot) = self.slot(s, j.seq) {
-            slot.joint_state = Some(*j);
+        if let Some(slot) = self.slot(scenario, joint_state.seq) {
+            slot.joint_state = Some(*joint_state);
         }
     }
 
-    pub fn pose_estimate(&mut self, s: &Scenario, e: &PoseEstimate) {
+    pub fn pose_estimate(&mut self, scenario: &Scenario, e: &PoseEstimate) {
         self.last_pe = Some(*e);
         // Rejections as increments of the observer's counter (a restarted observer starts it
         // again from zero).
@@ -288,7 +291,7 @@ impl Recorder {
                 .vision
                 .record(e.publish_ns.saturating_sub(e.frame_capture_ns));
         }
-        if let Some(slot) = self.slot(s, e.seq) {
+        if let Some(slot) = self.slot(scenario, e.seq) {
             slot.pe = Some(*e);
         }
     }
@@ -299,22 +302,22 @@ impl Recorder {
             .map(|t| model::robot::Theta::from_column_slice(&t.theta_hat))
     }
 
-    pub fn telemetry(&mut self, s: &Scenario, t: &ControllerTelemetry) {
+    pub fn telemetry(&mut self, scenario: &Scenario, t: &ControllerTelemetry) {
         if t.compute_ns > 0 {
             self.live.controller_step.record(t.compute_ns);
         }
-        if let Some(slot) = self.slot(s, t.seq) {
+        if let Some(slot) = self.slot(scenario, t.seq) {
             slot.tel = Some(*t);
         }
     }
 
-    pub fn torque(&mut self, s: &Scenario, c: &TorqueCommand) {
+    pub fn torque(&mut self, scenario: &Scenario, c: &TorqueCommand) {
         if c.mode != ControllerMode::Track.code()
             && let Some(f) = self.facts(c.seq)
         {
             f.hold += 1;
         }
-        let state = self.slot(s, c.seq).and_then(|slot| {
+        let state = self.slot(scenario, c.seq).and_then(|slot| {
             slot.tc = Some(*c);
             slot.joint_state
         });
@@ -339,7 +342,7 @@ impl Recorder {
 
     /// Completes the ticks every topic has reached, and those the plant is far past; then
     /// the fault windows whose second after is over. Called after each drain of the topics.
-    pub fn settle(&mut self, s: &Scenario) {
+    pub fn settle(&mut self, scenario: &Scenario) {
         let Some(newest) = self.newest else {
             return;
         };
@@ -349,16 +352,16 @@ impl Recorder {
             if !ready && newest < self.next + JOIN_LAG {
                 break;
             }
-            self.complete_next(s);
+            self.complete_next(scenario);
         }
         self.close_windows(false);
     }
 
     /// Completes every tick left, at the end of the run.
-    pub fn finish(&mut self, s: &Scenario) -> Option<std::io::Error> {
+    pub fn finish(&mut self, scenario: &Scenario) -> Option<std::io::Error> {
         let reached = self.newest.map_or(0, |n| n.min(self.ticks) + 1);
         while self.next < reached {
-            self.complete_next(s);
+            self.complete_next(scenario);
         }
         // Ticks never recorded at all.
         self.missing += (self.ticks + 1).saturating_sub(self.next.max(reached));
@@ -375,7 +378,7 @@ impl Recorder {
     /// Tick `next` becomes a row: when the observer or controller skipped it (realtime
     /// catches up by taking the newest state), their previous samples stand in, which is what
     /// the plant had: it held the previous torque.
-    fn complete_next(&mut self, s: &Scenario) {
+    fn complete_next(&mut self, scenario: &Scenario) {
         let k = self.next;
         self.next += 1;
         let slot = self.join[k as usize % RING];
@@ -411,11 +414,11 @@ impl Recorder {
             mode: t.mode as u8,
             flags: j.flags & !(flags::FINAL | flags::TORQUE_MISSED),
             vision: e.vision as u8,
-            age_ticks: e.vision_age_ns / ((s.period_s * 1e9).round() as u64).max(1),
+            age_ticks: e.vision_age_ns / ((scenario.period_s * 1e9).round() as u64).max(1),
             reinitialisations: e.reinitialisations,
-            w_theta: crate::report::parameters::storage_term(s, &t.theta_hat),
+            w_theta: crate::report::parameters::storage_term(scenario, &t.theta_hat),
         };
-        let d = self.acc.push(s, &row);
+        let d = self.acc.push(scenario, &row);
         if self.csv_error.is_none()
             && let Some(csv) = self.csv.as_mut()
             && let Err(e) = csv.row(&row, &d)
@@ -590,9 +593,9 @@ mod tests {
     const R_IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
     /// The samples of tick `k` (a plausible pose so that the rows derive).
-    fn plant(r: &mut Recorder, s: &Scenario, k: u64, flags: u32) {
+    fn plant(r: &mut Recorder, scenario: &Scenario, k: u64, flags: u32) {
         r.ground_truth(
-            s,
+            scenario,
             &GroundTruth {
                 seq: k,
                 p_co: [0.0, 0.0, 0.5],
@@ -601,7 +604,7 @@ mod tests {
             },
         );
         r.joint_state(
-            s,
+            scenario,
             &JointState {
                 seq: k,
                 flags,
@@ -610,9 +613,9 @@ mod tests {
         );
     }
 
-    fn observer(r: &mut Recorder, s: &Scenario, k: u64, rejected: u64) {
+    fn observer(r: &mut Recorder, scenario: &Scenario, k: u64, rejected: u64) {
         r.pose_estimate(
-            s,
+            scenario,
             &PoseEstimate {
                 seq: k,
                 p: [0.0, 0.0, 0.5],
@@ -623,9 +626,9 @@ mod tests {
         );
     }
 
-    fn controller(r: &mut Recorder, s: &Scenario, k: u64, mode: u32) {
+    fn controller(r: &mut Recorder, scenario: &Scenario, k: u64, mode: u32) {
         r.telemetry(
-            s,
+            scenario,
             &ControllerTelemetry {
                 seq: k,
                 mode,
@@ -633,7 +636,7 @@ mod tests {
             },
         );
         r.torque(
-            s,
+            scenario,
             &TorqueCommand {
                 seq: k,
                 mode,

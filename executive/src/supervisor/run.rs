@@ -59,11 +59,10 @@ pub fn run(plan: &RunPlan) -> Result<bool, RunError> {
 
 /// The output folder, made and checked: it can hold the run, it has the run's scenario, and
 /// no summary of an earlier run.
-fn prepare_out(plan: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError> {
-    let out = plan
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", s.spec.name, plan.kind.mode)));
+fn prepare_out(plan: &RunPlan, scenario: &Scenario) -> Result<PathBuf, SupervisorError> {
+    let out = plan.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/{}-{}", scenario.spec.name, plan.kind.mode))
+    });
     runtime::owned::output_dir(&out).map_err(SupervisorError::out(&out))?;
     let out = out.canonicalize().map_err(|source| {
         SupervisorError::out(&out)(OwnedError::Io {
@@ -72,7 +71,7 @@ fn prepare_out(plan: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError>
         })
     })?;
     // Refuse a run its output cannot hold, rather than stop it when the disk is full.
-    let needs = DiskUse::of(s);
+    let needs = DiskUse::of(scenario);
     let free = runtime::owned::free_bytes(&out).map_err(SupervisorError::out(&out))?;
     if free < needs.needed() {
         return Err(SupervisorError::OutTooSmall {
@@ -83,7 +82,7 @@ fn prepare_out(plan: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError>
     }
     // The processes load the run's own copy: the file with the command line's overrides.
     let scenario_path = out.join("scenario.toml");
-    runtime::owned::write_own_file(&scenario_path, s.to_toml().as_bytes())
+    runtime::owned::write_own_file(&scenario_path, scenario.to_toml().as_bytes())
         .map_err(SupervisorError::out(&out))?;
     // A summary left by an earlier run in this folder must not pass for this run's.
     for name in Role::ALL.map(Role::name) {
@@ -95,38 +94,38 @@ fn prepare_out(plan: &RunPlan, s: &Scenario) -> Result<PathBuf, SupervisorError>
 /// The run log with its channels, and trajectory.csv (unless it is off).
 fn open_outputs(
     plan: &RunPlan,
-    s: &Scenario,
+    scenario: &Scenario,
     run: &RunId,
     out: &std::path::Path,
 ) -> Result<(RunLog, Chans, ViewerChannels, Option<report::Trajectory>), SupervisorError> {
     let mut meta = std::collections::BTreeMap::new();
-    meta.insert("scenario".to_string(), s.spec.name.clone());
+    meta.insert("scenario".to_string(), scenario.spec.name.clone());
     meta.insert("mode".to_string(), plan.kind.mode.to_string());
     meta.insert("strategy".to_string(), plan.kind.strategy.to_string());
     meta.insert("run_id".to_string(), run.as_str().to_string());
-    meta.insert("ticks".to_string(), s.ticks.to_string());
-    meta.insert("period_s".to_string(), s.period_s.to_string());
+    meta.insert("ticks".to_string(), scenario.ticks.to_string());
+    meta.insert("period_s".to_string(), scenario.period_s.to_string());
     let split = crate::runlog::Split {
-        file_bytes: u64::from(s.spec.output.log_file_mb) << 20,
-        keep_files: s.spec.output.log_keep_files,
+        file_bytes: u64::from(scenario.spec.output.log_file_mb) << 20,
+        keep_files: scenario.spec.output.log_keep_files,
     };
     let mut attachments = vec![(
         "scenario.toml".to_string(),
         "application/toml".to_string(),
-        s.to_toml(),
+        scenario.to_toml(),
     )];
-    if let Some(a) = &s.arm {
+    if let Some(a) = &scenario.arm {
         attachments.push((
             "robot.urdf".to_string(),
             "application/xml".to_string(),
-            a.truth.urdf(&s.spec.name, &a.joint_names),
+            a.truth.urdf(&scenario.spec.name, &a.joint_names),
         ));
     }
     let mut log = RunLog::create(&out.join("run.mcap"), &meta, attachments, split)?;
     let csv_path = out.join("trajectory.csv");
     let _ = std::fs::remove_file(&csv_path);
-    let csv = (report::trajectory_rows(s) > 0)
-        .then(|| report::Trajectory::create(&csv_path, s))
+    let csv = (report::trajectory_rows(scenario) > 0)
+        .then(|| report::Trajectory::create(&csv_path, scenario))
         .transpose()
         .map_err(SupervisorError::file(&csv_path))?;
     let chans = Chans {
@@ -139,7 +138,7 @@ fn open_outputs(
         control: log.channel::<RunControl>()?,
         status: log.channel::<NodeStatus>()?,
     };
-    let viewer = ViewerChannels::create(&mut log, s)?;
+    let viewer = ViewerChannels::create(&mut log, scenario)?;
     Ok((log, chans, viewer, csv))
 }
 
@@ -191,7 +190,7 @@ fn robot_at_end(last: Option<JointState>, ticks: u64) -> String {
 
 pub fn run_locked(
     plan: &RunPlan,
-    s: Scenario,
+    scenario: Scenario,
     run: &RunId,
     locks: &mut RunLocks,
 ) -> Result<bool, RunError> {
@@ -210,7 +209,7 @@ pub fn run_locked(
     // Before anything is made (a bad or taken address leaves nothing behind), and after
     // keep_off: their threads stay off the lockstep CPU too.
     let (metrics, live) = servers(plan)?;
-    let out = prepare_out(plan, &s)?;
+    let out = prepare_out(plan, &scenario)?;
     // Every binary is there, and the run log can be written, before anything is created.
     let binaries: Vec<PathBuf> = Role::ALL
         .iter()
@@ -219,7 +218,7 @@ pub fn run_locked(
     let remote = match plan.kind.remote {
         Some(r) => {
             let (bin, args) =
-                runtime::placement::link_command(&s, run.as_str(), true, &plan.link, &out)?;
+                runtime::placement::link_command(&scenario, run.as_str(), true, &plan.link, &out)?;
             Some((r, link_start(bin, &args)))
         }
         None => None,
@@ -228,9 +227,9 @@ pub fn run_locked(
     // Before the run log is opened: a read-only link that cannot listen refuses the run
     // with nothing written.
     let read_only = read_only_link(plan, run, locks, &out)?;
-    let (mut log, chans, mut viewer, csv) = open_outputs(plan, &s, run, &out)?;
+    let (mut log, chans, mut viewer, csv) = open_outputs(plan, &scenario, run, &out)?;
     if let Some(l) = live {
-        viewer.attach_live(l, &s)?;
+        viewer.attach_live(l, &scenario)?;
     }
     // Recorder and control ports exist before any child starts.
     let node = runtime::ipc::node(run, "executive").map_err(SupervisorError::from)?;
@@ -251,7 +250,7 @@ pub fn run_locked(
         supervise(
             plan.kind,
             plan.progress,
-            &s,
+            &scenario,
             &node,
             &launch,
             &mut children,
@@ -267,7 +266,7 @@ pub fn run_locked(
     drop(node);
     conclude(
         plan,
-        &s,
+        &scenario,
         run,
         &out,
         result,
@@ -323,7 +322,7 @@ fn read_only_link(
 #[allow(clippy::too_many_arguments)]
 fn conclude(
     plan: &RunPlan,
-    s: &Scenario,
+    scenario: &Scenario,
     run: &RunId,
     out: &std::path::Path,
     result: Result<Recording, SupervisorError>,
@@ -343,7 +342,7 @@ fn conclude(
         rec.note(m["note"].as_str().unwrap_or_default().to_string());
     }
     rec.monitor = monitor;
-    let csv_error = rec.recorder.finish(s);
+    let csv_error = rec.recorder.finish(scenario);
     if rec.write_error.is_none() {
         rec.write_error = end.error.clone().or_else(|| {
             csv_error.map(|e| format!("trajectory.csv: {}", crate::runlog::describe_io(&e)))
@@ -353,7 +352,7 @@ fn conclude(
     let last = rec.recorder.last_joint_state;
     let reported = finish(
         plan.kind,
-        s,
+        scenario,
         out,
         rec,
         children,
@@ -364,7 +363,7 @@ fn conclude(
     if let Some(error) = write_error {
         return Err(RunError::Write {
             error,
-            robot: robot_at_end(last, s.ticks),
+            robot: robot_at_end(last, scenario.ticks),
             report: reported.map(|_| ()),
         });
     }

@@ -196,7 +196,7 @@ impl Verdict {
 
 /// The run log's part of the report: per topic, published against recorded, and the files.
 fn recording_json(
-    r: &super::recorder::Recorder,
+    recorder: &super::recorder::Recorder,
     log: &crate::runlog::LogEnd,
     nodes: &[NodeSummary],
     table: &Processes,
@@ -204,10 +204,10 @@ fn recording_json(
     remote: Option<Role>,
 ) -> Value {
     let mut recording = recording_table(&log.topics, nodes, table, control_sent, remote);
-    recording["ticks_without_plant_sample"] = json!(r.missing);
-    recording["ticks_before_the_first_answer"] = json!(r.before_first);
-    recording["ticks_filled_from_previous"] = json!(r.filled);
-    recording["samples_after_their_tick_closed"] = json!(r.late);
+    recording["ticks_without_plant_sample"] = json!(recorder.missing);
+    recording["ticks_before_the_first_answer"] = json!(recorder.before_first);
+    recording["ticks_filled_from_previous"] = json!(recorder.filled);
+    recording["samples_after_their_tick_closed"] = json!(recorder.late);
     let files: Vec<String> = log
         .files
         .iter()
@@ -311,7 +311,7 @@ pub(super) fn link_text(link: &Value) -> String {
 /// states' flags.
 fn torque_misses(
     deadlines: &serde_json::Map<String, Value>,
-    r: &super::recorder::Recorder,
+    recorder: &super::recorder::Recorder,
 ) -> (u64, &'static str) {
     match deadlines
         .get(PathId::TorqueRoundTrip.name())
@@ -319,7 +319,7 @@ fn torque_misses(
     {
         Some(m) => (m, "the plant's torque_round_trip path"),
         None => (
-            r.flagged_misses,
+            recorder.flagged_misses,
             "the recorded joint states' TORQUE_MISSED flags (the plant left no summary)",
         ),
     }
@@ -328,26 +328,29 @@ fn torque_misses(
 /// Every tick of the plant is there, and the observer and controller answered from the
 /// warm-up on (realtime: in the first ticks after START a late wake-up can skip a state, and
 /// those ticks have no estimate or torque to report yet).
-fn complete(kind: RunKind, s: &Scenario, r: &super::recorder::Recorder) -> bool {
+fn complete(kind: RunKind, scenario: &Scenario, recorder: &super::recorder::Recorder) -> bool {
     let warmup_ticks = match kind.mode {
         Mode::Realtime => {
-            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9) as u64
+            u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000
+                / (scenario.period_s * 1e9) as u64
         }
         Mode::Lockstep => 0,
     };
-    r.missing == 0 && r.before_first <= warmup_ticks && r.acc.rows() + r.before_first == s.ticks + 1
+    recorder.missing == 0
+        && recorder.before_first <= warmup_ticks
+        && recorder.acc.rows() + recorder.before_first == scenario.ticks + 1
 }
 
 /// report.json, the plots and report.txt, an error naming the file and its errno.
 fn write_report(
     out: &Path,
-    s: &Scenario,
+    scenario: &Scenario,
     acc: &report::Accumulator,
     summary: &report::Summary,
     text: &str,
 ) -> Result<(), ReportError> {
     report::write_summary(out, summary)
-        .and_then(|()| report::write_plots(out, s, acc))
+        .and_then(|()| report::write_plots(out, scenario, acc))
         .map_err(|source| ReportError::Report {
             out: out.to_path_buf(),
             source,
@@ -399,13 +402,13 @@ impl std::error::Error for ReportError {
 /// one (where the run ended, in the safe stop or not, as the plant can leave it on RESUME;
 /// its torque misses; the camera's drops); and where the misses were counted from.
 fn end_figures(
-    s: &Scenario,
-    r: &super::recorder::Recorder,
+    scenario: &Scenario,
+    recorder: &super::recorder::Recorder,
     plant: Option<&runtime::summary::PlantFigures>,
     deadlines: &serde_json::Map<String, Value>,
 ) -> (RunFigures, &'static str) {
-    let recorded = r.figures(s);
-    let (torque_misses, misses_from) = torque_misses(deadlines, r);
+    let recorded = recorder.figures(scenario);
+    let (torque_misses, misses_from) = torque_misses(deadlines, recorder);
     let figures = RunFigures {
         torque_misses,
         safe_stop: plant.map_or(recorded.safe_stop, |p| p.safe_stop),
@@ -420,7 +423,7 @@ fn end_figures(
 #[allow(clippy::too_many_arguments)]
 pub fn finish(
     kind: RunKind,
-    s: &Scenario,
+    scenario: &Scenario,
     out: &Path,
     rec: Recording,
     table: &Processes,
@@ -432,7 +435,7 @@ pub fn finish(
     let nodes = process_summaries(out);
     let deadlines = deadlines(&nodes);
     let plant = nodes.iter().find_map(NodeSummary::plant);
-    let (figures, misses_from) = end_figures(s, r, plant, &deadlines);
+    let (figures, misses_from) = end_figures(scenario, r, plant, &deadlines);
     let (safe_stop, torque_misses) = (figures.safe_stop, figures.torque_misses);
     let overruns = deadlines
         .get(PathId::PlantWakeupLateness.name())
@@ -452,14 +455,14 @@ pub fn finish(
         wall_time_s: rec.wall_s,
         theta_hat: r.last_theta_hat(),
     };
-    let mut summary = r.acc.summary(s, &facts);
+    let mut summary = r.acc.summary(scenario, &facts);
     let recording = recording_json(r, log, &nodes, table, control_sent, kind.remote);
     let restarts = table.restarts();
     let verdict = Verdict {
         stopped_by_user: rec.stopped_by_user,
         write_failed: rec.write_error.is_some(),
         converged: summary.converged,
-        deadlines_ok: torque_misses + overruns <= s.spec.deadlines.miss_budget,
+        deadlines_ok: torque_misses + overruns <= scenario.spec.deadlines.miss_budget,
         // Nothing may be missing from the run log.
         lost: recording
             .as_object()
@@ -467,7 +470,7 @@ pub fn finish(
             .unwrap_or(0),
         safe_stop,
         exits_ok: exits.iter().all(|(_, c)| *c == Some(0)),
-        complete: complete(kind, s, r),
+        complete: complete(kind, scenario, r),
     };
     let passed = verdict.passed();
     let report = SupervisedReport {
@@ -476,7 +479,7 @@ pub fn finish(
         fault_windows: r.fault_windows(),
         safe_stop_entered: r.safe_stop_entered,
         restarts: restarts as u64,
-        on_failure: s.spec.supervision.on_failure.to_string(),
+        on_failure: scenario.spec.supervision.on_failure.to_string(),
         nodes: nodes_json(&nodes),
         strategy: kind.strategy.to_string(),
         leftover_iceoryx2_files: leftovers.iter().map(|p| p.display().to_string()).collect(),
@@ -492,7 +495,7 @@ pub fn finish(
         deadlines_budget: DeadlineBudget {
             torque_misses,
             counted_from: misses_from.to_string(),
-            miss_budget: s.spec.deadlines.miss_budget,
+            miss_budget: scenario.spec.deadlines.miss_budget,
             plant_overruns: overruns,
         },
         passed,
@@ -506,9 +509,9 @@ pub fn finish(
         &faults,
         &exits,
         &verdict,
-        s.spec.deadlines.miss_budget,
+        scenario.spec.deadlines.miss_budget,
     );
-    write_report(out, s, &r.acc, &summary, &text)?;
+    write_report(out, scenario, &r.acc, &summary, &text)?;
     say(&text);
     say(&format!("report written to {}\n", out.display()));
     Ok(passed)

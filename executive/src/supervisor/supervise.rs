@@ -28,52 +28,52 @@ const OWN_STALL_NS: u64 = 100_000_000;
 
 /// What the loop hears and says in a run: the executive's ports, the recording.
 struct RunWire<'a, 'p> {
-    s: &'a Scenario,
+    scenario: &'a Scenario,
     node: &'a Node,
-    p: Ports<'p>,
-    rec: Recording,
+    ports: Ports<'p>,
+    recording: Recording,
     stop_sent: bool,
 }
 
 impl Wire for RunWire<'_, '_> {
     fn statuses(&mut self) -> Result<Vec<NodeStatus>, SupervisorError> {
-        Ok(self.p.statuses()?)
+        Ok(self.ports.statuses()?)
     }
 
     fn send(&mut self, command: Command) -> Result<(), SupervisorError> {
         self.stop_sent |= command == Command::Stop;
-        Ok(self.p.send(command, 0)?)
+        Ok(self.ports.send(command, 0)?)
     }
 
     fn tick(&self) -> Option<u64> {
-        Some(self.rec.tick())
+        Some(self.recording.tick())
     }
 
     fn final_seen(&mut self, after_exit: bool) -> Result<bool, SupervisorError> {
         if after_exit {
-            drain_all(&mut self.p, &mut self.rec, self.s)?;
+            drain_all(&mut self.ports, &mut self.recording, self.scenario)?;
         }
         let seen = self
-            .rec
+            .recording
             .recorder
             .last_joint_state
             .is_some_and(|j| j.flags & flags::FINAL != 0);
-        let k = self.rec.tick();
-        if seen && k < self.s.ticks && !self.stop_sent {
-            self.rec.note(format!(
+        let k = self.recording.tick();
+        if seen && k < self.scenario.ticks && !self.stop_sent {
+            self.recording.note(format!(
                 "the plant ended the run at tick {k} of {} on its own (a signal to it?)",
-                self.s.ticks
+                self.scenario.ticks
             ));
         }
         Ok(seen)
     }
 
     fn note(&mut self, text: String) {
-        self.rec.note(text);
+        self.recording.note(text);
     }
 
     fn injected(&mut self, tick: u64, text: String) {
-        self.rec.injected(tick, text);
+        self.recording.injected(tick, text);
     }
 
     fn stop_requested(&self) -> bool {
@@ -83,7 +83,7 @@ impl Wire for RunWire<'_, '_> {
     fn dead_process(&mut self) {
         let c = self.node.try_cleanup_dead_nodes();
         if c.cleanups > 0 || c.failed_cleanups > 0 {
-            self.rec.note(format!(
+            self.recording.note(format!(
                 "iceoryx2 resources of {} dead node(s) removed ({} failed)",
                 c.cleanups, c.failed_cleanups
             ));
@@ -94,7 +94,7 @@ impl Wire for RunWire<'_, '_> {
 /// Everything the executive keeps between the loop's cycles.
 struct Supervision<'a, 'p> {
     kind: RunKind,
-    s: &'a Scenario,
+    scenario: &'a Scenario,
     launch: &'a Launch,
     table: &'a mut Processes,
     wire: RunWire<'a, 'p>,
@@ -115,26 +115,26 @@ struct Supervision<'a, 'p> {
 pub fn supervise(
     kind: RunKind,
     progress: bool,
-    s: &Scenario,
+    scenario: &Scenario,
     node: &Node,
     launch: &Launch,
     table: &mut Processes,
-    p: Ports<'_>,
+    ports: Ports<'_>,
     csv: Option<report::Trajectory>,
 ) -> Result<Recording, SupervisorError> {
     let now = clock::now_ns();
     let slots = table.len();
     let mut sup = Supervision {
         kind,
-        s,
+        scenario,
         launch,
         table,
         wire: RunWire {
-            s,
+            scenario,
             node,
-            p,
-            rec: Recording {
-                recorder: Recorder::new(s, kind.mode, csv),
+            ports,
+            recording: Recording {
+                recorder: Recorder::new(scenario, kind.mode, csv),
                 stopped_by_user: false,
                 write_error: None,
                 wall_s: 0.0,
@@ -144,8 +144,8 @@ pub fn supervise(
             stop_sent: false,
         },
         process_loop: ProcessLoop::new(
-            &s.spec.supervision,
-            Rules::of_run(&s.spec.supervision),
+            &scenario.spec.supervision,
+            Rules::of_run(&scenario.spec.supervision),
             slots,
             now,
         ),
@@ -161,7 +161,7 @@ pub fn supervise(
     for slot in sup.table.slots() {
         let m = sup.table.member(slot);
         if m.place == Place::Remote {
-            sup.wire.rec.note(format!(
+            sup.wire.recording.note(format!(
                 "the {} runs on another host: in its place here, this host's link (vfx-link) is supervised, and its status comes over the link",
                 m.name
             ));
@@ -172,7 +172,7 @@ pub fn supervise(
     let start_ns = match sup.start() {
         Ok(t) => t,
         Err(e) => {
-            let _ = sup.wire.p.send(Command::Stop, 0);
+            let _ = sup.wire.ports.send(Command::Stop, 0);
             return Err(e);
         }
     };
@@ -188,34 +188,34 @@ pub fn supervise(
     while !sup.cycle()? {
         std::thread::sleep(Duration::from_millis(1));
     }
-    sup.wire.rec.stopped_by_user = sup.process_loop.user_stopped();
-    sup.wire.rec.remote_restarts = sup.process_loop.remote_restarts().into();
+    sup.wire.recording.stopped_by_user = sup.process_loop.user_stopped();
+    sup.wire.recording.remote_restarts = sup.process_loop.remote_restarts().into();
     let end = sup.process_loop.final_at().unwrap_or_else(clock::now_ns);
-    sup.wire.rec.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
+    sup.wire.recording.wall_s = end.saturating_sub(wall_from) as f64 * 1e-9;
     // Whatever is still in the buffers.
     std::thread::sleep(Duration::from_millis(20));
-    drain_all(&mut sup.wire.p, &mut sup.wire.rec, s)?;
+    drain_all(&mut sup.wire.ports, &mut sup.wire.recording, scenario)?;
     // The final figures, with the last samples.
     sup.last_metrics = 0;
     sup.metrics();
-    let dropped = sup.wire.p.viewer.live_dropped();
+    let dropped = sup.wire.ports.viewer.live_dropped();
     if dropped > 0 {
-        sup.wire.rec.note(format!(
+        sup.wire.recording.note(format!(
             "the live view dropped {dropped} messages (its queue was full; the run log has them all)"
         ));
     }
-    for _ in sup.wire.p.statuses()? {}
+    for _ in sup.wire.ports.statuses()? {}
     if sup.progress {
         let _ = writeln!(std::io::stderr());
     }
-    Ok(sup.wire.rec)
+    Ok(sup.wire.recording)
 }
 
 impl Supervision<'_, '_> {
     /// Waits until every node is alive, its ports made and connected; sends START with the
     /// time of tick 0 and returns it.
     fn start(&mut self) -> Result<u64, SupervisorError> {
-        let p = &mut self.wire.p;
+        let p = &mut self.wire.ports;
         let mut ready = [false; 3];
         let t_ready = clock::now_ns() + 20_000_000_000;
         while !ready.iter().all(|r| *r) {
@@ -270,7 +270,7 @@ impl Supervision<'_, '_> {
         }
         let start_ns = clock::now_ns() + 20_000_000;
         p.send(Command::Start, start_ns)?;
-        let (kind, s) = (self.kind, self.s);
+        let (kind, s) = (self.kind, self.scenario);
         let _ = writeln!(
             std::io::stderr(),
             "executive: run {} started: {} {} ticks, {} strategy, on failure {}, output {}",
@@ -287,14 +287,14 @@ impl Supervision<'_, '_> {
     /// Kill and stall faults wait for their tick; data faults act in the plant's camera or
     /// the controller, and are listed now.
     fn schedule_faults(&mut self) {
-        let (s, h) = (self.s, self.s.period_s);
+        let (s, h) = (self.scenario, self.scenario.period_s);
         for f in &s.spec.faults {
             if f.kind.acts() == Acts::Supervisor {
                 self.process_loop.schedule(f.tick(h), f.clone());
                 continue;
             }
             if f.kind == FaultKind::LateTorque && self.kind.mode == Mode::Lockstep {
-                self.wire.rec.injected(
+                self.wire.recording.injected(
                     f.tick(h),
                     format!(
                         "not injected: late-torque at {} s (lockstep has no deadlines to miss)",
@@ -303,7 +303,7 @@ impl Supervision<'_, '_> {
                 );
                 continue;
             }
-            self.wire.rec.injected(
+            self.wire.recording.injected(
                 f.tick(h),
                 format!(
                     "injected: {} at {} s (in the {} process)",
@@ -318,15 +318,19 @@ impl Supervision<'_, '_> {
     /// One cycle: the recording, the plant told what is recorded, the outputs' writes,
     /// then the process loop's cycle; true when the run is over.
     fn cycle(&mut self) -> Result<bool, SupervisorError> {
-        drain_all(&mut self.wire.p, &mut self.wire.rec, self.s)?;
+        drain_all(
+            &mut self.wire.ports,
+            &mut self.wire.recording,
+            self.scenario,
+        )?;
         self.tell_recorded()?;
         let now = clock::now_ns();
         self.check_writes(now)?;
         if now - self.last_flush > 500_000_000 {
-            self.wire.p.log.flush();
+            self.wire.ports.log.flush();
             // A process that joined since (a restart) gets the last command (a STOP, say)
             // from the control topic's history.
-            self.wire.p.own.control.update_connections()?;
+            self.wire.ports.own.control.update_connections()?;
             self.last_flush = now;
         }
         self.own_stall(now);
@@ -340,7 +344,7 @@ impl Supervision<'_, '_> {
 
     /// Renders the metrics text for `--metrics`, ten times a second.
     fn metrics(&mut self) {
-        let Some(m) = self.wire.p.metrics else {
+        let Some(m) = self.wire.ports.metrics else {
             return;
         };
         let now = clock::now_ns();
@@ -348,18 +352,18 @@ impl Supervision<'_, '_> {
             return;
         }
         self.last_metrics = now;
-        let r = &self.wire.rec.recorder;
+        let r = &self.wire.recording.recorder;
         let restarts = Role::ALL.map(|role| self.table.restarts_of(role));
         let mode = self.kind.mode.to_string();
         let text = metrics::render(&metrics::Snapshot {
             run_id: &self.launch.run_id,
             mode: &mode,
-            scenario: &self.s.spec.name,
-            figures: r.figures(self.s),
+            scenario: &self.scenario.spec.name,
+            figures: r.figures(self.scenario),
             restarts,
             topics: self
                 .wire
-                .p
+                .ports
                 .log
                 .topics
                 .iter()
@@ -374,12 +378,12 @@ impl Supervision<'_, '_> {
     /// [`contract::RECORDER_SLACK`] ticks ahead of the recording (a stalled executive then
     /// slows the run instead of losing samples). Realtime cannot wait, and is not told.
     fn tell_recorded(&mut self) -> Result<(), SupervisorError> {
-        let tick = self.wire.rec.tick();
+        let tick = self.wire.recording.tick();
         if self.kind.mode != Mode::Lockstep || tick <= self.told_recorded {
             return Ok(());
         }
         self.told_recorded = tick;
-        self.wire.p.own.recorded.publish(&contract::Recorded {
+        self.wire.ports.own.recorded.publish(&contract::Recorded {
             seq: tick,
             publish_ns: clock::now_ns(),
             tick,
@@ -400,22 +404,22 @@ impl Supervision<'_, '_> {
             return;
         }
         self.process_loop.moved_on(gap, now);
-        self.wire.rec.note(format!(
+        self.wire.recording.note(format!(
             "the executive itself did not run for {} ms at tick {}; heartbeat clocks moved on by as much",
             gap / 1_000_000,
-            self.wire.rec.tick()
+            self.wire.recording.tick()
         ));
     }
 
     /// The first failed write of the run log or trajectory.csv stops the run in order.
     fn check_writes(&mut self, now: u64) -> Result<(), SupervisorError> {
-        let rec = &mut self.wire.rec;
+        let rec = &mut self.wire.recording;
         if rec.write_error.is_some() {
             return Ok(());
         }
         let failed = self
             .wire
-            .p
+            .ports
             .log
             .error()
             .map(|e| format!("run log: {e}"))
@@ -445,7 +449,7 @@ impl Supervision<'_, '_> {
             return;
         }
         self.last_progress = clock::now_ns();
-        let (k, s) = (self.wire.rec.tick(), self.s);
+        let (k, s) = (self.wire.recording.tick(), self.scenario);
         let _ = write!(
             std::io::stderr(),
             "\r  t = {:7.2} s of {:.2} s  ({:3.0} %)   ",

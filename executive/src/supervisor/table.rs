@@ -146,10 +146,11 @@ pub struct Processes {
     pub slots: Vec<Slot>,
 }
 
-pub fn exit_code(st: std::process::ExitStatus) -> i32 {
+pub fn exit_code(status: std::process::ExitStatus) -> i32 {
     // Killed by a signal: minus the signal number.
-    st.code()
-        .unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&st).unwrap_or(1))
+    status
+        .code()
+        .unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&status).unwrap_or(1))
 }
 
 impl Processes {
