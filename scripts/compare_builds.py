@@ -2,7 +2,8 @@
 """`bench lockstep` and `bench loop` of two builds of the project, in alternating rounds on
 the same machine, and their ratios side by side.
 
-    scripts/compare_builds.py --old TREE --new TREE [--pairs 3] [--out FILE]
+    scripts/compare_builds.py --old TREE --new TREE [--pairs 3] [--only loop] [--out FILE]
+    scripts/compare_builds.py --reanalyse FILE
 
 TREE is a checkout with its release build (TREE/target/release/bench and its siblings);
 each build runs in its own tree, on its own scenario files. The rounds alternate old, new,
@@ -22,6 +23,7 @@ import datetime
 import json
 import os
 import platform
+import random
 import statistics
 import subprocess
 import sys
@@ -81,15 +83,49 @@ def medians(rounds):
     return out
 
 
+def paired(rounds):
+    """Per pair, new over old, for every figure of both builds' rounds: the median of those
+    ratios and a 95 % bootstrap interval of it (5000 resamples, fixed seed). Pairs ran back to
+    back, so a drift of the machine falls on both halves of a ratio."""
+    out = {}
+    for kind in ("lockstep", "loop"):
+        old, new = rounds["old"][kind], rounds["new"][kind]
+        if not old:
+            continue
+        out[kind] = {}
+        for k in (k for k in old[0] if "misses" not in k):
+            r = [b[k] / a[k] for a, b in zip(old, new)
+                 if isinstance(a.get(k), (int, float)) and isinstance(b.get(k), (int, float)) and a[k]]
+            if len(r) < 2:
+                continue
+            rng = random.Random(1)
+            boots = sorted(statistics.median(rng.choices(r, k=len(r))) for _ in range(5000))
+            out[kind][k] = {"median": statistics.median(r), "ci95": [boots[124], boots[4874]],
+                            "pairs": len(r)}
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--old", required=True)
-    ap.add_argument("--new", required=True)
+    ap.add_argument("--old")
+    ap.add_argument("--new")
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--out", default="runs/compare-builds.json")
     ap.add_argument("--work", default="runs/compare-builds")
     ap.add_argument("--only", choices=["lockstep", "loop"], help="one of the two benchmarks")
+    ap.add_argument("--reanalyse", metavar="FILE",
+                    help="add the paired ratios to an earlier result file and print them")
     a = ap.parse_args()
+    if a.reanalyse:
+        with open(a.reanalyse) as f:
+            result = json.load(f)
+        result["paired_new_over_old"] = paired(result["rounds"])
+        with open(a.reanalyse, "w") as f:
+            json.dump(result, f, indent=1)
+        print(json.dumps(result["paired_new_over_old"], indent=1))
+        return
+    if not (a.old and a.new):
+        ap.error("--old and --new are required (or --reanalyse FILE)")
     trees = {"old": os.path.abspath(a.old), "new": os.path.abspath(a.new)}
     work = os.path.abspath(a.work)
     rounds = {b: {"lockstep": [], "loop": []} for b in trees}
@@ -111,6 +147,7 @@ def main():
         "pairs": a.pairs,
         "rounds": rounds,
         "median": {b: {k: medians(v) for k, v in r.items()} for b, r in rounds.items()},
+        "paired_new_over_old": paired(rounds),
     }
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, "w") as f:
@@ -123,6 +160,10 @@ def main():
             continue
         for k in m["old"][kind]:
             print(f"  {kind} {k}: old {m['old'][kind][k]}, new {m['new'][kind][k]}")
+    for kind, figures in result["paired_new_over_old"].items():
+        for k, v in figures.items():
+            print(f"  {kind} {k}, new/old per pair: median {v['median']:.3f}, "
+                  f"95 % interval {v['ci95'][0]:.3f} to {v['ci95'][1]:.3f}")
     print(f"written to {a.out}")
 
 

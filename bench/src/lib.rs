@@ -12,6 +12,7 @@ pub mod jitter;
 pub mod lockstep;
 pub mod loop_bench;
 pub mod memory;
+pub mod provenance;
 pub mod raw;
 pub mod sim;
 pub mod soak;

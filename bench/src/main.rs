@@ -688,6 +688,8 @@ fn all_markdown(runs: &AllRuns, targets: &[Target], duration: f64, iterations: u
     } = runs;
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let mut md = String::from("# bench all\n\n");
+    md += &bench::provenance::markdown(&bench::provenance::block());
+    md += "\n";
     md += &format!(
         "Machine: {ncpu} CPUs; real-time CPU {rt_cpu}; priority 80; {duration} s for jitter and loop.\n\n## Wake-up (1 ms interval)\n\n"
     );
@@ -760,8 +762,8 @@ fn all_markdown(runs: &AllRuns, targets: &[Target], duration: f64, iterations: u
     md
 }
 
-fn jitter_table(j: &serde_json::Value) -> String {
-    let w = &j["wakeup"];
+fn jitter_table(jitter: &serde_json::Value) -> String {
+    let w = &jitter["wakeup"];
     let f = |v: &serde_json::Value| {
         v.as_f64()
             .map_or("–".into(), |x| format!("{:.1}", x / 1000.0))

@@ -47,19 +47,19 @@ pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
     out
 }
 
-pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
-    if !(o.every_s >= 1.0) {
+pub fn run(opts: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
+    if !(opts.every_s >= 1.0) {
         return Err(BenchError::Flag {
             flag: "--every",
-            given: o.every_s.to_string(),
+            given: opts.every_s.to_string(),
             why: "must be at least 1 s".into(),
         });
     }
-    if !(o.duration_s >= 2.0 * o.every_s) {
+    if !(opts.duration_s >= 2.0 * opts.every_s) {
         return Err(BenchError::Flag {
             flag: "--duration",
-            given: o.duration_s.to_string(),
-            why: format!("must be at least twice --every ({} s)", o.every_s),
+            given: opts.duration_s.to_string(),
+            why: format!("must be at least twice --every ({} s)", opts.every_s),
         });
     }
     crate::error::out_dir(out)?;
@@ -68,12 +68,12 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         .with_file_name("executive");
     let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
     let plant_cpu = ncpu.saturating_sub(1);
-    let faults = plan(o.duration_s, o.every_s);
+    let faults = plan(opts.duration_s, opts.every_s);
     // A restart for every kill of the plan: the soak is about the reactions over the whole
     // run (the bound on restarts has its own test).
     let kills = faults.iter().filter(|f| f.starts_with("kill@")).count() as u32;
-    let s =
-        runtime::scenario::Scenario::load(o.scenario).map_err(BenchError::scenario(o.scenario))?;
+    let s = runtime::scenario::Scenario::load(opts.scenario)
+        .map_err(BenchError::scenario(opts.scenario))?;
     let mut spec = s.spec.clone();
     spec.supervision.max_restarts = spec.supervision.max_restarts.max(kills);
     let s = runtime::scenario::Scenario::validate(spec).map_err(BenchError::Overrides)?;
@@ -84,8 +84,8 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     cmd.arg("run")
         .arg(&scenario)
         .args(["--mode", "realtime", "--quiet", "--on-failure", "restart"])
-        .args(["--duration", &o.duration_s.to_string()])
-        .args(["--priority", &o.priority.to_string()])
+        .args(["--duration", &opts.duration_s.to_string()])
+        .args(["--priority", &opts.priority.to_string()])
         .arg("--out")
         .arg(&run_dir)
         .stdout(std::process::Stdio::null());
@@ -94,7 +94,7 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     }
     println!(
         "soak: {} s realtime, {} faults, cyclictest alongside on CPU {plant_cpu}",
-        o.duration_s,
+        opts.duration_s,
         faults.len()
     );
     let mut child = cmd.spawn().map_err(BenchError::start(format!(
@@ -104,8 +104,8 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     // The machine's limit over the same time, on the plant's CPU at the plant's priority.
     let cyc = jitter::cyclictest(&jitter::JitterOpts {
         interval_us: 1000,
-        duration_s: o.duration_s,
-        priority: o.priority,
+        duration_s: opts.duration_s,
+        priority: opts.priority,
         cpu: plant_cpu,
     });
     let status = child.wait().map_err(BenchError::start("the soak run"))?;
@@ -119,11 +119,12 @@ pub fn run(o: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         Ok(h) => stats::Percentiles::of(h).json(),
         Err(e) => json!({ "error": e.to_string() }),
     };
-    let md = markdown(&report, &cyc, o);
-    crate::error::write(&out.join("soak.md"), &md)?;
+    let md = markdown(&report, &cyc, opts);
+    let provenance = crate::provenance::markdown(&crate::provenance::block());
+    crate::error::write(&out.join("soak.md"), format!("{provenance}\n{md}"))?;
     print!("{md}");
     let summary = json!({
-        "duration_s": o.duration_s,
+        "duration_s": opts.duration_s,
         "faults": faults,
         "exit": status.code(),
         "cyclictest": cyc,
@@ -147,15 +148,15 @@ fn us(v: &Value) -> String {
         .map_or("-".into(), |x| format!("{:.0}", x / 1000.0))
 }
 
-fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
+fn markdown(recording: &Value, cyc: &Value, opts: &SoakOpts<'_>) -> String {
     let mut t = format!(
         "Soak: `{}`, {} s realtime, a fault every {} s, `--on-failure restart` with a restart for every kill, run log on.\n\n",
-        r["scenario"].as_str().unwrap_or("?"),
-        o.duration_s,
-        o.every_s
+        recording["scenario"].as_str().unwrap_or("?"),
+        opts.duration_s,
+        opts.every_s
     );
     t += "| t (s) | fault | reactions (executive; measured in the second after) | misses 1 s before | misses 1 s after |\n|---:|---|---|---:|---:|\n";
-    if let Some(w) = r["fault_windows"].as_array() {
+    if let Some(w) = recording["fault_windows"].as_array() {
         for f in w {
             let mut react: Vec<String> = f["reactions"]
                 .as_array()
@@ -215,7 +216,7 @@ fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
         }
     }
     t += "\n| topic | published | recorded | lost | publisher restarts | note |\n|---|---:|---:|---:|---:|---|\n";
-    if let Some(m) = r["recording"].as_object() {
+    if let Some(m) = recording["recording"].as_object() {
         for (k, v) in m.iter().filter(|(_, v)| v.is_object()) {
             t += &format!(
                 "| `{k}` | {} | {} | {} | {} | {} |\n",
@@ -227,23 +228,23 @@ fn markdown(r: &Value, cyc: &Value, o: &SoakOpts<'_>) -> String {
             );
         }
     }
-    let d = &r["deadlines"];
+    let d = &recording["deadlines"];
     t += &format!(
         "\nTorque round trip: {} misses of {} ticks (p50 {} µs, p99 {} µs, max {} µs). Plant wake-up lateness p50 {} µs, p99 {} µs, max {} µs; cyclictest on the same CPU over the same {} s: p50 {} µs, p99 {} µs, max {} µs. Restarts {}, safe stop at the end {}.\n",
         d[PathId::TorqueRoundTrip.name()]["misses"],
-        r["ticks"],
+        recording["ticks"],
         us(&d[PathId::TorqueRoundTrip.name()]["p50_ns"]),
         us(&d[PathId::TorqueRoundTrip.name()]["p99_ns"]),
         us(&d[PathId::TorqueRoundTrip.name()]["max_ns"]),
         us(&d[PathId::PlantWakeupLateness.name()]["p50_ns"]),
         us(&d[PathId::PlantWakeupLateness.name()]["p99_ns"]),
         us(&d[PathId::PlantWakeupLateness.name()]["max_ns"]),
-        o.duration_s,
+        opts.duration_s,
         us(&cyc["p50_ns"]),
         us(&cyc["p99_ns"]),
         us(&cyc["max_ns"]),
-        r["restarts"],
-        r["safe_stop"]
+        recording["restarts"],
+        recording["safe_stop"]
     );
     t
 }

@@ -219,9 +219,15 @@ pub fn add_counts_file(h: &mut Histogram<u64>, file: &Path) -> Result<(), BenchE
     })
 }
 
-/// Writes `v` as pretty JSON.
+/// Writes `v` as pretty JSON; a result object gets its `provenance` (machine, commit, date,
+/// command) if it has none.
 pub fn write_json(path: &Path, v: &Value) -> Result<(), BenchError> {
-    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
+    let mut v = v.clone();
+    if let Some(o) = v.as_object_mut() {
+        o.entry("provenance")
+            .or_insert_with(crate::provenance::block);
+    }
+    let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
     s.push('\n');
     crate::error::write(path, s)
 }

@@ -222,19 +222,37 @@ fn the_python_package_drives_the_ur5_plant_in_realtime() {
     );
 }
 
-/// STOP from Python: the example publishes a RunControl STOP on `vfx/run_control` at tick
-/// 1000 (`Plant.stop`); the plant takes it at its next tick, holds the arm in its safe stop for
-/// the scenario's 250 ms, publishes its final state and exits 0.
+/// STOP from Python in lockstep, in both orders: the example publishes a RunControl STOP on
+/// `vfx/run_control` while it answers tick 1000 (`Plant.stop`), before its torque or after it.
+/// Before: torque 1000 is not applied and the safe stop begins at state 1001. After: torque 1000
+/// is applied, state 1001 goes out as usual and the safe stop begins at 1002. Either way the
+/// plant holds the arm for the scenario's 250 ms, publishes its final state and exits 0; the
+/// tick depends on the order alone, not on when the plant happened to look (before, a STOP after
+/// the torque was taken at 1001 or 1002).
 #[test]
-fn a_stop_sent_from_python_ends_the_run() {
+fn a_stop_sent_from_python_takes_effect_at_the_tick_its_order_defines() {
     let scenario = root().join("scenarios/ur5-eye-in-hand.toml");
-    let (stdout, s) = ur5_pid("lockstep", &scenario, "pys", &["--stop-at", "1000"]);
-    let x = &s["extra"];
-    assert_eq!(x["safe_stop_cause"], "stop", "{s}");
-    assert_eq!(x["stopped_early"], true, "{s}");
-    assert_eq!(x["stopped_at_tick"], 1001, "{s}");
-    assert_eq!(x["ticks"], 1251, "{s}");
-    assert!(stdout.contains("final tick 1251"), "{stdout}");
+    for (extra, id, first_held) in [
+        (&["--stop-at", "1000"][..], "pys", 1001),
+        (
+            &["--stop-at", "1000", "--stop-after-send"][..],
+            "pysa",
+            1002,
+        ),
+    ] {
+        let (stdout, s) = ur5_pid("lockstep", &scenario, id, extra);
+        let x = &s["extra"];
+        assert_eq!(x["safe_stop_cause"], "stop", "{extra:?}: {s}");
+        assert_eq!(x["stopped_early"], true, "{extra:?}: {s}");
+        assert_eq!(x["stopped_at_tick"], first_held, "{extra:?}: {s}");
+        assert_eq!(x["ticks"], first_held + 250, "{extra:?}: {s}");
+        assert!(
+            stdout.contains(&format!("final tick {}", first_held + 250)),
+            "{extra:?}: {stdout}"
+        );
+        // No tick was counted as a torque that never came.
+        assert_eq!(s["paths"]["torque_round_trip"]["lost"], 0, "{extra:?}: {s}");
+    }
 }
 
 /// The other side: a plant written in Python (`vfx.Controller`, examples/python/replay_plant.py)

@@ -51,6 +51,8 @@ def main() -> int:
     ap.add_argument("--pause-at", type=int, default=-1, help="stall before answering this tick (tests the plant's lockstep wait)")
     ap.add_argument("--pause-s", type=float, default=0.0)
     ap.add_argument("--stop-at", type=int, default=-1, help="send STOP on vfx/run_control at this tick")
+    ap.add_argument("--stop-after-send", action="store_true",
+                    help="send that tick's torque first, then the STOP (default: the STOP first)")
     a = ap.parse_args()
 
     if a.scenario:
@@ -80,11 +82,13 @@ def main() -> int:
                 tau.append(g["kp"][j] * e - g["kd"][j] * qd[j] + g["ki"][j] * integral[j])
             if js.seq == a.pause_at:
                 time.sleep(a.pause_s)
-            if js.seq == a.stop_at:
+            if js.seq == a.stop_at and not a.stop_after_send:
                 plant.stop()
             if plant.done:
                 break
             plant.send(js.seq, tau)
+            if js.seq == a.stop_at and a.stop_after_send:
+                plant.stop()
         codes = plant.close()
     err = max(abs(goal[j] - js.q[j]) for j in range(js.n))
     print(

@@ -49,6 +49,13 @@ enum Cmd {
         #[arg(long, default_value = "md", value_parser = ["md", "json"])]
         format: String,
     },
+    /// Print the scenario file's reference (every key with its type, default and meaning, a
+    /// table per section: md) or its JSON Schema (json), generated from the Rust types that
+    /// read the file.
+    Schema {
+        #[arg(long, default_value = "md", value_parser = ["md", "json"])]
+        format: String,
+    },
     /// Run one process of a run whose plant and controller are on another host (there:
     /// `executive run --remote observer`), with this host's end of the Zenoh link.
     Agent(cli::AgentCmd),
@@ -82,6 +89,16 @@ fn main() -> ExitCode {
             match format.as_str() {
                 "json" => say(&format!("{:#}\n", runtime::contract::spec::json())),
                 _ => say(&runtime::contract::spec::markdown()),
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Schema { format } => {
+            match format.as_str() {
+                "json" => say(&format!(
+                    "{:#}\n",
+                    runtime::scenario::reference::json_schema()
+                )),
+                _ => say(&runtime::scenario::reference::markdown()),
             }
             ExitCode::SUCCESS
         }

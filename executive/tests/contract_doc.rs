@@ -1,11 +1,15 @@
-//! The README's contract section is what `executive contract --format md` prints, and the
+//! The manual's contract section (docs/contract.md) is what `executive contract --format md` prints, and the
 //! JSON form carries the same layouts.
 
 use std::process::Command;
 
 fn contract(format: &str) -> String {
+    executive(&["contract", "--format", format])
+}
+
+fn executive(args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_executive"))
-        .args(["contract", "--format", format])
+        .args(args)
         .output()
         .expect("the executive runs");
     assert!(
@@ -17,18 +21,19 @@ fn contract(format: &str) -> String {
 }
 
 #[test]
-fn the_readme_contract_section_is_the_generated_one() {
+fn the_manuals_contract_section_is_the_generated_one() {
     let readme =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/contract.md"))
+            .unwrap();
     let begin = "<!-- contract:begin -->\n";
     let at = readme
         .find(begin)
-        .expect("the README has the contract section")
+        .expect("docs/contract.md has the contract section")
         + begin.len();
     let end = at + readme[at..].find("<!-- contract:end -->").unwrap();
     assert!(
         readme[at..end] == contract("md"),
-        "README.md's contract section differs from `executive contract --format md`: paste its output between the markers"
+        "docs/contract.md's contract section differs from `executive contract --format md`: paste its output between the markers"
     );
 }
 
@@ -138,5 +143,82 @@ fn a_closed_stdout_ends_the_contract_quietly() {
             "{format}: {:?} {err}",
             out.status
         );
+    }
+}
+
+#[test]
+fn the_scenario_reference_is_the_generated_one() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/reference/scenario.md");
+    let committed = std::fs::read_to_string(path).unwrap();
+    assert!(
+        committed == executive(&["schema", "--format", "md"]),
+        "docs/reference/scenario.md differs from `executive schema --format md`: write its output there"
+    );
+}
+
+/// Every key of every shipped scenario is in the reference, under its section: a key the
+/// generator lost (a flattened or renamed field) would be missing here.
+#[test]
+fn the_scenario_reference_lists_every_key_the_shipped_scenarios_use() {
+    let page = executive(&["schema", "--format", "md"]);
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let value: toml::Value = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let mut keys = Vec::new();
+        collect_keys(&value, "", &mut keys);
+        for (section, key) in keys {
+            let row = format!("| `{key}` |");
+            // A tagged table (`[controller.rho] mode = "box"`) has a section per variant.
+            let listed = page
+                .split("\n## ")
+                .skip(1)
+                .any(|part| format!("## {part}").starts_with(&section) && part.contains(&row));
+            assert!(
+                listed,
+                "{}: key `{key}` is not listed under {section}",
+                path.display()
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "only {checked} keys checked");
+}
+
+/// (section heading as the reference writes it, key) for every key of a scenario file.
+fn collect_keys(value: &toml::Value, path: &str, out: &mut Vec<(String, String)>) {
+    let Some(table) = value.as_table() else {
+        return;
+    };
+    let heading = if path.is_empty() {
+        "## `(top level)`".to_string()
+    } else {
+        format!("## `[{path}]")
+    };
+    for (key, v) in table {
+        out.push((heading.clone(), key.clone()));
+        let child = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
+        match v {
+            toml::Value::Table(_) => collect_keys(v, &child, out),
+            toml::Value::Array(items)
+                if items.iter().all(toml::Value::is_table) && !items.is_empty() =>
+            {
+                for item in items {
+                    let inner = format!("## `[[{child}]]`");
+                    for (k, _) in item.as_table().unwrap() {
+                        out.push((inner.clone(), k.clone()));
+                    }
+                }
+            }
+            _ => {}
+        }
     }
 }

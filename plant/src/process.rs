@@ -55,6 +55,9 @@ struct Answered {
     torque: Option<TorqueCommand>,
     /// A torque came, but after the deadline.
     late: bool,
+    /// Lockstep: none is applied because the STOP came first (a torque published after it,
+    /// or none before the STOP ended the wait). Not a miss.
+    after_stop: bool,
 }
 
 pub struct PlantProcess {
@@ -73,6 +76,9 @@ pub struct PlantProcess {
     /// A STOP before the end: the tick from which the robot is held in the safe stop, and
     /// the tick that ends the run.
     stopping: Option<(u64, u64)>,
+    /// The `publish_ns` of the torque applied over the previous tick (None when it had none).
+    /// Lockstep: a STOP published after it belongs to the tick now being answered.
+    applied_torque_ns: Option<u64>,
     k: u64,
     /// Lockstep: the newest tick the executive said it recorded; how often and how long the
     /// plant waited for it.
@@ -142,6 +148,7 @@ impl DrivenProcess for PlantProcess {
             missed_last: false,
             rejected_last: false,
             stopping: None,
+            applied_torque_ns: None,
             k: 0,
             recorded: 0,
             recorder_waits: 0,
@@ -183,7 +190,11 @@ impl DrivenProcess for PlantProcess {
     fn tick(&mut self, control: &mut Control) -> Result<Flow, ProcessError> {
         let k = self.k;
         self.keep_behind_recorder(control, k)?;
-        if control.stop && self.stopping.is_none() && k < self.t.ticks {
+        if control.stop
+            && self.stopping.is_none()
+            && k < self.t.ticks
+            && !self.stop_is_for_tick(control)
+        {
             self.stopping = Some((k, k + self.t.hold_ticks));
             self.safety.engage(Cause::Stop);
             eprintln!(
@@ -321,6 +332,19 @@ impl PlantProcess {
         Ok(state_ns)
     }
 
+    /// Lockstep: whether the STOP seen belongs to the tick about to be published rather than
+    /// the one before it. The client answering tick k − 1 published its torque, then the
+    /// STOP: state k goes out as usual, no torque is applied for it, and the safe stop begins
+    /// at k + 1. Had the STOP come before that torque (or while the plant waited for it),
+    /// the torque would not have been applied and the safe stop would begin at k. Either way
+    /// the tick depends on the order the client published in, not on when the plant looked.
+    fn stop_is_for_tick(&self, control: &Control) -> bool {
+        self.t.mode == Mode::Lockstep
+            && self
+                .applied_torque_ns
+                .is_some_and(|torque_ns| control.stop_ns > torque_ns)
+    }
+
     /// Waits for the torque that answers tick k: in lockstep until it comes (or the
     /// controller is given up for gone), in realtime until the deadline.
     /// Lockstep: runs at most [`RECORDER_SLACK`] ticks ahead of the executive's recording,
@@ -362,9 +386,16 @@ impl PlantProcess {
         let mut a = Answered {
             torque: None,
             late: false,
+            after_stop: false,
         };
         if self.stopping.is_some() {
             // No torque is expected any more (the controller stopped first).
+            return Ok(a);
+        }
+        if self.t.mode == Mode::Lockstep && control.stop {
+            // The STOP came after the torque of the previous tick: this tick's torque, if it
+            // ever comes, is published after the STOP and is not applied.
+            a.after_stop = true;
             return Ok(a);
         }
         let k = self.k;
@@ -387,7 +418,16 @@ impl PlantProcess {
                         }
                     }
                     control.poll()?;
-                    if control.stop || clock::now_ns() > give_up {
+                    if control.stop {
+                        // What the client published after its STOP is not applied, and
+                        // nothing more is waited for (contract: STOP in lockstep).
+                        if a.torque.is_none_or(|t| t.publish_ns > control.stop_ns) {
+                            a.torque = None;
+                            a.after_stop = true;
+                        }
+                        break;
+                    }
+                    if clock::now_ns() > give_up {
                         break;
                     }
                     if a.torque.is_none() {
@@ -427,8 +467,9 @@ impl PlantProcess {
     /// the safe stop.
     fn apply(&mut self, control: &mut Control, a: Answered, state_ns: u64, warming_up: bool) {
         let k = self.k;
-        let stopping = self.stopping.is_some();
+        let stopping = self.stopping.is_some() || a.after_stop;
         self.missed_last = a.torque.is_none() && !stopping;
+        self.applied_torque_ns = None;
         let n = self.plant.dof();
         self.rejected_last = a
             .torque
@@ -444,6 +485,7 @@ impl PlantProcess {
                 if self.t.mode == Mode::Lockstep {
                     rt_path.record(clock::now_ns() - state_ns);
                 }
+                self.applied_torque_ns = Some(t.publish_ns);
                 match self.safety.on_torque(&t, n) {
                     Answer::Apply(tau) => self.tau = tau,
                     Answer::Hold => {}
@@ -481,7 +523,7 @@ impl PlantProcess {
                 }
                 if self.t.mode == Mode::Lockstep && !control.stop {
                     eprintln!("plant: no torque for tick {k} in lockstep: stopping");
-                    control.stop = true;
+                    control.stop_at(clock::now_ns());
                     self.safety.engage(Cause::NoTorqueInLockstep);
                 }
             }

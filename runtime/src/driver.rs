@@ -216,6 +216,10 @@ pub struct Control {
     last_status_ns: u64,
     seq: u64,
     pub stop: bool,
+    /// When the stop was asked for: the first STOP's `publish_ns` (CLOCK_MONOTONIC; the time
+    /// it was seen when the sender left it 0), or the time a signal or the process itself
+    /// asked. A lockstep plant compares it with the torques' `publish_ns` (contract: STOP).
+    pub stop_ns: u64,
     /// A RESUME arrived (cleared by whoever acts on it).
     pub resume: bool,
 }
@@ -232,19 +236,20 @@ impl Control {
             last_status_ns: 0,
             seq: 0,
             stop: false,
+            stop_ns: 0,
             resume: false,
         })
     }
 
     /// Publishes this process's status now.
-    pub fn status(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
+    pub fn status(&mut self, status: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
         self.seq += 1;
         self.last_status_ns = clock::now_ns();
         self.status.publish(&NodeStatus {
             seq: self.seq,
             publish_ns: self.last_status_ns,
             role: self.role.code(),
-            state: st.code(),
+            state: status.code(),
             tick,
             misses,
             pid: std::process::id(),
@@ -254,9 +259,9 @@ impl Control {
 
     /// Publishes the status if the last one is older than 100 ms (a heartbeat; not on every
     /// tick, so the hot path stays lean).
-    pub fn heartbeat(&mut self, st: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
+    pub fn heartbeat(&mut self, status: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
         if clock::now_ns().saturating_sub(self.last_status_ns) > 100_000_000 {
-            self.status(st, tick, misses)?;
+            self.status(status, tick, misses)?;
         }
         Ok(())
     }
@@ -268,15 +273,30 @@ impl Control {
             // An unknown command is not acted on.
             match Command::try_from(c.command) {
                 Ok(Command::Start) => start = Some(c.start_ns),
-                Ok(Command::Stop) => self.stop = true,
+                Ok(Command::Stop) => {
+                    let at = if c.publish_ns == 0 {
+                        clock::now_ns()
+                    } else {
+                        c.publish_ns
+                    };
+                    self.stop_at(at);
+                }
                 Ok(Command::Resume) => self.resume = true,
                 Err(_) => {}
             }
         }
         if stop_requested() {
-            self.stop = true;
+            self.stop_at(clock::now_ns());
         }
         Ok(start)
+    }
+
+    /// A stop asked for at `ns`; the first one counts.
+    pub fn stop_at(&mut self, ns: u64) {
+        if !self.stop {
+            self.stop = true;
+            self.stop_ns = ns;
+        }
     }
 
     pub fn update_connections(&self) -> Result<(), IpcError> {

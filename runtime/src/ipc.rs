@@ -321,7 +321,7 @@ pub fn check_shm_space() -> Result<(), IpcError> {
 }
 
 /// `sizeof(sockaddr_un.sun_path)` on Linux.
-const UNIX_SOCKET_PATH_MAX: usize = 108;
+pub const UNIX_SOCKET_PATH_MAX: usize = 108;
 
 /// Where iceoryx2 keeps its shared memory on Linux.
 pub const SHM_DIR: &str = "/dev/shm";
@@ -371,11 +371,11 @@ pub const RECORDER_BUFFER: usize = 2048;
 /// Per topic: the processes that read it (at most the observer, the controller and the
 /// recorder), a link to another host (its bridge, and its watch of the samples), a read-only
 /// link to monitoring hosts, and one to spare while a restarted process replaces a dead one.
-const MAX_SUBSCRIBERS: usize = 6;
+pub const MAX_SUBSCRIBERS: usize = 6;
 /// The one process that writes a topic, a link's and a read-only link's bridge (each can
 /// write what comes in), and one to spare (a restart, or a client's STOP beside the
 /// executive's).
-const MAX_PUBLISHERS: usize = 4;
+pub const MAX_PUBLISHERS: usize = 4;
 
 fn service_name(s: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(s).map_err(e("service name"))

@@ -19,6 +19,8 @@ pub fn ticks_per_frame(rate_hz: f64, period_s: f64) -> f64 {
 }
 
 pub(crate) mod error;
+#[cfg(feature = "reference")]
+pub mod reference;
 pub use error::ScenarioError;
 pub(crate) use error::{MAX_LINE_ECHO, bounded, err, non_negative, positive};
 
@@ -26,10 +28,13 @@ pub(crate) use error::{MAX_LINE_ECHO, bounded, err, non_negative, positive};
 // The file as written.
 
 /// A pose: translation (m) and roll–pitch–yaw (degrees), `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PoseSpec {
+    /// Translation x, y, z (m).
     pub position_m: [f64; 3],
+    /// Roll, pitch, yaw (degrees), R = Rz(yaw) Ry(pitch) Rx(roll).
     #[serde(default)]
     pub rpy_deg: [f64; 3],
 }
@@ -44,6 +49,7 @@ impl PoseSpec {
     }
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlantKind {
@@ -56,38 +62,49 @@ pub enum PlantKind {
     FreeCamera,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TruthSpec {
-    /// Per link; absent, every link as nominal.
+    /// One factor per link (joint): the true link's whole inertia — mass, first moment and
+    /// rotational inertia, so its centre of mass stays where it is — is the nominal one times
+    /// this; armature and friction are not scaled. Absent, every link as nominal.
     #[serde(default)]
     pub mass_scale: Option<Vec<f64>>,
+    /// A point mass (kg) at the camera's origin (flange ∘ mount), added to the last link of
+    /// the true robot; the controller's nominal model does not have it. At least 0.
     #[serde(default)]
     pub payload_kg: f64,
-    /// The Puma's only.
+    /// The true link 3 gets the physical Iyy = 0.0785 kg m² in place of the published 0.086,
+    /// which violates the triangle inequality. The Puma's only.
     #[serde(default)]
     pub physical_link3: bool,
 }
 
 /// `[plant.urdf]`: which file, and the chain in it.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct UrdfSpec {
     /// The URDF file; a relative path is relative to the scenario file's folder (and is
     /// made absolute when the scenario is loaded, so that a run folder's copy finds it).
     pub path: PathBuf,
-    /// The chain's first link (fixed to the world) and its last (the flange the camera is
-    /// mounted on).
+    /// The chain's first link, fixed to the world (gravity is −z of the URDF's root).
     pub base_link: String,
+    /// The chain's last link: the flange `[plant.mount]` places the camera on.
     pub tip_link: String,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
+    /// Which plant: `puma560`, `urdf` or `free-camera`.
     pub kind: PlantKind,
+    /// The torque loop's period (µs): every process ticks at this rate.
     #[serde(default = "default_period_us")]
     pub period_us: u32,
+    /// RK4 steps per period in the plant's integration (at least 1).
     #[serde(default = "one")]
     pub substeps: u32,
     /// An arm's initial joint angles (degrees), one per joint.
@@ -102,11 +119,13 @@ pub struct PlantSpec {
     /// The camera frame on the flange, g_fc.
     #[serde(default = "identity_pose")]
     pub mount: PoseSpec,
+    /// The true robot has Coulomb friction (|G|Tc±; the controller's θ has none).
     #[serde(default)]
     pub coulomb_friction: bool,
-    /// Per joint; absent, the Puma's peak torques, or a URDF's effort limits.
+    /// Torque limits (N m), one per joint: commands are clipped to them. Absent, the Puma's peak torques, or a URDF's effort limits.
     #[serde(default)]
     pub torque_limit_nm: Option<Vec<f64>>,
+    /// `[plant.truth]`: how the true robot differs from the controller's nominal model.
     #[serde(default = "default_truth")]
     pub truth: TruthSpec,
 }
@@ -133,18 +152,29 @@ fn default_truth() -> TruthSpec {
 /// Peak joint torques of the Puma 560 (Corke's toolbox, `tlimit` after the gearbox), rounded.
 const PUMA_TORQUE_LIMIT: [f64; 6] = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3];
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// Focal length in pixels along the image's u axis.
     pub fx: f64,
+    /// Focal length in pixels along v.
     pub fy: f64,
+    /// Principal point u (pixels).
     pub cx: f64,
+    /// Principal point v (pixels).
     pub cy: f64,
+    /// Image width (pixels): a point outside [0, width) is not seen.
     pub width: f64,
+    /// Image height (pixels).
     pub height: f64,
+    /// Frames per second, in (0, 1/period]: a frame is captured on the plant tick nearest
+    /// each multiple of 1/rate_hz.
     pub rate_hz: f64,
+    /// Capture to publication (s), rounded to whole ticks; at least 0.
     #[serde(default)]
     pub latency_s: f64,
+    /// Standard deviation of the Gaussian noise on each feature coordinate (pixels).
     #[serde(default)]
     pub noise_px: f64,
     /// Feature coordinates rounded to multiples of this (pixels); 0 keeps them exact.
@@ -156,10 +186,12 @@ pub struct CameraSpec {
     /// Probability that one point of a frame is lost.
     #[serde(default)]
     pub point_dropout: f64,
+    /// Seed of the camera's noise and dropouts: the same seed, the same frames.
     #[serde(default)]
     pub seed: u64,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TargetSpec {
@@ -169,6 +201,7 @@ pub struct TargetSpec {
     pub points_m: Vec<[f64; 3]>,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum VelocityInput {
@@ -178,36 +211,47 @@ pub enum VelocityInput {
     Commanded,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "from", rename_all = "kebab-case")]
 pub enum InitialEstimate {
     /// The true initial relative pose g_co, perturbed by a translation (m) and a rotation
     /// vector (degrees) applied on the right.
     Truth {
+        /// The translation added to the true position (m).
         #[serde(default)]
         position_error_m: [f64; 3],
+        /// The rotation vector (degrees) applied on the right of the true rotation.
         #[serde(default)]
         rotation_error_deg: [f64; 3],
     },
     /// An explicit relative pose.
     Pose {
+        /// The target's position in the camera frame (m).
         position_m: [f64; 3],
+        /// Roll, pitch, yaw (degrees), R = Rz(yaw) Ry(pitch) Rx(roll).
         #[serde(default)]
         rpy_deg: [f64; 3],
     },
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ObserverSpec {
+    /// The camera velocity eq. (17) is driven by: `measured` (J_b q̇ from the joint state) or
+    /// `commanded` (the controller's u_c, as in the paper).
     pub velocity_input: VelocityInput,
     /// Diagonal of the estimation gain K_e (1/s): translation x, y, z, rotation x, y, z.
     pub k_e: [f64; 6],
+    /// `[observer.initial_estimate]`: `from = "truth"` (the true initial pose, perturbed by
+    /// `position_error_m` and `rotation_error_deg`) or `from = "pose"` (`position_m`, `rpy_deg`).
     pub initial_estimate: InitialEstimate,
+    /// A frame whose image Jacobian's condition number exceeds this is rejected.
     #[serde(default = "default_image_condition")]
     pub condition_limit: f64,
     /// Compensate the frame latency: compare the features with the estimate at capture time
-    /// and subtract the correction applied since (see the README).
+    /// and subtract the correction applied since.
     #[serde(default = "yes")]
     pub latency_compensation: bool,
     /// Frames whose residual RMS after eq. (23) exceeds this (pixels) are rejected as outliers:
@@ -227,20 +271,30 @@ fn yes() -> bool {
     true
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "mode", rename_all = "kebab-case")]
 pub enum RhoSpec {
     /// ρ_i = factor · |θ0_i − θ_i|: the bound known exactly (factor 1) or with a margin.
-    Exact { factor: f64 },
+    Exact {
+        /// The margin: 1 is the bound met with equality; at least 1 keeps eq. (35).
+        factor: f64,
+    },
     /// ρ_i from the uncertainty box an engineer would state: every link mass within
     /// ±`mass_scale` of nominal and a payload of up to `payload_kg` at the camera (plus link
     /// 3's inertia correction when the truth uses it).
-    Box { mass_scale: f64, payload_kg: f64 },
+    Box {
+        /// The relative width of every nominal inertial parameter (0.2: ±20 %).
+        mass_scale: f64,
+        /// The largest payload (kg) at the camera the bound allows for.
+        payload_kg: f64,
+    },
 }
 
 /// Γ of the parameter update, one gain per parameter group of every joint's 12 (see
-/// [`Theta`]): θ̂ moves by Γ (Yᵀξ) per second, Yᵀξ in W per unit of the parameter; 0 keeps
+/// `Theta`): θ̂ moves by Γ (Yᵀξ) per second, Yᵀξ in W per unit of the parameter; 0 keeps
 /// the group at its nominal value.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct GammaSpec {
@@ -250,8 +304,10 @@ pub struct GammaSpec {
     pub first_moment: f64,
     /// The six inertia components about the joint frame's origin.
     pub inertia: f64,
+    /// The reflected motor inertias G²Jm.
     #[serde(default)]
     pub armature: f64,
+    /// The viscous friction coefficients G²B.
     #[serde(default)]
     pub viscous: f64,
 }
@@ -273,6 +329,7 @@ impl GammaSpec {
 
 /// `[controller.adaptation]`: the Slotine–Li update θ̂̇ = −Γ Yᵀξ of the parameters the torque
 /// law uses in place of θ0, kept inside θ0 ± `bounds` by projection. Puma only.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptationSpec {
@@ -284,6 +341,7 @@ pub struct AdaptationSpec {
     pub bounds: RhoSpec,
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -305,6 +363,8 @@ pub struct ControllerSpec {
     /// The parameter update; absent, the law uses θ0 throughout. Puma only.
     #[serde(default)]
     pub adaptation: Option<AdaptationSpec>,
+    /// Above this 1-norm condition number of J_b the controller holds (gravity compensation
+    /// and damping) instead of inverting J_b.
     #[serde(default = "default_jacobian_condition")]
     pub jacobian_condition_limit: f64,
     /// Joint damping of the hold mode (gravity compensation plus damping), N m s/rad, one
@@ -316,6 +376,7 @@ pub struct ControllerSpec {
     /// default 1).
     #[serde(default)]
     pub null_space_gain: Option<f64>,
+    /// The redundant arm's rest posture (degrees), one per joint.
     #[serde(default)]
     pub rest_q_deg: Option<Vec<f64>>,
     /// A joint closer than this to its limit (deg) is not driven further: the controller
@@ -340,6 +401,7 @@ fn default_jacobian_condition() -> f64 {
 }
 const PUMA_HOLD_DAMPING: [f64; 6] = [30.0, 30.0, 30.0, 3.0, 3.0, 3.0];
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DeadlineSpec {
@@ -396,6 +458,7 @@ fn default_deadlines() -> DeadlineSpec {
 }
 
 /// What the executive does when a process dies, exits before the end, or is found hung.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum OnFailure {
@@ -417,9 +480,12 @@ impl std::fmt::Display for OnFailure {
     }
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SupervisionSpec {
+    /// `stop` (an orderly stop of the rest, the robot in its safe stop) or `restart` (the
+    /// observer or controller is started again and rejoins).
     #[serde(default)]
     pub on_failure: OnFailure,
     /// Restarts allowed over the whole run (all processes together); one more failure stops.
@@ -469,6 +535,7 @@ fn default_supervision() -> SupervisionSpec {
 }
 
 /// `[vision]`: when the estimate counts as lost, what follows, and how it comes back.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionSpec {
@@ -533,10 +600,13 @@ impl VisionSpec {
 }
 
 /// What counts as converged (the report's pass/fail).
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ConvergenceSpec {
+    /// The final position error (m) must be at most this.
     pub position_m: f64,
+    /// The final rotation error (degrees) must be at most this.
     pub rotation_deg: f64,
 }
 
@@ -547,24 +617,36 @@ fn default_convergence() -> ConvergenceSpec {
     }
 }
 
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
+    /// The scenario's name: default output folders are named after it.
     pub name: String,
+    /// Free text, shown by `executive check`.
     #[serde(default)]
     pub description: String,
+    /// How long the run lasts (simulated seconds).
     pub duration_s: f64,
+    /// `[plant]`: the robot (or the free camera) and how the truth differs from the model.
     pub plant: PlantSpec,
+    /// `[camera]`: the pinhole camera's intrinsics, rate, latency and imperfections.
     pub camera: CameraSpec,
+    /// `[target]`: the object the camera looks at.
     pub target: TargetSpec,
     /// The desired relative pose g_d = (p_d, R_d) of the target in the camera frame.
     pub goal: PoseSpec,
+    /// `[observer]`: the visual motion observer of eqs. (17) and (23).
     pub observer: ObserverSpec,
+    /// `[controller]`: the passivity-based visual feedback and the robust torque law.
     pub controller: ControllerSpec,
+    /// `[deadlines]`: the loop's deadlines and what a miss leads to.
     #[serde(default = "default_deadlines")]
     pub deadlines: DeadlineSpec,
+    /// `[convergence]`: what counts as converged.
     #[serde(default = "default_convergence")]
     pub convergence: ConvergenceSpec,
+    /// `[supervision]`: what the executive does when a process fails.
     #[serde(default = "default_supervision")]
     pub supervision: SupervisionSpec,
     /// What happens when the camera loses its target.
@@ -573,11 +655,13 @@ pub struct ScenarioSpec {
     /// Faults to inject during the run (also from `executive run --fault`).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// `[output]`: what a run writes, and how much of it.
     #[serde(default)]
     pub output: OutputSpec,
 }
 
 /// What a run writes to its output folder, and how much of it.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSpec {
@@ -1204,10 +1288,10 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
 
 /// The nominal robot the kind names, with its joint names and its default torque limit.
 fn nominal_robot(
-    p: &PlantSpec,
+    plant: &PlantSpec,
     mount: RigidMotion,
 ) -> Result<(Model, String, Vec<String>, Option<Vec<f64>>), ScenarioError> {
-    match (&p.kind, &p.urdf) {
+    match (&plant.kind, &plant.urdf) {
         (PlantKind::Urdf, Some(u)) => {
             let r = model::robot::UrdfRobot::load(&u.path, &u.base_link, &u.tip_link, mount)
                 .map_err(|e| {
@@ -1268,19 +1352,19 @@ fn per_joint(key: &str, values: &[f64], n: usize) -> Result<JointVector, Scenari
     ))
 }
 
-fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
-    let mount = p.mount.to_motion();
-    let (nominal, name, joint_names, effort) = nominal_robot(p, mount)?;
+fn build_arm(plant: &PlantSpec, controller: &ControllerSpec) -> Result<Arm, ScenarioError> {
+    let mount = plant.mount.to_motion();
+    let (nominal, name, joint_names, effort) = nominal_robot(plant, mount)?;
     let n = nominal.dof();
-    let kind = if p.kind == PlantKind::Urdf {
+    let kind = if plant.kind == PlantKind::Urdf {
         "urdf"
     } else {
         "puma560"
     };
     let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
-    let q0 = initial_posture(p, &nominal, kind)?;
-    let truth = true_robot(p, &nominal)?;
-    let torque_limit = match (&p.torque_limit_nm, &effort) {
+    let q0 = initial_posture(plant, &nominal, kind)?;
+    let truth = true_robot(plant, &nominal)?;
+    let torque_limit = match (&plant.torque_limit_nm, &effort) {
         (Some(t), _) | (None, Some(t)) => per_joint("plant.torque_limit_nm", t, n)?,
         (None, None) => {
             return Err(err(
@@ -1289,7 +1373,7 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
             ));
         }
     };
-    let hold_damping = match (&cs.hold_damping, p.kind) {
+    let hold_damping = match (&controller.hold_damping, plant.kind) {
         (Some(d), _) => per_joint("controller.hold_damping", d, n)?,
         (None, PlantKind::Puma560) => per_joint("controller.hold_damping", &PUMA_HOLD_DAMPING, n)?,
         (None, _) => return Err(required("controller.hold_damping")),
@@ -1297,23 +1381,23 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
     for j in 0..n {
         non_negative(&format!("controller.hold_damping[{j}]"), hold_damping[j])?;
     }
-    let (k_xi, robust, epsilon, rho_spec) = robust_law(cs, n, kind)?;
-    starts_regular(cs, &nominal, &q0)?;
+    let (k_xi, robust, epsilon, rho_spec) = robust_law(controller, n, kind)?;
+    starts_regular(controller, &nominal, &q0)?;
     let rho = rho_bound(
         "controller.rho",
         rho_spec,
         &nominal,
         &truth,
-        p.truth.physical_link3,
+        plant.truth.physical_link3,
     )?;
     // Checked even when switched off, so that switching it on cannot reveal an error.
-    let adaptation = match &cs.adaptation {
+    let adaptation = match &controller.adaptation {
         Some(a) => {
-            Some(adaptation(a, &nominal, &truth, p.truth.physical_link3)?).filter(|_| a.enabled)
+            Some(adaptation(a, &nominal, &truth, plant.truth.physical_link3)?).filter(|_| a.enabled)
         }
         None => None,
     };
-    let (null_space_gain, rest_q) = null_space(cs, n, &q0, &nominal)?;
+    let (null_space_gain, rest_q) = null_space(controller, n, &q0, &nominal)?;
     // Only the arm's own parameters are uncertain (or adapt); the padding's stay zero.
     let arm_part = |t: Theta| Theta::from_fn(|i, _| if i < 12 * n { t[i] } else { 0.0 });
     Ok(Arm {
@@ -1337,13 +1421,13 @@ fn build_arm(p: &PlantSpec, cs: &ControllerSpec) -> Result<Arm, ScenarioError> {
 
 /// `plant.initial_q_deg`: one per joint, within the joint's limits; in radians.
 fn initial_posture(
-    p: &PlantSpec,
+    plant: &PlantSpec,
     nominal: &Model,
     kind: &str,
 ) -> Result<JointVector, ScenarioError> {
     let n = nominal.dof();
     let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
-    let q_deg = p
+    let q_deg = plant
         .initial_q_deg
         .as_ref()
         .ok_or_else(|| required("plant.initial_q_deg"))?;
@@ -1365,9 +1449,9 @@ fn initial_posture(
 }
 
 /// `[plant.truth]`: the nominal arm perturbed (mass scales, payload, the physical link 3).
-fn true_robot(p: &PlantSpec, nominal: &Model) -> Result<Model, ScenarioError> {
+fn true_robot(plant: &PlantSpec, nominal: &Model) -> Result<Model, ScenarioError> {
     let n = nominal.dof();
-    if p.truth.physical_link3 && p.kind != PlantKind::Puma560 {
+    if plant.truth.physical_link3 && plant.kind != PlantKind::Puma560 {
         return Err(err(
             "plant.truth.physical_link3",
             "only for kind = \"puma560\"",
@@ -1376,13 +1460,13 @@ fn true_robot(p: &PlantSpec, nominal: &Model) -> Result<Model, ScenarioError> {
     let ones = vec![1.0; n];
     let mass_scale = per_joint(
         "plant.truth.mass_scale",
-        p.truth.mass_scale.as_ref().unwrap_or(&ones),
+        plant.truth.mass_scale.as_ref().unwrap_or(&ones),
         n,
     )?;
     let pert = Perturbation {
         mass_scale: std::array::from_fn(|j| if j < n { mass_scale[j] } else { 1.0 }),
-        payload_kg: p.truth.payload_kg,
-        physical_link3: p.truth.physical_link3,
+        payload_kg: plant.truth.payload_kg,
+        physical_link3: plant.truth.physical_link3,
     };
     nominal
         .perturbed(&pert)
@@ -1391,19 +1475,23 @@ fn true_robot(p: &PlantSpec, nominal: &Model) -> Result<Model, ScenarioError> {
 
 /// `controller.k_xi` (positive, one per joint), `robust`, `epsilon` (positive) and `rho`.
 fn robust_law(
-    cs: &ControllerSpec,
+    controller: &ControllerSpec,
     n: usize,
     kind: &str,
 ) -> Result<(JointVector, bool, f64, RhoSpec), ScenarioError> {
     let required = |key: &str| err(key, format!("is required for kind = \"{kind}\""));
-    let k_xi = cs
+    let k_xi = controller
         .k_xi
         .as_ref()
         .ok_or_else(|| required("controller.k_xi"))?;
     let k_xi = per_joint("controller.k_xi", k_xi, n)?;
-    let robust = cs.robust.ok_or_else(|| required("controller.robust"))?;
-    let epsilon = cs.epsilon.ok_or_else(|| required("controller.epsilon"))?;
-    let rho_spec = cs.rho.ok_or_else(|| required("controller.rho"))?;
+    let robust = controller
+        .robust
+        .ok_or_else(|| required("controller.robust"))?;
+    let epsilon = controller
+        .epsilon
+        .ok_or_else(|| required("controller.epsilon"))?;
+    let rho_spec = controller.rho.ok_or_else(|| required("controller.rho"))?;
     for i in 0..n {
         positive(&format!("controller.k_xi[{i}]"), k_xi[i])?;
     }
@@ -1414,17 +1502,19 @@ fn robust_law(
 /// `controller.jacobian_condition_limit` (finite, > 1), and the body Jacobian at the initial
 /// posture within it.
 fn starts_regular(
-    cs: &ControllerSpec,
+    controller: &ControllerSpec,
     nominal: &Model,
     q0: &JointVector,
 ) -> Result<(), ScenarioError> {
     let n = nominal.dof();
-    if !(cs.jacobian_condition_limit.is_finite() && cs.jacobian_condition_limit > 1.0) {
+    if !(controller.jacobian_condition_limit.is_finite()
+        && controller.jacobian_condition_limit > 1.0)
+    {
         return Err(err(
             "controller.jacobian_condition_limit",
             format!(
                 "must be finite and > 1, got {}",
-                cs.jacobian_condition_limit
+                controller.jacobian_condition_limit
             ),
         ));
     }
@@ -1432,7 +1522,7 @@ fn starts_regular(
         .kinematics(q0)
         .map_err(|e| err("plant.initial_q_deg", e.to_string()))?
         .body_jacobian();
-    if let Err(e) = jacobian_inverse(&jb, n, cs.jacobian_condition_limit) {
+    if let Err(e) = jacobian_inverse(&jb, n, controller.jacobian_condition_limit) {
         return Err(err(
             "plant.initial_q_deg",
             format!("starts at a singular configuration: {e}"),
@@ -1444,15 +1534,18 @@ fn starts_regular(
 /// `controller.null_space_gain` and `controller.rest_q_deg`: for an arm of more than 6
 /// joints only; the rest posture within the joint limits.
 fn null_space(
-    cs: &ControllerSpec,
+    controller: &ControllerSpec,
     n: usize,
     q0: &JointVector,
     nominal: &Model,
 ) -> Result<(f64, JointVector), ScenarioError> {
     if n <= 6 {
         for (key, set) in [
-            ("controller.null_space_gain", cs.null_space_gain.is_some()),
-            ("controller.rest_q_deg", cs.rest_q_deg.is_some()),
+            (
+                "controller.null_space_gain",
+                controller.null_space_gain.is_some(),
+            ),
+            ("controller.rest_q_deg", controller.rest_q_deg.is_some()),
         ] {
             if set {
                 return Err(err(
@@ -1463,9 +1556,9 @@ fn null_space(
         }
         return Ok((0.0, *q0));
     }
-    let gain = cs.null_space_gain.unwrap_or(1.0);
+    let gain = controller.null_space_gain.unwrap_or(1.0);
     non_negative("controller.null_space_gain", gain)?;
-    let rest = match &cs.rest_q_deg {
+    let rest = match &controller.rest_q_deg {
         Some(deg) => per_joint("controller.rest_q_deg", deg, n)?.map(f64::to_radians),
         None => *q0,
     };
@@ -1588,9 +1681,9 @@ fn finite3(key: &str, v: &[f64; 3]) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn pose_finite(key: &str, p: &PoseSpec) -> Result<(), ScenarioError> {
-    finite3(&format!("{key}.position_m"), &p.position_m)?;
-    finite3(&format!("{key}.rpy_deg"), &p.rpy_deg)
+fn pose_finite(key: &str, pose: &PoseSpec) -> Result<(), ScenarioError> {
+    finite3(&format!("{key}.position_m"), &pose.position_m)?;
+    finite3(&format!("{key}.rpy_deg"), &pose.rpy_deg)
 }
 
 fn all_visible(

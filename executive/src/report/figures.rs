@@ -125,7 +125,7 @@ impl RunFigures {
     }
 
     /// Prometheus' text format of every known figure (a figure not known yet is left out).
-    pub fn prometheus(&self, o: &mut String) {
+    pub fn prometheus(&self, out: &mut String) {
         for g in self.list() {
             let Some(v) = g.value else { continue };
             let kind = match g.kind {
@@ -134,7 +134,7 @@ impl RunFigures {
             };
             let (name, help) = (g.metric, g.help);
             let _ = writeln!(
-                o,
+                out,
                 "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {}",
                 number(v)
             );
@@ -225,15 +225,15 @@ mod tests {
 
     #[test]
     fn the_manual_lists_every_figure() {
-        let readme = include_str!("../../../README.md");
+        let page = include_str!("../../../docs/run-log.md");
         for g in RunFigures::default().list() {
             assert!(
-                readme.contains(&format!("`{}", g.metric)),
-                "{} is not in README.md",
+                page.contains(&format!("`{}", g.metric)),
+                "{} is not in docs/run-log.md",
                 g.metric
             );
         }
-        assert!(readme.contains("`figures`"));
+        assert!(page.contains("`figures`"));
     }
 
     #[test]

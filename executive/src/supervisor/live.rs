@@ -30,7 +30,7 @@ const WRITE_TIMEOUT: Duration = Duration::from_millis(200);
 /// The longest a viewer may take over its WebSocket handshake, in all.
 const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(2);
 /// Viewers served at once; more are turned away.
-const MAX_VIEWERS: usize = 8;
+pub const MAX_VIEWERS: usize = 8;
 /// How often each viewer is pinged (a viewer gone without closing is found by the write).
 const PING_EVERY: Duration = Duration::from_secs(1);
 
@@ -315,18 +315,19 @@ impl Serve {
     }
 
     /// Sends `o` to every viewer subscribed to its channel; drops a viewer that fails.
-    fn send(&mut self, o: &Offer) {
-        if self.latched.get(o.channel as usize) == Some(&true) {
+    fn send(&mut self, offer: &Offer) {
+        if self.latched.get(offer.channel as usize) == Some(&true) {
             self.newest
-                .insert(o.channel, (o.stamp_ns, o.payload.clone()));
+                .insert(offer.channel, (offer.stamp_ns, offer.payload.clone()));
         }
-        self.viewers.retain_mut(|v| match v.subs.get(&o.channel) {
-            Some(&sub) => {
-                v.ws.send(Message::binary(data(sub, o.stamp_ns, &o.payload)))
-                    .is_ok()
-            }
-            None => true,
-        });
+        self.viewers
+            .retain_mut(|v| match v.subs.get(&offer.channel) {
+                Some(&sub) => {
+                    v.ws.send(Message::binary(data(sub, offer.stamp_ns, &offer.payload)))
+                        .is_ok()
+                }
+                None => true,
+            });
     }
 
     /// Subscribe and unsubscribe requests; a viewer that closed or broke is dropped.

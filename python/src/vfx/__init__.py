@@ -1,4 +1,4 @@
-"""vfx: Python handles on the vfx processes (iceoryx2 0.10, contract 4).
+"""vfx: Python handles on the vfx processes (iceoryx2 0.10, contract 6).
 
 - `vfx.contract`: the samples (ctypes structures with iceoryx2's type names), codes and flags,
   built from the generated contract (`executive contract --format json`).

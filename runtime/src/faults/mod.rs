@@ -22,6 +22,7 @@ use model::camera::Features;
 use serde::{Deserialize, Serialize};
 
 /// What a fault does (each variant's file says how).
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum FaultKind {
@@ -204,13 +205,19 @@ struct Kind {
 }
 
 /// One fault: what, when (simulated time from the start) and its parameters.
+#[cfg_attr(feature = "reference", derive(schemars::JsonSchema))]
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FaultSpec {
+    /// drop-frames, nan-frame, outliers, nan-torque, late-torque, kill, stall, move-target or
+    /// freeze-frame (docs/faults.md says what each does and which of the keys below it takes).
     pub kind: FaultKind,
+    /// When it begins (simulated seconds from the start).
     pub at_s: f64,
+    /// How long it lasts (s), for the kinds with a window.
     #[serde(default)]
     pub duration_s: f64,
+    /// How many ticks, for late-torque.
     #[serde(default)]
     pub ticks: u32,
     /// For outliers: the shift (px), 40 if not given.

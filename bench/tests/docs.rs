@@ -1,0 +1,235 @@
+//! The manual cannot drift from the binaries: the command-line reference is what they print,
+//! every command the README and docs/ show exists with the flags it uses, and every relative
+//! link lands on a file and heading that exist (scripts/docs.py does the reading; these tests
+//! run it against this build's binaries).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn bin_dir() -> PathBuf {
+    common::bin("executive").parent().unwrap().to_path_buf()
+}
+
+/// README.md and every Markdown page under docs/.
+fn pages() -> Vec<PathBuf> {
+    let mut out = vec![root().join("README.md")];
+    let mut dirs = vec![root().join("docs")];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|e| e == "md") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn docs_py(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new("python3")
+        .arg(root().join("scripts/docs.py"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("python3 runs scripts/docs.py")
+}
+
+#[test]
+fn the_command_line_reference_is_what_the_binaries_print() {
+    let out = docs_py(&["cli".as_ref(), bin_dir().as_os_str()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let committed = std::fs::read_to_string(root().join("docs/reference/cli.md")).unwrap();
+    assert!(
+        committed == String::from_utf8(out.stdout).unwrap(),
+        "docs/reference/cli.md differs from the binaries' help: run \
+         `scripts/docs.py cli target/release > docs/reference/cli.md`"
+    );
+}
+
+#[test]
+fn every_command_the_manual_shows_exists_with_its_flags() {
+    let mut args: Vec<std::ffi::OsString> = vec!["commands".into(), bin_dir().into()];
+    args.extend(pages().into_iter().map(Into::into));
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let out = docs_py(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{}{stderr}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    // The check must have looked at something: the README alone shows several commands.
+    let checked: usize = stderr
+        .split_whitespace()
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(
+        checked >= 10,
+        "only {checked} commands were checked: {stderr}"
+    );
+}
+
+#[test]
+fn every_relative_link_of_the_manual_resolves() {
+    let mut args: Vec<std::ffi::OsString> = vec!["links".into()];
+    args.extend(pages().into_iter().map(Into::into));
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let out = docs_py(&args);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn the_python_package_version_is_the_contract_version() {
+    // pyproject.toml: "a client of contract N is vfx-hil N.x".
+    let pyproject = std::fs::read_to_string(root().join("python/pyproject.toml")).unwrap();
+    let version = pyproject
+        .lines()
+        .find_map(|l| l.strip_prefix("version = \""))
+        .and_then(|v| v.split('.').next())
+        .and_then(|major| major.parse::<u32>().ok())
+        .expect("python/pyproject.toml has version = \"N.x.y\"");
+    assert_eq!(version, runtime::contract::CONTRACT_VERSION);
+    assert!(
+        pyproject.contains(&format!("contract {version})")),
+        "pyproject's description names another contract"
+    );
+}
+
+/// The numbers the manual states about the code, each beside the constant it comes from: a
+/// changed constant fails here until its page says the new value.
+#[test]
+fn the_numbers_the_manual_states_are_the_codes() {
+    use runtime::contract::{self, Command, RECORDER_SLACK};
+    use runtime::{clock::Strategy, driver, ipc, placement};
+    let hybrid_us = match Strategy::parse("hybrid") {
+        Ok(Strategy::Hybrid { spin_ns }) => spin_ns / 1000,
+        other => panic!("hybrid parses to {other:?}"),
+    };
+    let stated: Vec<(&str, String)> = vec![
+        ("modes.md", format!("more than {RECORDER_SLACK} ticks")),
+        ("modes.md", format!("{}-sample", ipc::RECORDER_BUFFER)),
+        ("modes.md", format!("polls for {hybrid_us} µs")),
+        (
+            "contract.md",
+            format!("subscribers keep {} samples", ipc::RECORDER_BUFFER),
+        ),
+        (
+            "contract.md",
+            format!(
+                "at most {} publishers and {} subscribers per topic",
+                ipc::MAX_PUBLISHERS,
+                ipc::MAX_SUBSCRIBERS
+            ),
+        ),
+        (
+            "contract.md",
+            format!("`FRAME` ({})", contract::flags::FRAME),
+        ),
+        (
+            "contract.md",
+            format!("`command = {}` (STOP)", Command::Stop.code()),
+        ),
+        (
+            "contract.md",
+            format!("({} s by default", driver::DEFAULT_LOCKSTEP_WAIT_S),
+        ),
+        (
+            "shared-machine.md",
+            format!("{} MiB free", ipc::SHM_BYTES_NEEDED >> 20),
+        ),
+        (
+            "shared-machine.md",
+            format!("{} bytes", ipc::UNIX_SOCKET_PATH_MAX),
+        ),
+        (
+            "shared-machine.md",
+            format!("at most {} bytes", runtime::scenario::MAX_NAME_LEN),
+        ),
+        (
+            "scenarios.md",
+            format!(
+                "{} to {}",
+                model::camera::MIN_POINTS,
+                model::camera::MAX_POINTS
+            ),
+        ),
+        (
+            "two-hosts.md",
+            format!("nothing\nfor {} s", placement::LINK_SILENCE_S),
+        ),
+        (
+            "two-hosts.md",
+            format!("exits with code {}", placement::LINK_SILENT),
+        ),
+        (
+            "run-log.md",
+            format!("at most {}, each", executive::supervisor::live::MAX_VIEWERS),
+        ),
+        (
+            "outputs.md",
+            format!(
+                "at most {}; more are counted",
+                thousands(executive::supervisor::recorder::MAX_EVENTS)
+            ),
+        ),
+    ];
+    let mut wrong = Vec::new();
+    for (page, text) in &stated {
+        let body = std::fs::read_to_string(root().join("docs").join(page)).unwrap();
+        // Line breaks in the page are spaces to the reader.
+        let flat = body.split_whitespace().collect::<Vec<_>>().join(" ");
+        let want = text.split_whitespace().collect::<Vec<_>>().join(" ");
+        if !flat.contains(&want) {
+            wrong.push(format!("docs/{page} does not say \"{want}\""));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+/// 10000 as the manual writes it: 10 000.
+fn thousands(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+#[test]
+fn the_python_reference_is_what_the_installed_package_says() {
+    let out = docs_py(&["python".as_ref()]);
+    assert!(
+        out.status.success(),
+        "scripts/docs.py python (the vfx package installed from python/, as scripts/test does): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let committed = std::fs::read_to_string(root().join("docs/reference/python.md")).unwrap();
+    assert!(
+        committed == String::from_utf8(out.stdout).unwrap(),
+        "docs/reference/python.md differs from the installed vfx package: reinstall it \
+         (pip install ./python) and run `scripts/docs.py python > docs/reference/python.md`"
+    );
+}
