@@ -134,14 +134,6 @@ fn the_numbers_the_manual_states_are_the_codes() {
         ),
         (
             "contract.md",
-            format!(
-                "at most {} publishers and {} subscribers per topic",
-                ipc::MAX_PUBLISHERS,
-                ipc::MAX_SUBSCRIBERS
-            ),
-        ),
-        (
-            "contract.md",
             format!("`FRAME` ({})", contract::flags::FRAME),
         ),
         (
@@ -191,6 +183,96 @@ fn the_numbers_the_manual_states_are_the_codes() {
                 thousands(executive::supervisor::recorder::MAX_EVENTS)
             ),
         ),
+        (
+            "contract.md",
+            format!(
+                "at least every {} ms",
+                driver::HEARTBEAT_EVERY_NS / 1_000_000
+            ),
+        ),
+        (
+            "faults.md",
+            format!(
+                "at least every {} ms",
+                driver::HEARTBEAT_EVERY_NS / 1_000_000
+            ),
+        ),
+        (
+            "modes.md",
+            format!(
+                "heartbeats are {} Hz",
+                1_000_000_000 / driver::HEARTBEAT_EVERY_NS
+            ),
+        ),
+        (
+            "faults.md",
+            format!(
+                "ready within {} s",
+                executive::supervisor::supervise::READY_WITHIN_S
+            ),
+        ),
+        (
+            "faults.md",
+            format!(
+                "`stop_hold_ms` + {0} s after a STOP ({0} s after the plant's final state",
+                executive::supervisor::process_loop::END_GRACE_S
+            ),
+        ),
+        (
+            "faults.md",
+            format!(
+                "{} s later SIGKILL",
+                executive::supervisor::run::KILL_AFTER_S
+            ),
+        ),
+        (
+            "modes.md",
+            format!(
+                "until {} % of the torque deadline",
+                controller::process::ESTIMATE_WAIT_PERCENT
+            ),
+        ),
+        (
+            "contract.md",
+            format!(
+                "starts the plant's clock {} ms after",
+                plant::process::AUTOSTART_DELAY_MS
+            ),
+        ),
+        (
+            "run-log.md",
+            format!("{} KiB", executive::runlog::CHUNK_BYTES / 1024),
+        ),
+        (
+            "run-log.md",
+            format!("{} Hz", executive::viewer::LIVE_RATE_HZ),
+        ),
+        (
+            "run-log.md",
+            times_a_second(1_000_000_000 / executive::supervisor::metrics::EVERY_NS),
+        ),
+        (
+            "run-log.md",
+            times_a_second(1_000_000_000 / executive::supervisor::supervise::FLUSH_EVERY_NS),
+        ),
+        (
+            "shared-machine.md",
+            format!(
+                "flushed at least {}",
+                times_a_second(1_000_000_000 / executive::supervisor::supervise::FLUSH_EVERY_NS)
+            ),
+        ),
+        (
+            "outputs.md",
+            if executive::report::ULTIMATE_WINDOW == 0.25 {
+                "last quarter".to_string()
+            } else {
+                format!(
+                    "the last {} % of the run",
+                    executive::report::ULTIMATE_WINDOW * 100.0
+                )
+            },
+        ),
     ];
     let mut wrong = Vec::new();
     for (page, text) in &stated {
@@ -232,4 +314,13 @@ fn the_python_reference_is_what_the_installed_package_says() {
         "docs/reference/python.md differs from the installed vfx package: reinstall it \
          (pip install ./python) and run `scripts/docs.py python > docs/reference/python.md`"
     );
+}
+
+/// 10 as the manual writes a rate in words: "ten times a second".
+fn times_a_second(n: u64) -> String {
+    match n {
+        2 => "twice a second".into(),
+        10 => "ten times a second".into(),
+        n => format!("{n} times a second"),
+    }
 }

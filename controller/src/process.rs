@@ -17,6 +17,10 @@ use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
 use runtime::monitor::{Path, PathId};
 use runtime::summary::{ControllerFigures, RoleFigures};
 
+/// Realtime: the controller waits for its tick's estimate until this share (%) of the torque
+/// deadline has passed since the state's publication, then falls back to the newest.
+pub const ESTIMATE_WAIT_PERCENT: u64 = 40;
+
 struct Ports {
     joint_state: JointStateInput,
     est: Subscriber<PoseEstimate>,
@@ -175,7 +179,9 @@ impl ControllerProcess {
         let give_up = match self.mode {
             Mode::Lockstep => w0 + self.lockstep_wait_ns,
             Mode::Realtime if self.est.is_some_and(|e| e.seq + 1 < k) => w0,
-            Mode::Realtime => joint_state.publish_ns + self.torque_deadline_ns * 4 / 10,
+            Mode::Realtime => {
+                joint_state.publish_ns + self.torque_deadline_ns * ESTIMATE_WAIT_PERCENT / 100
+            }
         };
         while self.est.is_none_or(|e| e.seq < k) {
             while let Some(e) = self.ports.est.receive()? {

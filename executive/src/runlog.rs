@@ -21,6 +21,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
+/// The run log's chunk size (bytes): a chunk is built in memory and written whole.
+pub const CHUNK_BYTES: u64 = 256 * 1024;
+
 /// One field of a sample: its schema name, its ROS 2 type and its byte offset in the sample.
 #[derive(Clone, Copy, Debug)]
 pub struct Field {
@@ -471,7 +474,7 @@ fn open_file(
         .compression(None)
         .profile("ros2")
         .library(concat!("vfx executive ", env!("CARGO_PKG_VERSION")))
-        .chunk_size(Some(256 * 1024))
+        .chunk_size(Some(CHUNK_BYTES))
         // Each chunk is built in memory and written whole: the file only ever ends at a
         // record boundary, so even if the executive is killed outright, a streaming reader
         // gets every chunk written so far.

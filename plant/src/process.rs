@@ -15,6 +15,10 @@ use runtime::ipc::{IpcError, Publisher, Subscriber, Wait};
 use runtime::monitor::{Path, PathId};
 use runtime::summary::{PlantFigures, RoleFigures};
 
+/// `--autostart`: the plant's clock starts this long (ms) after it sees the controller's
+/// torque publisher, so that the observer and controller connect to its topics first.
+pub const AUTOSTART_DELAY_MS: u64 = 200;
+
 /// The plant's ports.
 struct Ports {
     joint_state: Publisher<JointState>,
@@ -170,7 +174,7 @@ impl DrivenProcess for PlantProcess {
         }
         if self.t.autostart && self.ports.torque.publishers() > 0 {
             // Give the observer and controller a moment to connect to our topics.
-            std::thread::sleep(std::time::Duration::from_millis(200));
+            std::thread::sleep(std::time::Duration::from_millis(AUTOSTART_DELAY_MS));
             return Ok(Some(clock::now_ns()));
         }
         std::thread::sleep(std::time::Duration::from_millis(5));

@@ -209,6 +209,9 @@ pub fn stop_requested() -> bool {
 }
 
 /// The run-control side of a process: START/STOP from the executive, status to it.
+/// A process publishes its status at least this often (ns): its heartbeat.
+pub const HEARTBEAT_EVERY_NS: u64 = 100_000_000;
+
 pub struct Control {
     role: Role,
     control: Subscriber<RunControl>,
@@ -257,10 +260,10 @@ impl Control {
         })
     }
 
-    /// Publishes the status if the last one is older than 100 ms (a heartbeat; not on every
-    /// tick, so the hot path stays lean).
+    /// Publishes the status if the last one is older than [`HEARTBEAT_EVERY_NS`] (a
+    /// heartbeat; not on every tick, so the hot path stays lean).
     pub fn heartbeat(&mut self, status: NodeState, tick: u64, misses: u64) -> Result<(), IpcError> {
-        if clock::now_ns().saturating_sub(self.last_status_ns) > 100_000_000 {
+        if clock::now_ns().saturating_sub(self.last_status_ns) > HEARTBEAT_EVERY_NS {
             self.status(status, tick, misses)?;
         }
         Ok(())

@@ -14,6 +14,13 @@ use runtime::placement::{LINK_SILENCE_S, LINK_SILENT};
 use runtime::scenario::SupervisionSpec;
 use std::time::Duration;
 
+/// The wire of a table whose processes' statuses are watched elsewhere (the agent's, whose
+/// run the other host's executive watches over the link) or not at all (a watch's): it hears
+/// no status, sends nothing, keeps its notes, and an orderly stop is SIGTERM.
+/// After a STOP, what still runs `stop_hold_ms` plus this long (s) later gets SIGTERM (this
+/// long after the plant's final state, when there is one).
+pub const END_GRACE_S: u64 = 3;
+
 /// What the loop hears and says besides the process table.
 pub trait Wire {
     /// The processes' statuses that came since the last call.
@@ -35,9 +42,6 @@ pub trait Wire {
     fn dead_process(&mut self) {}
 }
 
-/// The wire of a table whose processes' statuses are watched elsewhere (the agent's, whose
-/// run the other host's executive watches over the link) or not at all (a watch's): it hears
-/// no status, sends nothing, keeps its notes, and an orderly stop is SIGTERM.
 pub struct QuietWire {
     pub notes: Vec<String>,
     /// Whether a process's clean exit is the run's end (the agent's: its process ends cleanly
@@ -115,8 +119,9 @@ impl Rules {
                 hung_after: Duration::from_millis(spec.hung_after_ms.into()),
             }),
             stop_by: StopBy::Command,
-            stop_grace: Duration::from_millis(u64::from(spec.stop_hold_ms) + 3000),
-            final_grace: Duration::from_secs(3),
+            stop_grace: Duration::from_millis(u64::from(spec.stop_hold_ms))
+                + Duration::from_secs(END_GRACE_S),
+            final_grace: Duration::from_secs(END_GRACE_S),
         }
     }
 

@@ -28,6 +28,9 @@ use runtime::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// What is still there this long (s) after its SIGTERM at the end of a run gets SIGKILL.
+pub const KILL_AFTER_S: u64 = 5;
+
 pub fn run(plan: &RunPlan) -> Result<bool, RunError> {
     plan.link.check(plan.kind.remote)?;
     let mut s =
@@ -258,7 +261,7 @@ pub fn run_locked(
             csv,
         )
     });
-    children.end(Ending::Told, Duration::from_secs(5));
+    children.end(Ending::Told, Duration::from_secs(KILL_AFTER_S));
     let monitor = read_only.map(super::watch::ReadOnlyLink::finish);
     let control_sent = own.control.sent;
     let _ = node.try_cleanup_dead_nodes();

@@ -91,6 +91,12 @@ impl Wire for RunWire<'_, '_> {
     }
 }
 
+/// Every process must report READY within this long (s) of its start, or the run does not
+/// start.
+pub const READY_WITHIN_S: u64 = 20;
+/// The run log is flushed (its chunk written out) at least this often (ns).
+pub const FLUSH_EVERY_NS: u64 = 500_000_000;
+
 /// Everything the executive keeps between the loop's cycles.
 struct Supervision<'a, 'p> {
     kind: RunKind,
@@ -217,7 +223,7 @@ impl Supervision<'_, '_> {
     fn start(&mut self) -> Result<u64, SupervisorError> {
         let p = &mut self.wire.ports;
         let mut ready = [false; 3];
-        let t_ready = clock::now_ns() + 20_000_000_000;
+        let t_ready = clock::now_ns() + READY_WITHIN_S * 1_000_000_000;
         while !ready.iter().all(|r| *r) {
             if let Some((slot, code)) = self.table.next_exit() {
                 return Err(SupervisorError::ExitedBeforeStart {
@@ -326,7 +332,7 @@ impl Supervision<'_, '_> {
         self.tell_recorded()?;
         let now = clock::now_ns();
         self.check_writes(now)?;
-        if now - self.last_flush > 500_000_000 {
+        if now - self.last_flush > FLUSH_EVERY_NS {
             self.wire.ports.log.flush();
             // A process that joined since (a restart) gets the last command (a STOP, say)
             // from the control topic's history.

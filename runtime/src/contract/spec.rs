@@ -228,16 +228,34 @@ pub fn codes() -> Vec<(&'static str, Vec<Code>)> {
     ]
 }
 
-/// The contract as Markdown (the README's section).
+/// The contract as Markdown (docs/contract.md's section).
 pub fn markdown() -> String {
     let mut m = format!(
         "Contract version {CONTRACT_VERSION}. Joint arrays hold {JOINTS} joints, θ-sized ones {PARAMETERS}; \
          C layout, little-endian, no padding (each sample's size is the sum of its fields).\n"
     );
     for s in samples() {
+        let l = &s.limits;
         m += &format!(
-            "\n**`{}`** — `{}`, {} B, {}, {}\n\n| field | type | offset | size | meaning |\n|---|---|---|---|---|\n",
-            s.service, s.type_name, s.size, s.direction, s.rate
+            "\n**`{}`** — `{}`, {} B, {}, {}\n\nServices (publish-subscribe and event, both named `{}`): at most \
+             {} publishers and {} subscribers, subscriber buffer up to {} samples, {} borrowed \
+             samples, history {}, safe overflow {}; event ids up to {}, at most {} notifiers and {} \
+             listeners.\n\n| field | type | offset | size | meaning |\n|---|---|---|---|---|\n",
+            s.service,
+            s.type_name,
+            s.size,
+            s.direction,
+            s.rate,
+            s.service,
+            l.max_publishers,
+            l.max_subscribers,
+            l.subscriber_max_buffer_size,
+            l.subscriber_max_borrowed_samples,
+            l.history_size,
+            if l.safe_overflow { "on" } else { "off" },
+            l.event_id_max_value,
+            l.max_notifiers,
+            l.max_listeners,
         );
         for f in &s.fields {
             m += &format!(
