@@ -3,7 +3,7 @@
 a veth pair, puma-eye-in-hand in realtime, the network cut for 1 s 3 s in) N times and writes
 the pass rate, with each round's outcome, to a result file with the machine, commit and date.
 
-    python3 scripts/link_cut_rounds.py --rounds 20 --out docs/link-cut-rounds.json
+    python3 scripts/link_cut_rounds.py --rounds 20 --out docs/results/link-cut-rounds.json
 
 As root (network namespaces). A round passes when the test does: the loop converged after the
 cut, no safe stop, nothing lost from the run log, no tick at a joint limit.
