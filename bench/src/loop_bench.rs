@@ -339,6 +339,7 @@ pub fn run(opts: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         "realtime": report["nodes"]["plant"]["realtime"],
     });
     stats::write_json(&out.join("loop.json"), &summary)?;
+    stats::write_markdown(out, "loop", &t)?;
     print!("{t}");
     Ok(summary)
 }

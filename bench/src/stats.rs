@@ -219,6 +219,19 @@ pub fn add_counts_file(h: &mut Histogram<u64>, file: &Path) -> Result<(), BenchE
     })
 }
 
+/// Writes `<dir>/<name>.md`: the benchmark's printed summary `text` under its provenance (the
+/// same machine, commit and date as its JSON).
+pub fn write_markdown(dir: &Path, name: &str, text: &str) -> Result<(), BenchError> {
+    let provenance = crate::provenance::markdown(&crate::provenance::block());
+    crate::error::write(
+        &dir.join(format!("{name}.md")),
+        format!(
+            "# bench {name}\n\n{provenance}\n```text\n{}\n```\n",
+            text.trim_end()
+        ),
+    )
+}
+
 /// Writes `v` as pretty JSON; a result object gets its `provenance` (machine, commit, date,
 /// command) if it has none.
 pub fn write_json(path: &Path, v: &Value) -> Result<(), BenchError> {

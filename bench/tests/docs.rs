@@ -274,6 +274,9 @@ fn the_numbers_the_manual_states_are_the_codes() {
             },
         ),
     ];
+    let mut stated = stated;
+    stated.extend(fault_defaults());
+    stated.extend(limits_of_names());
     let mut wrong = Vec::new();
     for (page, text) in &stated {
         let body = std::fs::read_to_string(root().join("docs").join(page)).unwrap();
@@ -323,4 +326,64 @@ fn times_a_second(n: u64) -> String {
         10 => "ten times a second".into(),
         n => format!("{n} times a second"),
     }
+}
+
+/// Each fault kind's defaults as faults.md's table states them, from parsing the kind with
+/// nothing after its time (the defaults the command line and a scenario file get).
+fn fault_defaults() -> Vec<(&'static str, String)> {
+    use runtime::faults::FaultSpec;
+    let parse = |s: &str| FaultSpec::parse(s).unwrap_or_else(|e| panic!("{s}: {e:?}"));
+    let drop = parse("drop-frames@1");
+    let freeze = parse("freeze-frame@1");
+    let outliers = parse("outliers@1");
+    let late = parse("late-torque@1");
+    let stall = parse("stall@1:observer");
+    let moved = parse("move-target@1");
+    vec![
+        (
+            "faults.md",
+            format!("`drop-frames@T:D` (D default {} s)", drop.duration_s),
+        ),
+        (
+            "faults.md",
+            format!("`freeze-frame@T:D` (D default {} s)", freeze.duration_s),
+        ),
+        (
+            "faults.md",
+            format!("`outliers@T:D` (D default {} s)", outliers.duration_s),
+        ),
+        (
+            "faults.md",
+            format!(
+                "({} px unless the file says otherwise)",
+                outliers.magnitude()
+            ),
+        ),
+        (
+            "faults.md",
+            format!("`late-torque@T:N` (N default {})", late.ticks),
+        ),
+        (
+            "faults.md",
+            format!("`stall@T:PROC:D` (D default {} s)", stall.duration_s),
+        ),
+        (
+            "faults.md",
+            format!(
+                "`move-target@T:M:DEG` (M default {} m, DEG {})",
+                moved.shift(),
+                moved.turn()
+            ),
+        ),
+    ]
+}
+
+/// The limits on names the manual states.
+fn limits_of_names() -> Vec<(&'static str, String)> {
+    // The longest run id the code takes, found by trying.
+    let longest = (1..=100)
+        .take_while(|&n| runtime::ipc::RunId::new(&"a".repeat(n)).is_ok())
+        .last()
+        .unwrap_or(0);
+    vec![("shared-machine.md", format!("1 to {longest} characters"))]
 }

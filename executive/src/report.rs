@@ -240,6 +240,17 @@ pub fn text(summary: &Summary) -> String {
         "converged (final error within {} m, {} deg): {}\n",
         j["convergence"]["position_m"], j["convergence"]["rotation_deg"], summary.converged
     );
+    if let Some(f) = &summary.report.state_failure {
+        s += &format!(
+            "state: {} first at tick {} ({:.3} s): joint {} q = {} rad, qd = {} rad/s\n",
+            f.what,
+            f.tick,
+            f.time_s,
+            f.joint,
+            sci(&Value::from(f.q_rad)),
+            sci(&Value::from(f.qd_rad_s))
+        );
+    }
     if !j["uub"].is_null() {
         s += &uub_lines(j);
     }

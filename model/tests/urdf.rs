@@ -322,6 +322,23 @@ fn a_bad_document_is_refused_naming_the_element_and_line() {
         matches!(&e, UrdfError::BadInertia { link, .. } if link == "l1"),
         "{e}"
     );
+    // An inertia with a negative principal moment (ixx < 0), refused by name and line; the same
+    // body with ixx > 0 is accepted.
+    let body = |ixx: &str| {
+        two("revolute", "revolute").replace(
+            "<link name=\"l1\"/>",
+            &format!(
+                "<link name=\"l1\"><inertial><mass value=\"1\"/><inertia ixx=\"{ixx}\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/></inertial></link>"
+            ),
+        )
+    };
+    let e = refusal(&body("-0.01"), "b", "l2");
+    assert!(
+        matches!(&e, UrdfError::InertiaNotPositive { link, principal_moment, .. } if link == "l1" && *principal_moment < 0.0),
+        "{e}"
+    );
+    assert!(e.to_string().starts_with("line "), "{e}");
+    assert!(Model::from_urdf(&body("0.01"), "b", "l2", RigidMotion::identity()).is_ok());
     let cyclic = "<robot>\n<link name=\"a\"/><link name=\"b\"/>\n<joint name=\"x\" type=\"fixed\"><parent link=\"a\"/><child link=\"b\"/></joint>\n<joint name=\"y\" type=\"fixed\"><parent link=\"b\"/><child link=\"a\"/></joint>\n</robot>";
     assert!(matches!(refusal(cyclic, "a", "b"), UrdfError::Cycle { .. }));
     assert!(matches!(

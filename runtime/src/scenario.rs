@@ -21,6 +21,7 @@ pub fn ticks_per_frame(rate_hz: f64, period_s: f64) -> f64 {
 pub(crate) mod error;
 #[cfg(feature = "reference")]
 pub mod reference;
+pub mod stability;
 pub use error::ScenarioError;
 pub(crate) use error::{MAX_LINE_ECHO, bounded, err, non_negative, positive};
 
@@ -1235,6 +1236,7 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
                 ));
             }
             let arm = build_arm(p, &spec.controller)?;
+            stability::check(&arm, f64::from(p.period_us) * 1e-6, p.substeps.max(1))?;
             let kin = arm
                 .truth
                 .kinematics(&arm.q0)

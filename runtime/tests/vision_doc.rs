@@ -57,7 +57,8 @@ fn the_vision_page_states_the_defaults_of_the_code() {
 fn the_vision_pages_link_cut_figures_are_the_result_files() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let page = std::fs::read_to_string(format!("{root}/docs/vision-loss.md")).unwrap();
-    let text = std::fs::read_to_string(format!("{root}/docs/results/link-cut-rounds.json")).unwrap();
+    let text =
+        std::fs::read_to_string(format!("{root}/docs/results/link-cut-rounds.json")).unwrap();
     let r: serde_json::Value = serde_json::from_str(&text).unwrap();
     let growth = r["runs"]
         .as_array()

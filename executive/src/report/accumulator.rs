@@ -4,8 +4,8 @@
 //! `executive run` compute one report.
 
 use super::schema::{
-    CameraCounts, ConvergenceTargets, ErrorStat, FinalErrors, PassivityCheck, RunReport, Ultimate,
-    UubCheck,
+    CameraCounts, ConvergenceTargets, ErrorStat, FinalErrors, PassivityCheck, RunReport,
+    StateFailure, Ultimate, UubCheck,
 };
 use super::vision::VisionAccount;
 use super::{Derived, FrameRecord, Row, RunFacts, Summary, ULTIMATE_WINDOW, derive, uub_radius};
@@ -123,6 +123,7 @@ pub struct Accumulator {
     /// Rows whose ‖x‖ is not finite (a diverged run), and the first of them.
     nonfinite: u64,
     first_nonfinite: Option<u64>,
+    state_failure: Option<StateFailure>,
     vision: VisionAccount,
     frames: u64,
     pub plot: Decimated<Plotted>,
@@ -148,6 +149,7 @@ impl Accumulator {
             holds: 0,
             nonfinite: 0,
             first_nonfinite: None,
+            state_failure: None,
             vision: VisionAccount::default(),
             frames: 0,
             plot: Decimated::new(PLOT_POINTS),
@@ -168,6 +170,9 @@ impl Accumulator {
         if !derived.norm_x.is_finite() {
             self.nonfinite += 1;
             self.first_nonfinite.get_or_insert(row.tick);
+        }
+        if self.state_failure.is_none() {
+            self.state_failure = state_failure(scenario, row);
         }
         if let Some((omega, _)) = self.omega {
             if let Some((_, p)) = &self.prev
@@ -360,6 +365,7 @@ impl Accumulator {
             passivity,
             parameters,
             controller_hold_ticks: self.holds,
+            state_failure: self.state_failure.clone(),
             vision: self
                 .vision
                 .report(h, self.prev.as_ref().map(|(r, _)| r.tick)),
@@ -381,23 +387,53 @@ impl Accumulator {
     }
 }
 
+/// The plant's integration failed at this row's tick, or its joint state is not finite.
+fn state_failure(scenario: &Scenario, row: &Row) -> Option<StateFailure> {
+    let n = scenario.arm.as_ref().map_or(0, |a| a.truth.dof());
+    let failed = row.flags & runtime::contract::flags::INTEGRATION_FAILED != 0;
+    let bad = (0..n).find(|&j| !(row.q[j].is_finite() && row.qd[j].is_finite()));
+    if !failed && bad.is_none() {
+        return None;
+    }
+    let joint = bad.unwrap_or_else(|| {
+        (0..n)
+            .max_by(|&a, &b| row.qd[a].abs().total_cmp(&row.qd[b].abs()))
+            .unwrap_or(0)
+    });
+    Some(StateFailure {
+        tick: row.tick,
+        time_s: row.tick as f64 * scenario.period_s,
+        what: if failed {
+            "integration failed"
+        } else {
+            "non-finite state"
+        }
+        .into(),
+        joint: joint + 1,
+        q_rad: row.q[joint],
+        qd_rad_s: row.qd[joint],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A run whose state went NaN at the end never has Theorem 1 held: before, the window's
-    /// max skipped the NaN rows and reported the finite part inside the ball.
-    #[test]
-    fn a_diverged_run_does_not_hold_theorem_1() {
+    /// puma-eye-in-hand cut to 0.1 s.
+    fn short_run() -> Scenario {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../scenarios/puma-eye-in-hand.toml"
         );
-        let s = Scenario::load(std::path::Path::new(path))
+        Scenario::load(std::path::Path::new(path))
             .unwrap()
             .with_duration(0.1)
-            .unwrap();
-        let at_goal = |tick: u64, xi: f64| Row {
+            .unwrap()
+    }
+
+    /// A row at the goal with every ξ at `xi`.
+    fn at_goal(s: &Scenario, tick: u64, xi: f64) -> Row {
+        Row {
             tick,
             q: s.arm.as_ref().unwrap().q0,
             qd: model::robot::JointVector::zeros(),
@@ -413,7 +449,15 @@ mod tests {
             age_ticks: 0,
             reinitialisations: 0,
             w_theta: 0.0,
-        };
+        }
+    }
+
+    /// A run whose state went NaN at the end never has Theorem 1 held: before, the window's
+    /// max skipped the NaN rows and reported the finite part inside the ball.
+    #[test]
+    fn a_diverged_run_does_not_hold_theorem_1() {
+        let s = short_run();
+        let at_goal = |tick: u64, xi: f64| at_goal(&s, tick, xi);
         for diverged in [false, true] {
             let mut acc = Accumulator::new(&s);
             for k in 0..=s.ticks {
@@ -429,6 +473,57 @@ mod tests {
                     .contains("is not finite on 11 ticks, the first at 0.090 s"),
                 diverged
             );
+        }
+    }
+
+    /// The report names the first tick at which the plant's integration failed (its flag) or
+    /// its state went non-finite, the joint and its values; a clean run has none.
+    #[test]
+    fn the_first_state_failure_is_named_with_its_tick_and_joint() {
+        let s = short_run();
+        let at_goal = |tick: u64, xi: f64| at_goal(&s, tick, xi);
+        for case in ["clean", "integration", "nan"] {
+            let mut acc = Accumulator::new(&s);
+            for k in 0..=s.ticks {
+                let mut row = at_goal(k, 0.0);
+                if k >= 4 {
+                    match case {
+                        "integration" => {
+                            row.flags |= runtime::contract::flags::INTEGRATION_FAILED;
+                            row.qd[5] = 1e15;
+                        }
+                        "nan" => row.q[2] = f64::NAN,
+                        _ => {}
+                    }
+                }
+                acc.push(&s, &row);
+            }
+            let sum = acc.summary(&s, &RunFacts::default());
+            let failure = sum.report.state_failure.clone();
+            let text = super::super::text(&sum);
+            match case {
+                "clean" => assert!(failure.is_none() && !text.contains("state:"), "{text}"),
+                "integration" => {
+                    let f = failure.unwrap();
+                    assert_eq!(
+                        (f.tick, f.joint, f.what.as_str()),
+                        (4, 6, "integration failed")
+                    );
+                    assert!(
+                        text.contains(
+                            "state: integration failed first at tick 4 (0.004 s): joint 6"
+                        ),
+                        "{text}"
+                    );
+                }
+                _ => {
+                    let f = failure.unwrap();
+                    assert_eq!(
+                        (f.tick, f.joint, f.what.as_str()),
+                        (4, 3, "non-finite state")
+                    );
+                }
+            }
         }
     }
 

@@ -131,6 +131,10 @@ pub struct RunReport {
     /// The Puma only.
     pub parameters: Option<ParameterCheck>,
     pub controller_hold_ticks: u64,
+    /// The first tick at which the plant's integration failed or its state was not finite
+    /// (absent when neither happened, and in reports from before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_failure: Option<StateFailure>,
     /// Losses of vision, re-initialisations and joint limits (absent in reports from before).
     #[serde(default)]
     pub vision: VisionReport,
@@ -141,6 +145,20 @@ pub struct RunReport {
     pub processes: Value,
     pub wall_time_s: f64,
     pub sim_to_wall_ratio: Option<f64>,
+}
+
+/// Where a run's state first failed: the tick, what failed, and the joint that ran away.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StateFailure {
+    pub tick: u64,
+    pub time_s: f64,
+    /// `integration failed` (the plant's flag: it could not integrate the tick and held its
+    /// state) or `non-finite state`.
+    pub what: String,
+    /// The joint (from 1) with a non-finite value, or else the largest joint velocity.
+    pub joint: usize,
+    pub q_rad: f64,
+    pub qd_rad_s: f64,
 }
 
 /// Torque misses and plant overruns against the miss budget.

@@ -167,6 +167,8 @@ struct Verdict {
     safe_stop: bool,
     exits_ok: bool,
     complete: bool,
+    /// The plant's integration failed, or its state went non-finite (report's `state:`).
+    state_failed: bool,
 }
 
 impl Verdict {
@@ -179,6 +181,7 @@ impl Verdict {
         for (failed, text) in [
             (self.stopped_by_user, "stopped by the user"),
             (self.write_failed, "an output write failed"),
+            (self.state_failed, "the plant's state failed (see state:)"),
             (!self.converged, "not converged"),
             (!self.deadlines_ok, "over the miss budget"),
             (self.lost > 0, "samples lost in the run log"),
@@ -471,6 +474,7 @@ pub fn finish(
         safe_stop,
         exits_ok: exits.iter().all(|(_, c)| *c == Some(0)),
         complete: complete(kind, scenario, r),
+        state_failed: summary.report.state_failure.is_some(),
     };
     let passed = verdict.passed();
     let report = SupervisedReport {
@@ -531,13 +535,14 @@ mod tests {
             safe_stop: false,
             exits_ok: true,
             complete: true,
+            state_failed: false,
         }
     }
 
     #[test]
     fn a_run_passes_only_when_every_condition_holds_and_each_failure_is_named() {
         assert!(good().passed());
-        let breaks: [(fn(&mut Verdict), &str); 8] = [
+        let breaks: [(fn(&mut Verdict), &str); 9] = [
             (|v| v.stopped_by_user = true, "stopped by the user"),
             (|v| v.write_failed = true, "an output write failed"),
             (|v| v.converged = false, "not converged"),
@@ -546,6 +551,10 @@ mod tests {
             (|v| v.safe_stop = true, "ended in the safe stop"),
             (|v| v.exits_ok = false, "a process did not exit 0"),
             (|v| v.complete = false, "ticks missing"),
+            (
+                |v| v.state_failed = true,
+                "the plant's state failed (see state:)",
+            ),
         ];
         for (brk, why) in breaks {
             let mut v = good();

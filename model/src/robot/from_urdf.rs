@@ -112,6 +112,13 @@ pub enum UrdfError {
         link: String,
         line: u32,
     },
+    /// An inertia tensor (about the centre of mass) with a negative principal moment: no body
+    /// has it, and the mass matrix it gives may not be positive definite.
+    InertiaNotPositive {
+        link: String,
+        line: u32,
+        principal_moment: f64,
+    },
 }
 
 impl fmt::Display for UrdfError {
@@ -173,6 +180,16 @@ impl fmt::Display for UrdfError {
             UrdfError::BadInertia { link, line } => write!(
                 f,
                 "line {line}: link `{link}` has a negative or non-finite mass or inertia"
+            ),
+            UrdfError::InertiaNotPositive {
+                link,
+                line,
+                principal_moment,
+            } => write!(
+                f,
+                "line {line}: link `{link}`'s inertia is not positive semi-definite: a principal \
+                 moment is {principal_moment:.3e} kg m² (ixx, iyy, izz and the products must \
+                 describe a body: every eigenvalue ≥ 0)"
             ),
         }
     }
@@ -591,10 +608,19 @@ fn read_link(node: roxmltree::Node, name: &str, line: u32) -> Result<Link, UrdfE
         }
         None => Matrix3::zeros(),
     };
-    if !(mass >= 0.0 && mass.is_finite()) {
+    if !(mass >= 0.0 && mass.is_finite() && i.iter().all(|x| x.is_finite())) {
         return Err(UrdfError::BadInertia {
             link: name.to_string(),
             line,
+        });
+    }
+    // A principal moment below zero (beyond rounding of the file's digits) is no body's.
+    let least = i.symmetric_eigenvalues().min();
+    if least < -1e-9 * i.norm().max(1e-12) {
+        return Err(UrdfError::InertiaNotPositive {
+            link: name.to_string(),
+            line,
+            principal_moment: least,
         });
     }
     let about_com = Inertia {
