@@ -53,6 +53,26 @@ fn a_replay_is_identical_with_the_same_build_and_diverges_where_a_changed_gain_f
     common::nothing_of_the_run_left(j["run_id"].as_str().unwrap(), "replay");
     assert!(run_dir.join("same/replay.svg").exists());
 
+    // One bit flipped inside the run log's chunks: refused as damaged (its chunk CRC), not
+    // replayed and reported as a divergence.
+    let damaged = run_dir.with_file_name("replayrec-damaged");
+    let _ = std::fs::remove_dir_all(&damaged);
+    std::fs::create_dir_all(&damaged).unwrap();
+    for f in ["scenario.toml", "run.mcap"] {
+        std::fs::copy(run_dir.join(f), damaged.join(f)).unwrap();
+    }
+    let mut bytes = std::fs::read(damaged.join("run.mcap")).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x10;
+    std::fs::write(damaged.join("run.mcap"), &bytes).unwrap();
+    let (code, _, said) = replay(&damaged, &damaged.join("out"), None);
+    assert_eq!(code, 2, "{said}");
+    assert!(said.to_lowercase().contains("crc"), "{said}");
+    assert!(
+        !said.contains("identical") && !said.contains("diverge"),
+        "{said}"
+    );
+
     // The observer's gain K_e acts only when a frame is fused: the first frame is captured at
     // tick 0 and published after the camera's latency, 17 ticks (0.0167 s rounded up). Until
     // then the estimate is propagated alone, identical; from then on it differs, and so does

@@ -642,8 +642,12 @@ pub fn read_log<E: From<LogReadError>>(
             path: f.clone(),
             why,
         };
-        let stream =
-            mcap::MessageStream::new(m.bytes()).map_err(|e| failed(Unreadable::Mcap(e)))?;
+        // Every chunk's CRC is checked: a damaged recording is refused, not compared.
+        let stream = mcap::MessageStream::new_with_options(
+            m.bytes(),
+            mcap::read::Options::ValidateChunkCrcs.into(),
+        )
+        .map_err(|e| failed(Unreadable::Mcap(e)))?;
         for msg in stream {
             let msg = msg.map_err(|e| failed(Unreadable::Mcap(e)))?;
             let topic = msg.channel.topic.as_str();

@@ -135,6 +135,8 @@ pub struct Recorder {
     pub last_pe: Option<PoseEstimate>,
     /// Recorded states flagged TORQUE_MISSED.
     pub flagged_misses: u64,
+    /// Realtime: the warm-up's ticks, whose misses the plant does not count (nor does this).
+    warmup_ticks: u64,
     pub safe_stop_entered: bool,
     pub events: Vec<Event>,
     pub events_dropped: u64,
@@ -172,6 +174,13 @@ impl Recorder {
             last_joint_state: None,
             last_pe: None,
             flagged_misses: 0,
+            warmup_ticks: match mode {
+                Mode::Realtime => {
+                    u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000
+                        / ((scenario.period_s * 1e9).round() as u64).max(1)
+                }
+                Mode::Lockstep => 0,
+            },
             safe_stop_entered: false,
             events: vec![],
             events_dropped: 0,
@@ -252,7 +261,11 @@ impl Recorder {
                 .map_or(joint_state.seq, |n| n.max(joint_state.seq)),
         );
         if joint_state.flags & flags::TORQUE_MISSED != 0 {
-            self.flagged_misses += 1;
+            // State k's flag is tick k − 1's miss; the warm-up's are not counted, as the
+            // plant's round-trip path and the miss budget do not count them.
+            if joint_state.seq > self.warmup_ticks {
+                self.flagged_misses += 1;
+            }
             if joint_state.seq > 0
                 && let Some(f) = self.facts(joint_state.seq - 1)
             {
@@ -643,6 +656,25 @@ mod tests {
                 ..Default::default()
             },
         );
+    }
+
+    /// The figures' torque misses (`--metrics`' vfx_torque_misses_total) leave out the
+    /// realtime warm-up, as the plant's path and the miss budget do: a miss at tick 10 is not
+    /// counted, one at tick 100 is; in lockstep there is no warm-up.
+    #[test]
+    fn misses_in_the_warm_up_are_not_counted_in_realtime() {
+        let s = scenario(1.0);
+        let warmup =
+            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9).round() as u64;
+        assert!(warmup > 11 && warmup < 99, "{warmup}");
+        for (mode, counted) in [(Mode::Realtime, 1), (Mode::Lockstep, 2)] {
+            let mut r = Recorder::new(&s, mode, None);
+            for k in 0..200 {
+                let missed = k == 11 || k == 101;
+                plant(&mut r, &s, k, if missed { flags::TORQUE_MISSED } else { 0 });
+            }
+            assert_eq!(r.figures(&s).torque_misses, counted, "{mode}");
+        }
     }
 
     #[test]
