@@ -277,6 +277,7 @@ fn the_numbers_the_manual_states_are_the_codes() {
     let mut stated = stated;
     stated.extend(fault_defaults());
     stated.extend(limits_of_names());
+    stated.extend(sizes_of_the_model());
     let mut wrong = Vec::new();
     for (page, text) in &stated {
         let body = std::fs::read_to_string(root().join("docs").join(page)).unwrap();
@@ -386,4 +387,36 @@ fn limits_of_names() -> Vec<(&'static str, String)> {
         .last()
         .unwrap_or(0);
     vec![("shared-machine.md", format!("1 to {longest} characters"))]
+}
+
+/// The model's sizes and the lockstep wait's range, as the pages state them.
+fn sizes_of_the_model() -> Vec<(&'static str, String)> {
+    use model::robot::{NJ, NP, PARAMS_PER_JOINT};
+    use runtime::driver::{LOCKSTEP_WAIT_MAX_S, LOCKSTEP_WAIT_MIN_S};
+    vec![
+        (
+            "paper.md",
+            format!(
+                "θ** has {PARAMS_PER_JOINT} entries per joint, {} for the Puma ({NP} in the padded vector)",
+                PARAMS_PER_JOINT * 6
+            ),
+        ),
+        ("your-robot.md", format!("chains of 1 to {NJ} joints")),
+        (
+            "paper.md",
+            format!("physical Iyy = {}", model::robot::LINK3_PHYSICAL_IYY),
+        ),
+        (
+            "contract.md",
+            format!("{LOCKSTEP_WAIT_MIN_S} to {LOCKSTEP_WAIT_MAX_S} s"),
+        ),
+        (
+            "two-hosts.md",
+            if runtime::placement::LINK_GRACE_S == 1.0 {
+                "after a second's grace".to_string()
+            } else {
+                format!("after {} s of grace", runtime::placement::LINK_GRACE_S)
+            },
+        ),
+    ]
 }

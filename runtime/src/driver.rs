@@ -33,11 +33,15 @@ impl std::fmt::Display for Mode {
     }
 }
 
+/// The range `--lockstep-wait-s` takes (s).
+pub const LOCKSTEP_WAIT_MIN_S: f64 = 0.001;
+pub const LOCKSTEP_WAIT_MAX_S: f64 = 86_400.0;
+
 fn lockstep_wait(text: &str) -> Result<f64, BadWait> {
     let s: f64 = text
         .parse()
         .map_err(|_| BadWait::NotANumber(text.chars().take(80).collect()))?;
-    if (0.001..=86_400.0).contains(&s) {
+    if (LOCKSTEP_WAIT_MIN_S..=LOCKSTEP_WAIT_MAX_S).contains(&s) {
         Ok(s)
     } else {
         Err(BadWait::OutOfRange(s))
