@@ -478,7 +478,9 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
         "mount -t tmpfs -o size=512m tmpfs {mnt} || exit 9; \
          {exe} run {sc} --mode lockstep --duration 100 --quiet --run-id fulldisk --out {mnt}/run & \
          pid=$!; while [ ! -s {mnt}/run/trajectory.csv ]; do sleep 0.02; done; \
-         head -c 700000000 /dev/zero > {mnt}/filler 2>/dev/null; wait $pid",
+         head -c 700000000 /dev/zero > {mnt}/filler 2>/dev/null; wait $pid; rc=$?; \
+         find {mnt}/run -type f -size 0 | sed 's/^/EMPTY /' >&2; \
+         find {mnt}/run -name report.txt | sed 's/^/HAS /' >&2; exit $rc",
         mnt = mnt.display(),
         exe = bin("executive").display(),
         sc = scenario().display(),
@@ -518,6 +520,10 @@ fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_
         end >= at && end < at + 2_000,
         "stopped at {at}, ended at {end}: {last}"
     );
+    // With the disk still full, nothing that could not be written is left as an empty file
+    // (an empty report.json or .hgrm would read as a real one).
+    let empty: Vec<&str> = err.lines().filter(|l| l.starts_with("EMPTY ")).collect();
+    assert!(empty.is_empty(), "empty files left: {empty:?}\n{err}");
     std::fs::remove_dir_all(&mnt).unwrap();
 }
 

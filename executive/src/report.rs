@@ -419,8 +419,8 @@ pub fn write(
 pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
     let mut json = serde_json::to_string_pretty(&summary.json).map_err(std::io::Error::other)?;
     json.push('\n');
-    std::fs::write(dir.join("report.json"), json)?;
-    std::fs::write(dir.join("report.txt"), text(summary))
+    runtime::owned::write_whole(&dir.join("report.json"), json)?;
+    runtime::owned::write_whole(&dir.join("report.txt"), text(summary))
 }
 
 /// One row of trajectory.csv every this many ticks: every tick up to
@@ -544,11 +544,11 @@ pub fn write_plots(dir: &Path, scenario: &Scenario, acc: &Accumulator) -> std::i
         .iter()
         .map(|p| p.row.tick as f64 * scenario.period_s)
         .collect();
-    std::fs::write(dir.join("errors.svg"), errors_plot(scenario, kept, &t))?;
-    std::fs::write(dir.join("uub.svg"), uub_plot(scenario, kept, &t))?;
-    std::fs::write(dir.join("commands.svg"), commands_plot(scenario, kept, &t))?;
-    std::fs::write(
-        dir.join("features.svg"),
+    runtime::owned::write_whole(&dir.join("errors.svg"), errors_plot(scenario, kept, &t))?;
+    runtime::owned::write_whole(&dir.join("uub.svg"), uub_plot(scenario, kept, &t))?;
+    runtime::owned::write_whole(&dir.join("commands.svg"), commands_plot(scenario, kept, &t))?;
+    runtime::owned::write_whole(
+        &dir.join("features.svg"),
         features_plot(scenario, acc.frame_plot.items()),
     )
 }

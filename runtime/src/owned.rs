@@ -151,12 +151,24 @@ pub fn output_dir(path: &Path) -> Result<(), OwnedError> {
 }
 
 /// Writes `bytes` to `path` as a file of ours: created 0600 or truncated, never through a
-/// symlink, never blocking on a FIFO ([`open_own_file`]).
+/// symlink, never blocking on a FIFO ([`open_own_file`]). A write that fails (a full disk)
+/// leaves no file behind rather than a truncated one.
 pub fn write_own_file(path: &Path, bytes: &[u8]) -> Result<(), OwnedError> {
     use std::io::Write;
     let mut f = open_own_file(path, true)?;
     f.set_len(0).map_err(io(path))?;
-    f.write_all(bytes).map_err(io(path))
+    f.write_all(bytes).map_err(|e| {
+        let _ = std::fs::remove_file(path);
+        io(path)(e)
+    })
+}
+
+/// `std::fs::write`, except that a write that fails (a full disk) leaves no file behind: an
+/// empty or cut-off report, histogram or summary would read as a real one.
+pub fn write_whole(path: &Path, bytes: impl AsRef<[u8]>) -> std::io::Result<()> {
+    std::fs::write(path, bytes).inspect_err(|_| {
+        let _ = std::fs::remove_file(path);
+    })
 }
 
 /// Opens a regular file of ours without following a symlink (`O_NOFOLLOW`), checking the

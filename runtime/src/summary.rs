@@ -135,14 +135,14 @@ fn write_with_paths<T: Serialize>(
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     for p in paths {
-        std::fs::write(dir.join(format!("{node}.{}.hgrm", p.name)), p.hgrm())?;
-        std::fs::write(
-            dir.join(format!("{node}.{}.counts.csv", p.name)),
+        crate::owned::write_whole(&dir.join(format!("{node}.{}.hgrm", p.name)), p.hgrm())?;
+        crate::owned::write_whole(
+            &dir.join(format!("{node}.{}.counts.csv", p.name)),
             crate::monitor::counts_csv(p.histogram()),
         )?;
     }
     let text = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
-    std::fs::write(dir.join(format!("{node}.json")), text)
+    crate::owned::write_whole(&dir.join(format!("{node}.json")), text)
 }
 
 /// The two hosts' clocks as a link measured them from its beats (`vfx-link`).

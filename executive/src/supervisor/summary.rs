@@ -359,7 +359,7 @@ fn write_report(
             source,
         })?;
     let path = out.join("report.txt");
-    std::fs::write(&path, text).map_err(|source| ReportError::Text { path, source })
+    runtime::owned::write_whole(&path, text).map_err(|source| ReportError::Text { path, source })
 }
 
 /// Why the report could not be written.
