@@ -741,7 +741,26 @@ fn bench_all_runs_end_to_end() {
     );
     assert_eq!(s["hop"].as_array().unwrap().len(), 6);
     assert!(s["targets"].as_array().unwrap().len() >= 10);
-    assert!(s["compute"]["steps"]["controller step"]["allocations"].is_number());
+    // No step allocates (a count, not a timing), and the machine's limit was measured beside
+    // ours: cyclictest ran (scripts/test installs rt-tests; without it this fails, not passes).
+    let steps = s["compute"]["steps"].as_object().unwrap();
+    assert!(steps.len() >= 3, "{steps:?}");
+    for (step, v) in steps {
+        assert_eq!(v["allocations"].as_u64(), Some(0), "{step}: {v}");
+    }
+    assert_eq!(
+        s["jitter"]["wakeup"]["limit_name"], "cyclictest",
+        "{}",
+        s["jitter"]
+    );
+    assert!(
+        s["jitter"]["wakeup"]["limit"]["samples"]
+            .as_u64()
+            .unwrap_or(0)
+            > 0,
+        "cyclictest did not run (install rt-tests): {}",
+        s["jitter"]
+    );
     // The loop ran ours and the raw chain, both measured the round trip.
     for side in ["ours", "limit"] {
         let n = s["loop"]["round_trip"][side]["samples"]

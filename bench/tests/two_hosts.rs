@@ -293,11 +293,12 @@ impl Drop for Veth {
 /// then back), the loop converges after it, and the robot host's run log loses nothing.
 #[test]
 fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_converges() {
-    // SAFETY: geteuid(2) has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        println!("skipped: network namespaces need root (the CI runs as root)");
-        return;
-    }
+    // Network namespaces need root; a test that cannot run must fail, not pass.
+    assert_eq!(
+        runtime::owned::euid(),
+        0,
+        "network namespaces need root: run the tests as root (CI does)"
+    );
     let turn = common::one_realtime_run_at_a_time();
     let veth = Veth::make("n").expect("two network namespaces and a veth pair (as root)");
     let sc = across_the_link("2hn");
