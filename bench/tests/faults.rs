@@ -589,7 +589,12 @@ fn in_lockstep_a_restarted_process_gets_the_current_tick_and_the_run_completes()
     );
     let f = faults(&r);
     for want in ["observer rejoined at tick", "controller rejoined at tick"] {
-        assert!(f.iter().any(|x| x.contains(want)), "{want}: {f:?}");
+        // The processes' own words too: a plant that ends the run by itself says why there.
+        assert!(
+            f.iter().any(|x| x.contains(want)),
+            "{want}: {f:?}\n{}",
+            r.stderr
+        );
     }
     // Waiting for an input is not hanging: nobody was declared hung.
     assert!(!f.iter().any(|x| x.contains("hung")), "{f:?}");
