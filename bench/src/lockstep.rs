@@ -172,7 +172,11 @@ pub fn run(opts: &LockstepOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         "ours_wall_over_raw_chain_plus_steps": raw_plus_steps.ratio() / ours.ratio(),
     });
     crate::stats::write_json(&out.join("lockstep.json"), &summary)?;
-    crate::stats::write_markdown(out, "lockstep", &t)?;
+    crate::stats::write_markdown(
+        &out.join("lockstep.md"),
+        "bench lockstep",
+        &crate::stats::printed(&t),
+    )?;
     print!("{t}");
     Ok(summary)
 }

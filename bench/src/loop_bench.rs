@@ -140,7 +140,7 @@ fn chain_opts(
     round_s: f64,
 ) -> Result<ChainOpts, BenchError> {
     let period_ns = (scenario.period_s * 1e9).round() as u64;
-    let warmup_ticks = u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000 / period_ns;
+    let warmup_ticks = scenario.warmup_ticks();
     Ok(ChainOpts {
         mode: Mode::Realtime,
         strategy: Strategy::parse(&opts.strategy)?,
@@ -339,7 +339,7 @@ pub fn run(opts: &LoopOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         "realtime": report["nodes"]["plant"]["realtime"],
     });
     stats::write_json(&out.join("loop.json"), &summary)?;
-    stats::write_markdown(out, "loop", &t)?;
+    stats::write_markdown(&out.join("loop.md"), "bench loop", &stats::printed(&t))?;
     print!("{t}");
     Ok(summary)
 }

@@ -527,7 +527,7 @@ fn all(
     let runs = measure_all(out, duration, scenario, hop_samples, iterations)?;
     let targets = targets(&runs);
     let md = all_markdown(&runs, &targets, duration, iterations);
-    bench::error::write(&out.join("summary.md"), &md)?;
+    bench::stats::write_markdown(&out.join("summary.md"), "bench all", &md)?;
     let AllRuns {
         jit, hops, lp, cmp, ..
     } = runs;
@@ -687,10 +687,7 @@ fn all_markdown(runs: &AllRuns, targets: &[Target], duration: f64, iterations: u
         rt_cpu,
     } = runs;
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-    let mut md = String::from("# bench all\n\n");
-    md += &bench::provenance::markdown(&bench::provenance::block());
-    md += "\n";
-    md += &format!(
+    let mut md = format!(
         "Machine: {ncpu} CPUs; real-time CPU {rt_cpu}; priority 80; {duration} s for jitter and loop.\n\n## Wake-up (1 ms interval)\n\n"
     );
     md += &jitter_table(&jit);

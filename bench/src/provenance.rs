@@ -6,8 +6,15 @@ use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
 
-/// The block every result file carries under `provenance`.
+/// The block every result file carries under `provenance`: found once per process (the git
+/// calls and /proc reads are not repeated for each file a benchmark writes), so every file of a
+/// run carries the same one, dated by the first.
 pub fn block() -> Value {
+    static BLOCK: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
+    BLOCK.get_or_init(find).clone()
+}
+
+fn find() -> Value {
     let read = |p: &str| {
         std::fs::read_to_string(p)
             .map(|s| s.trim().to_string())

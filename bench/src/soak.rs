@@ -120,8 +120,7 @@ pub fn run(opts: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         Err(e) => json!({ "error": e.to_string() }),
     };
     let md = markdown(&report, &cyc, opts);
-    let provenance = crate::provenance::markdown(&crate::provenance::block());
-    crate::error::write(&out.join("soak.md"), format!("{provenance}\n{md}"))?;
+    stats::write_markdown(&out.join("soak.md"), "bench soak", &md)?;
     print!("{md}");
     let summary = json!({
         "duration_s": opts.duration_s,

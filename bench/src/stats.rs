@@ -219,17 +219,16 @@ pub fn add_counts_file(h: &mut Histogram<u64>, file: &Path) -> Result<(), BenchE
     })
 }
 
-/// Writes `<dir>/<name>.md`: the benchmark's printed summary `text` under its provenance (the
-/// same machine, commit and date as its JSON).
-pub fn write_markdown(dir: &Path, name: &str, text: &str) -> Result<(), BenchError> {
+/// Writes a benchmark's Markdown result file `path`: the heading `# {title}`, the provenance
+/// (the same machine, commit and date as its JSON), then `body`.
+pub fn write_markdown(path: &Path, title: &str, body: &str) -> Result<(), BenchError> {
     let provenance = crate::provenance::markdown(&crate::provenance::block());
-    crate::error::write(
-        &dir.join(format!("{name}.md")),
-        format!(
-            "# bench {name}\n\n{provenance}\n```text\n{}\n```\n",
-            text.trim_end()
-        ),
-    )
+    crate::error::write(path, format!("# {title}\n\n{provenance}\n{body}"))
+}
+
+/// A printed summary as a Markdown body: the text as it was printed, in a code block.
+pub fn printed(text: &str) -> String {
+    format!("```text\n{}\n```\n", text.trim_end())
 }
 
 /// Writes `v` as pretty JSON; a result object gets its `provenance` (machine, commit, date,

@@ -210,7 +210,7 @@ pub fn run(opts: &LinkOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         },
     });
     stats::write_json(&out.join("link.json"), &summary)?;
-    stats::write_markdown(out, "link", &t)?;
+    stats::write_markdown(&out.join("link.md"), "bench link", &stats::printed(&t))?;
     print!("{t}");
     Ok(summary)
 }

@@ -34,7 +34,8 @@ fn pages() -> Vec<PathBuf> {
     out
 }
 
-fn docs_py(args: &[&std::ffi::OsStr]) -> std::process::Output {
+/// `scripts/docs.py` with `args`, from the repository's root.
+fn docs_py<A: AsRef<std::ffi::OsStr>>(args: impl IntoIterator<Item = A>) -> std::process::Output {
     Command::new("python3")
         .arg(root().join("scripts/docs.py"))
         .args(args)
@@ -45,7 +46,7 @@ fn docs_py(args: &[&std::ffi::OsStr]) -> std::process::Output {
 
 #[test]
 fn the_command_line_reference_is_what_the_binaries_print() {
-    let out = docs_py(&["cli".as_ref(), bin_dir().as_os_str()]);
+    let out = docs_py(["cli".as_ref(), bin_dir().as_os_str()]);
     assert!(
         out.status.success(),
         "{}",
@@ -61,10 +62,10 @@ fn the_command_line_reference_is_what_the_binaries_print() {
 
 #[test]
 fn every_command_the_manual_shows_exists_with_its_flags() {
-    let mut args: Vec<std::ffi::OsString> = vec!["commands".into(), bin_dir().into()];
-    args.extend(pages().into_iter().map(Into::into));
-    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
-    let out = docs_py(&args);
+    let args = [PathBuf::from("commands"), bin_dir()]
+        .into_iter()
+        .chain(pages());
+    let out = docs_py(args);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         out.status.success(),
@@ -85,10 +86,7 @@ fn every_command_the_manual_shows_exists_with_its_flags() {
 
 #[test]
 fn every_relative_link_of_the_manual_resolves() {
-    let mut args: Vec<std::ffi::OsString> = vec!["links".into()];
-    args.extend(pages().into_iter().map(Into::into));
-    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
-    let out = docs_py(&args);
+    let out = docs_py(std::iter::once(PathBuf::from("links")).chain(pages()));
     assert!(
         out.status.success(),
         "{}{}",
@@ -124,7 +122,7 @@ fn the_numbers_the_manual_states_are_the_codes() {
         Ok(Strategy::Hybrid { spin_ns }) => spin_ns / 1000,
         other => panic!("hybrid parses to {other:?}"),
     };
-    let stated: Vec<(&str, String)> = vec![
+    let mut stated: Vec<(&str, String)> = vec![
         ("modes.md", format!("more than {RECORDER_SLACK} ticks")),
         ("modes.md", format!("{}-sample", ipc::RECORDER_BUFFER)),
         ("modes.md", format!("polls for {hybrid_us} µs")),
@@ -274,7 +272,6 @@ fn the_numbers_the_manual_states_are_the_codes() {
             },
         ),
     ];
-    let mut stated = stated;
     stated.extend(fault_defaults());
     stated.extend(limits_of_names());
     stated.extend(sizes_of_the_model());
@@ -306,7 +303,7 @@ fn thousands(n: usize) -> String {
 
 #[test]
 fn the_python_reference_is_what_the_installed_package_says() {
-    let out = docs_py(&["python".as_ref()]);
+    let out = docs_py(["python"]);
     assert!(
         out.status.success(),
         "scripts/docs.py python (the vfx package installed from python/, as scripts/test does): {}",
@@ -402,6 +399,13 @@ fn sizes_of_the_model() -> Vec<(&'static str, String)> {
             ),
         ),
         ("your-robot.md", format!("chains of 1 to {NJ} joints")),
+        (
+            "your-robot.md",
+            format!(
+                "λ·h/substeps ≤ {}",
+                runtime::scenario::stability::RK4_REAL_BOUND
+            ),
+        ),
         (
             "paper.md",
             format!("physical Iyy = {}", model::robot::LINK3_PHYSICAL_IYY),

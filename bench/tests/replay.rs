@@ -22,6 +22,29 @@ fn replay(run_dir: &Path, out: &Path, scenario: Option<&Path>) -> (i32, serde_js
     (o.status.code().unwrap_or(-1), j, said)
 }
 
+/// The offset of the first byte of the first message's payload in the first chunk of an MCAP
+/// file (uncompressed chunks, as the run log writes them): a bit flipped there damages a
+/// sample and nothing of the file's structure, so only the chunk's CRC can tell.
+fn first_message_payload(mcap: &[u8]) -> usize {
+    let u64_at = |i: usize| u64::from_le_bytes(mcap[i..i + 8].try_into().unwrap()) as usize;
+    let u32_at = |i: usize| u32::from_le_bytes(mcap[i..i + 4].try_into().unwrap()) as usize;
+    let mut i = 8; // the magic
+    while mcap[i] != 0x06 {
+        i += 9 + u64_at(i + 1); // opcode, length, body
+    }
+    // Chunk: start and end time, uncompressed size (u64 each), CRC (u32), compression
+    // (a string: u32 length, bytes), the records' length (u64), the records.
+    let body = i + 9;
+    let compression = u32_at(body + 28);
+    assert_eq!(compression, 0, "the run log's chunks are uncompressed");
+    let mut r = body + 32 + 8;
+    while mcap[r] != 0x05 {
+        r += 9 + u64_at(r + 1);
+    }
+    // Message: channel id (u16), sequence (u32), log and publish time (u64 each), the data.
+    r + 9 + 2 + 4 + 8 + 8
+}
+
 /// The run's scenario with one line changed.
 fn changed(run_dir: &Path, from: &str, to: &str, name: &str) -> PathBuf {
     let text = std::fs::read_to_string(run_dir.join("scenario.toml")).unwrap();
@@ -62,7 +85,7 @@ fn a_replay_is_identical_with_the_same_build_and_diverges_where_a_changed_gain_f
         std::fs::copy(run_dir.join(f), damaged.join(f)).unwrap();
     }
     let mut bytes = std::fs::read(damaged.join("run.mcap")).unwrap();
-    let at = bytes.len() / 2;
+    let at = first_message_payload(&bytes);
     bytes[at] ^= 0x10;
     std::fs::write(damaged.join("run.mcap"), &bytes).unwrap();
     let (code, _, said) = replay(&damaged, &damaged.join("out"), None);

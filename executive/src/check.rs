@@ -33,18 +33,22 @@ pub fn describe(scenario: &Scenario) -> String {
             a.nominal.dof(),
             a.joint_names.join(", ")
         );
-        if let Ok(st) = runtime::scenario::stability::of(
-            a,
-            &a.joint_names,
-            scenario.period_s,
-            sp.plant.substeps.max(1),
-        ) {
+        if let Ok(st) =
+            runtime::scenario::stability::of(a, scenario.period_s, sp.plant.substeps.max(1))
+        {
+            let mode = if st.damping_rate > 0.0 {
+                format!(
+                    "fastest damping mode {:.1} 1/s (mostly {})",
+                    st.damping_rate,
+                    a.joint_names
+                        .get(st.damping_joint)
+                        .map_or("?", String::as_str)
+                )
+            } else {
+                "no viscous damping".to_string()
+            };
             t += &format!(
-                "  loop: fastest damping mode {:.1} 1/s (mostly {}): RK4 step {:.3} against its bound {} ({} substep(s) needed); a held damping torque scales per tick by {:.3} with K_xi, {:.3} with the hold damping (below 1 is stable)\n",
-                st.damping_rate,
-                a.joint_names
-                    .get(st.damping_joint)
-                    .map_or("?", String::as_str),
+                "  loop: {mode}: RK4 step {:.3} against its bound {} ({} substep(s) needed); a held damping torque scales per tick by {:.3} with K_xi, {:.3} with the hold damping (below 1 is stable)\n",
                 st.rk4_step,
                 runtime::scenario::stability::RK4_REAL_BOUND,
                 st.substeps_needed,

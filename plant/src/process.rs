@@ -126,7 +126,7 @@ impl DrivenProcess for PlantProcess {
             torque_deadline_ns,
             lockstep_wait_ns: args.lockstep_wait_ns(),
             warmup_ticks: match args.mode {
-                Mode::Realtime => u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / period_ns,
+                Mode::Realtime => s.warmup_ticks(),
                 Mode::Lockstep => 0,
             },
             hold_ticks: u64::from(s.spec.supervision.stop_hold_ms) * 1_000_000 / period_ns,

@@ -951,6 +951,13 @@ impl Scenario {
         self.ticks_per_frame().ceil() as u64
     }
 
+    /// The realtime warm-up (`deadlines.warmup_ms`) in whole plant ticks: the ticks whose
+    /// deadline misses neither count against the budget nor lead to the safe stop.
+    pub fn warmup_ticks(&self) -> u64 {
+        u64::from(self.spec.deadlines.warmup_ms) * 1000
+            / u64::from(self.spec.plant.period_us.max(1))
+    }
+
     /// The camera's latency in whole plant ticks (rounded up: a frame is published at the
     /// first tick at or after capture + latency).
     pub fn latency_ticks(&self) -> u64 {

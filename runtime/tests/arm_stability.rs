@@ -58,7 +58,7 @@ fn the_shipped_arms_pass() {
         let path = root().join(format!("scenarios/{name}.toml"));
         let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         let arm = s.arm.as_ref().unwrap();
-        let st = runtime::scenario::stability::of(arm, &arm.joint_names, s.period_s, 1).unwrap();
+        let st = runtime::scenario::stability::of(arm, s.period_s, 1).unwrap();
         assert!(
             st.rk4_step < 2.785 && st.track_radius < 1.0 && st.hold_radius < 1.0,
             "{name}: {st:?}"

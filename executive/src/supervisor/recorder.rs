@@ -175,10 +175,7 @@ impl Recorder {
             last_pe: None,
             flagged_misses: 0,
             warmup_ticks: match mode {
-                Mode::Realtime => {
-                    u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000
-                        / ((scenario.period_s * 1e9).round() as u64).max(1)
-                }
+                Mode::Realtime => scenario.warmup_ticks(),
                 Mode::Lockstep => 0,
             },
             safe_stop_entered: false,
@@ -664,8 +661,7 @@ mod tests {
     #[test]
     fn misses_in_the_warm_up_are_not_counted_in_realtime() {
         let s = scenario(1.0);
-        let warmup =
-            u64::from(s.spec.deadlines.warmup_ms) * 1_000_000 / (s.period_s * 1e9).round() as u64;
+        let warmup = s.warmup_ticks();
         assert!(warmup > 11 && warmup < 99, "{warmup}");
         for (mode, counted) in [(Mode::Realtime, 1), (Mode::Lockstep, 2)] {
             let mut r = Recorder::new(&s, mode, None);

@@ -333,10 +333,7 @@ fn torque_misses(
 /// those ticks have no estimate or torque to report yet).
 fn complete(kind: RunKind, scenario: &Scenario, recorder: &super::recorder::Recorder) -> bool {
     let warmup_ticks = match kind.mode {
-        Mode::Realtime => {
-            u64::from(scenario.spec.deadlines.warmup_ms) * 1_000_000
-                / (scenario.period_s * 1e9) as u64
-        }
+        Mode::Realtime => scenario.warmup_ticks(),
         Mode::Lockstep => 0,
     };
     recorder.missing == 0

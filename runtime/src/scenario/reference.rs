@@ -32,6 +32,7 @@ pub fn markdown() -> String {
         &defs,
         &schema,
         "",
+        "(top level)".into(),
         "Keys outside any section.",
         &mut sections,
     );
@@ -219,10 +220,12 @@ fn toml_value(v: &Value) -> String {
 }
 
 /// The rows of one table, and the sections of the tables inside it after it.
+/// `path` is the table's key path (empty at the top level), `header` its section's heading.
 fn walk(
     defs: &Map<String, Value>,
     schema: &Value,
     path: &str,
+    header: String,
     about: &str,
     sections: &mut Vec<Section>,
 ) {
@@ -234,11 +237,6 @@ fn walk(
         .unwrap_or_default();
     let Some(props) = schema.get("properties").and_then(Value::as_object) else {
         return;
-    };
-    let header = if path.is_empty() {
-        "(top level)".to_string()
-    } else {
-        format!("[{path}]")
     };
     let at = sections.len();
     sections.push(Section {
@@ -283,7 +281,8 @@ fn walk(
                 default,
                 meaning.clone(),
             ]);
-            inner.push((format!("[{child}]"), item.clone(), meaning));
+            let header = format!("[[{child}]]");
+            inner.push((child, header, item.clone(), meaning));
             continue;
         }
         sections[at]
@@ -293,27 +292,15 @@ fn walk(
             for v in vs {
                 let (tag, value) = tag_of(v).unwrap_or_default();
                 let about = format!("{meaning} With `{tag} = \"{value}\"`: {}", description(v));
-                inner.push((format!("{child}\u{0}{tag}={value}"), v.clone(), about));
+                let header = format!("[{child}] {tag} = \"{value}\"");
+                inner.push((child.clone(), header, v.clone(), about));
             }
         } else if is_table(target) {
-            inner.push((child, target.clone(), meaning));
+            let header = format!("[{child}]");
+            inner.push((child, header, target.clone(), meaning));
         }
     }
-    for (child, schema, about) in inner {
-        if let Some((table, variant)) = child.split_once('\u{0}') {
-            let before = sections.len();
-            walk(defs, &schema, table, &about, sections);
-            if let Some(s) = sections.get_mut(before) {
-                s.header = format!("[{table}] {}", variant.replacen('=', " = \"", 1) + "\"");
-            }
-        } else if let Some(array) = child.strip_prefix('[').and_then(|c| c.strip_suffix(']')) {
-            let before = sections.len();
-            walk(defs, &schema, array, &about, sections);
-            if let Some(s) = sections.get_mut(before) {
-                s.header = format!("[[{array}]]");
-            }
-        } else {
-            walk(defs, &schema, &child, &about, sections);
-        }
+    for (child, header, schema, about) in inner {
+        walk(defs, &schema, &child, header, &about, sections);
     }
 }

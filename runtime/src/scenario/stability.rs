@@ -38,28 +38,116 @@ pub struct Stability {
     pub hold_radius: f64,
 }
 
-/// The joint-space matrices at q0, of size n.
-struct Matrices {
+/// The arm's linear damping dynamics at q0 (size n) and its sampled loop over one period:
+/// M ξ̇ = −D ξ + τ with τ held over h gives ξ_{k+1} = Φ ξ_k + Γ τ_k.
+struct Sampled {
     m: DMatrix<f64>,
+    m_inv: DMatrix<f64>,
     d: DMatrix<f64>,
+    phi: DMatrix<f64>,
+    gamma: DMatrix<f64>,
 }
 
-fn matrices(arm: &Arm) -> Result<Matrices, ScenarioError> {
-    let n = arm.truth.dof();
-    let kin = arm
-        .truth
-        .kinematics(&arm.q0)
-        .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
-    let full = kin.crba();
-    let m = DMatrix::from_fn(n, n, |i, j| full[(i, j)]);
-    let d = DMatrix::from_fn(n, n, |i, j| {
-        if i == j {
-            arm.truth.dynamics.viscous[i]
-        } else {
-            0.0
+impl Sampled {
+    /// From the true robot at q0; an error names the joint when M is singular.
+    fn at(arm: &Arm, h: f64) -> Result<Self, ScenarioError> {
+        let n = arm.truth.dof();
+        let kin = arm
+            .truth
+            .kinematics(&arm.q0)
+            .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
+        let full = kin.crba();
+        let m = DMatrix::from_fn(n, n, |i, j| full[(i, j)]);
+        let d = diagonal(&arm.truth.dynamics.viscous.as_slice()[..n]);
+        let Some(chol) = m.clone().cholesky() else {
+            let j = (0..n)
+                .min_by(|&a, &b| m[(a, a)].total_cmp(&m[(b, b)]))
+                .unwrap_or(0);
+            return Err(err(
+                "plant",
+                format!(
+                    "the mass matrix at the initial posture is singular: joint `{}` moves no \
+                     mass, inertia or armature (M_jj = {:.3e}); give its link an <inertial> or the \
+                     joint an armature",
+                    arm.joint_names.get(j).map_or("?", String::as_str),
+                    m[(j, j)]
+                ),
+            ));
+        };
+        let m_inv = chol.inverse();
+        // exp(h [[−M⁻¹D, M⁻¹], [0, 0]]) = [[Φ, Γ], [0, 1]].
+        let mut aug = DMatrix::zeros(2 * n, 2 * n);
+        aug.view_mut((0, 0), (n, n))
+            .copy_from(&(-(&m_inv * &d) * h));
+        aug.view_mut((0, n), (n, n)).copy_from(&(&m_inv * h));
+        let e = aug.exp();
+        Ok(Self {
+            phi: e.view((0, 0), (n, n)).into_owned(),
+            gamma: e.view((0, n), (n, n)).into_owned(),
+            m,
+            m_inv,
+            d,
+        })
+    }
+
+    /// The fastest rate (1/s) of M⁻¹D and the joint that moves most in its mode. M⁻¹D has the
+    /// eigenvalues of the symmetric D^½ M⁻¹ D^½; its eigenvector y gives the mode M⁻¹ D^½ y.
+    fn fastest_damping(&self) -> (f64, usize) {
+        let root = self.d.map(f64::sqrt);
+        let eig = (&root * &self.m_inv * &root).symmetric_eigen();
+        let (i, rate) = eig
+            .eigenvalues
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        let mode = &self.m_inv * &root * eig.eigenvectors.column(i);
+        (rate, mode.iamax())
+    }
+
+    /// The spectral radius of Φ − Γ K for a damping torque −K ξ_k held over the period.
+    fn radius(&self, gains: &[f64]) -> f64 {
+        spectral_radius(&(&self.phi - &self.gamma * diagonal(gains)))
+    }
+
+    /// The largest value of joint `j`'s entry in `gains` that keeps the sampled loop stable
+    /// (bisection; the others as they are).
+    fn largest_stable(&self, gains: &[f64], j: usize) -> f64 {
+        let mut v = gains.to_vec();
+        let (mut lo, mut hi) = (0.0, gains[j]);
+        for _ in 0..40 {
+            v[j] = 0.5 * (lo + hi);
+            if self.radius(&v) <= 1.0 + RADIUS_TOLERANCE {
+                lo = v[j];
+            } else {
+                hi = v[j];
+            }
         }
-    });
-    Ok(Matrices { m, d })
+        lo
+    }
+
+    /// The joint whose gain most affects the sampled loop: the largest gain over its diagonal
+    /// mass.
+    fn stiffest(&self, gains: &[f64]) -> usize {
+        let m = &self.m;
+        (0..gains.len())
+            .max_by(|&a, &b| (gains[a] / m[(a, a)]).total_cmp(&(gains[b] / m[(b, b)])))
+            .unwrap_or(0)
+    }
+
+    fn figures(&self, arm: &Arm, h: f64, substeps: u32) -> Stability {
+        let n = self.m.nrows();
+        let (rate, joint) = self.fastest_damping();
+        Stability {
+            damping_rate: rate,
+            damping_joint: joint,
+            rk4_step: rate * h / f64::from(substeps),
+            substeps_needed: ((rate * h / RK4_REAL_BOUND).ceil() as u32).max(1),
+            track_radius: self.radius(&arm.k_xi.as_slice()[..n]),
+            hold_radius: self.radius(&arm.hold_damping.as_slice()[..n]),
+        }
+    }
 }
 
 fn diagonal(v: &[f64]) -> DMatrix<f64> {
@@ -85,119 +173,23 @@ fn spectral_radius(a: &DMatrix<f64>) -> f64 {
     (log_scale + p.norm().ln() / power).exp()
 }
 
-/// ξ_{k+1} = (Φ − Γ K) ξ_k for a torque −K ξ_k held over `h`: its spectral radius.
-fn sampled_radius(x: &Matrices, k: &DMatrix<f64>, h: f64, m_inv: &DMatrix<f64>) -> f64 {
-    let n = x.m.nrows();
-    // exp(h [[−M⁻¹D, M⁻¹], [0, 0]]) = [[Φ, Γ], [0, 1]].
-    let mut aug = DMatrix::zeros(2 * n, 2 * n);
-    aug.view_mut((0, 0), (n, n))
-        .copy_from(&(-(m_inv * &x.d) * h));
-    aug.view_mut((0, n), (n, n)).copy_from(&(m_inv * h));
-    let e = aug.exp();
-    let phi = e.view((0, 0), (n, n)).into_owned();
-    let gamma = e.view((0, n), (n, n)).into_owned();
-    spectral_radius(&(phi - gamma * k))
-}
-
 /// The figures of `arm` with a period of `h` and `substeps` RK4 steps per period; an error
 /// names the joint when the mass matrix is singular.
-pub fn of(
-    arm: &Arm,
-    joint_names: &[String],
-    h: f64,
-    substeps: u32,
-) -> Result<Stability, ScenarioError> {
-    let x = matrices(arm)?;
-    let n = x.m.nrows();
-    let Some(chol) = x.m.clone().cholesky() else {
-        let j = (0..n)
-            .min_by(|&a, &b| x.m[(a, a)].total_cmp(&x.m[(b, b)]))
-            .unwrap_or(0);
-        return Err(err(
-            "plant",
-            format!(
-                "the mass matrix at the initial posture is singular: joint `{}` moves no mass, \
-                 inertia or armature (M_jj = {:.3e}); give its link an <inertial> or the joint an \
-                 armature",
-                joint_names.get(j).map_or("?", String::as_str),
-                x.m[(j, j)]
-            ),
-        ));
-    };
-    let m_inv = chol.inverse();
-    // M = L Lᵀ: the rates of M⁻¹D are the eigenvalues of L⁻¹ D L⁻ᵀ (symmetric).
-    let l = chol.l();
-    let l_inv = l
-        .clone()
-        .try_inverse()
-        .unwrap_or_else(|| DMatrix::identity(n, n));
-    let sym = &l_inv * &x.d * l_inv.transpose();
-    let eig = sym.symmetric_eigen();
-    let (i, rate) = eig
-        .eigenvalues
-        .iter()
-        .copied()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((0, 0.0));
-    let mode = l_inv.transpose() * eig.eigenvectors.column(i);
-    let joint = mode.iamax();
-    let rk4_step = rate * h / f64::from(substeps);
-    let substeps_needed = ((rate * h / RK4_REAL_BOUND).ceil() as u32).max(1);
-    let k_xi = diagonal(&arm.k_xi.as_slice()[..n]);
-    let hold = diagonal(&arm.hold_damping.as_slice()[..n]);
-    Ok(Stability {
-        damping_rate: rate,
-        damping_joint: joint,
-        rk4_step,
-        substeps_needed,
-        track_radius: sampled_radius(&x, &k_xi, h, &m_inv),
-        hold_radius: sampled_radius(&x, &hold, h, &m_inv),
-    })
-}
-
-/// The largest value of joint `j`'s entry in `gains` that keeps the sampled loop stable
-/// (bisection; the others as they are).
-fn largest_stable(arm: &Arm, gains: &[f64], j: usize, h: f64) -> Result<f64, ScenarioError> {
-    let x = matrices(arm)?;
-    let m_inv = x.m.clone().cholesky().map(|c| c.inverse()).ok_or_else(|| {
-        err(
-            "plant",
-            "the mass matrix at the initial posture is singular",
-        )
-    })?;
-    let stable = |g: f64| {
-        let mut v = gains.to_vec();
-        v[j] = g;
-        sampled_radius(&x, &diagonal(&v), h, &m_inv) <= 1.0 + RADIUS_TOLERANCE
-    };
-    let (mut lo, mut hi) = (0.0, gains[j]);
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if stable(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Ok(lo)
-}
-
-/// The joint whose gain most affects the sampled loop: the one whose gain over its diagonal
-/// mass is largest.
-fn stiffest(arm: &Arm, gains: &[f64]) -> Result<usize, ScenarioError> {
-    let x = matrices(arm)?;
-    Ok((0..gains.len())
-        .max_by(|&a, &b| (gains[a] / x.m[(a, a)]).total_cmp(&(gains[b] / x.m[(b, b)])))
-        .unwrap_or(0))
+pub fn of(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioError> {
+    Ok(Sampled::at(arm, h)?.figures(arm, h, substeps))
 }
 
 /// Refuses an arm the loop cannot integrate or hold, naming the key, the number, the bound and
 /// the fix.
 pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioError> {
-    let names = &arm.joint_names;
-    let s = of(arm, names, h, substeps)?;
-    let name = |j: usize| names.get(j).map_or("?", String::as_str).to_string();
+    let sampled = Sampled::at(arm, h)?;
+    let s = sampled.figures(arm, h, substeps);
+    let name = |j: usize| {
+        arm.joint_names
+            .get(j)
+            .map_or("?", String::as_str)
+            .to_string()
+    };
     if s.rk4_step > RK4_REAL_BOUND {
         return Err(err(
             "plant.substeps",
@@ -224,8 +216,8 @@ pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioErro
         // A joint without damping keeps its mode at 1 (not unstable); the estimate of the
         // radius is good to about 1e-3.
         if radius > 1.0 + RADIUS_TOLERANCE {
-            let j = stiffest(arm, gains)?;
-            let most = largest_stable(arm, gains, j, h)?;
+            let j = sampled.stiffest(gains);
+            let most = sampled.largest_stable(gains, j);
             return Err(err(
                 key,
                 format!(
@@ -236,10 +228,41 @@ pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioErro
                     h * 1e3,
                     name(j),
                     gains[j],
-                    matrices(arm)?.m[(j, j)]
+                    sampled.m[(j, j)]
                 ),
             ));
         }
     }
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RK4's amplification on ẋ = λx is R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 with z = hλ: the
+    /// bound is where |R| crosses 1 on the negative real axis.
+    #[test]
+    fn the_rk4_bound_is_where_its_amplification_reaches_one() {
+        let r = |z: f64| 1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0;
+        assert!(r(-RK4_REAL_BOUND).abs() <= 1.0);
+        assert!(r(-RK4_REAL_BOUND - 0.001).abs() > 1.0);
+        assert!((0..=2785).all(|i| r(-(i as f64) * 1e-3).abs() <= 1.0));
+    }
+
+    /// The spectral radius of known matrices: a diagonal, a rotation-like block whose norm
+    /// exceeds its radius, and a non-normal (Jordan-like) one.
+    #[test]
+    fn spectral_radius_of_known_matrices() {
+        let diag = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.5, -0.9, 0.1]));
+        assert!((spectral_radius(&diag) - 0.9).abs() < 1e-3);
+        let rot = DMatrix::from_row_slice(2, 2, &[0.0, -1.2, 1.2, 0.0]);
+        assert!((spectral_radius(&rot) - 1.2).abs() < 1e-3);
+        let jordan = DMatrix::from_row_slice(2, 2, &[0.8, 5.0, 0.0, 0.8]);
+        assert!(
+            (spectral_radius(&jordan) - 0.8).abs() < 5e-3,
+            "{}",
+            spectral_radius(&jordan)
+        );
+    }
 }
