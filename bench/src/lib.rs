@@ -3,6 +3,7 @@
 //! set against a minimal chain of its shape on iceoryx2 (`loop_bench`, `chain`), lockstep's speed
 //! (`lockstep`), the observer behind a link against all on one host (`two_hosts`), the fault soak (`soak`), the executive's memory over a long run (`memory`), the per-step compute cost (`compute`), and what they share (`stats`).
 
+pub mod all;
 pub mod alloc_count;
 pub mod chain;
 pub mod compute;

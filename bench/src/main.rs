@@ -244,7 +244,7 @@ struct AllCmd {
 
 fn fail(what: &str, e: BenchError) -> ExitCode {
     eprintln!("bench {what}: {e}");
-    ExitCode::from(2)
+    ExitCode::from(runtime::exit::ERROR)
 }
 
 fn load(path: &PathBuf) -> Result<Scenario, BenchError> {
@@ -280,10 +280,10 @@ impl SimCmd {
     fn run(self) -> ExitCode {
         match run_sim(&self.scenario, &self.out, self.duration, self.no_compare) {
             Ok(true) => ExitCode::SUCCESS,
-            Ok(false) => ExitCode::from(1),
+            Ok(false) => ExitCode::from(runtime::exit::FAILED),
             Err(e) => {
                 eprintln!("bench sim: {e}");
-                ExitCode::from(2)
+                ExitCode::from(runtime::exit::ERROR)
             }
         }
     }
@@ -560,14 +560,14 @@ fn measure_all(
         &jitter::JitterOpts {
             interval_us: 1000,
             duration_s: duration,
-            priority: 80,
+            priority: bench::all::PRIORITY,
             cpu: rt_cpu,
         },
         &out.join("jitter"),
     )?;
     let mut hops = vec![];
-    for strategy in ["event", "hybrid", "spin"] {
-        for payload in [64, 16384] {
+    for strategy in bench::all::HOP_STRATEGIES {
+        for payload in bench::all::HOP_PAYLOADS {
             println!("== hop {strategy} {payload} B");
             let st = Strategy::parse(strategy)?;
             let cpus = hop_cpus();
@@ -577,7 +577,7 @@ fn measure_all(
                     payload,
                     samples: hop_samples,
                     cpus,
-                    priority: 80,
+                    priority: bench::all::PRIORITY,
                 },
                 &out.join("hop"),
             )?);
@@ -589,8 +589,8 @@ fn measure_all(
             scenario,
             duration_s: duration,
             strategy: "event".into(),
-            priority: 80,
-            rounds: 4,
+            priority: bench::all::PRIORITY,
+            rounds: bench::all::LOOP_ROUNDS,
         },
         &out.join("loop"),
     )?;
@@ -609,6 +609,7 @@ fn measure_all(
 
 /// The targets, each with the figure that decides it.
 fn targets(runs: &AllRuns) -> Vec<Target> {
+    use bench::all::*;
     let AllRuns {
         jit, hops, cmp, lp, ..
     } = runs;
@@ -616,13 +617,13 @@ fn targets(runs: &AllRuns) -> Vec<Target> {
     let mut targets = vec![];
     let r99 = f(&jit["wakeup"]["ratio"]["p99"]);
     targets.push((
-        "wake-up p99 within 1.1x cyclictest p99".to_string(),
-        r99 <= 1.1,
+        format!("wake-up p99 within {WAKEUP_P99_OVER_CYCLICTEST}x cyclictest p99"),
+        r99 <= WAKEUP_P99_OVER_CYCLICTEST,
         format!("{r99:.2}x"),
     ));
     for h in hops {
         let name = format!(
-            "hop {} {} B within 1.2x raw at p50 and p99",
+            "hop {} {} B within {HOP_OVER_RAW}x raw at p50 and p99",
             h["strategy"].as_str().unwrap_or(""),
             h["payload_bytes"]
         );
@@ -632,7 +633,7 @@ fn targets(runs: &AllRuns) -> Vec<Target> {
         );
         targets.push((
             name,
-            a <= 1.2 && b <= 1.2,
+            a <= HOP_OVER_RAW && b <= HOP_OVER_RAW,
             format!("p50 {a:.2}x, p99 {b:.2}x"),
         ));
     }
@@ -641,29 +642,29 @@ fn targets(runs: &AllRuns) -> Vec<Target> {
         f(&lp["round_trip_vs_chain_plus_steps"]["ratio"]["p99"]),
     );
     targets.push((
-        "loop round trip within 1.2x (p50) and 1.5x (p99) of the raw chain + steps".into(),
-        a <= 1.2 && b <= 1.5,
+        format!(
+            "loop round trip within {LOOP_P50_OVER_CHAIN}x (p50) and {LOOP_P99_OVER_CHAIN}x (p99) of the raw chain + steps"
+        ),
+        a <= LOOP_P50_OVER_CHAIN && b <= LOOP_P99_OVER_CHAIN,
         format!("p50 {a:.2}x, p99 {b:.2}x"),
     ));
     let step = |name: &str| f(&cmp["steps"][name]["p99_ns"]) / 1000.0;
-    let c = step("controller step");
-    targets.push((
-        "controller step p99 <= 10 us".into(),
-        c <= 10.0,
-        format!("{c:.2} us"),
-    ));
-    let o = step("observer step (propagate + correct)");
-    targets.push((
-        "observer step p99 <= 20 us".into(),
-        o <= 20.0,
-        format!("{o:.2} us"),
-    ));
-    let p = step("plant step (RK4)");
-    targets.push((
-        "plant step p99 <= 20 us".into(),
-        p <= 20.0,
-        format!("{p:.2} us"),
-    ));
+    for (label, name, limit) in [
+        ("controller", "controller step", CONTROLLER_STEP_P99_US),
+        (
+            "observer",
+            "observer step (propagate + correct)",
+            OBSERVER_STEP_P99_US,
+        ),
+        ("plant", "plant step (RK4)", PLANT_STEP_P99_US),
+    ] {
+        let v = step(name);
+        targets.push((
+            format!("{label} step p99 <= {limit} us"),
+            v <= limit,
+            format!("{v:.2} us"),
+        ));
+    }
     let allocs: u64 = cmp["steps"].as_object().map_or(0, |m| {
         m.values().filter_map(|v| v["allocations"].as_u64()).sum()
     });

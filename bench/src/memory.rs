@@ -67,6 +67,12 @@ fn sample(
 }
 
 /// The RSS curve against simulated time, with the 60 s + 20 MB line.
+/// Simulated seconds after which the resident memory must stop growing.
+pub const SETTLE_S: f64 = 60.0;
+
+/// The growth of the resident memory after [`SETTLE_S`] allowed (bytes).
+pub const GROWTH_LIMIT_BYTES: u64 = 20_000_000;
+
 fn plot(samples: &[Sample], ratio: f64, rss_60: Option<u64>) -> String {
     let t_sim: Vec<f64> = samples.iter().map(|(t, _, _)| t * ratio).collect();
     let rss_mb: Vec<f64> = samples.iter().map(|(_, r, _)| *r as f64 / 1e6).collect();
@@ -79,7 +85,15 @@ fn plot(samples: &[Sample], ratio: f64, rss_60: Option<u64>) -> String {
         x_range: None,
         y_range: Some((0.0, rss_mb.iter().copied().fold(0.0, f64::max) * 1.2 + 1.0)),
         hlines: rss_60
-            .map(|r| vec![(r as f64 / 1e6 + 20.0, "RSS at 60 s + 20 MB".to_string())])
+            .map(|r| {
+                vec![(
+                    (r + GROWTH_LIMIT_BYTES) as f64 / 1e6,
+                    format!(
+                        "RSS at {SETTLE_S} s + {} MB",
+                        GROWTH_LIMIT_BYTES / 1_000_000
+                    ),
+                )]
+            })
             .unwrap_or_default(),
     }
     .render(&[Series {
@@ -138,7 +152,7 @@ pub fn run(opts: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
             .find(|(t, _, _)| t * ratio >= sim_s)
             .map(|(_, r, _)| *r)
     };
-    let rss_60 = at(60.0);
+    let rss_60 = at(SETTLE_S);
     let rss_max = samples.iter().map(|(_, r, _)| *r).max();
     let growth = rss_max.zip(rss_60).map(|(m, a)| m.saturating_sub(a));
     let limit = u64::from(opts.log_keep_files) * (u64::from(opts.log_file_mb) << 20);
@@ -159,7 +173,7 @@ pub fn run(opts: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
         "rss_at_60s_bytes": rss_60,
         "rss_max_bytes": rss_max,
         "rss_growth_after_60s_bytes": growth,
-        "rss_growth_ok": growth.map(|g| g <= 20 << 20),
+        "rss_growth_ok": growth.map(|g| g <= GROWTH_LIMIT_BYTES),
         "log_limit_bytes": limit,
         "run_dir_max_bytes": max_dir,
         "trajectory_csv_bytes": csv_bytes,
@@ -168,10 +182,11 @@ pub fn run(opts: &MemoryOpts<'_>, out: &Path) -> Result<Value, BenchError> {
     });
     stats::write_json(&out.join("memory.json"), &summary)?;
     println!(
-        "memory: RSS at 60 s {:.1} MB, max {:.1} MB, growth after 60 s {:.2} MB (limit 20 MB); run folder at most {:.0} MB (log limit {:.0} MB + trajectory.csv {:.0} MB); {} samples over {:.0} s wall",
+        "memory: RSS at {SETTLE_S} s {:.1} MB, max {:.1} MB, growth after {SETTLE_S} s {:.2} MB (limit {} MB); run folder at most {:.0} MB (log limit {:.0} MB + trajectory.csv {:.0} MB); {} samples over {:.0} s wall",
         rss_60.unwrap_or(0) as f64 / 1e6,
         rss_max.unwrap_or(0) as f64 / 1e6,
         growth.unwrap_or(0) as f64 / 1e6,
+        GROWTH_LIMIT_BYTES / 1_000_000,
         max_dir as f64 / 1e6,
         limit as f64 / 1e6,
         csv_bytes as f64 / 1e6,

@@ -47,12 +47,15 @@ pub fn plan(duration_s: f64, every_s: f64) -> Vec<String> {
     out
 }
 
+/// The shortest time between two faults of the soak (s).
+pub const MIN_EVERY_S: f64 = 1.0;
+
 pub fn run(opts: &SoakOpts<'_>, out: &Path) -> Result<Value, BenchError> {
-    if !(opts.every_s >= 1.0) {
+    if !(opts.every_s >= MIN_EVERY_S) {
         return Err(BenchError::Flag {
             flag: "--every",
             given: opts.every_s.to_string(),
-            why: "must be at least 1 s".into(),
+            why: format!("must be at least {MIN_EVERY_S} s"),
         });
     }
     if !(opts.duration_s >= 2.0 * opts.every_s) {

@@ -4,6 +4,8 @@
 //! run it against this build's binaries).
 
 mod common;
+#[path = "docs/numbers.rs"]
+mod numbers;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -275,6 +277,12 @@ fn the_numbers_the_manual_states_are_the_codes() {
     stated.extend(fault_defaults());
     stated.extend(limits_of_names());
     stated.extend(sizes_of_the_model());
+    stated.extend(numbers::cli_defaults());
+    stated.extend(numbers::bench_all());
+    stated.extend(numbers::constants());
+    stated.extend(numbers::refusals());
+    stated.extend(numbers::viewers());
+    stated.extend(numbers::how_tested());
     let mut wrong = Vec::new();
     for (page, text) in &stated {
         let body = std::fs::read_to_string(root().join("docs").join(page)).unwrap();

@@ -64,7 +64,7 @@ pub struct RunCmd {
         value_name = "ADDR",
         num_args = 0..=1,
         require_equals = true,
-        default_missing_value = "127.0.0.1:8765"
+        default_missing_value = executive::supervisor::live::DEFAULT_ADDR
     )]
     live: Option<String>,
     /// Run this process on another host, reached through a Zenoh link: `observer` (the

@@ -81,7 +81,7 @@ fn main() -> ExitCode {
             }
             Err(e) => {
                 eprintln!("executive clean: {e}");
-                ExitCode::from(2)
+                ExitCode::from(runtime::exit::ERROR)
             }
         },
         Cmd::Contract { format } => {
@@ -118,7 +118,7 @@ fn main() -> ExitCode {
             rt::install_signal_handlers();
             match run(&c.plan()) {
                 Ok(true) => ExitCode::SUCCESS,
-                Ok(false) => ExitCode::from(1),
+                Ok(false) => ExitCode::from(runtime::exit::FAILED),
                 Err(e) => {
                     eprintln!("executive run: {e}");
                     ExitCode::from(e.exit_code())
@@ -141,7 +141,7 @@ fn check(scenario: &Path, remote: Option<Role>) -> ExitCode {
         }
         Err(e) => {
             eprintln!("executive check: {}: {e}", scenario.display());
-            ExitCode::from(2)
+            ExitCode::from(runtime::exit::ERROR)
         }
     }
 }
@@ -155,12 +155,12 @@ fn replay(opts: &executive::replay::ReplayPlan) -> ExitCode {
             if o.comparison.first.is_none() {
                 ExitCode::SUCCESS
             } else {
-                ExitCode::from(1)
+                ExitCode::from(runtime::exit::FAILED)
             }
         }
         Err(e) => {
             eprintln!("executive replay: {e}");
-            ExitCode::from(2)
+            ExitCode::from(runtime::exit::ERROR)
         }
     }
 }
@@ -217,12 +217,12 @@ fn remote_end(
             if ok {
                 ExitCode::SUCCESS
             } else {
-                ExitCode::from(1)
+                ExitCode::from(runtime::exit::FAILED)
             }
         }
         Err(e) => {
             eprintln!("{what}: {e}");
-            ExitCode::from(2)
+            ExitCode::from(runtime::exit::ERROR)
         }
     }
 }

@@ -68,11 +68,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Setup(e)) => {
             eprintln!("vfx-link: {e}");
-            ExitCode::from(2)
+            ExitCode::from(runtime::exit::ERROR)
         }
         Err(Failure::Silence(e)) => {
             eprintln!("vfx-link: {e}");
-            ExitCode::from(3)
+            ExitCode::from(runtime::placement::LINK_SILENT)
         }
     }
 }
@@ -468,7 +468,7 @@ const DISCOVER_WHEN_QUIET_FOR: Duration = Duration::from_millis(300);
 const WAKE: &str = "vfx/link_wake";
 
 /// How long the wake-up thread waits before it looks for arrivals whose wake-up was lost.
-const WAKE_RECHECK: Duration = Duration::from_millis(5);
+const WAKE_RECHECK: Duration = Duration::from_millis(runtime::placement::LINK_WAKE_RECHECK_MS);
 
 /// Waits on the link's own wake-up and notifies [`WAKE`] for each (until the process ends).
 ///
@@ -583,7 +583,8 @@ impl Plan {
             && !(0.5..=3600.0).contains(&g)
         {
             return Err(format!(
-                "--silence {g}: must be 0.5 to 3600 s (the links beat every 0.1 s)"
+                "--silence {g}: must be 0.5 to 3600 s (the links beat every {} ms)",
+                runtime::placement::LINK_BEAT_EVERY_MS
             )
             .into());
         }
@@ -771,7 +772,9 @@ fn run(a: &Args) -> Result<(), Failure> {
         g_locals.push(ws.attach_notification(l).map_err(|e| format!("{e:?}"))?);
     }
     let g_discover = ws
-        .attach_interval(Duration::from_millis(100))
+        .attach_interval(Duration::from_millis(
+            runtime::placement::LINK_BEAT_EVERY_MS,
+        ))
         .map_err(|e| format!("{e:?}"))?;
     let _ = c.link.discover();
     let discovered = std::time::Instant::now();

@@ -275,7 +275,7 @@ impl DrivenProcess for PlantProcess {
             // Exit 1 when the plant's own checks (misses, a non-finite torque) put it in the
             // safe stop and it ended there.
             exit: if self.safety.ended_failed() {
-                std::process::ExitCode::from(1)
+                std::process::ExitCode::from(runtime::exit::FAILED)
             } else {
                 std::process::ExitCode::SUCCESS
             },

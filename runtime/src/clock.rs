@@ -153,14 +153,20 @@ pub struct RtReport {
     pub warnings: Vec<String>,
 }
 
-/// Keeps /dev/cpu_dma_latency at 0 for the life of the process (the kernel drops the request
+/// The timer slack the realtime set-up asks for (ns): the kernel must not coalesce wake-ups.
+pub const TIMER_SLACK_NS: u64 = 1;
+
+/// The wake-up latency (µs) the realtime set-up holds /dev/cpu_dma_latency at.
+pub const DMA_LATENCY_US: i32 = 0;
+
+/// Keeps /dev/cpu_dma_latency at [`DMA_LATENCY_US`] for the life of the process (the kernel drops the request
 /// when the file is closed, so the file is deliberately kept open).
 fn hold_cpu_dma_latency_zero() -> std::io::Result<()> {
     use std::io::Write;
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .open("/dev/cpu_dma_latency")?;
-    f.write_all(&0i32.to_ne_bytes())?;
+    f.write_all(&DMA_LATENCY_US.to_ne_bytes())?;
     std::mem::forget(f);
     Ok(())
 }
@@ -169,10 +175,10 @@ fn hold_cpu_dma_latency_zero() -> std::io::Result<()> {
 /// (not root and no CAP_SYS_NICE, no such CPU, RLIMIT_MEMLOCK too small) becomes one warning.
 pub fn setup_realtime(req: &RtRequest) -> RtReport {
     let mut rep = RtReport::default();
-    // Timer slack 1 ns: the kernel must not coalesce our wake-ups.
     // SAFETY: prctl with PR_SET_TIMERSLACK takes an unsigned long.
-    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } == 0 {
-        rep.timer_slack_ns = Some(1);
+    let slack = TIMER_SLACK_NS as libc::c_ulong;
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, slack, 0, 0, 0) } == 0 {
+        rep.timer_slack_ns = Some(TIMER_SLACK_NS);
     } else {
         rep.warnings.push(format!(
             "timer slack not set: {}",

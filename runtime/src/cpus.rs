@@ -89,7 +89,11 @@ impl std::fmt::Display for Cpus {
 /// CPU each hop is a context switch, where a wake-up on another CPU costs several times that
 /// on a virtual machine, see `bench lockstep`); the executive records on the others.
 pub fn auto(mode: Mode) -> Vec<usize> {
-    let allowed = allowed_cpus();
+    auto_among(&allowed_cpus(), mode)
+}
+
+/// [`auto`] for the CPUs `allowed` (ascending).
+fn auto_among(allowed: &[usize], mode: Mode) -> Vec<usize> {
     match (allowed.first(), allowed.last()) {
         (Some(&first), Some(&last)) if first != last => match mode {
             Mode::Lockstep => vec![last; 3],
@@ -102,6 +106,29 @@ pub fn auto(mode: Mode) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// modes.md's rule for `--cpus auto`: realtime puts the plant alone on the last CPU and
+    /// the others on the first; lockstep puts all three on the last; fewer than two CPUs, no
+    /// pinning.
+    #[test]
+    fn auto_is_the_rule_the_manual_states() {
+        assert_eq!(auto_among(&[0, 1], Mode::Realtime), [1, 0, 0]);
+        assert_eq!(auto_among(&[2, 3, 5], Mode::Realtime), [5, 2, 2]);
+        assert_eq!(auto_among(&[0, 1], Mode::Lockstep), [1, 1, 1]);
+        assert_eq!(auto_among(&[2, 3, 5], Mode::Lockstep), [5, 5, 5]);
+        assert_eq!(auto_among(&[3], Mode::Realtime), Vec::<usize>::new());
+        assert_eq!(auto_among(&[3], Mode::Lockstep), Vec::<usize>::new());
+        assert_eq!(auto_among(&[], Mode::Realtime), Vec::<usize>::new());
+        let page = include_str!("../../docs/modes.md");
+        let flat = page.split_whitespace().collect::<Vec<_>>().join(" ");
+        for said in [
+            "realtime: the plant alone on the last CPU, the observer and the controller on the first",
+            "lockstep: all three on the last CPU",
+            "With fewer than two CPUs, `auto` pins nothing.",
+        ] {
+            assert!(flat.contains(said), "modes.md no longer says \"{said}\"");
+        }
+    }
 
     #[test]
     fn cpus_are_auto_none_or_three_numbers_that_exist() {

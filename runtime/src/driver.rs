@@ -672,14 +672,14 @@ pub fn main<N: DrivenProcess>(about: &'static str) -> std::process::ExitCode {
         Ok(l) => l,
         Err(e) => {
             eprintln!("{who}: {e}");
-            return std::process::ExitCode::from(2);
+            return std::process::ExitCode::from(crate::exit::ERROR);
         }
     };
     let code = match drive::<N>(&cli.args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("{who}: {e}");
-            std::process::ExitCode::from(2)
+            std::process::ExitCode::from(crate::exit::ERROR)
         }
     };
     // The last process of the run to leave takes its lock file with it: no other process holds

@@ -136,14 +136,17 @@ impl RunId {
 
     /// The directory under which every run of this user keeps its iceoryx2 root and its
     /// locks: `$XDG_RUNTIME_DIR/vfx` when that is set, ours, writable by nobody else and no
-    /// longer than 24 bytes (iceoryx2's socket paths under it must fit the 108 bytes of a Unix
+    /// longer than [`BASE_DIR_MAX`] bytes (iceoryx2's socket paths under it must fit the 108 bytes of a Unix
     /// socket address); otherwise `/tmp/vfx_<euid>`. Not created here.
     pub fn base_dir() -> std::path::PathBuf {
         let tmp = format!("/tmp/vfx_{}", owned::euid());
         if let Some(xdg) = std::env::var_os("XDG_RUNTIME_DIR") {
             let xdg = std::path::PathBuf::from(xdg);
             let base = xdg.join("vfx");
-            if xdg.is_absolute() && base.as_os_str().len() <= 24 && owned::check_dir(&xdg).is_ok() {
+            if xdg.is_absolute()
+                && base.as_os_str().len() <= BASE_DIR_MAX
+                && owned::check_dir(&xdg).is_ok()
+            {
                 return base;
             }
         }
@@ -322,6 +325,10 @@ pub fn check_shm_space() -> Result<(), IpcError> {
 
 /// `sizeof(sockaddr_un.sun_path)` on Linux.
 pub const UNIX_SOCKET_PATH_MAX: usize = 108;
+
+/// The longest `$XDG_RUNTIME_DIR/vfx` taken as the base directory (bytes): iceoryx2's socket
+/// paths below it, with the longest run id, must fit [`UNIX_SOCKET_PATH_MAX`].
+pub const BASE_DIR_MAX: usize = 24;
 
 /// Where iceoryx2 keeps its shared memory on Linux.
 pub const SHM_DIR: &str = "/dev/shm";

@@ -7,6 +7,7 @@ pub mod clock;
 pub mod contract;
 pub mod cpus;
 pub mod driver;
+pub mod exit;
 pub mod faults;
 pub mod ipc;
 pub mod link_args;

@@ -7,6 +7,9 @@ use std::fmt::Write as _;
 /// Values above this (60 s) are clamped into the top bucket.
 const HIGHEST_NS: u64 = 60_000_000_000;
 
+/// The histograms' precision: significant decimal digits of every recorded value.
+pub const SIGNIFICANT_DIGITS: u8 = 3;
+
 /// The loop's timed paths, as their histograms and the reports name them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PathId {
@@ -85,8 +88,8 @@ impl Path {
 
     /// A path outside the loop's own (benchmarks, tests).
     pub fn named(name: &str, deadline_ns: Option<u64>) -> Self {
-        let mut hist =
-            Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("constant, valid bounds");
+        let mut hist = Histogram::new_with_bounds(1, HIGHEST_NS, SIGNIFICANT_DIGITS)
+            .expect("constant, valid bounds");
         hist.auto(false);
         Self {
             name: name.to_string(),

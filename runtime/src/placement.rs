@@ -168,12 +168,19 @@ pub fn describe(scenario: &Scenario, remote: Role) -> String {
 /// process's DONE still cross).
 pub const LINK_GRACE_S: f64 = 1.0;
 
+/// How often the two hosts' links beat to each other (and look for new services), ms.
+pub const LINK_BEAT_EVERY_MS: u64 = 100;
+
+/// The longest a link's wake-up relay waits at a time before it looks at the local
+/// subscribers again (a wake-up whose data came before it is found then), ms.
+pub const LINK_WAKE_RECHECK_MS: u64 = 5;
+
 /// How long a link waits for the other host's link, once heard, before it exits with
-/// [`LINK_SILENT`] (the links beat every 100 ms).
+/// [`LINK_SILENT`] (the links beat every [`LINK_BEAT_EVERY_MS`]).
 pub const LINK_SILENCE_S: f64 = 3.0;
 
 /// `vfx-link`'s exit code when the other host's link went silent.
-pub const LINK_SILENT: i32 = 3;
+pub const LINK_SILENT: u8 = 3;
 
 /// The command line of this host's `vfx-link` for run `run_id`: `robot` is the host of the
 /// plant and the controller, the other the vision host; the link writes link.json to `out`.
@@ -253,6 +260,24 @@ pub fn monitor_link_command(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// modes.md: "the plant at `--priority`, the observer one less, the controller two less
+    /// (never below 1)".
+    #[test]
+    fn priorities_step_down_in_data_flow_order_as_the_manual_says() {
+        assert_eq!(priority_of(Role::Plant, 80), 80);
+        assert_eq!(priority_of(Role::Observer, 80), 79);
+        assert_eq!(priority_of(Role::Controller, 80), 78);
+        assert_eq!(priority_of(Role::Controller, 2), 1);
+        assert_eq!(priority_of(Role::Controller, 1), 1);
+        assert_eq!(priority_of(Role::Observer, 1), 1);
+        let page = include_str!("../../docs/modes.md");
+        let flat = page.split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(
+            flat.contains("the observer one less, the controller two less (never below 1)"),
+            "modes.md no longer states the priorities"
+        );
+    }
 
     #[test]
     fn only_the_observer_may_run_elsewhere() {

@@ -749,6 +749,13 @@ pub struct Scenario {
     pub period_s: f64,
 }
 
+/// The fewest joints an arm may have: the camera's six body velocities need as many.
+pub const MIN_ARM_JOINTS: usize = 6;
+
+/// K_e times the camera's frame period must stay below this: u_e is held for a frame period,
+/// and a larger product makes the held correction diverge.
+pub const MAX_KE_TIMES_FRAME_PERIOD: f64 = 2.0;
+
 /// Longest scenario name: it becomes a folder name (`runs/<name>-<mode>`) and a log field.
 pub const MAX_NAME_LEN: usize = 64;
 
@@ -1096,12 +1103,11 @@ impl ObserverSpec {
         let o = self;
         for (i, k) in o.k_e.iter().enumerate() {
             positive(&format!("observer.k_e[{i}]"), *k)?;
-            // u_e is held for a frame period: K_e T ≥ 2 makes the held correction diverge.
-            if *k / rate_hz >= 2.0 {
+            if *k / rate_hz >= MAX_KE_TIMES_FRAME_PERIOD {
                 return Err(err(
                     format!("observer.k_e[{i}]"),
                     format!(
-                        "{k} times the frame period 1/{} s is {:.2}; keep it below 2 (well below, for a smooth estimate)",
+                        "{k} times the frame period 1/{} s is {:.2}; keep it below {MAX_KE_TIMES_FRAME_PERIOD} (well below, for a smooth estimate)",
                         rate_hz,
                         k / rate_hz
                     ),
@@ -1314,11 +1320,11 @@ fn nominal_robot(
                     };
                     err(key, e.to_string())
                 })?;
-            if r.model.dof() < 6 {
+            if r.model.dof() < MIN_ARM_JOINTS {
                 return Err(err(
                     "plant.urdf.tip_link",
                     format!(
-                        "the chain has {} joints; the camera's 6 velocities need at least 6",
+                        "the chain has {} joints; the camera's 6 velocities need at least {MIN_ARM_JOINTS}",
                         r.model.dof()
                     ),
                 ));

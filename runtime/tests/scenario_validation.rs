@@ -889,3 +889,57 @@ fn urdf_arm_rules() {
         "only for kind = \"puma560\"",
     );
 }
+
+/// scenarios.md's box: ρ_i = mass_scale·|θ0_i| for the ten inertial parameters of every link,
+/// the payload's change on the last link's, and no uncertainty (ρ = 0) in the armature and
+/// the viscous friction.
+#[test]
+fn the_box_bound_is_the_one_the_manual_states() {
+    use model::robot::PARAMS_PER_JOINT as P;
+    let mut t = base("puma-eye-in-hand");
+    set(
+        &mut t,
+        "controller.rho",
+        Some(Value::Table(
+            "mode = \"box\"\nmass_scale = 0.2\npayload_kg = 0.5"
+                .parse::<Table>()
+                .unwrap(),
+        )),
+    );
+    set(
+        &mut t,
+        "plant.truth.physical_link3",
+        Some(Value::Boolean(false)),
+    );
+    let s = load(&t).unwrap();
+    let arm = s.arm.as_ref().unwrap();
+    let theta0 = arm.nominal.dynamics.theta();
+    let n = arm.nominal.dof();
+    for j in 0..n {
+        assert_eq!(arm.rho[P * j + 10], 0.0, "joint {j}'s armature");
+        assert_eq!(arm.rho[P * j + 11], 0.0, "joint {j}'s viscous friction");
+        if j + 1 < n {
+            for k in 0..10 {
+                let i = P * j + k;
+                assert!(
+                    (arm.rho[i] - 0.2 * theta0[i].abs()).abs() <= 1e-12 * theta0[i].abs().max(1.0),
+                    "joint {j} parameter {k}: ρ {} against 0.2·|θ0| {}",
+                    arm.rho[i],
+                    0.2 * theta0[i].abs()
+                );
+            }
+        }
+    }
+    // The last link's mass: its own share plus the payload's 0.5 kg.
+    let m = P * (n - 1);
+    assert!((arm.rho[m] - (0.2 * theta0[m].abs() + 0.5)).abs() < 1e-12);
+    let page = std::fs::read_to_string(format!(
+        "{}/../docs/scenarios.md",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let flat = page.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(flat.contains(
+        "The armature and the viscous friction have no uncertainty in the box (their ρ is 0)."
+    ));
+}

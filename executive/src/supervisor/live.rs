@@ -62,10 +62,13 @@ pub struct LiveServer {
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
+/// Where `--live` without an address serves: Foxglove's usual port on this host.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
 impl LiveServer {
     /// Listens on `addr` (`HOST:PORT`; port 0 takes a free one).
     pub fn bind(addr: &str) -> Result<Self, ListenError> {
-        let (listener, bound) = super::metrics::listen("--live", addr, "127.0.0.1:8765")?;
+        let (listener, bound) = super::metrics::listen("--live", addr, DEFAULT_ADDR)?;
         Ok(Self {
             listener: Some(listener),
             addr: bound,

@@ -20,7 +20,7 @@ pub const EVERY_NS: u64 = 100_000_000;
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// The quantiles every path is exported at.
-const QUANTILES: [f64; 4] = [0.5, 0.9, 0.99, 0.999];
+pub const QUANTILES: [f64; 4] = [0.5, 0.9, 0.99, 0.999];
 
 /// The HTTP end: a listener and the thread that answers on it.
 pub struct MetricsServer {

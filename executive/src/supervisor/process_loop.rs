@@ -607,7 +607,7 @@ impl ProcessLoop {
         if !self.policy.ending() {
             self.slots[slot.0].failures += 1;
         }
-        let gone = code == LINK_SILENT && m.place != Place::Local;
+        let gone = code == i32::from(LINK_SILENT) && m.place != Place::Local;
         if gone && m.place == Place::Remote {
             wire.note(format!(
                 "{}: this host's link heard nothing from the other host for {} s (no beat, \
@@ -1047,7 +1047,7 @@ mod tests {
         let mut t = FakeTable::run(Place::Remote);
         let mut w = FakeWire::default();
         let mut l = run_loop(&t, OnFailure::Restart, 3);
-        t.die(1, LINK_SILENT);
+        t.die(1, i32::from(LINK_SILENT));
         l.cycle(&mut t, &mut w, MS).unwrap();
         assert!(w.said("this host's link heard nothing from the other host"));
         assert_eq!(t.restarts, 1);
@@ -1058,7 +1058,7 @@ mod tests {
         let mut t = agent_table();
         let mut w = FakeWire::default();
         let mut l = link_loop(&t, OnFailure::Restart, 3);
-        t.die(0, LINK_SILENT);
+        t.die(0, i32::from(LINK_SILENT));
         assert!(l.cycle(&mut t, &mut w, MS).unwrap());
         // No restart (a new link would wait forever): SIGTERM to the observer.
         assert_eq!(t.restarts, 0);

@@ -394,8 +394,8 @@ impl RunError {
     /// The exit code `executive run` ends with.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Failed(_) => 2,
-            Self::Write { .. } | Self::Report(_) => 74,
+            Self::Failed(_) => runtime::exit::ERROR,
+            Self::Write { .. } | Self::Report(_) => runtime::exit::WRITE_FAILED,
         }
     }
 }

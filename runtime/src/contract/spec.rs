@@ -297,7 +297,7 @@ pub fn json() -> serde_json::Value {
         "naming": {
             "prefix": "vfx<euid>_<run id>_",
             "root_path": "<base>/<run id>/",
-            "base": "$XDG_RUNTIME_DIR/vfx if XDG_RUNTIME_DIR is absolute, a directory (not a symlink) of the effective user that group and others may not write, and <base> is at most 24 bytes; else /tmp/vfx_<euid>",
+            "base": format!("$XDG_RUNTIME_DIR/vfx if XDG_RUNTIME_DIR is absolute, a directory (not a symlink) of the effective user that group and others may not write, and <base> is at most {} bytes; else /tmp/vfx_<euid>", crate::ipc::BASE_DIR_MAX),
             "event_id": 0,
         },
         "samples": samples(),
