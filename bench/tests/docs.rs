@@ -282,6 +282,8 @@ fn the_numbers_the_manual_states_are_the_codes() {
     stated.extend(numbers::constants());
     stated.extend(numbers::refusals());
     stated.extend(numbers::viewers());
+    stated.extend(numbers::codes());
+    stated.extend(numbers::shipped());
     stated.extend(numbers::how_tested());
     let mut wrong = Vec::new();
     for (page, text) in &stated {

@@ -270,6 +270,138 @@ pub fn constants() -> Vec<(&'static str, String)> {
     ]
 }
 
+/// What the pages say of the shipped scenario files.
+pub fn shipped() -> Vec<(&'static str, String)> {
+    let load = |name: &str| {
+        runtime::scenario::Scenario::load(&root().join(format!("scenarios/{name}.toml")))
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .spec
+    };
+    let (puma, paper) = (load("puma-eye-in-hand"), load("paper-ideal"));
+    let (ur5, panda) = (load("ur5-eye-in-hand"), load("panda-eye-in-hand"));
+    let one = |v: &[f64], what: &str| {
+        assert!(
+            v.iter().all(|x| *x == v[0]),
+            "{what} is not one value: {v:?}"
+        );
+        v[0]
+    };
+    let ur5_xi = ur5.controller.k_xi.clone().expect("the UR5's k_xi");
+    let puma_xi = puma.controller.k_xi.clone().expect("the Puma's k_xi");
+    assert!(ur5_xi[3] > puma_xi[3], "the UR5's wrist K_ξ is not raised");
+    let mut stated = vec![
+        (
+            "quickstart.md",
+            format!(
+                "runs {} s of the scenario in realtime at {} kHz",
+                puma.duration_s,
+                1000.0 / f64::from(puma.plant.period_us)
+            ),
+        ),
+        (
+            "quickstart.md",
+            format!(
+                "`paper-ideal` (a {} kHz camera",
+                paper.camera.rate_hz / 1000.0
+            ),
+        ),
+        (
+            "quickstart.md",
+            format!("`puma-eye-in-hand` ({} Hz camera", puma.camera.rate_hz),
+        ),
+        (
+            "your-robot.md",
+            format!(
+                "The shipped files raise K_c ({} for the UR5, {} for the Panda) and the UR5's wrist K_ξ ({})",
+                one(&ur5.controller.k_c, "the UR5's K_c"),
+                one(&panda.controller.k_c, "the Panda's K_c"),
+                one(&ur5_xi[3..], "the UR5's wrist K_ξ")
+            ),
+        ),
+    ];
+    for name in [
+        "ur5-eye-in-hand",
+        "ur5-ideal",
+        "panda-eye-in-hand",
+        "panda-ideal",
+    ] {
+        let s = load(name);
+        let c = &s.convergence;
+        let eps = s.controller.epsilon.expect("an epsilon");
+        if name.starts_with("ur5") {
+            stated.push(("your-robot.md", format!("`ur5-*` use ε = {eps}")));
+        } else {
+            stated.push((
+                "your-robot.md",
+                format!("The shipped Panda files keep {eps}"),
+            ));
+        }
+        stated.push((
+            "your-robot.md",
+            format!(
+                "`[convergence]`** is {} mm / {}°, not paper-ideal's {} mm / {}°",
+                c.position_m * 1e3,
+                c.rotation_deg,
+                paper.convergence.position_m * 1e3,
+                paper.convergence.rotation_deg
+            ),
+        ));
+    }
+    stated
+}
+
+/// The wire codes the pages' prose quotes (the tables between the contract markers are
+/// generated).
+pub fn codes() -> Vec<(&'static str, String)> {
+    use runtime::contract::{Command, ControllerMode as Mode, NodeState, Role};
+    vec![
+        (
+            "contract.md",
+            format!(
+                "published `state = {}` (READY) with `role = {}` (observer) and `role = {}` (controller)",
+                NodeState::Ready.code(),
+                Role::Observer.code(),
+                Role::Controller.code()
+            ),
+        ),
+        (
+            "contract.md",
+            format!("`command = {}` (START)", Command::Start.code()),
+        ),
+        (
+            "contract.md",
+            format!(
+                "count `VISION_HOLD` ({}) answers in a row",
+                Mode::VisionHold.code()
+            ),
+        ),
+        ("contract.md", format!("`TRACK` ({})", Mode::Track.code())),
+        (
+            "faults.md",
+            format!(
+                "says so in its mode ({} and {})",
+                Mode::SingularHold.code(),
+                Mode::InvalidInput.code()
+            ),
+        ),
+        (
+            "faults.md",
+            format!("(`LIMIT_HOLD`, {})", Mode::LimitHold.code()),
+        ),
+        (
+            "faults.md",
+            format!("holds the posture (`mode = {}`)", Mode::StaleHold.code()),
+        ),
+        (
+            "modes.md",
+            format!(
+                "holds the arm's posture (`mode = {}`, stale estimate;",
+                Mode::StaleHold.code()
+            ),
+        ),
+    ]
+}
+
 /// The run log's and the live view's settings.
 pub fn viewers() -> Vec<(&'static str, String)> {
     use executive::supervisor::{live, metrics};
