@@ -49,6 +49,23 @@ fn scrape(url: &str) -> Samples {
         .collect()
 }
 
+/// Scrapes until `done` holds for what came (the text is renewed ten times a second); panics
+/// with `what` after a minute.
+fn scrape_until(url: &str, what: &str, done: impl Fn(&Samples) -> bool) -> Samples {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let s = scrape(url);
+        if done(&s) {
+            return s;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "metrics never showed {what}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
 /// The value of `name` with these labels (every label given must match).
 fn value(s: &Samples, name: &str, labels: &[(&str, &str)]) -> f64 {
     let hits: Vec<f64> = s
@@ -73,15 +90,25 @@ fn metrics_scraped_during_a_realtime_run_parse_and_follow_the_run() {
     let scenario = common::tolerant_copy("puma-eye-in-hand", &dir);
     let run_id = format!("m{}", std::process::id() % 1_000_000);
     let out = dir.join("out");
-    let run = common::Started::realtime(&scenario, "4", "m", &out, &["--metrics", "127.0.0.1:0"]);
+    let run = common::Started::realtime(&scenario, "30", "m", &out, &["--metrics", "127.0.0.1:0"]);
     let url = run.said_after("executive: metrics on ");
-    // Twice while the run goes, half a second apart (the text is renewed ten times a second).
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    let a = scrape(&url);
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let b = scrape(&url);
+    // Twice while the run goes, the second at least 300 ticks after the first and with a
+    // frame timed; then the run is stopped (Ctrl-C), well before its 30 s.
+    let tick = |s: &Samples| s.iter().find(|x| x.0 == "vfx_tick").map_or(0.0, |x| x.2);
+    let a = scrape_until(&url, "tick 300", |a| tick(a) >= 300.0);
+    let ta = value(&a, "vfx_tick", &[]);
+    let b = scrape_until(&url, "300 ticks more and a frame", |b| {
+        tick(b) >= ta + 300.0
+            && b.iter().any(|x| {
+                x.0 == "vfx_path_latency_seconds_count"
+                    && x.1.get("path").and_then(|p| p.as_str())
+                        == Some("vision_capture_to_estimate")
+                    && x.2 > 0.0
+            })
+    });
+    run.signal(libc::SIGINT, false);
     let (status, said) = run.wait();
-    assert!(matches!(status.code(), Some(0 | 1)), "{status}: {said:?}");
+    assert_eq!(status.code(), Some(1), "stopped by the user: {said:?}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/report.json")).unwrap())
             .unwrap();
@@ -92,9 +119,9 @@ fn metrics_scraped_during_a_realtime_run_parse_and_follow_the_run() {
         &[("run_id", &run_id), ("mode", "realtime")],
     );
     assert_eq!(info, 1.0);
-    assert_eq!(value(&a, "vfx_ticks_planned", &[]), 4000.0);
-    let (ta, tb) = (value(&a, "vfx_tick", &[]), value(&b, "vfx_tick", &[]));
-    assert!(ta > 0.0 && tb > ta && tb < 4000.0, "ticks {ta} then {tb}");
+    assert_eq!(value(&a, "vfx_ticks_planned", &[]), 30_000.0);
+    let tb = value(&b, "vfx_tick", &[]);
+    assert!(ta > 0.0 && tb > ta && tb < 30_000.0, "ticks {ta} then {tb}");
     let js = [("topic", "vfx/joint_state")];
     let (ra, rb) = (
         value(&a, "vfx_samples_recorded_total", &js),

@@ -551,8 +551,19 @@ fn after_a_stop_a_late_joiner_stops_and_a_process_that_ignores_it_is_killed() {
     common::nothing_of_the_run_left(&run_id, "stubborn");
 }
 
-fn sigint_after(child: &mut std::process::Child, ms: u64) -> std::process::ExitStatus {
-    std::thread::sleep(std::time::Duration::from_millis(ms));
+/// SIGINT to `child` once run `run_id` has published joint state `tick`: the run is under
+/// way, whatever the machine's speed.
+fn sigint_at_tick(
+    child: &mut std::process::Child,
+    run_id: &str,
+    tick: u64,
+) -> std::process::ExitStatus {
+    common::wait_for_tick(
+        run_id,
+        tick,
+        std::time::Duration::from_secs(60),
+        "before SIGINT",
+    );
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(child.id() as i32, 2) };
     child.wait().unwrap()
@@ -581,7 +592,7 @@ fn ctrl_c_stops_a_realtime_run_in_order_and_leaves_nothing() {
         .arg(&dir)
         .spawn()
         .unwrap();
-    let status = sigint_after(&mut child, 2500);
+    let status = sigint_at_tick(&mut child, &run_id, 600);
     // Stopped by the user: a report, but not a pass.
     assert_eq!(status.code(), Some(1));
     let r: serde_json::Value =
@@ -684,18 +695,17 @@ fn launch_sh_runs_the_set_without_the_executive_and_stops_it_cleanly() {
         .env("VFX_BIN", &bin_dir)
         .spawn()
         .unwrap();
-    let status = sigint_after(&mut child, 2500);
+    let status = sigint_at_tick(&mut child, &run_id, 600);
     // launch.sh exits with the plant's code: 0, a stop it was given is not a failure.
     assert!(status.success(), "launch.sh exited with {status}");
-    // Stopped early, or (on a loaded machine, before it started) stopped before tick 0 and
-    // so without a summary: never run to the end of its 30 s.
-    match std::fs::read_to_string(dir.join("plant.json")) {
-        Ok(text) => {
-            let plant: serde_json::Value = serde_json::from_str(&text).unwrap();
-            assert_eq!(plant["extra"]["stopped_early"], true, "{plant}");
-        }
-        Err(_) => eprintln!("launch.sh interrupted: the plant was stopped before it started"),
-    }
+    // Stopped early, in the middle: never run to the end of its 30 s.
+    let plant: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("plant.json")).expect("the plant's summary"),
+    )
+    .unwrap();
+    assert_eq!(plant["extra"]["stopped_early"], true, "{plant}");
+    let ticks = plant["extra"]["ticks"].as_u64().unwrap();
+    assert!((600..30_000).contains(&ticks), "{ticks} ticks");
     common::nothing_of_the_run_left(&run_id, "launch.sh interrupted");
 }
 

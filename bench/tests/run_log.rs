@@ -270,8 +270,8 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
         .stdout(std::process::Stdio::null())
         .process_group(0);
     let run = common::Started::spawn(&mut child);
-    // Under way for a while (how long does not matter), then Ctrl-C.
-    std::thread::sleep(std::time::Duration::from_millis(1000));
+    // Under way (how far does not matter), then Ctrl-C.
+    common::wait_for_tick(&run_id, 500, std::time::Duration::from_secs(60), "ctrl-c");
     run.signal(libc::SIGINT, true);
     let (status, said) = run.wait();
     assert_eq!(
@@ -306,8 +306,9 @@ fn the_run_log_is_complete_after_ctrl_c_and_ends_with_the_robot_in_its_safe_stop
 #[test]
 fn samples_the_recorder_could_not_take_are_counted_as_lost() {
     let _turn = common::one_realtime_run_at_a_time();
-    // The executive (the recorder) stopped for 3 s: its 2048-sample buffers overflow on the
-    // 1 kHz topics and iceoryx2 drops the oldest. The publishers' numbering must show it.
+    // The executive (the recorder) stopped for 4 s, twice its 2048-sample buffers at 1 kHz:
+    // they overflow on the 1 kHz topics and iceoryx2 drops the oldest. The publishers'
+    // numbering must show it, and the log must miss exactly what the report counts.
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-loss", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("l{}", std::process::id() % 1_000_000);
@@ -315,36 +316,52 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
         Command::new(bin("executive"))
             .arg("run")
             .arg(scenario())
-            .args(["--mode", "realtime", "--quiet", "--duration", "6"])
+            .args(["--mode", "realtime", "--quiet", "--duration", "7"])
             .args(["--run-id", &run_id])
             .arg("--out")
             .arg(&dir)
             .stdout(std::process::Stdio::null()),
     );
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    common::wait_for_tick(&run_id, 500, std::time::Duration::from_secs(60), "SIGSTOP");
     run.signal(libc::SIGSTOP, false);
-    let stopped = std::time::Instant::now();
-    std::thread::sleep(std::time::Duration::from_millis(3000));
-    let stopped_ms = stopped.elapsed().as_millis() as u64;
+    // A stop's length, not a verdict: the plant publishes about 4000 states meanwhile.
+    std::thread::sleep(std::time::Duration::from_millis(4000));
     run.signal(libc::SIGCONT, false);
     run.wait();
     let r = report(&dir);
     let js = &r["recording"]["joint_state"];
-    assert_eq!(js["published"], 6001, "{js}");
+    assert_eq!(js["published"], 7001, "{js}");
     let lost = js["lost"].as_u64().unwrap();
-    // The plant published one state a millisecond while the recorder was stopped, and the
-    // recorder's buffer kept the newest 2048 of them: the rest are lost (within 300 of that,
-    // for a plant that fell behind and caught up around the stop).
-    let expected = stopped_ms.saturating_sub(2048);
-    assert!(
-        lost.abs_diff(expected) <= 300,
-        "{lost} lost, {expected} expected after {stopped_ms} ms stopped: {js}"
+    assert!(lost > 0, "nothing lost: {js}");
+    assert_eq!(js["recorded"].as_u64().unwrap() + lost, 7001, "{js}");
+    assert!(r["recording"]["ground_truth"]["lost"].as_u64().unwrap() > 0);
+    // The log, read by the MCAP project's reader, misses exactly the states counted lost,
+    // in one run of consecutive ticks: the ones published while the recorder was stopped,
+    // beyond what its buffer kept.
+    let log = common::check_mcap_with(&dir.join("run.mcap"), &["--states"]);
+    let seqs: Vec<u64> = log["joint_states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s[0].as_u64().unwrap())
+        .collect();
+    let gaps: Vec<(u64, u64)> = seqs
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert_eq!(
+        gaps.len(),
+        1,
+        "the missing states are not one run of ticks: {gaps:?}"
     );
-    assert_eq!(js["recorded"].as_u64().unwrap() + lost, 6001, "{js}");
-    assert!(r["recording"]["ground_truth"]["lost"].as_u64().unwrap() > 500);
-    // The log holds what was recorded, no more.
-    let log = check_mcap(&dir.join("run.mcap"));
-    log_matches_report(&log, &r, "loss");
+    assert_eq!(
+        gaps[0].1 - gaps[0].0 - 1,
+        lost,
+        "the gap {gaps:?} against {lost} lost"
+    );
+    assert!(gaps[0].0 >= 500, "lost before the stop: {gaps:?}");
+    log_matches_report(&check_mcap(&dir.join("run.mcap")), &r, "loss");
     // The children ran on: the executive's own stall was not blamed on them (their
     // heartbeats of the stop may have been pushed out of the status buffer by newer ones).
     for p in ["plant", "observer", "controller"] {
@@ -378,7 +395,8 @@ fn in_lockstep_a_stalled_recorder_slows_the_run_and_loses_nothing() {
             .arg(&dir)
             .stdout(std::process::Stdio::null()),
     );
-    std::thread::sleep(std::time::Duration::from_millis(300));
+    // Under way (tick 2000 of 30 000), then the recorder stops for 1.5 s.
+    common::wait_for_tick(&run_id, 2000, std::time::Duration::from_secs(60), "SIGSTOP");
     run.signal(libc::SIGSTOP, false);
     std::thread::sleep(std::time::Duration::from_millis(1500));
     run.signal(libc::SIGCONT, false);
@@ -419,7 +437,8 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
             .arg(&dir)
             .stdout(std::process::Stdio::null()),
     );
-    std::thread::sleep(std::time::Duration::from_millis(2000));
+    // A second under way: the log has had chunks written.
+    common::wait_for_tick(&run_id, 1000, std::time::Duration::from_secs(60), "kill -9");
     run.signal(libc::SIGKILL, false);
     run.wait();
     // The children were told (SIGTERM on their parent's death) and stop in order.

@@ -542,3 +542,49 @@ pub fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> Stri
     executive::report::write(&dir, &s, &sum, &r.rows, &d, &r.frames).unwrap();
     std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
 }
+
+/// Waits until run `run_id` has published joint state `tick` or a later one: a subscriber of
+/// this test's own on the run's `vfx/joint_state`, opened once the plant has made the topic
+/// and dropped before this returns (so the run's end finds no node of the test's). Panics
+/// after `limit` with `what`.
+#[allow(dead_code)]
+pub fn wait_for_tick(run_id: &str, tick: u64, limit: std::time::Duration, what: &str) {
+    use iceoryx2::prelude::*;
+    use runtime::contract::{JointState, services};
+    let run = runtime::ipc::RunId::new(run_id).unwrap();
+    let until = std::time::Instant::now() + limit;
+    let pause = || {
+        assert!(
+            std::time::Instant::now() < until,
+            "{what}: no joint state {tick} of run {run_id} within {limit:?}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    let name = ServiceName::new(services::JOINT_STATE).unwrap();
+    loop {
+        // The config needs the run's root, which the executive (or the plant) makes.
+        let made = run.config().ok().is_some_and(|cfg| {
+            ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+                .unwrap_or(false)
+        });
+        if made {
+            break;
+        }
+        pause();
+    }
+    let node = runtime::ipc::node(&run, "test_reader").unwrap();
+    let states = loop {
+        match runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 1) {
+            Ok(s) => break s,
+            Err(_) => pause(),
+        }
+    };
+    loop {
+        while let Ok(Some(j)) = states.receive() {
+            if j.seq >= tick {
+                return;
+            }
+        }
+        pause();
+    }
+}
