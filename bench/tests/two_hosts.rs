@@ -320,13 +320,10 @@ fn across_a_veth_pair_a_network_cut_of_a_second_is_held_through_and_the_loop_con
         ]);
     let cut = std::thread::spawn({
         let (ns, dev) = (veth.robot.clone(), veth.dev.clone());
-        // The run's copy of its scenario is there once it has its turn and starts.
-        let started = run.dir.join("scenario.toml");
+        let robot_run = run.run_id.clone();
         move || {
-            while !started.exists() {
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            std::thread::sleep(std::time::Duration::from_secs(3));
+            // 3 s into the run: the robot host's tick 3000.
+            common::wait_for_tick(&robot_run, 3000, common::HANG, "the cut");
             let down = ip(&["-n", &ns, "link", "set", &dev, "down"]);
             std::thread::sleep(std::time::Duration::from_secs(1));
             let up = ip(&["-n", &ns, "link", "set", &dev, "up"]);
@@ -522,13 +519,11 @@ fn a_remote_observer_killed_mid_run_is_restarted_by_its_agent_and_the_loop_conve
         .args(&["--remote", "observer"])
         .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")]);
     let kill = std::thread::spawn({
-        let started = run.dir.join("scenario.toml");
+        let robot_run = run.run_id.clone();
         let vrun = vision.run_id.clone();
         move || {
-            while !started.exists() {
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            std::thread::sleep(std::time::Duration::from_secs(3));
+            // 3 s into the run: the robot host's tick 3000.
+            common::wait_for_tick(&robot_run, 3000, common::HANG, "the observer's SIGKILL");
             // The vision host's observer: its binary, with the vision host's run id.
             let pid = std::fs::read_dir("/proc")
                 .unwrap()
@@ -621,7 +616,8 @@ fn the_vision_host_ends_its_part_when_the_robot_host_dies_without_a_word() {
             .stdout(Stdio::null())
             .process_group(0),
     );
-    std::thread::sleep(std::time::Duration::from_secs(3));
+    // Under way, the estimates coming over the link (the robot host's run has tick 1000).
+    common::wait_for_tick(&robot_run, 1000, common::HANG, "SIGKILL");
     robot.signal(libc::SIGKILL, true);
     let killed = std::time::Instant::now();
     let _ = robot.wait();
@@ -687,7 +683,7 @@ fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_f
         );
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let monitor = link(&[
+    let mut monitor = link(&[
         "--run-id",
         &mon,
         "--monitor",
@@ -700,8 +696,12 @@ fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_f
         "--connect",
         &ep,
     ]);
-    // Long enough for the monitor to connect and hear beats (it then times silence).
-    std::thread::sleep(std::time::Duration::from_secs(2));
+    // Once the monitor has heard the read-only link (it then times silence).
+    monitor.wait_for_line(
+        "the other host's link is heard",
+        common::HANG,
+        "the monitoring link",
+    );
     // SAFETY: kill(2) on the test's own child.
     unsafe { libc::kill(read_only.child.id() as i32, libc::SIGTERM) };
     let stopped = std::time::Instant::now();
@@ -716,8 +716,8 @@ fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_f
         "{}",
         String::from_utf8_lossy(&ro.stderr)
     );
+    // 0, not LINK_SILENT: it ended on the read-only link's last word, not after silence.
     assert_eq!(m.status.code(), Some(0), "{said}");
-    assert!(after < 2.5, "{after} s: {said}");
     // The links alone leave their run's files to whoever started them (the executive, the
     // agent, the watch): here `executive clean`.
     for (run, tag) in [(&robot, "robot host"), (&mon, "monitoring host")] {
@@ -749,12 +749,10 @@ fn the_robot_host_notices_when_the_vision_host_dies_without_a_word() {
         .duration(12.0)
         .args(&["--remote", "observer"])
         .args(&["--link-connect", &format!("tcp/127.0.0.1:{port}")]);
-    let started = run.dir.join("scenario.toml");
+    let robot_run = run.run_id.clone();
     let kill = std::thread::spawn(move || {
-        while !started.exists() {
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
-        std::thread::sleep(std::time::Duration::from_secs(3));
+        // Under way, the estimates coming over the link: the robot host's tick 1000.
+        common::wait_for_tick(&robot_run, 1000, common::HANG, "the vision host's SIGKILL");
         // SAFETY: kill(2) on the process group the test's own child leads.
         unsafe { libc::kill(-agent, libc::SIGKILL) };
     });

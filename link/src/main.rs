@@ -980,6 +980,9 @@ impl Pump {
     fn read_beats(&mut self, a: &Args, sub: &BeatSubscriber) {
         while let Ok(Some(b)) = sub.receive() {
             self.beats.heard(b.payload(), clock::now_ns());
+            if self.heard.is_none() {
+                eprintln!("vfx-link: the other host's link is heard");
+            }
             self.heard = Some(std::time::Instant::now());
             // The other link saw the final state: the run is over, whether or not the state
             // itself reached here.

@@ -38,23 +38,56 @@ pub struct Drained {
     pub child: std::process::Child,
     out: std::thread::JoinHandle<Vec<u8>>,
     err: std::thread::JoinHandle<Vec<u8>>,
+    /// What stderr said so far.
+    said: std::sync::Arc<std::sync::Mutex<Vec<u8>>>,
 }
 
 #[allow(dead_code)]
 impl Drained {
     pub fn new(mut child: std::process::Child) -> Self {
         use std::io::Read;
-        fn drain<R: Read + Send + 'static>(r: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+        type Said = std::sync::Arc<std::sync::Mutex<Vec<u8>>>;
+        fn drain<R: Read + Send + 'static>(
+            r: Option<R>,
+            said: Said,
+        ) -> std::thread::JoinHandle<Vec<u8>> {
             std::thread::spawn(move || {
-                let mut v = vec![];
+                let mut buf = [0u8; 4096];
                 if let Some(mut r) = r {
-                    let _ = r.read_to_end(&mut v);
+                    while let Ok(n @ 1..) = r.read(&mut buf) {
+                        said.lock().unwrap().extend_from_slice(&buf[..n]);
+                    }
                 }
-                v
+                said.lock().unwrap().clone()
             })
         }
-        let (out, err) = (drain(child.stdout.take()), drain(child.stderr.take()));
-        Self { child, out, err }
+        let said: Said = Default::default();
+        let out = drain(child.stdout.take(), Default::default());
+        let err = drain(child.stderr.take(), said.clone());
+        Self {
+            child,
+            out,
+            err,
+            said,
+        }
+    }
+
+    /// Waits until stderr has said `text`; panics naming `what` when the process ends first
+    /// or after `limit`.
+    pub fn wait_for_line(&mut self, text: &str, limit: std::time::Duration, what: &str) {
+        let until = std::time::Instant::now() + limit;
+        loop {
+            let said = String::from_utf8_lossy(&self.said.lock().unwrap()).to_string();
+            if said.contains(text) {
+                return;
+            }
+            let ended = self.child.try_wait().expect("waiting for a child");
+            assert!(
+                ended.is_none() && std::time::Instant::now() < until,
+                "{what}: never said `{text}` ({ended:?}); it said:\n{said}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
     }
 
     /// As [`output_within`].
@@ -63,6 +96,7 @@ impl Drained {
             mut child,
             out,
             err,
+            ..
         } = self;
         let start = std::time::Instant::now();
         let mut status = None;
