@@ -625,6 +625,44 @@ fn in_lockstep_a_restarted_process_gets_the_current_tick_and_the_run_completes()
     no_nan_in_state(&r);
 }
 
+/// With a camera at the plant's rate every state announces a frame. An observer killed in
+/// lockstep and started again gets its first state from the topic's history, but not that
+/// state's frame, which went out before it subscribed: waiting for it outlasted the plant's
+/// wait for the torque, and the plant ended the run. (With the 60 Hz camera the same happened
+/// only when the kill fell on a frame's tick, 1 run in 17.)
+#[test]
+fn in_lockstep_a_restarted_observer_does_not_wait_for_the_frame_it_joined_after() {
+    let paper = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-ideal.toml"
+    ));
+    let text = std::fs::read_to_string(&paper).unwrap();
+    assert!(
+        text.contains("rate_hz = 1000.0"),
+        "paper-ideal's camera is not at 1 kHz"
+    );
+    let r = run_with(
+        &paper,
+        "lockstep",
+        2.0,
+        &["kill@1:observer"],
+        &["--on-failure", "restart"],
+        "rsfrm",
+    );
+    let f = faults(&r);
+    assert!(
+        f.iter().any(|x| x.contains("observer rejoined at tick")),
+        "{f:?}\n{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("no torque for tick"), "{}", r.stderr);
+    assert_eq!(r.report["ticks"], 2001, "every tick is there: {}", r.stderr);
+    assert_eq!(r.report["safe_stop_entered"], false);
+    for p in ["plant", "observer", "controller"] {
+        assert_eq!(r.report["processes"][p]["exit"], 0, "{p}: {}", r.stderr);
+    }
+}
+
 #[test]
 fn restarts_are_bounded_and_the_plant_is_never_restarted() {
     let path = variant(

@@ -226,16 +226,17 @@ fn a_realtime_run_converges_and_writes_a_complete_report() {
     // first states (a late first wake-up), which then have no row yet.
     let rec = &r["recording"];
     assert_eq!(rec["ticks_without_plant_sample"], 0, "{rec}");
+    // (How late the first answer comes is the machine's: its misses are counted below.)
+    let warmup = runtime::scenario::Scenario::load(&path)
+        .unwrap()
+        .warmup_ticks();
     let before = rec["ticks_before_the_first_answer"].as_u64().unwrap();
-    assert!(before <= 50, "{rec}");
     assert_eq!(r["ticks"].as_u64().unwrap() + before, 5001, "{rec}");
-    // Misses on a shared VM are possible and are reported; the run still has to converge.
-    assert!(
-        r["deadlines"]["torque_round_trip"]["samples"]
-            .as_u64()
-            .unwrap()
-            > 4000
-    );
+    // Past the warm-up every tick is a torque timed or a torque lost (misses on a shared VM
+    // are possible and are reported; the run still has to converge).
+    let rt = &r["deadlines"]["torque_round_trip"];
+    let answered = rt["samples"].as_u64().unwrap() + rt["lost"].as_u64().unwrap();
+    assert_eq!(answered, 5000 - warmup, "{rt}");
     assert!(
         r["converged"].as_bool().unwrap(),
         "final {}: {}",

@@ -134,7 +134,8 @@ impl DrivenProcess for ObserverProcess {
             }
         };
         let recv = clock::now_ns();
-        if !std::mem::replace(&mut self.running, true) && self.rejoin {
+        let rejoined_here = !std::mem::replace(&mut self.running, true) && self.rejoin;
+        if rejoined_here {
             // A restarted observer: the scenario's initial estimate, at this tick.
             self.obs.rejoin(
                 joint_state.seq,
@@ -145,7 +146,13 @@ impl DrivenProcess for ObserverProcess {
         self.paths
             .input_age
             .record(recv.saturating_sub(joint_state.publish_ns));
-        self.await_frame(control, &joint_state)?;
+        // A restarted observer's first state came from the topic's history: its frame went
+        // out before this process subscribed and never comes (frames keep no history), so it
+        // is not waited for (a lockstep wait for it outlasted the plant's wait for torque k).
+        // If it is there after all, the step takes it.
+        if !rejoined_here {
+            self.await_frame(control, &joint_state)?;
+        }
         if control.stop {
             return Ok(Flow::Done);
         }
