@@ -59,8 +59,9 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
     }
     let meta = &v["server_info"]["metadata"];
     let topics = &v["topics"];
-    // The advertised rates, met: by the messages' own stamps (the run's 1 kHz clock,
-    // decimated), and as they arrived here, within what this machine's stalls allow.
+    // The advertised rates, met by the messages' own stamps (the run's 1 kHz clock,
+    // decimated). How fast they arrived here is this machine's (a slow viewer is dropped
+    // behind, by design), so it is printed, not judged.
     for (topic, key) in [
         ("/joint_states", "rate_hz:/joint_states"),
         ("/tf", "rate_hz:/tf"),
@@ -73,10 +74,9 @@ fn a_foxglove_websocket_client_watches_a_realtime_run() {
             (by_stamp - want).abs() < 0.05 * want,
             "{topic}: {by_stamp} Hz by its stamps, {want} advertised"
         );
-        let here = t["rate_hz"].as_f64().unwrap();
-        assert!(
-            (0.7 * want..1.3 * want).contains(&here),
-            "{topic}: {here} Hz received, {want} advertised"
+        println!(
+            "{topic}: {} Hz as received, {want} advertised",
+            t["rate_hz"]
         );
         assert_eq!(t["stamps_increase"], true, "{topic}");
         assert!(t["count"].as_u64().unwrap() > 60, "{topic}: {t}");

@@ -488,6 +488,13 @@ fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
             assert!(stdout.contains("final tick 1000"), "{stdout}");
             assert_eq!(summary["extra"]["safe_stop"], false, "{summary}");
         }
+        // A hand-started set leaves its files to `executive clean`.
+        let clean = Command::new(bin("executive"))
+            .args(["clean", "--run-id", run.as_str()])
+            .output()
+            .unwrap();
+        assert!(clean.status.success(), "{clean:?}");
+        common::nothing_of_the_run_left(run.as_str(), "lockstep wait");
     }
     let bad = Command::new(bin("plant"))
         .args([
