@@ -257,6 +257,121 @@ fn what_another_user_plants_in_dev_shm_under_the_run_prefix_is_neither_followed_
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// The name iceoryx2 gives run `id`'s node-counter segment in /dev/shm: the one name a run
+/// opens there that another user can know before it starts (the hash in it is the same for
+/// every run id). Found by making a node of a probe run and looking.
+fn node_counter_name(id: &str) -> PathBuf {
+    let probe = RunId::new(&format!("np{}", std::process::id() % 100_000)).unwrap();
+    let suffix = {
+        let _node = runtime::ipc::node(&probe, "probe").unwrap();
+        let mine = shm_entries(&probe.prefix());
+        let counter = mine
+            .iter()
+            .find(|p| p.to_string_lossy().ends_with(".global_mgmt"))
+            .unwrap_or_else(|| panic!("no node-counter segment among {mine:?}"));
+        counter.file_name().unwrap().to_string_lossy()[probe.prefix().len()..].to_string()
+    };
+    probe.remove_files();
+    PathBuf::from(format!(
+        "/dev/shm/{}{suffix}",
+        RunId::new(id).unwrap().prefix()
+    ))
+}
+
+/// What a planted entry is, to compare before and after: its type, owner, mode and bytes (a
+/// FIFO is not read: opening it would block).
+fn fingerprint(p: &Path) -> (String, u32, u32, Vec<u8>) {
+    use std::os::unix::fs::FileTypeExt;
+    let m = std::fs::symlink_metadata(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let t = m.file_type();
+    let (kind, bytes) = if t.is_symlink() {
+        (
+            "symlink",
+            std::fs::read_link(p)
+                .unwrap()
+                .into_os_string()
+                .into_encoded_bytes(),
+        )
+    } else if t.is_fifo() {
+        ("fifo", vec![])
+    } else if t.is_dir() {
+        ("dir", vec![])
+    } else {
+        ("file", std::fs::read(p).unwrap())
+    };
+    (kind.to_string(), m.uid(), m.mode() & 0o7777, bytes)
+}
+
+/// Another user makes the run's node-counter name in /dev/shm first: an empty file and a FIFO
+/// (on which iceoryx2 waited for ever), a symlink and a directory (refused only as
+/// `UnableToGenerateUniqueNodeId`), and a 16-byte file that looks like a valid segment (which
+/// root then wrote into). Each is refused before the run starts, naming the file and its
+/// owner; nothing of it is changed, and nothing behind the symlink.
+#[test]
+fn a_node_counter_name_another_user_made_first_is_refused_by_name_and_left_as_it_was() {
+    require_root();
+    let (victim, sentinel) = victim_with_sentinel("victim-counter");
+    for kind in ["empty", "fifo", "symlink", "dir", "valid-looking"] {
+        let id = format!("nc{}{}", kind.len(), std::process::id() % 100_000);
+        let name = node_counter_name(&id);
+        let n = name.to_str().unwrap();
+        let made = match kind {
+            "empty" => as_nobody(&["touch", n]),
+            "fifo" => as_nobody(&["mkfifo", n]),
+            "symlink" => as_nobody(&["ln", "-s", sentinel.to_str().unwrap(), n]),
+            "dir" => as_nobody(&["mkdir", n]),
+            _ => as_nobody(&[
+                "sh",
+                "-c",
+                &format!(
+                    "printf '\\001\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000\\000' > {n}"
+                ),
+            ]),
+        };
+        assert!(made.status.success(), "{kind}: {}", stderr(&made));
+        let before = fingerprint(&name);
+        if kind == "valid-looking" {
+            assert_eq!(before.3.len(), 16, "{before:?}");
+        }
+        let out = scratch(&format!("out-counter-{kind}"));
+        let sc = scenario();
+        let run = common::output_within(
+            Command::new(bin("executive"))
+                .args(["run", sc.to_str().unwrap(), "--mode", "lockstep"])
+                .args(["--duration", "0.5", "--quiet", "--run-id", &id, "--out"])
+                .arg(&out)
+                .env_remove("XDG_RUNTIME_DIR")
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+            common::HANG,
+            &format!("executive run beside a planted {kind}"),
+        );
+        let said = stderr(&run);
+        assert_eq!(run.status.code(), Some(2), "{kind}: {said}");
+        assert!(
+            said.contains(&format!("{n} is a")) && said.contains(&format!("of uid {NOBODY}")),
+            "{kind}: {said}"
+        );
+        assert_eq!(fingerprint(&name), before, "{kind} was changed");
+        assert_untouched(&sentinel);
+        // No process of the run started: nothing of it in /dev/shm but the planted name.
+        let prefix = RunId::new(&id).unwrap().prefix();
+        let left: Vec<_> = shm_entries(&prefix)
+            .into_iter()
+            .filter(|p| *p != name)
+            .collect();
+        assert!(left.is_empty(), "{kind}: {left:?}");
+        let rm = as_nobody(&["rm", "-rf", n]);
+        assert!(rm.status.success(), "{}", stderr(&rm));
+        RunId::new(&id).unwrap().remove_files();
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+    std::fs::remove_dir_all(&victim).unwrap();
+}
+
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {
         out.push(e.path());

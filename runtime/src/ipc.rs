@@ -268,6 +268,55 @@ impl RunId {
         out
     }
 
+    /// Refuses the run when `/dev/shm` holds a name of iceoryx2's for it (the run's prefix,
+    /// 40 hex digits and `_`) that is not a regular file of this user's (another user's file,
+    /// a FIFO, a symlink, a directory): iceoryx2 would open it (and write into it, or wait on
+    /// it for ever). Names the entry, what it is and its owner. Other names with the prefix
+    /// are not iceoryx2's and are left alone.
+    pub fn check_shm_names(&self) -> Result<(), IpcError> {
+        use std::os::unix::fs::{FileTypeExt, MetadataExt};
+        let prefix = self.prefix();
+        let Ok(rd) = std::fs::read_dir(SHM_DIR) else {
+            return Ok(());
+        };
+        let iceoryx2s = |name: &str| {
+            name.strip_prefix(&prefix).is_some_and(|rest| {
+                rest.len() > 40
+                    && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                    && rest.as_bytes()[40] == b'_'
+            })
+        };
+        for entry in rd.flatten() {
+            if !iceoryx2s(&entry.file_name().to_string_lossy()) {
+                continue;
+            }
+            // Not followed: a symlink is seen as one.
+            let Ok(m) = entry.metadata() else { continue };
+            let t = m.file_type();
+            let what = if t.is_symlink() {
+                "a symlink"
+            } else if t.is_fifo() {
+                "a FIFO"
+            } else if t.is_dir() {
+                "a directory"
+            } else if !t.is_file() {
+                "not a regular file"
+            } else if m.uid() != owned::euid() {
+                "a file"
+            } else {
+                continue;
+            };
+            return Err(IpcError::new(format!(
+                "{} is {what} of uid {}, not a segment of this user's (uid {}) for run `{}`; refusing to use it (remove it, have its owner remove it, or choose another --run-id)",
+                entry.path().display(),
+                m.uid(),
+                owned::euid(),
+                self.as_str()
+            )));
+        }
+        Ok(())
+    }
+
     fn root_is_ours(&self) -> bool {
         owned::check_dir(&Self::base_dir()).is_ok() && owned::check_dir(&self.root_dir()).is_ok()
     }
@@ -358,18 +407,60 @@ fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
     }
 }
 
-/// A node of the run, with termination signals left to the process.
+/// How long the making of a node may take (s) before the process gives up on it: iceoryx2
+/// waits without its own timeout on a segment that never becomes valid (an empty file or a
+/// FIFO of another user's under the run's name).
+pub const NODE_WITHIN_S: u64 = 10;
+
+/// A node of the run, with termination signals left to the process. The run's names in
+/// `/dev/shm` are checked before and after: one that is not a regular file of this user's is
+/// refused by name and owner. Made on a thread of its own, so that a wait inside iceoryx2
+/// that never ends becomes an error after [`NODE_WITHIN_S`].
 pub fn node(run: &RunId, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let cfg = run.config()?;
-    let node = NodeBuilder::new()
-        .name(&NodeName::new(name).map_err(e("node name"))?)
-        .config(&cfg)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(e("creating the node"))?;
+    let node_name = NodeName::new(name).map_err(e("node name"))?;
+    run.check_shm_names()?;
+    let made = within(std::time::Duration::from_secs(NODE_WITHIN_S), move || {
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+    })
+    .map_err(|err| IpcError::because("starting the thread that makes the node", err))?;
+    let node = match made {
+        Some(made) => made.map_err(e("creating the node"))?,
+        None => {
+            // The thread stays blocked inside iceoryx2; the process is about to end on this.
+            run.check_shm_names()?;
+            return Err(IpcError::new(format!(
+                "iceoryx2 did not make node `{name}` of run `{}` within {NODE_WITHIN_S} s (a segment in {SHM_DIR} named {}* that never becomes valid; `executive clean --run-id {}` removes this user's)",
+                run.as_str(),
+                run.prefix(),
+                run.as_str()
+            )));
+        }
+    };
+    // Someone else's name may have appeared while iceoryx2 made the node.
+    run.check_shm_names()?;
     // The first node of a run creates iceoryx2's node-counter segment with global access.
     run.restrict_files();
     Ok(node)
+}
+
+/// `f`'s result, on a thread of its own, if it comes within `limit` (None: it did not, and
+/// the thread is left to finish or not).
+fn within<T: Send + 'static>(
+    limit: std::time::Duration,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> std::io::Result<Option<T>> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("iceoryx2 node".into())
+        .spawn(move || {
+            let _ = tx.send(f());
+        })?;
+    Ok(rx.recv_timeout(limit).ok())
 }
 
 /// Service sizing: subscribers of control topics keep one or two samples (latest value);
@@ -709,5 +800,25 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
                 Ok(_) => {}
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wait_that_does_not_end_is_given_up_after_its_limit() {
+        let (release, blocked) = std::sync::mpsc::channel::<()>();
+        let given_up = within(std::time::Duration::from_millis(20), move || {
+            // Blocks until the test lets it go (after the limit has passed).
+            let _ = blocked.recv();
+            1
+        })
+        .unwrap();
+        assert_eq!(given_up, None);
+        release.send(()).unwrap();
+        let done = within(std::time::Duration::from_secs(60), || 2).unwrap();
+        assert_eq!(done, Some(2));
     }
 }

@@ -256,6 +256,13 @@ pub fn constants() -> Vec<(&'static str, String)> {
         (
             "shared-machine.md",
             format!(
+                "the node is made on a thread of its own, and after {} s the process gives up",
+                ipc::NODE_WITHIN_S
+            ),
+        ),
+        (
+            "shared-machine.md",
+            format!(
                 "a run needs about {} for its shared-memory segments",
                 ipc::SHM_BYTES_NEEDED
             ),
