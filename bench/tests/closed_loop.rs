@@ -25,6 +25,55 @@ fn f(sum: &Summary, a: &str, b: &str) -> f64 {
         .unwrap_or_else(|| panic!("{a}.{b} missing in {}", sum.json))
 }
 
+/// Theorem 1's ω and λ_min(Q) from the paper, computed here from the scenario's gains and
+/// not by the report's code: Q = diag(K_ξ, K) of eq. (47), K = diag(Bᵀ(p_d) K_c B(p_d), K_e)
+/// with B(p_d) = [I 0; p̂_d I] (−B is ν's block in eq. (25)), λ_min(Q) from a symmetric
+/// eigen-decomposition of the whole matrix, ω of eq. (53) with every component in the sum (the
+/// largest r of eq. (52)).
+fn omega_from_the_paper(s: &Scenario) -> (f64, f64) {
+    use nalgebra::DMatrix;
+    let arm = s.arm.as_ref().expect("an arm");
+    let n = arm.nominal.dof();
+    let p = s.goal.p;
+    let mut b = DMatrix::<f64>::identity(6, 6);
+    let hat = [[0.0, -p.z, p.y], [p.z, 0.0, -p.x], [-p.y, p.x, 0.0]];
+    for (i, row) in hat.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            b[(3 + i, j)] = *v;
+        }
+    }
+    let kc = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+        &s.spec.controller.k_c,
+    ));
+    let k_c_block = b.transpose() * kc * &b;
+    let mut q = DMatrix::<f64>::zeros(n + 12, n + 12);
+    for j in 0..n {
+        q[(j, j)] = arm.k_xi[j];
+    }
+    q.view_mut((n, n), (6, 6)).copy_from(&k_c_block);
+    for i in 0..6 {
+        q[(n + 6 + i, n + 6 + i)] = s.spec.observer.k_e[i];
+    }
+    let lambda = q.symmetric_eigen().eigenvalues.min();
+    let sum: f64 = (0..arm.rho.len())
+        .map(|i| arm.epsilon[i] * arm.rho[i])
+        .sum();
+    ((sum / (4.0 * lambda)).sqrt(), lambda)
+}
+
+/// Theorem 1 over a run, from its rows: the largest ‖x‖ over the ultimate window (the last
+/// quarter of the ticks) and the ticks outside the ball of radius ω at which W rose.
+fn theorem_1_of(d: &[Derived], omega: f64) -> (f64, usize, usize) {
+    let from = d.len() * 3 / 4;
+    let tail = d[from..].iter().map(|x| x.norm_x).fold(0.0, f64::max);
+    let outside = d.iter().filter(|x| x.norm_x > omega).count();
+    let rises = d
+        .windows(2)
+        .filter(|w| w[0].norm_x > omega && w[1].w > w[0].w)
+        .count();
+    (tail, outside, rises)
+}
+
 #[test]
 fn paper_ideal_converges_and_theorem_1_holds() {
     let s = scenario("paper-ideal");
@@ -41,6 +90,28 @@ fn paper_ideal_converges_and_theorem_1_holds() {
         "max |x| {tail} over the window exceeds omega {omega}"
     );
     assert!(sum.json["uub"]["settle_time_s"].is_number());
+    // The same, computed here: ω from the gains, and the run's ‖x‖ and W from its rows.
+    // Pinned for paper-ideal: λ_min(Q) as numpy's eigvalsh gives it for the same Q (built from
+    // the file's K_ξ, K_c, K_e and p_d), and ω as it stands (a change of any gain, ε or ρ
+    // moves it).
+    let (mine, lambda) = omega_from_the_paper(&s);
+    assert!(
+        (lambda - 1.008_117_658_368_865_8).abs() < 1e-12,
+        "λ_min(Q) {lambda}"
+    );
+    assert!((mine - 0.135_797_732_925_9).abs() < 1e-12, "ω {mine}");
+    assert!(
+        (mine - omega).abs() <= 1e-12 * omega,
+        "ω {mine} here, {omega} reported"
+    );
+    assert!((f(&sum, "uub", "lambda_min_q") - lambda).abs() <= 1e-12 * lambda);
+    let (my_tail, my_outside, rises) = theorem_1_of(&d, mine);
+    assert!(
+        my_tail <= mine,
+        "max |x| {my_tail} over the last quarter, ω {mine}"
+    );
+    assert!(my_outside > 10, "{my_outside} ticks outside the ball");
+    assert_eq!(rises, 0, "W rose on {rises} ticks outside the ball");
     // W decreases at every tick where ‖x‖ is outside the ball, and there are such ticks.
     let outside = sum.json["uub"]["ticks_outside_ball"].as_u64().unwrap();
     assert!(
@@ -149,6 +220,16 @@ fn the_ur5_and_the_panda_converge_and_theorem_1_holds_in_their_ideal_variants() 
             "{name}"
         );
         assert!(sum.converged, "{name}");
+        // Again from the gains and the rows, not the report's code (7 joints: Q is 19 × 19).
+        let (mine, _) = omega_from_the_paper(&s);
+        assert!(
+            (mine - omega).abs() <= 1e-12 * omega,
+            "{name}: ω {mine}, {omega} reported"
+        );
+        let (my_tail, outside, rises) = theorem_1_of(&d, mine);
+        assert!(my_tail <= mine, "{name}: max |x| {my_tail}, ω {mine}");
+        assert!(outside > 10, "{name}: {outside} ticks outside the ball");
+        assert_eq!(rises, 0, "{name}: W rose on {rises} ticks outside the ball");
     }
 }
 
