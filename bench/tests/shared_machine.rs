@@ -582,6 +582,65 @@ fn a_full_dev_shm_is_a_clear_error_before_any_segment() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
+/// /dev/shm filled by someone else the moment the run's first segment appears, after the
+/// free-space check: a process whose segment's pages can no longer be backed gets SIGBUS when
+/// it first writes one. Before, that process died of it without a word (the report said only
+/// "killed by signal 7"); now it says what happened and exits 2, and the executive stops the
+/// rest in order with the robot in its safe stop.
+#[test]
+fn a_dev_shm_filled_during_the_start_is_named_not_a_silent_sigbus() {
+    require_root();
+    let out = scratch("shm-race");
+    // A private mount namespace with a 256 MiB /dev/shm; the filler spins until the run's
+    // first name appears there, then takes every byte left.
+    let script = format!(
+        "mount -t tmpfs -o size=256m tmpfs /dev/shm || exit 9; \
+         ( until ls /dev/shm | grep -q '^vfx0_shmrace_'; do :; done; \
+           dd if=/dev/zero of=/dev/shm/filler bs=1M 2>/dev/null; echo filled >&2 ) & \
+         {exe} run {sc} --mode lockstep --duration 2 --quiet --run-id shmrace --out {out}; \
+         echo \"executive exit $?\"",
+        exe = bin("executive").display(),
+        sc = scenario().display(),
+        out = out.join("run").display(),
+    );
+    let o = common::output_within(
+        Command::new("unshare")
+            .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        common::HANG,
+        "a run beside a /dev/shm filled at its start",
+    );
+    let (said, err) = (String::from_utf8_lossy(&o.stdout).to_string(), stderr(&o));
+    assert!(err.contains("filled"), "the filler did not run: {err}");
+    let code: i32 = said
+        .lines()
+        .find_map(|l| l.strip_prefix("executive exit "))
+        .and_then(|c| c.trim().parse().ok())
+        .unwrap_or_else(|| panic!("{said}{err}"));
+    assert!(code <= 2, "the executive exited {code} (a signal?): {err}");
+    assert!(
+        !err.contains("signal 7"),
+        "a process died of SIGBUS without a word: {err}"
+    );
+    let named = err.contains(
+        ": SIGBUS: a page of a shared-memory segment could not be backed: /dev/shm is full",
+    );
+    if code != 0 {
+        assert!(named || err.contains("/dev/shm"), "not named: {err}");
+    }
+    if named && code == 1 && !err.contains("plant: SIGBUS") {
+        // Another process's: stopped in order, the plant in its safe stop by the STOP (the
+        // plant's own is the robot's state gone, which the drive takes over).
+        let r = report(&out.join("run"));
+        assert_eq!(r["nodes"]["plant"]["safe_stop_cause"], "stop", "{err}");
+    }
+    println!("executive exit {code}, SIGBUS named: {named}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
 #[test]
 fn a_full_disk_stops_the_run_in_order_with_the_robot_in_its_safe_stop_and_names_enospc() {
     require_root();

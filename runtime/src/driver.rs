@@ -195,13 +195,49 @@ extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
 }
 
-/// SIGINT and SIGTERM request an orderly stop (checked with [`stop_requested`]).
+/// What a SIGBUS prints before the process ends, made once before the handler is installed.
+static SIGBUS_SAYS: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+
+extern "C" fn on_sigbus(_: libc::c_int) {
+    // SAFETY: write(2) and _exit(2) are async-signal-safe; the message was made before the
+    // handler was installed and is only read here.
+    unsafe {
+        if let Some(m) = SIGBUS_SAYS.get() {
+            libc::write(2, m.as_ptr().cast(), m.len());
+        }
+        libc::_exit(i32::from(crate::exit::ERROR));
+    }
+}
+
+/// SIGINT and SIGTERM request an orderly stop (checked with [`stop_requested`]). SIGBUS, a
+/// page of a shared-memory segment that /dev/shm could not back (filled by someone while the
+/// segment was being made), ends the process with a message and exit 2 instead of a death
+/// without a word.
 pub fn install_signal_handlers() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    let name = std::env::args()
+        .next()
+        .and_then(|a| {
+            std::path::Path::new(&a)
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
+        .unwrap_or_else(|| "vfx".into());
+    let _ = SIGBUS_SAYS.set(
+        format!(
+            "{name}: SIGBUS: a page of a shared-memory segment could not be backed: {} is full (someone filled it after the free-space check); stopping\n",
+            crate::ipc::SHM_DIR
+        )
+        .into_bytes(),
+    );
+    for (sig, handler) in [
+        (libc::SIGINT, on_signal as *const () as usize),
+        (libc::SIGTERM, on_signal as *const () as usize),
+        (libc::SIGBUS, on_sigbus as *const () as usize),
+    ] {
+        // SAFETY: the handlers only store to an atomic, or write and _exit: async-signal-safe.
         unsafe {
             let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as *const () as usize;
+            sa.sa_sigaction = handler;
             libc::sigemptyset(&mut sa.sa_mask);
             libc::sigaction(sig, &sa, std::ptr::null_mut());
         }
