@@ -623,3 +623,83 @@ fn a_split_log_loses_no_sample_across_its_files_and_is_as_large_as_check_says() 
     assert_eq!(last["complete"], true);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A STOP another publisher (a client of the user's) sends on run_control stops the run as the
+/// executive's would, and leaves its trace: on its own channel of the run log (decoded through
+/// the RunControl schema by the MCAP project's reader) and among the report's events.
+#[test]
+fn a_clients_stop_is_in_the_run_log_and_the_report() {
+    use runtime::contract::{Command as RunCommand, RunControl, services};
+    let dir = std::env::temp_dir().join(format!("vfx-test-{}-client-stop", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run_id = format!("cs{}", std::process::id() % 1_000_000);
+    let run = common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(scenario())
+            .args(["--mode", "lockstep", "--quiet", "--duration", "30"])
+            .args(["--run-id", &run_id])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(std::process::Stdio::null()),
+    );
+    common::wait_for_tick(&run_id, 1000, common::HANG, "the client's STOP");
+    {
+        let id = runtime::ipc::RunId::new(&run_id).unwrap();
+        let node = runtime::ipc::node(&id, "client").unwrap();
+        let mut control =
+            runtime::ipc::Publisher::<RunControl>::create(&node, services::RUN_CONTROL).unwrap();
+        control
+            .publish(&RunControl {
+                seq: 7,
+                publish_ns: runtime::clock::now_ns(),
+                command: RunCommand::Stop.code(),
+                _reserved: 0,
+                start_ns: 0,
+            })
+            .unwrap();
+        // The publisher stays until the plant has taken the STOP (a state in its safe stop).
+        let states = runtime::ipc::Subscriber::<runtime::contract::JointState>::create(
+            &node,
+            services::JOINT_STATE,
+            16,
+        )
+        .unwrap();
+        let until = std::time::Instant::now() + common::HANG;
+        'taken: loop {
+            while let Ok(Some(j)) = states.receive() {
+                if j.flags & runtime::contract::flags::SAFE_STOP != 0 {
+                    break 'taken;
+                }
+            }
+            assert!(
+                std::time::Instant::now() < until,
+                "the STOP was never taken"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+    let (status, said) = run.wait();
+    assert_eq!(status.code(), Some(1), "{said:#?}");
+    let r = report(&dir);
+    let faults = r["faults"].to_string();
+    assert!(
+        faults.contains("STOP on vfx/run_control from another publisher (its seq 7)"),
+        "{faults}"
+    );
+    assert_eq!(
+        r["nodes"]["plant"]["safe_stop_cause"], "stop",
+        "{}",
+        r["nodes"]
+    );
+    let log = check_mcap(&dir.join("run.mcap"));
+    let others = &log["derived"]["/clients/run_control"];
+    assert_eq!(others["count"], 1, "{}", log["derived"]);
+    assert_eq!(others["schema"], "vfx_msgs/msg/RunControl", "{others}");
+    // The executive's own commands stay on their channel, counted as its.
+    assert_eq!(
+        r["recording"]["run_control"]["lost"], 0,
+        "{}",
+        r["recording"]
+    );
+}

@@ -611,6 +611,26 @@ impl RunLog {
         }
     }
 
+    /// A channel of `T`'s schema under `topic`, outside the publishers' count: samples of
+    /// `T`'s topic that are not the ones counted under it (another publisher's commands on
+    /// run_control), written with [`RunLog::write_side`].
+    pub fn side_channel<T: Logged>(&mut self, topic: &str) -> Result<Derived, RunLogError> {
+        check_layout::<T>()?;
+        let text = schema_text::<T>();
+        self.derived_channel(topic, T::SCHEMA, &text, T::SERVICE)
+    }
+
+    /// Writes `x` on a side channel (not counted as the topic's).
+    pub fn write_side<T: Logged>(&mut self, channel: Derived, x: &T, recv_ns: u64) {
+        let mut payload = CDR_HEADER.to_vec();
+        // SAFETY: as in `write`: `check_layout` (run when the channel was added) proved that
+        // `T` has no padding, so all of its bytes are initialised.
+        payload.extend_from_slice(unsafe {
+            std::slice::from_raw_parts((x as *const T).cast::<u8>(), size_of::<T>())
+        });
+        self.write_derived(channel, x.seq(), recv_ns, x.publish_ns(), &payload);
+    }
+
     /// Adds the schema and channel of `T`.
     pub fn channel<T: Logged>(&mut self) -> Result<Channel, RunLogError> {
         check_layout::<T>()?;

@@ -423,6 +423,13 @@ pub fn viewers() -> Vec<(&'static str, String)> {
         ("run-log.md", format!("default `{}`,", live::DEFAULT_ADDR)),
         (
             "run-log.md",
+            format!(
+                "on `{}` with the same `vfx_msgs/msg/RunControl` schema",
+                executive::supervisor::ports::OTHERS_CONTROL_TOPIC
+            ),
+        ),
+        (
+            "run-log.md",
             format!("| summary | quantiles {} |", quantiles.join(", ")),
         ),
         (

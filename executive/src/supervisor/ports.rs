@@ -3,7 +3,7 @@
 
 use super::metrics::MetricsServer;
 use super::recorder::Recorder;
-use crate::runlog::{Channel, Logged, RunLog};
+use crate::runlog::{Channel, Derived, Logged, RunLog};
 use crate::viewer::ViewerChannels;
 use runtime::clock;
 use runtime::contract::{
@@ -23,6 +23,11 @@ pub struct OwnPorts {
     pub gt: Subscriber<GroundTruth>,
     pub status: Subscriber<NodeStatus>,
     pub control: Publisher<RunControl>,
+    /// Every command on run_control, the executive's own among them: another publisher's
+    /// (a client's STOP) is recorded apart and noted.
+    pub control_in: Subscriber<RunControl>,
+    /// The executive's own commands (seq, publish_ns), to tell them from others'.
+    sent: Vec<(u64, u64)>,
     /// The newest tick recorded, for a lockstep plant not to run ahead of the recording.
     pub recorded: Publisher<runtime::contract::Recorded>,
 }
@@ -41,6 +46,8 @@ impl OwnPorts {
             gt: Subscriber::create(node, services::GROUND_TRUTH, buf)?,
             status: Subscriber::create(node, services::NODE_STATUS, 64)?,
             control: Publisher::create(node, services::RUN_CONTROL)?,
+            control_in: Subscriber::create(node, services::RUN_CONTROL, 16)?,
+            sent: vec![],
             recorded: Publisher::create(node, services::RECORDED)?,
         })
     }
@@ -72,8 +79,13 @@ pub struct Chans {
     pub tel: Channel,
     pub gt: Channel,
     pub control: Channel,
+    /// Commands on run_control from another publisher than the executive.
+    pub control_others: Derived,
     pub status: Channel,
 }
+
+/// The run log's topic for the commands another publisher (a client) sent on run_control.
+pub const OTHERS_CONTROL_TOPIC: &str = "/clients/run_control";
 
 /// What the supervision loop works with: the executive's ports, the run log, its channels
 /// (the recorded topics' and those derived for viewers), the metrics endpoint.
@@ -97,6 +109,31 @@ impl Ports<'_> {
         };
         self.own.control.publish(&c)?;
         self.log.write(self.channels.control, &c, c.publish_ns);
+        // A run sends a handful of commands; the bound only guards a loop gone wrong.
+        if self.own.sent.len() < 1024 {
+            self.own.sent.push((c.seq, c.publish_ns));
+        }
+        Ok(())
+    }
+
+    /// Commands on run_control that another publisher sent: each on its own channel of the
+    /// run log and in the report's events (the executive's own are logged as it sends them).
+    pub fn others_commands(&mut self, recording: &mut Recording) -> Result<(), IpcError> {
+        while let Some(c) = self.own.control_in.receive()? {
+            if self.own.sent.contains(&(c.seq, c.publish_ns)) {
+                continue;
+            }
+            self.log
+                .write_side(self.channels.control_others, &c, clock::now_ns());
+            let what = Command::try_from(c.command).map_or_else(
+                |_| format!("command {}", c.command),
+                |k| k.name().to_uppercase(),
+            );
+            recording.note(format!(
+                "{what} on vfx/run_control from another publisher (its seq {}), recorded on {OTHERS_CONTROL_TOPIC}",
+                c.seq
+            ));
+        }
         Ok(())
     }
 
@@ -192,5 +229,6 @@ pub fn drain_all(
         r.torque(scenario, x)
     })?;
     r.settle(scenario);
+    ports.others_commands(recording)?;
     Ok(())
 }

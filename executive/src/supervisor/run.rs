@@ -9,7 +9,7 @@ use super::locks::{RunLocks, take_clean};
 use super::metrics::MetricsServer;
 use super::plan::RunPlan;
 use super::policy::Role;
-use super::ports::{Chans, OwnPorts, Recording};
+use super::ports::{Chans, OTHERS_CONTROL_TOPIC, OwnPorts, Recording};
 use super::summary::{ReportError, finish};
 use super::supervise::supervise;
 use super::table::{Ending, Member, Place, Processes, Start, Table};
@@ -139,6 +139,7 @@ fn open_outputs(
         tel: log.channel::<ControllerTelemetry>()?,
         gt: log.channel::<GroundTruth>()?,
         control: log.channel::<RunControl>()?,
+        control_others: log.side_channel::<RunControl>(OTHERS_CONTROL_TOPIC)?,
         status: log.channel::<NodeStatus>()?,
     };
     let viewer = ViewerChannels::create(&mut log, scenario)?;
