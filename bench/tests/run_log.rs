@@ -19,6 +19,27 @@ fn report(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
 }
 
+/// `executive run SCENARIO` in `mode` for `seconds`, quiet, under `run_id`, writing to `dir`,
+/// once it has said the run started.
+fn started(
+    scenario: &std::path::Path,
+    mode: &str,
+    seconds: &str,
+    run_id: &str,
+    dir: &std::path::Path,
+) -> common::Started {
+    common::Started::spawn(
+        Command::new(bin("executive"))
+            .arg("run")
+            .arg(scenario)
+            .args(["--mode", mode, "--quiet", "--duration", seconds])
+            .args(["--run-id", run_id])
+            .arg("--out")
+            .arg(dir)
+            .stdout(std::process::Stdio::null()),
+    )
+}
+
 /// Every topic: the publishers' own counts equal what the log holds.
 fn nothing_lost(r: &serde_json::Value) {
     let rec = r["recording"].as_object().unwrap();
@@ -312,16 +333,7 @@ fn samples_the_recorder_could_not_take_are_counted_as_lost() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-mcap-loss", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("l{}", std::process::id() % 1_000_000);
-    let run = common::Started::spawn(
-        Command::new(bin("executive"))
-            .arg("run")
-            .arg(scenario())
-            .args(["--mode", "realtime", "--quiet", "--duration", "7"])
-            .args(["--run-id", &run_id])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(std::process::Stdio::null()),
-    );
+    let run = started(&scenario(), "realtime", "7", &run_id, &dir);
     common::wait_for_tick(&run_id, 500, std::time::Duration::from_secs(60), "SIGSTOP");
     run.signal(libc::SIGSTOP, false);
     // A stop's length, not a verdict: the plant publishes about 4000 states meanwhile.
@@ -385,16 +397,7 @@ fn in_lockstep_a_stalled_recorder_slows_the_run_and_loses_nothing() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-ls-stall", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("w{}", std::process::id() % 1_000_000);
-    let run = common::Started::spawn(
-        Command::new(bin("executive"))
-            .arg("run")
-            .arg(scenario())
-            .args(["--mode", "lockstep", "--quiet", "--duration", "30"])
-            .args(["--run-id", &run_id])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(std::process::Stdio::null()),
-    );
+    let run = started(&scenario(), "lockstep", "30", &run_id, &dir);
     // Under way (tick 2000 of 30 000), then the recorder stops for 1.5 s.
     common::wait_for_tick(&run_id, 2000, std::time::Duration::from_secs(60), "SIGSTOP");
     run.signal(libc::SIGSTOP, false);
@@ -427,16 +430,7 @@ fn killing_the_executive_stops_the_children_in_order_and_leaves_a_readable_log()
     // The plant must see the STOP before a VM stall of 20 ms puts it in its safe stop by
     // itself (see `tolerant_copy`).
     let tolerant = common::tolerant_copy("puma-eye-in-hand", &dir);
-    let run = common::Started::spawn(
-        Command::new(bin("executive"))
-            .arg("run")
-            .arg(&tolerant)
-            .args(["--mode", "realtime", "--quiet", "--duration", "20"])
-            .args(["--run-id", &run_id])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(std::process::Stdio::null()),
-    );
+    let run = started(&tolerant, "realtime", "20", &run_id, &dir);
     // A second under way: the log has had chunks written.
     common::wait_for_tick(&run_id, 1000, std::time::Duration::from_secs(60), "kill -9");
     run.signal(libc::SIGKILL, false);
@@ -633,16 +627,7 @@ fn a_clients_stop_is_in_the_run_log_and_the_report() {
     let dir = std::env::temp_dir().join(format!("vfx-test-{}-client-stop", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run_id = format!("cs{}", std::process::id() % 1_000_000);
-    let run = common::Started::spawn(
-        Command::new(bin("executive"))
-            .arg("run")
-            .arg(scenario())
-            .args(["--mode", "lockstep", "--quiet", "--duration", "30"])
-            .args(["--run-id", &run_id])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(std::process::Stdio::null()),
-    );
+    let run = started(&scenario(), "lockstep", "30", &run_id, &dir);
     common::wait_for_tick(&run_id, 1000, common::HANG, "the client's STOP");
     {
         let id = runtime::ipc::RunId::new(&run_id).unwrap();
