@@ -10,13 +10,21 @@ pub fn describe(scenario: &Scenario) -> String {
     let sp = &scenario.spec;
     let mut t = format!("scenario `{}`: {}\n", sp.name, sp.description);
     t += &format!(
-        "  plant: {:?}, {} periods of {} us ({} s, states at ticks 0..={}), {} RK4 substep(s)\n",
+        "  plant: {:?}, {} periods of {} us ({} s, states at ticks 0..={}), {} RK4 substep(s){}\n",
         sp.plant.kind,
         scenario.ticks,
         sp.plant.period_us,
         sp.duration_s,
         scenario.ticks,
-        sp.plant.substeps
+        scenario.substeps,
+        if sp.plant.substeps == runtime::scenario::Substeps::Auto {
+            format!(
+                " (\"auto\": the fewest that keep the fastest damping mode's lambda*h/substeps at or below {})",
+                runtime::scenario::stability::AUTO_STEP
+            )
+        } else {
+            String::new()
+        }
     );
     if let Some(a) = &scenario.arm {
         let urdf = sp.plant.urdf.as_ref().map_or(String::new(), |u| {
@@ -33,9 +41,7 @@ pub fn describe(scenario: &Scenario) -> String {
             a.nominal.dof(),
             a.joint_names.join(", ")
         );
-        if let Ok(st) =
-            runtime::scenario::stability::of(a, scenario.period_s, sp.plant.substeps.max(1))
-        {
+        if let Ok(st) = runtime::scenario::stability::of(a, scenario.period_s, scenario.substeps) {
             let mode = if st.damping_rate > 0.0 {
                 format!(
                     "fastest damping mode {:.1} 1/s (mostly {})",

@@ -68,7 +68,7 @@ impl PlantStepper {
                 ArmConfig {
                     truth: arm.truth,
                     period_s: scenario.period_s,
-                    substeps: scenario.spec.plant.substeps,
+                    substeps: scenario.substeps,
                     coulomb_friction: scenario.spec.plant.coulomb_friction,
                     torque_limit: arm.torque_limit,
                 },

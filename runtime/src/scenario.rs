@@ -105,9 +105,10 @@ pub struct PlantSpec {
     /// The torque loop's period (µs): every process ticks at this rate.
     #[serde(default = "default_period_us")]
     pub period_us: u32,
-    /// RK4 steps per period in the plant's integration (at least 1).
-    #[serde(default = "one")]
-    pub substeps: u32,
+    /// RK4 steps per period in the plant's integration: 1 to 100, or `"auto"` (an arm: as
+    /// many as its fastest damping mode needs with a margin of two, see `executive check`).
+    #[serde(default)]
+    pub substeps: Substeps,
     /// An arm's initial joint angles (degrees), one per joint.
     #[serde(default)]
     pub initial_q_deg: Option<Vec<f64>>,
@@ -134,9 +135,78 @@ pub struct PlantSpec {
 fn default_period_us() -> u32 {
     1000
 }
-fn one() -> u32 {
-    1
+/// `plant.substeps`: a count, or `"auto"`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Substeps {
+    Count(u32),
+    /// As many as the arm's fastest damping mode needs: λ·h/substeps at most half of RK4's
+    /// bound ([`stability::AUTO_STEP`]); 1 for the free camera.
+    Auto,
 }
+
+impl Default for Substeps {
+    fn default() -> Self {
+        Self::Count(1)
+    }
+}
+
+impl Serialize for Substeps {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Count(n) => s.serialize_u32(*n),
+            Self::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Substeps {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Substeps;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a whole number of RK4 steps (1 to 100) or \"auto\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Substeps, E> {
+                u32::try_from(v)
+                    .map(Substeps::Count)
+                    .map_err(|_| E::custom(format!("{v} RK4 steps: at most 100")))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Substeps, E> {
+                u64::try_from(v)
+                    .map_err(|_| E::custom(format!("{v} RK4 steps: at least 1")))
+                    .and_then(|v| self.visit_u64(v))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Substeps, E> {
+                if v == "auto" {
+                    Ok(Substeps::Auto)
+                } else {
+                    Err(E::custom(format!(
+                        "`{}`: a whole number of RK4 steps (1 to 100) or \"auto\"",
+                        v.chars().take(40).collect::<String>()
+                    )))
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
+#[cfg(feature = "reference")]
+impl schemars::JsonSchema for Substeps {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Substeps".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "oneOf": [
+                { "type": "integer", "minimum": 1, "maximum": 100 },
+                { "const": "auto" }
+            ]
+        })
+    }
+}
+
 fn identity_pose() -> PoseSpec {
     PoseSpec {
         position_m: [0.0; 3],
@@ -747,6 +817,8 @@ pub struct Scenario {
     pub initial_estimate: RigidMotion,
     pub ticks: u64,
     pub period_s: f64,
+    /// The plant's RK4 steps per period (`plant.substeps`, with `"auto"` resolved).
+    pub substeps: u32,
 }
 
 /// The fewest joints an arm may have: the camera's six body velocities need as many.
@@ -864,7 +936,7 @@ impl Scenario {
         all_visible("goal", &intrinsics, &goal, &target)?;
         let o = &spec.observer;
         o.validate(c.rate_hz)?;
-        let (arm, initial_camera) = body(&spec)?;
+        let (arm, initial_camera, substeps) = body(&spec)?;
         for (i, k) in spec.controller.k_c.iter().enumerate() {
             positive(&format!("controller.k_c[{i}]"), *k)?;
         }
@@ -911,6 +983,7 @@ impl Scenario {
             initial_estimate,
             ticks,
             period_s,
+            substeps,
             spec,
         })
     }
@@ -1004,10 +1077,12 @@ impl PlantSpec {
                 format!("must be in 100..=100000, got {}", p.period_us),
             ));
         }
-        if !(1..=100).contains(&p.substeps) {
+        if let Substeps::Count(n) = p.substeps
+            && !(1..=100).contains(&n)
+        {
             return Err(err(
                 "plant.substeps",
-                format!("must be in 1..=100, got {}", p.substeps),
+                format!("must be in 1..=100 or \"auto\", got {n}"),
             ));
         }
         let period_s = f64::from(p.period_us) * 1e-6;
@@ -1235,7 +1310,7 @@ impl SupervisionSpec {
 
 /// The robot the kind names, and the camera's initial pose: an arm from its initial joint
 /// angles, the free camera from its pose.
-fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError> {
+fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion, u32), ScenarioError> {
     let p = &spec.plant;
     if p.kind != PlantKind::Urdf && p.urdf.is_some() {
         return Err(err("plant.urdf", "only for kind = \"urdf\""));
@@ -1249,13 +1324,18 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
                 ));
             }
             let arm = build_arm(p, &spec.controller)?;
-            stability::check(&arm, f64::from(p.period_us) * 1e-6, p.substeps.max(1))?;
+            let h = f64::from(p.period_us) * 1e-6;
+            let substeps = match p.substeps {
+                Substeps::Count(n) => n,
+                Substeps::Auto => stability::auto_substeps(&arm, h)?,
+            };
+            stability::check(&arm, h, substeps)?;
             let kin = arm
                 .truth
                 .kinematics(&arm.q0)
                 .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
             let camera = *kin.camera();
-            (Some(arm), camera)
+            (Some(arm), camera, substeps)
         }
         PlantKind::FreeCamera => {
             for (key, set) in [
@@ -1296,7 +1376,12 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion), ScenarioError
                 ));
             };
             pose_finite("plant.initial_camera", pose)?;
-            (None, pose.to_motion())
+            // The free camera integrates its velocity exactly: nothing for "auto" to judge.
+            let substeps = match p.substeps {
+                Substeps::Count(n) => n,
+                Substeps::Auto => 1,
+            };
+            (None, pose.to_motion(), substeps)
         }
     })
 }

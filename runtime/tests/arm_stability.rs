@@ -116,6 +116,55 @@ fn a_damping_rk4_cannot_integrate_is_refused_with_the_substeps_that_can() {
     assert!(s.is_err(), "substeps = {} is still unstable", needed - 1);
 }
 
+/// `plant.substeps = "auto"` on the same damped wrist: the fewest substeps that keep the
+/// fastest damping mode's λ·h/substeps at or below half of RK4's bound, computed here from the
+/// mode's rate; one fewer would not.
+#[test]
+fn auto_substeps_are_the_fewest_within_half_the_rk4_bound() {
+    use runtime::scenario::stability::{AUTO_STEP, RK4_REAL_BOUND, of};
+    assert_eq!(AUTO_STEP, RK4_REAL_BOUND / 2.0);
+    let damped = |u: String| {
+        in_element(&u, "joint", "panda_joint7", |j| {
+            j.replace("damping=\"0.003\"", "damping=\"200\"")
+        })
+    };
+    let auto = |t: String| t.replace("substeps = 1 ", "substeps = \"auto\" ");
+    let s = load(
+        "damped_auto",
+        "panda-eye-in-hand.toml",
+        "panda.urdf",
+        damped,
+        auto,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let arm = s.arm.as_ref().unwrap();
+    let rate = of(arm, s.period_s, 1).unwrap().damping_rate;
+    let n = s.substeps;
+    assert!(n > 1, "{n} substeps for a mode of {rate} 1/s");
+    assert!(rate * s.period_s / f64::from(n) <= AUTO_STEP, "{n}: {rate}");
+    assert!(
+        rate * s.period_s / f64::from(n - 1) > AUTO_STEP,
+        "{} would do",
+        n - 1
+    );
+    // The shipped Panda's wrist needs one.
+    let undamped = load("auto", "panda-eye-in-hand.toml", "panda.urdf", |u| u, auto).unwrap();
+    assert_eq!(undamped.substeps, 1);
+    // A word other than "auto" is refused naming the key.
+    let e = load(
+        "fast",
+        "panda-eye-in-hand.toml",
+        "panda.urdf",
+        |u| u,
+        |t| t.replace("substeps = 1 ", "substeps = \"fast\" "),
+    )
+    .unwrap_err();
+    assert!(
+        e.contains("plant.substeps") && e.contains("\"auto\""),
+        "{e}"
+    );
+}
+
 /// K_ξ far beyond what a torque held over 1 ms can hold on a light wrist: refused naming
 /// `controller.k_xi`, the joint and the largest stable value, which is then accepted.
 #[test]

@@ -274,6 +274,14 @@ pub fn constants() -> Vec<(&'static str, String)> {
                 in_words(runtime::scenario::MIN_ARM_JOINTS)
             ),
         ),
+        (
+            "your-robot.md",
+            format!(
+                "the fewest that keep λ·h/substeps at or below {} (half the bound, a margin for the accuracy RK4 loses near it), at most {};",
+                runtime::scenario::stability::AUTO_STEP,
+                runtime::scenario::stability::MAX_SUBSTEPS
+            ),
+        ),
     ]
 }
 

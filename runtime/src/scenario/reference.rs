@@ -148,8 +148,18 @@ fn type_name(defs: &Map<String, Value>, schema: &Value) -> String {
                 .map(|c| format!("`\"{c}\"`"))
                 .collect();
             format!("one of {}", names.join(", "))
-        } else {
+        } else if one.iter().any(|v| is_table(resolve(defs, v))) {
             "table (see below)".into()
+        } else {
+            // A value or a word (`substeps`: a count or "auto").
+            let names: Vec<String> = one
+                .iter()
+                .map(|v| match v.get("const").and_then(Value::as_str) {
+                    Some(c) => format!("`\"{c}\"`"),
+                    None => type_name(defs, v),
+                })
+                .collect();
+            names.join(" or ")
         }
     } else if let Some(e) = s.get("enum").and_then(Value::as_array) {
         let names: Vec<String> = e

@@ -19,6 +19,12 @@ use nalgebra::DMatrix;
 /// RK4's stability bound on the negative real axis: |R(z)| ≤ 1 for z ∈ [−2.785, 0].
 pub const RK4_REAL_BOUND: f64 = 2.785;
 
+/// What `plant.substeps = "auto"` keeps λ·h/substeps at or below: half of RK4's bound.
+pub const AUTO_STEP: f64 = RK4_REAL_BOUND / 2.0;
+
+/// The most substeps "auto" may choose (the key's own limit).
+pub const MAX_SUBSTEPS: u32 = 100;
+
 /// How far above 1 the sampled loop's spectral radius must be to be refused: the estimate's
 /// own error (‖A^4096‖^(1/4096)) is below it.
 pub const RADIUS_TOLERANCE: f64 = 1e-3;
@@ -177,6 +183,23 @@ fn spectral_radius(a: &DMatrix<f64>) -> f64 {
 /// names the joint when the mass matrix is singular.
 pub fn of(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioError> {
     Ok(Sampled::at(arm, h)?.figures(arm, h, substeps))
+}
+
+/// `plant.substeps = "auto"`: the fewest RK4 steps per period that keep the arm's fastest
+/// damping mode at or below [`AUTO_STEP`]; refused when that is more than [`MAX_SUBSTEPS`].
+pub fn auto_substeps(arm: &Arm, h: f64) -> Result<u32, ScenarioError> {
+    let (rate, _) = Sampled::at(arm, h)?.fastest_damping();
+    let needed = (rate * h / AUTO_STEP).ceil().max(1.0);
+    if needed > f64::from(MAX_SUBSTEPS) {
+        return Err(err(
+            "plant.substeps",
+            format!(
+                "\"auto\" would need {needed} RK4 steps per period for the arm's fastest damping \
+                 mode ({rate:.4} 1/s), more than {MAX_SUBSTEPS}: lower the joint's damping or the period"
+            ),
+        ));
+    }
+    Ok(needed as u32)
 }
 
 /// Refuses an arm the loop cannot integrate or hold, naming the key, the number, the bound and
