@@ -61,6 +61,13 @@ pub fn describe(scenario: &Scenario) -> String {
                 st.track_radius,
                 st.hold_radius
             );
+            t += &format!(
+                "  gravity at the initial posture: at most {:.0} % of a joint's torque limit ({})\n",
+                st.gravity_share * 100.0,
+                a.joint_names
+                    .get(st.gravity_joint)
+                    .map_or("?", String::as_str)
+            );
         }
     }
     t += &format!(

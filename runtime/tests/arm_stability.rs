@@ -165,6 +165,43 @@ fn auto_substeps_are_the_fewest_within_half_the_rk4_bound() {
     );
 }
 
+/// Torque limits too small to hold the initial posture against gravity: refused naming the
+/// joint's `plant.torque_limit_nm` entry and the torque it needs, computed here with the true
+/// robot's RNEA at q0; a limit just above that is accepted.
+#[test]
+fn a_torque_limit_that_cannot_hold_the_initial_posture_is_refused() {
+    let path = root().join("scenarios/ur5-eye-in-hand.toml");
+    let s = Scenario::load(&path).unwrap();
+    let arm = s.arm.as_ref().unwrap();
+    let g = arm.truth.kinematics(&arm.q0).unwrap().gravity();
+    let j = (0..6)
+        .max_by(|&a, &b| g[a].abs().total_cmp(&g[b].abs()))
+        .unwrap();
+    let need = g[j].abs();
+    assert!(need > 1.0, "joint {j} needs only {need} N m");
+    let with_limit = |limit: f64| {
+        let mut limits = arm.torque_limit.as_slice()[..6].to_vec();
+        limits[j] = limit;
+        let list: Vec<String> = limits.iter().map(|l| format!("{l:?}")).collect();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let text = text.replace(
+            "[plant]\n",
+            &format!("[plant]\ntorque_limit_nm = [{}]\n", list.join(", ")),
+        );
+        let d = dir(&format!("gravity_{limit}"));
+        let text = text.replace("\"../robots/", &format!("\"{}/robots/", root().display()));
+        std::fs::write(d.join("s.toml"), text).unwrap();
+        Scenario::load(&d.join("s.toml")).map_err(|e| e.to_string())
+    };
+    let e = with_limit(0.9 * need).unwrap_err();
+    assert!(
+        e.contains(&format!("plant.torque_limit_nm[{j}]"))
+            && e.contains(&format!("needs {need:.2} N m")),
+        "{e}"
+    );
+    assert!(with_limit(1.1 * need).is_ok());
+}
+
 /// K_ξ far beyond what a torque held over 1 ms can hold on a light wrist: refused naming
 /// `controller.k_xi`, the joint and the largest stable value, which is then accepted.
 #[test]

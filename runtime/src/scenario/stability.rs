@@ -11,7 +11,9 @@
 //!   the dynamics, ξ_{k+1} = (Φ − Γ K) ξ_k with Φ = exp(−M⁻¹D h) and Γ = ∫₀ʰ exp(−M⁻¹D s) ds M⁻¹;
 //!   its spectral radius must be below 1.
 //!
-//! Gravity, Coriolis and the visual loop are slower than these modes and left out.
+//! - holding the initial posture against gravity must be within every joint's torque limit.
+//!
+//! Beyond that, gravity, Coriolis and the visual loop are slower than these modes and left out.
 
 use super::{Arm, ScenarioError, err};
 use nalgebra::DMatrix;
@@ -42,6 +44,10 @@ pub struct Stability {
     /// Spectral radius of the sampled loop with K_ξ, and with the hold damping.
     pub track_radius: f64,
     pub hold_radius: f64,
+    /// The largest share of a joint's torque limit that holding the initial posture against
+    /// gravity takes (the true robot, payload included), and that joint.
+    pub gravity_share: f64,
+    pub gravity_joint: usize,
 }
 
 /// The arm's linear damping dynamics at q0 (size n) and its sampled loop over one period:
@@ -52,6 +58,8 @@ struct Sampled {
     d: DMatrix<f64>,
     phi: DMatrix<f64>,
     gamma: DMatrix<f64>,
+    /// g(q0) of the true robot, per joint.
+    gravity: Vec<f64>,
 }
 
 impl Sampled {
@@ -63,6 +71,7 @@ impl Sampled {
             .kinematics(&arm.q0)
             .map_err(|e| err("plant.initial_q_deg", e.to_string()))?;
         let full = kin.crba();
+        let gravity = kin.gravity().as_slice()[..n].to_vec();
         let m = DMatrix::from_fn(n, n, |i, j| full[(i, j)]);
         let d = diagonal(&arm.truth.dynamics.viscous.as_slice()[..n]);
         let Some(chol) = m.clone().cholesky() else {
@@ -90,6 +99,7 @@ impl Sampled {
         Ok(Self {
             phi: e.view((0, 0), (n, n)).into_owned(),
             gamma: e.view((0, n), (n, n)).into_owned(),
+            gravity,
             m,
             m_inv,
             d,
@@ -145,7 +155,13 @@ impl Sampled {
     fn figures(&self, arm: &Arm, h: f64, substeps: u32) -> Stability {
         let n = self.m.nrows();
         let (rate, joint) = self.fastest_damping();
+        let (gravity_joint, gravity_share) = (0..n)
+            .map(|j| (j, self.gravity[j].abs() / arm.torque_limit[j]))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
         Stability {
+            gravity_share,
+            gravity_joint,
             damping_rate: rate,
             damping_joint: joint,
             rk4_step: rate * h / f64::from(substeps),
@@ -213,6 +229,21 @@ pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioErro
             .map_or("?", String::as_str)
             .to_string()
     };
+    if s.gravity_share > 1.0 {
+        let j = s.gravity_joint;
+        return Err(err(
+            format!("plant.torque_limit_nm[{j}]"),
+            format!(
+                "joint `{}` needs {:.2} N m to hold the initial posture against gravity (the true \
+                 robot, its payload included), above its torque limit of {} N m: the arm would \
+                 fall from the first tick; raise the limit or start from another \
+                 plant.initial_q_deg",
+                name(j),
+                sampled.gravity[j].abs(),
+                arm.torque_limit[j]
+            ),
+        ));
+    }
     if s.rk4_step > RK4_REAL_BOUND {
         return Err(err(
             "plant.substeps",
