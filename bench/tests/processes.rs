@@ -321,6 +321,49 @@ fn check_names_a_urdf_arm_its_file_and_its_joints() {
     );
 }
 
+/// Where the camera starts and where the target is seen: at the goal the planar target lies at
+/// g_d's depth (0.4 m in the shipped file) with every point in the image, and `--views` writes
+/// the points of both views, the image border around them, as SVG.
+#[test]
+fn check_says_where_the_target_is_seen_and_draws_both_views() {
+    let dir = tmp("views");
+    let svg = dir.join("views.svg");
+    let out = Command::new(bin("executive"))
+        .arg("check")
+        .arg(scenario_path("puma-eye-in-hand"))
+        .arg("--views")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let s = runtime::scenario::Scenario::load(&scenario_path("puma-eye-in-hand")).unwrap();
+    let c = s.initial_camera.p;
+    assert!(
+        text.contains(&format!(
+            "camera at the start: at [{:.3}, {:.3}, {:.3}] m in the world",
+            c.x, c.y, c.z
+        )),
+        "{text}"
+    );
+    let z = s.goal.p.z;
+    assert!(
+        text.contains(&format!(
+            "target at the goal: {z:.3} to {z:.3} m in front, 5 of 5 points in the image"
+        )),
+        "{text}"
+    );
+    assert!(
+        text.contains("target at the start: ") && text.contains("5 of 5 points"),
+        "{text}"
+    );
+    let picture = std::fs::read_to_string(&svg).unwrap();
+    for label in ["image border", "target at the start", "target at the goal"] {
+        assert!(picture.contains(label), "{label} not in the picture");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn check_prints_the_plan_and_refuses_a_bad_file() {
     let out = Command::new(bin("executive"))

@@ -27,48 +27,7 @@ pub fn describe(scenario: &Scenario) -> String {
         }
     );
     if let Some(a) = &scenario.arm {
-        let urdf = sp.plant.urdf.as_ref().map_or(String::new(), |u| {
-            format!(
-                " from {} ({} to {})",
-                u.path.display(),
-                u.base_link,
-                u.tip_link
-            )
-        });
-        t += &format!(
-            "  robot: {}, {} joints{urdf}: {}\n",
-            a.name,
-            a.nominal.dof(),
-            a.joint_names.join(", ")
-        );
-        if let Ok(st) = runtime::scenario::stability::of(a, scenario.period_s, scenario.substeps) {
-            let mode = if st.damping_rate > 0.0 {
-                format!(
-                    "fastest damping mode {:.1} 1/s (mostly {})",
-                    st.damping_rate,
-                    a.joint_names
-                        .get(st.damping_joint)
-                        .map_or("?", String::as_str)
-                )
-            } else {
-                "no viscous damping".to_string()
-            };
-            t += &format!(
-                "  loop: {mode}: RK4 step {:.3} against its bound {} ({} substep(s) needed); a held damping torque scales per tick by {:.3} with K_xi, {:.3} with the hold damping (below 1 is stable)\n",
-                st.rk4_step,
-                runtime::scenario::stability::RK4_REAL_BOUND,
-                st.substeps_needed,
-                st.track_radius,
-                st.hold_radius
-            );
-            t += &format!(
-                "  gravity at the initial posture: at most {:.0} % of a joint's torque limit ({})\n",
-                st.gravity_share * 100.0,
-                a.joint_names
-                    .get(st.gravity_joint)
-                    .map_or("?", String::as_str)
-            );
-        }
+        t += &describe_arm(scenario, a);
     }
     t += &format!(
         "  camera: {} Hz, latency {} s ({} ticks), noise {} px, {} points\n",
@@ -78,6 +37,7 @@ pub fn describe(scenario: &Scenario) -> String {
         sp.camera.noise_px,
         scenario.target.len()
     );
+    t += &describe_views(scenario);
     t += &format!(
         "  observer: velocity {:?}, K_e {:?}\n",
         sp.observer.velocity_input, sp.observer.k_e
@@ -189,4 +149,154 @@ fn describe_faults(scenario: &Scenario) -> String {
         );
     }
     t
+}
+
+/// The robot: its joints, and how the 1 kHz loop and gravity judge it (see
+/// `runtime::scenario::stability`).
+fn describe_arm(scenario: &Scenario, a: &runtime::scenario::Arm) -> String {
+    let sp = &scenario.spec;
+    let mut t = String::new();
+    let urdf = sp.plant.urdf.as_ref().map_or(String::new(), |u| {
+        format!(
+            " from {} ({} to {})",
+            u.path.display(),
+            u.base_link,
+            u.tip_link
+        )
+    });
+    t += &format!(
+        "  robot: {}, {} joints{urdf}: {}\n",
+        a.name,
+        a.nominal.dof(),
+        a.joint_names.join(", ")
+    );
+    if let Ok(st) = runtime::scenario::stability::of(a, scenario.period_s, scenario.substeps) {
+        let mode = if st.damping_rate > 0.0 {
+            format!(
+                "fastest damping mode {:.1} 1/s (mostly {})",
+                st.damping_rate,
+                a.joint_names
+                    .get(st.damping_joint)
+                    .map_or("?", String::as_str)
+            )
+        } else {
+            "no viscous damping".to_string()
+        };
+        t += &format!(
+            "  loop: {mode}: RK4 step {:.3} against its bound {} ({} substep(s) needed); a held damping torque scales per tick by {:.3} with K_xi, {:.3} with the hold damping (below 1 is stable)\n",
+            st.rk4_step,
+            runtime::scenario::stability::RK4_REAL_BOUND,
+            st.substeps_needed,
+            st.track_radius,
+            st.hold_radius
+        );
+        t += &format!(
+            "  gravity at the initial posture: at most {:.0} % of a joint's torque limit ({})\n",
+            st.gravity_share * 100.0,
+            a.joint_names
+                .get(st.gravity_joint)
+                .map_or("?", String::as_str)
+        );
+    }
+    t
+}
+
+/// The target as the camera sees it at the start (the true pose at q0) and at the goal g_d:
+/// the camera's place in the world, the points' depths and where they fall in the image.
+fn describe_views(scenario: &Scenario) -> String {
+    let c = &scenario.initial_camera.p;
+    let mut t = format!(
+        "  camera at the start: at [{:.3}, {:.3}, {:.3}] m in the world\n",
+        c.x, c.y, c.z
+    );
+    for (when, g) in [
+        ("start", scenario.initial_relative_pose()),
+        ("goal", scenario.goal),
+    ] {
+        let v = View::of(scenario, &g);
+        t += &format!(
+            "  target at the {when}: {:.3} to {:.3} m in front, {} of {} points in the image, u {:.0}..{:.0} px, v {:.0}..{:.0} px (the image is {:.0} x {:.0})\n",
+            v.depth.0,
+            v.depth.1,
+            v.visible,
+            scenario.target.len(),
+            v.u.0,
+            v.u.1,
+            v.v.0,
+            v.v.1,
+            scenario.intrinsics.width(),
+            scenario.intrinsics.height()
+        );
+    }
+    t
+}
+
+/// Where the target's points fall for the relative pose `g`.
+struct View {
+    depth: (f64, f64),
+    visible: usize,
+    u: (f64, f64),
+    v: (f64, f64),
+    points: Vec<(f64, f64)>,
+}
+
+impl View {
+    fn of(scenario: &Scenario, g: &model::se3::RigidMotion) -> Self {
+        let target = &scenario.target;
+        let f = model::camera::project(&scenario.intrinsics, g, target);
+        let span = |xs: &mut dyn Iterator<Item = f64>| {
+            xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x), b.max(x))
+            })
+        };
+        let depth = span(&mut (0..target.len()).map(|i| g.act(&target.points()[i]).z));
+        let points: Vec<(f64, f64)> = (0..target.len())
+            .filter(|&i| f.is_valid(i))
+            .map(|i| (f.f[i].x, f.f[i].y))
+            .collect();
+        Self {
+            depth,
+            visible: points.len(),
+            u: span(&mut points.iter().map(|p| p.0)),
+            v: span(&mut points.iter().map(|p| p.1)),
+            points,
+        }
+    }
+}
+
+/// `executive check --views FILE`: the target's points in the image at the start and at the
+/// goal, within the image's border (SVG).
+pub fn views_svg(scenario: &Scenario) -> String {
+    let start = View::of(scenario, &scenario.initial_relative_pose());
+    let goal = View::of(scenario, &scenario.goal);
+    let xy = |v: &View| -> (Vec<f64>, Vec<f64>) { v.points.iter().copied().unzip() };
+    let ((su, sv), (gu, gv)) = (xy(&start), xy(&goal));
+    let (w, h) = (scenario.intrinsics.width(), scenario.intrinsics.height());
+    let border = ([0.0, w, w, 0.0, 0.0], [0.0, 0.0, h, h, 0.0]);
+    let series = [
+        crate::svg::Series::line("image border", &border.0, &border.1),
+        crate::svg::Series {
+            label: "target at the start",
+            x: &su,
+            y: &sv,
+            points: true,
+        },
+        crate::svg::Series {
+            label: "target at the goal",
+            x: &gu,
+            y: &gv,
+            points: true,
+        },
+    ];
+    crate::svg::Plot {
+        title: "The target in the image: at the start and at the goal",
+        x_label: "u (px)",
+        y_label: "v (px)",
+        log_y: false,
+        invert_y: true,
+        x_range: Some((-0.05 * w, 1.05 * w)),
+        y_range: Some((-0.05 * h, 1.05 * h)),
+        hlines: vec![],
+    }
+    .render(&series)
 }

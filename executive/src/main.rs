@@ -34,6 +34,9 @@ enum Cmd {
         /// controller cannot be split)
         #[arg(long, value_parser = runtime::placement::parse_remote)]
         remote: Option<Role>,
+        /// Write the target's points in the image at the start and at the goal (SVG) here
+        #[arg(long, value_name = "FILE")]
+        views: Option<PathBuf>,
     },
     /// Remove what a run left in iceoryx2's directories (after a crash, or after processes
     /// started by hand, e.g. by scripts/launch.sh). Refuses while a process of the run lives.
@@ -73,7 +76,11 @@ fn main() -> ExitCode {
     // The run folder, the run log and iceoryx2's files are owner-only from the start.
     runtime::owned::owner_only_umask();
     match cli.command {
-        Cmd::Check { scenario, remote } => check(&scenario, remote),
+        Cmd::Check {
+            scenario,
+            remote,
+            views,
+        } => check(&scenario, remote, views.as_deref()),
         Cmd::Clean { run_id } => match clean(&run_id) {
             Ok(n) => {
                 say(&format!("removed {n} files of run {run_id}\n"));
@@ -130,12 +137,21 @@ fn main() -> ExitCode {
 
 /// `executive check`: the scenario in words, and the placement if one is given; exit 2 with
 /// the error if the scenario is refused.
-fn check(scenario: &Path, remote: Option<Role>) -> ExitCode {
+fn check(scenario: &Path, remote: Option<Role>, views: Option<&Path>) -> ExitCode {
     match Scenario::load(scenario) {
         Ok(s) => {
             say(&executive::check::describe(&s));
             if let Some(r) = remote {
                 say(&runtime::placement::describe(&s, r));
+            }
+            if let Some(file) = views {
+                if let Err(e) =
+                    runtime::owned::write_whole(file, executive::check::views_svg(&s).as_bytes())
+                {
+                    eprintln!("executive check: --views {}: {e}", file.display());
+                    return ExitCode::from(runtime::exit::WRITE_FAILED);
+                }
+                say(&format!("views written to {}\n", file.display()));
             }
             ExitCode::SUCCESS
         }

@@ -268,6 +268,13 @@ pub fn constants() -> Vec<(&'static str, String)> {
             ),
         ),
         (
+            "paper.md",
+            format!(
+                "a frame with fewer than {} such points",
+                model::camera::MIN_POINTS
+            ),
+        ),
+        (
             "your-robot.md",
             format!(
                 "the camera's six velocities need at least {}",
