@@ -372,6 +372,101 @@ fn a_node_counter_name_another_user_made_first_is_refused_by_name_and_left_as_it
     std::fs::remove_dir_all(&victim).unwrap();
 }
 
+/// `--out` folders another user made first, given to root's `executive run`: a 0777 folder with
+/// a FIFO named scenario.toml and a symlink named report.json in it (the executive blocked in
+/// open() on the FIFO for ever, and wrote through the symlink), a symlink to a folder (whose
+/// target got the whole run), and a folder of theirs. Each is refused by its path before the
+/// run starts, nothing in it or behind it changes, and nothing blocks.
+#[test]
+fn an_out_folder_another_user_made_first_is_refused_and_nothing_in_it_changes() {
+    require_root();
+    let (victim, sentinel) = victim_with_sentinel("victim-out");
+    let base = scratch("theirs-out");
+    std::os::unix::fs::chown(&base, Some(NOBODY), Some(NOBODY)).unwrap();
+    let open = base.join("open");
+    let link = base.join("link");
+    let theirs = base.join("theirs");
+    let (o, l, t) = (
+        open.to_str().unwrap(),
+        link.to_str().unwrap(),
+        theirs.to_str().unwrap(),
+    );
+    let fifo = format!("{o}/scenario.toml");
+    let report = format!("{o}/report.json");
+    for args in [
+        vec!["mkdir", "-m", "0777", o],
+        vec!["mkfifo", "-m", "0666", fifo.as_str()],
+        vec!["ln", "-s", sentinel.to_str().unwrap(), report.as_str()],
+        vec!["ln", "-s", victim.to_str().unwrap(), l],
+        vec!["mkdir", "-m", "0755", t],
+    ] {
+        let made = as_nobody(&args);
+        assert!(made.status.success(), "{args:?}: {}", stderr(&made));
+    }
+    // mkdir -m is subject to nobody's umask; the folder must be open to all.
+    let chmod = as_nobody(&["chmod", "0777", o]);
+    assert!(chmod.status.success(), "{}", stderr(&chmod));
+    let entries = [
+        open.clone(),
+        PathBuf::from(&fifo),
+        PathBuf::from(&report),
+        link.clone(),
+        theirs.clone(),
+    ];
+    let before: Vec<_> = entries.iter().map(|p| fingerprint(p)).collect();
+    for (out, says) in [
+        // Refused for its owner first (it is also writable by others).
+        (
+            &open,
+            format!("{o} belongs to uid {NOBODY}, not to this user (uid 0)"),
+        ),
+        (&link, format!("{l} is a symlink; refusing to follow it")),
+        (
+            &theirs,
+            format!("{t} belongs to uid {NOBODY}, not to this user (uid 0)"),
+        ),
+    ] {
+        let sc = scenario();
+        let run = common::output_within(
+            Command::new(bin("executive"))
+                .args([
+                    "run",
+                    sc.to_str().unwrap(),
+                    "--mode",
+                    "lockstep",
+                    "--duration",
+                    "0.5",
+                ])
+                .args(["--quiet", "--out", out.to_str().unwrap()])
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+            common::HANG,
+            &format!("executive run --out {}", out.display()),
+        );
+        let said = stderr(&run);
+        assert_eq!(run.status.code(), Some(2), "{}: {said}", out.display());
+        assert!(said.contains(&says), "{said}");
+    }
+    let after: Vec<_> = entries.iter().map(|p| fingerprint(p)).collect();
+    assert_eq!(after, before, "an entry of the other user's changed");
+    assert_untouched(&sentinel);
+    let in_victim: Vec<_> = std::fs::read_dir(&victim)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(
+        in_victim,
+        vec![sentinel.clone()],
+        "the run wrote behind the symlink"
+    );
+    std::fs::remove_dir_all(&base).unwrap();
+    std::fs::remove_dir_all(&victim).unwrap();
+}
+
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {
         out.push(e.path());
