@@ -31,13 +31,21 @@ impl IpcError {
         }
     }
 
-    /// What was being done when `source` failed.
+    /// What was being done when `source` failed (iceoryx2's error); with how little
+    /// `/dev/shm` has left when that is below [`SHM_NEARLY_FULL`], the likely cause (iceoryx2's
+    /// error does not say it).
     pub fn caused<E: std::error::Error + Send + Sync + 'static>(
         what: impl Into<String>,
         source: E,
     ) -> Self {
+        let mut what = what.into();
+        if let Ok(free) = owned::free_bytes(std::path::Path::new(SHM_DIR))
+            && free < SHM_NEARLY_FULL
+        {
+            what += &format!(" ({SHM_DIR} has {free} bytes free)");
+        }
         Self {
-            what: what.into(),
+            what,
             detail: format!("{source:?}"),
             source: Some(Box::new(source)),
         }
@@ -275,19 +283,11 @@ impl RunId {
     /// are not iceoryx2's and are left alone.
     pub fn check_shm_names(&self) -> Result<(), IpcError> {
         use std::os::unix::fs::{FileTypeExt, MetadataExt};
-        let prefix = self.prefix();
         let Ok(rd) = std::fs::read_dir(SHM_DIR) else {
             return Ok(());
         };
-        let iceoryx2s = |name: &str| {
-            name.strip_prefix(&prefix).is_some_and(|rest| {
-                rest.len() > 40
-                    && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
-                    && rest.as_bytes()[40] == b'_'
-            })
-        };
         for entry in rd.flatten() {
-            if !iceoryx2s(&entry.file_name().to_string_lossy()) {
+            if !self.is_iceoryx2_name(&entry.file_name().to_string_lossy()) {
                 continue;
             }
             // Not followed: a symlink is seen as one.
@@ -315,6 +315,15 @@ impl RunId {
             )));
         }
         Ok(())
+    }
+
+    /// A name of iceoryx2's for this run in `/dev/shm`: the prefix, 40 hex digits and `_`.
+    fn is_iceoryx2_name(&self, name: &str) -> bool {
+        name.strip_prefix(&self.prefix()).is_some_and(|rest| {
+            rest.len() > 40
+                && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                && rest.as_bytes()[40] == b'_'
+        })
     }
 
     fn root_is_ours(&self) -> bool {
@@ -357,6 +366,9 @@ impl RunId {
 /// 1704-byte telemetry most; 29 MB with 4); a restarted process adds its own (the
 /// controller's telemetry publisher about 21 MB).
 pub const SHM_BYTES_NEEDED: u64 = 80 << 20;
+
+/// Below this much free (bytes) an iceoryx2 error is reported with how full `/dev/shm` is.
+pub const SHM_NEARLY_FULL: u64 = 4 << 20;
 
 /// Refuses to create anything in a `/dev/shm` that cannot hold a run: a segment past the
 /// end of a full tmpfs is a SIGBUS at its first touch, not an error.
