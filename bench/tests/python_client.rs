@@ -135,12 +135,7 @@ fn a_python_pid_controller_drives_a_hand_started_plant() {
     assert_eq!(s["paths"]["torque_round_trip"]["samples"], 3000);
     assert_eq!(s["paths"]["torque_round_trip"]["lost"], 0);
     // `executive clean` removes what the hand-started set left, as the README says.
-    let clean = Command::new(bin("executive"))
-        .args(["clean", "--run-id", run.as_str()])
-        .output()
-        .unwrap();
-    assert!(clean.status.success(), "{clean:?}");
-    common::nothing_of_the_run_left(run.as_str(), "python client");
+    common::clean_and_check(run.as_str(), "python client");
 }
 
 /// `vfx.Plant.start` on the UR5 in `mode`: the example's PID (the UR5's gains) against the
@@ -489,12 +484,7 @@ fn the_plants_lockstep_wait_for_a_silent_client_is_a_flag() {
             assert_eq!(summary["extra"]["safe_stop"], false, "{summary}");
         }
         // A hand-started set leaves its files to `executive clean`.
-        let clean = Command::new(bin("executive"))
-            .args(["clean", "--run-id", run.as_str()])
-            .output()
-            .unwrap();
-        assert!(clean.status.success(), "{clean:?}");
-        common::nothing_of_the_run_left(run.as_str(), "lockstep wait");
+        common::clean_and_check(run.as_str(), "lockstep wait");
     }
     let bad = Command::new(bin("plant"))
         .args([

@@ -644,25 +644,9 @@ fn a_clients_stop_is_in_the_run_log_and_the_report() {
             })
             .unwrap();
         // The publisher stays until the plant has taken the STOP (a state in its safe stop).
-        let states = runtime::ipc::Subscriber::<runtime::contract::JointState>::create(
-            &node,
-            services::JOINT_STATE,
-            16,
-        )
-        .unwrap();
-        let until = std::time::Instant::now() + common::HANG;
-        'taken: loop {
-            while let Ok(Some(j)) = states.receive() {
-                if j.flags & runtime::contract::flags::SAFE_STOP != 0 {
-                    break 'taken;
-                }
-            }
-            assert!(
-                std::time::Instant::now() < until,
-                "the STOP was never taken"
-            );
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
+        common::wait_for_state(&run_id, common::HANG, "the STOP taken", |j| {
+            j.flags & runtime::contract::flags::SAFE_STOP != 0
+        });
     }
     let (status, said) = run.wait();
     assert_eq!(status.code(), Some(1), "{said:#?}");

@@ -60,15 +60,23 @@ fn stderr(o: &Output) -> String {
 }
 
 /// `executive <args>` with XDG_RUNTIME_DIR set to `xdg` (None: unset), so that the test has a
-/// base directory of its own instead of the shared `/tmp/vfx_0`.
+/// base directory of its own instead of the shared `/tmp/vfx_0`; one that does not end within
+/// [`common::HANG`] (blocked on something another user planted) fails the test.
 fn executive(args: &[&str], xdg: Option<&Path>) -> Output {
     let mut c = Command::new(bin("executive"));
-    c.args(args).stdin(Stdio::null());
+    c.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     match xdg {
         Some(x) => c.env("XDG_RUNTIME_DIR", x),
         None => c.env_remove("XDG_RUNTIME_DIR"),
     };
-    c.output().unwrap()
+    common::output_within(
+        c.spawn().unwrap(),
+        common::HANG,
+        &format!("executive {args:?}"),
+    )
 }
 
 fn lockstep_run(id: &str, seconds: &str, out: &Path, xdg: Option<&Path>) -> Output {
@@ -334,21 +342,7 @@ fn a_node_counter_name_another_user_made_first_is_refused_by_name_and_left_as_it
             assert_eq!(before.3.len(), 16, "{before:?}");
         }
         let out = scratch(&format!("out-counter-{kind}"));
-        let sc = scenario();
-        let run = common::output_within(
-            Command::new(bin("executive"))
-                .args(["run", sc.to_str().unwrap(), "--mode", "lockstep"])
-                .args(["--duration", "0.5", "--quiet", "--run-id", &id, "--out"])
-                .arg(&out)
-                .env_remove("XDG_RUNTIME_DIR")
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap(),
-            common::HANG,
-            &format!("executive run beside a planted {kind}"),
-        );
+        let run = lockstep_run(&id, "0.5", &out, None);
         let said = stderr(&run);
         assert_eq!(run.status.code(), Some(2), "{kind}: {said}");
         assert!(
@@ -426,26 +420,8 @@ fn an_out_folder_another_user_made_first_is_refused_and_nothing_in_it_changes() 
             format!("{t} belongs to uid {NOBODY}, not to this user (uid 0)"),
         ),
     ] {
-        let sc = scenario();
-        let run = common::output_within(
-            Command::new(bin("executive"))
-                .args([
-                    "run",
-                    sc.to_str().unwrap(),
-                    "--mode",
-                    "lockstep",
-                    "--duration",
-                    "0.5",
-                ])
-                .args(["--quiet", "--out", out.to_str().unwrap()])
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap(),
-            common::HANG,
-            &format!("executive run --out {}", out.display()),
-        );
+        let id = format!("ou{}", std::process::id() % 100_000);
+        let run = lockstep_run(&id, "0.5", out, None);
         let said = stderr(&run);
         assert_eq!(run.status.code(), Some(2), "{}: {said}", out.display());
         assert!(said.contains(&says), "{said}");

@@ -721,12 +721,7 @@ fn a_read_only_link_stopped_after_the_run_ends_the_monitoring_host_without_its_f
     // The links alone leave their run's files to whoever started them (the executive, the
     // agent, the watch): here `executive clean`.
     for (run, tag) in [(&robot, "robot host"), (&mon, "monitoring host")] {
-        let clean = Command::new(bin("executive"))
-            .args(["clean", "--run-id", run])
-            .output()
-            .unwrap();
-        assert!(clean.status.success(), "{clean:?}");
-        common::nothing_of_the_run_left(run, tag);
+        common::clean_and_check(run, tag);
     }
 }
 
@@ -784,12 +779,7 @@ fn the_robot_host_notices_when_the_vision_host_dies_without_a_word() {
     assert_ne!(robot.code, 0);
     robot.nothing_left("robot host");
     // Nobody was left on the vision host to remove its files: `executive clean` does.
-    let clean = Command::new(bin("executive"))
-        .args(["clean", "--run-id", &vrun])
-        .output()
-        .unwrap();
-    assert!(clean.status.success(), "{clean:?}");
-    common::nothing_of_the_run_left(&vrun, "vision host");
+    common::clean_and_check(&vrun, "vision host");
 }
 
 /// `--remote` names only the observer; the link needs its endpoints; the agent too.

@@ -1325,11 +1325,7 @@ fn body(spec: &ScenarioSpec) -> Result<(Option<Arm>, RigidMotion, u32), Scenario
             }
             let arm = build_arm(p, &spec.controller)?;
             let h = f64::from(p.period_us) * 1e-6;
-            let substeps = match p.substeps {
-                Substeps::Count(n) => n,
-                Substeps::Auto => stability::auto_substeps(&arm, h)?,
-            };
-            stability::check(&arm, h, substeps)?;
+            let (_, substeps) = stability::check(&arm, h, p.substeps)?;
             let kin = arm
                 .truth
                 .kinematics(&arm.q0)

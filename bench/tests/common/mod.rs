@@ -577,48 +577,80 @@ pub fn in_process_csv_of(path: &Path, name: &str, duration: Option<f64>) -> Stri
     std::fs::read_to_string(dir.join("trajectory.csv")).unwrap()
 }
 
-/// Waits until run `run_id` has published joint state `tick` or a later one: a subscriber of
-/// this test's own on the run's `vfx/joint_state`, opened once the plant has made the topic
-/// and dropped before this returns (so the run's end finds no node of the test's). Panics
-/// after `limit` with `what`.
+/// `executive clean --run-id ID` for what a run left with nobody to remove it (a hand-started
+/// set, a killed executive), then nothing of the run may be left.
+#[allow(dead_code)]
+pub fn clean_and_check(run_id: &str, tag: &str) {
+    let clean = std::process::Command::new(bin("executive"))
+        .args(["clean", "--run-id", run_id])
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{tag}: {clean:?}");
+    nothing_of_the_run_left(run_id, tag);
+}
+
+/// Waits until run `run_id` has published joint state `tick` or a later one (see
+/// [`wait_for_state`]).
 #[allow(dead_code)]
 pub fn wait_for_tick(run_id: &str, tick: u64, limit: std::time::Duration, what: &str) {
+    wait_for_state(run_id, limit, &format!("{what}: joint state {tick}"), |j| {
+        j.seq >= tick
+    });
+}
+
+/// Waits until run `run_id` publishes a joint state for which `done` holds: a subscriber of
+/// this test's own on the run's `vfx/joint_state`, opened once the plant has made the topic
+/// (polled: until then there is nothing to wait on), woken by the topic's event after that, and
+/// dropped before this returns (so the run's end finds no node of the test's). Panics after
+/// `limit` naming `what`.
+#[allow(dead_code)]
+pub fn wait_for_state(
+    run_id: &str,
+    limit: std::time::Duration,
+    what: &str,
+    done: impl Fn(&runtime::contract::JointState) -> bool,
+) {
     use iceoryx2::prelude::*;
     use runtime::contract::{JointState, services};
     let run = runtime::ipc::RunId::new(run_id).unwrap();
     let until = std::time::Instant::now() + limit;
-    let pause = || {
+    let left = || {
+        let now = std::time::Instant::now();
         assert!(
-            std::time::Instant::now() < until,
-            "{what}: no joint state {tick} of run {run_id} within {limit:?}"
+            now < until,
+            "{what}: not seen in run {run_id} within {limit:?}"
         );
-        std::thread::sleep(std::time::Duration::from_millis(5));
+        until - now
     };
     let name = ServiceName::new(services::JOINT_STATE).unwrap();
-    loop {
-        // The config needs the run's root, which the executive (or the plant) makes.
+    let states = loop {
+        // The config needs the run's root, which the executive (or the plant) makes; the
+        // subscriber must not make the topic itself (it would get other limits).
         let made = run.config().ok().is_some_and(|cfg| {
             ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
                 .unwrap_or(false)
         });
         if made {
-            break;
+            let node = runtime::ipc::node(&run, "test_reader").unwrap();
+            if let Ok(s) =
+                runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 16)
+            {
+                break (node, s);
+            }
         }
-        pause();
-    }
-    let node = runtime::ipc::node(&run, "test_reader").unwrap();
-    let states = loop {
-        match runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 1) {
-            Ok(s) => break s,
-            Err(_) => pause(),
-        }
+        left();
+        std::thread::sleep(std::time::Duration::from_millis(5));
     };
     loop {
-        while let Ok(Some(j)) = states.receive() {
-            if j.seq >= tick {
+        while let Ok(Some(j)) = states.1.receive() {
+            if done(&j) {
                 return;
             }
         }
-        pause();
+        let slice = left().min(std::time::Duration::from_millis(100));
+        let deadline = runtime::clock::now_ns() + slice.as_nanos() as u64;
+        let _ = states
+            .1
+            .wait_until(runtime::clock::Strategy::Event, deadline);
     }
 }

@@ -203,8 +203,8 @@ pub fn of(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioError> 
 
 /// `plant.substeps = "auto"`: the fewest RK4 steps per period that keep the arm's fastest
 /// damping mode at or below [`AUTO_STEP`]; refused when that is more than [`MAX_SUBSTEPS`].
-pub fn auto_substeps(arm: &Arm, h: f64) -> Result<u32, ScenarioError> {
-    let (rate, _) = Sampled::at(arm, h)?.fastest_damping();
+fn auto_substeps(sampled: &Sampled, h: f64) -> Result<u32, ScenarioError> {
+    let (rate, _) = sampled.fastest_damping();
     let needed = (rate * h / AUTO_STEP).ceil().max(1.0);
     if needed > f64::from(MAX_SUBSTEPS) {
         return Err(err(
@@ -219,9 +219,18 @@ pub fn auto_substeps(arm: &Arm, h: f64) -> Result<u32, ScenarioError> {
 }
 
 /// Refuses an arm the loop cannot integrate or hold, naming the key, the number, the bound and
-/// the fix.
-pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioError> {
+/// the fix; with `"auto"` substeps, chooses them first. Returns the figures and the substeps
+/// judged.
+pub fn check(
+    arm: &Arm,
+    h: f64,
+    substeps: super::Substeps,
+) -> Result<(Stability, u32), ScenarioError> {
     let sampled = Sampled::at(arm, h)?;
+    let substeps = match substeps {
+        super::Substeps::Count(n) => n,
+        super::Substeps::Auto => auto_substeps(&sampled, h)?,
+    };
     let s = sampled.figures(arm, h, substeps);
     let name = |j: usize| {
         arm.joint_names
@@ -287,7 +296,7 @@ pub fn check(arm: &Arm, h: f64, substeps: u32) -> Result<Stability, ScenarioErro
             ));
         }
     }
-    Ok(s)
+    Ok((s, substeps))
 }
 
 #[cfg(test)]
