@@ -630,6 +630,8 @@ fn a_clients_stop_is_in_the_run_log_and_the_report() {
     let run = started(&scenario(), "lockstep", "30", &run_id, &dir);
     common::wait_for_tick(&run_id, 1000, common::HANG, "the client's STOP");
     {
+        // Watching before the STOP goes: the lockstep run ends moments after it.
+        let watch = common::StateWatch::open(&run_id, common::HANG, "the client's STOP");
         let id = runtime::ipc::RunId::new(&run_id).unwrap();
         let node = runtime::ipc::node(&id, "client").unwrap();
         let mut control =
@@ -643,9 +645,10 @@ fn a_clients_stop_is_in_the_run_log_and_the_report() {
                 start_ns: 0,
             })
             .unwrap();
-        // The publisher stays until the plant has taken the STOP (a state in its safe stop).
-        common::wait_for_state(&run_id, common::HANG, "the STOP taken", |j| {
-            j.flags & runtime::contract::flags::SAFE_STOP != 0
+        // The publisher stays until the run's final state (after the STOP's hold): a sample
+        // whose publisher is gone may be dropped from the executive's queue before it reads it.
+        watch.until("the STOP taken and the run's final state", |j| {
+            j.flags & runtime::contract::flags::FINAL != 0
         });
     }
     let (status, said) = run.wait();

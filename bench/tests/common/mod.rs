@@ -598,11 +598,8 @@ pub fn wait_for_tick(run_id: &str, tick: u64, limit: std::time::Duration, what: 
     });
 }
 
-/// Waits until run `run_id` publishes a joint state for which `done` holds: a subscriber of
-/// this test's own on the run's `vfx/joint_state`, opened once the plant has made the topic
-/// (polled: until then there is nothing to wait on), woken by the topic's event after that, and
-/// dropped before this returns (so the run's end finds no node of the test's). Panics after
-/// `limit` naming `what`.
+/// Waits until run `run_id` publishes a joint state for which `done` holds (a
+/// [`StateWatch`] opened and waited on). Panics after `limit` naming `what`.
 #[allow(dead_code)]
 pub fn wait_for_state(
     run_id: &str,
@@ -610,47 +607,79 @@ pub fn wait_for_state(
     what: &str,
     done: impl Fn(&runtime::contract::JointState) -> bool,
 ) {
-    use iceoryx2::prelude::*;
-    use runtime::contract::{JointState, services};
-    let run = runtime::ipc::RunId::new(run_id).unwrap();
-    let until = std::time::Instant::now() + limit;
-    let left = || {
-        let now = std::time::Instant::now();
-        assert!(
-            now < until,
-            "{what}: not seen in run {run_id} within {limit:?}"
-        );
-        until - now
-    };
-    let name = ServiceName::new(services::JOINT_STATE).unwrap();
-    let states = loop {
-        // The config needs the run's root, which the executive (or the plant) makes; the
-        // subscriber must not make the topic itself (it would get other limits).
-        let made = run.config().ok().is_some_and(|cfg| {
-            ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
-                .unwrap_or(false)
-        });
-        if made {
-            let node = runtime::ipc::node(&run, "test_reader").unwrap();
-            if let Ok(s) =
-                runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 16)
-            {
-                break (node, s);
+    StateWatch::open(run_id, limit, what).until(what, done);
+}
+
+/// A subscriber of the test's own on run `run_id`'s `vfx/joint_state`, opened once the plant
+/// has made the topic (polled: until then there is nothing to wait on) and woken by the
+/// topic's event after that. Dropped, it leaves no node of the test's for the run's end to
+/// find. Open it before acting when the run may answer at once.
+#[allow(dead_code)]
+pub struct StateWatch {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    states: runtime::ipc::Subscriber<runtime::contract::JointState>,
+    run_id: String,
+    until: std::time::Instant,
+    limit: std::time::Duration,
+}
+
+#[allow(dead_code)]
+impl StateWatch {
+    pub fn open(run_id: &str, limit: std::time::Duration, what: &str) -> Self {
+        use iceoryx2::prelude::*;
+        use runtime::contract::{JointState, services};
+        let run = runtime::ipc::RunId::new(run_id).unwrap();
+        let until = std::time::Instant::now() + limit;
+        let name = ServiceName::new(services::JOINT_STATE).unwrap();
+        loop {
+            // The config needs the run's root, which the executive (or the plant) makes; the
+            // subscriber must not make the topic itself (it would get other limits).
+            let made = run.config().ok().is_some_and(|cfg| {
+                ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+                    .unwrap_or(false)
+            });
+            if made {
+                let node = runtime::ipc::node(&run, "test_reader").unwrap();
+                if let Ok(states) =
+                    runtime::ipc::Subscriber::<JointState>::create(&node, services::JOINT_STATE, 16)
+                {
+                    return Self {
+                        _node: node,
+                        states,
+                        run_id: run_id.to_string(),
+                        until,
+                        limit,
+                    };
+                }
             }
+            assert!(
+                std::time::Instant::now() < until,
+                "{what}: run {run_id} made no joint_state topic within {limit:?}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
         }
-        left();
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    };
-    loop {
-        while let Ok(Some(j)) = states.1.receive() {
-            if done(&j) {
-                return;
+    }
+
+    /// Waits for a state for which `done` holds; panics naming `what` at the limit.
+    pub fn until(&self, what: &str, done: impl Fn(&runtime::contract::JointState) -> bool) {
+        loop {
+            while let Ok(Some(j)) = self.states.receive() {
+                if done(&j) {
+                    return;
+                }
             }
+            let now = std::time::Instant::now();
+            assert!(
+                now < self.until,
+                "{what}: not seen in run {} within {:?}",
+                self.run_id,
+                self.limit
+            );
+            let slice = (self.until - now).min(std::time::Duration::from_millis(100));
+            let deadline = runtime::clock::now_ns() + slice.as_nanos() as u64;
+            let _ = self
+                .states
+                .wait_until(runtime::clock::Strategy::Event, deadline);
         }
-        let slice = left().min(std::time::Duration::from_millis(100));
-        let deadline = runtime::clock::now_ns() + slice.as_nanos() as u64;
-        let _ = states
-            .1
-            .wait_until(runtime::clock::Strategy::Event, deadline);
     }
 }
